@@ -1,0 +1,195 @@
+"""The compiled game: vectorized kernels and rewards of a ZS-MFTG.
+
+Symbols (the paper's): Blue states ``X`` and actions ``U``, Red states ``Y`` and actions ``V``;
+``B`` is a batch of mean-field pairs ``(mu, nu)``, ``mu: (B, |X|)``, ``nu: (B, |Y|)``.
+
+- ``F = game.blue.kernel(t, mu, nu)``: ``(B, X, U, X')``, ``F[b, x, u, x'] = f_t(x' | x, u, mu_b, nu_b)``
+- ``G = game.red.kernel(t, mu, nu)``: ``(B, Y, V, Y')``
+- ``r = game.reward(t, mu, nu)``: ``(B,)``, ``r_t(mu_b, nu_b)`` for ``t = 0..T``
+
+Rows of actions that are not available in a state are all zero; local policies put no mass there.
+A *pure local policy* picks one available action per state; ``Team.pure_policies()`` lists them.
+
+A game is usually built from a game file (:func:`mftg_cli.compile.load_game`), but any Python
+callables with these shapes make a valid game (the tests build random games that way).
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import KernelError
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+#: ``(t, mu: (B, X), nu: (B, Y)) -> (B, S, A, S')`` for the team's own states S and actions A.
+KernelFn = Callable[[int, FloatArray, FloatArray], FloatArray]
+#: ``(t, mu: (B, X), nu: (B, Y)) -> (B,)``.
+RewardFn = Callable[[int, FloatArray, FloatArray], FloatArray]
+
+#: Tolerance of the stochasticity check (format page: entries >= 0, rows sum to 1, within 1e-9).
+ROW_TOL = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class Team:
+    """One team: its states, actions, available actions, initial mean field and kernel.
+
+    ``available: (S, A)`` bool; ``initial: (S,)`` or None; ``kernel`` as :data:`KernelFn`.
+    ``uses_mu``/``uses_nu``/``uses_t`` say whether the kernel may depend on Blue's mean field, on
+    Red's and on ``t`` (conservatively True when unknown); the solver exploits a False.
+    """
+
+    name: str
+    states: tuple[str, ...]
+    actions: tuple[str, ...]
+    available: BoolArray
+    kernel: KernelFn
+    initial: FloatArray | None = None
+    uses_mu: bool = True
+    uses_nu: bool = True
+    uses_t: bool = True
+
+    @property
+    def n_states(self) -> int:
+        return len(self.states)
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.actions)
+
+    @cached_property
+    def pure_policies(self) -> IntArray:
+        """``(K, S)``: every choice of one available action per state.
+
+        Order: lexicographic in the action indices, state 0 varying slowest.
+        """
+        choices = [np.flatnonzero(self.available[s]) for s in range(self.n_states)]
+        return np.array(list(itertools.product(*choices)), dtype=np.int64).reshape(
+            -1, self.n_states
+        )
+
+    def pure_local(self) -> FloatArray:
+        """``(K, S, A)``: the pure local policies as one-hot local policies."""
+        k = self.pure_policies
+        out = np.zeros((k.shape[0], self.n_states, self.n_actions))
+        out[np.arange(k.shape[0])[:, None], np.arange(self.n_states)[None, :], k] = 1.0
+        return out
+
+    def uniform_local(self) -> FloatArray:
+        """``(S, A)``: uniform over the available actions of each state."""
+        a = self.available.astype(np.float64)
+        return a / a.sum(axis=1, keepdims=True)
+
+    def index_of_state(self, name: str) -> int:
+        return self.states.index(name)
+
+
+@dataclass(frozen=True, eq=False)
+class CompiledGame:
+    """A ZS-MFTG ready for the solver and the rollouts (see the module docstring for shapes)."""
+
+    name: str
+    horizon: int
+    rho: float
+    blue: Team
+    red: Team
+    reward_fn: RewardFn
+    description: str = ""
+    source_text: str = ""
+    source_path: str = "<memory>"
+    #: ``(R_blue, R_red)`` from the file's ``solver.resolution``, or None.
+    default_resolution: tuple[int, int] | None = None
+    extras: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def T(self) -> int:  # noqa: N802 - the paper's symbol
+        return self.horizon
+
+    def reward(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
+        """``r_t``: ``(B,)`` for ``mu: (B, X)``, ``nu: (B, Y)``; refuses non-finite values."""
+        mu, nu = _batch(mu, nu)
+        r = np.broadcast_to(np.asarray(self.reward_fn(t, mu, nu), dtype=np.float64), mu.shape[:1])
+        if not np.all(np.isfinite(r)):
+            b = int(np.flatnonzero(~np.isfinite(r))[0])
+            raise KernelError(
+                f"{self.source_path}: reward: not finite at t={t}, "
+                f"mu={_fmt(mu[b])}, nu={_fmt(nu[b])}"
+            )
+        return np.array(r)
+
+    def blue_kernel(self, t: int, mu: FloatArray, nu: FloatArray, check: bool = True) -> FloatArray:
+        """``F: (B, X, U, X')``, checked to be row-stochastic unless ``check=False``."""
+        return self._kernel(self.blue, t, mu, nu, check)
+
+    def red_kernel(self, t: int, mu: FloatArray, nu: FloatArray, check: bool = True) -> FloatArray:
+        """``G: (B, Y, V, Y')``, checked to be row-stochastic unless ``check=False``."""
+        return self._kernel(self.red, t, mu, nu, check)
+
+    def kernel(
+        self, team: Team, t: int, mu: FloatArray, nu: FloatArray, check: bool = True
+    ) -> FloatArray:
+        return self._kernel(team, t, mu, nu, check)
+
+    def _kernel(self, team: Team, t: int, mu: FloatArray, nu: FloatArray, check: bool) -> FloatArray:
+        mu, nu = _batch(mu, nu)
+        s, a = team.n_states, team.n_actions
+        P = np.asarray(team.kernel(t, mu, nu), dtype=np.float64)
+        P = np.broadcast_to(P, (mu.shape[0], s, a, s))
+        P = np.where(team.available[None, :, :, None], P, 0.0)
+        if check:
+            check_stochastic(self, team, t, mu, nu, P)
+        return P
+
+
+def check_stochastic(
+    game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, P: FloatArray
+) -> None:
+    """Raise :class:`KernelError` naming team, state, action, t and the mean fields of each bad row.
+
+    ``P: (B, S, A, S')``. Only available (state, action) rows are checked. At most one line per
+    (state, action) is reported, at the first offending mean-field pair.
+    """
+    avail = team.available[None, :, :]
+    finite = np.all(np.isfinite(P), axis=-1)
+    neg = np.any(P < -ROW_TOL, axis=-1)
+    sums = P.sum(axis=-1)
+    bad_sum = np.abs(sums - 1.0) > ROW_TOL
+    bad = avail & (~finite | neg | bad_sum)
+    if not bad.any():
+        return
+    problems: list[str] = []
+    for s, a in zip(*np.nonzero(bad.any(axis=0)), strict=True):
+        b = int(np.flatnonzero(bad[:, s, a])[0])
+        row = P[b, s, a]
+        if not finite[b, s, a]:
+            why = "is not finite"
+        elif neg[b, s, a]:
+            k = int(np.argmin(row))
+            why = f"has a negative entry {team.states[k]}={row[k]:.12g}"
+        else:
+            why = f"sums to {sums[b, s, a]:.12g}, not 1"
+        problems.append(
+            f"{game.source_path}: {team.name}.kernel.{team.states[s]}.{team.actions[a]}: "
+            f"row {why} at t={t}, mu={_fmt(mu[b])}, nu={_fmt(nu[b])}"
+        )
+    raise KernelError(problems)
+
+
+def _batch(mu: FloatArray, nu: FloatArray) -> tuple[FloatArray, FloatArray]:
+    mu = np.atleast_2d(np.asarray(mu, dtype=np.float64))
+    nu = np.atleast_2d(np.asarray(nu, dtype=np.float64))
+    b = max(mu.shape[0], nu.shape[0])
+    return np.broadcast_to(mu, (b, mu.shape[1])), np.broadcast_to(nu, (b, nu.shape[1]))
+
+
+def _fmt(v: FloatArray) -> str:
+    return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
