@@ -1,0 +1,348 @@
+"""The safe expression compiler: a string of the game file -> a vectorized numpy function.
+
+The string is parsed with :mod:`ast` and walked node by node; each allowed node becomes a small
+closure over numpy operations. Nothing is ever handed to ``eval``/``exec``/``compile``, so a game
+file cannot run code: anything outside the whitelist is an :class:`ExpressionError` that quotes
+the expression and says what is not allowed.
+
+The language (see docs/game-format.md, "Expressions"):
+
+- numbers (``0.5``, ``1e-3``; a bare YAML number is a constant), constants ``pi``, ``e``;
+- names ``rho``, ``t`` and the defines made before; ``mu[x1]`` / ``nu[y1]`` take a *bare* state
+  name (``mu[x2]`` as on the format page; ``mu["x2"]`` or ``mu[0]`` are refused);
+- ``+ - * / **``, unary ``-`` (and ``+``), parentheses;
+- comparisons ``< <= > >= == !=`` give 1.0 where true and 0.0 where false, so they can be
+  multiplied or passed to ``where``. A chained comparison ``0 < mu[x1] <= 0.5`` means, as in
+  Python, the conjunction of its pairs. ``and``/``or``/``not`` are refused (multiply comparisons);
+- ``min(a, b, ...)``, ``max(a, b, ...)`` (two or more arguments, elementwise), ``abs``, ``sqrt``,
+  ``exp``, ``log``, ``clip(a, lo, hi) = min(max(a, lo), hi)``, ``where(c, a, b)`` (``a`` where
+  ``c != 0``, else ``b``; both branches are evaluated).
+
+Evaluation: ``mu: (B, X)``, ``nu: (B, Y)``, integer ``t``, float ``rho`` -> ``(B,)``. All
+arithmetic is float64 with numpy's IEEE semantics (``1/0 = inf``, ``log(-1) = nan``) and its
+warnings silenced; callers decide whether a non-finite value is an error (loading checks a sample
+of mean fields). :attr:`Expression.uses` says which of ``mu``, ``nu``, ``t`` the expression may
+depend on, transitively through defines, so the compiled game can flag constant kernels.
+"""
+
+from __future__ import annotations
+
+import ast
+import functools
+import operator
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+#: A value during evaluation: a float64 scalar or a ``(B,)`` array.
+Value = Any
+#: ``(mu: (B, X), nu: (B, Y), t, rho, defines) -> Value``.
+Node = Callable[[FloatArray, FloatArray, int, float, dict[str, Value]], Value]
+
+FUNCTIONS = ("min", "max", "abs", "sqrt", "exp", "log", "clip", "where")
+CONSTANTS = {"pi": np.float64(np.pi), "e": np.float64(np.e)}
+#: Names a define may not take (they already mean something in an expression).
+RESERVED = frozenset({"rho", "t", "mu", "nu", *CONSTANTS, *FUNCTIONS})
+
+_BINARY: dict[type[ast.operator], Callable[[Value, Value], Value]] = {
+    ast.Add: np.add,
+    ast.Sub: np.subtract,
+    ast.Mult: np.multiply,
+    ast.Div: np.true_divide,
+    ast.Pow: np.power,
+}
+_COMPARE: dict[type[ast.cmpop], Callable[[Value, Value], Value]] = {
+    ast.Lt: operator.lt,
+    ast.LtE: operator.le,
+    ast.Gt: operator.gt,
+    ast.GtE: operator.ge,
+    ast.Eq: operator.eq,
+    ast.NotEq: operator.ne,
+}
+_UNARY_FN: dict[str, Callable[[Value], Value]] = {
+    "abs": np.abs,
+    "sqrt": np.sqrt,
+    "exp": np.exp,
+    "log": np.log,
+}
+_REFUSED = {
+    ast.Attribute: "attribute access (.name) is not allowed",
+    ast.Lambda: "lambda is not allowed",
+    ast.BoolOp: "'and'/'or' are not allowed (multiply comparisons, or use where)",
+    ast.IfExp: "'x if c else y' is not allowed (use where(c, x, y))",
+    ast.ListComp: "comprehensions are not allowed",
+    ast.SetComp: "comprehensions are not allowed",
+    ast.DictComp: "comprehensions are not allowed",
+    ast.GeneratorExp: "comprehensions are not allowed",
+    ast.List: "lists are not allowed",
+    ast.Tuple: "tuples are not allowed",
+    ast.Dict: "dicts are not allowed",
+    ast.Set: "sets are not allowed",
+    ast.JoinedStr: "strings are not allowed",
+    ast.Starred: "'*' unpacking is not allowed",
+    ast.NamedExpr: "':=' assignment is not allowed",
+    ast.Await: "await is not allowed",
+    ast.Yield: "yield is not allowed",
+    ast.YieldFrom: "yield is not allowed",
+    ast.Slice: "slices are not allowed",
+}
+
+
+class ExpressionError(ValueError):
+    """An expression that does not parse or uses something outside the whitelist."""
+
+
+@dataclass(frozen=True)
+class Expression:
+    """A compiled expression; ``uses`` is a subset of ``{"mu", "nu", "t"}``."""
+
+    source: str
+    node: Node
+    uses: frozenset[str]
+    defines: frozenset[str]  # the defines it needs, transitively
+
+    @property
+    def is_constant(self) -> bool:
+        """True when it depends on neither mean field nor ``t`` (``rho`` is fixed per game)."""
+        return not self.uses
+
+    def __call__(
+        self,
+        mu: FloatArray,
+        nu: FloatArray,
+        t: int,
+        rho: float,
+        values: dict[str, Value] | None = None,
+    ) -> FloatArray:
+        """``(B,)`` at ``mu: (B, X)``, ``nu: (B, Y)``; ``values``: the defines, evaluated."""
+        with np.errstate(all="ignore"):
+            v = self.node(mu, nu, t, rho, values or {})
+        return np.broadcast_to(np.asarray(v, dtype=np.float64), mu.shape[:1])
+
+
+class Scope:
+    """The names an expression may use: both teams' states and the ordered defines."""
+
+    def __init__(self, blue_states: Sequence[str], red_states: Sequence[str]) -> None:
+        self.blue_states = tuple(blue_states)
+        self.red_states = tuple(red_states)
+        self.defines: dict[str, Expression] = {}
+        self._later: set[str] = set()
+
+    def declare(self, names: Iterable[str]) -> None:
+        """Announce all define names first, so using a later one gets a precise message."""
+        self._later = set(names)
+
+    def define(self, name: str, source: str | float) -> Expression:
+        """Compile ``name: source``; it may use the defines made before it."""
+        if name in RESERVED:
+            raise ExpressionError(f"'{name}' is a reserved name and cannot be defined")
+        expr = self.compile(source, _defining=name)
+        self.defines[name] = expr
+        self._later.discard(name)
+        return expr
+
+    def compile(self, source: str | float, _defining: str | None = None) -> Expression:
+        """Compile an expression string, or a bare number (a constant)."""
+        if isinstance(source, bool) or not isinstance(source, int | float | str):
+            raise ExpressionError(f"expected a number or an expression string, got {source!r}")
+        if not isinstance(source, str):
+            c = np.float64(source)
+            return Expression(repr(source), lambda mu, nu, t, rho, d: c, frozenset(), frozenset())
+        text = source.strip()
+        try:
+            tree = ast.parse(text, mode="eval")
+        except SyntaxError as e:
+            raise ExpressionError(f"expression {quote(source)}: syntax error: {e.msg}") from None
+        except (ValueError, RecursionError, MemoryError):
+            raise ExpressionError(f"expression {quote(source)}: cannot be parsed") from None
+        try:
+            node, uses, needs = _Builder(self, source, _defining).build(tree.body)
+        except RecursionError:
+            raise ExpressionError(f"expression {quote(source)}: nested too deeply") from None
+        return Expression(source, node, uses, needs)
+
+    def evaluate(
+        self, expr: Expression, mu: FloatArray, nu: FloatArray, t: int, rho: float
+    ) -> FloatArray:
+        """``expr`` at ``mu: (B, X)``, ``nu: (B, Y)`` -> ``(B,)``, evaluating its defines first."""
+        return expr(mu, nu, t, rho, self.evaluate_defines(expr.defines, mu, nu, t, rho))
+
+    def evaluate_defines(
+        self, needs: Iterable[str], mu: FloatArray, nu: FloatArray, t: int, rho: float
+    ) -> dict[str, Value]:
+        """The defines in ``needs``, each evaluated once, in file order (``(B,)`` or scalar)."""
+        wanted = set(needs)
+        values: dict[str, Value] = {}
+        with np.errstate(all="ignore"):
+            for name, expr in self.defines.items():
+                if name in wanted:
+                    values[name] = expr.node(mu, nu, t, rho, values)
+        return values
+
+
+class _Builder:
+    """Turns one parsed expression into a closure, collecting what it depends on."""
+
+    def __init__(self, scope: Scope, source: str, defining: str | None) -> None:
+        self.scope, self.source, self.defining = scope, source, defining
+        self.uses: set[str] = set()
+        self.needs: set[str] = set()
+
+    def build(self, tree: ast.expr) -> tuple[Node, frozenset[str], frozenset[str]]:
+        node = self.visit(tree)
+        return node, frozenset(self.uses), frozenset(self.needs)
+
+    def fail(self, what: str) -> ExpressionError:
+        return ExpressionError(f"expression {quote(self.source)}: {what}")
+
+    def visit(self, n: ast.expr) -> Node:
+        if isinstance(n, ast.Constant):
+            return self._constant(n)
+        if isinstance(n, ast.Name):
+            return self._name(n.id)
+        if isinstance(n, ast.Subscript):
+            return self._subscript(n)
+        if isinstance(n, ast.BinOp) and type(n.op) in _BINARY:
+            fn, left, right = _BINARY[type(n.op)], self.visit(n.left), self.visit(n.right)
+            return lambda mu, nu, t, rho, d: fn(left(mu, nu, t, rho, d), right(mu, nu, t, rho, d))
+        if isinstance(n, ast.UnaryOp) and isinstance(n.op, ast.USub | ast.UAdd):
+            inner = self.visit(n.operand)
+            if isinstance(n.op, ast.UAdd):
+                return inner
+            return lambda mu, nu, t, rho, d: np.negative(inner(mu, nu, t, rho, d))
+        if isinstance(n, ast.Compare):
+            return self._compare(n)
+        if isinstance(n, ast.Call):
+            return self._call(n)
+        if isinstance(n, ast.BinOp | ast.UnaryOp):
+            op = type(n.op).__name__
+            raise self.fail(f"the operator {op} is not allowed (use + - * / ** and comparisons)")
+        raise self.fail(_REFUSED.get(type(n), f"{type(n).__name__} is not allowed"))
+
+    def _constant(self, n: ast.Constant) -> Node:
+        v = n.value
+        if isinstance(v, str):
+            raise self.fail(f"strings are not allowed ({v!r})")
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise self.fail(f"{v!r} is not allowed (only real numbers)")
+        try:
+            c = np.float64(float(v))
+        except OverflowError:
+            raise self.fail("a number is too large") from None
+        return lambda mu, nu, t, rho, d: c
+
+    def _name(self, name: str) -> Node:
+        if name in CONSTANTS:
+            c = CONSTANTS[name]
+            return lambda mu, nu, t, rho, d: c
+        if name == "rho":
+            return lambda mu, nu, t, rho, d: np.float64(rho)
+        if name == "t":
+            self.uses.add("t")
+            return lambda mu, nu, t, rho, d: np.float64(t)
+        if name in self.scope.defines:
+            dep = self.scope.defines[name]
+            self.uses |= dep.uses
+            self.needs |= {name, *dep.defines}
+            return lambda mu, nu, t, rho, d: d[name]
+        if name in ("mu", "nu"):
+            eg = f"{name}[{self._eg(name)}]"
+            raise self.fail(f"{name} must be indexed by a state name, e.g. {eg}")
+        if name == self.defining:
+            raise self.fail(f"define '{name}' uses itself")
+        if name in self.scope._later:
+            raise self.fail(f"'{name}' is defined later; a define may only use earlier ones")
+        if name in FUNCTIONS:
+            raise self.fail(f"'{name}' is a function; call it: {name}(...)")
+        known = ", ".join(["rho", "t", "pi", "e", *self.scope.defines])
+        raise self.fail(f"unknown name '{name}' (names: {known}; mean fields: mu[...], nu[...])")
+
+    def _eg(self, team: str) -> str:
+        states = self.scope.blue_states if team == "mu" else self.scope.red_states
+        return states[0] if states else "state"
+
+    def _subscript(self, n: ast.Subscript) -> Node:
+        if not (isinstance(n.value, ast.Name) and n.value.id in ("mu", "nu")):
+            raise self.fail("indexing is only allowed as mu[<Blue state>] or nu[<Red state>]")
+        team, key = n.value.id, n.slice
+        states = self.scope.blue_states if team == "mu" else self.scope.red_states
+        label = "Blue" if team == "mu" else "Red"
+        if isinstance(key, ast.Constant) and isinstance(key.value, str):
+            raise self.fail(f"write the state name without quotes: {team}[{key.value}]")
+        if not isinstance(key, ast.Name):
+            eg = f"{team}[{self._eg(team)}]"
+            raise self.fail(f"{team}[...] takes a {label} state name, e.g. {eg}")
+        if key.id not in states:
+            raise self.fail(
+                f"'{key.id}' in {team}[{key.id}] is not a {label} state ({', '.join(states)})"
+            )
+        i = states.index(key.id)
+        self.uses.add(team)
+        if team == "mu":
+            return lambda mu, nu, t, rho, d: mu[:, i]
+        return lambda mu, nu, t, rho, d: nu[:, i]
+
+    def _compare(self, n: ast.Compare) -> Node:
+        bad = [op for op in n.ops if type(op) not in _COMPARE]
+        if bad:
+            raise self.fail(f"the comparison {type(bad[0]).__name__} is not allowed")
+        parts = [self.visit(x) for x in (n.left, *n.comparators)]
+        ops = [_COMPARE[type(op)] for op in n.ops]
+
+        def compare(
+            mu: FloatArray, nu: FloatArray, t: int, rho: float, d: dict[str, Value]
+        ) -> Value:
+            vals = [p(mu, nu, t, rho, d) for p in parts]
+            out: Value = np.float64(1.0)
+            for op, a, b in zip(ops, vals[:-1], vals[1:], strict=True):
+                out = out * np.asarray(op(a, b), dtype=np.float64)
+            return out
+
+        return compare
+
+    def _call(self, n: ast.Call) -> Node:
+        if not isinstance(n.func, ast.Name) or n.func.id not in FUNCTIONS:
+            callee = n.func.id if isinstance(n.func, ast.Name) else ast.unparse(n.func)
+            raise self.fail(
+                f"calling '{callee}' is not allowed (functions: {', '.join(FUNCTIONS)})"
+            )
+        name = n.func.id
+        if n.keywords:
+            raise self.fail(f"keyword arguments are not allowed in {name}(...)")
+        args = [self.visit(a) for a in n.args]
+        want = {"clip": 3, "where": 3, **dict.fromkeys(_UNARY_FN, 1)}.get(name)
+        if want is not None and len(args) != want:
+            raise self.fail(f"{name}() takes {want} argument{'s' * (want > 1)}, not {len(args)}")
+        if name in ("min", "max"):
+            if len(args) < 2:
+                raise self.fail(f"{name}() takes two or more arguments")
+            return _reduce(np.minimum if name == "min" else np.maximum, args)
+        if name in _UNARY_FN:
+            fn, (a,) = _UNARY_FN[name], args
+            return lambda mu, nu, t, rho, d: fn(a(mu, nu, t, rho, d))
+        a, b, c = args
+        if name == "clip":
+            return lambda mu, nu, t, rho, d: np.minimum(
+                np.maximum(a(mu, nu, t, rho, d), b(mu, nu, t, rho, d)), c(mu, nu, t, rho, d)
+            )
+        return lambda mu, nu, t, rho, d: np.where(
+            np.asarray(a(mu, nu, t, rho, d)) != 0, b(mu, nu, t, rho, d), c(mu, nu, t, rho, d)
+        )
+
+
+def quote(source: str, limit: int = 120) -> str:
+    """The expression in double quotes (single if it holds double quotes), cut after ``limit``."""
+    text = source if len(source) <= limit else source[:limit] + "..."
+    return f"'{text}'" if '"' in text and "'" not in text else f'"{text}"'
+
+
+def _reduce(fn: Callable[[Value, Value], Value], args: list[Node]) -> Node:
+    def node(mu: FloatArray, nu: FloatArray, t: int, rho: float, d: dict[str, Value]) -> Value:
+        return functools.reduce(fn, (a(mu, nu, t, rho, d) for a in args))
+
+    return node

@@ -1,0 +1,215 @@
+"""YAML loading that remembers where every key and list item sits in the file.
+
+Every problem in a game file is reported as one line ``FILE:LINE: key.path: message``. To get
+``LINE`` the loader builds :class:`LineMap` / :class:`LineList` (a ``dict`` / ``list`` that also
+records the 1-based line of each key or item) instead of plain containers, and :class:`Source`
+turns a key path such as ``("blue", "kernel", "x1", "u2", "x2")`` into ``FILE:LINE: blue.kernel.
+x1.u2.x2``.
+
+Two deliberate departures from PyYAML's YAML 1.1 defaults, both closer to YAML 1.2 and neither
+changing the meaning of a file written to the format page (no field of the format is boolean):
+
+- only ``true``/``false`` are booleans, so a state named ``on``, ``no`` or ``y`` stays a string;
+- ``1e-3`` is a number (YAML 1.1 needs a dot in a float), so ``rho: 4e-1`` works.
+
+Duplicate keys are problems (YAML says they are errors; PyYAML would silently keep the last),
+because a repeated state or action must not quietly replace an earlier one.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Hashable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import yaml
+
+from .errors import GameError
+
+#: A place in the document: mapping keys (str, or int for reward time steps) and list indices.
+KeyPath = tuple[Any, ...]
+
+_BOOL = "tag:yaml.org,2002:bool"
+_FLOAT = "tag:yaml.org,2002:float"
+
+
+class LineMap(dict[Any, Any]):
+    """A YAML mapping: ``line`` of its first key, ``key_lines[key]`` for each key (1-based)."""
+
+    line: int
+    key_lines: dict[Any, int]
+    duplicates: list[tuple[Any, int, int]]  # (key, line, line of the first occurrence)
+
+
+class LineList(list[Any]):
+    """A YAML sequence: ``line`` of its start and ``item_lines[i]`` for each item (1-based)."""
+
+    line: int
+    item_lines: list[int]
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader building LineMap/LineList, with YAML 1.2 booleans and exponent floats."""
+
+
+_Loader.yaml_implicit_resolvers = {
+    ch: [r for r in resolvers if r[0] != _BOOL]
+    for ch, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_Loader.add_implicit_resolver(
+    _BOOL, re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$"), list("tTfF")
+)
+_Loader.add_implicit_resolver(
+    _FLOAT,
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+def _construct_map(loader: _Loader, node: yaml.MappingNode) -> Any:
+    data = LineMap()
+    data.line = node.start_mark.line + 1
+    data.key_lines = {}
+    data.duplicates = []
+    yield data
+    loader.flatten_mapping(node)
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        line = key_node.start_mark.line + 1
+        if not isinstance(key, Hashable):
+            raise yaml.constructor.ConstructorError(
+                None, None, "a key must be a name or a number", key_node.start_mark
+            )
+        value = loader.construct_object(value_node, deep=True)
+        if key in data:
+            # Keep the first value: the duplicate is reported, and the first is what a reader
+            # scanning from the top would take as the definition.
+            data.duplicates.append((key, line, data.key_lines[key]))
+            continue
+        data.key_lines[key] = line
+        data[key] = value
+
+
+def _construct_seq(loader: _Loader, node: yaml.SequenceNode) -> Any:
+    data = LineList()
+    data.line = node.start_mark.line + 1
+    data.item_lines = [item.start_mark.line + 1 for item in node.value]
+    yield data
+    data.extend(loader.construct_sequence(node, deep=True))
+
+
+_Loader.add_constructor("tag:yaml.org,2002:map", _construct_map)
+_Loader.add_constructor("tag:yaml.org,2002:seq", _construct_seq)
+
+
+@dataclass
+class Source:
+    """A loaded game file: its name (for messages), full text and the line-aware data."""
+
+    path: str
+    text: str
+    data: LineMap
+    problems: list[str] = field(default_factory=list)
+
+    def line(self, loc: Sequence[Any]) -> int:
+        """The line of the deepest key of ``loc`` present in the file (the parent's if missing)."""
+        line: int = self.data.line
+        node: Any = self.data
+        for key in loc:
+            if isinstance(node, LineMap):
+                k = _match_key(node, key)
+                if k is None:
+                    break
+                line, node = node.key_lines[k], node[k]
+            elif isinstance(node, LineList) and isinstance(key, int) and 0 <= key < len(node):
+                line, node = node.item_lines[key], node[key]
+            else:
+                break
+        return line
+
+    def where(self, loc: Sequence[Any], line: int | None = None) -> str:
+        """``FILE:LINE: key.path`` (``FILE:LINE`` alone for the top level)."""
+        head = f"{self.path}:{self.line(loc) if line is None else line}"
+        return f"{head}: {self.format_path(loc)}" if loc else head
+
+    def problem(self, loc: Sequence[Any], message: str, line: int | None = None) -> str:
+        """One complete problem line: ``FILE:LINE: key.path: message``."""
+        return f"{self.where(loc, line)}: {message}"
+
+    def format_path(self, loc: Sequence[Any]) -> str:
+        """``("blue", "states", 1)`` -> ``blue.states[1]``; mapping keys are joined with dots."""
+        out = ""
+        node: Any = self.data
+        for key in loc:
+            if isinstance(node, LineList) and isinstance(key, int):
+                out += f"[{key}]"
+                node = node[key] if 0 <= key < len(node) else None
+                continue
+            out += ("." if out else "") + str(key)
+            k = _match_key(node, key) if isinstance(node, dict) else None
+            node = node[k] if k is not None else None
+        return out
+
+    def is_map(self, loc: Sequence[Any]) -> bool:
+        """Whether the value at ``loc`` was written as a YAML mapping."""
+        node: Any = self.data
+        for key in loc:
+            k = _match_key(node, key) if isinstance(node, dict) else None
+            if k is None:
+                return False
+            node = node[k]
+        return isinstance(node, dict)
+
+
+def _match_key(node: dict[Any, Any], key: Any) -> Any:
+    if key in node:
+        return key
+    # Pydantic reports some keys as str; the file may hold them as int (reward time steps).
+    for k in node:
+        if str(k) == str(key):
+            return k
+    return None
+
+
+def load_source(text: str, path: str) -> Source:
+    """Parse ``text``; a syntax error, an empty file or a non-mapping top level is a GameError.
+
+    Duplicate keys do not stop loading: they are collected in ``Source.problems`` so they are
+    reported together with the schema's problems.
+    """
+    try:
+        data = yaml.load(text, Loader=_Loader)  # _Loader is a SafeLoader: no arbitrary objects
+    except yaml.MarkedYAMLError as e:
+        mark = e.problem_mark or e.context_mark
+        line = mark.line + 1 if mark else 1
+        col = f" (column {mark.column + 1})" if mark else ""
+        what = e.problem or e.context or "invalid YAML"
+        raise GameError(f"{path}:{line}: YAML syntax error: {what}{col}") from None
+    except yaml.YAMLError as e:
+        raise GameError(f"{path}:1: YAML error: {e}") from None
+    if data is None:
+        raise GameError(f"{path}:1: the file is empty (a game is a mapping: docs/game-format.md)")
+    if not isinstance(data, LineMap):
+        raise GameError(
+            f"{path}:1: the top level must be a mapping of keys (name, horizon, rho, blue, red, "
+            f"reward, ...), not a {type(data).__name__}"
+        )
+    src = Source(path=path, text=text, data=data)
+    src.problems = [
+        src.problem([*loc, key], f"duplicate key (first given at line {first})", line)
+        for loc, key, line, first in _duplicates(data, ())
+    ]
+    return src
+
+
+def _duplicates(node: Any, loc: KeyPath) -> list[tuple[KeyPath, Any, int, int]]:
+    out: list[tuple[KeyPath, Any, int, int]] = []
+    if isinstance(node, LineMap):
+        out += [(loc, k, line, first) for k, line, first in node.duplicates]
+        for k, v in node.items():
+            out += _duplicates(v, (*loc, k))
+    elif isinstance(node, LineList):
+        for i, v in enumerate(node):
+            out += _duplicates(v, (*loc, i))
+    return out
