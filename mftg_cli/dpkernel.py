@@ -1,0 +1,253 @@
+"""The one-step max-min over candidate sets: ``max_{a in C_A} min_{b in C_B} Jhat(a, b)``.
+
+Used for the lower value (A = Blue, B = Red, ``J = J_{t+1}``) and, transposed and negated, for
+the upper value. Candidates of a set are its grid points (runs of consecutive grid indices) and
+its vertices (off-grid points, valued by Kuhn interpolation, see :mod:`mftg_cli.simplex`).
+
+Inputs (``P`` points to evaluate, ``nA``/``nB`` sets, ``L`` rows, ``V`` vertex slots, ``S``
+interpolation weights per vertex):
+
+- ``J: (G_A, G_B)`` values on the product grid
+- ``a_set, b_set: (P,)`` which A set and which B set belong to each point
+- ``A_runs: (nA, L_A, 2)``, ``A_nv: (nA,)``, ``A_vidx, A_vw: (nA, V_A, S_A)``; likewise for B
+
+Outputs: ``val: (P,)``, and the chosen candidates ``arg_a, arg_b: (P,)`` coded as a grid index
+``g < G`` or ``G + slot`` for vertex ``slot``.
+
+Tie rule (deterministic, documented in the README): candidates are ordered grid points first,
+ascending grid index, then vertices in their stored order; the max-min target is the first A
+candidate attaining the maximum of the inner minima, and the reply is the first B candidate
+attaining the minimum for that target. Values are compared exactly as computed.
+
+The numba kernel prunes: a candidate ``a`` cannot beat the current best if
+``Jhat(a, b*) <= best`` for the reply ``b*`` to the current best, and an inner minimum stops as
+soon as it drops to ``best``. Grid-grid minima over runs come from a sparse table in O(1).
+:func:`maxmin_numpy` is the plain reference the kernel is tested against.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+def sparse_table_min(J: FloatArray) -> tuple[FloatArray, NDArray[np.int32]]:
+    """Range-minimum tables along axis 1: ``val[k, a, b] = min J[a, b : b + 2**k]`` and the first
+    index attaining it. Shapes ``(K, G_A, G_B)``, ``K = floor(log2 G_B) + 1``."""
+    G_A, G_B = J.shape
+    K = max(1, int(np.floor(np.log2(max(G_B, 1)))) + 1)
+    val = np.empty((K, G_A, G_B))
+    arg = np.empty((K, G_A, G_B), dtype=np.int32)
+    val[0] = J
+    arg[0] = np.arange(G_B, dtype=np.int32)[None, :]
+    for k in range(1, K):
+        h = 1 << (k - 1)
+        w = G_B - (1 << k) + 1
+        left, right = val[k - 1, :, :w], val[k - 1, :, h : h + w]
+        take_right = right < left
+        val[k, :, :w] = np.where(take_right, right, left)
+        arg[k, :, :w] = np.where(take_right, arg[k - 1, :, h : h + w], arg[k - 1, :, :w])
+        val[k, :, w:] = np.inf
+        arg[k, :, w:] = -1
+    return val, arg
+
+
+@njit(cache=True, inline="always")
+def _log2(n: int) -> int:
+    k = 0
+    while (1 << (k + 1)) <= n:
+        k += 1
+    return k
+
+
+@njit(cache=True)
+def _value(J, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw):  # type: ignore[no-untyped-def]
+    """Jhat at candidate pair (ca, cb)."""
+    if ca < G_A:
+        if cb < G_B:
+            return J[ca, cb]
+        s = cb - G_B
+        acc = 0.0
+        for l in range(B_vidx.shape[2]):
+            acc += B_vw[sb, s, l] * J[ca, B_vidx[sb, s, l]]
+        return acc
+    s = ca - G_A
+    if cb < G_B:
+        acc = 0.0
+        for l in range(A_vidx.shape[2]):
+            acc += A_vw[sa, s, l] * J[A_vidx[sa, s, l], cb]
+        return acc
+    s2 = cb - G_B
+    acc = 0.0
+    for l in range(A_vidx.shape[2]):
+        row = 0.0
+        for l2 in range(B_vidx.shape[2]):
+            row += B_vw[sb, s2, l2] * J[A_vidx[sa, s, l], B_vidx[sb, s2, l2]]
+        acc += A_vw[sa, s, l] * row
+    return acc
+
+
+@njit(cache=True)
+def _inner(  # type: ignore[no-untyped-def]
+    J, spv, spi, ca, m, best, G_A, G_B, sa, sb, B_runs, B_nv, A_vidx, A_vw, B_vidx, B_vw
+):
+    """Inner minimum over B candidates for A candidate ``ca``, starting from the upper bound
+    ``m`` (a probe value, or +inf); stops early once the minimum is ``<= best``."""
+    mq = -1
+    for r in range(B_runs.shape[1]):
+        lo = B_runs[sb, r, 0]
+        hi = B_runs[sb, r, 1]
+        if hi < lo:
+            continue
+        if ca < G_A:
+            k = _log2(hi - lo + 1)
+            v1 = spv[k, ca, lo]
+            v2 = spv[k, ca, hi - (1 << k) + 1]
+            if v2 < v1:
+                v, q = v2, spi[k, ca, hi - (1 << k) + 1]
+            else:
+                v, q = v1, spi[k, ca, lo]
+            if v < m or (v == m and mq < 0):
+                m = v
+                mq = q
+                if m <= best:
+                    return m, mq
+        else:
+            for q in range(lo, hi + 1):
+                v = _value(J, ca, q, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+                if v < m or (v == m and mq < 0):
+                    m = v
+                    mq = q
+                    if m <= best:
+                        return m, mq
+    for s in range(B_nv[sb]):
+        cb = G_B + s
+        v = _value(J, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+        if v < m or (v == m and mq < 0):
+            m = v
+            mq = cb
+            if m <= best:
+                return m, mq
+    return m, mq
+
+
+@njit(cache=True, parallel=True)
+def maxmin_kernel(  # type: ignore[no-untyped-def]
+    J, spv, spi, a_set, b_set,
+    A_runs, A_nv, A_vidx, A_vw,
+    B_runs, B_nv, B_vidx, B_vw,
+    out_val, out_a, out_b,
+):  # fmt: skip
+    G_A, G_B = J.shape
+    n_a_cand_rows = A_runs.shape[1]
+    for k in prange(a_set.shape[0]):
+        sa = a_set[k]
+        sb = b_set[k]
+        best = -np.inf
+        ba = -1
+        bb = -1
+        n_grid_cand = 0
+        for r in range(n_a_cand_rows):
+            lo = A_runs[sa, r, 0]
+            hi = A_runs[sa, r, 1]
+            if hi >= lo:
+                n_grid_cand += hi - lo + 1
+        total = n_grid_cand + A_nv[sa]
+        r = 0
+        p = A_runs[sa, 0, 0]
+        # walk the A candidates in canonical order: grid runs, then vertices
+        idx = 0
+        while idx < total:
+            if idx < n_grid_cand:
+                while A_runs[sa, r, 1] < A_runs[sa, r, 0] or p > A_runs[sa, r, 1]:
+                    r += 1
+                    p = A_runs[sa, r, 0]
+                ca = p
+                p += 1
+            else:
+                ca = G_A + (idx - n_grid_cand)
+            idx += 1
+            m = np.inf
+            if bb >= 0:
+                m = _value(J, ca, bb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+                if m <= best:
+                    continue
+            m, mq = _inner(
+                J, spv, spi, ca, m, best, G_A, G_B, sa, sb, B_runs, B_nv, A_vidx, A_vw, B_vidx,
+                B_vw,
+            )
+            if m > best:
+                best = m
+                ba = ca
+                bb = mq
+        out_val[k] = best
+        out_a[k] = ba
+        out_b[k] = bb
+
+
+def maxmin(
+    J: FloatArray,
+    a_set: IntArray,
+    b_set: IntArray,
+    A: tuple[IntArray, IntArray, IntArray, FloatArray],
+    B: tuple[IntArray, IntArray, IntArray, FloatArray],
+    tables: tuple[FloatArray, NDArray[np.int32]] | None = None,
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """Run the kernel. ``A = (runs, nv, vidx, vw)`` for the maximizing side; likewise ``B``."""
+    spv, spi = sparse_table_min(J) if tables is None else tables
+    n = a_set.shape[0]
+    val = np.empty(n)
+    arg_a = np.empty(n, dtype=np.int64)
+    arg_b = np.empty(n, dtype=np.int64)
+    maxmin_kernel(
+        np.ascontiguousarray(J), spv, spi,
+        np.ascontiguousarray(a_set, dtype=np.int64), np.ascontiguousarray(b_set, dtype=np.int64),
+        A[0], A[1], A[2], A[3], B[0], B[1], B[2], B[3],
+        val, arg_a, arg_b,
+    )  # fmt: skip
+    return val, arg_a, arg_b
+
+
+def _candidates(
+    runs: IntArray, nv: IntArray, vidx: IntArray, vw: FloatArray, s: int, G: int
+) -> tuple[IntArray, IntArray, FloatArray]:
+    """Codes, interpolation indices ``(C, S)`` and weights ``(C, S)`` of set ``s``'s candidates."""
+    grid = [np.arange(lo, hi + 1) for lo, hi in runs[s] if hi >= lo]
+    g = np.concatenate(grid) if grid else np.zeros(0, dtype=np.int64)
+    S = vidx.shape[2]
+    gi = np.repeat(g[:, None], S, axis=1)
+    gw = np.zeros((g.size, S))
+    gw[:, 0] = 1.0
+    k = int(nv[s])
+    codes = np.concatenate([g, G + np.arange(k)])
+    return codes, np.concatenate([gi, vidx[s, :k]]), np.concatenate([gw, vw[s, :k]])
+
+
+def maxmin_numpy(
+    J: FloatArray,
+    a_set: IntArray,
+    b_set: IntArray,
+    A: tuple[IntArray, IntArray, IntArray, FloatArray],
+    B: tuple[IntArray, IntArray, IntArray, FloatArray],
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """Reference for :func:`maxmin`: the full value matrix at every point, no pruning."""
+    G_A, G_B = J.shape
+    n = a_set.shape[0]
+    val = np.empty(n)
+    arg_a = np.empty(n, dtype=np.int64)
+    arg_b = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        ca, ia, wa = _candidates(*A, int(a_set[k]), G_A)
+        cb, ib, wb = _candidates(*B, int(b_set[k]), G_B)
+        # M[i, j] = sum_l wa[i, l] * sum_l2 wb[j, l2] * J[ia[i, l], ib[j, l2]]
+        inner = np.einsum("jm,iljm->ilj", wb, J[ia[:, :, None, None], ib[None, None, :, :]])
+        M = np.einsum("il,ilj->ij", wa, inner)
+        mins = M.min(axis=1)
+        i = int(np.argmax(mins))
+        j = int(np.argmin(M[i]))
+        val[k], arg_a[k], arg_b[k] = mins[i], ca[i], cb[j]
+    return val, arg_a, arg_b

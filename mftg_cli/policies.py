@@ -1,0 +1,203 @@
+"""Local policies that reach a target mean field (paper: appendix "Policy Extraction").
+
+A target in a reachable set is a convex combination of the set's vertices, each the image of a
+pure local policy, so the same combination of those pure policies reaches it (the mean-field
+dynamics are linear in the policy). The weights are read off the target's position:
+
+- 2 states: the target's position on the segment between the two vertices;
+- 3 states: barycentric coordinates in a fan triangle ``(v_0, v_k, v_{k+1})`` of the polygon;
+- 4 or more: barycentric coordinates in a Delaunay simplex of the vertices (in the set's affine
+  hull); targets that fall outside by rounding use a small LP (scipy HiGHS) instead.
+
+Shapes: ``N`` targets, ``S`` states, ``A`` actions, ``K`` pure policies, ``W`` weights per target.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import linprog
+from scipy.spatial import Delaunay, QhullError
+
+from .reachable import ReachableSets, hull_of_points
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: A local policy must reproduce its target to this L1 distance.
+REPRODUCE_TOL = 1e-9
+
+
+def target_points(sets: ReachableSets, set_id: IntArray, code: IntArray, grid: FloatArray) -> FloatArray:
+    """``(N, S)``: the candidate points coded as grid index ``g < G`` or ``G + vertex slot``."""
+    G = grid.shape[0]
+    on_grid = code < G
+    out = np.empty((code.shape[0], grid.shape[1]))
+    out[on_grid] = grid[code[on_grid]]
+    off = ~on_grid
+    out[off] = sets.vertices[set_id[off], code[off] - G]
+    return out
+
+
+def decompose(
+    sets: ReachableSets, set_id: IntArray, code: IntArray, grid: FloatArray
+) -> tuple[IntArray, FloatArray]:
+    """Convex weights over pure policies: ``(policy (N, W), weight (N, W))``."""
+    G = grid.shape[0]
+    N = code.shape[0]
+    S = grid.shape[1]
+    W = max(2, S)
+    pol = np.zeros((N, W), dtype=np.int64)
+    wt = np.zeros((N, W))
+    vert = code >= G
+    # a vertex target is reached by its own pure policy
+    pol[vert, 0] = sets.vertex_policy[set_id[vert], code[vert] - G]
+    wt[vert, 0] = 1.0
+    g = np.flatnonzero(~vert)
+    if g.size:
+        p, w = _decompose_points(sets, set_id[g], grid[code[g]])
+        pol[g, : p.shape[1]] = p
+        wt[g, : w.shape[1]] = w
+    return pol, wt
+
+
+def _decompose_points(
+    sets: ReachableSets, sid: IntArray, x: FloatArray
+) -> tuple[IntArray, FloatArray]:
+    S = x.shape[1]
+    nv = sets.n_vertices[sid]
+    V = sets.vertices[sid]  # (N, Vmax, S)
+    VP = sets.vertex_policy[sid]
+    if V.shape[1] == 1:  # every set is a single point
+        return VP[:, :1], np.ones((x.shape[0], 1))
+    if S <= 2 or V.shape[1] == 2:
+        return _segment(V, VP, nv, x)
+    if S == 3:
+        return _fan(V, VP, nv, x)
+    return _delaunay(V, VP, nv, x)
+
+
+def _fan(V: FloatArray, VP: IntArray, nv: IntArray, x: FloatArray) -> tuple[IntArray, FloatArray]:
+    N, Vmax, _ = V.shape
+    a = V[:, 0, :2]
+    b = V[:, 1:-1, :2]  # (N, Vmax-2, 2): v_k
+    c = V[:, 2:, :2]  # v_{k+1}
+    e1 = b - a[:, None]
+    e2 = c - a[:, None]
+    r = x[:, None, :2] - a[:, None]
+    det = e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
+    ok = (np.arange(1, Vmax - 1)[None, :] + 1 < nv[:, None]) & (np.abs(det) > 1e-300)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        l1 = (r[..., 0] * e2[..., 1] - r[..., 1] * e2[..., 0]) / det
+        l2 = (e1[..., 0] * r[..., 1] - e1[..., 1] * r[..., 0]) / det
+    l0 = 1.0 - l1 - l2
+    score = np.where(ok, np.minimum(np.minimum(l0, l1), l2), -np.inf)
+    # the first triangle containing x (score >= 0 up to rounding), else the least-violated one
+    inside = score >= -1e-12
+    k = np.where(inside.any(axis=1), np.argmax(inside, axis=1), np.argmax(score, axis=1))
+    ar = np.arange(N)
+    lam = np.stack([l0[ar, k], l1[ar, k], l2[ar, k]], axis=1)
+    lam = np.clip(lam, 0.0, None)
+    lam /= lam.sum(axis=1, keepdims=True)
+    pol = np.stack([VP[:, 0], VP[ar, k + 1], VP[ar, k + 2]], axis=1)
+    # sets with fewer than three vertices: segment or point
+    small = nv < 3
+    if small.any():
+        p2, w2 = _segment(V[small], VP[small], nv[small], x[small])
+        pol[small] = 0
+        lam[small] = 0.0
+        pol[small, :2] = p2
+        lam[small, :2] = w2
+    return pol, lam
+
+
+def _segment(
+    V: FloatArray, VP: IntArray, nv: IntArray, x: FloatArray
+) -> tuple[IntArray, FloatArray]:
+    """Position along the segment ``v_0 -> v_1`` (a single point when ``nv == 1``)."""
+    d = V[:, 1] - V[:, 0]
+    den = np.einsum("ns,ns->n", d, d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = np.where(den > 0, np.einsum("ns,ns->n", x - V[:, 0], d) / den, 0.0)
+    lam = np.clip(np.where(nv > 1, lam, 0.0), 0.0, 1.0)
+    return VP[:, :2], np.stack([1.0 - lam, lam], axis=1)
+
+
+def _delaunay(V: FloatArray, VP: IntArray, nv: IntArray, x: FloatArray) -> tuple[IntArray, FloatArray]:
+    """General dimension: group targets by identical vertex sets, one triangulation per group."""
+    N, _, S = V.shape
+    pol = np.zeros((N, S), dtype=np.int64)
+    wt = np.zeros((N, S))
+    key = np.concatenate([V.reshape(N, -1), nv[:, None].astype(np.float64)], axis=1)
+    _, group = np.unique(key, axis=0, return_inverse=True)
+    for gidx in np.unique(group):
+        rows = np.flatnonzero(group == gidx)
+        k = int(nv[rows[0]])
+        pts = V[rows[0], :k]
+        vp = VP[rows[0], :k]
+        p, w = _simplex_weights(pts, x[rows])
+        pol[rows, : p.shape[1]] = vp[p]
+        wt[rows, : w.shape[1]] = w
+    return pol, wt
+
+
+def _simplex_weights(pts: FloatArray, x: FloatArray) -> tuple[IntArray, FloatArray]:
+    """Barycentric weights of ``x: (n, S)`` in a triangulation of ``conv(pts)``."""
+    n = x.shape[0]
+    _, center, basis, _ = hull_of_points(pts)
+    r = basis.shape[0]
+    if r == 0:
+        return np.zeros((n, 1), dtype=np.int64), np.ones((n, 1))
+    z = (pts - center) @ basis.T
+    zx = (x - center) @ basis.T
+    if r == 1:
+        i0, i1 = int(np.argmin(z[:, 0])), int(np.argmax(z[:, 0]))
+        lam = np.clip((zx[:, 0] - z[i0, 0]) / (z[i1, 0] - z[i0, 0]), 0.0, 1.0)
+        return np.tile([i0, i1], (n, 1)), np.stack([1 - lam, lam], axis=1)
+    try:
+        tri = Delaunay(z)
+    except QhullError:
+        tri = Delaunay(z, qhull_options="QJ")
+    simp = tri.find_simplex(zx)
+    pol = np.zeros((n, r + 1), dtype=np.int64)
+    wt = np.zeros((n, r + 1))
+    ok = simp >= 0
+    if ok.any():
+        T = tri.transform[simp[ok]]  # (m, r+1, r)
+        b = np.einsum("mij,mj->mi", T[:, :r], zx[ok] - T[:, r])
+        wt[ok, :r] = b
+        wt[ok, r] = 1.0 - b.sum(axis=1)
+        pol[ok] = tri.simplices[simp[ok]]
+    for i in np.flatnonzero(~ok):  # just outside by rounding: nearest combination by LP
+        lam = _lp_weights(pts, x[i])
+        top = np.argsort(-lam)[: r + 1]
+        pol[i, : top.size] = top
+        wt[i, : top.size] = lam[top]
+    wt = np.clip(wt, 0.0, None)
+    wt /= wt.sum(axis=1, keepdims=True)
+    return pol, wt
+
+
+def _lp_weights(pts: FloatArray, x: FloatArray) -> FloatArray:
+    """min ||pts^T lam - x||_1 over the probability simplex (HiGHS)."""
+    k, S = pts.shape
+    c = np.concatenate([np.zeros(k), np.ones(2 * S)])
+    A_eq = np.zeros((S + 1, k + 2 * S))
+    A_eq[:S, :k] = pts.T
+    A_eq[:S, k : k + S] = np.eye(S)
+    A_eq[:S, k + S :] = -np.eye(S)
+    A_eq[S, :k] = 1.0
+    b_eq = np.concatenate([x, [1.0]])
+    res = linprog(c, A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs")
+    lam = np.clip(res.x[:k], 0.0, None) if res.success else np.eye(k)[0]
+    return np.asarray(lam / lam.sum())
+
+
+def local_policies(pol: IntArray, wt: FloatArray, pure_local: FloatArray) -> FloatArray:
+    """``(N, S, A)``: ``sum_w wt[:, w] * pure_local[pol[:, w]]``; ``pure_local: (K, S, A)``."""
+    return np.einsum("nw,nwsa->nsa", wt, pure_local[pol])
+
+
+def reproduce(P: FloatArray, m: FloatArray, local: FloatArray) -> FloatArray:
+    """``(N, S')``: the next mean field ``m F(pi)`` for ``P: (N, S, A, S')``, ``m: (N, S)``."""
+    return np.einsum("ns,nsa,nsay->ny", m, local, P)

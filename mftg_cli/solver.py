@@ -1,0 +1,316 @@
+"""The dynamic program of the coordinator game over reachable sets.
+
+Paper: "Value Functions of the Coordinator Game", "Reachable Sets", "Equivalent Form of Value
+Functions". On the product grid (``G_mu`` Blue points, ``G_nu`` Red points):
+
+    J_T = r_T
+    lower_t(mu, nu) = r_t + max_{mu' in C_mu(mu, nu)} min_{nu' in C_nu(mu, nu)} lower_{t+1}(mu', nu')
+    upper_t(mu, nu) = r_t + min_{nu' in C_nu(mu, nu)} max_{mu' in C_mu(mu, nu)} upper_{t+1}(mu', nu')
+
+where a team's candidates ``C`` are the grid points inside its reachable set together with the
+set's vertices, and values off the grid are the tensor product of the two teams' Kuhn
+interpolations (:mod:`mftg_cli.simplex`). Tables: ``lower, upper: (T+1, G_mu, G_nu)``.
+
+When a team's kernel ignores the other team's mean field its reachable set depends only on its
+own mean field, so its sets are computed once per own grid point and shared.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import __version__
+from .dpkernel import maxmin, sparse_table_min
+from .errors import ResourceError
+from .game import CompiledGame, Team
+from .policies import REPRODUCE_TOL, decompose, local_policies, reproduce, target_points
+from .reachable import ReachableSets, reachable_sets, row_layout
+from .simplex import grid_size, kuhn_weights, simplex_grid
+from .solution import POLICY_NAMES, PolicyTable, Solution
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: ``progress(stage, done, total)``: called as blocks of grid points finish.
+ProgressFn = Callable[[str, int, int], None]
+
+#: Joint grid points per block: bounds the working memory of coupled reachable sets.
+BLOCK = 1 << 16
+
+
+# ----------------------------------------------------------------------------- one team's sets
+@dataclass
+class _Side:
+    """One team's candidate sets at one ``t``: ``n`` sets with kernels ``P: (n, S, A, S')`` and
+    own mean fields ``m: (n, S)``; ``vidx, vw: (n, V, S)`` interpolate the vertices."""
+
+    sets: ReachableSets
+    vidx: IntArray
+    vw: FloatArray
+    P: FloatArray
+    m: FloatArray
+
+    def packed(self) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
+        s = self.sets
+        return (
+            np.ascontiguousarray(s.runs, dtype=np.int64),
+            np.ascontiguousarray(s.n_vertices, dtype=np.int64),
+            np.ascontiguousarray(self.vidx, dtype=np.int64),
+            np.ascontiguousarray(self.vw, dtype=np.float64),
+        )
+
+
+def _side(
+    game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, R: int
+) -> _Side:
+    P = game.kernel(team, t, mu, nu, check=True)
+    m = mu if team is game.blue else nu
+    sets = reachable_sets(P, m, team.available, R)
+    vidx, vw = kuhn_weights(sets.vertices, R)
+    return _Side(sets, vidx, vw, P, np.asarray(m))
+
+
+def _policy(
+    side: _Side, ids: IntArray, codes: IntArray, grid: FloatArray, pure_local: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Targets ``(N, S)`` and local policies ``(N, S, A)`` for candidate ``codes`` of sets ``ids``,
+    checked to reproduce their targets to :data:`REPRODUCE_TOL` in L1."""
+    target = target_points(side.sets, ids, codes, grid)
+    pol, wt = decompose(side.sets, ids, codes, grid)
+    local = local_policies(pol, wt, pure_local)
+    err = np.abs(reproduce(side.P[ids], side.m[ids], local) - target).sum(axis=1)
+    # a grid point admitted within the 1e-9 tolerance can sit that far outside the set
+    if err.size and err.max() > 10 * REPRODUCE_TOL:
+        b = int(np.argmax(err))
+        raise RuntimeError(f"local policy misses its target by {err[b]:.3g} (L1) at {target[b]}")
+    return target, local
+
+
+# ----------------------------------------------------------------------------- sizes
+def memory_estimate(game: CompiledGame, R_blue: int, R_red: int, block: int = BLOCK) -> int:
+    """Bytes the solve will hold at its peak (tables, policies, sparse tables, one block)."""
+    X, U, Y, V = game.blue.n_states, game.blue.n_actions, game.red.n_states, game.red.n_actions
+    Gm, Gn = grid_size(X, R_blue), grid_size(Y, R_red)
+    P = Gm * Gn
+    T = game.horizon
+    values = 2 * (T + 1) * P * 8
+    policies = 2 * T * P * 8 * (X + X * U + Y + Y * V)
+    levels = int(np.log2(max(Gm, Gn))) + 1
+    sparse = 2 * levels * P * 12
+    nb = min(block, P)
+    rows = max(row_layout(X, R_blue)[0].size, row_layout(Y, R_red)[0].size)
+    work = nb * 8 * (4 * (X * U * X + Y * V * Y) + 8 * rows + 64 + 4 * (X * U + Y * V))
+    return int(values + policies + sparse + work)
+
+
+def available_memory() -> int:
+    """MemAvailable from /proc/meminfo (bytes); a large default where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 16 * 1024**3
+
+
+def check_memory(game: CompiledGame, R_blue: int, R_red: int, max_memory: int | None) -> int:
+    """Refuse (ResourceError, exit 2) when the estimate exceeds the limit; returns the estimate."""
+    need = memory_estimate(game, R_blue, R_red)
+    limit = int(0.8 * available_memory()) if max_memory is None else max_memory
+    if need > limit:
+        raise ResourceError(
+            f"solve: resolution blue={R_blue}, red={R_red} needs about {_gib(need)} of memory, "
+            f"over the limit of {_gib(limit)} (lower the resolution or set --max-memory)"
+        )
+    return need
+
+
+def _gib(n: float) -> str:
+    return f"{n / 1024**3:.2f} GiB" if n >= 1024**3 else f"{n / 1024**2:.1f} MiB"
+
+
+# ----------------------------------------------------------------------------- the DP
+def solve(
+    game: CompiledGame,
+    resolution_blue: int,
+    resolution_red: int,
+    progress: ProgressFn | None = None,
+    block: int = BLOCK,
+) -> Solution:
+    """Lower and upper value tables and the four coordination policies on the product grid."""
+    t0 = time.perf_counter()
+    blue, red = game.blue, game.red
+    Rb, Rr = resolution_blue, resolution_red
+    grid_b, grid_r = simplex_grid(blue.n_states, Rb), simplex_grid(red.n_states, Rr)
+    Gm, Gn = grid_b.shape[0], grid_r.shape[0]
+    T = game.horizon
+    npts = Gm * Gn
+    ii, jj = np.divmod(np.arange(npts), Gn)
+    lower = np.empty((T + 1, Gm, Gn))
+    upper = np.empty((T + 1, Gm, Gn))
+    pol = {
+        name: PolicyTable(
+            target=np.empty((T, Gm, Gn, team.n_states)),
+            local=np.empty((T, Gm, Gn, team.n_states, team.n_actions)),
+        )
+        for name, team in zip(POLICY_NAMES, (blue, red, red, blue), strict=True)
+    }
+    pure_b, pure_r = blue.pure_local(), red.pure_local()
+    for k0 in range(0, npts, block):
+        k1 = min(npts, k0 + block)
+        lower[T].flat[k0:k1] = game.reward(T, grid_b[ii[k0:k1]], grid_r[jj[k0:k1]])
+    upper[T] = lower[T]
+    total = T * npts
+    done = 0
+    for t in range(T - 1, -1, -1):
+        # sets shared across the opponent's grid when the kernel ignores the opponent
+        shared_b = None if blue.uses_nu else _side(game, blue, t, grid_b, grid_r[:1], Rb)
+        shared_r = None if red.uses_mu else _side(game, red, t, grid_b[:1], grid_r, Rr)
+        tab_lo = sparse_table_min(lower[t + 1])
+        Jup = np.ascontiguousarray(-upper[t + 1].T)
+        tab_up = sparse_table_min(Jup)
+        for k0 in range(0, npts, block):
+            k1 = min(npts, k0 + block)
+            i, j = ii[k0:k1], jj[k0:k1]
+            mu, nu = grid_b[i], grid_r[j]
+            local_ids = np.arange(k1 - k0)
+            if shared_b is None:
+                sb, bid = _side(game, blue, t, mu, nu, Rb), local_ids
+            else:
+                sb, bid = shared_b, i
+            if shared_r is None:
+                sr, rid = _side(game, red, t, mu, nu, Rr), local_ids
+            else:
+                sr, rid = shared_r, j
+            r = game.reward(t, mu, nu)
+            v, ca, cb = maxmin(lower[t + 1], bid, rid, sb.packed(), sr.packed(), tab_lo)
+            lower[t].flat[k0:k1] = r + v
+            w, cr, cbl = maxmin(Jup, rid, bid, sr.packed(), sb.packed(), tab_up)
+            upper[t].flat[k0:k1] = r - w
+            for name, side, ids, codes, grid, pure in (
+                ("blue_maxmin", sb, bid, ca, grid_b, pure_b),
+                ("red_maxmin_reply", sr, rid, cb, grid_r, pure_r),
+                ("red_minmax", sr, rid, cr, grid_r, pure_r),
+                ("blue_minmax_reply", sb, bid, cbl, grid_b, pure_b),
+            ):
+                tg, loc = _policy(side, ids, codes, grid, pure)
+                pol[name].target[t].reshape(npts, -1)[k0:k1] = tg
+                pol[name].local[t].reshape(npts, *loc.shape[1:])[k0:k1] = loc
+            done += k1 - k0
+            if progress is not None:
+                progress(f"t={t}", done, total)
+    seconds = time.perf_counter() - t0
+    return Solution(
+        game_yaml=game.source_text,
+        resolution_blue=Rb,
+        resolution_red=Rr,
+        grid_blue=grid_b,
+        grid_red=grid_r,
+        lower=lower,
+        upper=upper,
+        policies=pol,
+        solve_seconds=seconds,
+        meta={"mftg_version": __version__, "threads": os.cpu_count() or 1},
+    )
+
+
+# ----------------------------------------------------------------------------- one step
+@dataclass
+class StepBatch:
+    """One-step results at ``B`` exact mean-field pairs (see :func:`one_step_batch`)."""
+
+    value: FloatArray  # (B,)
+    blue_target: FloatArray  # (B, X)
+    red_target: FloatArray  # (B, Y)
+    blue_local: FloatArray  # (B, X, U)
+    red_local: FloatArray  # (B, Y, V)
+
+
+@dataclass
+class Step:
+    """One-step result at one pair: see docs/architecture.md."""
+
+    value: float
+    blue_target: FloatArray
+    red_target: FloatArray
+    blue_local: FloatArray
+    red_local: FloatArray
+
+
+def _tables(sol: Solution, t: int, kind: str) -> tuple[FloatArray, tuple[FloatArray, NDArray[np.int32]]]:
+    cache: dict[tuple[int, str], tuple[FloatArray, tuple[FloatArray, NDArray[np.int32]]]]
+    cache = sol.meta.setdefault("_tables", {})  # type: ignore[assignment]
+    key = (t, kind)
+    if key not in cache:
+        J = sol.lower[t + 1] if kind == "lower" else np.ascontiguousarray(-sol.upper[t + 1].T)
+        J = np.ascontiguousarray(J)
+        cache[key] = (J, sparse_table_min(J))
+    return cache[key]
+
+
+def one_step_batch(
+    game: CompiledGame, sol: Solution, t: int, mu: FloatArray, nu: FloatArray, kind: str
+) -> StepBatch:
+    """The one-step max-min (``kind="lower"``) or min-max (``"upper"``) at exact pairs.
+
+    ``mu: (B, X)``, ``nu: (B, Y)``, ``t in 0..T-1``; uses the stored ``J_{t+1}``. Lower: Blue's
+    max-min target and Red's reply; upper: Red's min-max target and Blue's reply.
+    """
+    if kind not in ("lower", "upper"):
+        raise ValueError(f"kind must be 'lower' or 'upper', not {kind!r}")
+    if not 0 <= t < game.horizon:
+        raise ValueError(f"t must be in 0..{game.horizon - 1}, not {t}")
+    mu = np.atleast_2d(np.asarray(mu, dtype=np.float64))
+    nu = np.atleast_2d(np.asarray(nu, dtype=np.float64))
+    B = mu.shape[0]
+    Rb, Rr = sol.resolution_blue, sol.resolution_red
+    sb = _side(game, game.blue, t, mu, nu, Rb)
+    sr = _side(game, game.red, t, mu, nu, Rr)
+    ids = np.arange(B)
+    J, tab = _tables(sol, t, kind)
+    r = game.reward(t, mu, nu)
+    if kind == "lower":
+        v, ca, cb = maxmin(J, ids, ids, sb.packed(), sr.packed(), tab)
+        value = r + v
+    else:
+        v, cb, ca = maxmin(J, ids, ids, sr.packed(), sb.packed(), tab)
+        value = r - v
+    bt, bl = _policy(sb, ids, ca, sol.grid_blue, game.blue.pure_local())
+    rt, rl = _policy(sr, ids, cb, sol.grid_red, game.red.pure_local())
+    return StepBatch(value, bt, rt, bl, rl)
+
+
+def one_step(
+    game: CompiledGame, sol: Solution, t: int, mu: FloatArray, nu: FloatArray, kind: str
+) -> Step:
+    """:func:`one_step_batch` at one pair ``mu: (X,)``, ``nu: (Y,)``."""
+    b = one_step_batch(game, sol, t, np.asarray(mu)[None], np.asarray(nu)[None], kind)
+    return Step(float(b.value[0]), b.blue_target[0], b.red_target[0], b.blue_local[0], b.red_local[0])
+
+
+def trajectory(
+    game: CompiledGame, sol: Solution, mu0: FloatArray, nu0: FloatArray, kind: str
+) -> list[dict[str, object]]:
+    """The max-min (``"lower"``) or min-max (``"upper"``) trajectory from ``(mu0, nu0)``: each
+    step's mean fields and the local policies played there (paper: "Max-min and min-max
+    trajectory" figure)."""
+    mu, nu = np.asarray(mu0, dtype=np.float64), np.asarray(nu0, dtype=np.float64)
+    out: list[dict[str, object]] = []
+    for t in range(game.horizon):
+        s = one_step(game, sol, t, mu, nu, kind)
+        out.append(
+            {"t": t, "mu": mu.tolist(), "nu": nu.tolist(), "value": s.value,
+             "blue_local": s.blue_local.tolist(), "red_local": s.red_local.tolist()}
+        )  # fmt: skip
+        mu, nu = s.blue_target, s.red_target
+    out.append({"t": game.horizon, "mu": mu.tolist(), "nu": nu.tolist(),
+                "value": float(game.reward(game.horizon, mu[None], nu[None])[0])})  # fmt: skip
+    return out
