@@ -1,0 +1,285 @@
+"""Pydantic v2 models of the game file (docs/game-format.md) and the checks across its fields.
+
+:func:`parse` turns a loaded :class:`~mftg_cli.yamlload.Source` into a validated
+:class:`GameSpec` or raises one :class:`~mftg_cli.errors.GameError` listing *every* problem, one
+line each, ``FILE:LINE: key.path: message``. Two passes: pydantic checks types and shapes
+(``extra="forbid"`` everywhere, strict types so ``"0.5"`` is not a number and ``true`` is not 1);
+if that passes, :func:`cross_checks` checks what needs several fields at once (kernel entries name
+known states and actions, ``initial`` sums to 1, reward time steps lie in ``0..T``).
+Expressions are only type-checked here; :mod:`mftg_cli.compile` compiles them.
+"""
+
+from __future__ import annotations
+
+import keyword
+import re
+from collections.abc import Mapping
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    PlainValidator,
+    StrictInt,
+    StrictStr,
+    ValidationError,
+)
+from pydantic_core import PydanticCustomError
+
+from .errors import GameError
+from .expressions import RESERVED
+from .yamlload import KeyPath, Source
+
+#: Tolerance for ``initial`` summing to 1 (the format page's 1e-9).
+SUM_TOL = 1e-9
+_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_NAME = re.compile(r"[A-Za-z0-9_.-]+")
+
+
+def _identifier(v: str) -> str:
+    if not _IDENT.fullmatch(v):
+        raise PydanticCustomError(
+            "identifier", "{v} is not a name (letters, digits and _, not starting with a digit)",
+            {"v": repr(v)},
+        )
+    if keyword.iskeyword(v):
+        raise PydanticCustomError(
+            "identifier", "'{v}' is a Python keyword, so mu[{v}] could not be written", {"v": v}
+        )
+    return v
+
+
+def _game_name(v: str) -> str:
+    if not _NAME.fullmatch(v):
+        raise PydanticCustomError("name", "{v} is not a short name [A-Za-z0-9_.-]+", {"v": repr(v)})
+    return v
+
+
+def _expression(v: object) -> str | float:
+    if isinstance(v, bool) or not isinstance(v, str | int | float):
+        raise PydanticCustomError(
+            "expression",
+            "should be a number or an expression string (got {got})",
+            {"got": _show(v)},
+        )
+    return v if isinstance(v, str) else float(v)
+
+
+def _reward(v: object) -> object:
+    if isinstance(v, Mapping):
+        return v
+    if isinstance(v, bool) or not isinstance(v, str | int | float):
+        raise PydanticCustomError(
+            "reward", "should be an expression or a map from time step to expression (got {got})",
+            {"got": _show(v)},
+        )
+    return {"default": v}
+
+
+def _resolution(v: object) -> object:
+    if isinstance(v, Mapping):
+        return v
+    if isinstance(v, int) and not isinstance(v, bool) and v >= 1:
+        return {"blue": v, "red": v}
+    raise PydanticCustomError(
+        "resolution", "should be a positive integer or {blue: R1, red: R2} (got {got})",
+        {"got": _show(v)},
+    )
+
+
+Identifier = Annotated[StrictStr, AfterValidator(_identifier)]
+#: A probability or reward: an expression string, or a YAML number (a constant).
+Expr = Annotated[str | float, PlainValidator(_expression)]
+PositiveInt = Annotated[StrictInt, Field(ge=1)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+class TeamSpec(_Model):
+    """``kernel[state][action][next_state]``; listed actions are the available ones."""
+
+    states: list[Identifier] = Field(min_length=1)
+    actions: list[Identifier] = Field(min_length=1)
+    initial: dict[StrictStr, float] | None = None
+    kernel: dict[StrictStr, dict[StrictStr, dict[StrictStr, Expr]]]
+
+
+class ResolutionSpec(_Model):
+    blue: PositiveInt
+    red: PositiveInt
+
+
+class SolverSpec(_Model):
+    resolution: Annotated[ResolutionSpec, BeforeValidator(_resolution)] | None = None
+
+
+class GameSpec(_Model):
+    """The whole file. ``reward`` is normalized to a map (one expression -> ``{"default": e}``)."""
+
+    format: Literal[1] = 1
+    name: Annotated[StrictStr, AfterValidator(_game_name)]
+    description: StrictStr | None = None
+    horizon: PositiveInt
+    rho: Annotated[float, Field(gt=0.0, lt=1.0)]
+    define: dict[Identifier, Expr] | None = None
+    blue: TeamSpec
+    red: TeamSpec
+    reward: Annotated[dict[Any, Expr], BeforeValidator(_reward)]
+    solver: SolverSpec | None = None
+
+    def reward_steps(self) -> dict[int | str, str | float]:
+        """``{t: expr}`` for the named steps and ``"default"``; keys validated by cross_checks."""
+        return {_time_key(k): v for k, v in self.reward.items()}
+
+
+_MODELS: dict[tuple[str, ...], type[BaseModel]] = {
+    (): GameSpec,
+    ("blue",): TeamSpec,
+    ("red",): TeamSpec,
+    ("solver",): SolverSpec,
+    ("solver", "resolution"): ResolutionSpec,
+}
+
+
+def parse(src: Source) -> GameSpec:
+    """Validate the loaded file; raise GameError with every problem (duplicate keys included)."""
+    problems = list(src.problems)
+    try:
+        spec = GameSpec.model_validate(src.data)
+    except ValidationError as e:
+        problems += [_translate(src, err) for err in e.errors(include_url=False)]
+        raise GameError(by_line(src, problems)) from None
+    problems += [src.problem(loc, msg) for loc, msg in cross_checks(spec)]
+    if problems:
+        raise GameError(by_line(src, problems))
+    return spec
+
+
+def by_line(src: Source, problems: list[str]) -> list[str]:
+    """Problems in file order (stable), so they read top to bottom like the file."""
+
+    def line(p: str) -> int:
+        head = p[len(src.path) + 1 :].split(":", 1)[0]
+        return int(head) if p.startswith(src.path + ":") and head.isdigit() else 0
+
+    return sorted(problems, key=line)
+
+
+def cross_checks(spec: GameSpec) -> list[tuple[KeyPath, str]]:
+    """Problems that involve several fields, as ``(key path, message)``."""
+    out: list[tuple[KeyPath, str]] = []
+    for team in ("blue", "red"):
+        out += _check_team(team, getattr(spec, team))
+    for name in spec.define or {}:
+        if name in RESERVED:
+            out.append((("define", name), f"'{name}' is a built-in name of expressions"))
+    out += _check_reward(spec)
+    return out
+
+
+def _check_team(team: str, spec: TeamSpec) -> list[tuple[KeyPath, str]]:
+    out: list[tuple[KeyPath, str]] = []
+    for field in ("states", "actions"):
+        names: list[str] = getattr(spec, field)
+        for i, n in enumerate(names):
+            if n in names[:i]:
+                out.append(((team, field, i), f"'{n}' is listed twice"))
+    states, actions = set(spec.states), set(spec.actions)
+    known_s, known_a = ", ".join(spec.states), ", ".join(spec.actions)
+    for s in spec.states:
+        if s not in spec.kernel:
+            out.append(((team, "kernel", s), f"state '{s}' has no entry (list its actions)"))
+    for s, row in spec.kernel.items():
+        if s not in states:
+            out.append(((team, "kernel", s), f"'{s}' is not a {team} state ({known_s})"))
+            continue
+        if not row:
+            out.append(((team, "kernel", s), f"state '{s}' needs at least one available action"))
+        for a, dist in row.items():
+            if a not in actions:
+                out.append(((team, "kernel", s, a), f"'{a}' is not a {team} action ({known_a})"))
+            for nxt in dist:
+                if nxt not in states:
+                    loc = (team, "kernel", s, a, nxt)
+                    out.append((loc, f"'{nxt}' is not a {team} state ({known_s})"))
+    if spec.initial is not None:
+        for s, p in spec.initial.items():
+            if s not in states:
+                out.append(((team, "initial", s), f"'{s}' is not a {team} state ({known_s})"))
+            elif p < 0:
+                out.append(((team, "initial", s), f"is negative ({p:.12g})"))
+        total = sum(spec.initial.values())
+        if abs(total - 1.0) > SUM_TOL:
+            out.append(((team, "initial"), f"sums to {total:.12g}, not 1 (tolerance 1e-9)"))
+    return out
+
+
+def _check_reward(spec: GameSpec) -> list[tuple[KeyPath, str]]:
+    out: list[tuple[KeyPath, str]] = []
+    seen: set[int] = set()
+    for k in spec.reward:
+        t = _time_key(k)
+        if t == "default":
+            continue
+        if not isinstance(t, int):
+            out.append((("reward", k), f"not a time step (keys: 0..{spec.horizon} or default)"))
+        elif not 0 <= t <= spec.horizon:
+            out.append((("reward", k), f"time step {t} is outside 0..{spec.horizon}"))
+        elif t in seen:
+            out.append((("reward", k), f"time step {t} is given twice"))
+        else:
+            seen.add(t)
+    missing = [t for t in range(spec.horizon + 1) if t not in seen]
+    if missing and "default" not in spec.reward and not out:
+        steps = ", ".join(map(str, missing))
+        out.append((("reward",), f"no expression for t = {steps}: add 'default'"))
+    return out
+
+
+def _time_key(k: object) -> int | str:
+    if isinstance(k, int) and not isinstance(k, bool):
+        return k
+    if isinstance(k, str) and (k == "default" or k.isdigit()):
+        return k if k == "default" else int(k)
+    return repr(k)
+
+
+def _translate(src: Source, err: Any) -> str:
+    loc = tuple(err["loc"])
+    typ, msg = err["type"], err["msg"]
+    is_key = bool(loc) and loc[-1] == "[key]"
+    if is_key:
+        loc = loc[:-1]
+    if typ == "missing":
+        return src.problem(loc, "required key is missing")
+    if typ == "extra_forbidden":
+        model = _MODELS.get(tuple(str(k) for k in loc[:-1]))
+        allowed = f" (allowed here: {', '.join(model.model_fields)})" if model else ""
+        return src.problem(loc, f"unknown key{allowed}")
+    if typ in ("dict_type", "model_type"):
+        msg = "should be a mapping"
+    elif typ == "list_type":
+        msg = "should be a list"
+    elif typ == "too_short":
+        msg = "should list at least one name"
+    else:
+        msg = msg.replace("Input should", "should").replace("Value error, ", "")
+    if typ not in ("identifier", "name", "expression", "reward", "resolution", "too_short"):
+        msg += f" (got {_show(err.get('input'))})"
+    return src.problem(loc, ("key " if is_key else "") + msg)
+
+
+def _show(v: object) -> str:
+    if v is None:
+        return "nothing"
+    if isinstance(v, Mapping):
+        return "a mapping"
+    if isinstance(v, list | tuple):
+        return "a list"
+    text = repr(v)
+    return text if len(text) <= 40 else text[:40] + "..."
