@@ -1,0 +1,422 @@
+"""Finite-population rollouts of team strategies, simulated by counts, and their exact expectation.
+
+A finite game has ``N1`` Blue and ``N2`` Red agents; under identical team strategies a team is
+its count vector (:mod:`mftg_cli.counts`): Blue counts ``k: (X,)`` with ``mu^N = k / N1``, Red
+counts ``l: (Y,)`` with ``nu^N = l / N2``. The return of an episode is
+``sum_{t=0..T} r_t(mu^N_t, nu^N_t)``; :func:`evaluate` estimates its expectation
+``J^{N, phi, psi}`` by Monte Carlo, or computes it exactly.
+
+Monte Carlo. Episodes run in blocks of :data:`BLOCK` (fixed), block ``b`` drawing from
+``Generator(PCG64(SeedSequence(seed).spawn(n_blocks)[b]))``. A step samples, for each state,
+a multinomial of where its agents land, so its cost does not depend on ``N``; the strategies and
+kernels are evaluated once per distinct ``(k, l)`` of the block (and the coordinator strategies
+once per ``(t, k, l)`` of the whole run, see :class:`mftg_cli.strategies.StepCache`). The
+numbers depend only on ``(game, strategies, N1, N2, initial counts, episodes, seed)``.
+
+Exact mode propagates the law of ``(k_t, l_t)`` over the ``C(N1+|X|-1, |X|-1) *
+C(N2+|Y|-1, |Y|-1)`` joint count vectors; it refuses (:class:`ResourceError`) above
+``max_states`` joint count vectors (default :data:`DEFAULT_MAX_STATES`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .counts import (
+    count_index,
+    enumerate_counts,
+    n_count_states,
+    next_state_probs,
+    round_to_counts,
+    sample_next_counts,
+    transition_pmf,
+)
+from .errors import ResourceError, UserError
+from .game import CompiledGame, Team
+from .solution import Solution
+from .strategies import StepCache, StepFn, Strategy, make_strategy
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Episodes per seeded block (fixed, so results do not depend on any batching).
+BLOCK = 4096
+DEFAULT_EPISODES = 10_000
+DEFAULT_SEED = 0
+#: Largest number of joint count vectors exact mode accepts; a step then costs about
+#: ``states * (C_blue + C_red)`` transition terms and up to ``states**2`` multiply-adds.
+DEFAULT_MAX_STATES = 20_000
+#: Support rows per matrix product in exact mode (bounds memory).
+_EXACT_CHUNK = 2048
+#: z for the two-sided 95% normal confidence interval.
+Z95 = 1.959963984540054
+
+#: ``progress(done, total)``: episodes simulated (Monte Carlo) or steps propagated (exact).
+Progress = Callable[[int, int], None]
+
+
+@dataclass
+class EvalResult:
+    """What :func:`evaluate` measured. ``ci95 = (lo, hi)``; exact mode has ``stderr = 0``.
+
+    ``mu0, nu0`` are the initial empirical distributions used (``mu0_counts / n1``, ...);
+    ``lower_value, upper_value`` are the coordinator values ``one_step(t=0).value`` at them
+    (None without a solution).
+    """
+
+    n1: int
+    n2: int
+    episodes: int | None
+    seed: int
+    blue: str
+    red: str
+    mean: float
+    stderr: float
+    ci95: tuple[float, float]
+    exact: bool
+    lower_value: float | None
+    upper_value: float | None
+    mu0: FloatArray
+    nu0: FloatArray
+    mu0_counts: IntArray
+    nu0_counts: IntArray
+    blue_states: tuple[str, ...] = ()
+    red_states: tuple[str, ...] = ()
+    seconds: float = 0.0
+    one_step_calls: int = 0
+    #: exact mode: the largest number of joint count vectors with positive probability at a t
+    exact_support: int = 0
+    extras: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def gap(self) -> float | None:
+        """``mean - lower_value``."""
+        return None if self.lower_value is None else self.mean - self.lower_value
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "n1": self.n1,
+            "n2": self.n2,
+            "episodes": self.episodes,
+            "seed": self.seed,
+            "blue": self.blue,
+            "red": self.red,
+            "mean": self.mean,
+            "stderr": self.stderr,
+            "ci95": [self.ci95[0], self.ci95[1]],
+            "exact": self.exact,
+            "lower_value": self.lower_value,
+            "upper_value": self.upper_value,
+            "mean_minus_lower": self.gap,
+            "mu0": dict(zip(self.blue_states, map(float, self.mu0), strict=True)),
+            "nu0": dict(zip(self.red_states, map(float, self.nu0), strict=True)),
+            "mu0_counts": dict(zip(self.blue_states, map(int, self.mu0_counts), strict=True)),
+            "nu0_counts": dict(zip(self.red_states, map(int, self.nu0_counts), strict=True)),
+            "seconds": self.seconds,
+        }
+
+
+# --------------------------------------------------------------------------- inputs
+def split_population(rho: float, n: int) -> tuple[int, int]:
+    """``N1 = round(rho N)`` (halves up), ``N2 = N - N1``; both must be >= 1."""
+    if n <= 0:
+        raise UserError(f"--n: must be a positive number of agents, not {n}")
+    n1 = math.floor(rho * n + 0.5 + 1e-9)
+    n2 = n - n1
+    if n1 < 1 or n2 < 1:
+        raise UserError(
+            f"--n {n}: gives N1={n1}, N2={n2} at rho={rho:g}; both teams need at least one agent "
+            "(use a larger --n, or --n1 and --n2)"
+        )
+    return n1, n2
+
+
+def parse_distribution(text: str, team: Team, option: str) -> FloatArray:
+    """Parse ``"x1=0.3,x2=0.7"`` into a mean field ``(S,)``; unnamed states get 0.
+
+    Raises :class:`UserError` (one line starting with ``option``) on unknown states, repeated
+    states, non-numbers, negative entries or a sum other than 1 (tolerance 1e-9).
+    """
+    p = np.zeros(team.n_states)
+    seen: set[str] = set()
+    parts = [s.strip() for s in text.split(",") if s.strip()]
+    if not parts:
+        raise UserError(f"{option}: expected STATE=P,... (e.g. {team.states[0]}=1)")
+    for part in parts:
+        name, eq, val = part.partition("=")
+        name = name.strip()
+        if not eq:
+            raise UserError(f"{option}: {part!r}: expected STATE=P (e.g. {team.states[0]}=1)")
+        if name not in team.states:
+            raise UserError(
+                f"{option}: {name!r} is not a {team.name} state (states: {', '.join(team.states)})"
+            )
+        if name in seen:
+            raise UserError(f"{option}: {name} given twice")
+        seen.add(name)
+        try:
+            v = float(val)
+        except ValueError:
+            raise UserError(f"{option}: {name}={val.strip()!r} is not a number") from None
+        if not math.isfinite(v) or v < 0:
+            raise UserError(f"{option}: {name}={val.strip()} must be a number >= 0")
+        p[team.index_of_state(name)] = v
+    if abs(p.sum() - 1.0) > 1e-9:
+        raise UserError(f"{option}: probabilities sum to {p.sum():.12g}, not 1")
+    return p
+
+
+def _initial(team: Team, given: FloatArray | Mapping[str, float] | None, opt: str) -> FloatArray:
+    if given is None:
+        if team.initial is None:
+            raise UserError(f"{opt}: the game has no {team.name}.initial; give {opt} STATE=P,...")
+        return np.asarray(team.initial, dtype=np.float64)
+    if isinstance(given, Mapping):
+        text = ",".join(f"{k}={v}" for k, v in given.items())
+        return parse_distribution(text, team, opt)
+    p = np.asarray(given, dtype=np.float64)
+    if p.shape != (team.n_states,) or np.any(p < 0) or abs(p.sum() - 1) > 1e-9:
+        raise UserError(f"{opt}: not a probability vector over {team.n_states} states: {p}")
+    return p
+
+
+def initial_counts(team: Team, p: FloatArray, n_agents: int) -> IntArray:
+    """``(S,)`` counts: largest-remainder rounding of ``p: (S,)`` (``counts.round_to_counts``)."""
+    return round_to_counts(p, n_agents)
+
+
+# --------------------------------------------------------------------------- Monte Carlo
+def _step_probs(
+    game: CompiledGame,
+    blue: Strategy,
+    red: Strategy,
+    t: int,
+    mu: FloatArray,
+    nu: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """Per-agent transition matrices at distinct pairs: ``(P, X, X')`` and ``(P, Y, Y')``."""
+    pi = blue.batch(t, mu, nu)  # (P, X, U)
+    sigma = red.batch(t, mu, nu)  # (P, Y, V)
+    F = game.blue_kernel(t, mu, nu)  # (P, X, U, X')
+    G = game.red_kernel(t, mu, nu)  # (P, Y, V, Y')
+    return next_state_probs(pi, F), next_state_probs(sigma, G)
+
+
+def simulate_block(
+    game: CompiledGame,
+    blue: Strategy,
+    red: Strategy,
+    k0: IntArray,
+    l0: IntArray,
+    episodes: int,
+    rng: np.random.Generator,
+) -> FloatArray:
+    """Returns ``(E,)`` of ``E = episodes`` independent episodes from counts ``k0: (X,)``,
+    ``l0: (Y,)``."""
+    n1, n2 = int(k0.sum()), int(l0.sum())
+    nx = k0.shape[0]
+    K = np.broadcast_to(k0, (episodes, nx)).copy()  # (E, X) Blue counts
+    L = np.broadcast_to(l0, (episodes, l0.shape[0])).copy()  # (E, Y) Red counts
+    total = game.reward(0, K / n1, L / n2)
+    for t in range(game.horizon):
+        uniq, inv = np.unique(np.concatenate([K, L], axis=1), axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        mu, nu = uniq[:, :nx] / n1, uniq[:, nx:] / n2  # (P, X), (P, Y) distinct pairs
+        qB, qR = _step_probs(game, blue, red, t, mu, nu)
+        K = sample_next_counts(rng, K, qB[inv])
+        L = sample_next_counts(rng, L, qR[inv])
+        total = total + game.reward(t + 1, K / n1, L / n2)
+    return total
+
+
+def simulate(
+    game: CompiledGame,
+    blue: Strategy,
+    red: Strategy,
+    k0: IntArray,
+    l0: IntArray,
+    episodes: int,
+    seed: int,
+    progress: Progress | None = None,
+) -> FloatArray:
+    """Returns ``(episodes,)``, seeded per block of :data:`BLOCK` episodes (module docstring)."""
+    n_blocks = -(-episodes // BLOCK)
+    seqs = np.random.SeedSequence(seed).spawn(n_blocks)
+    out = np.empty(episodes)
+    for b, ss in enumerate(seqs):
+        lo, hi = b * BLOCK, min(episodes, (b + 1) * BLOCK)
+        out[lo:hi] = simulate_block(game, blue, red, k0, l0, hi - lo, np.random.default_rng(ss))
+        if progress is not None:
+            progress(hi, episodes)
+    return out
+
+
+# --------------------------------------------------------------------------- exact
+def exact_cost(game: CompiledGame, n1: int, n2: int) -> tuple[int, int]:
+    """``(states, work)``: joint count vectors ``C_blue * C_red`` and an estimate of the
+    multiply-adds of one exact step at full support (``states * (C_blue + C_red) +
+    states * C_blue * C_red``)."""
+    cb = n_count_states(n1, game.blue.n_states)
+    cr = n_count_states(n2, game.red.n_states)
+    states = cb * cr
+    return states, states * (cb + cr) + states * cb * cr
+
+
+def check_exact_size(game: CompiledGame, n1: int, n2: int, max_states: int) -> int:
+    """Raise :class:`ResourceError` when exact mode would exceed ``max_states``; else states."""
+    states, work = exact_cost(game, n1, n2)
+    if states > max_states:
+        cb = n_count_states(n1, game.blue.n_states)
+        cr = n_count_states(n2, game.red.n_states)
+        raise ResourceError(
+            f"--exact: N1={n1}, N2={n2} give {states:,} joint count vectors ({cb:,} Blue x "
+            f"{cr:,} Red; about {float(work):.2g} operations per step), above --max-states "
+            f"{max_states:,}; use Monte Carlo (drop --exact) or raise --max-states"
+        )
+    return states
+
+
+def _grouped_pmf(counts: IntArray, q: FloatArray) -> FloatArray:
+    """``counts: (P, S)``, ``q: (P, S, S')`` -> ``(P, C(N, S'))``, one convolution per distinct
+    count vector."""
+    out = np.empty((counts.shape[0], n_count_states(int(counts[0].sum()), q.shape[-1])))
+    uniq, inv = np.unique(counts, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    for u in range(uniq.shape[0]):
+        rows = np.flatnonzero(inv == u)
+        out[rows] = transition_pmf(uniq[u], q[rows])
+    return out
+
+
+def exact_expectation(
+    game: CompiledGame,
+    blue: Strategy,
+    red: Strategy,
+    k0: IntArray,
+    l0: IntArray,
+    progress: Progress | None = None,
+) -> tuple[float, int]:
+    """``(J, support)``: the exact expected return from counts ``k0, l0`` and the largest number
+    of joint count vectors with positive probability at any ``t``.
+
+    The law of ``(k_t, l_t)`` is kept on its support: index arrays ``ib, ir`` into
+    ``enumerate_counts(N1, X)`` and ``enumerate_counts(N2, Y)`` with probabilities ``p``. Given
+    ``(k_t, l_t)`` the teams move independently, so the next joint law is
+    ``sum_i p_i PB_i (x) PR_i``, i.e. ``PB^T diag(p) PR``: ``(C_blue, C_red)``.
+    """
+    n1, n2 = int(k0.sum()), int(l0.sum())
+    cb_all = enumerate_counts(n1, game.blue.n_states)  # (C_blue, X)
+    cr_all = enumerate_counts(n2, game.red.n_states)  # (C_red, Y)
+    ib = np.array([int(count_index(k0, n1))])
+    ir = np.array([int(count_index(l0, n2))])
+    p = np.ones(1)
+    support = 1
+    value = float(p @ game.reward(0, cb_all[ib] / n1, cr_all[ir] / n2))
+    for t in range(game.horizon):
+        K, L = cb_all[ib], cr_all[ir]  # (P, X), (P, Y)
+        nxt = np.zeros((cb_all.shape[0], cr_all.shape[0]))
+        for lo in range(0, p.size, _EXACT_CHUNK):
+            sl = slice(lo, lo + _EXACT_CHUNK)
+            mu, nu = K[sl] / n1, L[sl] / n2
+            qB, qR = _step_probs(game, blue, red, t, mu, nu)
+            PB = _grouped_pmf(K[sl], qB)  # (P, C_blue)
+            PR = _grouped_pmf(L[sl], qR)  # (P, C_red)
+            nxt += (PB * p[sl, None]).T @ PR
+        ib, ir = np.nonzero(nxt > 0)
+        p = nxt[ib, ir]
+        p = p / p.sum()  # drop the rounding drift of the products (sum is 1 up to ~1e-15)
+        support = max(support, int(p.size))
+        value += float(p @ game.reward(t + 1, cb_all[ib] / n1, cr_all[ir] / n2))
+        if progress is not None:
+            progress(t + 1, game.horizon)
+    return value, support
+
+
+# --------------------------------------------------------------------------- evaluate
+def evaluate(
+    game: CompiledGame,
+    solution: Solution | None,
+    n1: int,
+    n2: int,
+    blue: str | Strategy = "maxmin",
+    red: str | Strategy = "minmax",
+    episodes: int = DEFAULT_EPISODES,
+    seed: int = DEFAULT_SEED,
+    exact: bool = False,
+    mu0: FloatArray | Mapping[str, float] | None = None,
+    nu0: FloatArray | Mapping[str, float] | None = None,
+    max_states: int = DEFAULT_MAX_STATES,
+    progress: Progress | None = None,
+    step_fn: StepFn | None = None,
+) -> EvalResult:
+    """Expected return ``J^{N, blue, red}`` of the finite game with ``n1`` Blue, ``n2`` Red agents.
+
+    ``blue``/``red`` are strategy specs (see :mod:`mftg_cli.strategies`) or Strategy objects.
+    Initial counts: largest-remainder rounding of ``mu0``/``nu0`` (default: the game's initial
+    mean fields) to ``n1``/``n2`` agents, ties to the state listed first. ``step_fn`` replaces
+    ``solver.one_step`` (tests). Raises :class:`UserError` for bad inputs and
+    :class:`ResourceError` when ``exact`` would exceed ``max_states`` joint count vectors.
+    """
+    start = time.perf_counter()
+    if n1 < 1 or n2 < 1:
+        raise UserError(f"--n1/--n2: both teams need at least one agent (got N1={n1}, N2={n2})")
+    if not exact and episodes < 2:
+        raise UserError(f"--episodes: must be at least 2 (got {episodes})")
+    if exact:
+        check_exact_size(game, n1, n2, max_states)
+    k0 = initial_counts(game.blue, _initial(game.blue, mu0, "--mu0"), n1)
+    l0 = initial_counts(game.red, _initial(game.red, nu0, "--nu0"), n2)
+    cache = StepCache(game, solution, step_fn) if solution is not None else None
+    bs = (
+        blue
+        if isinstance(blue, Strategy)
+        else make_strategy(blue, "blue", game, solution, cache=cache, n1=n1, n2=n2)
+    )
+    rs = (
+        red
+        if isinstance(red, Strategy)
+        else make_strategy(red, "red", game, solution, cache=cache, n1=n1, n2=n2, opponent=bs)
+    )
+    mu_e, nu_e = k0 / n1, l0 / n2
+    lower = upper = None
+    if cache is not None:
+        lower = float(cache.get(0, "lower", mu_e, nu_e).value)
+        upper = float(cache.get(0, "upper", mu_e, nu_e).value)
+    support = 0
+    if exact:
+        mean, support = exact_expectation(game, bs, rs, k0, l0, progress)
+        stderr, n_ep = 0.0, None
+    else:
+        returns = simulate(game, bs, rs, k0, l0, episodes, seed, progress)
+        mean = float(returns.mean())
+        stderr = float(returns.std(ddof=1) / math.sqrt(episodes))
+        n_ep = episodes
+    return EvalResult(
+        n1=n1,
+        n2=n2,
+        episodes=n_ep,
+        seed=seed,
+        blue=bs.name,
+        red=rs.name,
+        mean=mean,
+        stderr=stderr,
+        ci95=(mean - Z95 * stderr, mean + Z95 * stderr),
+        exact=exact,
+        lower_value=lower,
+        upper_value=upper,
+        mu0=mu_e,
+        nu0=nu_e,
+        mu0_counts=k0,
+        nu0_counts=l0,
+        blue_states=game.blue.states,
+        red_states=game.red.states,
+        seconds=time.perf_counter() - start,
+        one_step_calls=0 if cache is None else cache.calls,
+        exact_support=support,
+    )

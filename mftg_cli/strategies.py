@@ -1,0 +1,416 @@
+"""Team strategies for finite-population rollouts.
+
+Under mean-field sharing every agent sees its own state and both teams' empirical distributions
+``(mu^N_t, nu^N_t)``. An *identical team strategy* maps ``(t, mu, nu)`` to one local policy
+``pi: (S, A)`` (rows stochastic over the available actions) that every agent of the team applies
+to its own state. :class:`Strategy` is that map, evaluated in batches: ``batch(t, mu: (B, X),
+nu: (B, Y)) -> (B, S, A)`` for ``t = 0..T-1`` (``S, A`` the team's states and actions).
+
+Built-in strategy specs (``make_strategy(spec, side, game, solution)``):
+
+| spec | side | local policy at ``(t, mu, nu)`` |
+|---|---|---|
+| ``maxmin`` | blue | ``one_step(kind="lower").blue_local``: Blue's max-min policy ``alpha*_t`` |
+| ``reply`` | blue | ``one_step(kind="upper").blue_local``: Blue's reply inside the min-max |
+| ``minmax`` | red | ``one_step(kind="upper").red_local``: Red's min-max policy ``beta*_t`` |
+| ``response`` | red | ``one_step(kind="lower").red_local``: Red's reply inside the max-min |
+| ``uniform`` | both | uniform over the available actions |
+| ``policy:FILE`` | both | fixed local policies from a YAML file (:func:`load_policy_file`) |
+
+The coordinator strategies call :func:`mftg_cli.solver.one_step` at the exact empirical pair
+(no nearest-grid lookup); a :class:`StepCache` keeps each ``Step`` per ``(t, kind, mu, nu)`` and
+is shared between the two teams of one evaluation (``maxmin`` and ``response`` reuse one call).
+
+More strategies plug in with :func:`register_strategy` (the gap work adds ``best-response``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from importlib import import_module
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from .errors import UserError
+from .game import CompiledGame, Team
+from .solution import Solution
+
+FloatArray = NDArray[np.float64]
+
+SIDES = ("blue", "red")
+#: Tolerance on policy-file rows summing to 1 (as for kernel rows in the game format).
+ROW_TOL = 1e-9
+#: Modules imported on an unknown spec name, so that they can register more strategies.
+PLUGIN_MODULES = ("mftg_cli.best_response",)
+
+
+# --------------------------------------------------------------------------- strategies
+class Strategy:
+    """An identical team strategy: ``(t, mu, nu) -> pi_t: (S, A)``.
+
+    Subclasses implement :meth:`batch`. ``state_dependent`` is False when the policy ignores the
+    empirical distributions (then callers may evaluate it once per ``t``).
+    """
+
+    name: str = "strategy"
+    side: str = "blue"
+    state_dependent: bool = True
+
+    def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
+        """``mu: (B, X)``, ``nu: (B, Y)`` -> ``(B, S, A)`` local policies."""
+        raise NotImplementedError
+
+    def __call__(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
+        """One pair: ``mu: (X,)``, ``nu: (Y,)`` -> ``(S, A)``."""
+        return self.batch(t, np.asarray(mu, dtype=np.float64)[None], np.asarray(nu)[None])[0]
+
+
+class FixedStrategy(Strategy):
+    """Local policies that depend on ``t`` only: ``policies: (T, S, A)``."""
+
+    state_dependent = False
+
+    def __init__(self, name: str, side: str, policies: FloatArray) -> None:
+        self.name, self.side = name, side
+        self.policies = np.asarray(policies, dtype=np.float64)
+
+    def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
+        return np.broadcast_to(self.policies[t], (mu.shape[0], *self.policies.shape[1:]))
+
+
+class StepFn(Protocol):
+    def __call__(
+        self, game: CompiledGame, sol: Solution, t: int, mu: FloatArray, nu: FloatArray, kind: str
+    ) -> Any: ...
+
+
+def _solver_one_step() -> StepFn:
+    # imported late: the solver is heavy and not needed by fixed strategies
+    fn: StepFn = import_module("mftg_cli.solver").one_step
+    return fn
+
+
+@dataclass
+class StepCache:
+    """``solver.one_step`` results per ``(t, kind, mu, nu)`` for one game and solution.
+
+    ``step_fn`` defaults to :func:`mftg_cli.solver.one_step` (tests may inject another with the
+    same signature). ``calls`` counts the one-step problems actually solved.
+    """
+
+    game: CompiledGame
+    solution: Solution
+    step_fn: StepFn | None = None
+    steps: dict[tuple[int, str, bytes, bytes], Any] = field(default_factory=dict)
+    calls: int = 0
+
+    def get(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> Any:
+        mu = np.ascontiguousarray(mu, dtype=np.float64)
+        nu = np.ascontiguousarray(nu, dtype=np.float64)
+        key = (t, kind, mu.tobytes(), nu.tobytes())
+        step = self.steps.get(key)
+        if step is None:
+            if self.step_fn is None:
+                self.step_fn = _solver_one_step()
+            step = self.step_fn(self.game, self.solution, t, mu, nu, kind)
+            self.calls += 1
+            self.steps[key] = step
+        return step
+
+    def get_many(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> list[Any]:
+        """``mu: (B, X)``, ``nu: (B, Y)`` -> ``B`` steps."""
+        return [self.get(t, kind, mu[b], nu[b]) for b in range(mu.shape[0])]
+
+
+class CoordinatorStrategy(Strategy):
+    """A local policy read off ``one_step(kind)`` at the exact empirical pair."""
+
+    def __init__(self, name: str, side: str, kind: str, cache: StepCache) -> None:
+        self.name, self.side, self.kind, self.cache = name, side, kind, cache
+        self._attr = "blue_local" if side == "blue" else "red_local"
+
+    def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
+        steps = self.cache.get_many(t, self.kind, mu, nu)
+        return np.stack([np.asarray(getattr(s, self._attr), dtype=np.float64) for s in steps])
+
+
+# --------------------------------------------------------------------------- registry
+@dataclass
+class StrategyContext:
+    """What a strategy factory may use. ``n1, n2`` and ``opponent`` are set by callers that know
+    them (the rollouts set ``n1, n2``; a best response needs the opponent)."""
+
+    game: CompiledGame
+    solution: Solution | None
+    side: str
+    cache: StepCache | None = None
+    n1: int | None = None
+    n2: int | None = None
+    opponent: Strategy | None = None
+    extras: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def team(self) -> Team:
+        return self.game.blue if self.side == "blue" else self.game.red
+
+    def step_cache(self, spec: str) -> StepCache:
+        if self.solution is None:
+            raise UserError(f"--{self.side} {spec}: needs a solved game (a results file)")
+        if self.cache is None:
+            self.cache = StepCache(self.game, self.solution)
+        return self.cache
+
+
+#: ``factory(arg, ctx)``: ``arg`` is the text after ``name:`` in the spec, or None.
+StrategyFactory = Callable[[str | None, StrategyContext], Strategy]
+
+
+@dataclass(frozen=True)
+class StrategyInfo:
+    name: str
+    factory: StrategyFactory
+    sides: tuple[str, ...]
+    takes_arg: bool
+    help: str
+
+
+_REGISTRY: dict[str, StrategyInfo] = {}
+
+
+def register_strategy(
+    name: str,
+    factory: StrategyFactory,
+    sides: Iterable[str] = SIDES,
+    takes_arg: bool = False,
+    help: str = "",
+) -> None:
+    """Make ``name`` (or ``name:ARG`` when ``takes_arg``) a valid spec for the given sides."""
+    _REGISTRY[name] = StrategyInfo(name, factory, tuple(sides), takes_arg, help)
+
+
+def strategy_names(side: str) -> list[str]:
+    """The registered spec names usable by ``side`` (``policy`` shown as ``policy:FILE``)."""
+    return [
+        f"{i.name}:FILE" if i.takes_arg else i.name for i in _REGISTRY.values() if side in i.sides
+    ]
+
+
+def _load_plugins() -> None:
+    for mod in PLUGIN_MODULES:
+        try:
+            import_module(mod)
+        except ModuleNotFoundError as e:
+            if e.name != mod:
+                raise
+
+
+def make_strategy(
+    spec: str,
+    side: str,
+    game: CompiledGame,
+    solution: Solution | None,
+    *,
+    cache: StepCache | None = None,
+    n1: int | None = None,
+    n2: int | None = None,
+    opponent: Strategy | None = None,
+) -> Strategy:
+    """Build the strategy named by ``spec`` (``maxmin``, ``policy:FILE``, ...) for ``side``.
+
+    Raises :class:`UserError` (one line naming ``--blue``/``--red``) for an unknown name, a name
+    meant for the other team, or a bad argument.
+    """
+    if side not in SIDES:
+        raise ValueError(f"side must be blue or red, not {side!r}")
+    name, sep, arg = spec.partition(":")
+    if name not in _REGISTRY:
+        _load_plugins()
+    info = _REGISTRY.get(name)
+    opt = f"--{side}"
+    if info is None or side not in info.sides:
+        raise UserError(
+            f"{opt}: unknown strategy {spec!r} (choose from {', '.join(strategy_names(side))})"
+        )
+    if info.takes_arg and not (sep and arg):
+        raise UserError(f"{opt}: {name} needs an argument: {name}:FILE")
+    if not info.takes_arg and sep:
+        raise UserError(f"{opt}: {name} takes no argument (got {spec!r})")
+    ctx = StrategyContext(game, solution, side, cache, n1, n2, opponent)
+    return info.factory(arg if sep else None, ctx)
+
+
+def _coordinator(kind: str) -> StrategyFactory:
+    def factory(arg: str | None, ctx: StrategyContext) -> Strategy:
+        names = {("blue", "lower"): "maxmin", ("blue", "upper"): "reply"}
+        names |= {("red", "upper"): "minmax", ("red", "lower"): "response"}
+        name = names[(ctx.side, kind)]
+        return CoordinatorStrategy(name, ctx.side, kind, ctx.step_cache(name))
+
+    return factory
+
+
+def _uniform(arg: str | None, ctx: StrategyContext) -> Strategy:
+    pol = np.broadcast_to(ctx.team.uniform_local(), (ctx.game.horizon, *ctx.team.available.shape))
+    return FixedStrategy("uniform", ctx.side, np.array(pol))
+
+
+def _policy(arg: str | None, ctx: StrategyContext) -> Strategy:
+    assert arg is not None
+    pol = load_policy_file(arg, ctx.team, ctx.game.horizon)
+    return FixedStrategy(f"policy:{arg}", ctx.side, pol)
+
+
+register_strategy(
+    "maxmin", _coordinator("lower"), ("blue",), help="Blue's max-min policy (one_step lower)"
+)
+register_strategy(
+    "reply", _coordinator("upper"), ("blue",), help="Blue's reply in the min-max (one_step upper)"
+)
+register_strategy(
+    "minmax", _coordinator("upper"), ("red",), help="Red's min-max policy (one_step upper)"
+)
+register_strategy(
+    "response", _coordinator("lower"), ("red",), help="Red's reply in the max-min (one_step lower)"
+)
+register_strategy("uniform", _uniform, help="uniform over the available actions")
+register_strategy("policy", _policy, takes_arg=True, help="fixed local policies from a YAML file")
+
+
+# --------------------------------------------------------------------------- policy files
+def load_policy_file(path: str | Path, team: Team, horizon: int) -> FloatArray:
+    """Read fixed local policies for ``team``: ``(T, S, A)``.
+
+    Format (YAML), either *stationary* (one local policy for every ``t``)::
+
+        x1: {u1: 0.3, u2: 0.7}
+        x2: u1                  # shorthand for {u1: 1}
+
+    or *per time step*, keys ``0..T-1`` and optionally ``default`` for the steps not listed::
+
+        0: {x1: u2, x2: u1}
+        default: {x1: {u1: 0.5, u2: 0.5}, x2: u1}
+
+    Every state of the team must be given; actions not listed get probability 0; listed
+    actions must be the team's and available in that state; probabilities are numbers >= 0
+    summing to 1 (tolerance 1e-9). Errors are :class:`UserError` lines ``FILE: key.path: msg``.
+    """
+    path = Path(path)
+    where = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise UserError(f"{where}: cannot read policy file: {e.strerror or e}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        line = f":{mark.line + 1}" if mark is not None else ""
+        problem = getattr(e, "problem", None) or "invalid YAML"
+        raise UserError(f"{where}{line}: {problem}") from None
+    if not isinstance(data, dict) or not data:
+        raise UserError(f"{where}: expected a map of states (or of time steps) to local policies")
+    problems: list[str] = []
+    keys = list(data)
+    per_t = all(_is_time_key(k) for k in keys)
+    out = np.zeros((horizon, team.n_states, team.n_actions))
+    if not per_t:
+        bad_t = [k for k in keys if _is_time_key(k)]
+        if bad_t:
+            problems.append(
+                f"{where}: {bad_t[0]}: mixes time steps and states at the top level "
+                "(use either states, or time steps 0..T-1 and 'default')"
+            )
+        else:
+            pol = _parse_local(data, team, where, "", problems)
+            out[:] = pol
+    else:
+        default = None
+        if "default" in data:
+            default = _parse_local(data["default"], team, where, "default.", problems)
+        for k in keys:
+            if k == "default":
+                continue
+            t = int(k)
+            if not 0 <= t < horizon:
+                problems.append(
+                    f"{where}: {k}: time step out of range (decisions are at t = 0..{horizon - 1})"
+                )
+                continue
+            out[t] = _parse_local(data[k], team, where, f"{k}.", problems)
+        missing = [t for t in range(horizon) if t not in {int(k) for k in keys if k != "default"}]
+        if missing and default is None:
+            problems.append(
+                f"{where}: no local policy for t = {', '.join(map(str, missing))} "
+                "(list them or add 'default')"
+            )
+        elif default is not None:
+            for t in missing:
+                out[t] = default
+    if problems:
+        raise UserError(problems)
+    return out
+
+
+def _is_time_key(k: object) -> bool:
+    return k == "default" or (isinstance(k, int) and not isinstance(k, bool))
+
+
+def _parse_local(
+    data: object, team: Team, where: str, prefix: str, problems: list[str]
+) -> FloatArray:
+    """One local policy ``(S, A)`` from ``{state: {action: p} | action}``."""
+    pol = np.zeros((team.n_states, team.n_actions))
+    if not isinstance(data, dict):
+        problems.append(f"{where}: {prefix.rstrip('.') or '(top)'}: expected a map of states")
+        return pol
+    for key in data:
+        if str(key) not in team.states:
+            problems.append(
+                f"{where}: {prefix}{key}: not a {team.name} state "
+                f"(states: {', '.join(team.states)})"
+            )
+    for s, state in enumerate(team.states):
+        loc = f"{prefix}{state}"
+        if state not in data:
+            problems.append(f"{where}: {loc}: missing (every {team.name} state needs a policy)")
+            continue
+        row = data[state]
+        if isinstance(row, str):
+            row = {row: 1.0}
+        if not isinstance(row, dict) or not row:
+            problems.append(f"{where}: {loc}: expected an action name or a map action: probability")
+            continue
+        ok = True
+        for act, p in row.items():
+            if str(act) not in team.actions:
+                problems.append(
+                    f"{where}: {loc}.{act}: not a {team.name} action "
+                    f"(actions: {', '.join(team.actions)})"
+                )
+                ok = False
+                continue
+            a = team.actions.index(str(act))
+            if isinstance(p, bool) or not isinstance(p, int | float) or not np.isfinite(p) or p < 0:
+                problems.append(
+                    f"{where}: {loc}.{act}: probability must be a number >= 0, not {p!r}"
+                )
+                ok = False
+                continue
+            if not team.available[s, a] and p > 0:
+                avail = [team.actions[i] for i in np.flatnonzero(team.available[s])]
+                problems.append(
+                    f"{where}: {loc}.{act}: action not available in {state} "
+                    f"(available: {', '.join(avail)})"
+                )
+                ok = False
+                continue
+            pol[s, a] = float(p)
+        total = float(pol[s].sum())
+        if ok and abs(total - 1.0) > ROW_TOL:
+            problems.append(f"{where}: {loc}: probabilities sum to {total:.12g}, not 1")
+    return pol
