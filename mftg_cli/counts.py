@@ -106,14 +106,7 @@ def sample_next_counts(rng: np.random.Generator, counts: IntArray, q: FloatArray
     multinomial as a chain of binomials, each in O(1) expected time).
     """
     counts = np.asarray(counts, dtype=np.int64)
-    q = np.broadcast_to(q, (*counts.shape, q.shape[-1]))
-    out = np.zeros((counts.shape[0], q.shape[-1]), dtype=np.int64)
-    for s in range(counts.shape[1]):
-        n = counts[:, s]
-        if not n.any():
-            continue
-        out += rng.multinomial(n, q[:, s, :])
-    return out
+    return sample_sum_multinomials(rng, counts, np.broadcast_to(q, (*counts.shape, q.shape[-1])))
 
 
 def sample_action_counts(rng: np.random.Generator, counts: IntArray, pi: FloatArray) -> IntArray:
@@ -176,24 +169,60 @@ def convolve_counts(pa: FloatArray, m: int, pb: FloatArray, k: int, n_states: in
     return out.reshape(nb, size)
 
 
+def sum_multinomials_pmf(sizes: IntArray, probs: FloatArray) -> FloatArray:
+    """Exact law of ``sum_m Multinomial(sizes[m], probs[:, m])`` (independent terms).
+
+    ``sizes: (M,)`` (``N = sum sizes`` agents), ``probs: (B, M, S')`` -> ``(B, C(N, S'))`` over
+    :func:`enumerate_counts`. Work: about ``C(N, S')`` times the largest ``C(sizes[m], S')``.
+    """
+    sizes = np.asarray(sizes, dtype=np.int64)
+    probs = np.asarray(probs, dtype=np.float64)
+    if probs.ndim == 2:
+        probs = probs[None]
+    nb, n_next = probs.shape[0], probs.shape[-1]
+    acc = np.ones((nb, 1))  # the law of the empty team: 0 agents, one count vector
+    m = 0
+    for j in range(sizes.shape[0]):
+        k = int(sizes[j])
+        if k == 0:
+            continue
+        acc = convolve_counts(acc, m, multinomial_pmf(k, probs[:, j, :]), k, n_next)
+        m += k
+    return acc
+
+
 def transition_pmf(counts: IntArray, q: FloatArray) -> FloatArray:
     """Exact law of the next count vector from one current count vector.
 
     ``counts: (S,)`` (``N`` agents), ``q: (B, S, S')`` a batch of per-agent transition matrices
     (one per mean-field pair / strategy) -> ``(B, C(N, S'))`` over :func:`enumerate_counts`.
-    Work: about ``C(N, S')`` times the largest ``C(k_s, S')`` per batch row.
     """
-    counts = np.asarray(counts, dtype=np.int64)
-    q = np.asarray(q, dtype=np.float64)
-    if q.ndim == 2:
-        q = q[None]
-    nb, n_next = q.shape[0], q.shape[-1]
-    acc = np.ones((nb, 1))  # the law of the empty team: 0 agents, one count vector
-    m = 0
-    for s in range(counts.shape[0]):
-        k = int(counts[s])
-        if k == 0:
-            continue
-        acc = convolve_counts(acc, m, multinomial_pmf(k, q[:, s, :]), k, n_next)
-        m += k
-    return acc
+    return sum_multinomials_pmf(counts, q)
+
+
+def allocation_pmf(alloc: IntArray, F: FloatArray) -> FloatArray:
+    """Exact law of the next count vector when ``alloc[s, a]`` agents at ``s`` take ``a``.
+
+    ``alloc: (S, A)``, ``F: (B, S, A, S')`` -> ``(B, C(N, S'))``.
+    """
+    alloc = np.asarray(alloc, dtype=np.int64)
+    F = np.asarray(F, dtype=np.float64)
+    return sum_multinomials_pmf(alloc.reshape(-1), F.reshape(F.shape[0], -1, F.shape[-1]))
+
+
+def sample_sum_multinomials(
+    rng: np.random.Generator, sizes: IntArray, probs: FloatArray
+) -> IntArray:
+    """``sizes: (E, M)``, ``probs: (E, M, S')`` -> ``(E, S')``: one draw of
+    ``sum_m Multinomial(sizes[:, m], probs[:, m])`` per row (rows of ``probs`` are clipped and
+    renormalized)."""
+    sizes = np.asarray(sizes, dtype=np.int64)
+    probs = np.clip(probs, 0.0, None)
+    tot = probs.sum(axis=-1, keepdims=True)
+    probs = np.divide(probs, tot, out=np.zeros_like(probs), where=tot > 0)
+    out = np.zeros((sizes.shape[0], probs.shape[-1]), dtype=np.int64)
+    for j in range(sizes.shape[1]):
+        n = sizes[:, j]
+        if n.any():
+            out += rng.multinomial(n, probs[:, j, :])
+    return out

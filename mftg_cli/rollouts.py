@@ -34,8 +34,8 @@ from .counts import (
     n_count_states,
     next_state_probs,
     round_to_counts,
-    sample_next_counts,
-    transition_pmf,
+    sample_sum_multinomials,
+    sum_multinomials_pmf,
 )
 from .errors import ResourceError, UserError
 from .game import CompiledGame, Team
@@ -54,6 +54,8 @@ DEFAULT_SEED = 0
 DEFAULT_MAX_STATES = 20_000
 #: Support rows per matrix product in exact mode (bounds memory).
 _EXACT_CHUNK = 2048
+#: Strategy names that respond to the other team (built after it, see ``_strategies``).
+RESPONDERS = ("best-response",)
 #: z for the two-sided 95% normal confidence interval.
 Z95 = 1.959963984540054
 
@@ -192,20 +194,36 @@ def initial_counts(team: Team, p: FloatArray, n_agents: int) -> IntArray:
 
 
 # --------------------------------------------------------------------------- Monte Carlo
-def _step_probs(
+def _movers(
     game: CompiledGame,
     blue: Strategy,
     red: Strategy,
     t: int,
-    mu: FloatArray,
-    nu: FloatArray,
-) -> tuple[FloatArray, FloatArray]:
-    """Per-agent transition matrices at distinct pairs: ``(P, X, X')`` and ``(P, Y, Y')``."""
-    pi = blue.batch(t, mu, nu)  # (P, X, U)
-    sigma = red.batch(t, mu, nu)  # (P, Y, V)
-    F = game.blue_kernel(t, mu, nu)  # (P, X, U, X')
-    G = game.red_kernel(t, mu, nu)  # (P, Y, V, Y')
-    return next_state_probs(pi, F), next_state_probs(sigma, G)
+    K: IntArray,
+    L: IntArray,
+) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
+    """How the agents of each team move at distinct count pairs ``K: (P, X)``, ``L: (P, Y)``.
+
+    Returns ``(sizes_b, probs_b, sizes_r, probs_r)``: the next Blue counts are
+    ``sum_m Multinomial(sizes_b[:, m], probs_b[:, m])``, ``sizes_b: (P, M)``,
+    ``probs_b: (P, M, X')``; for an identical local policy ``pi`` the terms are the states
+    (``M = X``, ``sizes = K``, ``probs = q = pi . F``), for an allocation strategy the
+    (state, action) pairs (``M = X U``, ``sizes = k[s, a]``, ``probs = F[s, a]``).
+    """
+    n1, n2 = int(K[0].sum()), int(L[0].sum())
+    mu, nu = K / n1, L / n2
+
+    def one(strategy: Strategy, own: IntArray, P: FloatArray) -> tuple[IntArray, FloatArray]:
+        nb, ns, na, nz = P.shape
+        if strategy.allocation:
+            alloc = np.asarray(strategy.allocate_batch(t, K, L), dtype=np.int64)  # (P, S, A)
+            return alloc.reshape(nb, ns * na), P.reshape(nb, ns * na, nz)
+        pi = strategy.batch(t, mu, nu)  # (P, S, A)
+        return own, next_state_probs(pi, P)
+
+    sb, pb = one(blue, K, game.blue_kernel(t, mu, nu))  # F: (P, X, U, X')
+    sr, pr = one(red, L, game.red_kernel(t, mu, nu))  # G: (P, Y, V, Y')
+    return sb, pb, sr, pr
 
 
 def simulate_block(
@@ -226,11 +244,10 @@ def simulate_block(
     total = game.reward(0, K / n1, L / n2)
     for t in range(game.horizon):
         uniq, inv = np.unique(np.concatenate([K, L], axis=1), axis=0, return_inverse=True)
-        inv = inv.reshape(-1)
-        mu, nu = uniq[:, :nx] / n1, uniq[:, nx:] / n2  # (P, X), (P, Y) distinct pairs
-        qB, qR = _step_probs(game, blue, red, t, mu, nu)
-        K = sample_next_counts(rng, K, qB[inv])
-        L = sample_next_counts(rng, L, qR[inv])
+        inv = inv.reshape(-1)  # episode -> distinct pair
+        sb, pb, sr, pr = _movers(game, blue, red, t, uniq[:, :nx], uniq[:, nx:])
+        K = sample_sum_multinomials(rng, sb[inv], pb[inv])
+        L = sample_sum_multinomials(rng, sr[inv], pr[inv])
         total = total + game.reward(t + 1, K / n1, L / n2)
     return total
 
@@ -282,15 +299,16 @@ def check_exact_size(game: CompiledGame, n1: int, n2: int, max_states: int) -> i
     return states
 
 
-def _grouped_pmf(counts: IntArray, q: FloatArray) -> FloatArray:
-    """``counts: (P, S)``, ``q: (P, S, S')`` -> ``(P, C(N, S'))``, one convolution per distinct
-    count vector."""
-    out = np.empty((counts.shape[0], n_count_states(int(counts[0].sum()), q.shape[-1])))
-    uniq, inv = np.unique(counts, axis=0, return_inverse=True)
+def _grouped_pmf(sizes: IntArray, probs: FloatArray) -> FloatArray:
+    """``sizes: (P, M)``, ``probs: (P, M, S')`` -> ``(P, C(N, S'))``: the law of
+    ``sum_m Multinomial(sizes[:, m], probs[:, m])``, one convolution per distinct size row."""
+    n = int(sizes[0].sum())
+    out = np.empty((sizes.shape[0], n_count_states(n, probs.shape[-1])))
+    uniq, inv = np.unique(sizes, axis=0, return_inverse=True)
     inv = inv.reshape(-1)
     for u in range(uniq.shape[0]):
         rows = np.flatnonzero(inv == u)
-        out[rows] = transition_pmf(uniq[u], q[rows])
+        out[rows] = sum_multinomials_pmf(uniq[u], probs[rows])
     return out
 
 
@@ -323,10 +341,9 @@ def exact_expectation(
         nxt = np.zeros((cb_all.shape[0], cr_all.shape[0]))
         for lo in range(0, p.size, _EXACT_CHUNK):
             sl = slice(lo, lo + _EXACT_CHUNK)
-            mu, nu = K[sl] / n1, L[sl] / n2
-            qB, qR = _step_probs(game, blue, red, t, mu, nu)
-            PB = _grouped_pmf(K[sl], qB)  # (P, C_blue)
-            PR = _grouped_pmf(L[sl], qR)  # (P, C_red)
+            sb, pb, sr, pr = _movers(game, blue, red, t, K[sl], L[sl])
+            PB = _grouped_pmf(sb, pb)  # (P, C_blue)
+            PR = _grouped_pmf(sr, pr)  # (P, C_red)
             nxt += (PB * p[sl, None]).T @ PR
         ib, ir = np.nonzero(nxt > 0)
         p = nxt[ib, ir]
@@ -339,6 +356,32 @@ def exact_expectation(
 
 
 # --------------------------------------------------------------------------- evaluate
+def _strategies(
+    game: CompiledGame,
+    solution: Solution | None,
+    blue: str | Strategy,
+    red: str | Strategy,
+    cache: StepCache | None,
+    n1: int,
+    n2: int,
+) -> tuple[Strategy, Strategy]:
+    """Build both teams' strategies; a team's opponent is built first when the team responds
+    to it (``best-response``), so the factory can be handed the opponent."""
+
+    def build(spec: str | Strategy, side: str, opponent: Strategy | None) -> Strategy:
+        if isinstance(spec, Strategy):
+            return spec
+        return make_strategy(
+            spec, side, game, solution, cache=cache, n1=n1, n2=n2, opponent=opponent
+        )
+
+    if isinstance(blue, str) and blue.partition(":")[0] in RESPONDERS:
+        rs = build(red, "red", None)
+        return build(blue, "blue", rs), rs
+    bs = build(blue, "blue", None)
+    return bs, build(red, "red", bs)
+
+
 def evaluate(
     game: CompiledGame,
     solution: Solution | None,
@@ -373,16 +416,7 @@ def evaluate(
     k0 = initial_counts(game.blue, _initial(game.blue, mu0, "--mu0"), n1)
     l0 = initial_counts(game.red, _initial(game.red, nu0, "--nu0"), n2)
     cache = StepCache(game, solution, step_fn) if solution is not None else None
-    bs = (
-        blue
-        if isinstance(blue, Strategy)
-        else make_strategy(blue, "blue", game, solution, cache=cache, n1=n1, n2=n2)
-    )
-    rs = (
-        red
-        if isinstance(red, Strategy)
-        else make_strategy(red, "red", game, solution, cache=cache, n1=n1, n2=n2, opponent=bs)
-    )
+    bs, rs = _strategies(game, solution, blue, red, cache, n1, n2)
     mu_e, nu_e = k0 / n1, l0 / n2
     lower = upper = None
     if cache is not None:

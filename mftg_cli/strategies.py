@@ -41,6 +41,7 @@ from .game import CompiledGame, Team
 from .solution import Solution
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 SIDES = ("blue", "red")
 #: Tolerance on policy-file rows summing to 1 (as for kernel rows in the game format).
@@ -60,9 +61,17 @@ class Strategy:
     name: str = "strategy"
     side: str = "blue"
     state_dependent: bool = True
+    #: True for a team played by count allocations (e.g. an exact best response): the rollouts
+    #: then call :meth:`allocate_batch` and move exactly ``k[s, a]`` agents with action ``a``.
+    allocation: bool = False
 
     def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
         """``mu: (B, X)``, ``nu: (B, Y)`` -> ``(B, S, A)`` local policies."""
+        raise NotImplementedError
+
+    def allocate_batch(self, t: int, blue_counts: IntArray, red_counts: IntArray) -> IntArray:
+        """Allocation strategies only: ``(B, X)``, ``(B, Y)`` counts -> ``(B, S, A)`` action
+        counts (row ``s`` sums to the team's count at ``s``)."""
         raise NotImplementedError
 
     def __call__(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
@@ -89,42 +98,85 @@ class StepFn(Protocol):
     ) -> Any: ...
 
 
-def _solver_one_step() -> StepFn:
-    # imported late: the solver is heavy and not needed by fixed strategies
-    fn: StepFn = import_module("mftg_cli.solver").one_step
-    return fn
+class StepBatchFn(Protocol):
+    def __call__(
+        self, game: CompiledGame, sol: Solution, t: int, mu: FloatArray, nu: FloatArray, kind: str
+    ) -> Any: ...
+
+
+@dataclass
+class CachedStep:
+    """One ``solver.one_step`` result (the fields of ``solver.Step``)."""
+
+    value: float
+    blue_target: FloatArray  # (X,)
+    red_target: FloatArray  # (Y,)
+    blue_local: FloatArray  # (X, U)
+    red_local: FloatArray  # (Y, V)
 
 
 @dataclass
 class StepCache:
     """``solver.one_step`` results per ``(t, kind, mu, nu)`` for one game and solution.
 
-    ``step_fn`` defaults to :func:`mftg_cli.solver.one_step` (tests may inject another with the
-    same signature). ``calls`` counts the one-step problems actually solved.
+    Missing pairs of a batch are solved together by ``solver.one_step_batch``. ``step_fn``, when
+    given, replaces it by a per-pair function with ``one_step``'s signature (tests). ``calls``
+    counts the one-step problems actually solved.
     """
 
     game: CompiledGame
     solution: Solution
     step_fn: StepFn | None = None
-    steps: dict[tuple[int, str, bytes, bytes], Any] = field(default_factory=dict)
+    steps: dict[tuple[int, str, bytes, bytes], CachedStep] = field(default_factory=dict)
     calls: int = 0
 
-    def get(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> Any:
+    def get(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> CachedStep:
+        """One pair: ``mu: (X,)``, ``nu: (Y,)``."""
+        mu = np.asarray(mu, dtype=np.float64)
+        nu = np.asarray(nu, dtype=np.float64)
+        return self.get_many(t, kind, mu[None], nu[None])[0]
+
+    def get_many(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> list[CachedStep]:
+        """``mu: (B, X)``, ``nu: (B, Y)`` -> ``B`` steps."""
         mu = np.ascontiguousarray(mu, dtype=np.float64)
         nu = np.ascontiguousarray(nu, dtype=np.float64)
-        key = (t, kind, mu.tobytes(), nu.tobytes())
-        step = self.steps.get(key)
-        if step is None:
-            if self.step_fn is None:
-                self.step_fn = _solver_one_step()
-            step = self.step_fn(self.game, self.solution, t, mu, nu, kind)
-            self.calls += 1
-            self.steps[key] = step
-        return step
+        keys = [(t, kind, mu[b].tobytes(), nu[b].tobytes()) for b in range(mu.shape[0])]
+        missing = [b for b, k in enumerate(keys) if k not in self.steps]
+        if missing:
+            # a batch may repeat a pair: solve each distinct key once
+            first: dict[tuple[int, str, bytes, bytes], int] = {}
+            for b in missing:
+                first.setdefault(keys[b], b)
+            rows = np.fromiter(first.values(), dtype=np.int64)
+            for b, step in zip(rows, self._solve(t, kind, mu[rows], nu[rows]), strict=True):
+                self.steps[keys[b]] = step
+            self.calls += rows.size
+        return [self.steps[k] for k in keys]
 
-    def get_many(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> list[Any]:
-        """``mu: (B, X)``, ``nu: (B, Y)`` -> ``B`` steps."""
-        return [self.get(t, kind, mu[b], nu[b]) for b in range(mu.shape[0])]
+    def _solve(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> list[CachedStep]:
+        if self.step_fn is not None:
+            out = []
+            for b in range(mu.shape[0]):
+                s = self.step_fn(self.game, self.solution, t, mu[b], nu[b], kind)
+                out.append(
+                    CachedStep(
+                        float(s.value), s.blue_target, s.red_target, s.blue_local, s.red_local
+                    )
+                )
+            return out
+        # imported late: the solver is heavy and not needed by fixed strategies
+        batch_fn: StepBatchFn = import_module("mftg_cli.solver").one_step_batch
+        sb = batch_fn(self.game, self.solution, t, mu, nu, kind)
+        return [
+            CachedStep(
+                float(sb.value[b]),
+                sb.blue_target[b],
+                sb.red_target[b],
+                sb.blue_local[b],
+                sb.red_local[b],
+            )
+            for b in range(mu.shape[0])
+        ]
 
 
 class CoordinatorStrategy(Strategy):
