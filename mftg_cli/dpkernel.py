@@ -36,24 +36,37 @@ IntArray = NDArray[np.int64]
 
 
 def sparse_table_min(J: FloatArray) -> tuple[FloatArray, NDArray[np.int32]]:
-    """Range-minimum tables along axis 1: ``val[k, a, b] = min J[a, b : b + 2**k]`` and the first
-    index attaining it. Shapes ``(K, G_A, G_B)``, ``K = floor(log2 G_B) + 1``."""
-    G_A, G_B = J.shape
+    """Range-minimum tables of ``J: (G_A, G_B)`` along its B axis, stored B-major so that
+    consecutive A indices are contiguous: ``val[k, b, a] = min J[a, b : b + 2**k]`` and
+    ``arg[k, b, a]`` the first ``b'`` attaining it. Shapes ``(K, G_B, G_A)``,
+    ``K = floor(log2 G_B) + 1``."""
+    JT = np.ascontiguousarray(J.T)
+    G_B, G_A = JT.shape
     K = max(1, int(np.floor(np.log2(max(G_B, 1)))) + 1)
-    val = np.empty((K, G_A, G_B))
-    arg = np.empty((K, G_A, G_B), dtype=np.int32)
-    val[0] = J
-    arg[0] = np.arange(G_B, dtype=np.int32)[None, :]
+    val = np.empty((K, G_B, G_A))
+    arg = np.empty((K, G_B, G_A), dtype=np.int32)
+    val[0] = JT
+    arg[0] = np.arange(G_B, dtype=np.int32)[:, None]
     for k in range(1, K):
         h = 1 << (k - 1)
         w = G_B - (1 << k) + 1
-        left, right = val[k - 1, :, :w], val[k - 1, :, h : h + w]
+        left, right = val[k - 1, :w], val[k - 1, h : h + w]
         take_right = right < left
-        val[k, :, :w] = np.where(take_right, right, left)
-        arg[k, :, :w] = np.where(take_right, arg[k - 1, :, h : h + w], arg[k - 1, :, :w])
-        val[k, :, w:] = np.inf
-        arg[k, :, w:] = -1
+        val[k, :w] = np.where(take_right, right, left)
+        arg[k, :w] = np.where(take_right, arg[k - 1, h : h + w], arg[k - 1, :w])
+        val[k, w:] = np.inf
+        arg[k, w:] = -1
     return val, arg
+
+
+#: ``(J.T, range-min values, range-min indices)`` for one value table ``J``.
+Tables = tuple[FloatArray, FloatArray, NDArray[np.int32]]
+
+
+def prepare(J: FloatArray) -> Tables:
+    """The lookup tables of :func:`maxmin` for ``J``: its transpose and the sparse table."""
+    spv, spi = sparse_table_min(J)
+    return np.ascontiguousarray(J.T), spv, spi
 
 
 @njit(cache=True, inline="always")
@@ -64,7 +77,7 @@ def _log2(n: int) -> int:
     return k
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _value(J, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw):  # type: ignore[no-untyped-def]
     """Jhat at candidate pair (ca, cb)."""
     if ca < G_A:
@@ -91,9 +104,23 @@ def _value(J, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw):  # type: ig
     return acc
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _probe(JT, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw):  # type: ignore[no-untyped-def]
+    """Jhat(ca, cb) read from ``JT = J.T`` for grid ``ca``: consecutive ``ca`` are contiguous."""
+    if ca < G_A:
+        if cb < G_B:
+            return JT[cb, ca]
+        s = cb - G_B
+        acc = 0.0
+        for l in range(B_vidx.shape[2]):
+            acc += B_vw[sb, s, l] * JT[B_vidx[sb, s, l], ca]
+        return acc
+    return _value(JT.T, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+
+
+@njit(cache=True, inline="always")
 def _inner(  # type: ignore[no-untyped-def]
-    J, spv, spi, ca, m, best, G_A, G_B, sa, sb, B_runs, B_nv, A_vidx, A_vw, B_vidx, B_vw
+    J, JT, spv, spi, ca, m, best, G_A, G_B, sa, sb, B_runs, B_nv, A_vidx, A_vw, B_vidx, B_vw
 ):
     """Inner minimum over B candidates for A candidate ``ca``, starting from the upper bound
     ``m`` (a probe value, or +inf); stops early once the minimum is ``<= best``."""
@@ -105,12 +132,13 @@ def _inner(  # type: ignore[no-untyped-def]
             continue
         if ca < G_A:
             k = _log2(hi - lo + 1)
-            v1 = spv[k, ca, lo]
-            v2 = spv[k, ca, hi - (1 << k) + 1]
+            h2 = hi - (1 << k) + 1
+            v1 = spv[k, lo, ca]
+            v2 = spv[k, h2, ca]
             if v2 < v1:
-                v, q = v2, spi[k, ca, hi - (1 << k) + 1]
+                v, q = v2, spi[k, h2, ca]
             else:
-                v, q = v1, spi[k, ca, lo]
+                v, q = v1, spi[k, lo, ca]
             if v < m or (v == m and mq < 0):
                 m = v
                 mq = q
@@ -126,7 +154,7 @@ def _inner(  # type: ignore[no-untyped-def]
                         return m, mq
     for s in range(B_nv[sb]):
         cb = G_B + s
-        v = _value(J, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+        v = _probe(JT, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
         if v < m or (v == m and mq < 0):
             m = v
             mq = cb
@@ -137,7 +165,7 @@ def _inner(  # type: ignore[no-untyped-def]
 
 @njit(cache=True, parallel=True)
 def maxmin_kernel(  # type: ignore[no-untyped-def]
-    J, spv, spi, a_set, b_set,
+    J, JT, spv, spi, a_set, b_set,
     A_runs, A_nv, A_vidx, A_vw,
     B_runs, B_nv, B_vidx, B_vw,
     out_val, out_a, out_b,
@@ -173,11 +201,11 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
             idx += 1
             m = np.inf
             if bb >= 0:
-                m = _value(J, ca, bb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+                m = _probe(JT, ca, bb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
                 if m <= best:
                     continue
             m, mq = _inner(
-                J, spv, spi, ca, m, best, G_A, G_B, sa, sb, B_runs, B_nv, A_vidx, A_vw, B_vidx,
+                J, JT, spv, spi, ca, m, best, G_A, G_B, sa, sb, B_runs, B_nv, A_vidx, A_vw, B_vidx,
                 B_vw,
             )
             if m > best:
@@ -195,16 +223,17 @@ def maxmin(
     b_set: IntArray,
     A: tuple[IntArray, IntArray, IntArray, FloatArray],
     B: tuple[IntArray, IntArray, IntArray, FloatArray],
-    tables: tuple[FloatArray, NDArray[np.int32]] | None = None,
+    tables: Tables | None = None,
 ) -> tuple[FloatArray, IntArray, IntArray]:
-    """Run the kernel. ``A = (runs, nv, vidx, vw)`` for the maximizing side; likewise ``B``."""
-    spv, spi = sparse_table_min(J) if tables is None else tables
+    """Run the kernel. ``A = (runs, nv, vidx, vw)`` for the maximizing side; likewise ``B``.
+    ``tables`` (from :func:`prepare`) may be passed to reuse them across calls on one ``J``."""
+    JT, spv, spi = prepare(J) if tables is None else tables
     n = a_set.shape[0]
     val = np.empty(n)
     arg_a = np.empty(n, dtype=np.int64)
     arg_b = np.empty(n, dtype=np.int64)
     maxmin_kernel(
-        np.ascontiguousarray(J), spv, spi,
+        np.ascontiguousarray(J), JT, spv, spi,
         np.ascontiguousarray(a_set, dtype=np.int64), np.ascontiguousarray(b_set, dtype=np.int64),
         A[0], A[1], A[2], A[3], B[0], B[1], B[2], B[3],
         val, arg_a, arg_b,

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linprog
 from scipy.spatial import Delaunay, QhullError
 
 from .reachable import ReachableSets, hull_of_points
@@ -180,6 +179,8 @@ def _simplex_weights(pts: FloatArray, x: FloatArray) -> tuple[IntArray, FloatArr
 
 def _lp_weights(pts: FloatArray, x: FloatArray) -> FloatArray:
     """min ||pts^T lam - x||_1 over the probability simplex (HiGHS)."""
+    from scipy.optimize import linprog  # only for the rare targets outside by rounding
+
     k, S = pts.shape
     c = np.concatenate([np.zeros(k), np.ones(2 * S)])
     A_eq = np.zeros((S + 1, k + 2 * S))
@@ -195,9 +196,9 @@ def _lp_weights(pts: FloatArray, x: FloatArray) -> FloatArray:
 
 def local_policies(pol: IntArray, wt: FloatArray, pure_local: FloatArray) -> FloatArray:
     """``(N, S, A)``: ``sum_w wt[:, w] * pure_local[pol[:, w]]``; ``pure_local: (K, S, A)``."""
-    return np.einsum("nw,nwsa->nsa", wt, pure_local[pol])
+    return np.sum(wt[:, :, None, None] * pure_local[pol], axis=1)
 
 
 def reproduce(P: FloatArray, m: FloatArray, local: FloatArray) -> FloatArray:
     """``(N, S')``: the next mean field ``m F(pi)`` for ``P: (N, S, A, S')``, ``m: (N, S)``."""
-    return np.einsum("ns,nsa,nsay->ny", m, local, P)
+    return np.sum((m[:, :, None] * local)[..., None] * P, axis=(1, 2))

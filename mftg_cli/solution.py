@@ -45,3 +45,5 @@ class Solution:
     solve_seconds: float = 0.0
     #: free-form provenance: options, timings, versions (stored as root attributes)
     meta: dict[str, object] = field(default_factory=dict)
+    #: derived lookup tables (not stored): see solver.one_step
+    cache: dict[str, object] = field(default_factory=dict, repr=False, compare=False)

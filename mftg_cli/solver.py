@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import __version__
-from .dpkernel import maxmin, sparse_table_min
+from .dpkernel import Tables, maxmin, prepare
 from .errors import ResourceError
 from .game import CompiledGame, Team
 from .policies import REPRODUCE_TOL, decompose, local_policies, reproduce, target_points
@@ -174,9 +174,9 @@ def solve(
         # sets shared across the opponent's grid when the kernel ignores the opponent
         shared_b = None if blue.uses_nu else _side(game, blue, t, grid_b, grid_r[:1], Rb)
         shared_r = None if red.uses_mu else _side(game, red, t, grid_b[:1], grid_r, Rr)
-        tab_lo = sparse_table_min(lower[t + 1])
+        tab_lo = prepare(lower[t + 1])
         Jup = np.ascontiguousarray(-upper[t + 1].T)
-        tab_up = sparse_table_min(Jup)
+        tab_up = prepare(Jup)
         for k0 in range(0, npts, block):
             k1 = min(npts, k0 + block)
             i, j = ii[k0:k1], jj[k0:k1]
@@ -245,14 +245,15 @@ class Step:
     red_local: FloatArray
 
 
-def _tables(sol: Solution, t: int, kind: str) -> tuple[FloatArray, tuple[FloatArray, NDArray[np.int32]]]:
-    cache: dict[tuple[int, str], tuple[FloatArray, tuple[FloatArray, NDArray[np.int32]]]]
-    cache = sol.meta.setdefault("_tables", {})  # type: ignore[assignment]
+def _tables(sol: Solution, t: int, kind: str) -> tuple[FloatArray, Tables]:
+    """``J_{t+1}`` as the kernel wants it, and its lookup tables, cached on the solution."""
+    cache: dict[tuple[int, str], tuple[FloatArray, Tables]]
+    cache = sol.cache.setdefault("tables", {})  # type: ignore[assignment]
     key = (t, kind)
     if key not in cache:
-        J = sol.lower[t + 1] if kind == "lower" else np.ascontiguousarray(-sol.upper[t + 1].T)
+        J = sol.lower[t + 1] if kind == "lower" else -sol.upper[t + 1].T
         J = np.ascontiguousarray(J)
-        cache[key] = (J, sparse_table_min(J))
+        cache[key] = (J, prepare(J))
     return cache[key]
 
 
