@@ -88,7 +88,8 @@ def validate(
     from .summary import game_summary
 
     g = load_game(game)
-    out.print(game_summary(g))
+    # The summary is plain text: state lists like [x1, x2] must not be read as rich markup.
+    out.print(game_summary(g), markup=False, highlight=False, soft_wrap=True)
 
 
 # --------------------------------------------------------------------------- solve

@@ -1,0 +1,300 @@
+"""Game file -> :class:`~mftg_cli.game.CompiledGame`: load, validate, compile, check.
+
+Stages, each reporting *all* its problems (``FILE:LINE: key.path: message``) before stopping:
+YAML (:mod:`~mftg_cli.yamlload`), schema and cross-field checks (:mod:`~mftg_cli.schema`),
+expressions (:mod:`~mftg_cli.expressions`), then a numerical check on a deterministic sample of
+mean-field pairs (:func:`sample_mean_fields`): every kernel and reward expression is finite at
+every ``t``, and every available row is a probability vector for ``t = 0..T-1``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import GameError, KernelError
+from .expressions import Expression, ExpressionError, FloatArray, Scope, quote
+from .game import CompiledGame, KernelFn, RewardFn, Team
+from .schema import GameSpec, TeamSpec, by_line, parse
+from .yamlload import KeyPath, Source, load_source
+
+#: Seed and count of the random mean-field pairs of the load-time check (fixed: loading is
+#: deterministic, so a file that loads once always loads).
+SAMPLE_SEED = 20240611
+SAMPLE_RANDOM = 64
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One compiled expression and where it was written."""
+
+    loc: KeyPath
+    expr: Expression
+
+
+@dataclass(frozen=True)
+class _Compiled:
+    scope: Scope
+    kernels: dict[str, list[tuple[int, int, int, Entry]]]  # team -> (x, u, x', entry)
+    reward: dict[int | str, Entry]  # time step or "default"
+
+
+def load_game(path: str | Path) -> CompiledGame:
+    """Read and compile a game file; any problem with it is a :class:`GameError` (exit 2)."""
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise GameError(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise GameError(f"{p}: is a directory, not a game file") from None
+    except OSError as e:
+        raise GameError(f"{p}: cannot read: {e.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = raw[: e.start].count(b"\n") + 1
+        raise GameError(f"{p}:{line}: not UTF-8 text (byte {e.start})") from None
+    return compile_game(text, str(p))
+
+
+def compile_game(text: str, path: str = "<string>") -> CompiledGame:
+    """Compile the text of a game file; ``path`` names it in messages and ``source_path``."""
+    src = load_source(text, path)
+    spec = parse(src)
+    compiled = _compile_expressions(src, spec)
+    game = _build(src, spec, compiled)
+    _check(src, game, compiled)
+    return game
+
+
+def _compile_expressions(src: Source, spec: GameSpec) -> _Compiled:
+    scope = Scope(spec.blue.states, spec.red.states)
+    defines = spec.define or {}
+    scope.declare(defines)
+    problems: list[str] = []
+    for name, text in defines.items():
+        try:
+            scope.define(name, text)
+        except ExpressionError as e:
+            problems.append(src.problem(("define", name), str(e)))
+            # A stand-in keeps the expressions using it from reporting a second, wrong problem.
+            scope.defines[name] = scope.compile("0")
+
+    def compile_at(loc: KeyPath, text: str | float) -> Entry | None:
+        try:
+            return Entry(loc, scope.compile(text))
+        except ExpressionError as e:
+            problems.append(src.problem(loc, str(e)))
+            return None
+
+    kernels: dict[str, list[tuple[int, int, int, Entry]]] = {}
+    for team in ("blue", "red"):
+        ts: TeamSpec = getattr(spec, team)
+        kernels[team] = []
+        for s, row in ts.kernel.items():
+            for a, dist in row.items():
+                for nxt, text in dist.items():
+                    entry = compile_at((team, "kernel", s, a, nxt), text)
+                    if entry is not None:
+                        i, j, k = ts.states.index(s), ts.actions.index(a), ts.states.index(nxt)
+                        kernels[team].append((i, j, k, entry))
+    reward: dict[int | str, Entry] = {}
+    as_map = src.is_map(("reward",))
+    for key, text in spec.reward_steps().items():
+        loc: KeyPath = ("reward", _raw_key(spec, key)) if as_map else ("reward",)
+        entry = compile_at(loc, text)
+        if entry is not None:
+            reward[key] = entry
+    if problems:
+        raise GameError(by_line(src, problems))
+    return _Compiled(scope, kernels, reward)
+
+
+def _raw_key(spec: GameSpec, key: int | str) -> object:
+    return next(k for k in spec.reward if str(k) == str(key))
+
+
+def _build(src: Source, spec: GameSpec, c: _Compiled) -> CompiledGame:
+    rho = spec.rho
+    res = spec.solver.resolution if spec.solver and spec.solver.resolution else None
+    return CompiledGame(
+        name=spec.name,
+        horizon=spec.horizon,
+        rho=rho,
+        blue=_team("blue", spec.blue, c.kernels["blue"], c.scope, rho),
+        red=_team("red", spec.red, c.kernels["red"], c.scope, rho),
+        reward_fn=_reward_fn(c, spec.horizon, rho),
+        description=(spec.description or "").strip(),
+        source_text=src.text,
+        source_path=src.path,
+        default_resolution=(res.blue, res.red) if res else None,
+        extras={"spec": spec},
+    )
+
+
+def _team(
+    name: str, ts: TeamSpec, entries: list[tuple[int, int, int, Entry]], scope: Scope, rho: float
+) -> Team:
+    S, A = len(ts.states), len(ts.actions)
+    available = np.zeros((S, A), dtype=bool)
+    for s, row in ts.kernel.items():
+        for a in row:
+            available[ts.states.index(s), ts.actions.index(a)] = True
+    initial = None
+    if ts.initial is not None:
+        initial = np.array([ts.initial.get(s, 0.0) for s in ts.states], dtype=np.float64)
+    uses = frozenset().union(*(e.expr.uses for *_, e in entries))
+    return Team(
+        name=name,
+        states=tuple(ts.states),
+        actions=tuple(ts.actions),
+        available=available,
+        kernel=_kernel_fn(S, A, entries, scope, rho),
+        initial=initial,
+        uses_mu="mu" in uses,
+        uses_nu="nu" in uses,
+        uses_t="t" in uses,
+    )
+
+
+def _kernel_fn(
+    S: int, A: int, entries: list[tuple[int, int, int, Entry]], scope: Scope, rho: float
+) -> KernelFn:
+    """``(t, mu: (B, X), nu: (B, Y)) -> (B, S, A, S')``; constant entries are evaluated once."""
+    base = np.zeros((S, A, S))
+    dynamic = [(s, a, n, e.expr) for s, a, n, e in entries if not e.expr.is_constant]
+    one_mu, one_nu = np.ones((1, len(scope.blue_states))), np.ones((1, len(scope.red_states)))
+    for s, a, n, e in entries:
+        if e.expr.is_constant:
+            base[s, a, n] = scope.evaluate(e.expr, one_mu, one_nu, 0, rho)[0]
+    needs = frozenset().union(*(expr.defines for *_, expr in dynamic))
+
+    def kernel(t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
+        P = np.empty((mu.shape[0], S, A, S))  # Shape: (B, S, A, S')
+        P[:] = base
+        if dynamic:
+            values = scope.evaluate_defines(needs, mu, nu, t, rho)
+            for s, a, n, expr in dynamic:
+                P[:, s, a, n] = expr(mu, nu, t, rho, values)
+        return P
+
+    return kernel
+
+
+def _reward_fn(c: _Compiled, horizon: int, rho: float) -> RewardFn:
+    """``(t, mu: (B, X), nu: (B, Y)) -> (B,)``: the step's expression, else ``default``."""
+    by_step = {t: e.expr for t, e in c.reward.items()}
+
+    def reward(t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
+        expr = by_step.get(t, by_step.get("default"))
+        if expr is None or not 0 <= t <= horizon:
+            raise ValueError(f"reward: t={t} is outside 0..{horizon}")
+        return c.scope.evaluate(expr, mu, nu, t, rho)
+
+    return reward
+
+
+def sample_mean_fields(
+    n_blue: int, n_red: int, extra: tuple[tuple[FloatArray, FloatArray], ...] = ()
+) -> tuple[FloatArray, FloatArray]:
+    """The load-time check's pairs: ``mu: (B, X)``, ``nu: (B, Y)``.
+
+    Every pair of (vertex or centre) of one simplex with (vertex or centre) of the other, then
+    ``SAMPLE_RANDOM`` uniform (Dirichlet(1)) pairs from a fixed seed, then ``extra``.
+    """
+    px = np.vstack([np.eye(n_blue), np.full((1, n_blue), 1.0 / n_blue)])
+    py = np.vstack([np.eye(n_red), np.full((1, n_red), 1.0 / n_red)])
+    rng = np.random.default_rng(SAMPLE_SEED)
+    mus = [np.repeat(px, len(py), axis=0), rng.dirichlet(np.ones(n_blue), SAMPLE_RANDOM)]
+    nus = [np.tile(py, (len(px), 1)), rng.dirichlet(np.ones(n_red), SAMPLE_RANDOM)]
+    for m, n in extra:
+        mus.append(np.asarray(m, dtype=np.float64)[None, :])
+        nus.append(np.asarray(n, dtype=np.float64)[None, :])
+    return np.vstack(mus), np.vstack(nus)
+
+
+def _check(src: Source, game: CompiledGame, c: _Compiled) -> None:
+    extra: tuple[tuple[FloatArray, FloatArray], ...] = ()
+    if game.blue.initial is not None and game.red.initial is not None:
+        extra = ((game.blue.initial, game.red.initial),)
+    mu, nu = sample_mean_fields(game.blue.n_states, game.red.n_states, extra)
+    kernel_entries = [e for team in c.kernels.values() for *_, e in team]
+    steps = {t: list(kernel_entries) for t in range(game.horizon)}
+    for t in range(game.horizon + 1):
+        steps.setdefault(t, []).append(c.reward.get(t) or c.reward["default"])
+    bad = _not_finite(c, steps, mu, nu, game.rho)
+    if bad:
+        raise GameError(by_line(src, [src.problem(loc, msg) for loc, msg in bad]))
+    problems: list[str] = []
+    for t in range(game.horizon):
+        for team in (game.blue, game.red):
+            try:
+                game.kernel(team, t, mu, nu, check=True)
+            except KernelError as e:
+                for p in with_lines(src, e.problems):
+                    # One line per (team, state, action), at the first t where it fails.
+                    if not any(q.split(": row", 1)[0] == p.split(": row", 1)[0] for q in problems):
+                        problems.append(p)
+    for t in range(game.horizon + 1):
+        try:
+            game.reward(t, mu, nu)
+        except KernelError as e:
+            problems += with_lines(src, e.problems)
+    if problems:
+        raise GameError(by_line(src, problems))
+
+
+def _not_finite(
+    c: _Compiled, steps: dict[int, list[Entry]], mu: FloatArray, nu: FloatArray, rho: float
+) -> list[tuple[KeyPath, str]]:
+    """``(key path, message)`` for each expression nan/inf on the sample at a step that uses it."""
+    out: list[tuple[KeyPath, str]] = []
+    done: set[KeyPath] = set()
+    for t, entries in steps.items():
+        values = c.scope.evaluate_defines(c.scope.defines, mu, nu, t, rho)
+        for entry in entries:
+            if entry.loc in done:
+                continue
+            v = entry.expr(mu, nu, t, rho, values)
+            bad = np.flatnonzero(~np.isfinite(v))
+            if bad.size == 0:
+                continue
+            b = int(bad[0])
+            done.add(entry.loc)
+            # Name the culprit define too: the message must lead to the line to fix.
+            via = sorted(
+                n for n in entry.expr.defines
+                if not np.isfinite(np.broadcast_to(np.asarray(values[n], dtype=float), v.shape)[b])
+            )
+            note = f" (define {', '.join(via)} is not finite there)" if via else ""
+            out.append((
+                entry.loc,
+                f"expression {quote(entry.expr.source)} is {v[b]} at t={t}, "
+                f"mu={_fmt(mu[b])}, nu={_fmt(nu[b])}{note}",
+            ))
+    return out
+
+
+def with_lines(src: Source, problems: list[str]) -> list[str]:
+    """Insert the line into ``"FILE: key.path: message"`` problems (as game.py writes them)."""
+    out = []
+    for p in problems:
+        head = src.path + ": "
+        if not p.startswith(head):
+            out.append(p)
+            continue
+        keypath, _, msg = p[len(head) :].partition(": ")
+        loc = _int_keys(tuple(keypath.split(".")))
+        out.append(f"{src.path}:{src.line(loc)}: {keypath}: {msg}")
+    return out
+
+
+def _int_keys(loc: tuple[str, ...]) -> KeyPath:
+    return tuple(int(k) if k.isdigit() else k for k in loc)
+
+
+def _fmt(v: FloatArray) -> str:
+    return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"

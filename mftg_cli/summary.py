@@ -1,0 +1,64 @@
+"""A plain-text summary of a compiled game, printed by ``mftg validate``."""
+
+from __future__ import annotations
+
+from .game import CompiledGame, FloatArray, Team
+from .simplex import default_resolution, grid_size
+
+
+def game_summary(game: CompiledGame) -> str:
+    """Name, description, horizon, rho, both teams and the grid sizes at the default resolution.
+
+    The resolution is the file's ``solver.resolution`` when set, else
+    :func:`mftg_cli.simplex.default_resolution` of each team's number of states.
+    """
+    if game.default_resolution is not None:
+        res, origin = game.default_resolution, "from the file's solver.resolution"
+    else:
+        res = (default_resolution(game.blue.n_states), default_resolution(game.red.n_states))
+        origin = "the default for these numbers of states"
+    lines = [f"{game.name}  ({game.source_path})"]
+    if game.description:
+        lines.append(f"  {game.description.splitlines()[0].strip()}")
+    steps = "t = 0" if game.horizon == 1 else f"t = 0..{game.horizon - 1}"
+    lines.append(f"horizon T = {game.horizon} (decisions at {steps}), rho = {game.rho:g}")
+    sizes = []
+    for team, symbol, r in ((game.blue, "mu", res[0]), (game.red, "nu", res[1])):
+        lines += _team_lines(team, symbol, r)
+        sizes.append(grid_size(team.n_states, r))
+    lines.append(
+        f"joint grid: {sizes[0]} x {sizes[1]} = {sizes[0] * sizes[1]} mean-field pairs "
+        f"(resolution {res[0]}/{res[1]}, {origin})"
+    )
+    return "\n".join(lines)
+
+
+def _team_lines(team: Team, symbol: str, resolution: int) -> list[str]:
+    n_pure = len(team.pure_policies)
+    out = [
+        f"{team.name}: {team.n_states} state{_s(team.n_states)} ({', '.join(team.states)}), "
+        f"{team.n_actions} action{_s(team.n_actions)} ({', '.join(team.actions)}), "
+        f"{n_pure} pure local polic{'y' if n_pure == 1 else 'ies'}"
+    ]
+    if not team.available.all():
+        avail = "; ".join(
+            f"{s}: {', '.join(a for a, ok in zip(team.actions, row, strict=True) if ok)}"
+            for s, row in zip(team.states, team.available, strict=True)
+        )
+        out.append(f"  available actions: {avail}")
+    init = "not given" if team.initial is None else _vec(team.initial)
+    out.append(f"  initial {symbol}0 = {init}")
+    flags = (("mu", team.uses_mu), ("nu", team.uses_nu), ("t", team.uses_t))
+    deps = [n for n, used in flags if used]
+    out.append(f"  kernel depends on: {', '.join(deps) if deps else 'nothing (constant)'}")
+    g = grid_size(team.n_states, resolution)
+    out.append(f"  grid: resolution {resolution}, {g} point{_s(g)}")
+    return out
+
+
+def _vec(v: FloatArray) -> str:
+    return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
+
+
+def _s(n: int) -> str:
+    return "" if n == 1 else "s"
