@@ -1,0 +1,140 @@
+"""Plain functions behind ``mftg solve`` (and ``inspect``): load, check, solve, write, summarize.
+
+No printing here: the CLI renders what these return; long work reports through ``progress``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .compile import load_game
+from .errors import UserError
+from .game import CompiledGame
+from .results_file import check_writable, write_solution
+from .simplex import default_resolution, grid_size
+from .solution import Solution
+from .solver import ProgressFn, check_memory, one_step, solve, trajectory
+
+
+def resolve_resolution(
+    game: CompiledGame,
+    resolution: int | None,
+    blue_resolution: int | None,
+    red_resolution: int | None,
+) -> tuple[int, int]:
+    """Command line, else the game file's ``solver.resolution``, else the per-size default."""
+    if resolution is not None and (blue_resolution is not None or red_resolution is not None):
+        raise UserError("--resolution: give either --resolution or --blue-/--red-resolution")
+    for opt, v in (
+        ("--resolution", resolution),
+        ("--blue-resolution", blue_resolution),
+        ("--red-resolution", red_resolution),
+    ):
+        if v is not None and v < 1:
+            raise UserError(f"{opt}: must be a positive integer, not {v}")
+    file_b, file_r = game.default_resolution or (None, None)
+    rb = resolution or blue_resolution or file_b or default_resolution(game.blue.n_states)
+    rr = resolution or red_resolution or file_r or default_resolution(game.red.n_states)
+    return int(rb), int(rr)
+
+
+def default_output(game: CompiledGame, rb: int, rr: int) -> Path:
+    tag = f"r{rb}" if rb == rr else f"r{rb}-{rr}"
+    return Path("results") / f"{game.name}-{tag}.h5"
+
+
+@dataclass
+class SolvePlan:
+    """What a solve will do, known before any large allocation."""
+
+    game: CompiledGame
+    resolution_blue: int
+    resolution_red: int
+    grid_points_blue: int
+    grid_points_red: int
+    memory_bytes: int
+    output: Path
+
+
+def plan_solve(
+    game_path: Path,
+    resolution: int | None = None,
+    blue_resolution: int | None = None,
+    red_resolution: int | None = None,
+    output: Path | None = None,
+    max_memory: int | None = None,
+) -> SolvePlan:
+    game = load_game(game_path)
+    rb, rr = resolve_resolution(game, resolution, blue_resolution, red_resolution)
+    out = Path(output) if output is not None else default_output(game, rb, rr)
+    if output is None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    check_writable(out)
+    need = check_memory(game, rb, rr, max_memory)
+    return SolvePlan(
+        game, rb, rr, grid_size(game.blue.n_states, rb), grid_size(game.red.n_states, rr), need, out
+    )
+
+
+@dataclass
+class SolveReport:
+    plan: SolvePlan
+    solution: Solution
+    lower_value: float | None
+    upper_value: float | None
+    trajectories: dict[str, list[dict[str, object]]] = field(default_factory=dict)
+    seconds: float = 0.0
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "lower_value": self.lower_value,
+            "upper_value": self.upper_value,
+            "output": str(self.plan.output),
+            "seconds": round(self.seconds, 4),
+            "resolution": {"blue": self.plan.resolution_blue, "red": self.plan.resolution_red},
+            "grid_points": {"blue": self.plan.grid_points_blue, "red": self.plan.grid_points_red},
+            "trajectories": self.trajectories,
+        }
+
+
+def initial_values(
+    game: CompiledGame, sol: Solution, mu0: np.ndarray, nu0: np.ndarray
+) -> tuple[float, float]:
+    """Lower and upper values at an exact pair (one-step at ``t = 0``, exact off the grid)."""
+    return (
+        one_step(game, sol, 0, mu0, nu0, "lower").value,
+        one_step(game, sol, 0, mu0, nu0, "upper").value,
+    )
+
+
+def run_solve(plan: SolvePlan, progress: ProgressFn | None = None) -> SolveReport:
+    """Solve, write the results file atomically, and summarize at the initial mean fields."""
+    game = plan.game
+    t0 = time.perf_counter()
+    sol = solve(game, plan.resolution_blue, plan.resolution_red, progress=progress)
+    t1 = time.perf_counter()
+    lower = upper = None
+    trajs: dict[str, list[dict[str, object]]] = {}
+    if game.blue.initial is not None and game.red.initial is not None:
+        mu0, nu0 = game.blue.initial, game.red.initial
+        lower, upper = initial_values(game, sol, mu0, nu0)
+        trajs = {
+            "maxmin": trajectory(game, sol, mu0, nu0, "lower"),
+            "minmax": trajectory(game, sol, mu0, nu0, "upper"),
+        }
+    t2 = time.perf_counter()
+    options = {
+        "resolution_blue": plan.resolution_blue,
+        "resolution_red": plan.resolution_red,
+        "game_path": game.source_path,
+    }
+    timings = {"solve": round(t1 - t0, 4), "summary": round(t2 - t1, 4)}
+    write_solution(sol, game, plan.output, options=options, timings=timings)
+    t3 = time.perf_counter()
+    timings["write"] = round(t3 - t2, 4)
+    return SolveReport(plan, sol, lower, upper, trajs, t3 - t0, timings)
