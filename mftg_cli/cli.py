@@ -100,11 +100,12 @@ def validate(
 _BLUE_HELP = (
     "Blue team strategy: maxmin (the coordinator's max-min policy, default), reply (Blue's reply "
     "in the min-max), uniform, policy:FILE (fixed local policies, see README), best-response "
-    "(exact finite-population best response, when available)."
+    "(exact finite-population best response to Red's strategy, small N)."
 )
 _RED_HELP = (
     "Red team strategy: minmax (the coordinator's min-max policy, default), response (Red's "
-    "reply in the max-min), uniform, policy:FILE, best-response (when available)."
+    "reply in the max-min), uniform, policy:FILE, best-response (exact best response to Blue's "
+    "strategy, small N)."
 )
 
 

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from mftg_cli.errors import ResourceError, UserError
-from mftg_cli.game import CompiledGame, FloatArray, Team
+from mftg_cli.game import CompiledGame, FloatArray, IntArray, Team
 from mftg_cli.rollouts import (
     BLOCK,
     evaluate,
@@ -154,6 +154,37 @@ def test_example2_finite_population_exact_and_mc(tmp_path: Path) -> None:
     assert evaluate(g, None, n1, n2, b, stay, exact=True).mean == pytest.approx(-0.6)
 
 
+class AllocationStrategy(Strategy):
+    """Paper, Numerical Example 2: the non-identical deterministic Blue strategy (agents 1, 2
+    use u1, agent 3 uses u2), played as a count allocation: k[x1] = (2, 1) at t = 0."""
+
+    allocation = True
+    name = "two-stay-one-moves"
+
+    def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
+        raise AssertionError("an allocation strategy is played by its counts")
+
+    def allocate_batch(self, t: int, blue_counts: IntArray, red_counts: IntArray) -> IntArray:
+        out = np.zeros((blue_counts.shape[0], 2, 2), dtype=np.int64)
+        out[:, :, 0] = blue_counts  # everybody stays ...
+        if t == 0:  # ... except one agent at x1 at t = 0
+            out[:, 0] = [blue_counts[0, 0] - 1, 1]
+        return out
+
+
+def test_example2_non_identical_blue_allocation(tmp_path: Path) -> None:
+    """Paper: mu^3_1 = [2/3, 1/3] surely, Red's transition probability 0.016 and
+    J^{3*} = -nu0(y1) - 0.016 nu0(y2); here leak(2/3) = 10 (2/3 - c)^2 exactly."""
+    g = example2_game()
+    r_ = f"policy:{write(tmp_path, 'r.yaml', EX2_RED)}"
+    leak = 10 * (2 / 3 - C) ** 2
+    assert round(leak, 3) == 0.016
+    ex = evaluate(g, None, 3, 5, AllocationStrategy(), r_, exact=True)
+    assert ex.mean == pytest.approx(-0.6 - leak * 0.4, abs=1e-12)
+    mc = evaluate(g, None, 3, 5, AllocationStrategy(), r_, episodes=20_000, seed=2)
+    assert abs(mc.mean - ex.mean) < 4 * mc.stderr
+
+
 # --------------------------------------------------------------------------- MC versus exact
 class SmoothStrategy(Strategy):
     """A state-dependent strategy (policy varies with mu, nu and t): exercises the grouping of
@@ -221,10 +252,10 @@ def test_exact_mode_matches_brute_force_over_agents() -> None:
 def test_same_seed_same_numbers_and_blocks() -> None:
     g = random_game(4, horizon=3)
     blue = SmoothStrategy("blue", g.blue, 0)
-    kw = {"episodes": BLOCK + 123}
-    a = evaluate(g, None, 50, 70, blue, "uniform", seed=5, **kw)
-    b = evaluate(g, None, 50, 70, SmoothStrategy("blue", g.blue, 0), "uniform", seed=5, **kw)
-    c = evaluate(g, None, 50, 70, blue, "uniform", seed=6, **kw)
+    e = BLOCK + 123  # two blocks, the second partial
+    a = evaluate(g, None, 50, 70, blue, "uniform", seed=5, episodes=e)
+    b = evaluate(g, None, 50, 70, SmoothStrategy("blue", g.blue, 0), "uniform", seed=5, episodes=e)
+    c = evaluate(g, None, 50, 70, blue, "uniform", seed=6, episodes=e)
     assert (a.mean, a.stderr) == (b.mean, b.stderr)
     assert a.mean != c.mean
 
@@ -279,6 +310,7 @@ def test_coordinator_strategies_use_one_step_and_cache() -> None:
     assert {k for _, k in fake.calls} == {"lower", "upper"}  # upper only for upper_value at t=0
     assert fake.calls.count((0, "upper")) == 1
     assert len(fake.calls) == r.one_step_calls <= 1 + 1 + 5 * 5  # t=0 lower+upper, t=1 pairs
+    assert r.lower_value is not None
     assert r.lower_value == pytest.approx(float(g.reward(0, mu0[None], r.nu0[None])[0]))
     assert r.upper_value == pytest.approx(r.lower_value + 0.1)
     assert r.gap == pytest.approx(r.mean - r.lower_value)
