@@ -1,13 +1,10 @@
 """`mftg evaluate` through the command line (typer's CliRunner on mftg_cli.cli.app).
 
-Games come from games/*.yaml and are solved at a low resolution; the results file is written
-with mftg_cli.results_file when it exists (else the CLI's reader is replaced by the in-memory
-solution, so these tests ran before the results file did).
+Games come from games/*.yaml, solved at a low resolution and written as results files.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -18,32 +15,24 @@ from typer.testing import CliRunner
 
 from mftg_cli import cli
 from mftg_cli.compile import load_game
+from mftg_cli.results_file import write_solution
 from mftg_cli.solver import solve
-from tests.test_rollouts import EX2_BLUE, EX2_J, EX2_RED
+from tests.test_rollouts import EX2_BLUE, EX2_J, EX2_RED, C
 
 GAMES = Path(__file__).resolve().parent.parent / "games"
-HAVE_RESULTS_FILE = importlib.util.find_spec("mftg_cli.results_file") is not None
 
 runner = CliRunner()
 Solved = Callable[[str, int], Path]
 
 
 @pytest.fixture
-def solved(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Solved:
+def solved(tmp_path: Path) -> Solved:
     """``solved(game_name, R) -> results path`` for games/<game_name>.yaml solved at R."""
-    memory: dict[str, tuple[object, object]] = {}
 
     def make(name: str, R: int) -> Path:
         game = load_game(GAMES / f"{name}.yaml")
-        sol = solve(game, R, R)
         path = tmp_path / f"{name}-{R}.h5"
-        if HAVE_RESULTS_FILE:
-            from mftg_cli.results_file import write_solution
-
-            write_solution(sol, game, path)
-        else:
-            memory[str(path)] = (sol, game)
-            monkeypatch.setattr(cli, "_read_result", lambda p: memory[str(p)])
+        write_solution(solve(game, R, R), game, path)
         return path
 
     return make
@@ -95,6 +84,20 @@ def test_example2_finite_population(solved: Solved, tmp_path: Path) -> None:
     # the coordinator value at mu0 = [1, 0], nu0 = [0.6, 0.4] is -nu0(y1) (paper), on the grid
     assert d["lower_value"] == pytest.approx(-0.6, abs=0.02)
     assert d["upper_value"] == pytest.approx(-0.6, abs=0.02)
+
+
+def test_example2_against_reds_best_response(solved: Solved, tmp_path: Path) -> None:
+    """Red's exact best response to Blue's identical mixed policy is the dominant v2 at y2:
+    J = -nu0(y1) - 0.518 nu0(y2); Blue's best response to Red's minmax is the paper's
+    non-identical deterministic strategy, J^{3*} = -nu0(y1) - 0.016 nu0(y2)."""
+    res = solved("example2", 20)
+    b = write(tmp_path, "b.yaml", EX2_BLUE)
+    d = run_json(res, "--n", 8, "--blue", f"policy:{b}", "--red", "best-response", "--exact")
+    assert d["mean"] == pytest.approx(EX2_J, abs=1e-9)
+    mc = run_json(res, "--n", 8, "--blue", f"policy:{b}", "--red", "best-response")
+    assert abs(mc["mean"] - EX2_J) < 4 * mc["stderr"]
+    d = run_json(res, "--n", 8, "--blue", "best-response", "--exact")
+    assert d["mean"] == pytest.approx(-0.6 - 10 * (2 / 3 - C) ** 2 * 0.4, abs=1e-9)
 
 
 def test_default_strategies_monte_carlo_matches_exact(solved: Solved) -> None:
@@ -162,3 +165,8 @@ def test_bad_policy_file_exit_2(solved: Solved, tmp_path: Path) -> None:
     assert all(line.startswith(str(pol)) for line in err.strip().splitlines())
     code, _, err = run(res, "--n", 4, "--red", f"policy:{tmp_path / 'none.yaml'}")
     assert code == 2 and "cannot read policy file" in err and "Traceback" not in err
+
+
+def test_missing_results_file(tmp_path: Path) -> None:
+    code, out, err = run(tmp_path / "none.h5", "--n", 4)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err + out
