@@ -17,6 +17,16 @@ anyone else, so an agent at ``s`` lands at ``s'`` with probability
 a sum over ``s`` of independent ``Multinomial(k_s, q[s])`` vectors. Sampling the action counts
 per state and then the next-state counts per (state, action) has exactly the same law; drawing
 from ``q`` directly is cheaper (one multinomial per state instead of one per state and action).
+A team played by a count *allocation* ``k[s, a]`` (how many agents at ``s`` take ``a``, e.g. a
+centralized best response) moves as ``sum_{s,a} Multinomial(k[s, a], f(.|s, a))``. Both are
+sums of independent multinomials: :func:`sum_multinomials_pmf` gives the exact law,
+:func:`sample_sum_multinomials` draws from it.
+
+API: :func:`n_count_states`, :func:`enumerate_counts`, :func:`count_index`,
+:func:`round_to_counts`, :func:`next_state_probs`, :func:`sample_next_counts`,
+:func:`sample_action_counts`, :func:`sample_sum_multinomials`, :func:`multinomial_pmf`,
+:func:`convolve_counts`, :func:`sum_multinomials_pmf`, :func:`transition_pmf`,
+:func:`allocation_pmf`.
 """
 
 from __future__ import annotations

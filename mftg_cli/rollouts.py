@@ -11,7 +11,9 @@ Monte Carlo. Episodes run in blocks of :data:`BLOCK` (fixed), block ``b`` drawin
 a multinomial of where its agents land, so its cost does not depend on ``N``; the strategies and
 kernels are evaluated once per distinct ``(k, l)`` of the block (and the coordinator strategies
 once per ``(t, k, l)`` of the whole run, see :class:`mftg_cli.strategies.StepCache`). The
-numbers depend only on ``(game, strategies, N1, N2, initial counts, episodes, seed)``.
+numbers depend only on ``(game, strategies, N1, N2, initial counts, episodes, seed)``: the block
+is the only batch, and its size is fixed. ``spawn`` children are indexed, so the complete blocks
+of a run with more episodes repeat those of a run with fewer.
 
 Exact mode propagates the law of ``(k_t, l_t)`` over the ``C(N1+|X|-1, |X|-1) *
 C(N2+|Y|-1, |Y|-1)`` joint count vectors; it refuses (:class:`ResourceError`) above

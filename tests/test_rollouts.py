@@ -22,6 +22,7 @@ from mftg_cli.rollouts import (
     evaluate,
     exact_cost,
     parse_distribution,
+    simulate,
     split_population,
 )
 from mftg_cli.solution import Solution
@@ -258,6 +259,15 @@ def test_same_seed_same_numbers_and_blocks() -> None:
     c = evaluate(g, None, 50, 70, blue, "uniform", seed=6, episodes=e)
     assert (a.mean, a.stderr) == (b.mean, b.stderr)
     assert a.mean != c.mean
+
+
+def test_more_episodes_extend_the_complete_blocks() -> None:
+    g = random_game(6, horizon=2)
+    blue, red = SmoothStrategy("blue", g.blue, 3), SmoothStrategy("red", g.red, 4)
+    k0, l0 = np.array([3, 4]), np.array([5, 1])
+    short = simulate(g, blue, red, k0, l0, BLOCK, seed=9)
+    long = simulate(g, blue, red, k0, l0, 2 * BLOCK + 10, seed=9)
+    np.testing.assert_array_equal(short, long[:BLOCK])
 
 
 def test_cost_independent_of_population_size() -> None:
