@@ -62,8 +62,11 @@ BoolArray = NDArray[np.bool_]
 ComplexArray = NDArray[np.complex128]
 
 SIDES = ("blue", "red")
-#: Default cap on joint count states (own x opponent count vectors) of an exact best response.
-DEFAULT_MAX_STATES = 250_000
+#: Default cap on the joint count states reachable at one decision time ``t < T``: the deployed
+#: strategy is evaluated at each (one ``solver.one_step`` per state for coordinator strategies).
+DEFAULT_MAX_STATES = 20_000
+#: Cap on the points of the joint count lattice (value tables and their FFT are that large).
+MAX_LATTICE = 10_000_000
 #: Default cap on the estimated complex multiply-adds of the allocation search.
 DEFAULT_MAX_WORK = 4e10
 #: Elements per temporary block (complex) when batching joint states.
@@ -342,7 +345,10 @@ def best_response(
     :class:`Solution` (then Blue deploys ``maxmin`` against a Red response, Red ``minmax``).
     ``n1, n2``: Blue and Red agents. ``blue0: (X,)``, ``red0: (Y,)``: counts at ``t0`` (default:
     the teams' initial mean fields rounded by largest remainder). Raises :class:`ResourceError`
-    when the joint count states exceed ``max_states`` or the estimated work exceeds ``max_work``.
+    when more than ``max_states`` joint count states are reachable at some decision time
+    ``t < T``, when the estimated work exceeds ``max_work`` complex multiply-adds, or when the
+    joint count lattice exceeds :data:`MAX_LATTICE` points. These checks come before the deployed
+    strategy is evaluated at a step, so a refusal costs little.
     """
     t_start = time.perf_counter()
     if side not in SIDES:
@@ -357,10 +363,11 @@ def best_response(
     n_own, n_opp = (n1, n2) if side == "blue" else (n2, n1)
     own0, opp0 = (blue_c, red_c) if side == "blue" else (red_c, blue_c)
     est = estimate_size(game, side, n1, n2)
-    if est.joint_states > max_states:
+    lattice = _lattice_size(n_own, own.n_states) * _lattice_size(n_opp, opp.n_states)
+    if lattice > MAX_LATTICE:
         raise ResourceError(
-            f"best response ({side}, N1={n1}, N2={n2}): {est.joint_states} joint count states "
-            f"exceed the limit {max_states}"
+            f"best response ({side}, N1={n1}, N2={n2}): the joint count lattice has {lattice:,} "
+            f"points, above {MAX_LATTICE:,} (memory)"
         )
     T = game.horizon
     L_own, L_opp = _lattice(n_own, own.n_states), _lattice(n_opp, opp.n_states)
@@ -382,6 +389,11 @@ def best_response(
     work = 0.0
     for t in range(t0, T):
         i_opp, i_own = reach[-1]
+        if i_opp.size > max_states:
+            raise ResourceError(
+                f"best response ({side}, N1={n1}, N2={n2}): {i_opp.size:,} joint count states "
+                f"reachable at t={t} exceed the limit {max_states:,}"
+            )
         mu, nu = pairs(i_opp, i_own)
         K_own = game.kernel(own, t, mu, nu)  # (B, S, A, S)
         rep = _merge_actions(K_own, own.available)

@@ -337,8 +337,10 @@ def test_estimate_size_example1_n40() -> None:
 
 def test_limits_raise_resource_error() -> None:
     game = example2()
-    with pytest.raises(ResourceError, match="joint count states"):
-        best_response(game, paper_blue(), "red", 30, 50, max_states=100)
+    # Example 2: Red is frozen at t=0, so only 31 joint states are reachable at t=1
+    assert best_response(game, paper_blue(), "red", 30, 50, max_states=31).reachable[:2] == [1, 31]
+    with pytest.raises(ResourceError, match="reachable at t=1"):
+        best_response(game, paper_blue(), "red", 30, 50, max_states=30)
     with pytest.raises(ResourceError, match="operations"):
         best_response(game, paper_blue(), "blue", 30, 50, max_work=10.0)
     with pytest.raises(UserError):

@@ -1,0 +1,428 @@
+"""The suboptimality-versus-N study (paper, "Performance Guarantees", Theorem: the coordinator's
+identical team strategy is ``O(1/sqrt(min(N1, N2)))``-optimal in the finite game).
+
+For each total population ``N`` (``N1 = round(rho N)``, ``N2 = N - N1``) the deployed team plays
+its coordination strategy and meets several opponents:
+
+- Blue's side: Blue plays ``maxmin``; Red plays ``minmax``, ``response`` and ``best-response``
+  (the exact finite-population best response, :mod:`mftg_cli.best_response`). The lowest value
+  is Blue's worst case and ``gap = reference - worst`` its shortfall, ``reference`` being the
+  coordinator's lower value at that ``N``'s initial empirical pair.
+- Red's side (mirror): Red plays ``minmax`` against Blue's ``maxmin``, ``reply`` and
+  ``best-response``; ``gap = best - reference`` with the upper value as reference.
+
+The reference is taken at the rounded initial counts ``(k0 / N1, l0 / N2)`` so that rounding the
+initial mean fields (an ``O(1/N)`` effect unrelated to the policies) is not counted as a gap; it
+equals the study's ``lower_value`` / ``upper_value`` (at the game's initial mean fields) whenever
+those are on the ``1/N1``, ``1/N2`` grids. Values are exact (rollouts' exact mode, and the best
+response's DP) when the joint count states are at most ``exact_up_to``; else the rollouts use
+Monte Carlo and the best response is skipped (the row says why). The rate is the least-squares
+slope of ``log|gap|`` against ``log min(N1, N2)``, with its standard error.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import rollouts
+from .best_response import DEFAULT_MAX_WORK, best_response
+from .counts import n_count_states, round_to_counts
+from .errors import ResourceError, UserError
+from .game import CompiledGame, Team
+from .solution import Solution
+from .strategies import StepCache, StepFn, Strategy, make_strategy
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+DEFAULT_NS = (8, 16, 40, 80, 160, 400, 800)
+DEFAULT_EPISODES = rollouts.DEFAULT_EPISODES
+#: Exact values up to this many joint count states (rollouts' exact mode, best response).
+DEFAULT_EXACT_UP_TO = rollouts.DEFAULT_MAX_STATES
+#: The paper's rate: the gap is O(min(N1, N2) ** -0.5).
+PAPER_RATE = -0.5
+DEPLOYED = {"blue": "maxmin", "red": "minmax"}
+OPPONENTS = {
+    "blue": ("minmax", "response", "best-response"),
+    "red": ("maxmin", "reply", "best-response"),
+}
+SIDE_CHOICES = ("blue", "red", "both")
+
+#: ``progress(done, total, label)`` after each opponent evaluated.
+Progress = Callable[[int, int, str], None]
+
+
+@dataclass
+class OpponentValue:
+    """One deployed-team-versus-opponent value; ``value`` is None when ``skipped`` says why."""
+
+    opponent: str
+    value: float | None
+    stderr: float
+    exact: bool
+    seconds: float
+    skipped: str | None = None
+
+
+@dataclass
+class GapRow:
+    """One ``N`` and side. ``value``: the deployed team's worst value (attained by ``opponent``),
+    ``stderr`` its standard error (0 when exact), ``gap`` its shortfall from ``reference``."""
+
+    side: str
+    n: int
+    n1: int
+    n2: int
+    reference: float
+    value: float
+    stderr: float
+    gap: float
+    opponent: str
+    results: list[OpponentValue]
+
+    @property
+    def values(self) -> dict[str, float]:
+        return {r.opponent: r.value for r in self.results if r.value is not None}
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "side": self.side,
+            "n": self.n,
+            "n1": self.n1,
+            "n2": self.n2,
+            "value": self.value,
+            "stderr": self.stderr,
+            "gap": self.gap,
+            "opponent": self.opponent,
+            "values": self.values,
+            "stderrs": {r.opponent: r.stderr for r in self.results if r.value is not None},
+            "exact": {r.opponent: r.exact for r in self.results if r.value is not None},
+            "skipped": {r.opponent: r.skipped for r in self.results if r.skipped is not None},
+            "reference": self.reference,
+        }
+
+
+@dataclass
+class GapReport:
+    """The whole study; ``slope``/``red_slope`` are fitted on the rows of each side."""
+
+    lower_value: float
+    upper_value: float
+    rows: list[GapRow]
+    sides: tuple[str, ...]
+    slopes: dict[str, tuple[float | None, float | None]]
+    options: dict[str, object] = field(default_factory=dict)
+    seconds: float = 0.0
+
+    def side_rows(self, side: str) -> list[GapRow]:
+        return [r for r in self.rows if r.side == side]
+
+    def to_json(self) -> dict[str, object]:
+        main = "blue" if "blue" in self.sides else "red"
+        slope, se = self.slopes[main]
+        out: dict[str, object] = {
+            "lower_value": self.lower_value,
+            "upper_value": self.upper_value,
+            "rows": [r.to_json() for r in self.rows],
+            "slope": slope,
+            "slope_stderr": se,
+        }
+        if "red" in self.sides:
+            out["red_slope"], out["red_slope_stderr"] = self.slopes["red"]
+        out["paper_rate"] = PAPER_RATE
+        out["options"] = self.options
+        out["seconds"] = self.seconds
+        return out
+
+
+# --------------------------------------------------------------------------- the study
+def fit_slope(x: Sequence[float], y: Sequence[float]) -> tuple[float | None, float | None]:
+    """Least-squares slope of ``log y`` on ``log x`` and its standard error.
+
+    Points with ``y`` zero or not finite are left out; None when fewer than two points remain
+    (the standard error needs three).
+    """
+    xs = np.asarray(x, dtype=np.float64)
+    ys = np.abs(np.asarray(y, dtype=np.float64))
+    ok = np.isfinite(ys) & (ys > 0) & (xs > 0)
+    lx, ly = np.log(xs[ok]), np.log(ys[ok])
+    if lx.size < 2 or np.ptp(lx) == 0:
+        return None, None
+    dx = lx - lx.mean()
+    sxx = float(dx @ dx)
+    slope = float(dx @ (ly - ly.mean()) / sxx)
+    if lx.size < 3:
+        return slope, None
+    resid = ly - ly.mean() - slope * dx
+    return slope, math.sqrt(float(resid @ resid) / (lx.size - 2) / sxx)
+
+
+def _initial(team: Team, given: FloatArray | None) -> FloatArray:
+    if given is not None:
+        return np.asarray(given, dtype=np.float64)
+    if team.initial is None:
+        raise UserError(f"gap: the game has no {team.name}.initial mean field")
+    return np.asarray(team.initial, dtype=np.float64)
+
+
+def gap_study(
+    game: CompiledGame,
+    solution: Solution,
+    ns: Sequence[int] = DEFAULT_NS,
+    episodes: int = DEFAULT_EPISODES,
+    seed: int = 0,
+    side: str = "blue",
+    exact_up_to: int = DEFAULT_EXACT_UP_TO,
+    mu0: FloatArray | None = None,
+    nu0: FloatArray | None = None,
+    *,
+    max_work: float = DEFAULT_MAX_WORK,
+    progress: Progress | None = None,
+    step_fn: StepFn | None = None,
+) -> GapReport:
+    """Run the study for total populations ``ns`` (see the module docstring).
+
+    ``side``: ``"blue"``, ``"red"`` or ``"both"``. ``mu0: (X,)``, ``nu0: (Y,)``: initial mean
+    fields (default: the game's). ``step_fn`` replaces ``solver.one_step`` (tests). Monte Carlo
+    values use ``episodes`` episodes and ``seed`` for every evaluation.
+    """
+    start = time.perf_counter()
+    if side not in SIDE_CHOICES:
+        raise UserError(f"--side: must be blue, red or both, not {side!r}")
+    if not ns:
+        raise UserError("--n: give at least one population size")
+    if episodes < 2:
+        raise UserError(f"--episodes: must be at least 2, not {episodes}")
+    if exact_up_to < 0:
+        raise UserError(f"--exact-up-to: must be >= 0, not {exact_up_to}")
+    sides = ("blue", "red") if side == "both" else (side,)
+    p_mu, p_nu = _initial(game.blue, mu0), _initial(game.red, nu0)
+    cache = StepCache(game, solution, step_fn)
+    lower = float(cache.get(0, "lower", p_mu, p_nu).value)
+    upper = float(cache.get(0, "upper", p_mu, p_nu).value)
+    splits = [rollouts.split_population(game.rho, int(n)) for n in ns]
+    total = len(ns) * sum(len(OPPONENTS[s]) for s in sides)
+    done = 0
+    rows: list[GapRow] = []
+    for s in sides:
+        other = "red" if s == "blue" else "blue"
+        deployed = make_strategy(DEPLOYED[s], s, game, solution, cache=cache)
+        for n, (n1, n2) in zip(ns, splits, strict=True):
+            k0, l0 = round_to_counts(p_mu, n1), round_to_counts(p_nu, n2)
+            kind = "lower" if s == "blue" else "upper"
+            reference = float(cache.get(0, kind, k0 / n1, l0 / n2).value)
+            results = []
+            for opp in OPPONENTS[s]:
+                results.append(
+                    _one(game, solution, cache, s, other, deployed, opp, n1, n2, k0, l0,
+                         episodes, seed, exact_up_to, max_work)
+                )  # fmt: skip
+                done += 1
+                if progress is not None:
+                    progress(done, total, f"{s} N={n} vs {opp}")
+            rows.append(_row(s, int(n), n1, n2, reference, results))
+    slopes = {
+        s: fit_slope([min(r.n1, r.n2) for r in rows if r.side == s],
+                     [r.gap for r in rows if r.side == s])
+        for s in sides
+    }  # fmt: skip
+    options: dict[str, object] = {
+        "n": [int(n) for n in ns],
+        "episodes": episodes,
+        "seed": seed,
+        "side": side,
+        "exact_up_to": exact_up_to,
+    }
+    return GapReport(
+        lower, upper, rows, sides, slopes, options, seconds=time.perf_counter() - start
+    )
+
+
+def _one(
+    game: CompiledGame,
+    solution: Solution,
+    cache: StepCache,
+    side: str,
+    other: str,
+    deployed: Strategy,
+    opp: str,
+    n1: int,
+    n2: int,
+    k0: IntArray,
+    l0: IntArray,
+    episodes: int,
+    seed: int,
+    exact_up_to: int,
+    max_work: float,
+) -> OpponentValue:
+    t0 = time.perf_counter()
+    if opp == "best-response":
+        try:
+            br = best_response(
+                game, deployed, other, n1, n2, k0, l0, exact_up_to, max_work=max_work
+            )
+        except ResourceError as e:
+            return OpponentValue(opp, None, 0.0, False, time.perf_counter() - t0, str(e))
+        return OpponentValue(opp, br.value, 0.0, True, time.perf_counter() - t0)
+    strat = make_strategy(opp, other, game, solution, cache=cache)
+    blue, red = (deployed, strat) if side == "blue" else (strat, deployed)
+    states = n_count_states(n1, game.blue.n_states) * n_count_states(n2, game.red.n_states)
+    exact = states <= exact_up_to
+    res = rollouts.evaluate(
+        game, solution, n1, n2, blue, red, episodes, seed, exact,
+        k0 / n1, l0 / n2, max_states=max(exact_up_to, 1),
+    )  # fmt: skip
+    return OpponentValue(opp, res.mean, res.stderr, res.exact, time.perf_counter() - t0)
+
+
+def _row(
+    side: str, n: int, n1: int, n2: int, reference: float, results: list[OpponentValue]
+) -> GapRow:
+    have = [r for r in results if r.value is not None]
+    certified = [r for r in have if r.opponent == "best-response"]
+    if certified:
+        # The best response is exact and optimizes over a superset of the other opponents, so it
+        # *is* the worst case; a Monte Carlo value beyond it is sampling noise.
+        worst = certified[0]
+    else:
+        pick = min if side == "blue" else max
+        worst = pick(have, key=lambda r: float(r.value))  # type: ignore[arg-type]
+    assert worst.value is not None
+    gap = reference - worst.value if side == "blue" else worst.value - reference
+    return GapRow(side, n, n1, n2, reference, worst.value, worst.stderr, gap, worst.opponent,
+                  results)  # fmt: skip
+
+
+# --------------------------------------------------------------------------- outputs
+def check_output_path(path: Path, option: str) -> None:
+    """Refuse (:class:`UserError`) an output whose folder is missing or not writable."""
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise UserError(f"{option}: {path} is a directory")
+    if not parent.is_dir():
+        raise UserError(f"{option}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise UserError(f"{option}: folder {parent} is not writable")
+
+
+def _atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
+    """Run ``write(tmp)`` on a temporary file beside ``path``, then rename it onto ``path``."""
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    fd, name = tempfile.mkstemp(dir=parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def csv_rows(report: GapReport) -> list[dict[str, object]]:
+    """The table as flat rows: fixed columns, then ``<opponent>`` and ``<opponent>_stderr``."""
+    out = []
+    for r in report.rows:
+        row: dict[str, object] = {
+            "side": r.side, "n": r.n, "n1": r.n1, "n2": r.n2, "opponent": r.opponent,
+            "value": r.value, "stderr": r.stderr, "gap": r.gap, "reference": r.reference,
+        }  # fmt: skip
+        for o in r.results:
+            row[o.opponent] = "" if o.value is None else o.value
+            row[f"{o.opponent}_stderr"] = "" if o.value is None else o.stderr
+        out.append(row)
+    return out
+
+
+def write_csv(report: GapReport, path: Path) -> Path:
+    """Write the table as CSV, atomically."""
+    rows = csv_rows(report)
+    fields: list[str] = []
+    for row in rows:
+        fields += [k for k in row if k not in fields]
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", newline="", encoding="utf-8") as f:
+            w = csv.DictWriter(f, fieldnames=fields, restval="")
+            w.writeheader()
+            w.writerows(rows)
+
+    return _atomic_write(path, write)
+
+
+def write_plot(report: GapReport, path: Path) -> Path:
+    """PNG: ``|gap|`` against ``N`` on log-log axes with standard-error bars and an
+    ``N^-1/2`` reference line through the first point of each side. Written atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.0, 4.2))
+    colors = {"blue": "tab:blue", "red": "tab:red"}
+    for side in report.sides:
+        rows = [r for r in report.side_rows(side) if r.gap != 0 and math.isfinite(r.gap)]
+        if not rows:
+            continue
+        n = np.array([r.n for r in rows], dtype=np.float64)
+        g = np.abs(np.array([r.gap for r in rows]))
+        se = np.array([r.stderr for r in rows])
+        slope, slope_se = report.slopes[side]
+        label = f"{side}: |gap|"
+        if slope is not None:
+            label += f", slope {slope:.2f}" + (f" ± {slope_se:.2f}" if slope_se else "")
+        ax.errorbar(n, g, yerr=np.minimum(se, 0.999 * g), fmt="o-", color=colors[side],
+                    capsize=3, label=label)  # fmt: skip
+        ref = g[0] * (n / n[0]) ** PAPER_RATE
+        ax.plot(n, ref, "--", color=colors[side], alpha=0.5, label=f"{side}: N^-1/2 reference")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("N (total agents)")
+    ax.set_ylabel("|gap|")
+    ax.set_title("Suboptimality gap of the coordinator strategies")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+
+    def write(tmp: Path) -> None:
+        fig.savefig(tmp, format="png", dpi=120)
+
+    try:
+        return _atomic_write(path, write)
+    finally:
+        plt.close(fig)
+
+
+def parse_ns(text: str) -> list[int]:
+    """``"8,16,40"`` -> ``[8, 16, 40]``; a :class:`UserError` naming ``--n`` otherwise."""
+    out = []
+    for part in [p.strip() for p in text.split(",")]:
+        if not part:
+            continue
+        try:
+            v = int(part)
+        except ValueError:
+            raise UserError(
+                f"--n: {part!r} is not a whole number (expected e.g. 8,16,40)"
+            ) from None
+        if v <= 0:
+            raise UserError(f"--n: {v} must be a positive number of agents")
+        out.append(v)
+    if not out:
+        raise UserError("--n: give at least one population size, e.g. 8,16,40")
+    if len(set(out)) != len(out):
+        raise UserError(f"--n: {text!r} repeats a population size")
+    return out
