@@ -126,9 +126,8 @@ def evaluate(
     n2: Annotated[int | None, typer.Option("--n2", help="Red agents (with --n1).")] = None,
     blue: Annotated[str, typer.Option("--blue", help=_BLUE_HELP)] = "maxmin",
     red: Annotated[str, typer.Option("--red", help=_RED_HELP)] = "minmax",
-    episodes: Annotated[
-        int, typer.Option("--episodes", help="Monte Carlo episodes.")
-    ] = 10_000,
+    # the defaults are rollouts.DEFAULT_EPISODES / DEFAULT_MAX_STATES (tests check they agree)
+    episodes: Annotated[int, typer.Option("--episodes", help="Monte Carlo episodes.")] = 10_000,
     seed: Annotated[int, typer.Option("--seed", help="Random seed (same seed, same numbers).")] = 0,
     exact: Annotated[
         bool, typer.Option("--exact", help="Exact expectation over count vectors (small N).")
@@ -227,7 +226,6 @@ def _evaluate_table(res: object) -> object:
     t.add_row("mean - lower", num(res.gap))
     t.add_row("time", f"{res.seconds:.2f} s")
     return t
-
 
 
 # --------------------------------------------------------------------------- gap

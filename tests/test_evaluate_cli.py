@@ -16,6 +16,7 @@ from typer.testing import CliRunner
 from mftg_cli import cli
 from mftg_cli.compile import load_game
 from mftg_cli.results_file import write_solution
+from mftg_cli.rollouts import DEFAULT_EPISODES, DEFAULT_MAX_STATES
 from mftg_cli.solver import solve
 from tests.test_rollouts import EX2_BLUE, EX2_J, EX2_RED, C
 
@@ -67,7 +68,8 @@ def test_two_node_example(solved: Solved, tmp_path: Path) -> None:
     assert d["ci95"] == [d["mean"], d["mean"]]
     assert d["mu0"] == {"x1": 1.0, "x2": 0.0} and d["nu0"] == {"y1": 0.5, "y2": 0.5}
     mc = run_json(res, "--n1", 2, "--n2", 2, "--blue", f"policy:{pol}", "--red", "uniform")
-    assert mc["episodes"] == 10_000 and mc["seed"] == 0 and mc["exact"] is False
+    assert mc["episodes"] == DEFAULT_EPISODES == 10_000 and mc["seed"] == 0
+    assert mc["exact"] is False
     assert abs(mc["mean"] - 0.625) < 4 * mc["stderr"]
 
 
@@ -143,6 +145,7 @@ def test_required_json_keys(solved: Solved) -> None:
         (["--n", "4", "--nu0", "y1:1"], "--nu0: 'y1:1': expected STATE=P"),
         (["--n", "4", "--episodes", "1"], "--episodes: must be at least 2"),
         (["--n", "400", "--exact", "--max-states", "100"], "above --max-states 100"),
+        (["--n", "300", "--exact"], f"above --max-states {DEFAULT_MAX_STATES:,}"),
         (["--n", "4", "--blue", "policy:"], "--blue: policy needs an argument"),
     ],
 )
