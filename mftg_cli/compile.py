@@ -266,15 +266,18 @@ def _not_finite(
             done.add(entry.loc)
             # Name the culprit define too: the message must lead to the line to fix.
             via = sorted(
-                n for n in entry.expr.defines
+                n
+                for n in entry.expr.defines
                 if not np.isfinite(np.broadcast_to(np.asarray(values[n], dtype=float), v.shape)[b])
             )
             note = f" (define {', '.join(via)} is not finite there)" if via else ""
-            out.append((
-                entry.loc,
-                f"expression {quote(entry.expr.source)} is {v[b]} at t={t}, "
-                f"mu={_fmt(mu[b])}, nu={_fmt(nu[b])}{note}",
-            ))
+            out.append(
+                (
+                    entry.loc,
+                    f"expression {quote(entry.expr.source)} is {v[b]} at t={t}, "
+                    f"mu={_fmt(mu[b])}, nu={_fmt(nu[b])}{note}",
+                )
+            )
     return out
 
 

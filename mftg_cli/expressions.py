@@ -306,10 +306,12 @@ class _Builder:
         return compare
 
     def _call(self, n: ast.Call) -> Node:
-        if not isinstance(n.func, ast.Name) or n.func.id not in FUNCTIONS:
-            callee = n.func.id if isinstance(n.func, ast.Name) else ast.unparse(n.func)
+        if not isinstance(n.func, ast.Name):
+            self.visit(n.func)  # refuses what is being called (attribute, lambda, ...)
+            raise self.fail("only the listed functions may be called")
+        if n.func.id not in FUNCTIONS:
             raise self.fail(
-                f"calling '{callee}' is not allowed (functions: {', '.join(FUNCTIONS)})"
+                f"calling '{n.func.id}' is not allowed (functions: {', '.join(FUNCTIONS)})"
             )
         name = n.func.id
         if n.keywords:

@@ -42,7 +42,8 @@ _NAME = re.compile(r"[A-Za-z0-9_.-]+")
 def _identifier(v: str) -> str:
     if not _IDENT.fullmatch(v):
         raise PydanticCustomError(
-            "identifier", "{v} is not a name (letters, digits and _, not starting with a digit)",
+            "identifier",
+            "{v} is not a name (letters, digits and _, not starting with a digit)",
             {"v": repr(v)},
         )
     if keyword.iskeyword(v):
@@ -73,7 +74,8 @@ def _reward(v: object) -> object:
         return v
     if isinstance(v, bool) or not isinstance(v, str | int | float):
         raise PydanticCustomError(
-            "reward", "should be an expression or a map from time step to expression (got {got})",
+            "reward",
+            "should be an expression or a map from time step to expression (got {got})",
             {"got": _show(v)},
         )
     return {"default": v}
@@ -85,7 +87,8 @@ def _resolution(v: object) -> object:
     if isinstance(v, int) and not isinstance(v, bool) and v >= 1:
         return {"blue": v, "red": v}
     raise PydanticCustomError(
-        "resolution", "should be a positive integer or {blue: R1, red: R2} (got {got})",
+        "resolution",
+        "should be a positive integer or {blue: R1, red: R2} (got {got})",
         {"got": _show(v)},
     )
 

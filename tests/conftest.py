@@ -1,0 +1,63 @@
+"""Shared fixtures: the shipped games directory and writing game files into a temporary dir."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+GAMES_DIR = Path(__file__).resolve().parents[1] / "games"
+
+#: A small valid game; tests derive broken variants from it by replacing one fragment.
+BASE_GAME = """\
+name: base
+horizon: 2
+rho: 0.5
+define:
+  adv: "rho*mu[x1] - (1-rho)*nu[y1]"
+blue:
+  states: [x1, x2]
+  actions: [u1, u2]
+  initial: {x1: 0.5, x2: 0.5}
+  kernel:
+    x1:
+      u1: {x1: "0.5*(1 + adv)", x2: "0.5*(1 - adv)"}
+      u2: {x2: 1}
+    x2:
+      u1: {x2: 1}
+red:
+  states: [y1, y2]
+  actions: [v1]
+  initial: {y1: 1, y2: 0}
+  kernel:
+    y1: {v1: {y1: 1}}
+    y2: {v1: {y1: 0.5, y2: 0.5}}
+reward:
+  default: 0
+  2: "mu[x2]"
+"""
+
+
+@pytest.fixture
+def games_dir() -> Path:
+    """``games/`` of the repository."""
+    return GAMES_DIR
+
+
+@pytest.fixture
+def base_game() -> str:
+    """The text of :data:`BASE_GAME`."""
+    return BASE_GAME
+
+
+@pytest.fixture
+def write_game(tmp_path: Path) -> Callable[..., Path]:
+    """``write_game(text, name="game.yaml") -> Path`` in a fresh temporary directory."""
+
+    def write(text: str, name: str = "game.yaml") -> Path:
+        path = tmp_path / name
+        path.write_text(text, encoding="utf-8")
+        return path
+
+    return write
