@@ -25,7 +25,7 @@ from __future__ import annotations
 import csv
 import math
 import os
-import tempfile
+import secrets
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -317,12 +317,13 @@ def check_output_path(path: Path, option: str) -> None:
 
 
 def _atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
-    """Run ``write(tmp)`` on a temporary file beside ``path``, then rename it onto ``path``."""
+    """Run ``write(tmp)`` on a temporary file beside ``path``, then rename it onto ``path``.
+
+    The temporary file is created like any other (the umask applies), so the result has the
+    permissions a plain write would give it.
+    """
     path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
-    fd, name = tempfile.mkstemp(dir=parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    tmp = Path(name)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     try:
         write(tmp)
         os.replace(tmp, path)
