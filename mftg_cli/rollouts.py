@@ -228,6 +228,24 @@ def _movers(
     return sb, pb, sr, pr
 
 
+def _distinct_pairs(K: IntArray, L: IntArray) -> tuple[IntArray, IntArray]:
+    """Distinct rows of ``[K | L]: (E, X + Y)`` and each episode's row: ``(P, X + Y)``, ``(E,)``.
+
+    Rows are coded as one integer (mixed radix ``N + 1`` over all but the last count of each
+    team) when that fits in int64, which is much faster than ``np.unique(axis=0)``.
+    """
+    n1, n2 = int(K[0].sum()), int(L[0].sum())
+    radices = [n1 + 1] * (K.shape[1] - 1) + [n2 + 1] * (L.shape[1] - 1)
+    if math.prod(radices) < 2**62:
+        cols = np.concatenate([K[:, :-1], L[:, :-1]], axis=1)
+        weights = np.cumprod([1, *radices[:-1]], dtype=np.int64)
+        codes = cols @ weights
+        _, first, inv = np.unique(codes, return_index=True, return_inverse=True)
+        return np.concatenate([K, L], axis=1)[first], inv.reshape(-1)
+    uniq, inv = np.unique(np.concatenate([K, L], axis=1), axis=0, return_inverse=True)
+    return uniq, inv.reshape(-1)
+
+
 def simulate_block(
     game: CompiledGame,
     blue: Strategy,
@@ -245,8 +263,7 @@ def simulate_block(
     L = np.broadcast_to(l0, (episodes, l0.shape[0])).copy()  # (E, Y) Red counts
     total = game.reward(0, K / n1, L / n2)
     for t in range(game.horizon):
-        uniq, inv = np.unique(np.concatenate([K, L], axis=1), axis=0, return_inverse=True)
-        inv = inv.reshape(-1)  # episode -> distinct pair
+        uniq, inv = _distinct_pairs(K, L)  # (P, X + Y), episode -> distinct pair
         sb, pb, sr, pr = _movers(game, blue, red, t, uniq[:, :nx], uniq[:, nx:])
         K = sample_sum_multinomials(rng, sb[inv], pb[inv])
         L = sample_sum_multinomials(rng, sr[inv], pr[inv])

@@ -116,67 +116,101 @@ class CachedStep:
 
 
 @dataclass
+class StepRows:
+    """``solver.one_step`` results at ``B`` pairs (the fields of ``solver.StepBatch``)."""
+
+    value: FloatArray  # (B,)
+    blue_target: FloatArray  # (B, X)
+    red_target: FloatArray  # (B, Y)
+    blue_local: FloatArray  # (B, X, U)
+    red_local: FloatArray  # (B, Y, V)
+
+    def take(self, rows: IntArray) -> StepRows:
+        return StepRows(
+            self.value[rows],
+            self.blue_target[rows],
+            self.red_target[rows],
+            self.blue_local[rows],
+            self.red_local[rows],
+        )
+
+    @staticmethod
+    def concat(parts: list[StepRows]) -> StepRows:
+        return StepRows(*(np.concatenate([getattr(p, f) for p in parts]) for f in _STEP_FIELDS))
+
+
+_STEP_FIELDS = ("value", "blue_target", "red_target", "blue_local", "red_local")
+
+
+@dataclass
+class _Table:
+    """The solved pairs of one ``(t, kind)``: row ``index[key]`` of ``rows``."""
+
+    index: dict[bytes, int] = field(default_factory=dict)
+    rows: StepRows | None = None
+
+
+@dataclass
 class StepCache:
     """``solver.one_step`` results per ``(t, kind, mu, nu)`` for one game and solution.
 
     Missing pairs of a batch are solved together by ``solver.one_step_batch``. ``step_fn``, when
     given, replaces it by a per-pair function with ``one_step``'s signature (tests). ``calls``
-    counts the one-step problems actually solved.
+    counts the one-step problems actually solved. A pair's key is the bytes of ``(mu, nu)``, so
+    callers should compute empirical distributions the same way (``counts / N``).
     """
 
     game: CompiledGame
     solution: Solution
     step_fn: StepFn | None = None
-    steps: dict[tuple[int, str, bytes, bytes], CachedStep] = field(default_factory=dict)
+    tables: dict[tuple[int, str], _Table] = field(default_factory=dict)
     calls: int = 0
 
     def get(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> CachedStep:
         """One pair: ``mu: (X,)``, ``nu: (Y,)``."""
         mu = np.asarray(mu, dtype=np.float64)
         nu = np.asarray(nu, dtype=np.float64)
-        return self.get_many(t, kind, mu[None], nu[None])[0]
+        r = self.get_many(t, kind, mu[None], nu[None])
+        return CachedStep(
+            float(r.value[0]), r.blue_target[0], r.red_target[0], r.blue_local[0], r.red_local[0]
+        )
 
-    def get_many(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> list[CachedStep]:
-        """``mu: (B, X)``, ``nu: (B, Y)`` -> ``B`` steps."""
-        mu = np.ascontiguousarray(mu, dtype=np.float64)
-        nu = np.ascontiguousarray(nu, dtype=np.float64)
-        keys = [(t, kind, mu[b].tobytes(), nu[b].tobytes()) for b in range(mu.shape[0])]
-        missing = [b for b, k in enumerate(keys) if k not in self.steps]
-        if missing:
-            # a batch may repeat a pair: solve each distinct key once
-            first: dict[tuple[int, str, bytes, bytes], int] = {}
-            for b in missing:
-                first.setdefault(keys[b], b)
-            rows = np.fromiter(first.values(), dtype=np.int64)
-            for b, step in zip(rows, self._solve(t, kind, mu[rows], nu[rows]), strict=True):
-                self.steps[keys[b]] = step
+    def get_many(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> StepRows:
+        """``mu: (B, X)``, ``nu: (B, Y)`` -> the ``B`` steps as arrays."""
+        pair = np.ascontiguousarray(np.concatenate([mu, nu], axis=1), dtype=np.float64)
+        keys: list[bytes] = pair.view(np.dtype((np.void, pair.shape[1] * 8))).ravel().tolist()  # type: ignore[assignment]
+        table = self.tables.setdefault((t, kind), _Table())
+        index = table.index
+        found = list(map(index.get, keys))  # row of each pair, None when not solved yet
+        if None in found:
+            new: dict[bytes, int] = {}  # first position in the batch of each new key
+            for b, (k, f) in enumerate(zip(keys, found, strict=True)):
+                if f is None and k not in new:
+                    new[k] = b
+            rows = np.fromiter(new.values(), dtype=np.int64, count=len(new))
+            nx = mu.shape[1]
+            solved = self._solve(t, kind, pair[rows, :nx], pair[rows, nx:])
+            base = 0 if table.rows is None else table.rows.value.shape[0]
+            table.rows = solved if table.rows is None else StepRows.concat([table.rows, solved])
+            index.update(zip(new, range(base, base + len(new)), strict=True))
             self.calls += rows.size
-        return [self.steps[k] for k in keys]
+            found = list(map(index.get, keys))
+        assert table.rows is not None
+        return table.rows.take(np.array(found, dtype=np.int64))
 
-    def _solve(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> list[CachedStep]:
+    def _solve(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> StepRows:
         if self.step_fn is not None:
-            out = []
-            for b in range(mu.shape[0]):
-                s = self.step_fn(self.game, self.solution, t, mu[b], nu[b], kind)
-                out.append(
-                    CachedStep(
-                        float(s.value), s.blue_target, s.red_target, s.blue_local, s.red_local
-                    )
-                )
-            return out
+            steps = [
+                self.step_fn(self.game, self.solution, t, mu[b], nu[b], kind)
+                for b in range(mu.shape[0])
+            ]
+            return StepRows(
+                *(np.array([np.asarray(getattr(s, f)) for s in steps]) for f in _STEP_FIELDS)
+            )
         # imported late: the solver is heavy and not needed by fixed strategies
         batch_fn: StepBatchFn = import_module("mftg_cli.solver").one_step_batch
         sb = batch_fn(self.game, self.solution, t, mu, nu, kind)
-        return [
-            CachedStep(
-                float(sb.value[b]),
-                sb.blue_target[b],
-                sb.red_target[b],
-                sb.blue_local[b],
-                sb.red_local[b],
-            )
-            for b in range(mu.shape[0])
-        ]
+        return StepRows(*(np.asarray(getattr(sb, f), dtype=np.float64) for f in _STEP_FIELDS))
 
 
 class CoordinatorStrategy(Strategy):
@@ -184,11 +218,10 @@ class CoordinatorStrategy(Strategy):
 
     def __init__(self, name: str, side: str, kind: str, cache: StepCache) -> None:
         self.name, self.side, self.kind, self.cache = name, side, kind, cache
-        self._attr = "blue_local" if side == "blue" else "red_local"
 
     def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
-        steps = self.cache.get_many(t, self.kind, mu, nu)
-        return np.stack([np.asarray(getattr(s, self._attr), dtype=np.float64) for s in steps])
+        rows = self.cache.get_many(t, self.kind, mu, nu)
+        return rows.blue_local if self.side == "blue" else rows.red_local
 
 
 # --------------------------------------------------------------------------- registry

@@ -449,3 +449,18 @@ def test_exact_refuses_large_state_spaces() -> None:
     evaluate(g, None, 3, 3, "uniform", "uniform", exact=True, max_states=100)
     with pytest.raises(ResourceError, match="above --max-states 99"):
         evaluate(g, None, 3, 3, "uniform", "uniform", exact=True, max_states=99)
+
+
+def test_distinct_pairs_coding_and_fallback() -> None:
+    """The integer coding of count pairs and the np.unique(axis=0) fallback group alike."""
+    from mftg_cli.rollouts import _distinct_pairs
+
+    rng = np.random.default_rng(0)
+    for n1, n2, nx in ((5, 7, 3), (10**7, 10**7, 6)):  # the second overflows the coding
+        K = rng.multinomial(n1, np.ones(nx) / nx, size=300)
+        K[::3] = K[0]
+        L = rng.multinomial(n2, [0.5, 0.5], size=300)
+        L[::3] = L[0]
+        uniq, inv = _distinct_pairs(K, L)
+        np.testing.assert_array_equal(uniq[inv], np.concatenate([K, L], axis=1))
+        assert len({tuple(r) for r in uniq}) == uniq.shape[0]
