@@ -48,6 +48,7 @@ def test_functions() -> None:
 def test_comparisons_are_zero_one_and_chains_are_conjunctions() -> None:
     np.testing.assert_array_equal(ev("mu[x1] >= 0.5"), [1.0, 0.0, 1.0])
     np.testing.assert_array_equal(ev("0 < mu[x1] < 0.6"), [0.0, 1.0, 1.0])
+    np.testing.assert_array_equal(ev("0.4 < mu[x1] < 2"), [1.0, 0.0, 1.0])
     np.testing.assert_array_equal(ev("(mu[x1] == 0.5) + (mu[x1] != 0.5)"), [1.0] * 3)
     np.testing.assert_array_equal(ev("-(mu[x1] <= 0.3)"), [-0.0, -1.0, -0.0])
 

@@ -41,6 +41,8 @@ def test_summary_content() -> None:
         "joint grid: 201 x 1 = 201 mean-field pairs",
     ):
         assert piece in out, out
+    code, out = validate(GAMES_DIR / "pairwise.yaml")
+    assert code == 0 and "3 states (x1, x2, x3), 2 actions (u1, u2), 8 pure local policies" in out
 
 
 # Each case: (what it breaks, old fragment, new fragment, fragment of the offending line or None
