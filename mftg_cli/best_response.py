@@ -357,6 +357,11 @@ def best_response(
         raise UserError(f"best response: both teams need agents (N1={n1}, N2={n2})")
     if isinstance(opponent, Solution):
         opponent = _deployed(opponent, game, side)
+    if getattr(opponent, "allocation", False):
+        raise UserError(
+            f"--{side} best-response: the other team plays count allocations (a best response "
+            "itself); it must play an identical strategy"
+        )
     own, opp = _team(game, side), _team(game, _other(side))
     blue_c = _initial_counts(game.blue, n1, blue0)
     red_c = _initial_counts(game.red, n2, red0)
@@ -641,7 +646,10 @@ def _factory(arg: str | None, ctx: StrategyContext) -> Strategy:
         raise UserError(f"{opt} best-response: needs the team sizes N1, N2")
     opponent = ctx.opponent
     if opponent is None:
-        raise UserError(f"{opt} best-response: needs the other team's strategy")
+        raise UserError(
+            f"{opt} best-response: needs the other team's strategy (only one team can be a "
+            "best response)"
+        )
     max_states = ctx.extras.get("exact_up_to", DEFAULT_MAX_STATES)
     assert isinstance(max_states, int)
     return BestResponseStrategy(ctx.game, opponent, ctx.side, ctx.n1, ctx.n2, max_states)

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import rollouts
-from .best_response import DEFAULT_MAX_WORK, best_response
+from .best_response import DEFAULT_MAX_WORK, best_response, estimate_size
 from .counts import n_count_states, round_to_counts
 from .errors import ResourceError, UserError
 from .game import CompiledGame, Team
@@ -72,6 +72,9 @@ class OpponentValue:
     exact: bool
     seconds: float
     skipped: str | None = None
+    #: best response only: sizes (``joint_states``, ``allocations`` before pruning, ``reachable``
+    #: joint count states per t, allocations ``evaluated``)
+    info: dict[str, object] = field(default_factory=dict)
 
 
 @dataclass
@@ -109,6 +112,9 @@ class GapRow:
             "exact": {r.opponent: r.exact for r in self.results if r.value is not None},
             "skipped": {r.opponent: r.skipped for r in self.results if r.skipped is not None},
             "reference": self.reference,
+            "best_response": next(
+                (r.info for r in self.results if r.opponent == "best-response"), {}
+            ),
         }
 
 
@@ -267,13 +273,19 @@ def _one(
 ) -> OpponentValue:
     t0 = time.perf_counter()
     if opp == "best-response":
+        est = estimate_size(game, other, n1, n2)
+        info: dict[str, object] = {
+            "joint_states": est.joint_states,
+            "allocations": est.allocations,
+        }
         try:
             br = best_response(
                 game, deployed, other, n1, n2, k0, l0, exact_up_to, max_work=max_work
             )
         except ResourceError as e:
-            return OpponentValue(opp, None, 0.0, False, time.perf_counter() - t0, str(e))
-        return OpponentValue(opp, br.value, 0.0, True, time.perf_counter() - t0)
+            return OpponentValue(opp, None, 0.0, False, time.perf_counter() - t0, str(e), info)
+        info |= {"reachable": br.reachable, "evaluated": br.evaluated}
+        return OpponentValue(opp, br.value, 0.0, True, time.perf_counter() - t0, None, info)
     strat = make_strategy(opp, other, game, solution, cache=cache)
     blue, red = (deployed, strat) if side == "blue" else (strat, deployed)
     states = n_count_states(n1, game.blue.n_states) * n_count_states(n2, game.red.n_states)
