@@ -280,3 +280,168 @@ def maxmin_numpy(
         j = int(np.argmin(M[i]))
         val[k], arg_a[k], arg_b[k] = mins[i], ca[i], cb[j]
     return val, arg_a, arg_b
+
+
+# ----------------------------------------------------------------------------- independent sets
+# When each team's sets depend only on its own grid point (kernels that ignore the opponent),
+# the inner minimum ``inner(a, j) = min_{b in C_B(j)} Jhat(a, b)`` is shared by every A set that
+# has candidate ``a``; we compute it once per candidate row ``a`` (every A grid point, every A
+# vertex) and every B set ``j``, then take range maxima over the A sets' grid runs.
+
+
+@njit(cache=True, parallel=True)
+def _inner_rows(  # type: ignore[no-untyped-def]
+    J, A_nv, A_vidx, A_vw, B_runs, B_nv, B_vidx, B_vw, r0, r1, out_val, out_arg
+):  # fmt: skip
+    G_A, G_B = J.shape
+    VA = A_vidx.shape[1]
+    K = _log2(G_B) + 1
+    lg = np.zeros(G_B + 1, dtype=np.int64)
+    for q in range(2, G_B + 1):
+        lg[q] = lg[q // 2] + 1
+    for r in prange(r0, r1):
+        o = r - r0
+        row = np.empty(G_B)
+        if r < G_A:
+            for q in range(G_B):
+                row[q] = J[r, q]
+        else:
+            i = (r - G_A) // VA
+            s = (r - G_A) % VA
+            if s >= A_nv[i]:
+                for j in range(B_runs.shape[0]):
+                    out_val[o, j] = np.inf
+                    out_arg[o, j] = -1
+                continue
+            for q in range(G_B):
+                row[q] = 0.0
+            for l in range(A_vidx.shape[2]):
+                w = A_vw[i, s, l]
+                src = A_vidx[i, s, l]
+                for q in range(G_B):
+                    row[q] += w * J[src, q]
+        sp = np.empty((K, G_B))
+        sa = np.empty((K, G_B), dtype=np.int32)
+        for q in range(G_B):
+            sp[0, q] = row[q]
+            sa[0, q] = q
+        for k in range(1, K):
+            h = 1 << (k - 1)
+            for q in range(G_B - (1 << k) + 1):
+                if sp[k - 1, q + h] < sp[k - 1, q]:
+                    sp[k, q] = sp[k - 1, q + h]
+                    sa[k, q] = sa[k - 1, q + h]
+                else:
+                    sp[k, q] = sp[k - 1, q]
+                    sa[k, q] = sa[k - 1, q]
+        for j in range(B_runs.shape[0]):
+            m = np.inf
+            mq = -1
+            for rr in range(B_runs.shape[1]):
+                lo = B_runs[j, rr, 0]
+                hi = B_runs[j, rr, 1]
+                if hi < lo:
+                    break  # compacted: the non-empty runs come first
+                k = lg[hi - lo + 1]
+                h2 = hi - (1 << k) + 1
+                if sp[k, h2] < sp[k, lo]:
+                    v = sp[k, h2]
+                    qq = sa[k, h2]
+                else:
+                    v = sp[k, lo]
+                    qq = sa[k, lo]
+                if v < m:
+                    m = v
+                    mq = qq
+            for s in range(B_nv[j]):
+                v = 0.0
+                for l in range(B_vidx.shape[2]):
+                    v += B_vw[j, s, l] * row[B_vidx[j, s, l]]
+                if v < m:
+                    m = v
+                    mq = G_B + s
+            out_val[o, j] = m
+            out_arg[o, j] = mq
+
+
+@njit(cache=True, parallel=True)
+def _outer_independent(  # type: ignore[no-untyped-def]
+    inner_val, inner_arg, spv, spi, A_runs, A_nv, G_A, out_val, out_a, out_b
+):  # fmt: skip
+    VA = (inner_val.shape[0] - G_A) // G_A if inner_val.shape[0] > G_A else 0
+    G_Bsets = inner_val.shape[1]
+    for i in prange(G_A):
+        for j in range(G_Bsets):
+            best = -np.inf
+            ba = -1
+            brow = -1
+            for rr in range(A_runs.shape[1]):
+                lo = A_runs[i, rr, 0]
+                hi = A_runs[i, rr, 1]
+                if hi < lo:
+                    continue
+                k = _log2(hi - lo + 1)
+                h2 = hi - (1 << k) + 1
+                # range maximum, first index on ties (spv holds -inner)
+                if spv[k, h2, j] < spv[k, lo, j]:
+                    v = -spv[k, h2, j]
+                    g = spi[k, h2, j]
+                else:
+                    v = -spv[k, lo, j]
+                    g = spi[k, lo, j]
+                if v > best:
+                    best = v
+                    ba = g
+                    brow = g
+            for s in range(A_nv[i]):
+                row = G_A + i * VA + s
+                v = inner_val[row, j]
+                if v > best:
+                    best = v
+                    ba = G_A + s
+                    brow = row
+            out_val[i, j] = best
+            out_a[i, j] = ba
+            out_b[i, j] = inner_arg[brow, j]
+
+
+def compact_runs(runs: IntArray) -> IntArray:
+    """Move each set's non-empty runs to the front (order kept), dropping all-empty columns."""
+    nonempty = runs[..., 1] >= runs[..., 0]
+    order = np.argsort(~nonempty, axis=1, kind="stable")
+    out = np.take_along_axis(runs, order[..., None], axis=1)
+    width = max(1, int(nonempty.sum(axis=1).max()))
+    return np.ascontiguousarray(out[:, :width])
+
+
+def maxmin_independent(
+    J: FloatArray,
+    A: tuple[IntArray, IntArray, IntArray, FloatArray],
+    B: tuple[IntArray, IntArray, IntArray, FloatArray],
+    rows_per_block: int = 4096,
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """:func:`maxmin` at every pair ``(i, j)`` when A's sets are indexed by A's grid point ``i``
+    and B's by B's grid point ``j``. Returns ``(G_A, G_B)`` arrays; the same tie rule."""
+    J = np.ascontiguousarray(J)
+    G_A, G_B = J.shape
+    A_runs, A_nv, A_vidx, A_vw = A
+    B_runs, B_nv, B_vidx, B_vw = B
+    VA = A_vidx.shape[1]
+    n_rows = G_A * (1 + VA)
+    n_Bsets = B_runs.shape[0]
+    B_runs = compact_runs(B_runs)
+    inner_val = np.empty((n_rows, n_Bsets))
+    inner_arg = np.empty((n_rows, n_Bsets), dtype=np.int64)
+    for r0 in range(0, n_rows, rows_per_block):
+        r1 = min(n_rows, r0 + rows_per_block)
+        _inner_rows(
+            J, A_nv, A_vidx, A_vw, B_runs, B_nv, B_vidx, B_vw, r0, r1,
+            inner_val[r0:r1], inner_arg[r0:r1],
+        )  # fmt: skip
+    # range-maximum tables over the grid rows: minima of -inner, stored (K, G_A, n_Bsets)
+    spv, spi = sparse_table_min(np.ascontiguousarray(-inner_val[:G_A].T))
+    val = np.empty((G_A, n_Bsets))
+    arg_a = np.empty((G_A, n_Bsets), dtype=np.int64)
+    arg_b = np.empty((G_A, n_Bsets), dtype=np.int64)
+    _outer_independent(inner_val, inner_arg, spv, spi, A_runs, A_nv, G_A, val, arg_a, arg_b)
+    return val, arg_a, arg_b

@@ -15,6 +15,7 @@ Shapes: ``N`` targets, ``S`` states, ``A`` actions, ``K`` pure policies, ``W`` w
 from __future__ import annotations
 
 import numpy as np
+from numba import njit, prange
 from numpy.typing import NDArray
 from scipy.spatial import Delaunay, QhullError
 
@@ -192,6 +193,56 @@ def _lp_weights(pts: FloatArray, x: FloatArray) -> FloatArray:
     res = linprog(c, A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs")
     lam = np.clip(res.x[:k], 0.0, None) if res.success else np.eye(k)[0]
     return np.asarray(lam / lam.sum())
+
+
+@njit(cache=True, parallel=True)
+def _local_and_error(pure, pol, wt, P, m, ids, target, out_local, out_err):  # type: ignore[no-untyped-def]
+    N, W = pol.shape
+    S, A = out_local.shape[1], out_local.shape[2]
+    Y = P.shape[3]
+    for n in prange(N):
+        for s in range(S):
+            for a in range(A):
+                out_local[n, s, a] = 0.0
+        for w in range(W):
+            if wt[n, w] != 0.0:
+                for s in range(S):
+                    out_local[n, s, pure[pol[n, w], s]] += wt[n, w]
+        k = ids[n]
+        err = 0.0
+        for y in range(Y):
+            acc = 0.0
+            for s in range(S):
+                ms = m[k, s]
+                if ms != 0.0:
+                    for a in range(A):
+                        acc += ms * out_local[n, s, a] * P[k, s, a, y]
+            err += abs(acc - target[n, y])
+        out_err[n] = err
+
+
+def local_policies_checked(
+    pure: IntArray,
+    pol: IntArray,
+    wt: FloatArray,
+    P: FloatArray,
+    m: FloatArray,
+    ids: IntArray,
+    target: FloatArray,
+    n_actions: int,
+) -> tuple[FloatArray, FloatArray]:
+    """Local policies ``(N, S, A)`` from convex weights over pure policies ``pure: (K, S)``, and
+    each one's L1 distance from its target: ``| m F(pi) - target |_1`` with the set ``ids[n]``'s
+    kernel ``P: (n_sets, S, A, S')`` and mean field ``m: (n_sets, S)``."""
+    N, S = pol.shape[0], pure.shape[1]
+    local = np.empty((N, S, n_actions))
+    err = np.empty(N)
+    _local_and_error(
+        np.ascontiguousarray(pure), np.ascontiguousarray(pol), np.ascontiguousarray(wt),
+        np.ascontiguousarray(P), np.ascontiguousarray(m), np.ascontiguousarray(ids),
+        np.ascontiguousarray(target), local, err,
+    )  # fmt: skip
+    return local, err
 
 
 def local_policies(pol: IntArray, wt: FloatArray, pure_local: FloatArray) -> FloatArray:

@@ -26,10 +26,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import __version__
-from .dpkernel import Tables, maxmin, prepare
+from .dpkernel import Tables, maxmin, maxmin_independent, prepare
 from .errors import ResourceError
 from .game import CompiledGame, Team
-from .policies import REPRODUCE_TOL, decompose, local_policies, reproduce, target_points
+from .policies import REPRODUCE_TOL, decompose, local_policies_checked, target_points
 from .reachable import ReachableSets, reachable_sets, row_layout
 from .simplex import grid_size, kuhn_weights, simplex_grid
 from .solution import POLICY_NAMES, PolicyTable, Solution
@@ -77,14 +77,13 @@ def _side(
 
 
 def _policy(
-    side: _Side, ids: IntArray, codes: IntArray, grid: FloatArray, pure_local: FloatArray
+    side: _Side, ids: IntArray, codes: IntArray, grid: FloatArray, pure: IntArray, n_actions: int
 ) -> tuple[FloatArray, FloatArray]:
     """Targets ``(N, S)`` and local policies ``(N, S, A)`` for candidate ``codes`` of sets ``ids``,
     checked to reproduce their targets to :data:`REPRODUCE_TOL` in L1."""
     target = target_points(side.sets, ids, codes, grid)
     pol, wt = decompose(side.sets, ids, codes, grid)
-    local = local_policies(pol, wt, pure_local)
-    err = np.abs(reproduce(side.P[ids], side.m[ids], local) - target).sum(axis=1)
+    local, err = local_policies_checked(pure, pol, wt, side.P, side.m, ids, target, n_actions)
     # a grid point admitted within the 1e-9 tolerance can sit that far outside the set
     if err.size and err.max() > 10 * REPRODUCE_TOL:
         b = int(np.argmax(err))
@@ -163,7 +162,6 @@ def solve(
         )
         for name, team in zip(POLICY_NAMES, (blue, red, red, blue), strict=True)
     }
-    pure_b, pure_r = blue.pure_local(), red.pure_local()
     for k0 in range(0, npts, block):
         k1 = min(npts, k0 + block)
         lower[T].flat[k0:k1] = game.reward(T, grid_b[ii[k0:k1]], grid_r[jj[k0:k1]])
@@ -174,9 +172,22 @@ def solve(
         # sets shared across the opponent's grid when the kernel ignores the opponent
         shared_b = None if blue.uses_nu else _side(game, blue, t, grid_b, grid_r[:1], Rb)
         shared_r = None if red.uses_mu else _side(game, red, t, grid_b[:1], grid_r, Rr)
-        tab_lo = prepare(lower[t + 1])
-        Jup = np.ascontiguousarray(-upper[t + 1].T)
-        tab_up = prepare(Jup)
+        independent = shared_b is not None and shared_r is not None
+        if independent:
+            assert shared_b is not None and shared_r is not None
+            v_all, ca_all, cb_all = maxmin_independent(
+                lower[t + 1], shared_b.packed(), shared_r.packed()
+            )
+            w_all, cr_all, cbl_all = maxmin_independent(
+                np.ascontiguousarray(-upper[t + 1].T), shared_r.packed(), shared_b.packed()
+            )
+            # the upper pass is indexed (red point, blue point): back to joint-point order
+            w_all, cr_all, cbl_all = (a.T.ravel() for a in (w_all, cr_all, cbl_all))
+            v_all, ca_all, cb_all = (a.ravel() for a in (v_all, ca_all, cb_all))
+        else:
+            tab_lo = prepare(lower[t + 1])
+            Jup = np.ascontiguousarray(-upper[t + 1].T)
+            tab_up = prepare(Jup)
         for k0 in range(0, npts, block):
             k1 = min(npts, k0 + block)
             i, j = ii[k0:k1], jj[k0:k1]
@@ -191,17 +202,21 @@ def solve(
             else:
                 sr, rid = shared_r, j
             r = game.reward(t, mu, nu)
-            v, ca, cb = maxmin(lower[t + 1], bid, rid, sb.packed(), sr.packed(), tab_lo)
+            if independent:
+                v, ca, cb = v_all[k0:k1], ca_all[k0:k1], cb_all[k0:k1]
+                w, cr, cbl = w_all[k0:k1], cr_all[k0:k1], cbl_all[k0:k1]
+            else:
+                v, ca, cb = maxmin(lower[t + 1], bid, rid, sb.packed(), sr.packed(), tab_lo)
+                w, cr, cbl = maxmin(Jup, rid, bid, sr.packed(), sb.packed(), tab_up)
             lower[t].flat[k0:k1] = r + v
-            w, cr, cbl = maxmin(Jup, rid, bid, sr.packed(), sb.packed(), tab_up)
             upper[t].flat[k0:k1] = r - w
-            for name, side, ids, codes, grid, pure in (
-                ("blue_maxmin", sb, bid, ca, grid_b, pure_b),
-                ("red_maxmin_reply", sr, rid, cb, grid_r, pure_r),
-                ("red_minmax", sr, rid, cr, grid_r, pure_r),
-                ("blue_minmax_reply", sb, bid, cbl, grid_b, pure_b),
+            for name, side, ids, codes, grid, team in (
+                ("blue_maxmin", sb, bid, ca, grid_b, blue),
+                ("red_maxmin_reply", sr, rid, cb, grid_r, red),
+                ("red_minmax", sr, rid, cr, grid_r, red),
+                ("blue_minmax_reply", sb, bid, cbl, grid_b, blue),
             ):
-                tg, loc = _policy(side, ids, codes, grid, pure)
+                tg, loc = _policy(side, ids, codes, grid, team.pure_policies, team.n_actions)
                 pol[name].target[t].reshape(npts, -1)[k0:k1] = tg
                 pol[name].local[t].reshape(npts, *loc.shape[1:])[k0:k1] = loc
             done += k1 - k0
@@ -284,8 +299,8 @@ def one_step_batch(
     else:
         v, cb, ca = maxmin(J, ids, ids, sr.packed(), sb.packed(), tab)
         value = r - v
-    bt, bl = _policy(sb, ids, ca, sol.grid_blue, game.blue.pure_local())
-    rt, rl = _policy(sr, ids, cb, sol.grid_red, game.red.pure_local())
+    bt, bl = _policy(sb, ids, ca, sol.grid_blue, game.blue.pure_policies, game.blue.n_actions)
+    rt, rl = _policy(sr, ids, cb, sol.grid_red, game.red.pure_policies, game.red.n_actions)
     return StepBatch(value, bt, rt, bl, rl)
 
 
