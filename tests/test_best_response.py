@@ -210,6 +210,20 @@ def test_matches_slow_reference_on_random_games(seed: int, side: str) -> None:
     assert fast.value == pytest.approx(slow, abs=1e-10)
 
 
+@pytest.mark.parametrize(("nx", "ny", "nv"), [(1, 2, 2), (2, 1, 3), (2, 2, 1)])
+@pytest.mark.parametrize("side", ["red", "blue"])
+def test_single_state_or_action_teams(nx: int, ny: int, nv: int, side: str) -> None:
+    game = random_game(3, nx=nx, ny=ny, nv=nv)
+    other = game.red if side == "blue" else game.blue
+    pol = np.full((game.horizon, other.n_states, other.n_actions), 1.0 / other.n_actions)
+    deployed = FixedStrategy("uniform", "red" if side == "blue" else "blue", pol)
+    b0 = (2,) + (0,) * (nx - 1)
+    r0 = (2, 1) if ny == 2 else (3,)
+    fast = best_response(game, deployed, side, 2, 3, np.array(b0), np.array(r0))
+    slow = slow_best_response(game, deployed, side, 2, 3, b0, r0)
+    assert fast.value == pytest.approx(slow, abs=1e-10)
+
+
 def test_merged_actions_do_not_change_the_value() -> None:
     # Duplicating Red's first action (same kernel row) must give the same best-response value.
     base = random_game(7, ny=2, nv=2)
