@@ -7,12 +7,10 @@ Every command's work is done by a plain function elsewhere; here we parse option
 
 from __future__ import annotations
 
-import sys
 import traceback
 from pathlib import Path
 from typing import Annotated
 
-import click
 import typer
 from rich.console import Console
 from typer.core import TyperGroup
@@ -25,25 +23,25 @@ _STATE = {"debug": False}
 class _Group(TyperGroup):
     """Maps exceptions to exit codes, for the console script and CliRunner alike."""
 
-    def invoke(self, ctx: click.Context) -> object:
+    def invoke(self, ctx: typer.Context) -> object:  # type: ignore[override]
         try:
             return super().invoke(ctx)
-        except (click.ClickException, click.exceptions.Exit, click.Abort):
+        except (typer.TyperException, typer.Exit, typer.Abort):
             raise
         except UserError as e:
             if _STATE["debug"]:
                 traceback.print_exc()
             for line in e.problems:
-                click.echo(line, err=True)
+                typer.echo(line, err=True)
             ctx.exit(2)
         except KeyboardInterrupt:
-            click.echo("interrupted", err=True)
+            typer.echo("interrupted", err=True)
             ctx.exit(130)
-        except Exception as e:  # noqa: BLE001 - the one place internal errors become exit code 1
+        except Exception as e:
             if _STATE["debug"]:
                 traceback.print_exc()
             else:
-                click.echo(
+                typer.echo(
                     f"internal error: {type(e).__name__}: {e} (run with --debug for a traceback)",
                     err=True,
                 )
@@ -93,7 +91,118 @@ def validate(
 
 
 # --------------------------------------------------------------------------- solve
-# (added by the solver work)
+def _parse_bytes(text: str | None, option: str) -> int | None:
+    """``--max-memory 8G`` / ``512M`` / ``1.5GiB`` / plain bytes."""
+    if text is None:
+        return None
+    units = {"": 1, "b": 1, "k": 1024, "m": 1024**2, "g": 1024**3, "t": 1024**4}
+    t = text.strip().lower().removesuffix("ib").removesuffix("b")
+    num, unit = (t[:-1], t[-1]) if t and t[-1] in "kmgt" else (t, "")
+    try:
+        value = float(num) * units[unit]
+    except ValueError:
+        fail(f"{option}: not a size: {text!r} (use e.g. 512M or 8G)")
+    if value <= 0:
+        fail(f"{option}: must be positive, not {text!r}")
+    return int(value)
+
+
+def _fmt_vec(v: object) -> str:
+    return "[" + ", ".join(f"{x:.4f}" for x in v) + "]"  # type: ignore[attr-defined]
+
+
+@app.command()
+def solve(
+    game: Annotated[Path, typer.Argument(help="Game file (YAML).")],
+    resolution: Annotated[
+        int | None,
+        typer.Option("--resolution", "-r", help="Grid resolution R for both teams.", min=1),
+    ] = None,
+    blue_resolution: Annotated[
+        int | None, typer.Option("--blue-resolution", help="Blue's grid resolution.", min=1)
+    ] = None,
+    red_resolution: Annotated[
+        int | None, typer.Option("--red-resolution", help="Red's grid resolution.", min=1)
+    ] = None,
+    output: Annotated[
+        Path | None,
+        typer.Option("--output", "-o", help="Results file [default: results/<name>-r<R>.h5]."),
+    ] = None,
+    max_memory: Annotated[
+        str | None,
+        typer.Option(
+            "--max-memory",
+            help="Refuse a solve estimated to need more (e.g. 4G) [default: 80% of free memory].",
+        ),
+    ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print one JSON object, no progress.")
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Solve the coordinator game: lower and upper value tables, reachable sets and coordination
+    policies on simplex grids, written to an HDF5 results file."""
+    import json
+
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from .jobs import plan_solve, run_solve
+
+    limit = _parse_bytes(max_memory, "--max-memory")
+    plan = plan_solve(game, resolution, blue_resolution, red_resolution, output, limit)
+    show = not (as_json or quiet)
+    if show:
+        from .solver import _gib
+
+        err.print(
+            f"grid: blue {plan.grid_points_blue} x red {plan.grid_points_red} = "
+            f"{plan.grid_points_blue * plan.grid_points_red} mean-field pairs "
+            f"(resolution {plan.resolution_blue}/{plan.resolution_red}), "
+            f"T = {plan.game.horizon}, memory ~{_gib(plan.memory_bytes)}",
+            highlight=False,
+        )
+    if show:
+        with Progress(
+            TextColumn("solving {task.description}"),
+            BarColumn(),
+            TextColumn("{task.completed}/{task.total} points"),
+            TimeElapsedColumn(),
+            console=err,
+            transient=True,
+        ) as bar:
+            task = bar.add_task("", total=None)
+
+            def progress(stage: str, done: int, total: int) -> None:
+                bar.update(task, description=stage, completed=done, total=total)
+
+            report = run_solve(plan, progress)
+    else:
+        report = run_solve(plan)
+    if as_json:
+        out.print_json(json.dumps(report.to_json()))
+        return
+    if quiet:
+        out.print(str(plan.output), highlight=False)
+        return
+    g = plan.game
+    out.print(f"wrote {plan.output}  ({report.seconds:.2f} s)", highlight=False)
+    if report.lower_value is None:
+        out.print("(no initial mean fields in the game file: no values at a start point)")
+        return
+    assert g.blue.initial is not None and g.red.initial is not None
+    out.print(
+        f"at mu0 = {_fmt_vec(g.blue.initial)}, nu0 = {_fmt_vec(g.red.initial)}:  "
+        f"lower (max-min) = {report.lower_value:.6f}   upper (min-max) = "
+        f"{report.upper_value:.6f}",
+        highlight=False,
+    )
+    for kind, label in (("maxmin", "max-min"), ("minmax", "min-max")):
+        out.print(f"{label} trajectory:", highlight=False)
+        for step in report.trajectories[kind]:
+            out.print(
+                f"  t={step['t']}: mu = {_fmt_vec(step['mu'])}  nu = {_fmt_vec(step['nu'])}",
+                highlight=False,
+            )
 
 
 # --------------------------------------------------------------------------- evaluate

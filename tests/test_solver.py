@@ -122,13 +122,17 @@ def test_single_team_linear_reward_is_per_state_dp(S: int, A: int, R: int) -> No
         (3, (3, 2, 2, 2), (3, 4)),
         (4, (2, 2, 3, 3), (4, 3)),
         (5, (3, 3, 3, 2), (3, 2)),
+        (6, (3, 3, 3, 3), (3, 3)),
+        (7, (2, 3, 3, 2), (5, 3)),
     ],
 )
 def test_fast_solver_matches_reference(seed: int, dims: tuple[int, ...], R: tuple[int, int]) -> None:
-    """The fast solver agrees with the slow obvious one on random coupled games. Tolerance 1e-10:
-    both compute the same max-min of the same interpolated values; only summation order and the
-    hull tolerance convention differ, which for generic random kernels changes no candidate."""
-    game = random_game(seed, *dims, horizon=2, coupled=True)
+    """The fast solver agrees with the slow obvious one on random games: coupled kernels (the
+    per-point kernel) and, for seeds >= 6, kernels ignoring the mean fields (the shared-inner
+    path). Tolerance 1e-10: both compute the same max-min of the same interpolated values; only
+    summation order and the hull tolerance convention differ, which for generic random kernels
+    changes no candidate."""
+    game = random_game(seed, *dims, horizon=2, coupled=seed < 6)
     sol = solve(game, *R)
     lo, up = reference_solve(game, *R)
     np.testing.assert_allclose(sol.lower, lo, atol=1e-10)
@@ -186,6 +190,32 @@ def test_kernel_matches_numpy_reference_with_ties() -> None:
         np.testing.assert_allclose(v1, v2, atol=1e-14)
         np.testing.assert_array_equal(a1, a2)
         np.testing.assert_array_equal(b1, b2)
+
+
+def test_independent_path_matches_per_point_kernel() -> None:
+    """The shared-inner path (sets indexed by own grid point) equals the per-point kernel at every
+    pair, including the chosen candidates under ties (J rounded to one decimal)."""
+    from mftg_cli.dpkernel import maxmin_independent
+
+    rng = np.random.default_rng(5)
+
+    def sets(S: int, R: int):  # type: ignore[no-untyped-def]
+        g = simplex_grid(S, R)
+        P = np.broadcast_to(rng.dirichlet(np.ones(S) * 0.7, size=(S, 3)), (len(g), S, 3, S))
+        rs = reachable_sets(np.array(P), g, np.ones((S, 3), bool), R)
+        vi, vw = kuhn_weights(rs.vertices, R)
+        return (rs.runs, rs.n_vertices, vi, vw)
+
+    for (SA, RA), (SB, RB) in [((2, 9), (2, 7)), ((3, 6), (2, 8)), ((3, 5), (3, 6)), ((4, 3), (3, 4))]:
+        A, B = sets(SA, RA), sets(SB, RB)
+        GA, GB = grid_size(SA, RA), grid_size(SB, RB)
+        J = np.round(rng.normal(size=(GA, GB)), 1)
+        ii, jj = np.divmod(np.arange(GA * GB), GB)
+        v1, a1, b1 = maxmin(J, ii, jj, A, B)
+        v2, a2, b2 = maxmin_independent(J, A, B)
+        np.testing.assert_allclose(v1, v2.ravel(), atol=1e-14)
+        np.testing.assert_array_equal(a1, a2.ravel())
+        np.testing.assert_array_equal(b1, b2.ravel())
 
 
 def test_one_step_at_grid_points_equals_tables() -> None:
