@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numba import njit, prange
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
@@ -94,7 +95,7 @@ def reachable_sets(
     if S <= 2:
         return _sets_1d(P, m, available, resolution, tol)
     if S == 3:
-        return _sets_2d(P, m, available, resolution, tol)
+        return _sets_2d_fast(P, m, available, resolution, tol)
     return _sets_general(P, m, available, resolution, tol)
 
 
@@ -348,3 +349,141 @@ __all__ = [
     "reachable_sets",
     "row_layout",
 ]
+
+
+# ----------------------------------------------------------------------------- 3 states, compiled
+@njit(cache=True, parallel=True)
+def _sets_2d_kernel(  # type: ignore[no-untyped-def]
+    P, m, acts, n_acts, pos, stride, R, tol, row_start, out_v, out_pol, out_nv, out_runs
+):  # fmt: skip
+    n, S = m.shape
+    Vmax = out_v.shape[1]
+    for b in prange(n):
+        ang = np.empty(Vmax)
+        cnt = 0
+        for s in range(S):
+            for i in range(n_acts[s]):
+                for j in range(i + 1, n_acts[s]):
+                    a, c = acts[s, i], acts[s, j]
+                    dx = P[b, s, c, 0] - P[b, s, a, 0]
+                    dy = P[b, s, c, 1] - P[b, s, a, 1]
+                    if np.hypot(dx, dy) > 1e-15:
+                        th = np.arctan2(dy, dx) + np.pi / 2
+                        ang[cnt] = th % (2 * np.pi)
+                        ang[cnt + 1] = (th + np.pi) % (2 * np.pi)
+                        cnt += 2
+        srt = np.sort(ang[:cnt])
+        mids = np.empty(cnt + 1)
+        nm = 0
+        for k in range(cnt):
+            a1 = srt[k + 1] if k + 1 < cnt else srt[0] + 2 * np.pi
+            if a1 - srt[k] > 1e-12:
+                mids[nm] = 0.5 * (srt[k] + a1)
+                nm += 1
+        if nm == 0:
+            mids[0] = 0.0
+            nm = 1
+        # support points of the arcs, in angular order
+        pts = np.empty((nm, S))
+        pidx = np.empty(nm, dtype=np.int64)
+        choice = np.empty(S, dtype=np.int64)
+        for k in range(nm):
+            ux, uy = np.cos(mids[k]), np.sin(mids[k])
+            idx = 0
+            for s in range(S):
+                best = -np.inf
+                ba = acts[s, 0]
+                for i in range(n_acts[s]):
+                    a = acts[s, i]
+                    sc = P[b, s, a, 0] * ux + P[b, s, a, 1] * uy
+                    if sc > best:
+                        best = sc
+                        ba = a
+                choice[s] = ba
+                idx += pos[s, ba] * stride[s]
+            for y in range(S):
+                acc = 0.0
+                for s in range(S):
+                    acc += m[b, s] * P[b, s, choice[s], y]
+                pts[k, y] = acc
+            pidx[k] = idx
+        # drop each point equal to its cyclic predecessor (as _compact_cyclic does)
+        nv = 0
+        for k in range(nm):
+            prev = k - 1 if k > 0 else nm - 1
+            d = 0.0
+            for y in range(S):
+                d = max(d, abs(pts[k, y] - pts[prev, y]))
+            if d <= 1e-12 and not (k == 0 and nm == 1):
+                continue
+            for y in range(S):
+                out_v[b, nv, y] = pts[k, y]
+            out_pol[b, nv] = pidx[k]
+            nv += 1
+        if nv == 0:
+            for y in range(S):
+                out_v[b, 0, y] = pts[0, y]
+            out_pol[b, 0] = pidx[0]
+            nv = 1
+        out_nv[b] = nv
+        for k in range(nv, Vmax):
+            for y in range(S):
+                out_v[b, k, y] = out_v[b, 0, y]
+            out_pol[b, k] = out_pol[b, 0]
+        # grid runs, one per row k0 (p0 = k0 / R)
+        xmin, xmax = np.inf, -np.inf
+        for k in range(nv):
+            xmin = min(xmin, out_v[b, k, 0])
+            xmax = max(xmax, out_v[b, k, 0])
+        for k0 in range(R + 1):
+            out_runs[b, k0, 0] = 0
+            out_runs[b, k0, 1] = -1
+            c = k0 / R
+            if c < xmin - tol or c > xmax + tol:
+                continue
+            cc = min(max(c, xmin), xmax)
+            ylo, yhi = np.inf, -np.inf
+            for e in range(nv):
+                f = (e + 1) % nv
+                ax, ay = out_v[b, e, 0], out_v[b, e, 1]
+                bx, by = out_v[b, f, 0], out_v[b, f, 1]
+                if min(ax, bx) <= cc <= max(ax, bx):
+                    dx = bx - ax
+                    if abs(dx) > 0:
+                        yc = ay + (cc - ax) * (by - ay) / dx
+                        ylo = min(ylo, yc)
+                        yhi = max(yhi, yc)
+                    else:
+                        ylo = min(ylo, min(ay, by))
+                        yhi = max(yhi, max(ay, by))
+            if not np.isfinite(ylo):
+                continue
+            lo = max(np.ceil(R * (ylo - tol)), 0.0)
+            hi = min(np.floor(R * (yhi + tol)), float(R - k0))
+            if hi >= lo:
+                out_runs[b, k0, 0] = row_start[k0] + int(lo)
+                out_runs[b, k0, 1] = row_start[k0] + int(hi)
+
+
+def _sets_2d_fast(
+    P: FloatArray, m: FloatArray, available: BoolArray, R: int, tol: float
+) -> ReachableSets:
+    """Compiled twin of :func:`_sets_2d` (same vertices, order and runs)."""
+    n, S, A, _ = P.shape
+    n_acts = available.sum(axis=1).astype(np.int64)
+    acts = np.zeros((S, A), dtype=np.int64)
+    for s in range(S):
+        acts[s, : n_acts[s]] = np.flatnonzero(available[s])
+    pos, stride = pure_index_table(available)
+    vmax = int(sum(k * (k - 1) for k in n_acts)) + 1
+    out_v = np.empty((n, vmax, S))
+    out_pol = np.empty((n, vmax), dtype=np.int64)
+    out_nv = np.empty(n, dtype=np.int64)
+    out_runs = np.empty((n, R + 1, 2), dtype=np.int64)
+    start, _ = row_layout(3, R)
+    _sets_2d_kernel(
+        np.ascontiguousarray(P), np.ascontiguousarray(m), acts, n_acts, pos, stride, R, tol,
+        start, out_v, out_pol, out_nv, out_runs,
+    )  # fmt: skip
+    V = int(out_nv.max()) if n else 1
+    return ReachableSets(out_v[:, :V].copy(), out_nv, out_pol[:, :V].copy(), out_runs)
