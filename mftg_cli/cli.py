@@ -451,7 +451,9 @@ def _gap_table(report: object, side: str) -> object:
         ref_name, ref = "upper", report.upper_value
     worst = "worst" if side == "blue" else "best"
     t = Table(
-        title=f"gap: {side} plays {DEPLOYED[side]} ({ref_name} value {ref:.6f} at the initial pair)",
+        title=(
+            f"gap: {side} plays {DEPLOYED[side]} ({ref_name} value {ref:.6f} at the initial pair)"
+        ),
         box=box.SIMPLE_HEAD,
         pad_edge=False,
     )

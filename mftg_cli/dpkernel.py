@@ -85,22 +85,22 @@ def _value(J, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw):  # type: ig
             return J[ca, cb]
         s = cb - G_B
         acc = 0.0
-        for l in range(B_vidx.shape[2]):
-            acc += B_vw[sb, s, l] * J[ca, B_vidx[sb, s, l]]
+        for li in range(B_vidx.shape[2]):
+            acc += B_vw[sb, s, li] * J[ca, B_vidx[sb, s, li]]
         return acc
     s = ca - G_A
     if cb < G_B:
         acc = 0.0
-        for l in range(A_vidx.shape[2]):
-            acc += A_vw[sa, s, l] * J[A_vidx[sa, s, l], cb]
+        for li in range(A_vidx.shape[2]):
+            acc += A_vw[sa, s, li] * J[A_vidx[sa, s, li], cb]
         return acc
     s2 = cb - G_B
     acc = 0.0
-    for l in range(A_vidx.shape[2]):
+    for li in range(A_vidx.shape[2]):
         row = 0.0
-        for l2 in range(B_vidx.shape[2]):
-            row += B_vw[sb, s2, l2] * J[A_vidx[sa, s, l], B_vidx[sb, s2, l2]]
-        acc += A_vw[sa, s, l] * row
+        for lj in range(B_vidx.shape[2]):
+            row += B_vw[sb, s2, lj] * J[A_vidx[sa, s, li], B_vidx[sb, s2, lj]]
+        acc += A_vw[sa, s, li] * row
     return acc
 
 
@@ -112,8 +112,8 @@ def _probe(JT, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw):  # type: i
             return JT[cb, ca]
         s = cb - G_B
         acc = 0.0
-        for l in range(B_vidx.shape[2]):
-            acc += B_vw[sb, s, l] * JT[B_vidx[sb, s, l], ca]
+        for li in range(B_vidx.shape[2]):
+            acc += B_vw[sb, s, li] * JT[B_vidx[sb, s, li], ca]
         return acc
     return _value(JT.T, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
 
@@ -205,7 +205,22 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
                 if m <= best:
                     continue
             m, mq = _inner(
-                J, JT, spv, spi, ca, m, best, G_A, G_B, sa, sb, B_runs, B_nv, A_vidx, A_vw, B_vidx,
+                J,
+                JT,
+                spv,
+                spi,
+                ca,
+                m,
+                best,
+                G_A,
+                G_B,
+                sa,
+                sb,
+                B_runs,
+                B_nv,
+                A_vidx,
+                A_vw,
+                B_vidx,
                 B_vw,
             )
             if m > best:
@@ -315,9 +330,9 @@ def _inner_rows(  # type: ignore[no-untyped-def]
                 continue
             for q in range(G_B):
                 row[q] = 0.0
-            for l in range(A_vidx.shape[2]):
-                w = A_vw[i, s, l]
-                src = A_vidx[i, s, l]
+            for li in range(A_vidx.shape[2]):
+                w = A_vw[i, s, li]
+                src = A_vidx[i, s, li]
                 for q in range(G_B):
                     row[q] += w * J[src, q]
         sp = np.empty((K, G_B))
@@ -355,8 +370,8 @@ def _inner_rows(  # type: ignore[no-untyped-def]
                     mq = qq
             for s in range(B_nv[j]):
                 v = 0.0
-                for l in range(B_vidx.shape[2]):
-                    v += B_vw[j, s, l] * row[B_vidx[j, s, l]]
+                for li in range(B_vidx.shape[2]):
+                    v += B_vw[j, s, li] * row[B_vidx[j, s, li]]
                 if v < m:
                     m = v
                     mq = G_B + s
@@ -423,7 +438,7 @@ def maxmin_independent(
     """:func:`maxmin` at every pair ``(i, j)`` when A's sets are indexed by A's grid point ``i``
     and B's by B's grid point ``j``. Returns ``(G_A, G_B)`` arrays; the same tie rule."""
     J = np.ascontiguousarray(J)
-    G_A, G_B = J.shape
+    G_A = J.shape[0]
     A_runs, A_nv, A_vidx, A_vw = A
     B_runs, B_nv, B_vidx, B_vw = B
     VA = A_vidx.shape[1]

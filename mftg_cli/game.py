@@ -3,8 +3,9 @@
 Symbols (the paper's): Blue states ``X`` and actions ``U``, Red states ``Y`` and actions ``V``;
 ``B`` is a batch of mean-field pairs ``(mu, nu)``, ``mu: (B, |X|)``, ``nu: (B, |Y|)``.
 
-- ``F = game.blue.kernel(t, mu, nu)``: ``(B, X, U, X')``, ``F[b, x, u, x'] = f_t(x' | x, u, mu_b, nu_b)``
-- ``G = game.red.kernel(t, mu, nu)``: ``(B, Y, V, Y')``
+- ``F = game.blue_kernel(t, mu, nu)``: ``(B, X, U, X')``,
+  ``F[b, x, u, x'] = f_t(x' | x, u, mu_b, nu_b)``
+- ``G = game.red_kernel(t, mu, nu)``: ``(B, Y, V, Y')``
 - ``r = game.reward(t, mu, nu)``: ``(B,)``, ``r_t(mu_b, nu_b)`` for ``t = 0..T``
 
 Rows of actions that are not available in a state are all zero; local policies put no mass there.
@@ -111,7 +112,7 @@ class CompiledGame:
     extras: dict[str, object] = field(default_factory=dict)
 
     @property
-    def T(self) -> int:  # noqa: N802 - the paper's symbol
+    def T(self) -> int:
         return self.horizon
 
     def reward(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
@@ -139,7 +140,9 @@ class CompiledGame:
     ) -> FloatArray:
         return self._kernel(team, t, mu, nu, check)
 
-    def _kernel(self, team: Team, t: int, mu: FloatArray, nu: FloatArray, check: bool) -> FloatArray:
+    def _kernel(
+        self, team: Team, t: int, mu: FloatArray, nu: FloatArray, check: bool
+    ) -> FloatArray:
         mu, nu = _batch(mu, nu)
         s, a = team.n_states, team.n_actions
         P = np.asarray(team.kernel(t, mu, nu), dtype=np.float64)

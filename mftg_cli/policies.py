@@ -28,7 +28,9 @@ IntArray = NDArray[np.int64]
 REPRODUCE_TOL = 1e-9
 
 
-def target_points(sets: ReachableSets, set_id: IntArray, code: IntArray, grid: FloatArray) -> FloatArray:
+def target_points(
+    sets: ReachableSets, set_id: IntArray, code: IntArray, grid: FloatArray
+) -> FloatArray:
     """``(N, S)``: the candidate points coded as grid index ``g < G`` or ``G + vertex slot``."""
     G = grid.shape[0]
     on_grid = code < G
@@ -123,7 +125,9 @@ def _segment(
     return VP[:, :2], np.stack([1.0 - lam, lam], axis=1)
 
 
-def _delaunay(V: FloatArray, VP: IntArray, nv: IntArray, x: FloatArray) -> tuple[IntArray, FloatArray]:
+def _delaunay(
+    V: FloatArray, VP: IntArray, nv: IntArray, x: FloatArray
+) -> tuple[IntArray, FloatArray]:
     """General dimension: group targets by identical vertex sets, one triangulation per group."""
     N, _, S = V.shape
     pol = np.zeros((N, S), dtype=np.int64)

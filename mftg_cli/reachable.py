@@ -53,7 +53,9 @@ class ReachableSets:
 
 
 def pure_index_table(available: BoolArray) -> tuple[IntArray, IntArray]:
-    """``(pos, stride)``: pure policy ``k = sum_s pos[s, a_s] * stride[s]`` (see Team.pure_policies)."""
+    """``(pos, stride)``: pure policy index ``k = sum_s pos[s, a_s] * stride[s]``.
+
+    The same order as ``Team.pure_policies``."""
     S, A = available.shape
     pos = np.full((S, A), -1, dtype=np.int64)
     sizes = available.sum(axis=1)
@@ -137,7 +139,7 @@ def _sets_2d(
 ) -> ReachableSets:
     """Polygon vertices from the Minkowski structure: between consecutive critical directions
     (normals of the per-state edges) the support point is a fixed pure combination."""
-    n, S, A, _ = P.shape
+    n, S = P.shape[:2]
     q = P[..., :2]  # (n, S, A, 2) planar coordinates (p0, p1)
     angles = []
     for s in range(S):
@@ -187,7 +189,7 @@ def _sets_2d(
 def _compact_cyclic(
     pts: FloatArray, pol: IntArray, ok: BoolArray
 ) -> tuple[FloatArray, IntArray, IntArray]:
-    n, K, S = pts.shape
+    n, K = pts.shape[:2]
     order = np.argsort(~ok, axis=1, kind="stable")  # valid first, in angular order
     pts = np.take_along_axis(pts, order[..., None], axis=1)
     pol = np.take_along_axis(pol, order, axis=1)
@@ -279,7 +281,7 @@ def hull_of_points(pts: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, F
 def _sets_general(
     P: FloatArray, m: FloatArray, available: BoolArray, R: int, tol: float
 ) -> ReachableSets:
-    n, S, A, _ = P.shape
+    n, S = P.shape[:2]
     choices = [np.flatnonzero(available[s]) for s in range(S)]
     # the same order as Team.pure_policies, so a row index is a pure-policy index
     pure = np.array(list(itertools.product(*choices)), dtype=np.int64)  # (K, S)

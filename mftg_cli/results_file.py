@@ -87,22 +87,22 @@ def write_solution(
         a["game_name"] = game.name
         a["resolution_blue"] = sol.resolution_blue
         a["resolution_red"] = sol.resolution_red
-        a["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+        a["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
         a["solve_seconds"] = float(sol.solve_seconds)
         a["options"] = json.dumps(options or {}, sort_keys=True)
         a["timings"] = json.dumps(timings or {}, sort_keys=True)
-        for team, grid in (("blue", sol.grid_blue), ("red", sol.grid_red)):
-            d = f.create_dataset(f"grid/{team}", data=grid)
-            d.attrs["states"] = list(getattr(game, team).states)
-        f.create_dataset("values/lower", data=sol.lower, **comp)  # type: ignore[arg-type]
-        f.create_dataset("values/upper", data=sol.upper, **comp)  # type: ignore[arg-type]
+        for side, grid in (("blue", sol.grid_blue), ("red", sol.grid_red)):
+            d = f.create_dataset(f"grid/{side}", data=grid)
+            d.attrs["states"] = list(getattr(game, side).states)
+        f.create_dataset("values/lower", data=sol.lower, **comp)
+        f.create_dataset("values/upper", data=sol.upper, **comp)
         for name in POLICY_NAMES:
             team = game.blue if name.startswith("blue") else game.red
             g = f.create_group(f"policies/{name}")
             g.attrs["states"] = list(team.states)
             g.attrs["actions"] = list(team.actions)
-            g.create_dataset("target", data=sol.policies[name].target, **comp)  # type: ignore[arg-type]
-            g.create_dataset("local", data=sol.policies[name].local, **comp)  # type: ignore[arg-type]
+            g.create_dataset("target", data=sol.policies[name].target, **comp)
+            g.create_dataset("local", data=sol.policies[name].local, **comp)
     return path
 
 

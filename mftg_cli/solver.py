@@ -4,8 +4,8 @@ Paper: "Value Functions of the Coordinator Game", "Reachable Sets", "Equivalent 
 Functions". On the product grid (``G_mu`` Blue points, ``G_nu`` Red points):
 
     J_T = r_T
-    lower_t(mu, nu) = r_t + max_{mu' in C_mu(mu, nu)} min_{nu' in C_nu(mu, nu)} lower_{t+1}(mu', nu')
-    upper_t(mu, nu) = r_t + min_{nu' in C_nu(mu, nu)} max_{mu' in C_mu(mu, nu)} upper_{t+1}(mu', nu')
+    lower_t(mu, nu) = r_t + max_{mu' in C_mu} min_{nu' in C_nu} lower_{t+1}(mu', nu')
+    upper_t(mu, nu) = r_t + min_{nu' in C_nu} max_{mu' in C_mu} upper_{t+1}(mu', nu')
 
 where a team's candidates ``C`` are the grid points inside its reachable set together with the
 set's vertices, and values off the grid are the tensor product of the two teams' Kuhn
@@ -66,9 +66,7 @@ class _Side:
         )
 
 
-def _side(
-    game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, R: int
-) -> _Side:
+def _side(game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, R: int) -> _Side:
     P = game.kernel(team, t, mu, nu, check=True)
     m = mu if team is game.blue else nu
     sets = reachable_sets(P, m, team.available, R)
@@ -182,8 +180,8 @@ def solve(
                 np.ascontiguousarray(-upper[t + 1].T), shared_r.packed(), shared_b.packed()
             )
             # the upper pass is indexed (red point, blue point): back to joint-point order
-            w_all, cr_all, cbl_all = (a.T.ravel() for a in (w_all, cr_all, cbl_all))
-            v_all, ca_all, cb_all = (a.ravel() for a in (v_all, ca_all, cb_all))
+            w_all, cr_all, cbl_all = w_all.T.ravel(), cr_all.T.ravel(), cbl_all.T.ravel()
+            v_all, ca_all, cb_all = v_all.ravel(), ca_all.ravel(), cb_all.ravel()
         else:
             tab_lo = prepare(lower[t + 1])
             Jup = np.ascontiguousarray(-upper[t + 1].T)
@@ -309,7 +307,9 @@ def one_step(
 ) -> Step:
     """:func:`one_step_batch` at one pair ``mu: (X,)``, ``nu: (Y,)``."""
     b = one_step_batch(game, sol, t, np.asarray(mu)[None], np.asarray(nu)[None], kind)
-    return Step(float(b.value[0]), b.blue_target[0], b.red_target[0], b.blue_local[0], b.red_local[0])
+    return Step(
+        float(b.value[0]), b.blue_target[0], b.red_target[0], b.blue_local[0], b.red_local[0]
+    )
 
 
 def trajectory(

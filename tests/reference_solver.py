@@ -46,7 +46,9 @@ def _vertices(imgs: np.ndarray) -> np.ndarray:
     uniq = np.unique(np.round(imgs, 12), axis=0)
     if len(uniq) <= 1:
         return uniq
-    keep = [i for i in range(len(uniq)) if _l1_distance(np.delete(uniq, i, axis=0), uniq[i]) > 1e-11]
+    keep = [
+        i for i in range(len(uniq)) if _l1_distance(np.delete(uniq, i, axis=0), uniq[i]) > 1e-11
+    ]
     return uniq[keep]
 
 
@@ -75,7 +77,9 @@ def reference_solve(game: CompiledGame, Rb: int, Rr: int) -> tuple[np.ndarray, n
             for table, out, sign in ((lower, lower, 1), (upper, upper, -1)):
                 J = table[t + 1]
                 # M[a, b] = Jhat(cb[a], cr[b]): interpolate along Red, then along Blue
-                along_red = np.array([interpolate(J[k], cr, Rr) for k in range(len(gb))])  # (Gm, Cr)
+                along_red = np.array(
+                    [interpolate(J[k], cr, Rr) for k in range(len(gb))]
+                )  # (Gm, Cr)
                 M = np.array([interpolate(along_red[:, b], cb, Rb) for b in range(len(cr))]).T
                 if sign == 1:
                     out[t, i, j] = r + M.min(axis=1).max()

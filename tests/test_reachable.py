@@ -35,7 +35,9 @@ def _random(S: int, A: int, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, 
     return P, m, avail
 
 
-@pytest.mark.parametrize(("S", "A", "R"), [(2, 2, 20), (2, 3, 17), (3, 2, 12), (3, 3, 15), (3, 4, 9)])
+@pytest.mark.parametrize(
+    ("S", "A", "R"), [(2, 2, 20), (2, 3, 17), (3, 2, 12), (3, 3, 15), (3, 4, 9)]
+)
 def test_structured_sets_match_qhull(S: int, A: int, R: int) -> None:
     """The Minkowski-structure sets (interval for 2 states, critical directions for 3) have the
     same vertices and the same grid candidates as qhull on all pure-policy images; every vertex
@@ -82,7 +84,9 @@ def test_grid_point_on_boundary_is_a_candidate() -> None:
     grid = simplex_grid(3, 4)
     # the set contains m itself (everyone stays) and the images of every pure policy, which
     # are all grid points here: each must be a candidate
-    pure_images = [m[0] @ P[0][np.arange(S), np.array(pi)] for pi in itertools.product(*[[0, 1]] * S)]
+    pure_images = [
+        m[0] @ P[0][np.arange(S), np.array(pi)] for pi in itertools.product(*[[0, 1]] * S)
+    ]
     for x in [m[0], *pure_images]:
         assert mask[int(np.flatnonzero(np.all(np.isclose(grid, x), axis=1))[0])]
     one = reachable_sets(P[:, :, :1], m, np.ones((S, 1), bool), 4)

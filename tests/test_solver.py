@@ -85,11 +85,18 @@ def _single_team_game(seed: int, S: int, A: int, T: int) -> tuple[CompiledGame, 
     rng = np.random.default_rng(seed)
     P = rng.dirichlet(np.ones(S), size=(S, A))
     c = rng.normal(size=(T + 1, S))
-    blue = Team("blue", tuple(f"x{i}" for i in range(S)), tuple(f"u{i}" for i in range(A)),
-                np.ones((S, A), bool), lambda t, mu, nu: np.broadcast_to(P, (mu.shape[0], *P.shape)),
+
+    def blue_kernel(t: int, mu: np.ndarray, nu: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(P, (mu.shape[0], *P.shape))
+
+    def red_kernel(t: int, mu: np.ndarray, nu: np.ndarray) -> np.ndarray:
+        return np.ones((mu.shape[0], 1, 1, 1))
+
+    states, actions = tuple(f"x{i}" for i in range(S)), tuple(f"u{i}" for i in range(A))
+    blue = Team("blue", states, actions, np.ones((S, A), bool), blue_kernel,
                 uses_mu=False, uses_nu=False, uses_t=False)  # fmt: skip
-    red = Team("red", ("y",), ("v",), np.ones((1, 1), bool),
-               lambda t, mu, nu: np.ones((mu.shape[0], 1, 1, 1)), uses_mu=False, uses_nu=False)  # fmt: skip
+    red = Team("red", ("y",), ("v",), np.ones((1, 1), bool), red_kernel,
+               uses_mu=False, uses_nu=False)  # fmt: skip
     game = CompiledGame("single", T, 0.5, blue, red, lambda t, mu, nu: mu @ c[t])
     # per-state DP: V_T = c_T, V_t(x) = c_t(x) + max_u sum_x' P[x,u,x'] V_{t+1}(x')
     V = np.zeros((T + 1, S))
@@ -126,7 +133,9 @@ def test_single_team_linear_reward_is_per_state_dp(S: int, A: int, R: int) -> No
         (7, (2, 3, 3, 2), (5, 3)),
     ],
 )
-def test_fast_solver_matches_reference(seed: int, dims: tuple[int, ...], R: tuple[int, int]) -> None:
+def test_fast_solver_matches_reference(
+    seed: int, dims: tuple[int, ...], R: tuple[int, int]
+) -> None:
     """The fast solver agrees with the slow obvious one on random games: coupled kernels (the
     per-point kernel) and, for seeds >= 6, kernels ignoring the mean fields (the shared-inner
     path). Tolerance 1e-10: both compute the same max-min of the same interpolated values; only
@@ -174,7 +183,12 @@ def test_kernel_matches_numpy_reference_with_ties() -> None:
     """The pruned numba max-min equals the plain full-matrix one, including which candidates it
     picks when values tie (J rounded to one decimal makes ties common)."""
     rng = np.random.default_rng(7)
-    for (SA, RA), (SB, RB) in [((2, 9), (2, 7)), ((3, 5), (2, 6)), ((3, 4), (3, 4)), ((1, 1), (3, 5))]:
+    for (SA, RA), (SB, RB) in [
+        ((2, 9), (2, 7)),
+        ((3, 5), (2, 6)),
+        ((3, 4), (3, 4)),
+        ((1, 1), (3, 5)),
+    ]:
         n = 60
         sides = []
         for S, R in ((SA, RA), (SB, RB)):
@@ -206,7 +220,12 @@ def test_independent_path_matches_per_point_kernel() -> None:
         vi, vw = kuhn_weights(rs.vertices, R)
         return (rs.runs, rs.n_vertices, vi, vw)
 
-    for (SA, RA), (SB, RB) in [((2, 9), (2, 7)), ((3, 6), (2, 8)), ((3, 5), (3, 6)), ((4, 3), (3, 4))]:
+    for (SA, RA), (SB, RB) in [
+        ((2, 9), (2, 7)),
+        ((3, 6), (2, 8)),
+        ((3, 5), (3, 6)),
+        ((4, 3), (3, 4)),
+    ]:
         A, B = sets(SA, RA), sets(SB, RB)
         GA, GB = grid_size(SA, RA), grid_size(SB, RB)
         J = np.round(rng.normal(size=(GA, GB)), 1)
@@ -230,7 +249,9 @@ def test_one_step_at_grid_points_equals_tables() -> None:
         up = one_step_batch(game, sol, t, mu, nu, "upper")
         np.testing.assert_allclose(lo.value, sol.lower[t].ravel(), atol=1e-13)
         np.testing.assert_allclose(up.value, sol.upper[t].ravel(), atol=1e-13)
-        np.testing.assert_allclose(lo.blue_target, sol.policies["blue_maxmin"].target[t].reshape(len(mu), -1))
+        np.testing.assert_allclose(
+            lo.blue_target, sol.policies["blue_maxmin"].target[t].reshape(len(mu), -1)
+        )
 
 
 def test_trajectory_follows_targets() -> None:
