@@ -306,8 +306,12 @@ def maxmin_numpy(
 
 @njit(cache=True, parallel=True)
 def _inner_rows(  # type: ignore[no-untyped-def]
-    J, A_nv, A_vidx, A_vw, B_runs, B_nv, B_vidx, B_vw, r0, r1, out_val, out_arg
+    J, A_nv, A_vidx, A_vw, B_runs, B_nv, B_vidx, B_vw, r0, r1, thresh, probe, out_val, out_arg
 ):  # fmt: skip
+    """Inner minima of candidate rows ``r0..r1`` over every B set. For vertex rows of A set
+    ``i`` a pair ``(i, j)`` is skipped (its upper bound stored) when the value at the probe
+    ``probe[i, j]`` is already ``<= thresh[i, j]``, the best grid candidate's value: such a
+    vertex cannot be chosen (vertices must beat the grid strictly)."""
     G_A, G_B = J.shape
     VA = A_vidx.shape[1]
     K = _log2(G_B) + 1
@@ -352,6 +356,18 @@ def _inner_rows(  # type: ignore[no-untyped-def]
         for j in range(B_runs.shape[0]):
             m = np.inf
             mq = -1
+            pq = probe[(r - G_A) // VA, j] if r >= G_A else -1
+            if pq >= 0:  # -1: the set has no grid candidate to beat
+                if pq < G_B:
+                    ub = row[pq]
+                else:
+                    ub = 0.0
+                    for li in range(B_vidx.shape[2]):
+                        ub += B_vw[j, pq - G_B, li] * row[B_vidx[j, pq - G_B, li]]
+                if ub <= thresh[(r - G_A) // VA, j]:
+                    out_val[o, j] = ub
+                    out_arg[o, j] = pq
+                    continue
             for rr in range(B_runs.shape[1]):
                 lo = B_runs[j, rr, 0]
                 hi = B_runs[j, rr, 1]
@@ -417,7 +433,7 @@ def _outer_independent(  # type: ignore[no-untyped-def]
                     brow = row
             out_val[i, j] = best
             out_a[i, j] = ba
-            out_b[i, j] = inner_arg[brow, j]
+            out_b[i, j] = inner_arg[brow, j] if brow >= 0 else -1
 
 
 def compact_runs(runs: IntArray) -> IntArray:
@@ -447,16 +463,26 @@ def maxmin_independent(
     B_runs = compact_runs(B_runs)
     inner_val = np.empty((n_rows, n_Bsets))
     inner_arg = np.empty((n_rows, n_Bsets), dtype=np.int64)
-    for r0 in range(0, n_rows, rows_per_block):
-        r1 = min(n_rows, r0 + rows_per_block)
-        _inner_rows(
-            J, A_nv, A_vidx, A_vw, B_runs, B_nv, B_vidx, B_vw, r0, r1,
-            inner_val[r0:r1], inner_arg[r0:r1],
-        )  # fmt: skip
-    # range-maximum tables over the grid rows: minima of -inner, stored (K, G_A, n_Bsets)
-    spv, spi = sparse_table_min(np.ascontiguousarray(-inner_val[:G_A].T))
     val = np.empty((G_A, n_Bsets))
     arg_a = np.empty((G_A, n_Bsets), dtype=np.int64)
     arg_b = np.empty((G_A, n_Bsets), dtype=np.int64)
+    no_prune = np.zeros((1, 1)), np.zeros((1, 1), dtype=np.int64)
+
+    def rows(r0: int, r1: int, thresh: FloatArray, probe: IntArray) -> None:
+        for a in range(r0, r1, rows_per_block):
+            b = min(r1, a + rows_per_block)
+            _inner_rows(
+                J, A_nv, A_vidx, A_vw, B_runs, B_nv, B_vidx, B_vw, a, b, thresh, probe,
+                inner_val[a:b], inner_arg[a:b],
+            )  # fmt: skip
+
+    # 1. grid rows; 2. the best grid candidate of every pair (range maxima over A's runs);
+    # 3. vertex rows, skipping pairs whose vertex cannot beat it; 4. the full outer maximum.
+    rows(0, G_A, *no_prune)
+    spv, spi = sparse_table_min(np.ascontiguousarray(-inner_val[:G_A].T))
+    zeros = np.zeros_like(A_nv)
+    _outer_independent(inner_val, inner_arg, spv, spi, A_runs, zeros, G_A, val, arg_a, arg_b)
+    if n_rows > G_A:
+        rows(G_A, n_rows, val.copy(), arg_b.copy())
     _outer_independent(inner_val, inner_arg, spv, spi, A_runs, A_nv, G_A, val, arg_a, arg_b)
     return val, arg_a, arg_b
