@@ -16,6 +16,7 @@ from rich.console import Console
 from typer.core import TyperGroup
 
 from .errors import UserError
+from .game import Team
 
 _STATE = {"debug": False}
 
@@ -203,6 +204,22 @@ def solve(
                 f"  t={step['t']}: mu = {_fmt_vec(step['mu'])}  nu = {_fmt_vec(step['nu'])}",
                 highlight=False,
             )
+            if "blue_local" in step:
+                out.print(f"       blue plays {_fmt_local(step['blue_local'], g.blue)}",
+                          highlight=False, markup=False)  # fmt: skip
+                out.print(f"       red plays  {_fmt_local(step['red_local'], g.red)}",
+                          highlight=False, markup=False)  # fmt: skip
+
+
+def _fmt_local(local: object, team: Team) -> str:
+    """``x1: u1 0.71, u2 0.29 | x2: u1 1`` (actions with probability 0 left out)."""
+    rows = []
+    for s, row in zip(team.states, local, strict=True):  # type: ignore[call-overload]
+        acts = ", ".join(
+            f"{a} {p:.4g}" for a, p in zip(team.actions, row, strict=True) if p > 1e-12
+        )
+        rows.append(f"{s}: {acts}")
+    return " | ".join(rows)
 
 
 # --------------------------------------------------------------------------- evaluate

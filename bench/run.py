@@ -1,0 +1,115 @@
+"""`make bench`: every speed target of the issues, measured on this machine.
+
+Prints a Markdown table (benchmark, target, measured, ok) and writes it into README.md between
+the markers ``<!-- bench:start -->`` and ``<!-- bench:end -->``. Numba kernels are compiled (and
+cached) by a warm-up before anything is timed; the command-line timing is wall time of a fresh
+process, imports included.
+
+Run: ``.venv/bin/python bench/run.py [--no-readme]``.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from mftg_cli.compile import load_game  # noqa: E402
+from mftg_cli.solver import solve  # noqa: E402
+
+GAMES = ROOT / "games"
+BGAMES = ROOT / "bench" / "games"
+
+
+def _solve_seconds(path: Path, r: int, repeat: int = 2) -> float:
+    game = load_game(path)
+    solve(game, 2, 2)  # compile / load the kernels for this game's shapes
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        solve(game, r, r)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _command_seconds(args: list[str], repeat: int = 2) -> float:
+    mftg = str(Path(sys.executable).parent / "mftg")
+    subprocess.run([mftg, *args], check=True, capture_output=True)  # warm the numba cache
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        subprocess.run([mftg, *args], check=True, capture_output=True)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main() -> None:
+    rows: list[tuple[str, str, str, bool]] = []
+
+    def add(name: str, target: float | None, value: float, unit: str = "s") -> None:
+        ok = True if target is None else value <= target
+        tgt = "" if target is None else f"<= {target:g} {unit}"
+        rows.append((name, tgt, f"{value:.2f} {unit}", ok))
+        print(f"{name}: {value:.3f} {unit} (target {tgt or '-'})", file=sys.stderr)
+
+    add("solve Example 1, R=500, both tables, all t (in-process)", 3,
+        _solve_seconds(GAMES / "example1.yaml", 500))  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp:
+        out = str(Path(tmp) / "ex1.h5")
+        add("`mftg solve games/example1.yaml` (R=500, policies, gzip file, wall)", 8,
+            _command_seconds(["solve", str(GAMES / "example1.yaml"), "-o", out, "-q"]))  # fmt: skip
+    add("solve 3 states x 3 actions, kernels ignore the opponent, R=40", 5,
+        _solve_seconds(BGAMES / "three_state_independent.yaml", 40))  # fmt: skip
+    add("solve 3 states x 3 actions, mean-field-coupled kernels, R=20", 10,
+        _solve_seconds(BGAMES / "three_state_coupled.yaml", 20))  # fmt: skip
+    add("solve 4 states x 3 actions, kernels ignore the opponent, R=12", 60,
+        _solve_seconds(BGAMES / "four_state_independent.yaml", 12, repeat=1))  # fmt: skip
+
+    import bench_evaluate
+    import bench_gap
+
+    ev = bench_evaluate.bench()
+    add("evaluate Example 1, N=10^4, 10^5 episodes, maxmin vs minmax", 10,
+        ev["evaluate_example1_s"])  # fmt: skip
+    add("evaluate, uniform strategies, 10^5 episodes, N=10^2", None, ev["evaluate_uniform_n1e2_s"])
+    add("evaluate, uniform strategies, 10^5 episodes, N=10^6", None, ev["evaluate_uniform_n1e6_s"])
+    gp = bench_gap.bench()
+    add("gap Example 2, 7-point sweep to N=800 (best response at each N)", 60,
+        gp["gap_example2_sweep_s"])  # fmt: skip
+    add("best response, Example 1, N=40 (Red vs maxmin)", 60, gp["best_response_example1_n40_s"])
+    add("best response, Example 1, N=40 (Blue vs minmax)", 60,
+        gp["best_response_example1_blue_n40_s"])  # fmt: skip
+
+    machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    lines = [
+        f"Measured by `make bench` on {time.strftime('%Y-%m-%d')} ({machine}); best of 2 runs "
+        "after a warm-up that compiles the numba kernels. The paper's published code takes about "
+        "450 s for Example 1's tables at R = 500 on this machine (issue 3).",
+        "",
+        "| benchmark | target | measured | ok |",
+        "|---|---|---|---|",
+        *[f"| {n} | {t} | {v} | {'yes' if ok else '**no**'} |" for n, t, v, ok in rows],
+    ]
+    table = "\n".join(lines)
+    print(table)
+    if "--no-readme" not in sys.argv:
+        readme = ROOT / "README.md"
+        text = readme.read_text()
+        start, end = "<!-- bench:start -->", "<!-- bench:end -->"
+        if start in text and end in text:
+            head, rest = text.split(start, 1)
+            _, tail = rest.split(end, 1)
+            readme.write_text(f"{head}{start}\n{table}\n{end}{tail}")
+            print("README.md updated", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
