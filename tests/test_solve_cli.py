@@ -1,0 +1,112 @@
+"""`mftg solve` end to end, and the results file round trip."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from mftg_cli.cli import app
+from mftg_cli.compile import load_game
+from mftg_cli.results_file import read_solution, sha256, write_solution
+from mftg_cli.solution import POLICY_NAMES
+from mftg_cli.solver import solve
+
+GAMES = Path(__file__).resolve().parent.parent / "games"
+runner = CliRunner()
+
+
+def test_solve_json_keys_and_values(tmp_path: Path) -> None:
+    out = tmp_path / "ex1.h5"
+    res = runner.invoke(app, ["solve", str(GAMES / "example1.yaml"), "-r", "100", "-o", str(out),
+                              "--json"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout)
+    assert set(data) >= {"lower_value", "upper_value", "output", "seconds", "resolution",
+                         "grid_points", "trajectories"}  # fmt: skip
+    # published code at R = 100 (issue 3): 0.529932 / 0.538536
+    assert data["lower_value"] == pytest.approx(0.529932, abs=1e-6)
+    assert data["upper_value"] == pytest.approx(0.538536, abs=1e-6)
+    assert data["resolution"] == {"blue": 100, "red": 100}
+    assert data["grid_points"] == {"blue": 101, "red": 101}
+    assert data["output"] == str(out) and out.exists()
+    for kind in ("maxmin", "minmax"):
+        steps = data["trajectories"][kind]
+        assert [s["t"] for s in steps] == [0, 1, 2]
+        assert all({"t", "mu", "nu"} <= set(s) for s in steps)
+    # --json prints nothing but the object
+    assert res.stdout.strip().startswith("{") and res.stdout.strip().endswith("}")
+
+
+def test_solve_default_output_and_separate_resolutions(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.chdir(tmp_path)
+    res = runner.invoke(app, ["solve", str(GAMES / "example2.yaml"), "--blue-resolution", "20",
+                              "--red-resolution", "10", "--quiet"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    path = tmp_path / "results" / "example2-r20-10.h5"
+    assert path.exists()
+    with h5py.File(path) as f:
+        assert f["grid/blue"].shape == (21, 2) and f["grid/red"].shape == (11, 2)
+        assert f.attrs["resolution_blue"] == 20 and f.attrs["resolution_red"] == 10
+
+
+def test_solve_refuses_over_memory_limit(tmp_path: Path) -> None:
+    out = tmp_path / "big.h5"
+    res = runner.invoke(app, ["solve", str(GAMES / "example1.yaml"), "-o", str(out),
+                              "--max-memory", "1M"])  # fmt: skip
+    assert res.exit_code == 2
+    assert "memory" in res.output and "limit" in res.output and "Traceback" not in res.output
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["-r", "0"],
+        ["-r", "-3"],
+        ["--blue-resolution", "0"],
+        ["-r", "10", "--blue-resolution", "5"],
+        ["--max-memory", "lots"],
+        ["-o", "/nonexistent-folder/x.h5"],
+    ],
+)
+def test_solve_bad_options_exit_2(args: list[str]) -> None:
+    res = runner.invoke(app, ["solve", str(GAMES / "example2.yaml"), *args])
+    assert res.exit_code == 2, res.output
+    assert "Traceback" not in res.output
+
+
+def test_results_file_round_trip(tmp_path: Path) -> None:
+    """Everything written is read back identically, with the embedded game recompiled."""
+    game = load_game(GAMES / "pairwise.yaml")
+    sol = solve(game, 4, 3)
+    path = write_solution(sol, game, tmp_path / "pw.h5", options={"a": 1}, timings={"solve": 1.0})
+    back, game2 = read_solution(path)
+    assert back.game_yaml == game.source_text and game2.name == game.name
+    assert (back.resolution_blue, back.resolution_red) == (4, 3)
+    for name in ("grid_blue", "grid_red", "lower", "upper"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(sol, name))
+    for name in POLICY_NAMES:
+        np.testing.assert_array_equal(back.policies[name].target, sol.policies[name].target)
+        np.testing.assert_array_equal(back.policies[name].local, sol.policies[name].local)
+    with h5py.File(path) as f:
+        assert f.attrs["format"] == "mftg-solution" and f.attrs["format_version"] == 1
+        assert f.attrs["game_sha256"] == sha256(game.source_text)
+        assert json.loads(f.attrs["options"]) == {"a": 1}
+        assert f["values/lower"].compression == "gzip"
+        assert list(f["grid/blue"].attrs["states"]) == list(game.blue.states)
+    # no temporary file is left beside the output
+    assert [p.name for p in tmp_path.iterdir()] == ["pw.h5"]
+
+
+def test_solve_is_deterministic_bit_for_bit() -> None:
+    game = load_game(GAMES / "pairwise.yaml")
+    a, b = solve(game, 5, 5), solve(game, 5, 5)
+    np.testing.assert_array_equal(a.lower, b.lower)
+    np.testing.assert_array_equal(a.upper, b.upper)
+    for name in POLICY_NAMES:
+        np.testing.assert_array_equal(a.policies[name].local, b.policies[name].local)
