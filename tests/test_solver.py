@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from mftg_cli.compile import load_game
 from mftg_cli.dpkernel import maxmin, maxmin_numpy
@@ -148,15 +150,16 @@ def test_fast_solver_matches_reference(
     np.testing.assert_allclose(sol.upper, up, atol=1e-10)
 
 
-@pytest.mark.parametrize("seed", range(6))
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1))
 def test_lower_le_upper_and_policies_reproduce_targets(seed: int) -> None:
     """Invariants on random games: lower <= upper everywhere (max-min <= min-max at every step,
     and both are monotone in J_{t+1}); every stored local policy is a probability row over the
     available actions and drives the mean field to its stored target to 1e-9 in L1."""
     rng = np.random.default_rng(seed)
     dims = tuple(int(x) for x in rng.integers(2, 4, size=4))
-    game = random_game(100 + seed, *dims, horizon=2, coupled=bool(seed % 2),
-                       restrict_actions=seed >= 3)  # fmt: skip
+    game = random_game(seed, *dims, horizon=2, coupled=bool(seed % 2),
+                       restrict_actions=bool(seed % 3 == 0))  # fmt: skip
     Rb, Rr = (6, 5) if max(dims[0], dims[2]) == 2 else (4, 4)
     sol = solve(game, Rb, Rr)
     assert np.all(sol.lower <= sol.upper + 1e-12)
