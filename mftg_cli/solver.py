@@ -246,6 +246,26 @@ class StepBatch:
     blue_local: FloatArray  # (B, X, U)
     red_local: FloatArray  # (B, Y, V)
 
+    def take(self, rows: IntArray) -> StepBatch:
+        """The results at ``rows`` (a batch again)."""
+        return StepBatch(
+            self.value[rows],
+            self.blue_target[rows],
+            self.red_target[rows],
+            self.blue_local[rows],
+            self.red_local[rows],
+        )
+
+    @staticmethod
+    def concat(parts: list[StepBatch]) -> StepBatch:
+        """The batches one after another."""
+        return StepBatch(
+            *(
+                np.concatenate([getattr(p, f) for p in parts])
+                for f in StepBatch.__dataclass_fields__
+            )
+        )
+
 
 @dataclass
 class Step:

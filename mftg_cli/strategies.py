@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 from .errors import UserError
 from .game import CompiledGame, Team
 from .solution import Solution
+from .solver import Step, StepBatch, one_step_batch
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -98,47 +99,6 @@ class StepFn(Protocol):
     ) -> Any: ...
 
 
-class StepBatchFn(Protocol):
-    def __call__(
-        self, game: CompiledGame, sol: Solution, t: int, mu: FloatArray, nu: FloatArray, kind: str
-    ) -> Any: ...
-
-
-@dataclass
-class CachedStep:
-    """One ``solver.one_step`` result (the fields of ``solver.Step``)."""
-
-    value: float
-    blue_target: FloatArray  # (X,)
-    red_target: FloatArray  # (Y,)
-    blue_local: FloatArray  # (X, U)
-    red_local: FloatArray  # (Y, V)
-
-
-@dataclass
-class StepRows:
-    """``solver.one_step`` results at ``B`` pairs (the fields of ``solver.StepBatch``)."""
-
-    value: FloatArray  # (B,)
-    blue_target: FloatArray  # (B, X)
-    red_target: FloatArray  # (B, Y)
-    blue_local: FloatArray  # (B, X, U)
-    red_local: FloatArray  # (B, Y, V)
-
-    def take(self, rows: IntArray) -> StepRows:
-        return StepRows(
-            self.value[rows],
-            self.blue_target[rows],
-            self.red_target[rows],
-            self.blue_local[rows],
-            self.red_local[rows],
-        )
-
-    @staticmethod
-    def concat(parts: list[StepRows]) -> StepRows:
-        return StepRows(*(np.concatenate([getattr(p, f) for p in parts]) for f in _STEP_FIELDS))
-
-
 _STEP_FIELDS = ("value", "blue_target", "red_target", "blue_local", "red_local")
 
 
@@ -147,7 +107,7 @@ class _Table:
     """The solved pairs of one ``(t, kind)``: row ``index[key]`` of ``rows``."""
 
     index: dict[bytes, int] = field(default_factory=dict)
-    rows: StepRows | None = None
+    rows: StepBatch | None = None
 
 
 @dataclass
@@ -166,16 +126,16 @@ class StepCache:
     tables: dict[tuple[int, str], _Table] = field(default_factory=dict)
     calls: int = 0
 
-    def get(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> CachedStep:
+    def get(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> Step:
         """One pair: ``mu: (X,)``, ``nu: (Y,)``."""
         mu = np.asarray(mu, dtype=np.float64)
         nu = np.asarray(nu, dtype=np.float64)
         r = self.get_many(t, kind, mu[None], nu[None])
-        return CachedStep(
+        return Step(
             float(r.value[0]), r.blue_target[0], r.red_target[0], r.blue_local[0], r.red_local[0]
         )
 
-    def get_many(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> StepRows:
+    def get_many(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> StepBatch:
         """``mu: (B, X)``, ``nu: (B, Y)`` -> the ``B`` steps as arrays."""
         pair = np.ascontiguousarray(np.concatenate([mu, nu], axis=1), dtype=np.float64)
         keys: list[bytes] = pair.view(np.dtype((np.void, pair.shape[1] * 8))).ravel().tolist()  # type: ignore[assignment]
@@ -191,26 +151,24 @@ class StepCache:
             nx = mu.shape[1]
             solved = self._solve(t, kind, pair[rows, :nx], pair[rows, nx:])
             base = 0 if table.rows is None else table.rows.value.shape[0]
-            table.rows = solved if table.rows is None else StepRows.concat([table.rows, solved])
+            table.rows = solved if table.rows is None else StepBatch.concat([table.rows, solved])
             index.update(zip(new, range(base, base + len(new)), strict=True))
             self.calls += rows.size
             found = list(map(index.get, keys))
         assert table.rows is not None
         return table.rows.take(np.array(found, dtype=np.int64))
 
-    def _solve(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> StepRows:
+    def _solve(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> StepBatch:
         if self.step_fn is not None:
             steps = [
                 self.step_fn(self.game, self.solution, t, mu[b], nu[b], kind)
                 for b in range(mu.shape[0])
             ]
-            return StepRows(
+            return StepBatch(
                 *(np.array([np.asarray(getattr(s, f)) for s in steps]) for f in _STEP_FIELDS)
             )
-        # imported late: the solver is heavy and not needed by fixed strategies
-        batch_fn: StepBatchFn = import_module("mftg_cli.solver").one_step_batch
-        sb = batch_fn(self.game, self.solution, t, mu, nu, kind)
-        return StepRows(*(np.asarray(getattr(sb, f), dtype=np.float64) for f in _STEP_FIELDS))
+        sb = one_step_batch(self.game, self.solution, t, mu, nu, kind)
+        return StepBatch(*(np.asarray(getattr(sb, f), dtype=np.float64) for f in _STEP_FIELDS))
 
 
 class CoordinatorStrategy(Strategy):
