@@ -110,3 +110,37 @@ def test_solve_is_deterministic_bit_for_bit() -> None:
     np.testing.assert_array_equal(a.upper, b.upper)
     for name in POLICY_NAMES:
         np.testing.assert_array_equal(a.policies[name].local, b.policies[name].local)
+
+
+def test_solve_rechecks_kernels_at_grid_points(tmp_path: Path) -> None:
+    """A row that is a probability vector everywhere except in a sliver around mu(x1) = 0.37 passes
+    the load-time sample (vertices, centres, seeded random points) but not the solve, which checks
+    every grid point it evaluates: exit 2, naming team, state, action, t and the mean fields."""
+    game = tmp_path / "sliver.yaml"
+    game.write_text(
+        """name: sliver
+horizon: 1
+rho: 0.5
+define:
+  bump: "where(abs(mu[x1] - 0.37) < 1e-4, 0.2, 0)"
+blue:
+  states: [x1, x2]
+  actions: [u1]
+  kernel:
+    x1: {u1: {x1: "1 + bump", x2: "-bump"}}
+    x2: {u1: {x2: 1}}
+red:
+  states: [y1]
+  actions: [v1]
+  kernel: {y1: {v1: {y1: 1}}}
+reward: "mu[x1]"
+"""
+    )
+    ok = runner.invoke(app, ["validate", str(game)])
+    assert ok.exit_code == 0, ok.output
+    res = runner.invoke(app, ["solve", str(game), "-r", "100", "-o", str(tmp_path / "s.h5")])
+    assert res.exit_code == 2, res.output
+    assert "Traceback" not in res.output
+    line = res.output.strip().splitlines()[-1]
+    assert "blue" in line and "x1" in line and "u1" in line and "t=0" in line
+    assert "0.37" in line and not (tmp_path / "s.h5").exists()
