@@ -132,6 +132,7 @@ def _build(src: Source, spec: GameSpec, c: _Compiled) -> CompiledGame:
         source_path=src.path,
         default_resolution=(res.blue, res.red) if res else None,
         extras={"spec": spec},
+        line_of=lambda key_path: src.line(_int_keys(tuple(key_path.split(".")))),
     )
 
 

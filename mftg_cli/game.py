@@ -110,6 +110,13 @@ class CompiledGame:
     #: ``(R_blue, R_red)`` from the file's ``solver.resolution``, or None.
     default_resolution: tuple[int, int] | None = None
     extras: dict[str, object] = field(default_factory=dict)
+    #: ``line_of("blue.kernel.x1.u2")`` -> the line of that key in the source, when known
+    line_of: Callable[[str], int | None] | None = None
+
+    def where(self, key_path: str) -> str:
+        """``FILE:LINE: key.path`` (``FILE: key.path`` when the line is unknown)."""
+        line = self.line_of(key_path) if self.line_of is not None else None
+        return f"{self.source_path}{'' if line is None else f':{line}'}: {key_path}"
 
     @property
     def T(self) -> int:
@@ -122,8 +129,7 @@ class CompiledGame:
         if not np.all(np.isfinite(r)):
             b = int(np.flatnonzero(~np.isfinite(r))[0])
             raise KernelError(
-                f"{self.source_path}: reward: not finite at t={t}, "
-                f"mu={_fmt(mu[b])}, nu={_fmt(nu[b])}"
+                f"{self.where('reward')}: not finite at t={t}, mu={_fmt(mu[b])}, nu={_fmt(nu[b])}"
             )
         return np.array(r)
 
@@ -180,9 +186,9 @@ def check_stochastic(
             why = f"has a negative entry {team.states[k]}={row[k]:.12g}"
         else:
             why = f"sums to {sums[b, s, a]:.12g}, not 1"
+        key = f"{team.name}.kernel.{team.states[s]}.{team.actions[a]}"
         problems.append(
-            f"{game.source_path}: {team.name}.kernel.{team.states[s]}.{team.actions[a]}: "
-            f"row {why} at t={t}, mu={_fmt(mu[b])}, nu={_fmt(nu[b])}"
+            f"{game.where(key)}: row {why} at t={t}, mu={_fmt(mu[b])}, nu={_fmt(nu[b])}"
         )
     raise KernelError(problems)
 

@@ -144,3 +144,4 @@ reward: "mu[x1]"
     line = res.output.strip().splitlines()[-1]
     assert "blue" in line and "x1" in line and "u1" in line and "t=0" in line
     assert "0.37" in line and not (tmp_path / "s.h5").exists()
+    assert f"{game}:10: blue.kernel.x1.u1:" in line  # the line of x1's u1 row
