@@ -20,6 +20,7 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+import math
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -42,17 +43,80 @@ def sha256(text: str) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
+def _tmp_prefix(path: Path) -> str:
+    return f".{path.name}.tmp-"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True
+    return True
+
+
+def _remove_stale_temporaries(path: Path) -> None:
+    """Delete temporary files of ``path`` left by writers that were killed (SIGKILL, power off).
+
+    Only ``.NAME.tmp-PID`` files whose process no longer exists are removed.
+    """
+    prefix = _tmp_prefix(path)
+    try:
+        entries = list(os.scandir(path.parent if str(path.parent) else "."))
+    except OSError:
+        return
+    for entry in entries:
+        pid = entry.name[len(prefix) :]
+        if entry.name.startswith(prefix) and pid.isdigit() and int(pid) != os.getpid():
+            if not _pid_alive(int(pid)):
+                Path(entry.path).unlink(missing_ok=True)
+
+
+def _fsync(path: Path, directory: bool = False) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0))
+    except OSError:
+        if directory:
+            return  # best effort: some systems cannot open a folder
+        raise
+    try:
+        os.fsync(fd)
+    except OSError:
+        if not directory:
+            raise
+    finally:
+        os.close(fd)
+
+
 @contextmanager
 def atomic_path(path: Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; rename it onto ``path`` only on success."""
+    """Yield a temporary path beside ``path``; rename it onto ``path`` only on success.
+
+    The temporary file (``.NAME.tmp-PID`` in the target folder) is flushed to disk before the
+    rename, so ``path`` is always either its previous content or the complete new file. On any
+    exception (including Ctrl-C) the temporary file is removed and ``path`` is untouched; an
+    interrupt swallowed by compiled code (:mod:`mftg_cli.interrupts`) still prevents the rename.
+    An operating-system error while writing (disk full, permissions) is a :class:`UserError`.
+    """
+    from . import interrupts
+
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    _remove_stale_temporaries(path)
+    tmp = path.with_name(f"{_tmp_prefix(path)}{os.getpid()}")
     try:
         yield tmp
+        _fsync(tmp)
+        interrupts.check()
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         tmp.unlink(missing_ok=True)
+        if isinstance(e, OSError):
+            why = " ".join(str(e).split())
+            raise UserError(f"{path}: cannot write: {why}") from e
         raise
+    _fsync(path.parent if str(path.parent) else Path("."), directory=True)
 
 
 def check_writable(path: Path, option: str = "--output") -> None:
@@ -61,9 +125,11 @@ def check_writable(path: Path, option: str = "--output") -> None:
     parent = path.parent if str(path.parent) else Path(".")
     if path.is_dir():
         raise UserError(f"{option}: {path} is a directory")
+    if parent.exists() and not parent.is_dir():
+        raise UserError(f"{option}: {parent} is not a folder, so {path} cannot be written")
     if not parent.is_dir():
         raise UserError(f"{option}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
+    if not os.access(parent, os.W_OK | os.X_OK):
         raise UserError(f"{option}: folder {parent} is not writable")
 
 
@@ -112,12 +178,22 @@ def _open(path: Path) -> h5py.File:
         raise UserError(f"{path}: no such results file")
     if path.is_dir():
         raise UserError(f"{path}: is a directory, not a results file")
-    if not h5py.is_hdf5(path):
+    try:
+        is_hdf5 = h5py.is_hdf5(path)
+    except OSError as e:
+        raise UserError(f"{path}: cannot be read: {_one_line(e)}") from None
+    if not is_hdf5:
         raise UserError(f"{path}: not an HDF5 file (expected a results file from `mftg solve`)")
     try:
         return h5py.File(path, "r")
     except OSError as e:
-        raise UserError(f"{path}: cannot be read as HDF5 (truncated or damaged?): {e}") from None
+        raise UserError(
+            f"{path}: cannot be read as HDF5 (truncated or damaged?): {_one_line(e)}"
+        ) from None
+
+
+def _one_line(e: BaseException) -> str:
+    return " ".join(str(e).split())
 
 
 def read_attrs(path: Path) -> dict[str, object]:
@@ -127,18 +203,35 @@ def read_attrs(path: Path) -> dict[str, object]:
 
 
 def _attrs(f: h5py.File, path: Path) -> dict[str, object]:
-    attrs = {k: _plain(v) for k, v in f.attrs.items()}
+    try:
+        attrs = {k: _plain(v) for k, v in f.attrs.items()}
+    except (OSError, TypeError, ValueError) as e:  # UnicodeDecodeError is a ValueError
+        raise UserError(
+            f"{path}: the attributes cannot be read (damaged?): {_one_line(e)}"
+        ) from None
     fmt = attrs.get("format")
     if fmt != FORMAT:
         raise UserError(f"{path}: format is {fmt!r}, not {FORMAT!r} (not a results file of mftg)")
     ver = attrs.get("format_version")
     if ver != FORMAT_VERSION:
         raise UserError(
-            f"{path}: format_version {ver} is not supported (this mftg reads {FORMAT_VERSION})"
+            f"{path}: format_version {ver!r} is not supported (this mftg reads {FORMAT_VERSION})"
         )
+    problems = []
     for key in ("game_yaml", "resolution_blue", "resolution_red"):
         if key not in attrs:
-            raise UserError(f"{path}: attribute {key!r} is missing")
+            problems.append(f"{path}: attribute {key!r} is missing")
+    if not isinstance(attrs.get("game_yaml", ""), str):
+        problems.append(f"{path}: attribute 'game_yaml' is not text")
+    for key in ("resolution_blue", "resolution_red"):
+        v = attrs.get(key, 1)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            problems.append(f"{path}: attribute {key!r} is {v!r}, not a positive integer")
+    v = attrs.get("solve_seconds", 0.0)
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        problems.append(f"{path}: attribute 'solve_seconds' is {v!r}, not a number")
+    if problems:
+        raise UserError(problems)
     return attrs
 
 
@@ -156,9 +249,19 @@ def _dataset(f: h5py.File, name: str, path: Path, shape: tuple[int, ...]) -> np.
     if name not in f:
         raise UserError(f"{path}: dataset /{name} is missing")
     try:
-        data = np.asarray(f[name][()], dtype=np.float64)
-    except (OSError, KeyError, TypeError) as e:
-        raise UserError(f"{path}: dataset /{name} cannot be read (damaged?): {e}") from None
+        obj = f[name]
+    except (OSError, KeyError) as e:
+        raise UserError(f"{path}: /{name} cannot be read (damaged?): {_one_line(e)}") from None
+    if not isinstance(obj, h5py.Dataset):
+        raise UserError(f"{path}: /{name} is not a dataset")
+    if obj.dtype.kind not in "fiu":
+        raise UserError(f"{path}: dataset /{name} holds {obj.dtype}, not numbers")
+    try:
+        data = np.asarray(obj[()], dtype=np.float64)
+    except (OSError, KeyError, TypeError, ValueError) as e:
+        raise UserError(
+            f"{path}: dataset /{name} cannot be read (damaged?): {_one_line(e)}"
+        ) from None
     if data.shape != shape:
         raise UserError(f"{path}: dataset /{name} has shape {data.shape}, expected {shape}")
     return data
@@ -210,10 +313,151 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
     return sol, game
 
 
-def check_same_game(sol: Solution, game_text: str, game_path: str, result_path: Path) -> None:
-    """Refuse a game file whose text differs from the one embedded in a results file."""
-    if sha256(game_text) != sha256(sol.game_yaml):
+def check_same_game(sol: Solution | str, game_text: str, game_path: str, result_path: Path) -> None:
+    """Refuse a game file whose text differs from the one embedded in a results file.
+
+    ``sol``: the solution read from ``result_path``, or its embedded game text.
+    """
+    embedded = sol if isinstance(sol, str) else sol.game_yaml
+    if sha256(game_text) != sha256(embedded):
         raise UserError(
             f"{game_path}: differs from the game embedded in {result_path} "
             "(solve it again, or pass the matching game file)"
         )
+
+
+#: Every dataset a results file holds (schema in the module docstring).
+DATASETS = (
+    "grid/blue",
+    "grid/red",
+    "values/lower",
+    "values/upper",
+    *(f"policies/{name}/{part}" for name in POLICY_NAMES for part in ("target", "local")),
+)
+
+
+def _json_attr(attrs: dict[str, object], key: str, path: Path, problems: list[str]) -> object:
+    raw = attrs.get(key)
+    if raw is None:
+        return None
+    try:
+        return json.loads(str(raw))
+    except ValueError:
+        problems.append(f"{path}: attribute {key!r} is not JSON")
+        return raw
+
+
+def _dataset_info(name: str, d: h5py.Dataset) -> dict[str, object]:
+    info: dict[str, object] = {
+        "path": "/" + name,
+        "shape": list(d.shape),
+        "dtype": str(d.dtype),
+        "compression": d.compression,
+        "compression_opts": _plain(d.compression_opts),
+        "shuffle": bool(d.shuffle),
+        "chunks": None if d.chunks is None else list(d.chunks),
+        "stored_bytes": int(d.id.get_storage_size()),
+    }
+    for key in ("states", "actions"):
+        if key in d.attrs:
+            info[key] = _plain(d.attrs[key])
+    return info
+
+
+def _check_shapes(shapes: dict[str, tuple[int, ...]], rb: int, rr: int, path: Path) -> list[str]:
+    """Consistency of the tables with each other and with the resolutions (no game needed)."""
+    out: list[str] = []
+    gb, gr = shapes["grid/blue"], shapes["grid/red"]
+    if len(gb) != 2 or len(gr) != 2:
+        return [f"{path}: /grid/blue and /grid/red must be (points, states) tables"]
+    (gm, x), (gn, y) = gb, gr
+    for team, g, s, r in (("blue", gm, x, rb), ("red", gn, y, rr)):
+        if s >= 1 and g != math.comb(r + s - 1, s - 1):
+            out.append(
+                f"{path}: /grid/{team} has {g} points, but resolution {r} over {s} states "
+                f"gives {math.comb(r + s - 1, s - 1)}"
+            )
+    lower = shapes["values/lower"]
+    for name in ("values/lower", "values/upper"):
+        if len(shapes[name]) != 3 or shapes[name][1:] != (gm, gn) or shapes[name] != lower:
+            out.append(
+                f"{path}: /{name} has shape {shapes[name]}, expected (T+1, {gm}, {gn}) "
+                "like /values/lower"
+            )
+    T = lower[0] - 1 if lower else 0
+    for name in POLICY_NAMES:
+        s = x if name.startswith("blue") else y
+        tgt, loc = shapes[f"policies/{name}/target"], shapes[f"policies/{name}/local"]
+        if tgt != (T, gm, gn, s):
+            out.append(f"{path}: /policies/{name}/target has shape {tgt}, expected "
+                       f"{(T, gm, gn, s)}")  # fmt: skip
+        if len(loc) != 5 or loc[:4] != (T, gm, gn, s):
+            out.append(f"{path}: /policies/{name}/local has shape {loc}, expected "
+                       f"{(T, gm, gn, s)} + (actions,)")  # fmt: skip
+    return out
+
+
+def describe(path: Path) -> dict[str, object]:
+    """Provenance and table layout of a results file, read with h5py alone (nothing compiled).
+
+    Returns ``path, file_bytes, format, format_version, mftg_version, game_name, game_sha256,
+    created, resolution {blue, red}, grid_points {blue, red}, horizon, solve_seconds, options,
+    timings, game_yaml`` and ``datasets``: one ``{path, shape, dtype, compression,
+    compression_opts, shuffle, chunks, stored_bytes}`` (plus ``states``/``actions`` where
+    stored) per dataset, in file order. A file that is not a complete, consistent results file
+    (wrong format or version, a missing or misshapen table, text not matching ``game_sha256``)
+    is a :class:`UserError` listing every problem.
+    """
+    path = Path(path)
+    problems: list[str] = []
+    with _open(path) as f:
+        attrs = _attrs(f, path)
+        datasets: list[dict[str, object]] = []
+        shapes: dict[str, tuple[int, ...]] = {}
+
+        def visit(name: str, obj: object) -> None:
+            if isinstance(obj, h5py.Dataset):
+                datasets.append(_dataset_info(name, obj))
+                shapes[name] = tuple(obj.shape)
+
+        try:
+            f.visititems(visit)
+        except (OSError, KeyError, TypeError, ValueError) as e:
+            raise UserError(
+                f"{path}: the tables cannot be listed (damaged?): {_one_line(e)}"
+            ) from None
+    missing = [name for name in DATASETS if name not in shapes]
+    problems += [f"{path}: dataset /{name} is missing" for name in missing]
+    for d in datasets:
+        if d["dtype"] != "float64" and str(d["path"])[1:] in DATASETS:
+            problems.append(f"{path}: dataset {d['path']} holds {d['dtype']}, not float64")
+    rb, rr = int(attrs["resolution_blue"]), int(attrs["resolution_red"])  # type: ignore[call-overload]
+    if not missing:
+        problems += _check_shapes(shapes, rb, rr, path)
+    text = str(attrs["game_yaml"])
+    digest = attrs.get("game_sha256")
+    if digest is not None and digest != sha256(text):
+        problems.append(f"{path}: the embedded game text does not match its game_sha256")
+    options = _json_attr(attrs, "options", path, problems)
+    timings = _json_attr(attrs, "timings", path, problems)
+    if problems:
+        raise UserError(problems)
+    lower = shapes["values/lower"]
+    return {
+        "path": str(path),
+        "file_bytes": path.stat().st_size,
+        "format": attrs["format"],
+        "format_version": attrs["format_version"],
+        "mftg_version": attrs.get("mftg_version"),
+        "game_name": attrs.get("game_name"),
+        "game_sha256": digest if digest is not None else sha256(text),
+        "created": attrs.get("created"),
+        "resolution": {"blue": rb, "red": rr},
+        "grid_points": {"blue": shapes["grid/blue"][0], "red": shapes["grid/red"][0]},
+        "horizon": lower[0] - 1,
+        "solve_seconds": attrs.get("solve_seconds"),
+        "options": options,
+        "timings": timings,
+        "game_yaml": text,
+        "datasets": datasets,
+    }
