@@ -1,32 +1,72 @@
 """The ``mftg`` command line: thin typer wrappers over plain functions.
 
 Exit codes: 0 success, 2 invalid input (game files, options, results files), 1 internal error,
-130 interrupted. A user mistake never shows a traceback unless ``--debug`` is given.
+130 interrupted (Ctrl-C), 143 terminated (SIGTERM). A user mistake never shows a traceback unless
+``--debug`` is given; each problem is one line on stderr, usage errors included.
 Every command's work is done by a plain function elsewhere; here we parse options and render.
 """
 
 from __future__ import annotations
 
+import math
 import traceback
 from pathlib import Path
 from typing import Annotated
 
 import typer
 from rich.console import Console
+from typer._click.exceptions import (
+    BadParameter,
+    MissingParameter,
+    NoArgsIsHelpError,
+    UsageError,
+)
 from typer.core import TyperGroup
 
+from . import interrupts
 from .errors import UserError
 from .game import Team
 
 _STATE = {"debug": False}
 
 
+def _usage_line(e: UsageError, ctx: typer.Context) -> str:
+    """A usage error (typer's own option parsing) as one line naming the option."""
+    if e.ctx is not None:
+        where = e.ctx.command_path
+    else:
+        where = " ".join(filter(None, (ctx.command_path, ctx.invoked_subcommand)))
+    param = getattr(e, "param", None)
+    if isinstance(e, BadParameter) and not isinstance(e, MissingParameter) and param is not None:
+        what = f"{'/'.join(param.opts)}: invalid value: {e.message}"
+    else:
+        what = f"{where}: {e.format_message()}"
+    return " ".join(f"{what} (see '{where} -h')".split())
+
+
 class _Group(TyperGroup):
     """Maps exceptions to exit codes, for the console script and CliRunner alike."""
 
+    def parse_args(self, ctx: typer.Context, args: list[str]) -> list[str]:  # type: ignore[override]
+        try:
+            return super().parse_args(ctx, args)
+        except NoArgsIsHelpError:
+            raise
+        except UsageError as e:
+            typer.echo(_usage_line(e, ctx), err=True)
+            ctx.exit(2)
+        raise AssertionError("unreachable")
+
     def invoke(self, ctx: typer.Context) -> object:  # type: ignore[override]
         try:
-            return super().invoke(ctx)
+            rv = super().invoke(ctx)
+            interrupts.check()  # an interrupt swallowed by compiled code still exits 130
+            return rv
+        except NoArgsIsHelpError:
+            raise
+        except UsageError as e:
+            typer.echo(_usage_line(e, ctx), err=True)
+            ctx.exit(2)
         except (typer.TyperException, typer.Exit, typer.Abort):
             raise
         except UserError as e:
@@ -35,9 +75,14 @@ class _Group(TyperGroup):
             for line in e.problems:
                 typer.echo(line, err=True)
             ctx.exit(2)
+        except interrupts.Terminated:
+            typer.echo("terminated", err=True)
+            ctx.exit(143)
         except KeyboardInterrupt:
             typer.echo("interrupted", err=True)
             ctx.exit(130)
+        except BrokenPipeError:
+            raise  # typer exits quietly when stdout is closed (mftg ... | head)
         except Exception as e:
             if _STATE["debug"]:
                 traceback.print_exc()
@@ -102,6 +147,8 @@ def _parse_bytes(text: str | None, option: str) -> int | None:
     try:
         value = float(num) * units[unit]
     except ValueError:
+        fail(f"{option}: not a size: {text!r} (use e.g. 512M or 8G)")
+    if not math.isfinite(value):
         fail(f"{option}: not a size: {text!r} (use e.g. 512M or 8G)")
     if value <= 0:
         fail(f"{option}: must be positive, not {text!r}")
@@ -509,7 +556,13 @@ def _gap_table(report: object, side: str) -> object:
 
 def main() -> None:
     """Console-script entry point."""
-    app(prog_name="mftg")
+    interrupts.install()
+    try:
+        app(prog_name="mftg")
+    except KeyboardInterrupt as e:  # outside a command (while parsing), or raised again
+        typer.echo("terminated" if isinstance(e, interrupts.Terminated) else "interrupted",
+                   err=True)  # fmt: skip
+        raise SystemExit(143 if isinstance(e, interrupts.Terminated) else 130) from None
 
 
 if __name__ == "__main__":  # pragma: no cover
