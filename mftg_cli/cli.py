@@ -221,11 +221,12 @@ def solve(
             task = bar.add_task("", total=None)
 
             def progress(stage: str, done: int, total: int) -> None:
+                interrupts.check()
                 bar.update(task, description=stage, completed=done, total=total)
 
             report = run_solve(plan, progress)
     else:
-        report = run_solve(plan)
+        report = run_solve(plan, lambda stage, done, total: interrupts.check())
     if as_json:
         out.print_json(json.dumps(report.to_json()))
         return
