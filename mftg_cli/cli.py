@@ -104,8 +104,8 @@ app = typer.Typer(
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 
-out = Console()
-err = Console(stderr=True)
+out = Console(soft_wrap=True)
+err = Console(stderr=True, soft_wrap=True)
 
 
 @app.callback()
@@ -316,6 +316,14 @@ def evaluate(
         int,
         typer.Option("--max-states", help="Largest number of joint count vectors for --exact."),
     ] = 20_000,
+    max_memory: Annotated[
+        str | None,
+        typer.Option(
+            "--max-memory",
+            help="Refuse --exact when estimated to need more (e.g. 4G) [default: 80% of free "
+            "memory].",
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Roll out team strategies in a finite population (N1 Blue, N2 Red agents) and report the
@@ -337,6 +345,9 @@ def evaluate(
         fail(f"--episodes: must be at least 2, not {episodes}")
     if max_states <= 0:
         fail(f"--max-states: must be positive, not {max_states}")
+    if seed < 0:
+        fail(f"--seed: must be a non-negative integer, not {seed}")
+    limit = _parse_bytes(max_memory, "--max-memory")
     solution, game = _read_result(result)
     from .game import CompiledGame
     from .solution import Solution
@@ -349,8 +360,9 @@ def evaluate(
     nu = rollouts.parse_distribution(nu0, game.red, "--nu0") if nu0 is not None else None
     if as_json:
         res = rollouts.evaluate(
-            game, solution, n1, n2, blue, red, episodes, seed, exact, mu, nu, max_states
-        )
+            game, solution, n1, n2, blue, red, episodes, seed, exact, mu, nu, max_states,
+            max_memory=limit,
+        )  # fmt: skip
         out.print_json(json.dumps(res.to_json()))
         return
     from rich.progress import Progress
@@ -362,8 +374,9 @@ def evaluate(
             bar.update(task, completed=done, total=total)
 
         res = rollouts.evaluate(
-            game, solution, n1, n2, blue, red, episodes, seed, exact, mu, nu, max_states, progress
-        )
+            game, solution, n1, n2, blue, red, episodes, seed, exact, mu, nu, max_states, progress,
+            max_memory=limit,
+        )  # fmt: skip
     out.print(_evaluate_table(res))
 
 
