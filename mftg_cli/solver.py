@@ -17,6 +17,7 @@ own mean field, so its sets are computed once per own grid point and shared.
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Callable
@@ -30,7 +31,7 @@ from .dpkernel import Tables, maxmin, maxmin_independent, prepare
 from .errors import ResourceError
 from .game import CompiledGame, Team
 from .policies import REPRODUCE_TOL, decompose, local_policies_checked, target_points
-from .reachable import ReachableSets, reachable_sets, row_layout
+from .reachable import ReachableSets, reachable_sets
 from .simplex import grid_size, kuhn_weights, simplex_grid
 from .solution import POLICY_NAMES, PolicyTable, Solution
 
@@ -90,8 +91,20 @@ def _policy(
 
 
 # ----------------------------------------------------------------------------- sizes
+def _n_rows(n_states: int, resolution: int) -> int:
+    """``row_layout(n_states, resolution)[0].size`` without enumerating the grid."""
+    return 1 if n_states <= 2 else grid_size(n_states - 1, resolution)
+
+
+def _n_pure(team: Team) -> int:
+    """``len(team.pure_policies)`` without enumerating them."""
+    return math.prod(int(c) for c in team.available.sum(axis=1))
+
+
 def memory_estimate(game: CompiledGame, R_blue: int, R_red: int, block: int = BLOCK) -> int:
-    """Bytes the solve will hold at its peak (tables, policies, sparse tables, one block)."""
+    """Bytes the solve will hold at its peak (tables, policies, sparse tables, one block, and
+    the enumerated pure local policies with their images). Computed from sizes alone, so it is
+    cheap even for a grid or a policy set far too large to build."""
     X, U, Y, V = game.blue.n_states, game.blue.n_actions, game.red.n_states, game.red.n_actions
     Gm, Gn = grid_size(X, R_blue), grid_size(Y, R_red)
     P = Gm * Gn
@@ -101,9 +114,14 @@ def memory_estimate(game: CompiledGame, R_blue: int, R_red: int, block: int = BL
     levels = int(np.log2(max(Gm, Gn))) + 1
     sparse = 2 * levels * P * 12
     nb = min(block, P)
-    rows = max(row_layout(X, R_blue)[0].size, row_layout(Y, R_red)[0].size)
+    rows = max(_n_rows(X, R_blue), _n_rows(Y, R_red))
     work = nb * 8 * (4 * (X * U * X + Y * V * Y) + 8 * rows + 64 + 4 * (X * U + Y * V))
-    return int(values + policies + sparse + work)
+    # pure policies: Python tuples and the (K, S) table, one-hot (K, S, A), images (K, S, S')
+    pure = sum(
+        _n_pure(team) * (56 + 16 * S + 8 * S * A + 8 * S * S)
+        for team, S, A in ((game.blue, X, U), (game.red, Y, V))
+    )
+    return int(values + policies + sparse + work + pure)
 
 
 def available_memory() -> int:
@@ -123,15 +141,27 @@ def check_memory(game: CompiledGame, R_blue: int, R_red: int, max_memory: int | 
     need = memory_estimate(game, R_blue, R_red)
     limit = int(0.8 * available_memory()) if max_memory is None else max_memory
     if need > limit:
+        many = [
+            f"{team.name} has {_n_pure(team):,} pure local policies"
+            for team in (game.blue, game.red)
+            if _n_pure(team) > 10**6
+        ]
+        why = f"; {' and '.join(many)} (available actions multiplied over states)" if many else ""
         raise ResourceError(
             f"solve: resolution blue={R_blue}, red={R_red} needs about {_gib(need)} of memory, "
-            f"over the limit of {_gib(limit)} (lower the resolution or set --max-memory)"
+            f"over the limit of {_gib(limit)}{why} (lower the resolution or set --max-memory)"
         )
     return need
 
 
 def _gib(n: float) -> str:
-    return f"{n / 1024**3:.2f} GiB" if n >= 1024**3 else f"{n / 1024**2:.1f} MiB"
+    if n >= 1024**4:
+        return f"{n / 1024**4:.3g} TiB"
+    if n >= 1024**3:
+        return f"{n / 1024**3:.2f} GiB"
+    if n >= 1024**2:
+        return f"{n / 1024**2:.1f} MiB"
+    return f"{n / 1024:.1f} KiB" if n >= 1024 else f"{int(n)} bytes"
 
 
 # ----------------------------------------------------------------------------- the DP
