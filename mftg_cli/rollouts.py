@@ -42,6 +42,7 @@ from .counts import (
 from .errors import ResourceError, UserError
 from .game import CompiledGame, Team
 from .solution import Solution
+from .solver import _gib, available_memory
 from .strategies import StepCache, StepFn, Strategy, make_strategy
 
 FloatArray = NDArray[np.float64]
@@ -56,6 +57,8 @@ DEFAULT_SEED = 0
 DEFAULT_MAX_STATES = 20_000
 #: Support rows per matrix product in exact mode (bounds memory).
 _EXACT_CHUNK = 2048
+#: Most agents per team: counts stay exact integers and ``k / N`` keeps full float precision.
+MAX_AGENTS = 10**12
 #: Strategy names that respond to the other team (built after it, see ``_strategies``).
 RESPONDERS = ("best-response",)
 #: z for the two-sided 95% normal confidence interval.
@@ -131,6 +134,8 @@ def split_population(rho: float, n: int) -> tuple[int, int]:
     """``N1 = round(rho N)`` (halves up), ``N2 = N - N1``; both must be >= 1."""
     if n <= 0:
         raise UserError(f"--n: must be a positive number of agents, not {n}")
+    if n > 2 * MAX_AGENTS:
+        raise UserError(f"--n: {n} agents is too many (at most {MAX_AGENTS:,} per team)")
     n1 = math.floor(rho * n + 0.5 + 1e-9)
     n2 = n - n1
     if n1 < 1 or n2 < 1:
@@ -304,16 +309,39 @@ def exact_cost(game: CompiledGame, n1: int, n2: int) -> tuple[int, int]:
     return states, states * (cb + cr) + states * cb * cr
 
 
-def check_exact_size(game: CompiledGame, n1: int, n2: int, max_states: int) -> int:
-    """Raise :class:`ResourceError` when exact mode would exceed ``max_states``; else states."""
+def exact_memory(game: CompiledGame, n1: int, n2: int) -> int:
+    """Bytes exact mode holds at its peak: the dense next-step law ``(C_blue, C_red)``, the
+    support's indices, counts and reward temporaries, one chunk of transition laws and the
+    enumerated count vectors."""
+    X, Y = game.blue.n_states, game.red.n_states
+    cb, cr = n_count_states(n1, X), n_count_states(n2, Y)
+    states = cb * cr
+    chunk = min(states, _EXACT_CHUNK)
+    return states * (40 + 32 * (X + Y)) + 24 * chunk * (cb + cr) + 8 * (cb * X + cr * Y)
+
+
+def check_exact_size(
+    game: CompiledGame, n1: int, n2: int, max_states: int, max_memory: int | None = None
+) -> int:
+    """Raise :class:`ResourceError` when exact mode would exceed ``max_states`` joint count
+    vectors or its memory estimate the limit (``max_memory`` bytes; default 80% of the free
+    memory); else return the number of joint count vectors."""
     states, work = exact_cost(game, n1, n2)
+    cb = n_count_states(n1, game.blue.n_states)
+    cr = n_count_states(n2, game.red.n_states)
     if states > max_states:
-        cb = n_count_states(n1, game.blue.n_states)
-        cr = n_count_states(n2, game.red.n_states)
         raise ResourceError(
             f"--exact: N1={n1}, N2={n2} give {states:,} joint count vectors ({cb:,} Blue x "
             f"{cr:,} Red; about {float(work):.2g} operations per step), above --max-states "
             f"{max_states:,}; use Monte Carlo (drop --exact) or raise --max-states"
+        )
+    need = exact_memory(game, n1, n2)
+    limit = int(0.8 * available_memory()) if max_memory is None else max_memory
+    if need > limit:
+        raise ResourceError(
+            f"--exact: N1={n1}, N2={n2} ({states:,} joint count vectors) need about "
+            f"{_gib(need)} of memory, over the limit of {_gib(limit)} (--max-memory); use "
+            "Monte Carlo (drop --exact) or raise --max-memory"
         )
     return states
 
@@ -416,6 +444,7 @@ def evaluate(
     max_states: int = DEFAULT_MAX_STATES,
     progress: Progress | None = None,
     step_fn: StepFn | None = None,
+    max_memory: int | None = None,
 ) -> EvalResult:
     """Expected return ``J^{N, blue, red}`` of the finite game with ``n1`` Blue, ``n2`` Red agents.
 
@@ -423,15 +452,20 @@ def evaluate(
     Initial counts: largest-remainder rounding of ``mu0``/``nu0`` (default: the game's initial
     mean fields) to ``n1``/``n2`` agents, ties to the state listed first. ``step_fn`` replaces
     ``solver.one_step`` (tests). Raises :class:`UserError` for bad inputs and
-    :class:`ResourceError` when ``exact`` would exceed ``max_states`` joint count vectors.
+    :class:`ResourceError` when ``exact`` would exceed ``max_states`` joint count vectors or
+    its memory estimate ``max_memory`` bytes (default: 80% of the free memory).
     """
     start = time.perf_counter()
     if n1 < 1 or n2 < 1:
         raise UserError(f"--n1/--n2: both teams need at least one agent (got N1={n1}, N2={n2})")
+    if n1 > MAX_AGENTS or n2 > MAX_AGENTS:
+        raise UserError(f"--n1/--n2: at most {MAX_AGENTS:,} agents per team (got N1={n1}, N2={n2})")
     if not exact and episodes < 2:
         raise UserError(f"--episodes: must be at least 2 (got {episodes})")
+    if seed < 0:
+        raise UserError(f"--seed: must be a non-negative integer, not {seed}")
     if exact:
-        check_exact_size(game, n1, n2, max_states)
+        check_exact_size(game, n1, n2, max_states, max_memory)
     k0 = initial_counts(game.blue, _initial(game.blue, mu0, "--mu0"), n1)
     l0 = initial_counts(game.red, _initial(game.red, nu0, "--nu0"), n2)
     cache = StepCache(game, solution, step_fn) if solution is not None else None
