@@ -54,6 +54,7 @@ from .errors import ResourceError, UserError
 from .game import CompiledGame, Team
 from .simplex import grid_counts, grid_index
 from .solution import Solution
+from .solver import _gib, available_memory
 from .strategies import Strategy, StrategyContext, make_strategy, register_strategy
 
 FloatArray = NDArray[np.float64]
@@ -136,6 +137,21 @@ def estimate_size(game: CompiledGame, side: str, n1: int, n2: int) -> SizeEstima
     m_opp = _lattice_size(n_opp, opp.n_states)
     work = float(game.horizon) * c_opp * m_own * (allocs + c_own * m_opp)
     return SizeEstimate(c_own, c_opp, c_own * c_opp, allocs, best, work)
+
+
+def memory_estimate(game: CompiledGame, side: str, n1: int, n2: int, t0: int = 0) -> int:
+    """Bytes a best response holds at its peak: dense value tables ``(C_opp, C_own)`` for
+    ``t = t0..T``, allocation tables ``(C_opp, C_own, S, A)`` for ``t < T``, the FFT of the joint
+    count lattice (a few complex copies) and one block of temporaries."""
+    own, opp = _team(game, side), _team(game, _other(side))
+    n_own, n_opp = (n1, n2) if side == "blue" else (n2, n1)
+    joint = comb(n_own + own.n_states - 1, own.n_states - 1) * comb(
+        n_opp + opp.n_states - 1, opp.n_states - 1
+    )
+    steps = max(game.horizon - t0, 0)
+    lattice = _lattice_size(n_own, own.n_states) * _lattice_size(n_opp, opp.n_states)
+    tables = 8 * joint * ((steps + 1) + steps * own.n_states * own.n_actions)
+    return int(tables + 48 * lattice + 3 * 16 * _BLOCK)
 
 
 # --------------------------------------------------------------------------- lattices
@@ -338,6 +354,7 @@ def best_response(
     max_work: float = DEFAULT_MAX_WORK,
     t0: int = 0,
     progress: Progress | None = None,
+    max_memory: int | None = None,
 ) -> BestResponseResult:
     """Best response of team ``side`` (``"blue"`` maximizes, ``"red"`` minimizes) to ``opponent``.
 
@@ -347,8 +364,9 @@ def best_response(
     the teams' initial mean fields rounded by largest remainder). Raises :class:`ResourceError`
     when more than ``max_states`` joint count states are reachable at some decision time
     ``t < T``, when the estimated work exceeds ``max_work`` complex multiply-adds, or when the
-    joint count lattice exceeds :data:`MAX_LATTICE` points. These checks come before the deployed
-    strategy is evaluated at a step, so a refusal costs little.
+    joint count lattice exceeds :data:`MAX_LATTICE` points, or when :func:`memory_estimate`
+    exceeds ``max_memory`` bytes (default: 80% of the free memory). These checks come before the
+    deployed strategy is evaluated at a step, so a refusal costs little.
     """
     t_start = time.perf_counter()
     if side not in SIDES:
@@ -373,6 +391,14 @@ def best_response(
         raise ResourceError(
             f"best response ({side}, N1={n1}, N2={n2}): the joint count lattice has {lattice:,} "
             f"points, above {MAX_LATTICE:,} (memory)"
+        )
+    need = memory_estimate(game, side, n1, n2, t0)
+    limit = int(0.8 * available_memory()) if max_memory is None else max_memory
+    if need > limit:
+        raise ResourceError(
+            f"best response ({side}, N1={n1}, N2={n2}): needs about {_gib(need)} of memory "
+            f"({est.joint_states:,} joint count states), over the limit of {_gib(limit)} "
+            "(--max-memory)"
         )
     T = game.horizon
     L_own, L_opp = _lattice(n_own, own.n_states), _lattice(n_opp, opp.n_states)
