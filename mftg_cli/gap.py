@@ -24,8 +24,6 @@ from __future__ import annotations
 
 import csv
 import math
-import os
-import secrets
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -39,7 +37,9 @@ from .best_response import DEFAULT_MAX_WORK, best_response, estimate_size
 from .counts import n_count_states, round_to_counts
 from .errors import ResourceError, UserError
 from .game import CompiledGame, Team
+from .results_file import atomic_path, check_writable
 from .solution import Solution
+from .solver import available_memory
 from .strategies import StepCache, StepFn, Strategy, make_strategy
 
 FloatArray = NDArray[np.float64]
@@ -195,12 +195,15 @@ def gap_study(
     max_work: float = DEFAULT_MAX_WORK,
     progress: Progress | None = None,
     step_fn: StepFn | None = None,
+    max_memory: int | None = None,
 ) -> GapReport:
     """Run the study for total populations ``ns`` (see the module docstring).
 
     ``side``: ``"blue"``, ``"red"`` or ``"both"``. ``mu0: (X,)``, ``nu0: (Y,)``: initial mean
     fields (default: the game's). ``step_fn`` replaces ``solver.one_step`` (tests). Monte Carlo
-    values use ``episodes`` episodes and ``seed`` for every evaluation.
+    values use ``episodes`` episodes and ``seed`` for every evaluation. ``max_memory`` (bytes;
+    default 80% of the free memory) bounds exact values and best responses by their memory
+    estimates: above it a value is Monte Carlo and a best response is skipped.
     """
     start = time.perf_counter()
     if side not in SIDE_CHOICES:
@@ -211,6 +214,9 @@ def gap_study(
         raise UserError(f"--episodes: must be at least 2, not {episodes}")
     if exact_up_to < 0:
         raise UserError(f"--exact-up-to: must be >= 0, not {exact_up_to}")
+    if seed < 0:
+        raise UserError(f"--seed: must be a non-negative integer, not {seed}")
+    limit = int(0.8 * available_memory()) if max_memory is None else max_memory
     sides = ("blue", "red") if side == "both" else (side,)
     p_mu, p_nu = _initial(game.blue, mu0), _initial(game.red, nu0)
     cache = StepCache(game, solution, step_fn)
@@ -231,7 +237,7 @@ def gap_study(
             for opp in OPPONENTS[s]:
                 results.append(
                     _one(game, solution, cache, s, other, deployed, opp, n1, n2, k0, l0,
-                         episodes, seed, exact_up_to, max_work)
+                         episodes, seed, exact_up_to, max_work, limit)
                 )  # fmt: skip
                 done += 1
                 if progress is not None:
@@ -270,6 +276,7 @@ def _one(
     seed: int,
     exact_up_to: int,
     max_work: float,
+    max_memory: int,
 ) -> OpponentValue:
     t0 = time.perf_counter()
     if opp == "best-response":
@@ -280,8 +287,9 @@ def _one(
         }
         try:
             br = best_response(
-                game, deployed, other, n1, n2, k0, l0, exact_up_to, max_work=max_work
-            )
+                game, deployed, other, n1, n2, k0, l0, exact_up_to, max_work=max_work,
+                max_memory=max_memory,
+            )  # fmt: skip
         except ResourceError as e:
             return OpponentValue(opp, None, 0.0, False, time.perf_counter() - t0, str(e), info)
         info |= {"reachable": br.reachable, "evaluated": br.evaluated}
@@ -289,10 +297,10 @@ def _one(
     strat = make_strategy(opp, other, game, solution, cache=cache)
     blue, red = (deployed, strat) if side == "blue" else (strat, deployed)
     states = n_count_states(n1, game.blue.n_states) * n_count_states(n2, game.red.n_states)
-    exact = states <= exact_up_to
+    exact = states <= exact_up_to and rollouts.exact_memory(game, n1, n2) <= max_memory
     res = rollouts.evaluate(
         game, solution, n1, n2, blue, red, episodes, seed, exact,
-        k0 / n1, l0 / n2, max_states=max(exact_up_to, 1),
+        k0 / n1, l0 / n2, max_states=max(exact_up_to, 1), max_memory=max_memory,
     )  # fmt: skip
     return OpponentValue(opp, res.mean, res.stderr, res.exact, time.perf_counter() - t0)
 
@@ -318,31 +326,19 @@ def _row(
 # --------------------------------------------------------------------------- outputs
 def check_output_path(path: Path, option: str) -> None:
     """Refuse (:class:`UserError`) an output whose folder is missing or not writable."""
-    path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise UserError(f"{option}: {path} is a directory")
-    if not parent.is_dir():
-        raise UserError(f"{option}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise UserError(f"{option}: folder {parent} is not writable")
+    check_writable(path, option)
 
 
 def _atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
-    """Run ``write(tmp)`` on a temporary file beside ``path``, then rename it onto ``path``.
+    """Run ``write(tmp)`` on a temporary file beside ``path``, then rename it onto ``path``
+    (:func:`mftg_cli.results_file.atomic_path`: flushed first, never after an interrupt).
 
     The temporary file is created like any other (the umask applies), so the result has the
     permissions a plain write would give it.
     """
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
+    with atomic_path(Path(path)) as tmp:
         write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return Path(path)
 
 
 def csv_rows(report: GapReport) -> list[dict[str, object]]:

@@ -198,7 +198,7 @@ def test_failed_write_leaves_nothing(
         raise OSError("disk full")
 
     monkeypatch.setattr(csv, "DictWriter", boom)
-    with pytest.raises(OSError):
+    with pytest.raises(UserError, match="cannot write: disk full"):  # exit 2, one line
         write_csv(rep, target)
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["gap.csv"]
