@@ -151,7 +151,8 @@ def memory_estimate(game: CompiledGame, side: str, n1: int, n2: int, t0: int = 0
     steps = max(game.horizon - t0, 0)
     lattice = _lattice_size(n_own, own.n_states) * _lattice_size(n_opp, opp.n_states)
     tables = 8 * joint * ((steps + 1) + steps * own.n_states * own.n_actions)
-    return int(tables + 48 * lattice + 3 * 16 * _BLOCK)
+    block = min(_BLOCK, 4 * joint * _lattice_size(n_own, own.n_states))
+    return int(tables + 48 * lattice + 3 * 16 * block)
 
 
 # --------------------------------------------------------------------------- lattices

@@ -447,6 +447,14 @@ def gap(
             "best response is skipped when more states are reachable at a decision time).",
         ),
     ] = 20_000,
+    max_memory: Annotated[
+        str | None,
+        typer.Option(
+            "--max-memory",
+            help="Exact values and best responses only when estimated to need at most this "
+            "much memory (e.g. 4G) [default: 80% of free memory].",
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     csv_path: Annotated[
         Path | None, typer.Option("--csv", help="Write the table as CSV to PATH.")
@@ -478,9 +486,14 @@ def gap(
         gapmod.check_output_path(csv_path, "--csv")
     if plot is not None:
         gapmod.check_output_path(plot, "--plot")
+    if seed < 0:
+        fail(f"--seed: must be a non-negative integer, not {seed}")
+    limit = _parse_bytes(max_memory, "--max-memory")
     solution, game = read_solution(result)
     if as_json:
-        report = gapmod.gap_study(game, solution, ns, episodes, seed, side, exact_up_to)
+        report = gapmod.gap_study(
+            game, solution, ns, episodes, seed, side, exact_up_to, max_memory=limit
+        )
     else:
         from rich.progress import Progress
 
@@ -491,8 +504,9 @@ def gap(
                 bar.update(task, completed=done, total=total, description=label)
 
             report = gapmod.gap_study(
-                game, solution, ns, episodes, seed, side, exact_up_to, progress=progress
-            )
+                game, solution, ns, episodes, seed, side, exact_up_to, progress=progress,
+                max_memory=limit,
+            )  # fmt: skip
     written = []
     if csv_path is not None:
         written.append(gapmod.write_csv(report, csv_path))
