@@ -325,6 +325,29 @@ register_strategy("policy", _policy, takes_arg=True, help="fixed local policies 
 
 
 # --------------------------------------------------------------------------- policy files
+class _PolicyLoader(yaml.SafeLoader):
+    """SafeLoader refusing duplicate keys: a repeated state or action must not silently
+    replace an earlier one."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        self.flatten_mapping(node)
+        seen: set[object] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                dup = key in seen
+            except TypeError:
+                raise yaml.constructor.ConstructorError(
+                    None, None, "a key must be a name or a number", key_node.start_mark
+                ) from None
+            if dup:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r}", key_node.start_mark
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
 def load_policy_file(path: str | Path, team: Team, horizon: int) -> FloatArray:
     """Read fixed local policies for ``team``: ``(T, S, A)``.
 
@@ -348,8 +371,12 @@ def load_policy_file(path: str | Path, team: Team, horizon: int) -> FloatArray:
         text = path.read_text(encoding="utf-8")
     except OSError as e:
         raise UserError(f"{where}: cannot read policy file: {e.strerror or e}") from None
+    except UnicodeDecodeError as e:
+        raise UserError(f"{where}: not a policy file: not UTF-8 text (byte {e.start})") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_PolicyLoader)  # a SafeLoader: no arbitrary objects
+    except RecursionError:
+        raise UserError(f"{where}: nested too deeply") from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         line = f":{mark.line + 1}" if mark is not None else ""
@@ -403,6 +430,13 @@ def _is_time_key(k: object) -> bool:
     return k == "default" or (isinstance(k, int) and not isinstance(k, bool))
 
 
+def _finite(p: float) -> bool:
+    try:
+        return bool(np.isfinite(float(p)))
+    except OverflowError:  # an integer beyond float range
+        return False
+
+
 def _parse_local(
     data: object, team: Team, where: str, prefix: str, problems: list[str]
 ) -> FloatArray:
@@ -438,7 +472,7 @@ def _parse_local(
                 ok = False
                 continue
             a = team.actions.index(str(act))
-            if isinstance(p, bool) or not isinstance(p, int | float) or not np.isfinite(p) or p < 0:
+            if isinstance(p, bool) or not isinstance(p, int | float) or not _finite(p) or p < 0:
                 problems.append(
                     f"{where}: {loc}.{act}: probability must be a number >= 0, not {p!r}"
                 )
