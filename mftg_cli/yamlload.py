@@ -178,8 +178,21 @@ def load_source(text: str, path: str) -> Source:
     Duplicate keys do not stop loading: they are collected in ``Source.problems`` so they are
     reported together with the schema's problems.
     """
+    loader: _Loader | None = None
     try:
-        data = yaml.load(text, Loader=_Loader)  # _Loader is a SafeLoader: no arbitrary objects
+        loader = _Loader(text)  # a SafeLoader: no arbitrary objects
+        node = loader.get_single_node()
+        if node is not None:
+            _check_nodes(node, path)
+        data = loader.construct_document(node) if node is not None else None
+    except RecursionError:
+        raise GameError(f"{path}:1: YAML error: nested too deeply") from None
+    except yaml.reader.ReaderError as e:
+        line = text[: e.position].count("\n") + 1 if isinstance(e.position, int) else 1
+        ch = e.character
+        code = ch if isinstance(ch, int) else ord(ch) if isinstance(ch, str) and len(ch) == 1 else 0
+        what = f"character U+{code:04X} is not allowed in YAML ({e.reason})"
+        raise GameError(f"{path}:{line}: YAML error: {what}") from None
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         line = mark.line + 1 if mark else 1
@@ -187,7 +200,12 @@ def load_source(text: str, path: str) -> Source:
         what = e.problem or e.context or "invalid YAML"
         raise GameError(f"{path}:{line}: YAML syntax error: {what}{col}") from None
     except yaml.YAMLError as e:
-        raise GameError(f"{path}:1: YAML error: {e}") from None
+        raise GameError(f"{path}:1: YAML error: {' '.join(str(e).split())}") from None
+    except ValueError as e:  # a value PyYAML cannot convert
+        raise GameError(f"{path}:1: YAML error: {' '.join(str(e).split())}") from None
+    finally:
+        if loader is not None:
+            loader.dispose()
     if data is None:
         raise GameError(f"{path}:1: the file is empty (a game is a mapping: docs/game-format.md)")
     if not isinstance(data, LineMap):
@@ -201,6 +219,51 @@ def load_source(text: str, path: str) -> Source:
         for loc, key, line, first in _duplicates(data, ())
     ]
     return src
+
+
+#: Most values a file may hold once YAML aliases (``*name``) are expanded: a few aliases nested
+#: in each other can otherwise stand for billions of values ("billion laughs").
+MAX_NODES = 1_000_000
+#: Longest integer literal (Python refuses to convert longer ones: 4300 digits).
+MAX_DIGITS = 4000
+_INT = "tag:yaml.org,2002:int"
+
+
+def _check_nodes(root: yaml.Node, path: str) -> None:
+    """Refuse documents whose alias expansion is too large, and over-long integers (with their
+    line). Expanded sizes are counted per distinct node, so this is linear in the file."""
+    size: dict[int, int] = {}
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        if id(node) in size:
+            continue
+        if isinstance(node, yaml.ScalarNode):
+            if node.tag == _INT and len(node.value) > MAX_DIGITS:
+                line = node.start_mark.line + 1
+                raise GameError(
+                    f"{path}:{line}: YAML error: a number with {len(node.value)} digits "
+                    f"(at most {MAX_DIGITS})"
+                )
+            size[id(node)] = 1
+            continue
+        children: list[yaml.Node] = (
+            [n for pair in node.value for n in pair]
+            if isinstance(node, yaml.MappingNode)
+            else list(node.value)
+        )
+        if done:
+            total = 1 + sum(size.get(id(c), 1) for c in children)
+            if total > MAX_NODES:
+                line = node.start_mark.line + 1
+                raise GameError(
+                    f"{path}:{line}: YAML error: more than {MAX_NODES:,} values once aliases "
+                    "(*name) are expanded"
+                )
+            size[id(node)] = total
+            continue
+        stack.append((node, True))
+        stack += [(c, False) for c in children if id(c) not in size]
 
 
 def _duplicates(node: Any, loc: KeyPath) -> list[tuple[KeyPath, Any, int, int]]:
