@@ -12,6 +12,7 @@ Expressions are only type-checked here; :mod:`mftg_cli.compile` compiles them.
 from __future__ import annotations
 
 import keyword
+import math
 import re
 from collections.abc import Mapping
 from typing import Annotated, Any, Literal
@@ -66,7 +67,12 @@ def _expression(v: object) -> str | float:
             "should be a number or an expression string (got {got})",
             {"got": _show(v)},
         )
-    return v if isinstance(v, str) else float(v)
+    if isinstance(v, str):
+        return v
+    try:
+        return float(v)
+    except OverflowError:  # an integer beyond float range
+        raise PydanticCustomError("expression", "the number is too large", {}) from None
 
 
 def _reward(v: object) -> object:
@@ -214,10 +220,12 @@ def _check_team(team: str, spec: TeamSpec) -> list[tuple[KeyPath, str]]:
         for s, p in spec.initial.items():
             if s not in states:
                 out.append(((team, "initial", s), f"'{s}' is not a {team} state ({known_s})"))
+            elif not math.isfinite(p):
+                out.append(((team, "initial", s), f"is not a finite number ({p})"))
             elif p < 0:
                 out.append(((team, "initial", s), f"is negative ({p:.12g})"))
         total = sum(spec.initial.values())
-        if abs(total - 1.0) > SUM_TOL:
+        if math.isfinite(total) and abs(total - 1.0) > SUM_TOL:
             out.append(((team, "initial"), f"sums to {total:.12g}, not 1 (tolerance 1e-9)"))
     return out
 
