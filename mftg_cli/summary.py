@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from .game import CompiledGame, FloatArray, Team
 from .simplex import default_resolution, grid_size
 
@@ -34,11 +36,12 @@ def game_summary(game: CompiledGame) -> str:
 
 
 def _team_lines(team: Team, symbol: str, resolution: int) -> list[str]:
-    n_pure = len(team.pure_policies)
+    # counted, not enumerated: 30 states with 3 actions each are 2e14 policies
+    n_pure = math.prod(int(c) for c in team.available.sum(axis=1))
     out = [
         f"{team.name}: {team.n_states} state{_s(team.n_states)} ({', '.join(team.states)}), "
         f"{team.n_actions} action{_s(team.n_actions)} ({', '.join(team.actions)}), "
-        f"{n_pure} pure local polic{'y' if n_pure == 1 else 'ies'}"
+        f"{n_pure:,} pure local polic{'y' if n_pure == 1 else 'ies'}"
     ]
     if not team.available.all():
         avail = "; ".join(
