@@ -9,11 +9,13 @@ counts ``l: (Y,)`` with ``nu^N = l / N2``. The return of an episode is
 Monte Carlo. Episodes run in blocks of :data:`BLOCK` (fixed), block ``b`` drawing from
 ``Generator(PCG64(SeedSequence(seed).spawn(n_blocks)[b]))``. A step samples, for each state,
 a multinomial of where its agents land, so its cost does not depend on ``N``; the strategies and
-kernels are evaluated once per distinct ``(k, l)`` of the block (and the coordinator strategies
-once per ``(t, k, l)`` of the whole run, see :class:`mftg_cli.strategies.StepCache`). The
-numbers depend only on ``(game, strategies, N1, N2, initial counts, episodes, seed)``: the block
-is the only batch, and its size is fixed. ``spawn`` children are indexed, so the complete blocks
-of a run with more episodes repeat those of a run with fewer.
+kernels are evaluated once per distinct ``(k, l)`` of a batch of :data:`BATCH_BLOCKS` blocks
+(and the coordinator strategies once per ``(t, k, l)`` of the whole run, see
+:class:`mftg_cli.strategies.StepCache`). The numbers depend only on ``(game, strategies, N1,
+N2, initial counts, episodes, seed)``: the seeding block's size is fixed, each block draws from
+its own generator in the same order however blocks are batched, and strategies and kernels are
+evaluated row by row. ``spawn`` children are indexed, so the complete blocks of a run with more
+episodes repeat those of a run with fewer.
 
 Exact mode propagates the law of ``(k_t, l_t)`` over the ``C(N1+|X|-1, |X|-1) *
 C(N2+|Y|-1, |Y|-1)`` joint count vectors; it refuses (:class:`ResourceError`) above
@@ -50,6 +52,8 @@ IntArray = NDArray[np.int64]
 
 #: Episodes per seeded block (fixed, so results do not depend on any batching).
 BLOCK = 4096
+#: Seeded blocks simulated together (speed and memory only: the numbers do not depend on it).
+BATCH_BLOCKS = 4
 DEFAULT_EPISODES = 10_000
 DEFAULT_SEED = 0
 #: Largest number of joint count vectors exact mode accepts; a step then costs about
@@ -262,16 +266,39 @@ def simulate_block(
 ) -> FloatArray:
     """Returns ``(E,)`` of ``E = episodes`` independent episodes from counts ``k0: (X,)``,
     ``l0: (Y,)``."""
+    return simulate_blocks(game, blue, red, k0, l0, [episodes], [rng])
+
+
+def simulate_blocks(
+    game: CompiledGame,
+    blue: Strategy,
+    red: Strategy,
+    k0: IntArray,
+    l0: IntArray,
+    sizes: list[int],
+    rngs: list[np.random.Generator],
+) -> FloatArray:
+    """Several seeded blocks at once: ``(sum(sizes),)``, block ``j`` of ``sizes[j]`` episodes
+    drawing from ``rngs[j]`` exactly as :func:`simulate_block` would. The blocks share the
+    strategy and kernel evaluation at their distinct count pairs (row by row, so a pair's values
+    do not depend on which other pairs are evaluated with it): the numbers do not depend on how
+    blocks are grouped."""
     n1, n2 = int(k0.sum()), int(l0.sum())
     nx = k0.shape[0]
+    cuts = np.cumsum([0, *sizes])
+    episodes = int(cuts[-1])
     K = np.broadcast_to(k0, (episodes, nx)).copy()  # (E, X) Blue counts
     L = np.broadcast_to(l0, (episodes, l0.shape[0])).copy()  # (E, Y) Red counts
     total = game.reward(0, K / n1, L / n2)
     for t in range(game.horizon):
         uniq, inv = _distinct_pairs(K, L)  # (P, X + Y), episode -> distinct pair
         sb, pb, sr, pr = _movers(game, blue, red, t, uniq[:, :nx], uniq[:, nx:])
-        K = sample_sum_multinomials(rng, sb[inv], pb[inv])
-        L = sample_sum_multinomials(rng, sr[inv], pr[inv])
+        K, L = np.empty_like(K), np.empty_like(L)
+        for j, rng in enumerate(rngs):
+            sl = slice(int(cuts[j]), int(cuts[j + 1]))
+            rows = inv[sl]
+            K[sl] = sample_sum_multinomials(rng, sb[rows], pb[rows])
+            L[sl] = sample_sum_multinomials(rng, sr[rows], pr[rows])
         total = total + game.reward(t + 1, K / n1, L / n2)
     return total
 
@@ -285,14 +312,25 @@ def simulate(
     episodes: int,
     seed: int,
     progress: Progress | None = None,
+    batch_blocks: int | None = None,
 ) -> FloatArray:
-    """Returns ``(episodes,)``, seeded per block of :data:`BLOCK` episodes (module docstring)."""
+    """Returns ``(episodes,)``, seeded per block of :data:`BLOCK` episodes (module docstring).
+
+    ``batch_blocks`` (default :data:`BATCH_BLOCKS`) blocks are simulated together; it changes
+    speed and memory only, never the numbers.
+    """
+    per = BATCH_BLOCKS if batch_blocks is None else batch_blocks
+    if per < 1:
+        raise ValueError(f"batch_blocks must be >= 1, not {per}")
     n_blocks = -(-episodes // BLOCK)
     seqs = np.random.SeedSequence(seed).spawn(n_blocks)
     out = np.empty(episodes)
-    for b, ss in enumerate(seqs):
-        lo, hi = b * BLOCK, min(episodes, (b + 1) * BLOCK)
-        out[lo:hi] = simulate_block(game, blue, red, k0, l0, hi - lo, np.random.default_rng(ss))
+    for b0 in range(0, n_blocks, per):
+        group = range(b0, min(n_blocks, b0 + per))
+        sizes = [min(episodes, (b + 1) * BLOCK) - b * BLOCK for b in group]
+        rngs = [np.random.default_rng(seqs[b]) for b in group]
+        lo, hi = b0 * BLOCK, b0 * BLOCK + sum(sizes)
+        out[lo:hi] = simulate_blocks(game, blue, red, k0, l0, sizes, rngs)
         if progress is not None:
             progress(hi, episodes)
     return out
