@@ -396,16 +396,13 @@ def _inner_rows(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, parallel=True)
-def _outer_independent(  # type: ignore[no-untyped-def]
-    inner_val, inner_arg, spv, spi, A_runs, A_nv, G_A, out_val, out_a, out_b
-):  # fmt: skip
-    VA = (inner_val.shape[0] - G_A) // G_A if inner_val.shape[0] > G_A else 0
-    G_Bsets = inner_val.shape[1]
-    for i in prange(G_A):
-        for j in range(G_Bsets):
+def _outer_grid(inner_val, inner_arg, spv, spi, A_runs, out_val, out_a, out_b):  # type: ignore[no-untyped-def]
+    """Best grid candidate of every pair: range maxima of the grid rows' inner minima over each
+    A set's runs (first index on ties); ``-inf`` and ``-1`` where a set has no grid point."""
+    for i in prange(out_val.shape[0]):
+        for j in range(inner_val.shape[1]):
             best = -np.inf
             ba = -1
-            brow = -1
             for rr in range(A_runs.shape[1]):
                 lo = A_runs[i, rr, 0]
                 hi = A_runs[i, rr, 1]
@@ -413,7 +410,7 @@ def _outer_independent(  # type: ignore[no-untyped-def]
                     continue
                 k = _log2(hi - lo + 1)
                 h2 = hi - (1 << k) + 1
-                # range maximum, first index on ties (spv holds -inner)
+                # spv holds -inner: its range minimum is the range maximum
                 if spv[k, h2, j] < spv[k, lo, j]:
                     v = -spv[k, h2, j]
                     g = spi[k, h2, j]
@@ -423,17 +420,9 @@ def _outer_independent(  # type: ignore[no-untyped-def]
                 if v > best:
                     best = v
                     ba = g
-                    brow = g
-            for s in range(A_nv[i]):
-                row = G_A + i * VA + s
-                v = inner_val[row, j]
-                if v > best:
-                    best = v
-                    ba = G_A + s
-                    brow = row
             out_val[i, j] = best
             out_a[i, j] = ba
-            out_b[i, j] = inner_arg[brow, j] if brow >= 0 else -1
+            out_b[i, j] = inner_arg[ba, j] if ba >= 0 else -1
 
 
 def compact_runs(runs: IntArray) -> IntArray:
@@ -445,6 +434,23 @@ def compact_runs(runs: IntArray) -> IntArray:
     return np.ascontiguousarray(out[:, :width])
 
 
+@njit(cache=True, parallel=True)
+def _fold_vertices(inner_val, inner_arg, r0, G_A, VA, A_nv, out_val, out_a, out_b):  # type: ignore[no-untyped-def]
+    """Fold the vertex rows ``r0..`` (a block of whole A sets) into the grid-only result, in
+    vertex order with strict improvement: the same choice as a full outer pass."""
+    i0 = (r0 - G_A) // VA
+    n_sets = inner_val.shape[0] // VA
+    for di in prange(n_sets):
+        i = i0 + di
+        for j in range(inner_val.shape[1]):
+            for s in range(A_nv[i]):
+                v = inner_val[di * VA + s, j]
+                if v > out_val[i, j]:
+                    out_val[i, j] = v
+                    out_a[i, j] = G_A + s
+                    out_b[i, j] = inner_arg[di * VA + s, j]
+
+
 def maxmin_independent(
     J: FloatArray,
     A: tuple[IntArray, IntArray, IntArray, FloatArray],
@@ -452,37 +458,40 @@ def maxmin_independent(
     rows_per_block: int = 4096,
 ) -> tuple[FloatArray, IntArray, IntArray]:
     """:func:`maxmin` at every pair ``(i, j)`` when A's sets are indexed by A's grid point ``i``
-    and B's by B's grid point ``j``. Returns ``(G_A, G_B)`` arrays; the same tie rule."""
+    and B's by B's grid point ``j``. Returns ``(G_A, G_B)`` arrays; the same tie rule.
+
+    Memory: the grid rows' inner minima and their range-maximum tables (``G_A x G_B`` each, per
+    level), plus one block of vertex rows at a time."""
     J = np.ascontiguousarray(J)
     G_A = J.shape[0]
     A_runs, A_nv, A_vidx, A_vw = A
     B_runs, B_nv, B_vidx, B_vw = B
     VA = A_vidx.shape[1]
-    n_rows = G_A * (1 + VA)
     n_Bsets = B_runs.shape[0]
     B_runs = compact_runs(B_runs)
-    inner_val = np.empty((n_rows, n_Bsets))
-    inner_arg = np.empty((n_rows, n_Bsets), dtype=np.int64)
     val = np.empty((G_A, n_Bsets))
     arg_a = np.empty((G_A, n_Bsets), dtype=np.int64)
     arg_b = np.empty((G_A, n_Bsets), dtype=np.int64)
-    no_prune = np.zeros((1, 1)), np.zeros((1, 1), dtype=np.int64)
 
-    def rows(r0: int, r1: int, thresh: FloatArray, probe: IntArray) -> None:
-        for a in range(r0, r1, rows_per_block):
-            b = min(r1, a + rows_per_block)
-            _inner_rows(
-                J, A_nv, A_vidx, A_vw, B_runs, B_nv, B_vidx, B_vw, a, b, thresh, probe,
-                inner_val[a:b], inner_arg[a:b],
-            )  # fmt: skip
+    def rows(r0: int, r1: int, thresh: FloatArray, probe: IntArray) -> tuple[FloatArray, IntArray]:
+        v = np.empty((r1 - r0, n_Bsets))
+        g = np.empty((r1 - r0, n_Bsets), dtype=np.int64)
+        _inner_rows(J, A_nv, A_vidx, A_vw, B_runs, B_nv, B_vidx, B_vw, r0, r1, thresh, probe, v, g)
+        return v, g
 
     # 1. grid rows; 2. the best grid candidate of every pair (range maxima over A's runs);
-    # 3. vertex rows, skipping pairs whose vertex cannot beat it; 4. the full outer maximum.
-    rows(0, G_A, *no_prune)
-    spv, spi = sparse_table_min(np.ascontiguousarray(-inner_val[:G_A].T))
-    zeros = np.zeros_like(A_nv)
-    _outer_independent(inner_val, inner_arg, spv, spi, A_runs, zeros, G_A, val, arg_a, arg_b)
-    if n_rows > G_A:
-        rows(G_A, n_rows, val.copy(), arg_b.copy())
-    _outer_independent(inner_val, inner_arg, spv, spi, A_runs, A_nv, G_A, val, arg_a, arg_b)
+    # 3. vertex rows, a block of A sets at a time, skipping pairs whose vertex cannot beat the
+    #    grid winner, folded in vertex order (strict improvement, as the per-point kernel does).
+    no_prune = np.zeros((1, 1)), np.zeros((1, 1), dtype=np.int64)
+    grid_val, grid_arg = rows(0, G_A, *no_prune)
+    spv, spi = sparse_table_min(np.ascontiguousarray(-grid_val.T))
+    _outer_grid(grid_val, grid_arg, spv, spi, A_runs, val, arg_a, arg_b)
+    del spv, spi
+    thresh, probe = val.copy(), arg_b.copy()
+    sets_per_block = max(1, rows_per_block // max(VA, 1))
+    for i0 in range(0, G_A, sets_per_block):
+        i1 = min(G_A, i0 + sets_per_block)
+        r0, r1 = G_A + i0 * VA, G_A + i1 * VA
+        v, g = rows(r0, r1, thresh, probe)
+        _fold_vertices(v, g, r0, G_A, VA, A_nv, val, arg_a, arg_b)
     return val, arg_a, arg_b
