@@ -358,9 +358,11 @@ def _dataset_info(name: str, d: h5py.Dataset) -> dict[str, object]:
         "chunks": None if d.chunks is None else list(d.chunks),
         "stored_bytes": int(d.id.get_storage_size()),
     }
-    for key in ("states", "actions"):
-        if key in d.attrs:
-            info[key] = _plain(d.attrs[key])
+    for key in ("states", "actions"):  # on the dataset (grids) or its group (policies)
+        for holder in (d, d.parent):
+            if key in holder.attrs:
+                info[key] = _plain(holder.attrs[key])
+                break
     return info
 
 
