@@ -338,8 +338,10 @@ class _Builder:
 
 
 def quote(source: str, limit: int = 120) -> str:
-    """The expression in double quotes (single if it holds double quotes), cut after ``limit``."""
-    text = source if len(source) <= limit else source[:limit] + "..."
+    """The expression in double quotes (single if it holds double quotes), cut after ``limit``;
+    control characters are escaped (``\\n``) so that a problem stays one line."""
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in source)
+    text = text if len(text) <= limit else text[:limit] + "..."
     return f"'{text}'" if '"' in text and "'" not in text else f'"{text}"'
 
 
