@@ -72,7 +72,13 @@ def plan_solve(
     rb, rr = resolve_resolution(game, resolution, blue_resolution, red_resolution)
     out = Path(output) if output is not None else default_output(game, rb, rr)
     if output is None:
-        out.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            why = "a file is in the way" if isinstance(e, FileExistsError) else e.strerror
+            raise UserError(
+                f"--output: cannot create the default folder {out.parent} ({why}); give -o PATH"
+            ) from None
     check_writable(out)
     need = check_memory(game, rb, rr, max_memory)
     return SolvePlan(

@@ -251,6 +251,16 @@ def test_solve_output_that_cannot_be_written(tmp_path: Path, output: str, expect
     assert line.startswith(expected.format(d=tmp_path)), line
 
 
+def test_solve_default_folder_blocked_by_a_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "results").write_text("not a folder")
+    line = refused("solve", GAMES / "two_node.yaml", "-r", "3")[0]
+    assert line == "--output: cannot create the default folder results (a file is in the way); " \
+        "give -o PATH"  # fmt: skip
+
+
 def test_solve_refuses_a_huge_grid_quickly_with_estimate_and_limit() -> None:
     start = time.perf_counter()
     line = refused("solve", SLOW_SOLVE, "-r", "100000")[0]
