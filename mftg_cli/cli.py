@@ -486,6 +486,11 @@ def gap(
         gapmod.check_output_path(csv_path, "--csv")
     if plot is not None:
         gapmod.check_output_path(plot, "--plot")
+    for opt, path in (("--csv", csv_path), ("--plot", plot)):
+        if path is not None and path.exists() and result.exists() and path.samefile(result):
+            fail(f"{opt}: {path} is the results file itself (it would be overwritten)")
+    if csv_path is not None and plot is not None and csv_path.resolve() == plot.resolve():
+        fail(f"--plot: {plot} is also the --csv output")
     if seed < 0:
         fail(f"--seed: must be a non-negative integer, not {seed}")
     limit = _parse_bytes(max_memory, "--max-memory")

@@ -80,6 +80,8 @@ def plan_solve(
                 f"--output: cannot create the default folder {out.parent} ({why}); give -o PATH"
             ) from None
     check_writable(out)
+    if out.exists() and Path(game_path).exists() and out.samefile(game_path):
+        raise UserError(f"--output: {out} is the game file itself (it would be overwritten)")
     need = check_memory(game, rb, rr, max_memory)
     return SolvePlan(
         game, rb, rr, grid_size(game.blue.n_states, rb), grid_size(game.red.n_states, rr), need, out

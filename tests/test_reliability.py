@@ -323,6 +323,19 @@ def test_gap_outputs_that_cannot_be_written(results: Path, tmp_path: Path) -> No
     assert "is a directory" in refused("gap", results, "--plot", tmp_path)[0]
 
 
+def test_outputs_never_overwrite_the_inputs(results: Path, tmp_path: Path) -> None:
+    game = tmp_path / "g.yaml"
+    shutil.copy(GAMES / "two_node.yaml", game)
+    before = results.read_bytes()
+    assert "is the game file itself" in refused("solve", game, "-r", "3", "-o", game)[0]
+    assert "is the results file itself" in refused("gap", results, "--csv", results)[0]
+    assert "is the results file itself" in refused("gap", results, "--plot", results)[0]
+    assert "is also the --csv output" in refused("gap", results, "--csv", game, "--plot", game)[0]
+    assert (
+        results.read_bytes() == before and game.read_text() == (GAMES / "two_node.yaml").read_text()
+    )
+
+
 def test_gap_max_memory_makes_values_monte_carlo_and_skips_the_best_response(
     results: Path,
 ) -> None:
