@@ -497,6 +497,7 @@ class _Solve:
         self.proc = subprocess.Popen(
             [*console_script(), "solve", str(SLOW_SOLVE), "-o", str(out)],
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=out.parent,
+            env={**os.environ, "PYTHONFAULTHANDLER": "1"},  # a crash would show where
         )  # fmt: skip
         self.lines: queue.Queue[str] = queue.Queue()
         assert self.proc.stderr is not None
