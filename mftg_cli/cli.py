@@ -631,8 +631,11 @@ def inspect_result(
         bool, typer.Option("--json", help="Print one JSON object (embedded game text included).")
     ] = False,
 ) -> None:
-    """Show a results file's provenance (format, mftg version, game and its sha256, options,
-    timings) and its tables (path, shape, dtype, compression); exit 2 if it is damaged."""
+    """Show a results file's provenance and tables; exit 2 if it is damaged.
+
+    Provenance: format, mftg version, game and its sha256, creation time, resolutions, options
+    and timings. Tables: every dataset's path, shape, dtype, compression and stored size.
+    """
     import json
 
     from .results_file import check_same_game, describe
