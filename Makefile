@@ -5,10 +5,11 @@ BIN := $(VENV)/bin
 
 .PHONY: install test lint bench examples clean
 
-install:  ## create .venv and install mftg with its dev extras
+install:  ## create .venv, install mftg with its dev extras, compile its numba kernels once
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[dev]'
+	$(BIN)/python -m mftg_cli.warmup
 
 test:  ## run the test suite
 	$(BIN)/pytest

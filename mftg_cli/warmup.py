@@ -1,0 +1,49 @@
+"""Compile (and cache) every numba kernel once: ``python -m mftg_cli.warmup``.
+
+``make install`` runs this so that the first real commands load compiled kernels instead of
+compiling them, and so that several processes started together never compile into an empty
+numba cache at the same time (numba's cache is not safe against concurrent first compiles).
+"""
+
+from __future__ import annotations
+
+import time
+
+from .compile import compile_game
+from .solver import one_step, solve
+
+
+def _team(prefix: str, action: str, n: int, coupled: str | None) -> str:
+    states = [f"{prefix}{i}" for i in range(1, n + 1)]
+    rows = []
+    for i, s in enumerate(states):
+        nxt = states[(i + 1) % n]
+        move = f'"0.5 + 0.2*{coupled}"' if coupled else "0.6"
+        stay = f'"0.5 - 0.2*{coupled}"' if coupled else "0.4"
+        rows.append(
+            f"    {s}: {{{action}1: {{{s}: 1}}, {action}2: {{{nxt}: {move}, {s}: {stay}}}}}"
+        )
+    init = ", ".join(f"{s}: {1 / n if i else 1 - (n - 1) / n}" for i, s in enumerate(states))
+    return (f"  states: [{', '.join(states)}]\n  actions: [{action}1, {action}2]\n"
+            f"  initial: {{{init}}}\n  kernel:\n" + "\n".join(rows))  # fmt: skip
+
+
+def _game(n: int, coupled: bool) -> str:
+    blue = _team("x", "u", n, "nu[y1]" if coupled else None)
+    red = _team("y", "v", n, "mu[x1]" if coupled else None)
+    head = "name: warmup\nhorizon: 1\nrho: 0.5\n"
+    return f'{head}blue:\n{blue}\nred:\n{red}\nreward: "mu[x1] - nu[y1]"\n'
+
+
+def main() -> None:
+    t0 = time.perf_counter()
+    for n, coupled in ((2, True), (3, True), (3, False), (4, False)):
+        game = compile_game(_game(n, coupled), "<warmup>")
+        sol = solve(game, 2, 2)
+        assert game.blue.initial is not None and game.red.initial is not None
+        one_step(game, sol, 0, game.blue.initial, game.red.initial, "lower")
+    print(f"mftg: numba kernels compiled and cached ({time.perf_counter() - t0:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()
