@@ -222,15 +222,16 @@ def _check(src: Source, game: CompiledGame, c: _Compiled) -> None:
     if game.blue.initial is not None and game.red.initial is not None:
         extra = ((game.blue.initial, game.red.initial),)
     mu, nu = sample_mean_fields(game.blue.n_states, game.red.n_states, extra)
+    kernel_ts, reward_ts = _check_steps(game, c)
     kernel_entries = [e for team in c.kernels.values() for *_, e in team]
-    steps = {t: list(kernel_entries) for t in range(game.horizon)}
-    for t in range(game.horizon + 1):
+    steps: dict[int, list[Entry]] = {t: list(kernel_entries) for t in kernel_ts}
+    for t in reward_ts:
         steps.setdefault(t, []).append(c.reward.get(t) or c.reward["default"])
     bad = _not_finite(c, steps, mu, nu, game.rho)
     if bad:
         raise GameError(by_line(src, [src.problem(loc, msg) for loc, msg in bad]))
     problems: list[str] = []
-    for t in range(game.horizon):
+    for t in kernel_ts:
         for team in (game.blue, game.red):
             try:
                 game.kernel(team, t, mu, nu, check=True)
@@ -239,13 +240,32 @@ def _check(src: Source, game: CompiledGame, c: _Compiled) -> None:
                     # One line per (team, state, action), at the first t where it fails.
                     if not any(q.split(": row", 1)[0] == p.split(": row", 1)[0] for q in problems):
                         problems.append(p)
-    for t in range(game.horizon + 1):
+    for t in reward_ts:
         try:
             game.reward(t, mu, nu)
         except KernelError as e:
             problems += with_lines(src, e.problems)
     if problems:
         raise GameError(by_line(src, problems))
+
+
+def _check_steps(game: CompiledGame, c: _Compiled) -> tuple[list[int], list[int]]:
+    """The steps at which loading checks kernels and rewards. A kernel that does not depend on
+    ``t`` is the same at every step, so one step suffices (a long horizon then loads at once);
+    likewise the reward's ``default`` is checked at its first step when it ignores ``t``."""
+    T = game.horizon
+    kernel_ts = list(range(T)) if (game.blue.uses_t or game.red.uses_t) else [0]
+    named = sorted(k for k in c.reward if isinstance(k, int) and 0 <= k <= T)
+    default = c.reward.get("default")
+    reward_ts = set(named)
+    if default is not None:
+        if "t" in default.expr.uses:
+            reward_ts.update(t for t in range(T + 1) if t not in c.reward)
+        else:
+            first = next((t for t in range(T + 1) if t not in c.reward), None)
+            if first is not None:
+                reward_ts.add(first)
+    return kernel_ts, sorted(reward_ts)
 
 
 def _not_finite(

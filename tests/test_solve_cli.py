@@ -145,3 +145,33 @@ reward: "mu[x1]"
     assert "blue" in line and "x1" in line and "u1" in line and "t=0" in line
     assert "0.37" in line and not (tmp_path / "s.h5").exists()
     assert f"{game}:10: blue.kernel.x1.u1:" in line  # the line of x1's u1 row
+
+
+def test_long_horizon_with_time_independent_kernels_loads(tmp_path: Path) -> None:
+    """Kernels that ignore t are checked at one step, so a long horizon loads at once (it used
+    to evaluate every row at each of the 10^5 steps); a t-dependent row is still checked at
+    every step: the bad row at t = 7000 of 8000 is found."""
+    from mftg_cli.compile import compile_game
+    from mftg_cli.errors import GameError
+
+    text = """name: long
+horizon: 100000
+rho: 0.5
+blue:
+  states: [x1, x2]
+  actions: [u1]
+  kernel: {x1: {u1: {x1: 0.5, x2: 0.5}}, x2: {u1: {x2: 1}}}
+red:
+  states: [y1]
+  actions: [v1]
+  kernel: {y1: {v1: {y1: 1}}}
+reward: {default: "0", 100000: "mu[x1]"}
+"""
+    game = compile_game(text, "long.yaml")
+    assert game.horizon == 100000 and not game.blue.uses_t
+    bad = text.replace('x2: {u1: {x2: 1}}}', 'x2: {u1: {x2: "1 + 0.5*(t == 7000)"}}}')
+    assert bad != text
+    bad = bad.replace("horizon: 100000", "horizon: 8000").replace("100000:", "8000:")
+    with pytest.raises(GameError) as err:
+        compile_game(bad, "bad.yaml")
+    assert "t=7000" in str(err.value) and "blue.kernel.x2.u1" in str(err.value)
