@@ -52,9 +52,9 @@ from numpy.typing import NDArray
 
 from .errors import ResourceError, UserError
 from .game import CompiledGame, Team
+from .memory import format_bytes, memory_limit
 from .simplex import grid_counts, grid_index
 from .solution import Solution
-from .solver import _gib, available_memory
 from .strategies import Strategy, StrategyContext, make_strategy, register_strategy
 
 FloatArray = NDArray[np.float64]
@@ -394,11 +394,11 @@ def best_response(
             f"points, above {MAX_LATTICE:,} (memory)"
         )
     need = memory_estimate(game, side, n1, n2, t0)
-    limit = int(0.8 * available_memory()) if max_memory is None else max_memory
+    limit = memory_limit(max_memory)
     if need > limit:
         raise ResourceError(
-            f"best response ({side}, N1={n1}, N2={n2}): needs about {_gib(need)} of memory "
-            f"({est.joint_states:,} joint count states), over the limit of {_gib(limit)} "
+            f"best response ({side}, N1={n1}, N2={n2}): needs about {format_bytes(need)} of memory "
+            f"({est.joint_states:,} joint count states), over the limit of {format_bytes(limit)} "
             "(--max-memory)"
         )
     T = game.horizon

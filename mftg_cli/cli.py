@@ -200,13 +200,13 @@ def solve(
     plan = plan_solve(game, resolution, blue_resolution, red_resolution, output, limit)
     show = not (as_json or quiet)
     if show:
-        from .solver import _gib
+        from .memory import format_bytes
 
         err.print(
             f"grid: blue {plan.grid_points_blue} x red {plan.grid_points_red} = "
             f"{plan.grid_points_blue * plan.grid_points_red} mean-field pairs "
             f"(resolution {plan.resolution_blue}/{plan.resolution_red}), "
-            f"T = {plan.game.horizon}, memory ~{_gib(plan.memory_bytes)}",
+            f"T = {plan.game.horizon}, memory ~{format_bytes(plan.memory_bytes)}",
             highlight=False,
         )
     if show:

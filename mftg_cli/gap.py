@@ -37,9 +37,9 @@ from .best_response import DEFAULT_MAX_WORK, best_response, estimate_size
 from .counts import n_count_states, round_to_counts
 from .errors import ResourceError, UserError
 from .game import CompiledGame, Team
+from .memory import memory_limit
 from .results_file import atomic_path, check_writable
 from .solution import Solution
-from .solver import available_memory
 from .strategies import StepCache, StepFn, Strategy, make_strategy
 
 FloatArray = NDArray[np.float64]
@@ -216,7 +216,7 @@ def gap_study(
         raise UserError(f"--exact-up-to: must be >= 0, not {exact_up_to}")
     if seed < 0:
         raise UserError(f"--seed: must be a non-negative integer, not {seed}")
-    limit = int(0.8 * available_memory()) if max_memory is None else max_memory
+    limit = memory_limit(max_memory)
     sides = ("blue", "red") if side == "both" else (side,)
     p_mu, p_nu = _initial(game.blue, mu0), _initial(game.red, nu0)
     cache = StepCache(game, solution, step_fn)

@@ -43,8 +43,8 @@ from .counts import (
 )
 from .errors import ResourceError, UserError
 from .game import CompiledGame, Team
+from .memory import format_bytes, memory_limit
 from .solution import Solution
-from .solver import _gib, available_memory
 from .strategies import StepCache, StepFn, Strategy, make_strategy
 
 FloatArray = NDArray[np.float64]
@@ -374,12 +374,12 @@ def check_exact_size(
             f"{max_states:,}; use Monte Carlo (drop --exact) or raise --max-states"
         )
     need = exact_memory(game, n1, n2)
-    limit = int(0.8 * available_memory()) if max_memory is None else max_memory
+    limit = memory_limit(max_memory)
     if need > limit:
         raise ResourceError(
             f"--exact: N1={n1}, N2={n2} ({states:,} joint count vectors) need about "
-            f"{_gib(need)} of memory, over the limit of {_gib(limit)} (--max-memory); use "
-            "Monte Carlo (drop --exact) or raise --max-memory"
+            f"{format_bytes(need)} of memory, over the limit of {format_bytes(limit)} "
+            "(--max-memory); use Monte Carlo (drop --exact) or raise --max-memory"
         )
     return states
 

@@ -30,6 +30,7 @@ from . import __version__
 from .dpkernel import Tables, maxmin, maxmin_independent, prepare
 from .errors import ResourceError
 from .game import CompiledGame, Team
+from .memory import format_bytes, memory_limit
 from .policies import REPRODUCE_TOL, decompose, local_policies_checked, target_points
 from .reachable import ReachableSets, reachable_sets
 from .simplex import grid_size, kuhn_weights, simplex_grid
@@ -124,22 +125,10 @@ def memory_estimate(game: CompiledGame, R_blue: int, R_red: int, block: int = BL
     return int(values + policies + sparse + work + pure)
 
 
-def available_memory() -> int:
-    """MemAvailable from /proc/meminfo (bytes); a large default where it cannot be read."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return 16 * 1024**3
-
-
 def check_memory(game: CompiledGame, R_blue: int, R_red: int, max_memory: int | None) -> int:
     """Refuse (ResourceError, exit 2) when the estimate exceeds the limit; returns the estimate."""
     need = memory_estimate(game, R_blue, R_red)
-    limit = int(0.8 * available_memory()) if max_memory is None else max_memory
+    limit = memory_limit(max_memory)
     if need > limit:
         many = [
             f"{team.name} has {_n_pure(team):,} pure local policies"
@@ -148,20 +137,11 @@ def check_memory(game: CompiledGame, R_blue: int, R_red: int, max_memory: int | 
         ]
         why = f"; {' and '.join(many)} (available actions multiplied over states)" if many else ""
         raise ResourceError(
-            f"solve: resolution blue={R_blue}, red={R_red} needs about {_gib(need)} of memory, "
-            f"over the limit of {_gib(limit)}{why} (lower the resolution or set --max-memory)"
+            f"solve: resolution blue={R_blue}, red={R_red} needs about {format_bytes(need)} of "
+            f"memory, over the limit of {format_bytes(limit)}{why} (lower the resolution or set "
+            "--max-memory)"
         )
     return need
-
-
-def _gib(n: float) -> str:
-    if n >= 1024**4:
-        return f"{n / 1024**4:.3g} TiB"
-    if n >= 1024**3:
-        return f"{n / 1024**3:.2f} GiB"
-    if n >= 1024**2:
-        return f"{n / 1024**2:.1f} MiB"
-    return f"{n / 1024:.1f} KiB" if n >= 1024 else f"{int(n)} bytes"
 
 
 # ----------------------------------------------------------------------------- the DP
