@@ -61,3 +61,24 @@ def write_game(tmp_path: Path) -> Callable[..., Path]:
         return path
 
     return write
+
+
+def invoke(command: str, *args: object) -> tuple[int, str, str]:
+    """``mftg COMMAND ARGS...`` through typer's CliRunner: ``(exit code, stdout, stderr)``."""
+    from typer.testing import CliRunner
+
+    from mftg_cli import cli
+
+    r = CliRunner().invoke(cli.app, [command, *map(str, args)])
+    return r.exit_code, r.stdout, r.stderr
+
+
+def invoke_json(command: str, *args: object) -> dict[str, object]:
+    """``mftg COMMAND ARGS... --json``, which must succeed and print one JSON object."""
+    import json
+
+    code, out, err = invoke(command, *args, "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert isinstance(data, dict)
+    return data

@@ -5,7 +5,6 @@ Games come from games/*.yaml, solved at a low resolution and written as results 
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -13,11 +12,11 @@ from typing import Any
 import pytest
 from typer.testing import CliRunner
 
-from mftg_cli import cli
 from mftg_cli.compile import load_game
 from mftg_cli.results_file import write_solution
 from mftg_cli.rollouts import DEFAULT_EPISODES, DEFAULT_MAX_STATES
 from mftg_cli.solver import solve
+from tests.conftest import invoke, invoke_json
 from tests.test_rollouts import EX2_BLUE, EX2_J, EX2_RED, C
 
 GAMES = Path(__file__).resolve().parent.parent / "games"
@@ -40,16 +39,11 @@ def solved(tmp_path: Path) -> Solved:
 
 
 def run(*args: str | Path | int) -> tuple[int, str, str]:
-    r = runner.invoke(cli.app, ["evaluate", *map(str, args)])
-    return r.exit_code, r.stdout, r.stderr
+    return invoke("evaluate", *args)
 
 
 def run_json(*args: str | Path | int) -> dict[str, Any]:
-    code, out, err = run(*args, "--json")
-    assert code == 0, err
-    data = json.loads(out)
-    assert isinstance(data, dict)
-    return data
+    return invoke_json("evaluate", *args)
 
 
 def write(tmp_path: Path, name: str, text: str) -> Path:

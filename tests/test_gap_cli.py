@@ -7,7 +7,6 @@ results file.
 from __future__ import annotations
 
 import inspect
-import json
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +18,7 @@ from mftg_cli.compile import load_game
 from mftg_cli.gap import DEFAULT_EPISODES, DEFAULT_EXACT_UP_TO, DEFAULT_NS
 from mftg_cli.results_file import write_solution
 from mftg_cli.solver import solve
+from tests.conftest import invoke, invoke_json
 
 GAMES = Path(__file__).resolve().parent.parent / "games"
 runner = CliRunner()
@@ -33,16 +33,11 @@ def result(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def run(*args: str | Path | int) -> tuple[int, str, str]:
-    r = runner.invoke(cli.app, ["gap", *map(str, args)])
-    return r.exit_code, r.stdout, r.stderr
+    return invoke("gap", *args)
 
 
 def run_json(*args: str | Path | int) -> dict[str, Any]:
-    code, out, err = run(*args, "--json")
-    assert code == 0, err
-    data = json.loads(out)
-    assert isinstance(data, dict)
-    return data
+    return invoke_json("gap", *args)
 
 
 def test_json_report(result: Path) -> None:
