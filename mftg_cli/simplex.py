@@ -109,6 +109,17 @@ def kuhn_weights(points: FloatArray, resolution: int) -> tuple[IntArray, FloatAr
     if n == 1:
         return np.zeros(p.shape, dtype=np.int64), np.ones(p.shape)
     R = resolution
+    if n == 2:  # the segment between neighbours; grid index k0 = R * p0 (ascending)
+        c2 = np.clip(p[..., 0] * R, 0.0, float(R))
+        lo = np.minimum(np.floor(c2), R - 1).astype(np.int64)
+        f = c2 - lo
+        return np.stack([lo, lo + 1], axis=-1), np.stack([1.0 - f, f], axis=-1)
+    return _kuhn_general(p, R)
+
+
+def _kuhn_general(p: FloatArray, R: int) -> tuple[IntArray, FloatArray]:
+    """:func:`kuhn_weights` for any ``n >= 2`` states (the 2-state shortcut is tested on it)."""
+    n = p.shape[-1]
     c = np.cumsum(p[..., :-1], axis=-1) * R  # (..., n-1)
     c = np.clip(c, 0.0, float(R))
     c = np.maximum.accumulate(c, axis=-1)  # monotone despite rounding
