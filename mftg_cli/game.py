@@ -78,13 +78,6 @@ class Team:
             -1, self.n_states
         )
 
-    def pure_local(self) -> FloatArray:
-        """``(K, S, A)``: the pure local policies as one-hot local policies."""
-        k = self.pure_policies
-        out = np.zeros((k.shape[0], self.n_states, self.n_actions))
-        out[np.arange(k.shape[0])[:, None], np.arange(self.n_states)[None, :], k] = 1.0
-        return out
-
     def uniform_local(self) -> FloatArray:
         """``(S, A)``: uniform over the available actions of each state."""
         a = self.available.astype(np.float64)

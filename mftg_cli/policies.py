@@ -249,11 +249,6 @@ def local_policies_checked(
     return local, err
 
 
-def local_policies(pol: IntArray, wt: FloatArray, pure_local: FloatArray) -> FloatArray:
-    """``(N, S, A)``: ``sum_w wt[:, w] * pure_local[pol[:, w]]``; ``pure_local: (K, S, A)``."""
-    return np.sum(wt[:, :, None, None] * pure_local[pol], axis=1)
-
-
 def reproduce(P: FloatArray, m: FloatArray, local: FloatArray) -> FloatArray:
     """``(N, S')``: the next mean field ``m F(pi)`` for ``P: (N, S, A, S')``, ``m: (N, S)``."""
     return np.sum((m[:, :, None] * local)[..., None] * P, axis=(1, 2))

@@ -29,7 +29,7 @@ from numba import njit, prange
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
-from .simplex import grid_counts, grid_index
+from .simplex import grid_counts
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -345,7 +345,6 @@ __all__ = [
     "TOL",
     "ReachableSets",
     "candidate_mask",
-    "grid_index",
     "hull_of_points",
     "pure_index_table",
     "reachable_sets",

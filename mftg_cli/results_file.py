@@ -196,12 +196,6 @@ def _one_line(e: BaseException) -> str:
     return " ".join(str(e).split())
 
 
-def read_attrs(path: Path) -> dict[str, object]:
-    """The root attributes of a results file, checked for format and version."""
-    with _open(path) as f:
-        return _attrs(f, Path(path))
-
-
 def _attrs(f: h5py.File, path: Path) -> dict[str, object]:
     try:
         attrs = {k: _plain(v) for k, v in f.attrs.items()}
