@@ -79,8 +79,11 @@ def _side(game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray
 def _policy(
     side: _Side, ids: IntArray, codes: IntArray, grid: FloatArray, pure: IntArray, n_actions: int
 ) -> tuple[FloatArray, FloatArray]:
-    """Targets ``(N, S)`` and local policies ``(N, S, A)`` for candidate ``codes`` of sets ``ids``,
-    checked to reproduce their targets to :data:`REPRODUCE_TOL` in L1."""
+    """Targets ``(N, S)`` and local policies ``(N, S, A)`` for candidate ``codes`` of sets ``ids``.
+
+    Each must reproduce its target in L1 within ``10 * REPRODUCE_TOL``: exact targets are met to
+    rounding (tests check :data:`REPRODUCE_TOL`), and the slack covers grid points admitted within
+    the 1e-9 tolerance just outside a set."""
     target = target_points(side.sets, ids, codes, grid)
     pol, wt = decompose(side.sets, ids, codes, grid)
     local, err = local_policies_checked(pure, pol, wt, side.P, side.m, ids, target, n_actions)
