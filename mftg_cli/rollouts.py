@@ -255,20 +255,6 @@ def _distinct_pairs(K: IntArray, L: IntArray) -> tuple[IntArray, IntArray]:
     return uniq, inv.reshape(-1)
 
 
-def simulate_block(
-    game: CompiledGame,
-    blue: Strategy,
-    red: Strategy,
-    k0: IntArray,
-    l0: IntArray,
-    episodes: int,
-    rng: np.random.Generator,
-) -> FloatArray:
-    """Returns ``(E,)`` of ``E = episodes`` independent episodes from counts ``k0: (X,)``,
-    ``l0: (Y,)``."""
-    return simulate_blocks(game, blue, red, k0, l0, [episodes], [rng])
-
-
 def simulate_blocks(
     game: CompiledGame,
     blue: Strategy,
@@ -279,7 +265,7 @@ def simulate_blocks(
     rngs: list[np.random.Generator],
 ) -> FloatArray:
     """Several seeded blocks at once: ``(sum(sizes),)``, block ``j`` of ``sizes[j]`` episodes
-    drawing from ``rngs[j]`` exactly as :func:`simulate_block` would. The blocks share the
+    drawing from ``rngs[j]`` exactly as if simulated alone. The blocks share the
     strategy and kernel evaluation at their distinct count pairs (row by row, so a pair's values
     do not depend on which other pairs are evaluated with it): the numbers do not depend on how
     blocks are grouped."""
