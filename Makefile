@@ -9,7 +9,7 @@ install:  ## create .venv, install mftg with its dev extras, compile its numba k
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[dev]'
-	$(BIN)/python -m mftg_cli.warmup
+	$(BIN)/python -m mftg_cli.runtime.warmup
 
 test:  ## run the test suite
 	$(BIN)/pytest

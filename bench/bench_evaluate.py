@@ -16,9 +16,9 @@ import json
 import time
 from pathlib import Path
 
-from mftg_cli.compile import load_game
-from mftg_cli.rollouts import evaluate, split_population
-from mftg_cli.solver import solve
+from mftg_cli.coordinator.solver import solve
+from mftg_cli.finite.rollouts import evaluate, split_population
+from mftg_cli.game.compile import load_game
 
 GAME = Path(__file__).resolve().parent.parent / "games" / "example1.yaml"
 EPISODES = 100_000

@@ -22,11 +22,11 @@ import json
 import time
 from pathlib import Path
 
-from mftg_cli.best_response import best_response
-from mftg_cli.compile import load_game
-from mftg_cli.gap import DEFAULT_NS, gap_study
-from mftg_cli.solver import solve
-from mftg_cli.strategies import StepCache, make_strategy
+from mftg_cli.coordinator.solver import solve
+from mftg_cli.finite.best_response import best_response
+from mftg_cli.finite.gap import DEFAULT_NS, gap_study
+from mftg_cli.finite.strategies import StepCache, make_strategy
+from mftg_cli.game.compile import load_game
 
 GAMES = Path(__file__).resolve().parent.parent / "games"
 

@@ -22,8 +22,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from mftg_cli.compile import load_game  # noqa: E402
-from mftg_cli.solver import solve  # noqa: E402
+from mftg_cli.coordinator.solver import solve  # noqa: E402
+from mftg_cli.game.compile import load_game  # noqa: E402
 
 GAMES = ROOT / "games"
 BGAMES = ROOT / "bench" / "games"

@@ -1,3 +1,102 @@
-"""mftg: zero-sum mean-field team games, solved by dynamic programming over reachable sets."""
+"""mftg: zero-sum mean-field team games, solved by dynamic programming over reachable sets.
 
-__version__ = "0.1.0"
+The documented entry point for scripts and notebooks::
+
+    import mftg_cli as mftg
+    game = mftg.load_game("games/example1.yaml")
+    sol = mftg.solve(game, resolution=100)
+    step = mftg.one_step(game, sol, t=0, mu=[0.96, 0.04], nu=[0.04, 0.96], kind="lower")
+
+Subpackages follow the paper's layers (arrows point one way: finite -> coordinator -> game):
+:mod:`~mftg_cli.game` (the game file and its compiled kernels), :mod:`~mftg_cli.coordinator`
+(the infinite-population coordinator game: grids, reachable sets, DP, policies),
+:mod:`~mftg_cli.finite` (finite populations: counts, strategies, rollouts, best response, gap),
+:mod:`~mftg_cli.runtime` (results file, outputs, interrupts, jobs), :mod:`~mftg_cli.plots`
+(figures) and :mod:`~mftg_cli.cli` (the ``mftg`` command). The names below are imported on
+first use, so ``mftg --help`` does not pay for numba.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import TYPE_CHECKING
+
+from ._version import __version__
+
+if TYPE_CHECKING:
+    from .api import (
+        compile_game,
+        evaluate,
+        gap_study,
+        load_game,
+        one_step,
+        read_solution,
+        solve,
+        trajectory,
+        write_solution,
+    )
+    from .coordinator.solution import Solution
+    from .coordinator.solver import Step
+    from .errors import GameError, ResourceError, UserError
+    from .finite.best_response import best_response
+    from .finite.gap import GapReport
+    from .finite.rollouts import EvalResult
+    from .game.compiled import CompiledGame, Team
+
+#: public name -> module that defines it
+_WHERE = {
+    "load_game": ".api",
+    "compile_game": ".api",
+    "solve": ".api",
+    "write_solution": ".api",
+    "read_solution": ".api",
+    "one_step": ".api",
+    "trajectory": ".api",
+    "evaluate": ".api",
+    "gap_study": ".api",
+    "best_response": ".finite.best_response",
+    "CompiledGame": ".game.compiled",
+    "Team": ".game.compiled",
+    "Solution": ".coordinator.solution",
+    "Step": ".coordinator.solver",
+    "EvalResult": ".finite.rollouts",
+    "GapReport": ".finite.gap",
+    "UserError": ".errors",
+    "GameError": ".errors",
+    "ResourceError": ".errors",
+}
+
+__all__ = [
+    "CompiledGame",
+    "EvalResult",
+    "GameError",
+    "GapReport",
+    "ResourceError",
+    "Solution",
+    "Step",
+    "Team",
+    "UserError",
+    "__version__",
+    "best_response",
+    "compile_game",
+    "evaluate",
+    "gap_study",
+    "load_game",
+    "one_step",
+    "read_solution",
+    "solve",
+    "trajectory",
+    "write_solution",
+]
+
+
+def __getattr__(name: str) -> object:
+    if name in _WHERE:
+        value = getattr(import_module(_WHERE[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

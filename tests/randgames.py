@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mftg_cli.game import CompiledGame, Team
+from mftg_cli.game.compiled import CompiledGame, Team
 
 
 def _stoch(rng: np.random.Generator, *shape: int) -> np.ndarray:

@@ -17,8 +17,8 @@ import itertools
 import numpy as np
 from scipy.optimize import linprog
 
-from mftg_cli.game import CompiledGame, Team
-from mftg_cli.simplex import interpolate, simplex_grid
+from mftg_cli.coordinator.simplex import interpolate, simplex_grid
+from mftg_cli.game.compiled import CompiledGame, Team
 
 
 def _images(team: Team, P: np.ndarray, m: np.ndarray) -> np.ndarray:

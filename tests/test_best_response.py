@@ -1,4 +1,4 @@
-"""The exact finite-population best response (``mftg_cli.best_response``).
+"""The exact finite-population best response (``mftg_cli.finite.best_response``).
 
 Reference numbers: the paper, "Numerical Example 2", finite-population case; a slow obvious
 re-implementation (every agent's next state enumerated) on random small games; and a brute-force
@@ -14,14 +14,14 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from mftg_cli.best_response import (
+from mftg_cli.errors import ResourceError, UserError
+from mftg_cli.finite.best_response import (
     BestResponseStrategy,
     best_response,
     estimate_size,
 )
-from mftg_cli.errors import ResourceError, UserError
-from mftg_cli.game import CompiledGame, Team
-from mftg_cli.strategies import FixedStrategy, make_strategy
+from mftg_cli.finite.strategies import FixedStrategy, make_strategy
+from mftg_cli.game.compiled import CompiledGame, Team
 from tests.randgames import random_game
 
 S2 = 1.0 / math.sqrt(2.0)

@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.stats import multinomial
 
-from mftg_cli.counts import (
+from mftg_cli.finite.counts import (
     count_index,
     enumerate_counts,
     multinomial_pmf,

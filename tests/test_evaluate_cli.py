@@ -1,4 +1,4 @@
-"""`mftg evaluate` through the command line (typer's CliRunner on mftg_cli.cli.app).
+"""`mftg evaluate` through the command line (typer's CliRunner on mftg_cli.cli).
 
 Games come from games/*.yaml, solved at a low resolution and written as results files.
 """
@@ -12,10 +12,10 @@ from typing import Any
 import pytest
 from typer.testing import CliRunner
 
-from mftg_cli.compile import load_game
-from mftg_cli.results_file import write_solution
-from mftg_cli.rollouts import DEFAULT_EPISODES, DEFAULT_MAX_STATES
-from mftg_cli.solver import solve
+from mftg_cli.coordinator.solver import solve
+from mftg_cli.finite.rollouts import DEFAULT_EPISODES, DEFAULT_MAX_STATES
+from mftg_cli.game.compile import load_game
+from mftg_cli.runtime.results_file import write_solution
 from tests.conftest import invoke, invoke_json
 from tests.test_rollouts import EX2_BLUE, EX2_J, EX2_RED, C
 

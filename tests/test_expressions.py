@@ -13,8 +13,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mftg_cli import expressions
-from mftg_cli.expressions import ExpressionError, Scope
+from mftg_cli.game import expressions
+from mftg_cli.game.expressions import ExpressionError, Scope
 
 BLUE, RED = ("x1", "x2"), ("y1", "y2")
 MU = np.array([[1.0, 0.0], [0.3, 0.7], [0.5, 0.5]])

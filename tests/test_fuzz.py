@@ -14,12 +14,12 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from mftg_cli.compile import compile_game
 from mftg_cli.errors import GameError, UserError
-from mftg_cli.expressions import ExpressionError, Scope
-from mftg_cli.game import CompiledGame
-from mftg_cli.strategies import load_policy_file
-from mftg_cli.summary import game_summary
+from mftg_cli.finite.strategies import load_policy_file
+from mftg_cli.game.compile import compile_game
+from mftg_cli.game.compiled import CompiledGame
+from mftg_cli.game.expressions import ExpressionError, Scope
+from mftg_cli.runtime.summary import game_summary
 from tests.conftest import BASE_GAME
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mftg_cli.compile import compile_game, load_game
-from mftg_cli.game import CompiledGame, check_stochastic
-from mftg_cli.simplex import simplex_grid
+from mftg_cli.coordinator.simplex import simplex_grid
+from mftg_cli.game.compile import compile_game, load_game
+from mftg_cli.game.compiled import CompiledGame, check_stochastic
 
 from .conftest import GAMES_DIR
 

@@ -1,4 +1,4 @@
-"""The gap study (``mftg_cli.gap``): Example 2 of the paper, random small games, outputs."""
+"""The gap study (``mftg_cli.finite.gap``): Example 2 of the paper, random small games, outputs."""
 
 from __future__ import annotations
 
@@ -11,22 +11,23 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mftg_cli.compile import load_game
+from mftg_cli.coordinator.solution import Solution
+from mftg_cli.coordinator.solver import solve
 from mftg_cli.errors import UserError
-from mftg_cli.game import CompiledGame
-from mftg_cli.gap import (
+from mftg_cli.finite.gap import (
     OPPONENTS,
     PAPER_RATE,
     GapReport,
+    csv_rows,
     fit_slope,
     gap_study,
     parse_ns,
-    write_csv,
-    write_plot,
 )
-from mftg_cli.solution import Solution
-from mftg_cli.solver import solve
-from mftg_cli.strategies import StepCache
+from mftg_cli.finite.strategies import StepCache
+from mftg_cli.game.compile import load_game
+from mftg_cli.game.compiled import CompiledGame
+from mftg_cli.plots.gap import write_plot
+from mftg_cli.runtime.outputs import write_csv
 from tests.randgames import random_game
 
 GAMES = Path(__file__).resolve().parent.parent / "games"
@@ -173,7 +174,7 @@ def test_csv_and_plot_written_atomically(
     example2: tuple[CompiledGame, Solution], tmp_path: Path
 ) -> None:
     rep = _report(example2)
-    out = write_csv(rep, tmp_path / "gap.csv")
+    out = write_csv(csv_rows(rep), tmp_path / "gap.csv")
     with open(out, newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 6
@@ -199,6 +200,6 @@ def test_failed_write_leaves_nothing(
 
     monkeypatch.setattr(csv, "DictWriter", boom)
     with pytest.raises(UserError, match="cannot write: disk full"):  # exit 2, one line
-        write_csv(rep, target)
+        write_csv(csv_rows(rep), target)
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["gap.csv"]

@@ -1,4 +1,4 @@
-"""`mftg gap` through the command line (typer's CliRunner on mftg_cli.cli.app).
+"""`mftg gap` through the command line (typer's CliRunner on mftg_cli.cli).
 
 Example 2 of the paper (games/example2.yaml) solved at a low resolution and written as a
 results file.
@@ -14,10 +14,10 @@ import pytest
 from typer.testing import CliRunner
 
 from mftg_cli import cli
-from mftg_cli.compile import load_game
-from mftg_cli.gap import DEFAULT_EPISODES, DEFAULT_EXACT_UP_TO, DEFAULT_NS
-from mftg_cli.results_file import write_solution
-from mftg_cli.solver import solve
+from mftg_cli.coordinator.solver import solve
+from mftg_cli.finite.gap import DEFAULT_EPISODES, DEFAULT_EXACT_UP_TO, DEFAULT_NS
+from mftg_cli.game.compile import load_game
+from mftg_cli.runtime.results_file import write_solution
 from tests.conftest import invoke, invoke_json
 
 GAMES = Path(__file__).resolve().parent.parent / "games"
@@ -106,7 +106,7 @@ def test_missing_results_file(tmp_path: Path) -> None:
 
 
 def test_defaults_agree_with_the_module() -> None:
-    params = inspect.signature(cli.gap).parameters
+    params = inspect.signature(cli.gap.gap).parameters
     assert params["episodes"].default == DEFAULT_EPISODES
     assert params["exact_up_to"].default == DEFAULT_EXACT_UP_TO
     assert params["n"].default == ",".join(map(str, DEFAULT_NS))

@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from mftg_cli import __version__
 from mftg_cli.cli import app
-from mftg_cli.results_file import DATASETS, describe, sha256
+from mftg_cli.runtime.results_file import DATASETS, describe, sha256
 
 GAMES = Path(__file__).resolve().parent.parent / "games"
 runner = CliRunner()

@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from mftg_cli.reachable import (
+from mftg_cli.coordinator.reachable import (
     _sets_1d,
     _sets_2d,
     _sets_2d_fast,
@@ -15,7 +15,7 @@ from mftg_cli.reachable import (
     candidate_mask,
     reachable_sets,
 )
-from mftg_cli.simplex import grid_size, simplex_grid
+from mftg_cli.coordinator.simplex import grid_size, simplex_grid
 
 
 def _random(S: int, A: int, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

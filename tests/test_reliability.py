@@ -2,7 +2,7 @@
 naming the place and no traceback; outputs are atomic (Ctrl-C and kill leave nothing partial);
 runs are reproducible bit for bit.
 
-Most refusals run through typer's CliRunner on ``mftg_cli.cli.app`` (the group maps errors to
+Most refusals run through typer's CliRunner on ``mftg_cli.cli`` (the group maps errors to
 exit codes there too); a few run the installed console script in a subprocess, and so do the
 interrupt tests (real signals to a real solve).
 """
@@ -28,12 +28,15 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from mftg_cli import __version__, best_response, interrupts, rollouts
+from mftg_cli import __version__
 from mftg_cli.cli import app
-from mftg_cli.compile import load_game
+from mftg_cli.coordinator.solver import memory_estimate, solve
 from mftg_cli.errors import ResourceError, UserError
-from mftg_cli.results_file import atomic_path, describe, read_solution, write_solution
-from mftg_cli.solver import memory_estimate, solve
+from mftg_cli.finite import best_response, rollouts
+from mftg_cli.game.compile import load_game
+from mftg_cli.runtime import interrupts
+from mftg_cli.runtime.outputs import atomic_path
+from mftg_cli.runtime.results_file import describe, read_solution, write_solution
 from tests.conftest import BASE_GAME
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -15,9 +15,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from mftg_cli.coordinator.solution import Solution
 from mftg_cli.errors import ResourceError, UserError
-from mftg_cli.game import CompiledGame, FloatArray, IntArray, Team
-from mftg_cli.rollouts import (
+from mftg_cli.finite.rollouts import (
     BLOCK,
     evaluate,
     exact_cost,
@@ -25,14 +25,14 @@ from mftg_cli.rollouts import (
     simulate,
     split_population,
 )
-from mftg_cli.solution import Solution
-from mftg_cli.strategies import (
+from mftg_cli.finite.strategies import (
     FixedStrategy,
     Strategy,
     load_policy_file,
     make_strategy,
     strategy_names,
 )
+from mftg_cli.game.compiled import CompiledGame, FloatArray, IntArray, Team
 from tests.randgames import random_game
 
 C = 1 / math.sqrt(2)
@@ -453,7 +453,7 @@ def test_exact_refuses_large_state_spaces() -> None:
 
 def test_distinct_pairs_coding_and_fallback() -> None:
     """The integer coding of count pairs and the np.unique(axis=0) fallback group alike."""
-    from mftg_cli.rollouts import _distinct_pairs
+    from mftg_cli.finite.rollouts import _distinct_pairs
 
     rng = np.random.default_rng(0)
     for n1, n2, nx in ((5, 7, 3), (10**7, 10**7, 6)):  # the second overflows the coding

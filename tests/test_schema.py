@@ -7,8 +7,8 @@ import re
 import numpy as np
 import pytest
 
-from mftg_cli.compile import compile_game
 from mftg_cli.errors import GameError
+from mftg_cli.game.compile import compile_game
 
 PATH = "g.yaml"
 LINE_FORMAT = re.compile(r"^g\.yaml:\d+: \S.*$")

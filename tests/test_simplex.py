@@ -8,7 +8,7 @@ from math import comb
 import numpy as np
 import pytest
 
-from mftg_cli.simplex import (
+from mftg_cli.coordinator.simplex import (
     _kuhn_general,
     grid_counts,
     grid_index,

@@ -11,10 +11,10 @@ import pytest
 from typer.testing import CliRunner
 
 from mftg_cli.cli import app
-from mftg_cli.compile import load_game
-from mftg_cli.results_file import read_solution, sha256, write_solution
-from mftg_cli.solution import POLICY_NAMES
-from mftg_cli.solver import solve
+from mftg_cli.coordinator.solution import POLICY_NAMES
+from mftg_cli.coordinator.solver import solve
+from mftg_cli.game.compile import load_game
+from mftg_cli.runtime.results_file import read_solution, sha256, write_solution
 
 GAMES = Path(__file__).resolve().parent.parent / "games"
 runner = CliRunner()
@@ -151,8 +151,8 @@ def test_long_horizon_with_time_independent_kernels_loads(tmp_path: Path) -> Non
     """Kernels that ignore t are checked at one step, so a long horizon loads at once (it used
     to evaluate every row at each of the 10^5 steps); a t-dependent row is still checked at
     every step: the bad row at t = 7000 of 8000 is found."""
-    from mftg_cli.compile import compile_game
     from mftg_cli.errors import GameError
+    from mftg_cli.game.compile import compile_game
 
     text = """name: long
 horizon: 100000
@@ -169,7 +169,7 @@ reward: {default: "0", 100000: "mu[x1]"}
 """
     game = compile_game(text, "long.yaml")
     assert game.horizon == 100000 and not game.blue.uses_t
-    bad = text.replace('x2: {u1: {x2: 1}}}', 'x2: {u1: {x2: "1 + 0.5*(t == 7000)"}}}')
+    bad = text.replace("x2: {u1: {x2: 1}}}", 'x2: {u1: {x2: "1 + 0.5*(t == 7000)"}}}')
     assert bad != text
     bad = bad.replace("horizon: 100000", "horizon: 8000").replace("100000:", "8000:")
     with pytest.raises(GameError) as err:

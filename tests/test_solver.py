@@ -9,13 +9,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mftg_cli.compile import load_game
-from mftg_cli.dpkernel import maxmin, maxmin_numpy
-from mftg_cli.game import CompiledGame, Team
-from mftg_cli.policies import reproduce
-from mftg_cli.reachable import reachable_sets
-from mftg_cli.simplex import grid_size, kuhn_weights, simplex_grid
-from mftg_cli.solver import _side, one_step, solve, trajectory
+from mftg_cli.coordinator.dpkernel import maxmin, maxmin_numpy
+from mftg_cli.coordinator.policies import reproduce
+from mftg_cli.coordinator.reachable import reachable_sets
+from mftg_cli.coordinator.simplex import grid_size, kuhn_weights, simplex_grid
+from mftg_cli.coordinator.solver import _side, one_step, solve, trajectory
+from mftg_cli.game.compile import load_game
+from mftg_cli.game.compiled import CompiledGame, Team
 from tests.randgames import random_game
 from tests.reference_solver import reference_solve
 
@@ -212,7 +212,7 @@ def test_kernel_matches_numpy_reference_with_ties() -> None:
 def test_independent_path_matches_per_point_kernel() -> None:
     """The shared-inner path (sets indexed by own grid point) equals the per-point kernel at every
     pair, including the chosen candidates under ties (J rounded to one decimal)."""
-    from mftg_cli.dpkernel import maxmin_independent
+    from mftg_cli.coordinator.dpkernel import maxmin_independent
 
     rng = np.random.default_rng(5)
 
@@ -245,7 +245,7 @@ def test_one_step_at_grid_points_equals_tables() -> None:
     sol = solve(game, 4, 5)
     mu = np.repeat(sol.grid_blue, len(sol.grid_red), axis=0)
     nu = np.tile(sol.grid_red, (len(sol.grid_blue), 1))
-    from mftg_cli.solver import one_step_batch
+    from mftg_cli.coordinator.solver import one_step_batch
 
     for t in range(2):
         lo = one_step_batch(game, sol, t, mu, nu, "lower")

@@ -7,7 +7,7 @@ Shapes, in the paper's symbols (``G_mu``/``G_nu`` grid points per team, ``T`` th
 - ``policies[name].target: (T, G_mu, G_nu, S)`` and ``.local: (T, G_mu, G_nu, S, A)`` for
   ``name`` in ``blue_maxmin, red_maxmin_reply, red_minmax, blue_minmax_reply`` (S, A: that team's)
 
-:mod:`mftg_cli.results_file` writes and reads it as HDF5.
+:mod:`mftg_cli.runtime.results_file` writes and reads it as HDF5.
 """
 
 from __future__ import annotations

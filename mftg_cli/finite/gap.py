@@ -5,8 +5,8 @@ For each total population ``N`` (``N1 = round(rho N)``, ``N2 = N - N1``) the dep
 its coordination strategy and meets several opponents:
 
 - Blue's side: Blue plays ``maxmin``; Red plays ``minmax``, ``response`` and ``best-response``
-  (the exact finite-population best response, :mod:`mftg_cli.best_response`). The lowest value
-  is Blue's worst case and ``gap = reference - worst`` its shortfall, ``reference`` being the
+  (the exact finite-population best response, :mod:`mftg_cli.finite.best_response`). The lowest
+  value is Blue's worst case and ``gap = reference - worst`` its shortfall, ``reference`` being the
   coordinator's lower value at that ``N``'s initial empirical pair.
 - Red's side (mirror): Red plays ``minmax`` against Blue's ``maxmin``, ``reply`` and
   ``best-response``; ``gap = best - reference`` with the upper value as reference.
@@ -22,24 +22,21 @@ slope of ``log|gap|`` against ``log min(N1, N2)``, with its standard error.
 
 from __future__ import annotations
 
-import csv
 import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..coordinator.solution import Solution
+from ..errors import ResourceError, UserError
+from ..game.compiled import CompiledGame, Team
+from ..memory import memory_limit
 from . import rollouts
 from .best_response import DEFAULT_MAX_WORK, best_response, estimate_size
 from .counts import n_count_states, round_to_counts
-from .errors import ResourceError, UserError
-from .game import CompiledGame, Team
-from .memory import memory_limit
-from .results_file import atomic_path, check_writable
-from .solution import Solution
 from .strategies import StepCache, StepFn, Strategy, make_strategy
 
 FloatArray = NDArray[np.float64]
@@ -324,23 +321,6 @@ def _row(
 
 
 # --------------------------------------------------------------------------- outputs
-def check_output_path(path: Path, option: str) -> None:
-    """Refuse (:class:`UserError`) an output whose folder is missing or not writable."""
-    check_writable(path, option)
-
-
-def _atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
-    """Run ``write(tmp)`` on a temporary file beside ``path``, then rename it onto ``path``
-    (:func:`mftg_cli.results_file.atomic_path`: flushed first, never after an interrupt).
-
-    The temporary file is created like any other (the umask applies), so the result has the
-    permissions a plain write would give it.
-    """
-    with atomic_path(Path(path)) as tmp:
-        write(tmp)
-    return Path(path)
-
-
 def csv_rows(report: GapReport) -> list[dict[str, object]]:
     """The table as flat rows: fixed columns, then ``<opponent>`` and ``<opponent>_stderr``."""
     out = []
@@ -354,65 +334,6 @@ def csv_rows(report: GapReport) -> list[dict[str, object]]:
             row[f"{o.opponent}_stderr"] = "" if o.value is None else o.stderr
         out.append(row)
     return out
-
-
-def write_csv(report: GapReport, path: Path) -> Path:
-    """Write the table as CSV, atomically."""
-    rows = csv_rows(report)
-    fields: list[str] = []
-    for row in rows:
-        fields += [k for k in row if k not in fields]
-
-    def write(tmp: Path) -> None:
-        with open(tmp, "w", newline="", encoding="utf-8") as f:
-            w = csv.DictWriter(f, fieldnames=fields, restval="")
-            w.writeheader()
-            w.writerows(rows)
-
-    return _atomic_write(path, write)
-
-
-def write_plot(report: GapReport, path: Path) -> Path:
-    """PNG: ``|gap|`` against ``N`` on log-log axes with standard-error bars and an
-    ``N^-1/2`` reference line through the first point of each side. Written atomically."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.0, 4.2))
-    colors = {"blue": "tab:blue", "red": "tab:red"}
-    for side in report.sides:
-        rows = [r for r in report.side_rows(side) if r.gap != 0 and math.isfinite(r.gap)]
-        if not rows:
-            continue
-        n = np.array([r.n for r in rows], dtype=np.float64)
-        g = np.abs(np.array([r.gap for r in rows]))
-        se = np.array([r.stderr for r in rows])
-        slope, slope_se = report.slopes[side]
-        label = f"{side}: |gap|"
-        if slope is not None:
-            label += f", slope {slope:.2f}" + (f" ± {slope_se:.2f}" if slope_se else "")
-        ax.errorbar(n, g, yerr=np.minimum(se, 0.999 * g), fmt="o-", color=colors[side],
-                    capsize=3, label=label)  # fmt: skip
-        ref = g[0] * (n / n[0]) ** PAPER_RATE
-        ax.plot(n, ref, "--", color=colors[side], alpha=0.5, label=f"{side}: N^-1/2 reference")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("N (total agents)")
-    ax.set_ylabel("|gap|")
-    ax.set_title("Suboptimality gap of the coordinator strategies")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-
-    def write(tmp: Path) -> None:
-        fig.savefig(tmp, format="png", dpi=120)
-
-    try:
-        return _atomic_write(path, write)
-    finally:
-        plt.close(fig)
 
 
 def parse_ns(text: str) -> list[int]:

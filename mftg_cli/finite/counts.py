@@ -7,8 +7,8 @@ rounds a mean field to counts, and gives the law of the next count vector.
 
 Symbols: ``S`` the team's states, ``A`` its actions, ``S'`` next states (``S' = S``), ``B`` a
 batch. ``C(N, S) = binom(N + S - 1, S - 1)`` count vectors; they are listed in ascending
-lexicographic order of ``k`` (the order of :func:`mftg_cli.simplex.grid_counts`, so the count
-vectors of ``N`` agents *are* the simplex grid of resolution ``N``).
+lexicographic order of ``k`` (the order of :func:`mftg_cli.coordinator.simplex.grid_counts`, so the
+count vectors of ``N`` agents *are* the simplex grid of resolution ``N``).
 
 Transitions. Given the empirical pair at ``t``, agents move independently: an agent at ``s``
 draws ``a ~ pi(.|s)`` and then ``s' ~ f(.|s, a, mu, nu)``. The action is never observed by
@@ -37,7 +37,7 @@ from math import comb, lgamma
 import numpy as np
 from numpy.typing import NDArray
 
-from .simplex import grid_counts, grid_index
+from ..coordinator.simplex import grid_counts, grid_index
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

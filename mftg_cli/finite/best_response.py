@@ -1,15 +1,16 @@
 """Exact finite-population best response, by dynamic programming over count vectors.
 
 The *deployed* team plays an identical strategy (each of its agents samples its action from the
-local policy ``pi_t(mu^N_t, nu^N_t): (S_d, A_d)`` of a :class:`~mftg_cli.strategies.Strategy`).
-The *responding* team (``side``) is played by a centralized controller that sees everything and at
-each step chooses an *allocation* ``k: (S, A)``: how many of its ``c_s`` agents at each state ``s``
-take each action ``a``. Such a controller can do whatever any team of non-identical agents under
-mean-field sharing can (it may imitate each agent's rule), so its value is a certified worst case
-for the deployed strategy (paper, "Performance Guarantees": ``min over psi^{N_2}`` of
-``J^{N, alpha*, psi^{N_2}}``). Agents are exchangeable and the dynamics and rewards depend on the
-empirical distributions only, so the controller's problem is an MDP on the joint count vector
-``(m, n)`` (opponent counts, own counts) and deterministic allocations are optimal::
+local policy ``pi_t(mu^N_t, nu^N_t): (S_d, A_d)`` of a
+:class:`~mftg_cli.finite.strategies.Strategy`). The *responding* team (``side``) is played by a
+centralized controller that sees everything and at each step chooses an *allocation* ``k: (S, A)``:
+how many of its ``c_s`` agents at each state ``s`` take each action ``a``. Such a controller can do
+whatever any team of non-identical agents under mean-field sharing can (it may imitate each agent's
+rule), so its value is a certified worst case for the deployed strategy (paper, "Performance
+Guarantees": ``min over psi^{N_2}`` of ``J^{N, alpha*, psi^{N_2}}``). Agents are exchangeable and
+the dynamics and rewards depend on the empirical distributions only, so the controller's problem is
+an MDP on the joint count vector ``(m, n)`` (opponent counts, own counts) and deterministic
+allocations are optimal::
 
     J_T(m, n) = r_T(m / N_d, n / N_r)
     J_t(m, n) = r_t + opt_k  E[ J_{t+1}(M', N') ],   M' ~ deployed law,  N' ~ law under k
@@ -35,8 +36,9 @@ Cost per reachable joint state at ``t < T``: about ``M_own * (M_opp + prod_s C(c
 A_s - 1))`` complex multiply-adds. Example 1 at ``N = 40`` (24 Blue, 16 Red agents, 2 states and
 2 actions each): 425 joint states, at most 81 allocations each; milliseconds.
 
-Shapes: ``C_own, C_opp`` count vectors of each team (:func:`mftg_cli.simplex.grid_counts` order),
-value tables ``(C_opp, C_own)`` with NaN where unreachable, allocations ``(C_opp, C_own, S, A)``.
+Shapes: ``C_own, C_opp`` count vectors of each team
+(:func:`mftg_cli.coordinator.simplex.grid_counts` order), value tables ``(C_opp, C_own)`` with NaN
+where unreachable, allocations ``(C_opp, C_own, S, A)``.
 """
 
 from __future__ import annotations
@@ -50,11 +52,11 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import ResourceError, UserError
-from .game import CompiledGame, Team
-from .memory import format_bytes, memory_limit
-from .simplex import grid_counts, grid_index
-from .solution import Solution
+from ..coordinator.simplex import grid_counts, grid_index
+from ..coordinator.solution import Solution
+from ..errors import ResourceError, UserError
+from ..game.compiled import CompiledGame, Team
+from ..memory import format_bytes, memory_limit
 from .strategies import Strategy, StrategyContext, make_strategy, register_strategy
 
 FloatArray = NDArray[np.float64]

@@ -21,18 +21,16 @@ import datetime as _dt
 import hashlib
 import json
 import math
-import os
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from . import __version__
-from .errors import UserError
-from .game import CompiledGame
-from .solution import POLICY_NAMES, PolicyTable, Solution
+from .._version import __version__
+from ..coordinator.solution import POLICY_NAMES, PolicyTable, Solution
+from ..errors import UserError
+from ..game.compiled import CompiledGame
+from .outputs import atomic_path
 
 FORMAT = "mftg-solution"
 FORMAT_VERSION = 1
@@ -41,96 +39,6 @@ _GZIP_LEVEL = 1  # policies dominate the size; level 1 is ~3x faster than 4 for 
 
 def sha256(text: str) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
-
-
-def _tmp_prefix(path: Path) -> str:
-    return f".{path.name}.tmp-"
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, OSError):
-        return True
-    return True
-
-
-def _remove_stale_temporaries(path: Path) -> None:
-    """Delete temporary files of ``path`` left by writers that were killed (SIGKILL, power off).
-
-    Only ``.NAME.tmp-PID`` files whose process no longer exists are removed.
-    """
-    prefix = _tmp_prefix(path)
-    try:
-        entries = list(os.scandir(path.parent if str(path.parent) else "."))
-    except OSError:
-        return
-    for entry in entries:
-        pid = entry.name[len(prefix) :]
-        if entry.name.startswith(prefix) and pid.isdigit() and int(pid) != os.getpid():
-            if not _pid_alive(int(pid)):
-                Path(entry.path).unlink(missing_ok=True)
-
-
-def _fsync(path: Path, directory: bool = False) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0))
-    except OSError:
-        if directory:
-            return  # best effort: some systems cannot open a folder
-        raise
-    try:
-        os.fsync(fd)
-    except OSError:
-        if not directory:
-            raise
-    finally:
-        os.close(fd)
-
-
-@contextmanager
-def atomic_path(path: Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; rename it onto ``path`` only on success.
-
-    The temporary file (``.NAME.tmp-PID`` in the target folder) is flushed to disk before the
-    rename, so ``path`` is always either its previous content or the complete new file. On any
-    exception (including Ctrl-C) the temporary file is removed and ``path`` is untouched; an
-    interrupt swallowed by compiled code (:mod:`mftg_cli.interrupts`) still prevents the rename.
-    An operating-system error while writing (disk full, permissions) is a :class:`UserError`.
-    """
-    from . import interrupts
-
-    path = Path(path)
-    _remove_stale_temporaries(path)
-    tmp = path.with_name(f"{_tmp_prefix(path)}{os.getpid()}")
-    try:
-        yield tmp
-        _fsync(tmp)
-        interrupts.check()
-        os.replace(tmp, path)
-    except BaseException as e:
-        tmp.unlink(missing_ok=True)
-        if isinstance(e, OSError):
-            why = " ".join(str(e).split())
-            raise UserError(f"{path}: cannot write: {why}") from e
-        raise
-    _fsync(path.parent if str(path.parent) else Path("."), directory=True)
-
-
-def check_writable(path: Path, option: str = "--output") -> None:
-    """Refuse (exit 2) an output path whose folder does not exist or cannot be written."""
-    path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise UserError(f"{option}: {path} is a directory")
-    if parent.exists() and not parent.is_dir():
-        raise UserError(f"{option}: {parent} is not a folder, so {path} cannot be written")
-    if not parent.is_dir():
-        raise UserError(f"{option}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise UserError(f"{option}: folder {parent} is not writable")
 
 
 def write_solution(
@@ -263,7 +171,7 @@ def _dataset(f: h5py.File, name: str, path: Path, shape: tuple[int, ...]) -> np.
 
 def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, CompiledGame]:
     """Read a results file and compile its embedded game. Problems are UserErrors (exit 2)."""
-    from .compile import compile_game
+    from ..game.compile import compile_game
 
     path = Path(path)
     with _open(path) as f:
@@ -273,7 +181,7 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
             raise UserError(f"{path}: the embedded game text does not match its game_sha256")
         game = compile_game(text, f"{path}:game_yaml")
         Rb, Rr = int(attrs["resolution_blue"]), int(attrs["resolution_red"])  # type: ignore[call-overload]
-        from .simplex import grid_size
+        from ..coordinator.simplex import grid_size
 
         X, Y = game.blue.n_states, game.red.n_states
         Gm, Gn = grid_size(X, Rb), grid_size(Y, Rr)

@@ -25,7 +25,7 @@ from typing import Any
 
 import yaml
 
-from .errors import GameError
+from ..errors import GameError
 
 #: A place in the document: mapping keys (str, or int for reward time steps) and list indices.
 KeyPath = tuple[Any, ...]

@@ -11,7 +11,7 @@ Symbols (the paper's): Blue states ``X`` and actions ``U``, Red states ``Y`` and
 Rows of actions that are not available in a state are all zero; local policies put no mass there.
 A *pure local policy* picks one available action per state; ``Team.pure_policies()`` lists them.
 
-A game is usually built from a game file (:func:`mftg_cli.compile.load_game`), but any Python
+A game is usually built from a game file (:func:`mftg_cli.game.compile.load_game`), but any Python
 callables with these shapes make a valid game (the tests build random games that way).
 """
 
@@ -25,7 +25,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import KernelError
+from ..errors import KernelError
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -1,8 +1,8 @@
-"""Game file -> :class:`~mftg_cli.game.CompiledGame`: load, validate, compile, check.
+"""Game file -> :class:`~mftg_cli.game.compiled.CompiledGame`: load, validate, compile, check.
 
 Stages, each reporting *all* its problems (``FILE:LINE: key.path: message``) before stopping:
-YAML (:mod:`~mftg_cli.yamlload`), schema and cross-field checks (:mod:`~mftg_cli.schema`),
-expressions (:mod:`~mftg_cli.expressions`), then a numerical check on a deterministic sample of
+YAML (:mod:`~mftg_cli.game.yamlload`), schema and cross-field checks (:mod:`~mftg_cli.game.schema`),
+expressions (:mod:`~mftg_cli.game.expressions`), then a numerical check on a deterministic sample of
 mean-field pairs (:func:`sample_mean_fields`): every kernel and reward expression is finite at
 every ``t``, and every available row is a probability vector for ``t = 0..T-1``.
 """
@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import GameError, KernelError
+from ..errors import GameError, KernelError
+from .compiled import CompiledGame, KernelFn, RewardFn, Team
 from .expressions import Expression, ExpressionError, FloatArray, Scope, quote
-from .game import CompiledGame, KernelFn, RewardFn, Team
 from .schema import GameSpec, TeamSpec, by_line, parse
 from .yamlload import KeyPath, Source, load_source
 

@@ -1,8 +1,8 @@
 """Finite-population rollouts of team strategies, simulated by counts, and their exact expectation.
 
 A finite game has ``N1`` Blue and ``N2`` Red agents; under identical team strategies a team is
-its count vector (:mod:`mftg_cli.counts`): Blue counts ``k: (X,)`` with ``mu^N = k / N1``, Red
-counts ``l: (Y,)`` with ``nu^N = l / N2``. The return of an episode is
+its count vector (:mod:`mftg_cli.finite.counts`): Blue counts ``k: (X,)`` with ``mu^N = k / N1``,
+Red counts ``l: (Y,)`` with ``nu^N = l / N2``. The return of an episode is
 ``sum_{t=0..T} r_t(mu^N_t, nu^N_t)``; :func:`evaluate` estimates its expectation
 ``J^{N, phi, psi}`` by Monte Carlo, or computes it exactly.
 
@@ -11,7 +11,7 @@ Monte Carlo. Episodes run in blocks of :data:`BLOCK` (fixed), block ``b`` drawin
 a multinomial of where its agents land, so its cost does not depend on ``N``; the strategies and
 kernels are evaluated once per distinct ``(k, l)`` of a batch of :data:`BATCH_BLOCKS` blocks
 (and the coordinator strategies once per ``(t, k, l)`` of the whole run, see
-:class:`mftg_cli.strategies.StepCache`). The numbers depend only on ``(game, strategies, N1,
+:class:`mftg_cli.finite.strategies.StepCache`). The numbers depend only on ``(game, strategies, N1,
 N2, initial counts, episodes, seed)``: the seeding block's size is fixed, each block draws from
 its own generator in the same order however blocks are batched, and strategies and kernels are
 evaluated row by row. ``spawn`` children are indexed, so the complete blocks of a run with more
@@ -32,6 +32,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from ..coordinator.solution import Solution
+from ..errors import ResourceError, UserError
+from ..game.compiled import CompiledGame, Team
+from ..memory import format_bytes, memory_limit
 from .counts import (
     count_index,
     enumerate_counts,
@@ -41,10 +45,6 @@ from .counts import (
     sample_sum_multinomials,
     sum_multinomials_pmf,
 )
-from .errors import ResourceError, UserError
-from .game import CompiledGame, Team
-from .memory import format_bytes, memory_limit
-from .solution import Solution
 from .strategies import StepCache, StepFn, Strategy, make_strategy
 
 FloatArray = NDArray[np.float64]
@@ -472,7 +472,7 @@ def evaluate(
 ) -> EvalResult:
     """Expected return ``J^{N, blue, red}`` of the finite game with ``n1`` Blue, ``n2`` Red agents.
 
-    ``blue``/``red`` are strategy specs (see :mod:`mftg_cli.strategies`) or Strategy objects.
+    ``blue``/``red`` are strategy specs (see :mod:`mftg_cli.finite.strategies`) or Strategy objects.
     Initial counts: largest-remainder rounding of ``mu0``/``nu0`` (default: the game's initial
     mean fields) to ``n1``/``n2`` agents, ties to the state listed first. ``step_fn`` replaces
     ``solver.one_step`` (tests). Raises :class:`UserError` for bad inputs and

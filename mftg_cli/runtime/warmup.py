@@ -1,4 +1,4 @@
-"""Compile (and cache) every numba kernel once: ``python -m mftg_cli.warmup``.
+"""Compile (and cache) every numba kernel once: ``python -m mftg_cli.runtime.warmup``.
 
 ``make install`` runs this so that the first real commands load compiled kernels instead of
 compiling them, and so that several processes started together never compile into an empty
@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import time
 
-from .compile import compile_game
-from .solver import one_step, solve
+from ..coordinator.solver import one_step, solve
+from ..game.compile import compile_game
 
 
 def _team(prefix: str, action: str, n: int, coupled: str | None) -> str:

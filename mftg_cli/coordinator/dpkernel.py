@@ -2,7 +2,8 @@
 
 Used for the lower value (A = Blue, B = Red, ``J = J_{t+1}``) and, transposed and negated, for
 the upper value. Candidates of a set are its grid points (runs of consecutive grid indices) and
-its vertices (off-grid points, valued by Kuhn interpolation, see :mod:`mftg_cli.simplex`).
+its vertices (off-grid points, valued by Kuhn interpolation, see
+:mod:`mftg_cli.coordinator.simplex`).
 
 Inputs (``P`` points to evaluate, ``nA``/``nB`` sets, ``L`` rows, ``V`` vertex slots, ``S``
 interpolation weights per vertex):

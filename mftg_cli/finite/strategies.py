@@ -17,9 +17,9 @@ Built-in strategy specs (``make_strategy(spec, side, game, solution)``):
 | ``uniform`` | both | uniform over the available actions |
 | ``policy:FILE`` | both | fixed local policies from a YAML file (:func:`load_policy_file`) |
 
-The coordinator strategies call :func:`mftg_cli.solver.one_step` at the exact empirical pair
-(no nearest-grid lookup); a :class:`StepCache` keeps each ``Step`` per ``(t, kind, mu, nu)`` and
-is shared between the two teams of one evaluation (``maxmin`` and ``response`` reuse one call).
+The coordinator strategies call :func:`mftg_cli.coordinator.solver.one_step` at the exact empirical
+pair (no nearest-grid lookup); a :class:`StepCache` keeps each ``Step`` per ``(t, kind, mu, nu)``
+and is shared between the two teams of one evaluation (``maxmin`` and ``response`` reuse one call).
 
 More strategies plug in with :func:`register_strategy` (the gap work adds ``best-response``).
 """
@@ -36,10 +36,10 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from .errors import UserError
-from .game import CompiledGame, Team
-from .solution import Solution
-from .solver import Step, StepBatch, one_step_batch
+from ..coordinator.solution import Solution
+from ..coordinator.solver import Step, StepBatch, one_step_batch
+from ..errors import UserError
+from ..game.compiled import CompiledGame, Team
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -48,7 +48,7 @@ SIDES = ("blue", "red")
 #: Tolerance on policy-file rows summing to 1 (as for kernel rows in the game format).
 ROW_TOL = 1e-9
 #: Modules imported on an unknown spec name, so that they can register more strategies.
-PLUGIN_MODULES = ("mftg_cli.best_response",)
+PLUGIN_MODULES = ("mftg_cli.finite.best_response",)
 
 
 # --------------------------------------------------------------------------- strategies

@@ -11,13 +11,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .compile import load_game
-from .errors import UserError
-from .game import CompiledGame
-from .results_file import check_writable, write_solution
-from .simplex import default_resolution, grid_size
-from .solution import Solution
-from .solver import ProgressFn, check_memory, one_step, solve, trajectory
+from ..coordinator.simplex import default_resolution, grid_size
+from ..coordinator.solution import Solution
+from ..coordinator.solver import ProgressFn, check_memory, one_step, solve, trajectory
+from ..errors import UserError
+from ..game.compile import load_game
+from ..game.compiled import CompiledGame
+from .outputs import check_writable
+from .results_file import write_solution
 
 
 def resolve_resolution(

@@ -1,12 +1,12 @@
 """Pydantic v2 models of the game file (docs/game-format.md) and the checks across its fields.
 
-:func:`parse` turns a loaded :class:`~mftg_cli.yamlload.Source` into a validated
+:func:`parse` turns a loaded :class:`~mftg_cli.game.yamlload.Source` into a validated
 :class:`GameSpec` or raises one :class:`~mftg_cli.errors.GameError` listing *every* problem, one
 line each, ``FILE:LINE: key.path: message``. Two passes: pydantic checks types and shapes
 (``extra="forbid"`` everywhere, strict types so ``"0.5"`` is not a number and ``true`` is not 1);
 if that passes, :func:`cross_checks` checks what needs several fields at once (kernel entries name
 known states and actions, ``initial`` sums to 1, reward time steps lie in ``0..T``).
-Expressions are only type-checked here; :mod:`mftg_cli.compile` compiles them.
+Expressions are only type-checked here; :mod:`mftg_cli.game.compile` compiles them.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from .errors import GameError
+from ..errors import GameError
 from .expressions import RESERVED
 from .yamlload import KeyPath, Source
 

@@ -9,7 +9,7 @@ Functions". On the product grid (``G_mu`` Blue points, ``G_nu`` Red points):
 
 where a team's candidates ``C`` are the grid points inside its reachable set together with the
 set's vertices, and values off the grid are the tensor product of the two teams' Kuhn
-interpolations (:mod:`mftg_cli.simplex`). Tables: ``lower, upper: (T+1, G_mu, G_nu)``.
+interpolations (:mod:`mftg_cli.coordinator.simplex`). Tables: ``lower, upper: (T+1, G_mu, G_nu)``.
 
 When a team's kernel ignores the other team's mean field its reachable set depends only on its
 own mean field, so its sets are computed once per own grid point and shared.
@@ -26,11 +26,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from . import __version__
+from .._version import __version__
+from ..errors import ResourceError
+from ..game.compiled import CompiledGame, Team
+from ..memory import format_bytes, memory_limit
 from .dpkernel import Tables, maxmin, maxmin_independent, prepare
-from .errors import ResourceError
-from .game import CompiledGame, Team
-from .memory import format_bytes, memory_limit
 from .policies import REPRODUCE_TOL, decompose, local_policies_checked, target_points
 from .reachable import ReachableSets, reachable_sets
 from .simplex import grid_size, kuhn_weights, simplex_grid

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import math
 
-from .game import CompiledGame, FloatArray, Team
-from .simplex import default_resolution, grid_size
+from ..coordinator.simplex import default_resolution, grid_size
+from ..game.compiled import CompiledGame, FloatArray, Team
 
 
 def game_summary(game: CompiledGame) -> str:
     """Name, description, horizon, rho, both teams and the grid sizes at the default resolution.
 
     The resolution is the file's ``solver.resolution`` when set, else
-    :func:`mftg_cli.simplex.default_resolution` of each team's number of states.
+    :func:`mftg_cli.coordinator.simplex.default_resolution` of each team's number of states.
     """
     if game.default_resolution is not None:
         res, origin = game.default_resolution, "from the file's solver.resolution"

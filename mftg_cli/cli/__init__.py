@@ -1,0 +1,30 @@
+"""The ``mftg`` command line: thin typer wrappers over plain functions.
+
+Exit codes: 0 success, 2 invalid input (game files, options, results files), 1 internal error,
+130 interrupted (Ctrl-C), 143 terminated (SIGTERM). A user mistake never shows a traceback unless
+``--debug`` is given; each problem is one line on stderr, usage errors included.
+Every command's work is done by a plain function elsewhere; here we parse options and render.
+One module per command; importing this package registers them all on :data:`app`.
+"""
+
+from __future__ import annotations
+
+import typer
+
+from ..runtime import interrupts
+from . import evaluate, gap, inspect, solve, validate
+from .app import app
+
+__all__ = ["app", "main"]
+_COMMANDS = (validate, solve, evaluate, gap, inspect)  # registered on import
+
+
+def main() -> None:
+    """Console-script entry point."""
+    interrupts.install()
+    try:
+        app(prog_name="mftg")
+    except KeyboardInterrupt as e:  # outside a command (while parsing), or raised again
+        typer.echo("terminated" if isinstance(e, interrupts.Terminated) else "interrupted",
+                   err=True)  # fmt: skip
+        raise SystemExit(143 if isinstance(e, interrupts.Terminated) else 130) from None

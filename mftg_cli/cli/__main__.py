@@ -1,0 +1,5 @@
+"""``python -m mftg_cli.cli``: the console script."""
+
+from . import main
+
+main()

@@ -1,0 +1,138 @@
+"""The ``mftg`` application: the typer app, exit-code mapping, consoles and shared option parsing.
+
+Exit codes: 0 success, 2 invalid input (game files, options, results files), 1 internal error,
+130 interrupted (Ctrl-C), 143 terminated (SIGTERM). A user mistake never shows a traceback unless
+``--debug`` is given; each problem is one line on stderr, usage errors included.
+Every command's work is done by a plain function elsewhere; here we parse options and render.
+"""
+
+from __future__ import annotations
+
+import math
+import traceback
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from typer._click.exceptions import (
+    BadParameter,
+    MissingParameter,
+    NoArgsIsHelpError,
+    UsageError,
+)
+from typer.core import TyperGroup
+
+from ..errors import UserError
+from ..runtime import interrupts
+
+_STATE = {"debug": False}
+
+
+def _usage_line(e: UsageError, ctx: typer.Context) -> str:
+    """A usage error (typer's own option parsing) as one line naming the option."""
+    if e.ctx is not None:
+        where = e.ctx.command_path
+    else:
+        where = " ".join(filter(None, (ctx.command_path, ctx.invoked_subcommand)))
+    param = getattr(e, "param", None)
+    if isinstance(e, BadParameter) and not isinstance(e, MissingParameter) and param is not None:
+        what = f"{'/'.join(param.opts)}: invalid value: {e.message}"
+    else:
+        what = f"{where}: {e.format_message()}"
+    return " ".join(f"{what} (see '{where} -h')".split())
+
+
+class _Group(TyperGroup):
+    """Maps exceptions to exit codes, for the console script and CliRunner alike."""
+
+    def parse_args(self, ctx: typer.Context, args: list[str]) -> list[str]:  # type: ignore[override]
+        try:
+            return super().parse_args(ctx, args)
+        except NoArgsIsHelpError:
+            raise
+        except UsageError as e:
+            typer.echo(_usage_line(e, ctx), err=True)
+            ctx.exit(2)
+        raise AssertionError("unreachable")
+
+    def invoke(self, ctx: typer.Context) -> object:  # type: ignore[override]
+        try:
+            rv = super().invoke(ctx)
+            interrupts.check()  # an interrupt swallowed by compiled code still exits 130
+            return rv
+        except NoArgsIsHelpError:
+            raise
+        except UsageError as e:
+            typer.echo(_usage_line(e, ctx), err=True)
+            ctx.exit(2)
+        except (typer.TyperException, typer.Exit, typer.Abort):
+            raise
+        except UserError as e:
+            if _STATE["debug"]:
+                traceback.print_exc()
+            for line in e.problems:
+                typer.echo(line, err=True)
+            ctx.exit(2)
+        except interrupts.Terminated:
+            typer.echo("terminated", err=True)
+            ctx.exit(143)
+        except KeyboardInterrupt:
+            typer.echo("interrupted", err=True)
+            ctx.exit(130)
+        except BrokenPipeError:
+            raise  # typer exits quietly when stdout is closed (mftg ... | head)
+        except Exception as e:
+            if _STATE["debug"]:
+                traceback.print_exc()
+            else:
+                typer.echo(
+                    f"internal error: {type(e).__name__}: {e} (run with --debug for a traceback)",
+                    err=True,
+                )
+            ctx.exit(1)
+        return None
+
+
+app = typer.Typer(
+    cls=_Group,
+    add_completion=False,
+    no_args_is_help=True,
+    help="Zero-sum mean-field team games: solve the coordinator game, roll out finite teams, "
+    "and measure the suboptimality gap.",
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+out = Console(soft_wrap=True)
+err = Console(stderr=True, soft_wrap=True)
+
+
+@app.callback()
+def _root(
+    debug: Annotated[
+        bool, typer.Option("--debug", help="Show tracebacks for errors (for bug reports).")
+    ] = False,
+) -> None:
+    _STATE["debug"] = debug
+
+
+def fail(problems: list[str] | str) -> None:
+    """Raise a user error from CLI option checks."""
+    raise UserError(problems)
+
+
+def parse_bytes(text: str | None, option: str) -> int | None:
+    """``--max-memory 8G`` / ``512M`` / ``1.5GiB`` / plain bytes."""
+    if text is None:
+        return None
+    units = {"": 1, "b": 1, "k": 1024, "m": 1024**2, "g": 1024**3, "t": 1024**4}
+    t = text.strip().lower().removesuffix("ib").removesuffix("b")
+    num, unit = (t[:-1], t[-1]) if t and t[-1] in "kmgt" else (t, "")
+    try:
+        value = float(num) * units[unit]
+    except ValueError:
+        fail(f"{option}: not a size: {text!r} (use e.g. 512M or 8G)")
+    if not math.isfinite(value):
+        fail(f"{option}: not a size: {text!r} (use e.g. 512M or 8G)")
+    if value <= 0:
+        fail(f"{option}: must be positive, not {text!r}")
+    return int(value)

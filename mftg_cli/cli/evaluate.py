@@ -1,0 +1,153 @@
+"""``mftg evaluate RESULT.h5``: finite-population rollouts of team strategies."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .app import app, err, fail, out, parse_bytes
+
+_BLUE_HELP = (
+    "Blue team strategy: maxmin (the coordinator's max-min policy, default), reply (Blue's reply "
+    "in the min-max), uniform, policy:FILE (fixed local policies, see README), best-response "
+    "(exact finite-population best response to Red's strategy, small N)."
+)
+_RED_HELP = (
+    "Red team strategy: minmax (the coordinator's min-max policy, default), response (Red's "
+    "reply in the max-min), uniform, policy:FILE, best-response (exact best response to Blue's "
+    "strategy, small N)."
+)
+
+
+def _read_result(path: Path) -> tuple[object, object]:
+    """``(Solution, CompiledGame)`` from a results file (a seam for tests)."""
+    from ..runtime.results_file import read_solution
+
+    return read_solution(path)
+
+
+@app.command()
+def evaluate(
+    result: Annotated[Path, typer.Argument(help="Results file written by `mftg solve`.")],
+    n: Annotated[
+        int | None, typer.Option("--n", help="Total agents N; N1 = round(rho N), N2 = N - N1.")
+    ] = None,
+    n1: Annotated[int | None, typer.Option("--n1", help="Blue agents (with --n2).")] = None,
+    n2: Annotated[int | None, typer.Option("--n2", help="Red agents (with --n1).")] = None,
+    blue: Annotated[str, typer.Option("--blue", help=_BLUE_HELP)] = "maxmin",
+    red: Annotated[str, typer.Option("--red", help=_RED_HELP)] = "minmax",
+    # the defaults are rollouts.DEFAULT_EPISODES / DEFAULT_MAX_STATES (tests check they agree)
+    episodes: Annotated[int, typer.Option("--episodes", help="Monte Carlo episodes.")] = 10_000,
+    seed: Annotated[int, typer.Option("--seed", help="Random seed (same seed, same numbers).")] = 0,
+    exact: Annotated[
+        bool, typer.Option("--exact", help="Exact expectation over count vectors (small N).")
+    ] = False,
+    mu0: Annotated[
+        str | None, typer.Option("--mu0", help="Blue initial mean field, e.g. x1=0.5,x2=0.5.")
+    ] = None,
+    nu0: Annotated[
+        str | None, typer.Option("--nu0", help="Red initial mean field, e.g. y1=1.")
+    ] = None,
+    max_states: Annotated[
+        int,
+        typer.Option("--max-states", help="Largest number of joint count vectors for --exact."),
+    ] = 20_000,
+    max_memory: Annotated[
+        str | None,
+        typer.Option(
+            "--max-memory",
+            help="Refuse --exact when estimated to need more (e.g. 4G) [default: 80% of free "
+            "memory].",
+        ),
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Roll out team strategies in a finite population (N1 Blue, N2 Red agents) and report the
+    expected return (Monte Carlo, or exact with --exact)."""
+    import json
+
+    from ..finite import rollouts
+
+    if n is not None and (n1 is not None or n2 is not None):
+        fail("--n: give either --n or both --n1 and --n2, not both")
+    if n is None and (n1 is None or n2 is None):
+        fail("--n: give the population size: --n N, or --n1 N1 --n2 N2")
+    if n is not None and n <= 0:
+        fail(f"--n: must be a positive number of agents, not {n}")
+    for opt, v in (("--n1", n1), ("--n2", n2)):
+        if v is not None and v <= 0:
+            fail(f"{opt}: must be at least 1 (each team needs an agent), not {v}")
+    if not exact and episodes < 2:
+        fail(f"--episodes: must be at least 2, not {episodes}")
+    if max_states <= 0:
+        fail(f"--max-states: must be positive, not {max_states}")
+    if seed < 0:
+        fail(f"--seed: must be a non-negative integer, not {seed}")
+    limit = parse_bytes(max_memory, "--max-memory")
+    solution, game = _read_result(result)
+    from ..coordinator.solution import Solution
+    from ..game.compiled import CompiledGame
+
+    assert isinstance(game, CompiledGame) and isinstance(solution, Solution)
+    if n is not None:
+        n1, n2 = rollouts.split_population(game.rho, n)
+    assert n1 is not None and n2 is not None
+    mu = rollouts.parse_distribution(mu0, game.blue, "--mu0") if mu0 is not None else None
+    nu = rollouts.parse_distribution(nu0, game.red, "--nu0") if nu0 is not None else None
+    if as_json:
+        res = rollouts.evaluate(
+            game, solution, n1, n2, blue, red, episodes, seed, exact, mu, nu, max_states,
+            max_memory=limit,
+        )  # fmt: skip
+        out.print_json(json.dumps(res.to_json()))
+        return
+    from rich.progress import Progress
+
+    with Progress(console=err, transient=True) as bar:
+        task = bar.add_task("exact" if exact else "episodes", total=None)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        res = rollouts.evaluate(
+            game, solution, n1, n2, blue, red, episodes, seed, exact, mu, nu, max_states, progress,
+            max_memory=limit,
+        )  # fmt: skip
+    out.print(_evaluate_table(res))
+
+
+def _evaluate_table(res: object) -> object:
+    from rich.table import Table
+
+    from ..finite.rollouts import EvalResult
+
+    assert isinstance(res, EvalResult)
+
+    def dist(states: tuple[str, ...], p: list[float], k: list[int]) -> str:
+        return ", ".join(f"{s}={v:.6g} ({c})" for s, v, c in zip(states, p, k, strict=True))
+
+    def num(v: float | None) -> str:
+        return "-" if v is None else f"{v:.6f}"
+
+    t = Table(title=f"evaluate: blue {res.blue} vs red {res.red}", show_header=False)
+    t.add_column("quantity", style="bold")
+    t.add_column("value")
+    t.add_row("N1, N2", f"{res.n1}, {res.n2}")
+    mu0 = dist(res.blue_states, res.mu0.tolist(), res.mu0_counts.tolist())
+    nu0 = dist(res.red_states, res.nu0.tolist(), res.nu0_counts.tolist())
+    t.add_row("initial mu (counts)", mu0)
+    t.add_row("initial nu (counts)", nu0)
+    if res.exact:
+        t.add_row("mode", f"exact ({res.exact_support:,} joint count vectors at most)")
+    else:
+        t.add_row("episodes, seed", f"{res.episodes:,}, {res.seed}")
+    t.add_row("mean return", num(res.mean))
+    t.add_row("standard error", num(res.stderr))
+    t.add_row("95% CI", f"[{res.ci95[0]:.6f}, {res.ci95[1]:.6f}]")
+    t.add_row("coordinator lower value", num(res.lower_value))
+    t.add_row("coordinator upper value", num(res.upper_value))
+    t.add_row("mean - lower", num(res.gap))
+    t.add_row("time", f"{res.seconds:.2f} s")
+    return t

@@ -1,0 +1,117 @@
+"""``mftg inspect RESULT.h5``: a results file's provenance and tables."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .app import app, fail, out
+
+
+def _read_text(path: Path, option: str) -> str:
+    """A game file's text exactly as ``load_game`` reads it (UTF-8, newlines untouched)."""
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        fail(f"{option}: {path}: no such file")
+    except IsADirectoryError:
+        fail(f"{option}: {path}: is a directory, not a game file")
+    except OSError as e:
+        fail(f"{option}: {path}: cannot read: {e.strerror or e}")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        fail(f"{option}: {path}: not UTF-8 text (byte {e.start})")
+    raise AssertionError("unreachable")
+
+
+def _size(n: object) -> str:
+    b = float(n)  # type: ignore[arg-type]
+    for unit in ("bytes", "KiB", "MiB", "GiB"):
+        if b < 1024 or unit == "GiB":
+            return f"{int(b)} bytes" if unit == "bytes" else f"{b:.1f} {unit}"
+        b /= 1024
+    raise AssertionError("unreachable")
+
+
+def _mapping(v: object, unit: str = "") -> str:
+    if isinstance(v, dict):
+        return ", ".join(f"{k}={x}{unit}" for k, x in v.items()) or "(none)"
+    return "-" if v is None else str(v)
+
+
+@app.command("inspect")
+def inspect_result(
+    result: Annotated[Path, typer.Argument(help="Results file written by `mftg solve`.")],
+    game: Annotated[
+        Path | None,
+        typer.Option(
+            "--game",
+            help="Check that this game file is the one the results were solved from (exit 2 "
+            "when its text differs from the embedded game).",
+        ),
+    ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print one JSON object (embedded game text included).")
+    ] = False,
+) -> None:
+    """Show a results file's provenance and tables; exit 2 if it is damaged.
+
+    Provenance: format, mftg version, game and its sha256, creation time, resolutions, options
+    and timings. Tables: every dataset's path, shape, dtype, compression and stored size.
+    """
+    import json
+
+    from ..runtime.results_file import check_same_game, describe
+
+    info = describe(result)
+    if game is not None:
+        text = _read_text(game, "--game")
+        check_same_game(str(info["game_yaml"]), text, str(game), result)
+        info["game_file"] = {"path": str(game), "same_text": True}
+    if as_json:
+        out.print_json(json.dumps(info))
+        return
+    res, pts = info["resolution"], info["grid_points"]
+    assert isinstance(res, dict) and isinstance(pts, dict)
+    rows = [
+        ("results file", f"{info['path']} ({_size(info['file_bytes'])})"),
+        ("format", f"{info['format']}, format_version {info['format_version']}"),
+        ("mftg_version", str(info["mftg_version"])),
+        ("game", f"{info['game_name']} (T = {info['horizon']})"),
+        ("game_sha256", str(info["game_sha256"])),
+    ]
+    if game is not None:
+        rows.append(("game file", f"{game}: same text as the embedded game"))
+    rows += [
+        ("created", str(info["created"])),
+        (
+            "resolution",
+            f"blue {res['blue']}, red {res['red']} ({pts['blue']} x {pts['red']} grid points)",
+        ),
+        ("solve_seconds", str(info["solve_seconds"])),
+        ("options", _mapping(info["options"])),
+        ("timings", _mapping(info["timings"], " s")),
+    ]
+    width = max(len(k) for k, _ in rows)
+    for key, value in rows:
+        out.print(f"{key:<{width}}  {value}", markup=False, highlight=False)
+    datasets = info["datasets"]
+    assert isinstance(datasets, list)
+    table = [("dataset", "shape", "dtype", "compression", "stored")]
+    for d in datasets:
+        comp = d["compression"] or "none"
+        if d["compression_opts"] is not None:
+            comp += f" {d['compression_opts']}"
+        if d["shuffle"]:
+            comp += " + shuffle"
+        shape = "(" + ", ".join(map(str, d["shape"])) + ")"
+        table.append((d["path"], shape, d["dtype"], comp, _size(d["stored_bytes"])))
+    widths = [max(len(r[i]) for r in table) for i in range(5)]
+    out.print("tables:", highlight=False)
+    for r in table:  # plain aligned text: never truncated to the terminal width
+        cells = [f"{c:<{w}}" for c, w in zip(r[:4], widths[:4], strict=True)]
+        out.print("  " + "  ".join([*cells, f"{r[4]:>{widths[4]}}"]), markup=False,
+                  highlight=False)  # fmt: skip

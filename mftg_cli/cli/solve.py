@@ -1,0 +1,127 @@
+"""``mftg solve GAME``: the coordinator game's value tables and policies, to HDF5."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ..game.compiled import Team
+from ..runtime import interrupts
+from .app import app, err, out, parse_bytes
+
+
+def _fmt_vec(v: object) -> str:
+    return "[" + ", ".join(f"{x:.4f}" for x in v) + "]"  # type: ignore[attr-defined]
+
+
+@app.command()
+def solve(
+    game: Annotated[Path, typer.Argument(help="Game file (YAML).")],
+    resolution: Annotated[
+        int | None,
+        typer.Option("--resolution", "-r", help="Grid resolution R for both teams.", min=1),
+    ] = None,
+    blue_resolution: Annotated[
+        int | None, typer.Option("--blue-resolution", help="Blue's grid resolution.", min=1)
+    ] = None,
+    red_resolution: Annotated[
+        int | None, typer.Option("--red-resolution", help="Red's grid resolution.", min=1)
+    ] = None,
+    output: Annotated[
+        Path | None,
+        typer.Option("--output", "-o", help="Results file [default: results/<name>-r<R>.h5]."),
+    ] = None,
+    max_memory: Annotated[
+        str | None,
+        typer.Option(
+            "--max-memory",
+            help="Refuse a solve estimated to need more (e.g. 4G) [default: 80% of free memory].",
+        ),
+    ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print one JSON object, no progress.")
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Solve the coordinator game: lower and upper value tables, reachable sets and coordination
+    policies on simplex grids, written to an HDF5 results file."""
+    import json
+
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from ..runtime.jobs import plan_solve, run_solve
+
+    limit = parse_bytes(max_memory, "--max-memory")
+    plan = plan_solve(game, resolution, blue_resolution, red_resolution, output, limit)
+    show = not (as_json or quiet)
+    if show:
+        from ..memory import format_bytes
+
+        err.print(
+            f"grid: blue {plan.grid_points_blue} x red {plan.grid_points_red} = "
+            f"{plan.grid_points_blue * plan.grid_points_red} mean-field pairs "
+            f"(resolution {plan.resolution_blue}/{plan.resolution_red}), "
+            f"T = {plan.game.horizon}, memory ~{format_bytes(plan.memory_bytes)}",
+            highlight=False,
+        )
+    if show:
+        with Progress(
+            TextColumn("solving {task.description}"),
+            BarColumn(),
+            TextColumn("{task.completed}/{task.total} points"),
+            TimeElapsedColumn(),
+            console=err,
+            transient=True,
+        ) as bar:
+            task = bar.add_task("", total=None)
+
+            def progress(stage: str, done: int, total: int) -> None:
+                interrupts.check()
+                bar.update(task, description=stage, completed=done, total=total)
+
+            report = run_solve(plan, progress)
+    else:
+        report = run_solve(plan, lambda stage, done, total: interrupts.check())
+    if as_json:
+        out.print_json(json.dumps(report.to_json()))
+        return
+    if quiet:
+        out.print(str(plan.output), highlight=False)
+        return
+    g = plan.game
+    out.print(f"wrote {plan.output}  ({report.seconds:.2f} s)", highlight=False)
+    if report.lower_value is None:
+        out.print("(no initial mean fields in the game file: no values at a start point)")
+        return
+    assert g.blue.initial is not None and g.red.initial is not None
+    out.print(
+        f"at mu0 = {_fmt_vec(g.blue.initial)}, nu0 = {_fmt_vec(g.red.initial)}:  "
+        f"lower (max-min) = {report.lower_value:.6f}   upper (min-max) = "
+        f"{report.upper_value:.6f}",
+        highlight=False,
+    )
+    for kind, label in (("maxmin", "max-min"), ("minmax", "min-max")):
+        out.print(f"{label} trajectory:", highlight=False)
+        for step in report.trajectories[kind]:
+            out.print(
+                f"  t={step['t']}: mu = {_fmt_vec(step['mu'])}  nu = {_fmt_vec(step['nu'])}",
+                highlight=False,
+            )
+            if "blue_local" in step:
+                out.print(f"       blue plays {_fmt_local(step['blue_local'], g.blue)}",
+                          highlight=False, markup=False)  # fmt: skip
+                out.print(f"       red plays  {_fmt_local(step['red_local'], g.red)}",
+                          highlight=False, markup=False)  # fmt: skip
+
+
+def _fmt_local(local: object, team: Team) -> str:
+    """``x1: u1 0.71, u2 0.29 | x2: u1 1`` (actions with probability 0 left out)."""
+    rows = []
+    for s, row in zip(team.states, local, strict=True):  # type: ignore[call-overload]
+        acts = ", ".join(
+            f"{a} {p:.4g}" for a, p in zip(team.actions, row, strict=True) if p > 1e-12
+        )
+        rows.append(f"{s}: {acts}")
+    return " | ".join(rows)

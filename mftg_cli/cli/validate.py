@@ -1,0 +1,23 @@
+"""``mftg validate GAME``: check a game file and print its summary."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .app import app, out
+
+
+@app.command()
+def validate(
+    game: Annotated[Path, typer.Argument(help="Game file (YAML), see docs/game-format.md.")],
+) -> None:
+    """Check a game file and print a summary of the game (or one line per problem, exit 2)."""
+    from ..game.compile import load_game
+    from ..runtime.summary import game_summary
+
+    g = load_game(game)
+    # The summary is plain text: state lists like [x1, x2] must not be read as rich markup.
+    out.print(game_summary(g), markup=False, highlight=False, soft_wrap=True)
