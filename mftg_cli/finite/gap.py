@@ -89,6 +89,9 @@ class GapRow:
     gap: float
     opponent: str
     results: list[OpponentValue]
+    #: what ``reference`` is: ``"coordinator"`` (the coordinator value at this N's initial
+    #: counts) or ``"finite"`` (the finite game's own value J^{N*}, issue 12)
+    reference_kind: str = "coordinator"
 
     @property
     def values(self) -> dict[str, float]:
@@ -109,6 +112,7 @@ class GapRow:
             "exact": {r.opponent: r.exact for r in self.results if r.value is not None},
             "skipped": {r.opponent: r.skipped for r in self.results if r.skipped is not None},
             "reference": self.reference,
+            "reference_kind": self.reference_kind,
             "best_response": next(
                 (r.info for r in self.results if r.opponent == "best-response"), {}
             ),

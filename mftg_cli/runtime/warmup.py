@@ -3,11 +3,20 @@
 ``make install`` runs this so that the first real commands load compiled kernels instead of
 compiling them, and so that several processes started together never compile into an empty
 numba cache at the same time (numba's cache is not safe against concurrent first compiles).
+
+Code that starts several processes on one node (``mftg sweep``'s local processes, dask workers)
+calls :func:`ensure_compiled` in each: it holds an exclusive file lock while it loads or
+compiles every kernel, so at most one process compiles into the cache at a time and the others
+then load what it wrote.
 """
 
 from __future__ import annotations
 
+import fcntl
+import os
+import tempfile
 import time
+from pathlib import Path
 
 from ..coordinator.solver import one_step, solve
 from ..game.compile import compile_game
@@ -35,13 +44,40 @@ def _game(n: int, coupled: bool) -> str:
     return f'{head}blue:\n{blue}\nred:\n{red}\nreward: "mu[x1] - nu[y1]"\n'
 
 
-def main() -> None:
-    t0 = time.perf_counter()
+def compile_all() -> None:
+    """Run every numba kernel once on tiny games (compiling it the first time, else loading)."""
     for n, coupled in ((2, True), (3, True), (3, False), (4, False)):
         game = compile_game(_game(n, coupled), "<warmup>")
         sol = solve(game, 2, 2)
         assert game.blue.initial is not None and game.red.initial is not None
         one_step(game, sol, 0, game.blue.initial, game.red.initial, "lower")
+
+
+_WARM = {"done": False}
+
+
+def lock_path() -> Path:
+    """The lock file shared by every process of this user on this node."""
+    uid = os.getuid() if hasattr(os, "getuid") else 0
+    return Path(tempfile.gettempdir()) / f"mftg-numba-{uid}.lock"
+
+
+def ensure_compiled() -> None:
+    """:func:`compile_all` under an exclusive lock, once per process (safe under concurrency)."""
+    if _WARM["done"]:
+        return
+    with open(lock_path(), "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            compile_all()
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+    _WARM["done"] = True
+
+
+def main() -> None:
+    t0 = time.perf_counter()
+    ensure_compiled()
     print(f"mftg: numba kernels compiled and cached ({time.perf_counter() - t0:.1f} s)")
 
 
