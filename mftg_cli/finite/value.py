@@ -55,8 +55,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..coordinator.simplex import grid_counts, grid_index
+from ..coordinator.solution import Solution
 from ..errors import ResourceError, UserError
-from ..game.compiled import CompiledGame, Team
+from ..game.compiled import CompiledGame
 from ..memory import format_bytes, memory_limit
 from .best_response import (
     _classes,
@@ -66,6 +67,7 @@ from .best_response import (
     _merge_actions,
     _powers,
     _support,
+    best_response,
     estimate_size,
 )
 
@@ -344,9 +346,7 @@ class FiniteValue:
         return float(self.values[KINDS.index(kind), t, i, j])
 
 
-def _check_sizes(
-    game: CompiledGame, n1: int, n2: int, max_memory: int | None
-) -> FiniteSize:
+def _check_sizes(game: CompiledGame, n1: int, n2: int, max_memory: int | None) -> FiniteSize:
     if n1 < 1 or n2 < 1:
         raise UserError(f"finite game: both teams need agents (N1={n1}, N2={n2})")
     est = estimate(game, n1, n2)
@@ -508,3 +508,23 @@ def red_suboptimality(fv: FiniteValue, red_worst: float) -> tuple[float, float]:
     """``[worst - pure_upper, worst - value]``: Red's optimal value lies in ``[value,
     pure_upper]`` (the mirror of Blue's), so its shortfall ``worst - J^{N*}_Red`` lies here."""
     return red_worst - fv.pure_upper, red_worst - fv.value
+
+
+def coordinator_worst(
+    game: CompiledGame,
+    solution: Solution,
+    fv: FiniteValue,
+    max_states: int = DEFAULT_MAX_STATES,
+    max_memory: int | None = None,
+) -> tuple[float, float]:
+    """The deployed coordinator strategies' worst values from ``fv``'s initial counts.
+
+    ``(blue_worst, red_worst)``: Blue's ``maxmin`` against Red's exact best response, and Red's
+    ``minmax`` against Blue's (:func:`~.best_response.best_response`, centralized count
+    allocations: a certified worst case). Raises :class:`ResourceError` when a best response is
+    too large.
+    """
+    args = (fv.n1, fv.n2, fv.blue0, fv.red0, max_states)
+    blue_worst = best_response(game, solution, "red", *args, max_memory=max_memory).value
+    red_worst = best_response(game, solution, "blue", *args, max_memory=max_memory).value
+    return blue_worst, red_worst

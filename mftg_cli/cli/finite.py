@@ -1,0 +1,200 @@
+"""``mftg finite GAME.yaml|RESULT.h5``: the finite-population game's own value (issue 12)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+if TYPE_CHECKING:
+    from ..coordinator.solution import Solution
+    from ..finite.value import IntArray
+    from ..game.compiled import CompiledGame, Team
+
+from .app import app, fail, out, parse_bytes
+
+#: the first bytes of every HDF5 file
+_HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
+
+
+def _is_hdf5(path: Path) -> bool:
+    try:
+        with path.open("rb") as f:
+            return f.read(8) == _HDF5_MAGIC
+    except OSError:
+        return False  # load_game reports the problem with the file
+
+
+@app.command()
+def finite(
+    source: Annotated[
+        Path, typer.Argument(help="A game file, or a results file written by `mftg solve`.")
+    ],
+    n: Annotated[
+        int | None, typer.Option("--n", help="Total agents N; N1 = round(rho N), N2 = N - N1.")
+    ] = None,
+    n1: Annotated[int | None, typer.Option("--n1", help="Blue agents (with --n2).")] = None,
+    n2: Annotated[int | None, typer.Option("--n2", help="Red agents (with --n1).")] = None,
+    max_states: Annotated[
+        int,
+        typer.Option(
+            "--max-states",
+            help="Refuse when more joint count states are reachable at a decision time.",
+        ),
+    ] = 20_000,
+    max_memory: Annotated[
+        str | None,
+        typer.Option(
+            "--max-memory",
+            help="Refuse when estimated to need more (e.g. 4G) [default: 80% of free memory].",
+        ),
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """The finite game's value with N1 Blue and N2 Red agents, by backward induction over joint
+    count states: pure_lower (max-min over deterministic team strategies), value (mixed
+    allocations, one LP per state) and pure_upper. With a results file, also the coordinator
+    strategies' worst values (exact best responses) and their suboptimality brackets."""
+    import json
+
+    from ..finite import rollouts
+
+    if n is not None and (n1 is not None or n2 is not None):
+        fail("--n: give either --n or both --n1 and --n2, not both")
+    if n is None and (n1 is None or n2 is None):
+        fail("--n: give the population size: --n N, or --n1 N1 --n2 N2")
+    if n is not None and n <= 0:
+        fail(f"--n: must be a positive number of agents, not {n}")
+    for opt, v in (("--n1", n1), ("--n2", n2)):
+        if v is not None and v <= 0:
+            fail(f"{opt}: must be at least 1 (each team needs an agent), not {v}")
+    if max_states <= 0:
+        fail(f"--max-states: must be positive, not {max_states}")
+    limit = parse_bytes(max_memory, "--max-memory")
+    solution: Solution | None = None
+    if _is_hdf5(source):
+        from ..runtime.results_file import read_solution
+
+        solution, game = read_solution(source)
+    else:
+        from ..game.compile import load_game
+
+        game = load_game(source)
+    if n is not None:
+        n1, n2 = rollouts.split_population(game.rho, n)
+    assert n1 is not None and n2 is not None
+    for team in (game.blue, game.red):
+        if team.initial is None:
+            fail(f"{source}: {team.name}.initial: the game has no initial mean field")
+    report = finite_report(game, solution, n1, n2, max_states, limit)
+    if as_json:
+        out.print_json(json.dumps(report))
+        return
+    out.print(_table(report))
+
+
+def finite_report(
+    game: CompiledGame,
+    solution: Solution | None,
+    n1: int,
+    n2: int,
+    max_states: int,
+    max_memory: int | None,
+) -> dict[str, object]:
+    """The plain dictionary behind the command's output (the README's JSON keys)."""
+    import time
+
+    from ..finite.value import (
+        blue_suboptimality,
+        coordinator_worst,
+        finite_value,
+        red_suboptimality,
+    )
+
+    start = time.perf_counter()
+    fv = finite_value(game, n1, n2, max_states=max_states, max_memory=max_memory)
+    rep: dict[str, object] = {
+        "n1": n1,
+        "n2": n2,
+        "blue_counts": fv.blue0.tolist(),
+        "red_counts": fv.red0.tolist(),
+        "pure_lower": fv.pure_lower,
+        "value": fv.value,
+        "pure_upper": fv.pure_upper,
+        "blue_first": _named(fv.blue_first, game.blue),
+        "red_first": _named(fv.red_first, game.red),
+        "blue_mixed": [{"p": p, "allocation": _named(a, game.blue)} for p, a in fv.blue_mixed],
+        "red_mixed": [{"p": p, "allocation": _named(a, game.red)} for p, a in fv.red_mixed],
+        "states": fv.states,
+        "reachable": fv.reachable,
+        "lps": fv.lps,
+    }
+    if solution is not None:
+        blue_worst, red_worst = coordinator_worst(game, solution, fv, max_states, max_memory)
+        rep["blue_worst"] = blue_worst
+        rep["red_worst"] = red_worst
+        rep["blue_suboptimality"] = list(blue_suboptimality(fv, blue_worst))
+        rep["red_suboptimality"] = list(red_suboptimality(fv, red_worst))
+    rep["seconds"] = time.perf_counter() - start
+    return rep
+
+
+def _named(alloc: IntArray, team: Team) -> dict[str, dict[str, int]]:
+    """``(S, A)`` action counts as ``{state: {action: count}}`` (available actions only)."""
+    return {
+        s: {u: int(alloc[i, j]) for j, u in enumerate(team.actions) if team.available[i, j]}
+        for i, s in enumerate(team.states)
+    }
+
+
+def _table(rep: dict[str, object]) -> object:
+    from rich.markup import escape
+    from rich.table import Table
+
+    def alloc(a: object) -> str:
+        assert isinstance(a, dict)
+        return "; ".join(
+            f"{s}: " + ", ".join(f"{k} {u}" for u, k in acts.items() if k) or f"{s}: -"
+            for s, acts in a.items()
+            if any(acts.values())
+        )
+
+    t = Table(title=f"finite game: N1={rep['n1']} Blue, N2={rep['n2']} Red agents",
+              show_header=False)  # fmt: skip
+    t.add_column("quantity", style="bold")
+    t.add_column("value")
+    t.add_row("initial counts", escape(f"blue {rep['blue_counts']}, red {rep['red_counts']}"))
+    for key, what in (
+        ("pure_lower", "max-min, deterministic teams"),
+        ("value", "matrix-game value, mixed allocations"),
+        ("pure_upper", "min-max, deterministic teams"),
+    ):
+        v = rep[key]
+        assert isinstance(v, float)
+        t.add_row(f"{key}", f"{v:.6f}  ({what})")
+    t.add_row("Blue's first allocation (max-min)", alloc(rep["blue_first"]))
+    t.add_row("Red's first allocation (min-max)", alloc(rep["red_first"]))
+    for side in ("blue", "red"):
+        mixed = rep[f"{side}_mixed"]
+        assert isinstance(mixed, list)
+        if len(mixed) > 1:
+            parts = [f"{m['p']:.4f}: {alloc(m['allocation'])}" for m in mixed]
+            t.add_row(f"{side.capitalize()}'s optimal mixture", " | ".join(parts))
+    if "blue_worst" in rep:
+        bw, rw = rep["blue_worst"], rep["red_worst"]
+        bs, rs = rep["blue_suboptimality"], rep["red_suboptimality"]
+        assert isinstance(bw, float) and isinstance(rw, float)
+        assert isinstance(bs, list) and isinstance(rs, list)
+        t.add_row("Blue maxmin, worst (exact best response)", f"{bw:.6f}")
+        t.add_row(escape("Blue suboptimality [pure_lower, value] - worst"),
+                  escape(f"[{bs[0]:.6g}, {bs[1]:.6g}]"))  # fmt: skip
+        t.add_row("Red minmax, worst (exact best response)", f"{rw:.6f}")
+        t.add_row(escape("Red suboptimality worst - [pure_upper, value]"),
+                  escape(f"[{rs[0]:.6g}, {rs[1]:.6g}]"))  # fmt: skip
+    t.add_row("joint count states", escape(f"{rep['states']:,} (per t: {rep['reachable']})"))
+    t.add_row("LPs (stage games without a pure saddle)", f"{rep['lps']:,}")
+    secs = rep["seconds"]
+    assert isinstance(secs, float)
+    t.add_row("time", f"{secs:.2f} s")
+    return t
