@@ -49,6 +49,15 @@ def gap(
             "much memory (e.g. 4G) [default: 80% of free memory].",
         ),
     ] = None,
+    reference: Annotated[
+        str,
+        typer.Option(
+            "--reference",
+            help="coordinator: the gap is measured against the coordinator value at each N's "
+            "initial counts; finite: against the finite game's own value (J^{N*} bracket, `mftg "
+            "finite`) where it fits --exact-up-to and --max-memory, else the coordinator value.",
+        ),
+    ] = "coordinator",
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     csv_path: Annotated[
         Path | None, typer.Option("--csv", help="Write the table as CSV to PATH.")
@@ -78,6 +87,8 @@ def gap(
         fail(f"--episodes: must be at least 2, not {episodes}")
     if exact_up_to < 0:
         fail(f"--exact-up-to: must be >= 0, not {exact_up_to}")
+    if reference not in gapmod.REFERENCE_CHOICES:
+        fail(f"--reference: must be coordinator or finite, not {reference!r}")
     if csv_path is not None:
         check_writable(csv_path, "--csv")
     if plot is not None:
@@ -93,8 +104,9 @@ def gap(
     solution, game = read_solution(result)
     if as_json:
         report = gapmod.gap_study(
-            game, solution, ns, episodes, seed, side, exact_up_to, max_memory=limit
-        )
+            game, solution, ns, episodes, seed, side, exact_up_to, max_memory=limit,
+            reference=reference,
+        )  # fmt: skip
     else:
         from rich.progress import Progress
 
@@ -106,7 +118,7 @@ def gap(
 
             report = gapmod.gap_study(
                 game, solution, ns, episodes, seed, side, exact_up_to, progress=progress,
-                max_memory=limit,
+                max_memory=limit, reference=reference,
             )  # fmt: skip
     written = []
     if csv_path is not None:
@@ -124,8 +136,14 @@ def gap(
                 for r in row.results
                 if r.skipped is not None
             ]
+            skipped += [
+                f"  N={row.n}: finite reference skipped (coordinator value used): "
+                f"{row.reference_skipped}"
+                for row in report.side_rows(s)
+                if row.reference_skipped is not None
+            ]
             for line in skipped:
-                out.print(line, highlight=False)
+                out.print(line, highlight=False, markup=False)
     for path in written:
         err.print(f"wrote {path}", highlight=False)
 
@@ -154,6 +172,9 @@ def _gap_table(report: object, side: str) -> object:
         t.add_column(col, justify="right")
     for opp in OPPONENTS[side]:
         t.add_column(opp.replace("-", "\n"), justify="right")
+    finite = report.options.get("reference") == "finite"
+    if finite:
+        t.add_column("reference", justify="right")
     t.add_column(worst, justify="right")
     t.add_column("gap", justify="right")
 
@@ -166,14 +187,27 @@ def _gap_table(report: object, side: str) -> object:
             cell = "skipped" if r.value is None else num(r.value, r.stderr, r.exact)
             cells.append(f"[bold]{cell}[/bold]" if r.opponent == row.opponent else cell)
         gap = f"{row.gap:.4g}" + (f"\n±{row.stderr:.1g}" if row.stderr > 0 else "")
+        if finite:
+            kind = "J^N* " if row.reference_kind == "finite" else "coord. "
+            cells.append(f"{kind}{row.reference:.5f}")
+            if row.gap_bracket is not None and row.gap_bracket[0] != row.gap_bracket[1]:
+                gap += f"\n\\[{row.gap_bracket[0]:.4g}, {row.gap_bracket[1]:.4g}]"
         cells += [f"{row.value:.5f}", gap]
         t.add_row(*cells)
     slope, se = report.slopes[side]
     fit = "-" if slope is None else f"{slope:.3f}" + ("" if se is None else f" ± {se:.3f}")
+    if finite:
+        ref_text = (
+            "J^N*: the finite game's value (`mftg finite`; the gap is the upper end of the "
+            "bracket of J^N* - worst, shown below it when the ends differ), coord.: the "
+            f"{ref_name} coordinator value at the N's initial counts"
+        )
+    else:
+        ref_text = f"{ref_name} value at each N's initial counts"
     t.caption = (
         f"slope of log|gap| against log min(N1, N2): {fit} (paper: {PAPER_RATE}); "
         f"gap = {'reference - worst' if side == 'blue' else 'best - reference'}, reference = "
-        f"{ref_name} value at each N's initial counts; bold: the opponent attaining it; "
+        f"{ref_text}; bold: the opponent attaining it; "
         "± = Monte Carlo standard error (others exact)"
     )
     return t

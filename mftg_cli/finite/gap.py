@@ -18,6 +18,16 @@ those are on the ``1/N1``, ``1/N2`` grids. Values are exact (rollouts' exact mod
 response's DP) when the joint count states are at most ``exact_up_to``; else the rollouts use
 Monte Carlo and the best response is skipped (the row says why). The rate is the least-squares
 slope of ``log|gap|`` against ``log min(N1, N2)``, with its standard error.
+
+``reference="finite"`` (issue 12) measures against the finite game's own value instead
+(:mod:`mftg_cli.finite.value`): where the finite game at ``N`` fits ``exact_up_to`` reachable
+joint count states and the memory limit, the row's ``reference`` is its matrix-game ``value``, and
+``gap_bracket`` brackets the paper's ``J^{N*} - worst``: ``[pure_lower - worst, value - worst]``
+for Blue (``J^{N*}`` lies in ``[pure_lower, value]``) and ``[worst - pure_upper, worst - value]``
+for Red. ``gap`` is the bracket's upper end (``value - worst``, ``worst - value``): an upper
+bound on the true shortfall, so a fitted slope never flatters the strategy, and for the paper's
+examples the bracket's ends coincide. Rows that do not fit keep the coordinator reference and say
+why (``reference_skipped``); ``reference_kind`` tells which each row has.
 """
 
 from __future__ import annotations
@@ -38,6 +48,7 @@ from . import rollouts
 from .best_response import DEFAULT_MAX_WORK, best_response, estimate_size
 from .counts import n_count_states, round_to_counts
 from .strategies import StepCache, StepFn, Strategy, make_strategy
+from .value import FiniteValue, blue_suboptimality, finite_value, red_suboptimality
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -54,6 +65,9 @@ OPPONENTS = {
     "red": ("maxmin", "reply", "best-response"),
 }
 SIDE_CHOICES = ("blue", "red", "both")
+REFERENCE_CHOICES = ("coordinator", "finite")
+#: ``--reference finite``: differences from the finite value below this (relative) are rounding.
+ROUNDING = 1e-12
 
 #: ``progress(done, total, label)`` after each opponent evaluated.
 Progress = Callable[[int, int, str], None]
@@ -92,6 +106,12 @@ class GapRow:
     #: what ``reference`` is: ``"coordinator"`` (the coordinator value at this N's initial
     #: counts) or ``"finite"`` (the finite game's own value J^{N*}, issue 12)
     reference_kind: str = "coordinator"
+    #: ``reference_kind == "finite"``: the bracket of ``J^{N*} - worst`` (Blue; the mirror for
+    #: Red) whose upper end is ``gap``, and the three finite values
+    gap_bracket: tuple[float, float] | None = None
+    finite_values: dict[str, float] | None = None
+    #: ``--reference finite`` asked but this row's finite game too large: why
+    reference_skipped: str | None = None
 
     @property
     def values(self) -> dict[str, float]:
@@ -113,6 +133,9 @@ class GapRow:
             "skipped": {r.opponent: r.skipped for r in self.results if r.skipped is not None},
             "reference": self.reference,
             "reference_kind": self.reference_kind,
+            "gap_bracket": None if self.gap_bracket is None else list(self.gap_bracket),
+            "finite_values": self.finite_values,
+            "reference_skipped": self.reference_skipped,
             "best_response": next(
                 (r.info for r in self.results if r.opponent == "best-response"), {}
             ),
@@ -197,6 +220,7 @@ def gap_study(
     progress: Progress | None = None,
     step_fn: StepFn | None = None,
     max_memory: int | None = None,
+    reference: str = "coordinator",
 ) -> GapReport:
     """Run the study for total populations ``ns`` (see the module docstring).
 
@@ -204,7 +228,8 @@ def gap_study(
     fields (default: the game's). ``step_fn`` replaces ``solver.one_step`` (tests). Monte Carlo
     values use ``episodes`` episodes and ``seed`` for every evaluation. ``max_memory`` (bytes;
     default 80% of the free memory) bounds exact values and best responses by their memory
-    estimates: above it a value is Monte Carlo and a best response is skipped.
+    estimates: above it a value is Monte Carlo and a best response is skipped. ``reference``:
+    ``"coordinator"`` or ``"finite"`` (the finite game's value where it fits; module docstring).
     """
     start = time.perf_counter()
     if side not in SIDE_CHOICES:
@@ -217,6 +242,8 @@ def gap_study(
         raise UserError(f"--exact-up-to: must be >= 0, not {exact_up_to}")
     if seed < 0:
         raise UserError(f"--seed: must be a non-negative integer, not {seed}")
+    if reference not in REFERENCE_CHOICES:
+        raise UserError(f"--reference: must be coordinator or finite, not {reference!r}")
     limit = memory_limit(max_memory)
     sides = ("blue", "red") if side == "both" else (side,)
     p_mu, p_nu = _initial(game.blue, mu0), _initial(game.red, nu0)
@@ -227,13 +254,14 @@ def gap_study(
     total = len(ns) * sum(len(OPPONENTS[s]) for s in sides)
     done = 0
     rows: list[GapRow] = []
+    finite: dict[int, FiniteValue | str] = {}  # per N: the finite game, or why not
     for s in sides:
         other = "red" if s == "blue" else "blue"
         deployed = make_strategy(DEPLOYED[s], s, game, solution, cache=cache)
         for n, (n1, n2) in zip(ns, splits, strict=True):
             k0, l0 = round_to_counts(p_mu, n1), round_to_counts(p_nu, n2)
             kind = "lower" if s == "blue" else "upper"
-            reference = float(cache.get(0, kind, k0 / n1, l0 / n2).value)
+            ref = float(cache.get(0, kind, k0 / n1, l0 / n2).value)
             results = []
             for opp in OPPONENTS[s]:
                 results.append(
@@ -243,7 +271,12 @@ def gap_study(
                 done += 1
                 if progress is not None:
                     progress(done, total, f"{s} N={n} vs {opp}")
-            rows.append(_row(s, int(n), n1, n2, reference, results))
+            row = _row(s, int(n), n1, n2, ref, results)
+            if reference == "finite":
+                if int(n) not in finite:
+                    finite[int(n)] = _finite(game, n1, n2, k0, l0, exact_up_to, limit)
+                _against_finite(row, finite[int(n)])
+            rows.append(row)
     slopes = {
         s: fit_slope([min(r.n1, r.n2) for r in rows if r.side == s],
                      [r.gap for r in rows if r.side == s])
@@ -255,6 +288,7 @@ def gap_study(
         "seed": seed,
         "side": side,
         "exact_up_to": exact_up_to,
+        "reference": reference,
     }
     return GapReport(
         lower, upper, rows, sides, slopes, options, seconds=time.perf_counter() - start
@@ -324,6 +358,40 @@ def _row(
                   results)  # fmt: skip
 
 
+def _finite(
+    game: CompiledGame,
+    n1: int,
+    n2: int,
+    k0: IntArray,
+    l0: IntArray,
+    exact_up_to: int,
+    max_memory: int,
+) -> FiniteValue | str:
+    """The finite game at these sizes, or the reason it is too large."""
+    try:
+        return finite_value(game, n1, n2, k0, l0, max_states=max(exact_up_to, 1),
+                            max_memory=max_memory)  # fmt: skip
+    except ResourceError as e:
+        return str(e)
+
+
+def _against_finite(row: GapRow, fv: FiniteValue | str) -> None:
+    """Re-measure ``row`` against the finite game's value (module docstring), in place."""
+    if isinstance(fv, str):
+        row.reference_skipped = fv
+        return
+    lo, hi = (blue_suboptimality if row.side == "blue" else red_suboptimality)(fv, row.value)
+    # The two DPs compute the same expectations by different roundings (about 1e-16): a gap
+    # that small is zero (and left out of the slope fit, like any zero gap).
+    tol = ROUNDING * (1.0 + abs(fv.value))
+    row.gap_bracket = (0.0 if abs(lo) <= tol else lo, 0.0 if abs(hi) <= tol else hi)
+    row.reference, row.reference_kind = fv.value, "finite"
+    row.gap = row.gap_bracket[1]
+    row.finite_values = {
+        "pure_lower": fv.pure_lower, "value": fv.value, "pure_upper": fv.pure_upper
+    }  # fmt: skip
+
+
 # --------------------------------------------------------------------------- outputs
 def csv_rows(report: GapReport) -> list[dict[str, object]]:
     """The table as flat rows: fixed columns, then ``<opponent>`` and ``<opponent>_stderr``."""
@@ -332,6 +400,9 @@ def csv_rows(report: GapReport) -> list[dict[str, object]]:
         row: dict[str, object] = {
             "side": r.side, "n": r.n, "n1": r.n1, "n2": r.n2, "opponent": r.opponent,
             "value": r.value, "stderr": r.stderr, "gap": r.gap, "reference": r.reference,
+            "reference_kind": r.reference_kind,
+            "gap_lo": "" if r.gap_bracket is None else r.gap_bracket[0],
+            "gap_hi": "" if r.gap_bracket is None else r.gap_bracket[1],
         }  # fmt: skip
         for o in r.results:
             row[o.opponent] = "" if o.value is None else o.value

@@ -77,9 +77,9 @@ BoolArray = NDArray[np.bool_]
 
 #: Default cap on the joint count states reachable at one decision time ``t < T``.
 DEFAULT_MAX_STATES = 20_000
-#: Default cap on the allocation pairs ``nA * nB`` summed over reachable states and ``t < T``
-#: (after merging equal actions, before merging equal laws).
-DEFAULT_MAX_PAIRS = 2e9
+#: Default cap on the work: stage-matrix entries ``nA * nB`` plus law entries ``nA * M1 + nB * M2``
+#: (``M`` lattice points), summed over reachable states and ``t < T``, with equal actions merged.
+DEFAULT_MAX_WORK = 3e7
 #: Stage matrices with ``min max - max min`` at most this (relative to ``1 + max |M|``) are
 #: treated as having a pure saddle point (no LP).
 SADDLE_TOL = 1e-12
@@ -97,9 +97,9 @@ class FiniteSize:
     """The size of the finite game before pruning to reachable states.
 
     ``joint_states = C1 * C2``; ``blue_allocations`` / ``red_allocations``: the most allocations
-    at one count vector (before merging); ``pairs = T * joint_states * blue_allocations *
-    red_allocations`` bounds the stage-matrix entries; ``memory`` the bytes at the peak
-    (three value tables for every ``t`` and the largest stage matrices).
+    at one count vector (before merging equal actions); ``pairs = T * joint_states *
+    blue_allocations * red_allocations`` bounds the stage-matrix entries; ``memory``: the value
+    tables (three, every ``t``), which are allocated whatever is reachable.
     """
 
     n1: int
@@ -113,8 +113,7 @@ class FiniteSize:
     def describe(self) -> str:
         return (
             f"{self.joint_states:,} joint count states x up to {self.blue_allocations:,} x "
-            f"{self.red_allocations:,} allocation pairs ({self.pairs:.3g} in all), about "
-            f"{format_bytes(self.memory)}"
+            f"{self.red_allocations:,} allocation pairs ({self.pairs:.3g} in all)"
         )
 
 
@@ -125,16 +124,15 @@ def estimate(game: CompiledGame, n1: int, n2: int) -> FiniteSize:
     c1, c2 = blue.own_states, blue.opp_states
     a, b = blue.max_allocations, red.max_allocations
     T = game.horizon
-    tables = 8 * 3 * (T + 1) * c1 * c2
-    stage = 8 * (4 * a * b + a * c1 + b * c2 + 3 * c1 * c2)  # 3 matrices + LP copy, laws
-    memory = int(tables + stage + 2 * _lattice_bytes(n1, game.blue.n_states, a))
-    memory += int(_lattice_bytes(n2, game.red.n_states, b))
+    memory = 8 * 3 * (T + 1) * c1 * c2
     return FiniteSize(n1, n2, c1 * c2, a, b, float(T) * c1 * c2 * a * b, memory)
 
 
-def _lattice_bytes(n: int, n_states: int, n_alloc: int) -> int:
-    """Complex PGFs of one team's allocations at one state: ``(nA, M)``."""
-    return 16 * n_alloc * (n + 1) ** (n_states - 1)
+def stage_memory(n_a: FloatArray, n_b: FloatArray, m1: int, m2: int) -> FloatArray:
+    """Peak bytes of one stage: three matrices and an LP copy ``(nA, nB)``, and the complex PGFs,
+    their FFT and the laws of each team's allocations ``(nA, M1)``, ``(nB, M2)``."""
+    out: FloatArray = 8.0 * 4 * n_a * n_b + 40.0 * (n_a * m1 + n_b * m2)
+    return out
 
 
 # --------------------------------------------------------------------------- one stage
@@ -189,15 +187,30 @@ def allocation_laws(
     if support is not None:
         law[:, ~support] = 0.0
     np.clip(law, 0.0, None, out=law)
-    # one allocation per distinct law, the first in order
-    _, first = np.unique(np.round(law, _LAW_DECIMALS), axis=0, return_index=True)
-    keep = np.sort(first)
+    keep = _distinct_rows(law)
     sizes = [x.shape[0] for x in comps]
     parts = np.unravel_index(keep, sizes)
     alloc = np.zeros((keep.size, S, A), dtype=np.int64)
     for s, cl in enumerate(classes):
         alloc[:, s, cl] = comps[s][parts[s]]
     return alloc, law[keep]
+
+
+def _distinct_rows(P: FloatArray) -> IntArray:
+    """Indices of the first row of each distinct row of ``P: (n, C)`` rounded to
+    :data:`_LAW_DECIMALS` decimals, ascending.
+
+    Rows are grouped by a fixed random projection (a 1-d sort, much faster than sorting rows) and
+    each row is then compared with its group's first; a row that differs (a projection collision)
+    is kept as a class of its own, so merged rows are always equal.
+    """
+    R = np.round(P, _LAW_DECIMALS) + 0.0  # + 0.0: -0.0 == 0.0 in the comparison
+    w = np.random.default_rng(12).random(R.shape[1]) + 0.5
+    _, first, inv = np.unique(R @ w, return_index=True, return_inverse=True)
+    rep = first[inv.reshape(-1)]
+    same = np.all(R == R[rep], axis=1)
+    keep: IntArray = np.union1d(first, np.flatnonzero(~same))
+    return keep
 
 
 def stage_game(
@@ -312,7 +325,8 @@ class FiniteValue:
     the optimal mixtures over first allocations in the matrix game (``value``), as
     ``(probability, allocation)`` with probability > 1e-9. ``values: (3, T + 1, C1, C2)``
     (:data:`KINDS` order) NaN where unreachable; ``reachable[t]`` joint count states per ``t``;
-    ``pairs``: allocation pairs (merged actions) over all stage matrices; ``lps``: stage matrices
+    ``pairs``: allocation pairs (merged actions) over all stage matrices, ``work`` the measure
+    limited by ``max_work`` (:data:`DEFAULT_MAX_WORK`); ``lps``: stage matrices
     that needed an LP.
     """
 
@@ -329,6 +343,7 @@ class FiniteValue:
     red_mixed: list[tuple[float, IntArray]]
     reachable: list[int]
     pairs: float
+    work: float
     lps: int
     seconds: float
     estimate: FiniteSize
@@ -346,14 +361,14 @@ class FiniteValue:
         return float(self.values[KINDS.index(kind), t, i, j])
 
 
-def _check_sizes(game: CompiledGame, n1: int, n2: int, max_memory: int | None) -> FiniteSize:
+def _check_sizes(game: CompiledGame, n1: int, n2: int, limit: int) -> FiniteSize:
     if n1 < 1 or n2 < 1:
         raise UserError(f"finite game: both teams need agents (N1={n1}, N2={n2})")
     est = estimate(game, n1, n2)
-    limit = memory_limit(max_memory)
     if est.memory > limit:
         raise ResourceError(
-            f"finite game (N1={n1}, N2={n2}): {est.describe()} of memory, over the limit of "
+            f"finite game (N1={n1}, N2={n2}): its value tables need about "
+            f"{format_bytes(est.memory)} ({est.describe()}), over the limit of "
             f"{format_bytes(limit)} (--max-memory)"
         )
     return est
@@ -367,7 +382,7 @@ def finite_value(
     red0: IntArray | None = None,
     *,
     max_states: int = DEFAULT_MAX_STATES,
-    max_pairs: float = DEFAULT_MAX_PAIRS,
+    max_work: float = DEFAULT_MAX_WORK,
     max_memory: int | None = None,
     progress: Progress | None = None,
 ) -> FiniteValue:
@@ -375,13 +390,15 @@ def finite_value(
 
     ``blue0: (X,)``, ``red0: (Y,)``: initial counts (default: the game's initial mean fields
     rounded by largest remainder, as in ``mftg evaluate``). Raises :class:`ResourceError`, with
-    the estimate, when :func:`estimate`'s memory exceeds ``max_memory`` (default 80% of the free
-    memory), when more than ``max_states`` joint count states are reachable at some ``t < T``, or
-    when the reachable stage matrices have more than ``max_pairs`` entries in all; all three are
-    checked before any stage matrix is built.
+    the estimate, when the value tables (:func:`estimate`) or the largest stage
+    (:func:`stage_memory`) would exceed ``max_memory`` bytes (default 80% of the free memory),
+    when more than ``max_states`` joint count states are reachable at some ``t < T``, or when the
+    work (:data:`DEFAULT_MAX_WORK`) exceeds ``max_work``. The forward pass (reachable states,
+    kernels, allocation counts) checks all of them before any stage game is built.
     """
     start = time.perf_counter()
-    est = _check_sizes(game, n1, n2, max_memory)
+    limit = memory_limit(max_memory)
+    est = _check_sizes(game, n1, n2, limit)
     blue_c = _initial_counts(game.blue, n1, blue0)
     red_c = _initial_counts(game.red, n2, red0)
     T = game.horizon
@@ -396,7 +413,7 @@ def finite_value(
         (np.array([int(grid_index(blue_c, n1))]), np.array([int(grid_index(red_c, n2))]))
     ]
     kernels: list[tuple[FloatArray, FloatArray]] = []
-    total_pairs = 0.0
+    total_pairs, work = 0.0, 0.0
     for t in range(T):
         ib, ir = reach[-1]
         if ib.size > max_states:
@@ -407,16 +424,21 @@ def finite_value(
         mu, nu = pairs_of(ib, ir)
         F = game.kernel(game.blue, t, mu, nu)  # (B, X, U, X')
         G = game.kernel(game.red, t, mu, nu)  # (B, Y, V, Y')
-        total_pairs += float(
-            np.sum(
-                _n_allocs(L1.counts[ib], _merge_actions(F, game.blue.available))
-                * _n_allocs(L2.counts[ir], _merge_actions(G, game.red.available))
+        n_a = _n_allocs(L1.counts[ib], _merge_actions(F, game.blue.available))
+        n_b = _n_allocs(L2.counts[ir], _merge_actions(G, game.red.available))
+        total_pairs += float(np.sum(n_a * n_b))
+        work += float(np.sum(n_a * n_b + n_a * L1.size + n_b * L2.size))
+        peak = float(np.max(stage_memory(n_a, n_b, L1.size, L2.size)))
+        if work > max_work or peak > limit:
+            what = (
+                f"about {work:.3g} operations by t={t} exceed the limit {max_work:.3g}"
+                if work > max_work
+                else f"a stage game at t={t} needs about {format_bytes(int(peak))} of memory, "
+                f"over the limit of {format_bytes(limit)} (--max-memory)"
             )
-        )
-        if total_pairs > max_pairs:
             raise ResourceError(
-                f"finite game (N1={n1}, N2={n2}): about {total_pairs:.3g} allocation pairs by "
-                f"t={t} exceed the limit {max_pairs:.3g} ({est.describe()})"
+                f"finite game (N1={n1}, N2={n2}): {what}; {int(np.max(n_a)):,} x "
+                f"{int(np.max(n_b)):,} allocations at most per state ({est.describe()})"
             )
         kernels.append((F, G))
         e_a = np.any((F > 0) & game.blue.available[None, :, :, None], axis=2)
@@ -480,6 +502,7 @@ def finite_value(
         red_mixed=red_mixed,
         reachable=[int(x[0].size) for x in reach],
         pairs=total_pairs,
+        work=work,
         lps=lps,
         seconds=time.perf_counter() - start,
         estimate=est,
