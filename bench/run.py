@@ -87,6 +87,14 @@ def main() -> None:
     add("best response, Example 1, N=40 (Red vs maxmin)", 60, gp["best_response_example1_n40_s"])
     add("best response, Example 1, N=40 (Blue vs minmax)", 60,
         gp["best_response_example1_blue_n40_s"])  # fmt: skip
+    # issue 12: the finite game's own value
+    import bench_finite
+
+    fn = bench_finite.bench()
+    add("finite value, Example 1, N=40 (24 Blue, 16 Red agents)", 10,
+        fn["finite_example1_n40_s"])  # fmt: skip
+    add("gap --reference finite, Example 2, N=8,16,40,80", 60,
+        fn["gap_finite_example2_s"])  # fmt: skip
 
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     lines = [
