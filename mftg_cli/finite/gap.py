@@ -66,8 +66,6 @@ OPPONENTS = {
 }
 SIDE_CHOICES = ("blue", "red", "both")
 REFERENCE_CHOICES = ("coordinator", "finite")
-#: ``--reference finite``: differences from the finite value below this (relative) are rounding.
-ROUNDING = 1e-12
 
 #: ``progress(done, total, label)`` after each opponent evaluated.
 Progress = Callable[[int, int, str], None]
@@ -380,11 +378,10 @@ def _against_finite(row: GapRow, fv: FiniteValue | str) -> None:
     if isinstance(fv, str):
         row.reference_skipped = fv
         return
-    lo, hi = (blue_suboptimality if row.side == "blue" else red_suboptimality)(fv, row.value)
-    # The two DPs compute the same expectations by different roundings (about 1e-16): a gap
-    # that small is zero (and left out of the slope fit, like any zero gap).
-    tol = ROUNDING * (1.0 + abs(fv.value))
-    row.gap_bracket = (0.0 if abs(lo) <= tol else lo, 0.0 if abs(hi) <= tol else hi)
+    # a rounding-size difference is 0 there, so left out of the slope fit like any zero gap
+    row.gap_bracket = (blue_suboptimality if row.side == "blue" else red_suboptimality)(
+        fv, row.value
+    )
     row.reference, row.reference_kind = fv.value, "finite"
     row.gap = row.gap_bracket[1]
     row.finite_values = {

@@ -522,15 +522,26 @@ def _n_allocs(counts: IntArray, rep: IntArray) -> FloatArray:
     return out
 
 
+#: Brackets: differences from the finite values below this (relative) are rounding (the finite
+#: value and the best responses compute the same expectations by different roundings, ~1e-16).
+ROUNDING = 1e-12
+
+
+def _snap(x: float, scale: float) -> float:
+    return 0.0 if abs(x) <= ROUNDING * (1.0 + abs(scale)) else x
+
+
 def blue_suboptimality(fv: FiniteValue, blue_worst: float) -> tuple[float, float]:
-    """``[pure_lower - worst, value - worst]``: the bracket of ``J^{N*} - worst`` for Blue."""
-    return fv.pure_lower - blue_worst, fv.value - blue_worst
+    """``[pure_lower - worst, value - worst]``: the bracket of ``J^{N*} - worst`` for Blue (a
+    difference below :data:`ROUNDING` is 0)."""
+    return _snap(fv.pure_lower - blue_worst, fv.value), _snap(fv.value - blue_worst, fv.value)
 
 
 def red_suboptimality(fv: FiniteValue, red_worst: float) -> tuple[float, float]:
     """``[worst - pure_upper, worst - value]``: Red's optimal value lies in ``[value,
-    pure_upper]`` (the mirror of Blue's), so its shortfall ``worst - J^{N*}_Red`` lies here."""
-    return red_worst - fv.pure_upper, red_worst - fv.value
+    pure_upper]`` (the mirror of Blue's), so its shortfall ``worst - J^{N*}_Red`` lies here (a
+    difference below :data:`ROUNDING` is 0)."""
+    return _snap(red_worst - fv.pure_upper, fv.value), _snap(red_worst - fv.value, fv.value)
 
 
 def coordinator_worst(
