@@ -25,6 +25,14 @@ each by its own backward induction (``J_T = r_T``):
 most its value, at most its min-max, and each is monotone in the continuation table), and the
 paper's ``J^{N*}`` (each agent randomizing on its own) lies in ``[pure_lower, value]``.
 
+Assumption behind that bracket: every allocation can be implemented by agents with deterministic
+non-identical strategies, which holds when each agent knows which team-mates share its state.
+With two agents a team or fewer, its own state and the counts tell it (tested by brute force);
+with more, agents that see only their own state and the counts cannot implement every allocation
+(three agents, two of them at ``x1``, exactly one to switch: no fixed rule per agent does it for
+every pair), and the three values are those of the game between centralized count-allocating
+teams.
+
 How it is fast. Only the joint count states reachable from the initial counts are visited
 (supports by Gale's transport condition, as in :mod:`.best_response`). Actions whose kernel rows
 coincide at a state are merged (their split cannot matter), and allocations with identical
