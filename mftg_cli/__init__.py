@@ -27,6 +27,7 @@ if TYPE_CHECKING:
     from .api import (
         compile_game,
         evaluate,
+        finite_value,
         gap_study,
         load_game,
         one_step,
@@ -41,6 +42,7 @@ if TYPE_CHECKING:
     from .finite.best_response import best_response
     from .finite.gap import GapReport
     from .finite.rollouts import EvalResult
+    from .finite.value import FiniteValue
     from .game.compiled import CompiledGame, Team
 
 #: public name -> module that defines it
@@ -53,6 +55,7 @@ _WHERE = {
     "one_step": ".api",
     "trajectory": ".api",
     "evaluate": ".api",
+    "finite_value": ".api",
     "gap_study": ".api",
     "best_response": ".finite.best_response",
     "CompiledGame": ".game.compiled",
@@ -61,6 +64,7 @@ _WHERE = {
     "Step": ".coordinator.solver",
     "EvalResult": ".finite.rollouts",
     "GapReport": ".finite.gap",
+    "FiniteValue": ".finite.value",
     "UserError": ".errors",
     "GameError": ".errors",
     "ResourceError": ".errors",
@@ -69,6 +73,7 @@ _WHERE = {
 __all__ = [
     "CompiledGame",
     "EvalResult",
+    "FiniteValue",
     "GameError",
     "GapReport",
     "ResourceError",
@@ -80,6 +85,7 @@ __all__ = [
     "best_response",
     "compile_game",
     "evaluate",
+    "finite_value",
     "gap_study",
     "load_game",
     "one_step",

@@ -28,11 +28,13 @@ if TYPE_CHECKING:
     from .finite.gap import GapReport
     from .finite.rollouts import EvalResult
     from .finite.strategies import Strategy
+    from .finite.value import FiniteValue
     from .game.compiled import CompiledGame
 
 __all__ = [
     "compile_game",
     "evaluate",
+    "finite_value",
     "gap_study",
     "load_game",
     "one_step",
@@ -217,6 +219,33 @@ def evaluate(
         game, sol, n1, n2, blue, red, episodes, seed, exact, m, v, max_states, progress,
         max_memory=max_memory,
     )  # fmt: skip
+
+
+def finite_value(
+    game: CompiledGame,
+    *,
+    n: int | None = None,
+    n1: int | None = None,
+    n2: int | None = None,
+    max_states: int = 20_000,
+    max_memory: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> FiniteValue:
+    """What ``mftg finite`` runs: the finite game's own value at the initial counts.
+
+    Population as in :func:`evaluate` (``n``, or ``n1`` and ``n2``); the initial mean fields are
+    rounded to counts by largest remainder. By backward induction over the joint count states
+    reachable from there: ``pure_lower`` (max over Blue allocations of min over Red's),
+    ``value`` (the matrix-game value over mixed allocations, one LP per state) and
+    ``pure_upper``; ``pure_lower <= value <= pure_upper``. Returns a
+    :class:`~mftg_cli.finite.value.FiniteValue` (``blue_first: (X, U)`` and ``red_first: (Y, V)``
+    the optimal first allocations, ``values`` the tables). Raises
+    ResourceError with the estimate when it would not fit ``max_states`` or ``max_memory``.
+    """
+    from .finite.value import finite_value as _finite
+
+    n1, n2 = _population(game, n, n1, n2)
+    return _finite(game, n1, n2, max_states=max_states, max_memory=max_memory, progress=progress)
 
 
 def gap_study(
