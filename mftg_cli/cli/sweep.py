@@ -1,0 +1,203 @@
+"""``mftg sweep GAME``: solve a grid of variants of one game and tabulate their values."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from .app import app, err, fail, out, parse_bytes
+
+
+@app.command()
+def sweep(
+    game: Annotated[Path, typer.Argument(help="Game file (YAML).")],
+    sets: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set",
+            "-s",
+            help="KEY=VALUES (repeatable): KEY rho, horizon, define.NAME, blue.initial.STATE or "
+            "any number's dotted path; VALUES a comma list or START:STOP:COUNT (inclusive).",
+        ),
+    ] = None,
+    resolution: Annotated[
+        str | None,
+        typer.Option("--resolution", "-r", help="Resolutions for both teams, e.g. 25,50,100."),
+    ] = None,
+    blue_resolution: Annotated[
+        str | None, typer.Option("--blue-resolution", help="Blue's resolutions (a list).")
+    ] = None,
+    red_resolution: Annotated[
+        str | None, typer.Option("--red-resolution", help="Red's resolutions (a list).")
+    ] = None,
+    zip_axes: Annotated[
+        bool, typer.Option("--zip", help="Pair the lists element by element (no product).")
+    ] = False,
+    output: Annotated[
+        Path | None,
+        typer.Option("--output", "-o", help="Folder [default: results/sweep-<name>/]."),
+    ] = None,
+    jobs: Annotated[
+        int | None,
+        typer.Option("--jobs", "-j", help="Local processes [default: the cores].", min=1),
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            "--scheduler",
+            help="Run the variants as tasks on this dask scheduler (host:port) "
+            "[default: $MFTG_SCHEDULER, else local processes].",
+        ),
+    ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Solve again variants whose results file is current.")
+    ] = False,
+    yes: Annotated[
+        bool, typer.Option("--yes", "-y", help="Allow more than 10,000 variants.")
+    ] = False,
+    max_memory: Annotated[
+        str | None,
+        typer.Option(
+            "--max-memory",
+            help="Memory one variant may plan to use (e.g. 4G) [default: 80% of free memory "
+            "divided by --jobs].",
+        ),
+    ] = None,
+    plot: Annotated[
+        Path | None,
+        typer.Option("--plot", help="PNG: values against the swept parameter (or resolution)."),
+    ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print one JSON object, no progress.")
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Solve variants of GAME (values substituted with --set, resolutions with --resolution)
+    like `mftg solve`, each into its own results file, and gather the lower and upper values at
+    the initial mean fields in sweep.csv and sweep.json."""
+    import json
+
+    from ..memory import memory_limit
+    from ..runtime import cluster
+    from ..runtime.outputs import check_writable
+    from ..runtime.sweep import plan_sweep, run_sweep
+
+    limit = parse_bytes(max_memory, "--max-memory")
+    plan = plan_sweep(
+        game, sets or [], resolution, blue_resolution, red_resolution, zip_axes, output, yes
+    )
+    if plot is not None:
+        if plot.suffix.lower() != ".png":
+            fail(f"--plot: {plot} must end in .png")
+        check_writable(plot, "--plot")
+    address = cluster.scheduler_address(scheduler)
+    if address is not None and jobs is not None:
+        fail("--jobs: local processes and --scheduler exclude each other")
+    n_jobs = jobs if jobs is not None else (os.cpu_count() or 1)
+    if limit is None and address is None:
+        limit = memory_limit(None) // max(1, min(n_jobs, len(plan.variants)))
+    client = cluster.connect(address) if address is not None else None
+    show = not (as_json or quiet)
+    try:
+        if show:
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+            )
+
+            with Progress(
+                TextColumn("sweep"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("variants  {task.description}"),
+                TimeElapsedColumn(),
+                console=err,
+                transient=True,
+            ) as bar:
+                task = bar.add_task("", total=len(plan.variants))
+                failed = [0]
+
+                def on_done(row: dict[str, object]) -> None:
+                    failed[0] += row["status"] == "failed"
+                    bar.update(
+                        task, advance=1, description=f"{failed[0]} failed" if failed[0] else ""
+                    )
+
+                report = run_sweep(plan, n_jobs, client, force, limit, on_done)
+        else:
+            report = run_sweep(plan, n_jobs, client, force, limit)
+    finally:
+        if client is not None:
+            client.close()
+    if plot is not None:
+        from ..plots.sweep import write_plot
+
+        write_plot(report.rows, [a.name for a in plan.axes], plot)
+    if as_json:
+        out.print_json(json.dumps(report.to_json()))
+    elif quiet:
+        out.print(str(plan.output_dir / "sweep.csv"), highlight=False)
+    else:
+        _print_table(report.rows, plan.keys)
+        out.print(
+            f"wrote {len(report.rows)} variants, {plan.output_dir / 'sweep.csv'} and "
+            f"{plan.output_dir / 'sweep.json'}  ({report.seconds:.2f} s)"
+            + (f"; plot {plot}" if plot is not None else ""),
+            highlight=False,
+        )
+    for r in report.rows:
+        if r["status"] == "failed":
+            where = ", ".join(f"{k}={v}" for k, v in _label(r).items())
+            for line in str(r["message"]).splitlines():
+                err.print(f"variant {where}: {line}", highlight=False, markup=False)
+    if report.internal_errors:
+        raise typer.Exit(1)
+    if report.failed:
+        raise typer.Exit(2)
+
+
+def _label(row: dict[str, object]) -> dict[str, object]:
+    values: Any = row["values"]
+    res: Any = row["resolution"]
+    lab = dict(values)
+    if res["blue"] is not None or res["red"] is not None:
+        lab["R"] = res["blue"] if res["blue"] == res["red"] else f"{res['blue']}/{res['red']}"
+    return lab
+
+
+def _num(v: object) -> str:
+    return "" if v is None else f"{v:.6f}"
+
+
+def _print_table(rows: list[dict[str, object]], keys: list[str]) -> None:
+    from rich.table import Table
+
+    table = Table(box=None, pad_edge=False, header_style="bold")
+    for k in [*keys, "R (blue/red)"]:
+        table.add_column(k, justify="right")
+    for k in ("lower", "upper", "upper - lower", "status", "seconds"):
+        table.add_column(k, justify="right" if k != "status" else "left")
+    for r in rows:
+        values: Any = r["values"]
+        res: Any = r["resolution"]
+        lo, up = r["lower_value"], r["upper_value"]
+        gap = up - lo if isinstance(lo, float) and isinstance(up, float) else None
+        rcol = "" if res["blue"] is None and res["red"] is None else (
+            str(res["blue"]) if res["blue"] == res["red"] else f"{res['blue']}/{res['red']}"
+        )  # fmt: skip
+        table.add_row(
+            *[str(values[k]) for k in keys],
+            rcol,
+            _num(lo),
+            _num(up),
+            _num(gap),
+            str(r["status"]),
+            f"{r['seconds']:.2f}",
+        )
+    out.print(table)

@@ -1,0 +1,134 @@
+"""The sweep figure (``mftg sweep --plot``): values against the swept parameter, or the
+discretization error against the resolution."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..runtime.outputs import write_atomic
+
+_RES_AXES = ("resolution", "blue_resolution", "red_resolution")
+
+
+def fitted_order(r: Sequence[float], err: Sequence[float]) -> float | None:
+    """``p`` of ``err ~ C R^-p``: minus the least-squares slope of ``log err`` on ``log R``
+    (points with ``err > 0``; None with fewer than two)."""
+    pts = [(x, e) for x, e in zip(r, err, strict=True) if e > 0 and math.isfinite(e)]
+    if len(pts) < 2:
+        return None
+    x = np.log([p[0] for p in pts])
+    y = np.log([p[1] for p in pts])
+    return float(-np.polyfit(x, y, 1)[0])
+
+
+def _r_of(row: dict[str, Any], axes: Sequence[str]) -> int:
+    side = "red" if "red_resolution" in axes and "blue_resolution" not in axes else "blue"
+    return int(row["resolution"][side])
+
+
+def _key(row: dict[str, Any], names: Sequence[str]) -> tuple[Any, ...]:
+    out = []
+    for n in names:
+        if n == "blue_resolution":
+            out.append(row["resolution"]["blue"])
+        elif n == "red_resolution":
+            out.append(row["resolution"]["red"])
+        elif n == "resolution":
+            out.append(row["resolution"]["blue"])
+        else:
+            out.append(row["values"][n])
+    return tuple(out)
+
+
+_SHORT = {"resolution": "R", "blue_resolution": "R1", "red_resolution": "R2"}
+
+
+def _label(names: Sequence[str], key: tuple[Any, ...]) -> str:
+    return ", ".join(f"{_SHORT.get(n, n)}={v}" for n, v in zip(names, key, strict=True))
+
+
+def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) -> Path:
+    """PNG of a sweep's solved rows (``ok`` or ``skipped``), written atomically.
+
+    With a swept resolution (two or more values): ``|value(R) - value(R_max)|`` against ``R``
+    on log-log axes, lower and upper, one pair of lines per value of the other swept keys, each
+    labelled with its fitted order (:func:`fitted_order`). Otherwise lower (solid) and upper
+    (dashed) against the first swept key, one colour per value of the others.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    solved = [r for r in rows if r["lower_value"] is not None and r["upper_value"] is not None]
+    res_axes = [a for a in axes if a in _RES_AXES]
+    res_swept = any(len({_key(r, [a]) for r in solved}) > 1 for a in res_axes)
+    fig, ax = plt.subplots(figsize=(9.0, 4.8))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    if res_swept:
+        r_axis = next(a for a in res_axes if len({_key(r, [a]) for r in solved}) > 1)
+        others = [a for a in axes if a != r_axis]
+        groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
+        for r in solved:
+            groups.setdefault(_key(r, others), []).append(r)
+        for g, (key, rs) in enumerate(sorted(groups.items())):
+            rs = sorted(rs, key=lambda r: _r_of(r, [r_axis]))
+            rmax = rs[-1]
+            res = [_r_of(r, [r_axis]) for r in rs[:-1]]
+            for kind, style in (("lower", "o-"), ("upper", "s--")):
+                ref = rmax[f"{kind}_value"]
+                err = [abs(r[f"{kind}_value"] - ref) for r in rs[:-1]]
+                keep = [(x, e) for x, e in zip(res, err, strict=True) if e > 0]
+                p = fitted_order(res, err)
+                label = f"{kind}{', ' + _label(others, key) if others else ''}"
+                label += f": order {p:.2f}" if p is not None else ": no fit"
+                if keep:
+                    ax.plot([k[0] for k in keep], [k[1] for k in keep], style,
+                            color=colors[g % len(colors)], label=label,
+                            mfc="none" if kind == "upper" else None)  # fmt: skip
+                else:
+                    ax.plot([], [], style, color=colors[g % len(colors)], label=label + " (0)")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ticks = sorted({_r_of(r, [r_axis]) for r in solved})[:-1]
+        if ticks:
+            ax.set_xticks(ticks, [str(t) for t in ticks])
+            ax.minorticks_off()
+        name = {"resolution": "R", "blue_resolution": "R1 (blue)", "red_resolution": "R2 (red)"}
+        ax.set_xlabel(f"resolution {name[r_axis]}")
+        ax.set_ylabel("|value(R) - value(R_max)|")
+        ax.set_title("discretization error at (mu0, nu0): lower solid, upper dashed")
+    else:
+        x_axis = axes[0] if axes else None
+        others = [a for a in axes if a != x_axis]
+        groups = {}
+        for r in solved:
+            groups.setdefault(_key(r, others), []).append(r)
+        for g, (key, rs) in enumerate(sorted(groups.items())):
+            rs = sorted(rs, key=lambda r: _key(r, [x_axis]) if x_axis else 0)
+            xs = [_key(r, [x_axis])[0] if x_axis else 0 for r in rs]
+            c = colors[g % len(colors)]
+            suffix = f" ({_label(others, key)})" if others else ""
+            ax.plot(xs, [r["lower_value"] for r in rs], "o-", color=c, label=f"lower{suffix}")
+            ax.plot(xs, [r["upper_value"] for r in rs], "s--", color=c, mfc="none",
+                    label=f"upper{suffix}")  # fmt: skip
+        ax.set_xlabel(x_axis or "variant")
+        ax.set_ylabel("value at (mu0, nu0)")
+        ax.set_title("lower (max-min, solid) and upper (min-max, dashed) values")
+    ax.grid(True, which="both", alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.tight_layout()
+
+    def write(tmp: Path) -> None:
+        fig.savefig(tmp, format="png", dpi=120)
+
+    try:
+        return write_atomic(Path(path), write)
+    finally:
+        plt.close(fig)
