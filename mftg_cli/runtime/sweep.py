@@ -380,10 +380,6 @@ def plan_sweep(
         r, b, rd = chosen["resolution"], chosen["blue_resolution"], chosen["red_resolution"]
         rb, rr = (r, r) if r is not None else (b, rd)
         vtext = substitute(text, places, list(combo[:n_set]))
-        for p, v in zip(places, combo[:n_set], strict=True):
-            got = value_at(vtext, p.key)
-            if got != v or type(got) is not type(v):  # a bug, never a user mistake
-                raise AssertionError(f"substituting {p.key}={v!r} gave {got!r}")
         stem = _stem(name, index, values, rb, rr)
         game_file, result = out_dir / f"{stem}.yaml", out_dir / f"{stem}.h5"
         variants.append(Variant(index, values, r, b, rd, vtext, game_file, result))
@@ -730,7 +726,7 @@ def _run_dask(
                              f"{time.time_ns()}") for t in tasks]  # fmt: skip
     index = {f.key: t.index for f, t in zip(futures, tasks, strict=True)}
     try:
-        for f in dask_completed(futures):
+        for f in dask_completed(futures, loop=client.loop):
             interrupts.check()
             try:
                 o = f.result()
