@@ -405,3 +405,39 @@ def test_dask_cluster_gives_the_local_files(
         assert (ra["lower_value"], ra["upper_value"]) == (rb["lower_value"], rb["upper_value"])
         assert_same_results(Path(ra["output"]), Path(rb["output"]))
     assert b[2]["message"].endswith("rho: should be less than 1 (got 1.5)")
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_the_pool_and_a_rerun_resumes(tmp_path: Path) -> None:
+    """The console script with two pool processes, SIGINT once the first results file exists:
+    exit 130, no temporary files, no pool process left; the rerun skips what was finished."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "s"
+    cmd = [sys.executable, "-c", "from mftg_cli.cli import main; main()", "sweep", str(EXAMPLE1),
+           "--set", "rho=0.2:0.8:4", "-r", "250", "-o", str(out), "-j", "2", "-q"]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 240
+    while not list(out.glob("*.h5")) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert proc.poll() is None, "finished before it could be interrupted"
+    children = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert b"interrupted" in err
+    assert not [p for p in out.iterdir() if ".tmp-" in p.name]
+    finished = {p.name for p in out.glob("*.h5")}
+    assert 1 <= len(finished) < 4
+    time.sleep(1)
+    for pid in children.stdout.split():  # the forkserver (parent of the workers) is gone
+        status = Path(f"/proc/{pid}/status")
+        assert not status.exists() or "zombie" in status.read_text()
+    rerun = sweep_json(EXAMPLE1, "--set", "rho=0.2:0.8:4", "-r", "250", "-o", out)
+    assert {Path(r["output"]).name for r in rerun if r["status"] == "skipped"} == finished
+    assert all(r["status"] in ("ok", "skipped") for r in rerun)

@@ -172,7 +172,8 @@ def _label(row: dict[str, object]) -> dict[str, object]:
 
 
 def _num(v: object) -> str:
-    return "" if v is None else f"{v:.6f}"
+    text = "" if v is None else f"{v:.6f}"
+    return "0.000000" if text == "-0.000000" else text  # upper - lower rounding below 0
 
 
 def _print_table(rows: list[dict[str, object]], keys: list[str]) -> None:

@@ -495,13 +495,28 @@ def run_task(task: Task) -> Outcome:
 
 
 def _init_worker(threads: int) -> None:
-    """Pool process start: numba threads shared out, kernels loaded under the node lock."""
+    """Pool process start: numba threads shared out, kernels loaded under the node lock, and
+    Ctrl-C/SIGTERM turned into exceptions, so a stopped solve removes its temporary file."""
     import numba
 
+    from . import interrupts
     from .warmup import ensure_compiled
+
+    interrupts.install()
 
     numba.set_num_threads(max(1, min(threads, int(numba.config.NUMBA_NUM_THREADS))))  # type: ignore[attr-defined]
     ensure_compiled()
+
+
+def _pool_task(task: Task) -> Outcome:
+    """:func:`run_task` in a pool process, which exits when interrupted (a pool process that
+    went on would take the next variant)."""
+    from . import interrupts
+
+    try:
+        return run_task(task)
+    except KeyboardInterrupt as e:
+        os._exit(143 if isinstance(e, interrupts.Terminated) else 130)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -695,7 +710,7 @@ def _run_pool(
     ctx = multiprocessing.get_context("forkserver")
     ex = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(threads,))
     try:
-        futures: dict[Future[Outcome], int] = {ex.submit(run_task, t): t.index for t in tasks}
+        futures: dict[Future[Outcome], int] = {ex.submit(_pool_task, t): t.index for t in tasks}
         for f in as_completed(futures):
             interrupts.check()
             try:
@@ -704,9 +719,14 @@ def _run_pool(
                 o = crashed(futures[f], e)
             done(o)
     except BaseException:
+        # Our own pool's processes: SIGTERM makes a running solve raise (its temporary file is
+        # removed, nothing is renamed) and the process exit (_pool_task).
+        procs = list((getattr(ex, "_processes", None) or {}).values())
+        for p in procs:
+            p.terminate()
         ex.shutdown(wait=False, cancel_futures=True)
-        for p in list(getattr(ex, "_processes", {}).values()):
-            p.terminate()  # our own pool's processes: a running solve stops, writes nothing
+        for p in procs:
+            p.join(timeout=10)
         raise
     ex.shutdown(wait=True)
 
