@@ -88,6 +88,17 @@ def main() -> None:
     add("best response, Example 1, N=40 (Blue vs minmax)", 60,
         gp["best_response_example1_blue_n40_s"])  # fmt: skip
 
+    # issue 14: mftg sweep
+    import bench_sweep
+
+    sw = bench_sweep.bench()
+    add("`mftg sweep` Example 1, 7 values of rho, R=200, --jobs 1 (wall)", None,
+        sw["sweep_example1_jobs1_s"])  # fmt: skip
+    add("`mftg sweep` Example 1, 7 values of rho, R=200, --jobs 2 (wall)", None,
+        sw["sweep_example1_jobs2_s"])  # fmt: skip
+    add("`mftg sweep` rerun of that study, every variant current (wall)", None,
+        sw["sweep_example1_resume_s"])  # fmt: skip
+
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     lines = [
         f"Measured by `make bench` on {time.strftime('%Y-%m-%d')} ({machine}); best of 2 runs "

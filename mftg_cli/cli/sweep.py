@@ -38,18 +38,18 @@ def sweep(
     ] = False,
     output: Annotated[
         Path | None,
-        typer.Option("--output", "-o", help="Folder [default: results/sweep-<name>/]."),
+        typer.Option("--output", "-o", help="Folder (default: results/sweep-<name>/)."),
     ] = None,
     jobs: Annotated[
         int | None,
-        typer.Option("--jobs", "-j", help="Local processes [default: the cores].", min=1),
+        typer.Option("--jobs", "-j", help="Local processes (default: the cores).", min=1),
     ] = None,
     scheduler: Annotated[
         str | None,
         typer.Option(
             "--scheduler",
             help="Run the variants as tasks on this dask scheduler (host:port) "
-            "[default: $MFTG_SCHEDULER, else local processes].",
+            "(default: $MFTG_SCHEDULER, else local processes).",
         ),
     ] = None,
     force: Annotated[
@@ -62,8 +62,8 @@ def sweep(
         str | None,
         typer.Option(
             "--max-memory",
-            help="Memory one variant may plan to use (e.g. 4G) [default: 80% of free memory "
-            "divided by --jobs].",
+            help="Memory one variant may plan to use, e.g. 4G (default: 80% of free memory "
+            "divided by --jobs).",
         ),
     ] = None,
     plot: Annotated[
@@ -180,10 +180,10 @@ def _print_table(rows: list[dict[str, object]], keys: list[str]) -> None:
     from rich.table import Table
 
     table = Table(box=None, pad_edge=False, header_style="bold")
-    for k in [*keys, "R (blue/red)"]:
-        table.add_column(k, justify="right")
+    for k in [*keys, "R"]:
+        table.add_column(k, justify="right", no_wrap=True)
     for k in ("lower", "upper", "upper - lower", "status", "seconds"):
-        table.add_column(k, justify="right" if k != "status" else "left")
+        table.add_column(k, justify="right" if k != "status" else "left", no_wrap=True)
     for r in rows:
         values: Any = r["values"]
         res: Any = r["resolution"]
