@@ -441,3 +441,17 @@ def test_ctrl_c_stops_the_pool_and_a_rerun_resumes(tmp_path: Path) -> None:
     rerun = sweep_json(EXAMPLE1, "--set", "rho=0.2:0.8:4", "-r", "250", "-o", out)
     assert {Path(r["output"]).name for r in rerun if r["status"] == "skipped"} == finished
     assert all(r["status"] in ("ok", "skipped") for r in rerun)
+
+
+def test_refuses_to_overwrite_the_game_file(tmp_path: Path) -> None:
+    game = tmp_path / "rho=0.5_r4.yaml"  # the name the variant file would get
+    game.write_text(PARAM_GAME)
+    code, _, se = sweep(game, "--set", "rho=0.5", "-r", "4", "-o", tmp_path, "-j", "1")
+    assert code == 2 and se.startswith("--output: ") and "game file itself" in se
+    assert game.read_text() == PARAM_GAME
+
+
+def test_unreachable_scheduler_exits_2(write_game: Callable[..., Path], tmp_path: Path) -> None:
+    game = write_game(PARAM_GAME)
+    code, _, se = sweep(game, "--set", "rho=0.5", "--scheduler", "127.0.0.1:1", "-o", tmp_path)
+    assert code == 2 and se.startswith("--scheduler: cannot reach a dask scheduler"), se

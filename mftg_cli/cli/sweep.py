@@ -83,7 +83,7 @@ def sweep(
     from ..memory import memory_limit
     from ..runtime import cluster
     from ..runtime.outputs import check_writable
-    from ..runtime.sweep import plan_sweep, run_sweep
+    from ..runtime.sweep import plan_sweep, prepare_output, run_sweep
 
     limit = parse_bytes(max_memory, "--max-memory")
     plan = plan_sweep(
@@ -95,10 +95,12 @@ def sweep(
         check_writable(plot, "--plot")
     address = cluster.scheduler_address(scheduler)
     if address is not None and jobs is not None:
-        fail("--jobs: local processes and --scheduler exclude each other")
+        src = "--scheduler" if scheduler is not None else "$MFTG_SCHEDULER"
+        fail(f"--jobs: local processes and {src} ({address}) exclude each other")
     n_jobs = jobs if jobs is not None else (os.cpu_count() or 1)
     if limit is None and address is None:
         limit = memory_limit(None) // max(1, min(n_jobs, len(plan.variants)))
+    prepare_output(plan)
     client = cluster.connect(address) if address is not None else None
     show = not (as_json or quiet)
     try:

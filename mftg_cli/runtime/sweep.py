@@ -266,6 +266,7 @@ class SweepPlan:
     keys: list[str]
     variants: list[Variant]
     output_dir: Path
+    prepared: bool = False  # the folder and the variant files exist (prepare_output)
 
 
 def parse_sets(sets: Iterable[str]) -> list[tuple[str, list[Number]]]:
@@ -606,12 +607,26 @@ def _write_text(path: Path, text: str) -> None:
 def _write_variant_files(plan: SweepPlan) -> None:
     """Each variant's game text as ``<stem>.yaml`` (left alone when already identical)."""
     for v in plan.variants:
+        if v.game_file.exists() and v.game_file.samefile(plan.game_path):
+            raise UserError(
+                f"--output: {v.game_file} is the game file itself (it would be overwritten)"
+            )
         try:
             if v.game_file.read_text(encoding="utf-8") == v.text:
                 continue
         except (OSError, UnicodeDecodeError):
             pass
         write_atomic(v.game_file, lambda tmp, v=v: _write_text(tmp, v.text))  # type: ignore[misc]
+
+
+def prepare_output(plan: SweepPlan) -> None:
+    """Create the output folder and write the variant files (once; a UserError names
+    ``--output`` when the folder cannot be used)."""
+    if plan.prepared:
+        return
+    _prepare_dir(plan)
+    _write_variant_files(plan)
+    plan.prepared = True
 
 
 def run_sweep(
@@ -626,8 +641,7 @@ def run_sweep(
     ``sweep.csv`` and ``sweep.json`` into the output folder. Rows are in variant order
     whatever order they finish in; ``on_done(row)`` is called as each finishes."""
     t0 = time.perf_counter()
-    _prepare_dir(plan)
-    _write_variant_files(plan)
+    prepare_output(plan)
     absolute = client is not None  # workers may run in another folder
     tasks = [
         Task(
