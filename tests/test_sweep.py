@@ -23,6 +23,7 @@ from mftg_cli.errors import UserError
 from mftg_cli.game.yamlload import load_source
 from mftg_cli.plots.sweep import fitted_order
 from mftg_cli.runtime import sweep as sw
+from mftg_cli.runtime import variants as va
 from tests.conftest import BASE_GAME, GAMES_DIR, invoke
 
 EXAMPLE1 = GAMES_DIR / "example1.yaml"
@@ -78,19 +79,19 @@ def assert_same_results(a: Path, b: Path) -> None:
 
 
 def test_values_lists_and_ranges() -> None:
-    assert sw.parse_values("0.2,0.4, 0.6", "x") == [0.2, 0.4, 0.6]
-    assert sw.parse_values("3", "x") == [3] and isinstance(sw.parse_values("3", "x")[0], int)
-    assert sw.parse_values("1:4:4", "x") == [1, 2, 3, 4]
-    assert all(isinstance(v, int) for v in sw.parse_values("0:10:6", "x"))
+    assert va.parse_values("0.2,0.4, 0.6", "x") == [0.2, 0.4, 0.6]
+    assert va.parse_values("3", "x") == [3] and isinstance(va.parse_values("3", "x")[0], int)
+    assert va.parse_values("1:4:4", "x") == [1, 2, 3, 4]
+    assert all(isinstance(v, int) for v in va.parse_values("0:10:6", "x"))
     # a float range: evenly spaced, rounded to 12 digits (0.6, not 0.6000000000000001)
-    assert sw.parse_values("0.2:0.8:4", "x") == [0.2, 0.4, 0.6, 0.8]
-    vals = sw.parse_values("0:1:7", "x")
+    assert va.parse_values("0.2:0.8:4", "x") == [0.2, 0.4, 0.6, 0.8]
+    vals = va.parse_values("0:1:7", "x")
     assert vals[0] == 0.0 and vals[-1] == 1.0
     assert np.allclose(np.diff(vals), 1 / 6, rtol=0, atol=1e-12)
-    assert sw.parse_values("1:3:2", "x") == [1, 3]
-    assert sw.parse_values("1:2:3", "x") == [1.0, 1.5, 2.0]
-    assert sw.parse_values("0.5:0.9:1", "x") == [0.5]
-    assert sw.parse_values("1e-3,-2", "x") == [0.001, -2]
+    assert va.parse_values("1:3:2", "x") == [1, 3]
+    assert va.parse_values("1:2:3", "x") == [1.0, 1.5, 2.0]
+    assert va.parse_values("0.5:0.9:1", "x") == [0.5]
+    assert va.parse_values("1e-3,-2", "x") == [0.001, -2]
 
 
 @pytest.mark.parametrize(
@@ -111,7 +112,7 @@ def test_values_lists_and_ranges() -> None:
 )
 def test_values_refused(text: str, message: str) -> None:
     with pytest.raises(UserError, match=re.escape(message)) as e:
-        sw.parse_values(text, "--set rho")
+        va.parse_values(text, "--set rho")
     assert e.value.problems[0].startswith("--set rho: ")
 
 
@@ -140,12 +141,12 @@ def test_substitution_changes_only_the_value(name: str) -> None:
     data = load_source(text, name).data
     paths = _numbers(data) + [("define", k) for k in (data.get("define") or {})]
     assert paths
-    root = sw._compose(text, name)
+    root = va._compose(text, name)
     for i, loc in enumerate(paths):
         key = ".".join(loc)
         value: int | float = 7 if key == "horizon" else [0.123456789, -2.5e-7, 3][i % 3]
-        place = sw.locate(root, key, name)
-        new = sw.substitute(text, [place], [value])
+        place = va.locate(root, key, name)
+        new = va.substitute(text, [place], [value])
         want = load_source(text, name).data
         _set(want, loc, value)
         assert load_source(new, name).data == want, key
@@ -154,16 +155,16 @@ def test_substitution_changes_only_the_value(name: str) -> None:
 
 
 def test_substitution_keeps_comments_and_is_exact() -> None:
-    root = sw._compose(PARAM_GAME, "g")
-    places = [sw.locate(root, k, "g") for k in ("define.k", "rho", "blue.initial.x1")]
-    new = sw.substitute(PARAM_GAME, places, [0.1 + 0.2, 0.4, 0.75])
+    root = va._compose(PARAM_GAME, "g")
+    places = [va.locate(root, k, "g") for k in ("define.k", "rho", "blue.initial.x1")]
+    new = va.substitute(PARAM_GAME, places, [0.1 + 0.2, 0.4, 0.75])
     assert "  k: 0.30000000000000004   # stay probability\n" in new  # repr round-trips
     assert "rho: 0.4\n" in new and "initial: {x1: 0.75, x2: 0.5}" in new
-    assert sw.value_at(new, "define.k") == 0.1 + 0.2
+    assert va.value_at(new, "define.k") == 0.1 + 0.2
 
 
 def test_keys_refused() -> None:
-    root = sw._compose(PARAM_GAME, "g.yaml")
+    root = va._compose(PARAM_GAME, "g.yaml")
     for key, message in [
         ("rhoo", "unknown key: the top level of g.yaml has no 'rhoo'"),
         ("blue.initial.x3", "blue.initial of g.yaml has no 'x3' (it has x1, x2)"),
@@ -175,10 +176,10 @@ def test_keys_refused() -> None:
         ("blue..x1", "a dotted path"),
     ]:
         with pytest.raises(UserError, match=re.escape(message)):
-            sw.locate(root, key, "g.yaml")
+            va.locate(root, key, "g.yaml")
     aliased = "name: a\nhorizon: 1\nrho: &r 0.5\nsolver: {resolution: 4}\nx: *r\n"
     with pytest.raises(UserError, match="anchor"):
-        sw.locate(sw._compose(aliased, "a"), "rho", "a")
+        va.locate(va._compose(aliased, "a"), "rho", "a")
 
 
 # --- the command --------------------------------------------------------------------------------

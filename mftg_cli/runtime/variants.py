@@ -1,0 +1,366 @@
+"""The variants of a parameter study (``mftg sweep``): options parsed, values written into the
+game file's text.
+
+``--set KEY=VALUES`` names a number of the game file by its dotted path (``rho``,
+``blue.initial.x1``, ``define.c``, ...); VALUES is a comma list or ``START:STOP:COUNT``. A
+variant's text is the file with each swept value replaced at the character positions PyYAML
+records for its scalar, so comments, layout and every other byte stay as written (tested
+against a plain dict update of the loaded data on every shipped game). Nothing is solved or
+written here: :func:`plan_sweep` returns the variants, :mod:`mftg_cli.runtime.sweep` runs them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import math
+import re
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ..errors import UserError
+from ..game.yamlload import _Loader
+
+Number = int | float
+
+#: Variants a sweep may have without ``--yes``, and at all.
+MAX_VARIANTS = 10_000
+HARD_MAX_VARIANTS = 1_000_000
+#: Significant digits of range values, so ``0.2:0.8:4`` gives 0.6, not 0.6000000000000001.
+RANGE_DIGITS = 12
+#: Longest file stem built from the values; longer ones become ``v<index>-<hash>``.
+MAX_STEM = 200
+
+_NUMBER = re.compile(r"^[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?$")
+_INTEGER = re.compile(r"^[-+]?[0-9]+$")
+_NUMERIC_TAGS = ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float")
+_STR_TAG = "tag:yaml.org,2002:str"
+
+
+# ---------------------------------------------------------------------------------------------
+# parsing the options
+
+
+def parse_number(text: str, where: str) -> Number:
+    """``3`` -> int, ``0.4`` / ``1e-3`` -> float; anything else a UserError naming ``where``."""
+    t = text.strip()
+    if not _NUMBER.match(t):
+        raise UserError(f"{where}: {t!r} is not a number")
+    return int(t) if _INTEGER.match(t) else float(t)
+
+
+def parse_values(text: str, where: str) -> list[Number]:
+    """A comma list ``0.2,0.4`` or an inclusive range ``START:STOP:COUNT`` (evenly spaced).
+
+    Range values are integers when START and STOP are integers and the step is one too; else
+    floats rounded to :data:`RANGE_DIGITS` significant digits. Repeated values are refused.
+    """
+    t = text.strip()
+    if not t:
+        raise UserError(f"{where}: no values (give a comma list like 0.2,0.4 or START:STOP:COUNT)")
+    if ":" in t:
+        parts = t.split(":")
+        if len(parts) != 3:
+            raise UserError(f"{where}: a range is START:STOP:COUNT (three parts), not {t!r}")
+        start, stop = (parse_number(p, f"{where}: range {t!r}") for p in parts[:2])
+        if not _INTEGER.match(parts[2].strip()):
+            raise UserError(f"{where}: range {t!r}: COUNT must be an integer, not {parts[2]!r}")
+        count = int(parts[2])
+        if count < 1:
+            raise UserError(f"{where}: range {t!r}: COUNT must be at least 1, not {count}")
+        if count > HARD_MAX_VARIANTS:
+            raise UserError(f"{where}: range {t!r}: COUNT must be at most {HARD_MAX_VARIANTS:,}")
+        if count == 1:
+            values: list[Number] = [start]
+        elif isinstance(start, int) and isinstance(stop, int) and (stop - start) % (count - 1) == 0:
+            step = (stop - start) // (count - 1)
+            values = [start + i * step for i in range(count)]
+        else:
+            a, b = float(start), float(stop)
+            values = [
+                float(f"{a + i * (b - a) / (count - 1):.{RANGE_DIGITS}g}") for i in range(count - 1)
+            ] + [b]
+    else:
+        items = t.split(",")
+        if any(not s.strip() for s in items):
+            raise UserError(f"{where}: an empty item in {t!r}")
+        values = [parse_number(s, where) for s in items]
+    seen: set[float] = set()
+    for v in values:
+        if not math.isfinite(v):
+            raise UserError(f"{where}: {v!r} is not a finite number")
+        if v in seen:
+            raise UserError(f"{where}: the value {v!r} is repeated")
+        seen.add(v)
+    return values
+
+
+def parse_resolutions(text: str | None, option: str) -> list[int] | None:
+    """``25,50,100`` or ``START:STOP:COUNT``: positive integers."""
+    if text is None:
+        return None
+    values = parse_values(text, option)
+    for v in values:
+        if not isinstance(v, int) or v < 1:
+            raise UserError(f"{option}: {v!r} is not a positive integer")
+    return [int(v) for v in values]
+
+
+@dataclass(frozen=True)
+class Place:
+    """Where a swept number sits in the game file's text: characters ``start:end``."""
+
+    key: str
+    start: int
+    end: int
+    was_text: bool  # a define written as an expression string
+
+
+def _compose(text: str, path: str) -> yaml.Node:
+    loader = _Loader(text)
+    try:
+        node = loader.get_single_node()
+    except yaml.YAMLError as e:
+        raise UserError(f"{path}: not valid YAML ({' '.join(str(e).split())})") from None
+    finally:
+        loader.dispose()
+    if not isinstance(node, yaml.MappingNode):
+        raise UserError(f"{path}: the top level is not a mapping of keys (not a game file)")
+    return node
+
+
+def _scalar_ids(node: yaml.Node, counts: dict[int, int]) -> None:
+    """How often each node object occurs (an alias repeats its anchor's node)."""
+    counts[id(node)] = counts.get(id(node), 0) + 1
+    if counts[id(node)] > 1:
+        return
+    if isinstance(node, yaml.MappingNode):
+        for k, v in node.value:
+            _scalar_ids(k, counts)
+            _scalar_ids(v, counts)
+    elif isinstance(node, yaml.SequenceNode):
+        for v in node.value:
+            _scalar_ids(v, counts)
+
+
+def locate(root: yaml.Node, key: str, path: str, option: str = "--set") -> Place:
+    """The scalar at dotted ``key`` (``rho``, ``define.c``, ``blue.initial.x1``, ...).
+
+    It must exist and be a number, except a ``define`` entry, which may be an expression (the
+    sweep replaces it by a constant). Mapping keys match by their text (``reward.2``).
+    """
+    parts = key.split(".")
+    if not key or any(not p for p in parts):
+        raise UserError(f"{option} {key}=...: a key is a dotted path like rho or blue.initial.x1")
+    node = root
+    for i, part in enumerate(parts):
+        here = ".".join(parts[:i]) or "the top level"
+        if not isinstance(node, yaml.MappingNode):
+            raise UserError(f"{option} {key}: {here} in {path} is not a mapping (no key {part!r})")
+        found = [v for k, v in node.value if isinstance(k, yaml.ScalarNode) and k.value == part]
+        if not found:
+            have = ", ".join(k.value for k, _ in node.value if isinstance(k, yaml.ScalarNode))
+            raise UserError(
+                f"{option} {key}: unknown key: {here} of {path} has no {part!r} (it has {have})"
+            )
+        node = found[0]
+    if not isinstance(node, yaml.ScalarNode):
+        kind = "a mapping" if isinstance(node, yaml.MappingNode) else "a list"
+        raise UserError(f"{option} {key}: is {kind} in {path}, not a number")
+    is_define = len(parts) == 2 and parts[0] == "define"
+    if node.tag not in _NUMERIC_TAGS and not (is_define and node.tag == _STR_TAG):
+        raise UserError(
+            f"{option} {key}: is not a number in {path} (it is {node.value!r}); only numbers "
+            "(and define entries) can be swept"
+        )
+    counts: dict[int, int] = {}
+    _scalar_ids(root, counts)
+    if counts[id(node)] > 1:
+        raise UserError(
+            f"{option} {key}: is a YAML anchor used elsewhere in {path} (*alias); write the "
+            "value out to sweep it"
+        )
+    return Place(key, node.start_mark.index, node.end_mark.index, node.tag == _STR_TAG)
+
+
+def format_value(v: Number) -> str:
+    """The text of a value in YAML and in file names: ``3``, ``0.4``, ``1e-05`` (exact)."""
+    return str(v) if isinstance(v, int) else repr(float(v))
+
+
+def substitute(text: str, places: Sequence[Place], values: Sequence[Number]) -> str:
+    """``text`` with each place's scalar replaced by its value (trailing whitespace kept)."""
+    out = text
+    for place, v in sorted(zip(places, values, strict=True), key=lambda pv: -pv[0].start):
+        old = out[place.start : place.end]
+        tail = old[len(old.rstrip()) :]
+        out = out[: place.start] + format_value(v) + tail + out[place.end :]
+    return out
+
+
+def value_at(text: str, key: str) -> object:
+    """The value at dotted ``key`` of a YAML text (for checking a substitution)."""
+    loader = _Loader(text)
+    try:
+        data: Any = loader.get_single_data()
+    finally:
+        loader.dispose()
+    for part in key.split("."):
+        data = next(v for k, v in data.items() if str(k) == part)
+    return data
+
+
+# ---------------------------------------------------------------------------------------------
+# the plan
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One swept dimension: a ``--set`` key or a resolution option, with its values."""
+
+    name: str  # the KEY, or "resolution" / "blue_resolution" / "red_resolution"
+    option: str  # for messages: "--set rho", "--resolution"
+    values: tuple[Number, ...]
+
+
+@dataclass(frozen=True)
+class Variant:
+    index: int
+    values: dict[str, Number]  # the --set keys, in the order given
+    resolution: int | None
+    blue_resolution: int | None
+    red_resolution: int | None
+    text: str
+    game_file: Path
+    output: Path
+
+
+@dataclass
+class SweepPlan:
+    game_path: Path
+    name: str
+    axes: list[Axis]
+    keys: list[str]
+    variants: list[Variant]
+    output_dir: Path
+    prepared: bool = False  # the folder and the variant files exist (prepare_output)
+
+
+def parse_sets(sets: Iterable[str]) -> list[tuple[str, list[Number]]]:
+    """``["rho=0.2,0.4", "define.c=0:1:3"]`` -> ``[(key, values), ...]``; duplicates refused."""
+    out: list[tuple[str, list[Number]]] = []
+    for s in sets:
+        key, eq, vals = s.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise UserError(f"--set {s}: write KEY=VALUES (e.g. rho=0.2,0.4 or rho=0.1:0.9:9)")
+        if key in [k for k, _ in out]:
+            raise UserError(f"--set {key}: the key is given twice")
+        out.append((key, parse_values(vals, f"--set {key}")))
+    return out
+
+
+def _game_name(text: str, path: Path) -> str:
+    try:
+        loader = _Loader(text)
+        try:
+            data = loader.get_single_data()
+        finally:
+            loader.dispose()
+    except yaml.YAMLError:
+        data = None
+    name = data.get("name") if isinstance(data, dict) else None
+    if isinstance(name, str) and re.fullmatch(r"[A-Za-z0-9_.-]+", name):
+        return name
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", path.stem) or "game"
+
+
+def _stem(name: str, index: int, values: dict[str, Number], rb: int | None, rr: int | None) -> str:
+    parts = [f"{k}={format_value(v)}" for k, v in values.items()]
+    if rb is not None or rr is not None:
+        b = "" if rb is None else str(rb)
+        r = "" if rr is None else str(rr)
+        parts.append(f"r{b}" if rb == rr else f"r{b}-{r}")
+    stem = "_".join(parts) or name
+    if len(stem) > MAX_STEM or stem.startswith("."):
+        stem = f"v{index:06d}-{hashlib.sha256(stem.encode()).hexdigest()[:12]}"
+    return stem
+
+
+def plan_sweep(
+    game_path: Path,
+    sets: Sequence[str] = (),
+    resolution: str | None = None,
+    blue_resolution: str | None = None,
+    red_resolution: str | None = None,
+    zip_axes: bool = False,
+    output: Path | None = None,
+    yes: bool = False,
+) -> SweepPlan:
+    """Parse the options and build every variant's text (nothing is solved or written)."""
+    game_path = Path(game_path)
+    try:
+        text = game_path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise UserError(f"{game_path}: no such file") from None
+    except IsADirectoryError:
+        raise UserError(f"{game_path}: is a directory, not a game file") from None
+    except OSError as e:
+        raise UserError(f"{game_path}: cannot read: {e.strerror}") from None
+    except UnicodeDecodeError as e:
+        raise UserError(f"{game_path}: not UTF-8 text (byte {e.start})") from None
+    if resolution is not None and (blue_resolution is not None or red_resolution is not None):
+        raise UserError("--resolution: give either --resolution or --blue-/--red-resolution")
+    pairs = parse_sets(sets)
+    root = _compose(text, str(game_path))
+    places = [locate(root, key, str(game_path)) for key, _ in pairs]
+    axes = [Axis(k, f"--set {k}", tuple(v)) for k, v in pairs]
+    for name, opt, spec in (
+        ("resolution", "--resolution", resolution),
+        ("blue_resolution", "--blue-resolution", blue_resolution),
+        ("red_resolution", "--red-resolution", red_resolution),
+    ):
+        res = parse_resolutions(spec, opt)
+        if res is not None:
+            axes.append(Axis(name, opt, tuple(res)))
+    sizes = [len(a.values) for a in axes]
+    if zip_axes and len(set(sizes)) > 1:
+        lengths = ", ".join(f"{a.option}: {len(a.values)}" for a in axes)
+        raise UserError(f"--zip: every list needs the same length ({lengths})")
+    count = (sizes[0] if sizes else 1) if zip_axes else math.prod(sizes)
+    if count > HARD_MAX_VARIANTS:
+        raise UserError(
+            f"--set: {count:,} variants; at most {HARD_MAX_VARIANTS:,} (even with --yes)"
+        )
+    if count > MAX_VARIANTS and not yes:
+        opts = "/".join(dict.fromkeys(a.option.split(" ")[0] for a in axes))
+        raise UserError(
+            f"{opts}: {count:,} variants (more than {MAX_VARIANTS:,}); pass --yes to run them all"
+        )
+    name = _game_name(text, game_path)
+    out_dir = Path(output) if output is not None else Path("results") / f"sweep-{name}"
+    combos: Iterable[tuple[Number, ...]] = (
+        zip(*(a.values for a in axes), strict=True)
+        if zip_axes
+        else itertools.product(*(a.values for a in axes))
+    )
+    n_set = len(pairs)
+    variants: list[Variant] = []
+    for index, combo in enumerate(combos):
+        values = dict(zip((k for k, _ in pairs), combo[:n_set], strict=True))
+        chosen: dict[str, int | None] = dict.fromkeys(
+            ("resolution", "blue_resolution", "red_resolution")
+        )
+        for a, v in zip(axes[n_set:], combo[n_set:], strict=True):
+            chosen[a.name] = int(v)
+        r, b, rd = chosen["resolution"], chosen["blue_resolution"], chosen["red_resolution"]
+        rb, rr = (r, r) if r is not None else (b, rd)
+        vtext = substitute(text, places, list(combo[:n_set]))
+        stem = _stem(name, index, values, rb, rr)
+        game_file, result = out_dir / f"{stem}.yaml", out_dir / f"{stem}.h5"
+        variants.append(Variant(index, values, r, b, rd, vtext, game_file, result))
+    return SweepPlan(game_path, name, axes, [k for k, _ in pairs], variants, out_dir)
