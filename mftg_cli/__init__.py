@@ -33,6 +33,7 @@ if TYPE_CHECKING:
         one_step,
         read_solution,
         solve,
+        sweep,
         trajectory,
         write_solution,
     )
@@ -50,6 +51,7 @@ _WHERE = {
     "load_game": ".api",
     "compile_game": ".api",
     "solve": ".api",
+    "sweep": ".api",
     "write_solution": ".api",
     "read_solution": ".api",
     "one_step": ".api",
@@ -91,6 +93,7 @@ __all__ = [
     "one_step",
     "read_solution",
     "solve",
+    "sweep",
     "trajectory",
     "write_solution",
 ]

@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     from .finite.strategies import Strategy
     from .finite.value import FiniteValue
     from .game.compiled import CompiledGame
+    from .runtime.sweep import SweepReport
 
 __all__ = [
     "compile_game",
@@ -40,6 +41,7 @@ __all__ = [
     "one_step",
     "read_solution",
     "solve",
+    "sweep",
     "trajectory",
     "write_solution",
 ]
@@ -279,6 +281,54 @@ def gap_study(
         game, sol, [int(x) for x in ns], episodes, seed, side, exact_up_to, m, v,
         progress=progress, max_memory=max_memory,
     )  # fmt: skip
+
+
+def sweep(
+    game_path: str | Path,
+    values: Mapping[str, Sequence[float] | str] | None = None,
+    *,
+    resolution: Sequence[int] | None = None,
+    blue_resolution: Sequence[int] | None = None,
+    red_resolution: Sequence[int] | None = None,
+    zip_axes: bool = False,
+    output: str | Path | None = None,
+    jobs: int = 1,
+    scheduler: str | None = None,
+    force: bool = False,
+    max_memory: int | None = None,
+) -> SweepReport:
+    """What ``mftg sweep`` runs: solve variants of one game file and gather their values.
+
+    ``values`` maps a key (``rho``, ``horizon``, ``define.NAME``, ``blue.initial.x1``, any number
+    of the file by its dotted path) to a list of numbers or a ``"START:STOP:COUNT"`` range;
+    ``resolution`` (both teams) or ``blue_resolution``/``red_resolution`` are lists. The keys make
+    the Cartesian product (``zip_axes=True`` pairs them). Each variant is written as its own game
+    and results file under ``output`` (default ``results/sweep-<name>/``), ``sweep.csv`` and
+    ``sweep.json`` beside them; variants already solved are skipped unless ``force``. ``jobs``
+    local processes, or tasks on the dask scheduler at ``scheduler``. Returns a
+    :class:`~mftg_cli.runtime.sweep.SweepReport` whose ``rows`` are the CLI's JSON rows
+    (``values``, ``resolution``, ``lower_value``, ``upper_value``, ``status``, ...).
+    """
+    from .runtime import cluster
+    from .runtime.sweep import plan_sweep, run_sweep
+
+    def spec(v: Sequence[float] | str) -> str:
+        return v if isinstance(v, str) else ",".join(str(x) for x in v)
+
+    def res(v: Sequence[int] | None) -> str | None:
+        return None if v is None else ",".join(str(int(x)) for x in v)
+
+    sets = [f"{k}={spec(v)}" for k, v in (values or {}).items()]
+    plan = plan_sweep(
+        Path(game_path), sets, res(resolution), res(blue_resolution), res(red_resolution),
+        zip_axes, None if output is None else Path(output), yes=True,
+    )  # fmt: skip
+    client = cluster.connect(scheduler) if scheduler is not None else None
+    try:
+        return run_sweep(plan, jobs, client, force, max_memory)
+    finally:
+        if client is not None:
+            client.close()
 
 
 # --------------------------------------------------------------------------- helpers

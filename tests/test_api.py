@@ -87,3 +87,18 @@ def test_api_refuses_bad_arguments_with_user_errors() -> None:
         mftg.evaluate(game, sol, n=10, n1=3)
     with pytest.raises(mftg.UserError, match="--resolution"):
         mftg.solve(game, resolution=0)
+
+
+def test_api_sweep_equals_the_solves_it_gathers(tmp_path: Path) -> None:
+    # issue 14 through the API: two values of rho, each row's values are the one-step values of
+    # a plain solve of the substituted game (Example 1 at R = 20)
+    rep = mftg.sweep(ROOT / "games" / "example1.yaml", {"rho": [0.4, 0.6]}, resolution=[20],
+                     output=tmp_path / "sw")  # fmt: skip
+    assert [r["status"] for r in rep.rows] == ["ok", "ok"]
+    for row in rep.rows:
+        sol, game = mftg.read_solution(str(row["output"]))
+        assert game.rho == row["values"]["rho"]  # type: ignore[index]
+        assert game.blue.initial is not None and game.red.initial is not None
+        low = mftg.one_step(game, sol, t=0, mu=game.blue.initial, nu=game.red.initial)
+        assert low.value == row["lower_value"]
+    assert (tmp_path / "sw" / "sweep.csv").exists()
