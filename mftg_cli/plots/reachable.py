@@ -1,0 +1,276 @@
+"""Reachable sets at a mean-field pair (``mftg plot RESULT.h5 reachable``); paper: Example 1's
+figure, subplots (b)-(d), and "Reachable Sets", "Equivalent Form of Value Functions".
+
+At ``(t, mu, nu)`` each team's reachable set (:func:`mftg_cli.coordinator.reachable.reachable_sets`,
+exactly as the solver forms it) is drawn on its simplex: a segment for two states, a polygon on
+the triangle for three, with its grid candidates (grid points within 1e-9) and its vertices,
+the current mean field, the max-min target with Red's reply and the min-max target with Blue's
+reply (``one_step`` at the exact pair, kinds ``"lower"`` and ``"upper"``).
+
+For two two-state teams a second panel shows ``J_{t+1}`` over the product of the candidates
+(the box ``R_mu x R_nu``), with the marginal functions
+
+    m(mu') = min_{nu' in C_nu} lower_{t+1}(mu', nu')     (maximized by the max-min target)
+    M(nu') = max_{mu' in C_mu} upper_{t+1}(mu', nu')     (minimized by the min-max target)
+
+so that ``max m = lower_t(mu, nu) - r_t`` and ``min M = upper_t(mu, nu) - r_t``. Off-grid
+candidates (the vertices) are valued by the solver's interpolation (linear for two states).
+Shapes: ``C_mu``/``C_nu`` candidates per team, ``V`` vertices, ``S`` states.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..coordinator.reachable import candidate_mask, reachable_sets
+from ..coordinator.simplex import kuhn_weights
+from ..coordinator.solution import Solution
+from ..coordinator.solver import one_step
+from ..errors import UserError
+from ..game.compiled import CompiledGame, Team
+from .common import (
+    BLUE,
+    CMAP,
+    GREEN,
+    GREY,
+    ORANGE,
+    RED,
+    Figure,
+    FloatArray,
+    Mark,
+    Panel,
+    draw_triangle,
+    fmt_mf,
+    pyplot,
+    save,
+    simplex_xy,
+    state_tex,
+)
+
+
+def interpolation_matrix(points: FloatArray, grid_size: int, resolution: int) -> FloatArray:
+    """``W: (C, G)`` with ``W @ f_grid`` the solver's interpolation of ``f`` at ``points: (C, S)``."""
+    idx, w = kuhn_weights(points, resolution)
+    W = np.zeros((points.shape[0], grid_size))
+    np.add.at(W, (np.arange(points.shape[0])[:, None], idx), w)
+    return W
+
+
+def team_set(
+    game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, sol: Solution
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(vertices (V, S), grid candidates (K, S), candidates (C, S))`` of ``team``'s reachable
+    set at ``(t, mu, nu)``; candidates = grid candidates in grid order, then the vertices (the
+    solver's order, README "Tie rule")."""
+    P = game.kernel(team, t, mu[None], nu[None], check=True)
+    own = mu if team is game.blue else nu
+    R = sol.resolution_blue if team is game.blue else sol.resolution_red
+    grid = sol.grid_blue if team is game.blue else sol.grid_red
+    sets = reachable_sets(P, own[None], team.available, R)
+    verts = sets.vertices[0, : int(sets.n_vertices[0])]
+    on_grid = grid[candidate_mask(sets, 0, grid.shape[0])]
+    return verts, on_grid, np.vstack([on_grid, verts])
+
+
+def reachable_data(
+    game: CompiledGame, sol: Solution, t: int, mu: FloatArray, nu: FloatArray
+) -> Figure:
+    """What :func:`draw_reachable` draws at ``(t, mu, nu)``, ``t in 0..T-1`` (module docstring)."""
+    T = game.horizon
+    if not 0 <= t < T:
+        raise UserError(f"--t: reachable sets are drawn at t in 0..{T - 1}, not {t}")
+    for team in (game.blue, game.red):
+        if team.n_states not in (2, 3):
+            raise UserError(
+                f"reachable: {team.name} has {team.n_states} states; reachable sets are drawn "
+                "for teams of 2 or 3 states (a segment or a polygon); 'trajectory' draws any game"
+            )
+    mu = np.asarray(mu, dtype=np.float64)
+    nu = np.asarray(nu, dtype=np.float64)
+    lo = one_step(game, sol, t, mu, nu, "lower")
+    up = one_step(game, sol, t, mu, nu, "upper")
+    r = float(game.reward(t, mu[None], nu[None])[0])
+    panels: list[Panel] = []
+    sets = {}
+    for side, team in (("blue", game.blue), ("red", game.red)):
+        verts, on_grid, cands = team_set(game, team, t, mu, nu, sol)
+        sets[side] = cands
+        own = mu if side == "blue" else nu
+        if side == "blue":
+            marks = [
+                Mark("current", mu.tolist(), None, None, t),
+                Mark("max-min target", lo.blue_target.tolist(), None, lo.value, t + 1),
+                Mark("Blue's reply (min-max)", up.blue_target.tolist(), None, up.value, t + 1),
+            ]
+        else:
+            marks = [
+                Mark("current", None, nu.tolist(), None, t),
+                Mark("Red's reply (max-min)", None, lo.red_target.tolist(), lo.value, t + 1),
+                Mark("min-max target", None, up.red_target.tolist(), up.value, t + 1),
+            ]
+        sym = r"\mathcal{R}_{\mu}" if side == "blue" else r"\mathcal{R}_{\nu}"
+        title = f"{side.capitalize()}'s reachable set ${sym}$ from {fmt_mf(own)}"
+        arrays = {"vertices": verts, "grid_candidates": on_grid, "current": own}
+        panels.append(Panel(title, f"set_{side}", arrays, marks, t))
+    if game.blue.n_states == 2 and game.red.n_states == 2:
+        cm, cn = sets["blue"], sets["red"]
+        om, on = np.argsort(cm[:, 0], kind="stable"), np.argsort(cn[:, 0], kind="stable")
+        cm, cn = cm[om], cn[on]
+        Wm = interpolation_matrix(cm, sol.grid_blue.shape[0], sol.resolution_blue)
+        Wn = interpolation_matrix(cn, sol.grid_red.shape[0], sol.resolution_red)
+        z_lo = Wm @ sol.lower[t + 1] @ Wn.T  # (C_mu, C_nu)
+        z_up = Wm @ sol.upper[t + 1] @ Wn.T
+        arrays = {
+            "x": cm[:, 0],
+            "y": cn[:, 0],
+            "z": z_lo,
+            "z_upper": z_up,
+            "maxmin_marginal": z_lo.min(axis=1),  # m(mu'), (C_mu,)
+            "minmax_marginal": z_up.max(axis=0),  # M(nu'), (C_nu,)
+        }
+        marks = [
+            Mark("max-min", lo.blue_target.tolist(), lo.red_target.tolist(), lo.value - r, t + 1),
+            Mark("min-max", up.blue_target.tolist(), up.red_target.tolist(), up.value - r, t + 1),
+        ]
+        same = bool(np.max(np.abs(sol.upper[t + 1] - sol.lower[t + 1])) <= 1e-9)
+        what = f"$J_{{{t + 1}}}$" if same else rf"$\underline{{J}}_{{{t + 1}}}$ (lower)"
+        title = f"{what} over " + r"$\mathcal{R}_\mu \times \mathcal{R}_\nu$"
+        panels.append(Panel(title, "box", arrays, marks, t + 1))
+    fig = Figure(
+        "reachable",
+        f"{game.name}, t = {t}: lower value {lo.value:.4f}, upper value {up.value:.4f} at "
+        f"$(\\mu_{t}, \\nu_{t})$",
+        panels,
+    )
+    fig.notes.append(f"reward:{r!r}")
+    return fig
+
+
+# ----------------------------------------------------------------------------- drawing
+#: marker, colour, size, z-order: green stars over orange diamonds, so coinciding targets show both
+_MARK_STYLE = {
+    "current": ("X", "black", 9, 5),
+    "max-min target": ("*", GREEN, 14, 7),
+    "Red's reply (max-min)": ("*", GREEN, 14, 7),
+    "Blue's reply (min-max)": ("D", ORANGE, 11, 6),
+    "min-max target": ("D", ORANGE, 11, 6),
+}
+
+
+def draw_reachable(fig_data: Figure, path: Any, game: CompiledGame) -> Figure:
+    """Draw ``fig_data`` (from :func:`reachable_data`) to ``path``; returns it with ``file``."""
+    plt = pyplot()
+    box = [p for p in fig_data.panels if p.kind == "box"]
+    two = game.blue.n_states == 2
+    three_r = game.red.n_states == 3
+    if box:
+        fig = plt.figure(figsize=(12.0, 5.6), layout="constrained")
+        outer = fig.add_gridspec(1, 2, width_ratios=(1.0, 1.25))
+        left = outer[0].subgridspec(2, 1)
+        set_axes = [fig.add_subplot(left[0]), fig.add_subplot(left[1])]
+        right = outer[1].subgridspec(2, 3, width_ratios=(4, 1.2, 0.2), height_ratios=(1.2, 4))
+        ax_box = fig.add_subplot(right[1, 0])
+        ax_top = fig.add_subplot(right[0, 0], sharex=ax_box)
+        ax_right = fig.add_subplot(right[1, 1], sharey=ax_box)
+        ax_cb = fig.add_subplot(right[1, 2])
+    else:
+        fig, axs = plt.subplots(1, 2, figsize=(10.5, 5.0), layout="constrained")
+        set_axes = list(axs)
+    for ax, p in zip(set_axes, fig_data.panels[:2], strict=True):
+        team = game.blue if p.kind == "set_blue" else game.red
+        if team.n_states == 2:
+            _draw_segment(ax, p, team, p.kind == "set_blue")
+        else:
+            _draw_polygon(ax, p, team, p.kind == "set_blue")
+    del two, three_r
+    if box:
+        _draw_box(fig, box[0], ax_box, ax_top, ax_right, ax_cb, game)
+    fig.suptitle(fig_data.title, fontsize=11)
+    fig_data.file = save(fig, path)
+    return fig_data
+
+
+def _own(m: Mark, blue: bool) -> list[float]:
+    p = m.mu if blue else m.nu
+    assert p is not None
+    return p
+
+
+def _draw_segment(ax: Any, p: Panel, team: Team, blue: bool) -> None:
+    colour = BLUE if blue else RED
+    v = p.arrays["vertices"][:, 0]
+    g = p.arrays["grid_candidates"][:, 0]
+    ax.plot([0, 1], [0, 0], color=GREY, lw=1.0)
+    ax.plot([v.min(), v.max()], [0, 0], color=colour, lw=6, alpha=0.35, solid_capstyle="butt",
+            label="reachable set")  # fmt: skip
+    ax.plot(g, np.zeros_like(g), "|", color=colour, ms=10, mew=0.6,
+            label=f"grid candidates ({g.size})")  # fmt: skip
+    ax.plot(v, np.zeros_like(v), "s", mfc="white", mec="black", ms=7, label="vertices")
+    for k, m in enumerate(p.marks):
+        marker, c, ms, z = _MARK_STYLE[m.label]
+        x = _own(m, blue)[0]
+        ax.plot([x], [0], marker, color=c, mec="black", ms=ms, zorder=z, label=m.label,
+                clip_on=False)  # fmt: skip
+        dy = (0.55, -0.55, 0.9)[k % 3]
+        text = f"{x:.4f}"
+        ax.annotate(text, (x, 0), xytext=(x, dy), fontsize=8, ha="center",
+                    va="bottom" if dy > 0 else "top",
+                    arrowprops={"arrowstyle": "-", "color": c, "lw": 0.8})  # fmt: skip
+    sym = r"\mu" if blue else r"\nu"
+    ax.set_xlabel(rf"${sym}_{{t+1}}({state_tex(team.states[0])})$ (from ${sym}_t$)")
+    ax.set_xlim(-0.02, 1.02)
+    ax.set_ylim(-1.4, 1.6)
+    ax.set_yticks([])
+    for s in ("left", "right", "top"):
+        ax.spines[s].set_visible(False)
+    ax.set_title(p.title, fontsize=10)
+    ax.legend(fontsize=7, loc="upper left", ncol=3, frameon=False)
+
+
+def _draw_polygon(ax: Any, p: Panel, team: Team, blue: bool) -> None:
+    colour = BLUE if blue else RED
+    draw_triangle(ax, team.states)
+    v = simplex_xy(p.arrays["vertices"])
+    g = simplex_xy(p.arrays["grid_candidates"])
+    ax.fill(v[:, 0], v[:, 1], color=colour, alpha=0.25, label="reachable set")
+    ax.plot(*np.vstack([v, v[:1]]).T, color=colour, lw=1.0)
+    ax.plot(g[:, 0], g[:, 1], ".", color=colour, ms=3, label=f"grid candidates ({len(g)})")
+    ax.plot(v[:, 0], v[:, 1], "s", mfc="white", mec="black", ms=6, label="vertices")
+    for m in p.marks:
+        marker, c, ms, z = _MARK_STYLE[m.label]
+        xy = simplex_xy(np.asarray(_own(m, blue)))
+        ax.plot([xy[0]], [xy[1]], marker, color=c, mec="black", ms=ms, zorder=z, label=m.label)
+    ax.set_title(p.title, fontsize=10)
+    ax.legend(fontsize=7, loc="upper right", frameon=False)
+
+
+def _draw_box(fig: Any, p: Panel, ax: Any, ax_top: Any, ax_right: Any, ax_cb: Any,
+              game: CompiledGame) -> None:  # fmt: skip
+    x, y, z = p.arrays["x"], p.arrays["y"], p.arrays["z"]
+    im = ax.pcolormesh(x, y, z.T, shading="nearest", cmap=CMAP)
+    if np.ptp(z) > 1e-12:
+        ax.contour(x, y, z.T, levels=8, colors="white", linewidths=0.6, alpha=0.8,
+                   negative_linestyles="solid")  # fmt: skip
+    fig.colorbar(im, cax=ax_cb, label=p.title.split(" over ")[0])
+    mm, mx = p.marks
+    for m, colour, marker in ((mm, GREEN, "o"), (mx, ORANGE, "o")):
+        assert m.mu is not None and m.nu is not None
+        ax.plot([m.mu[0]], [m.nu[0]], marker, ms=9, mfc=colour, mec="black", zorder=5,
+                clip_on=False, label=f"{m.label} ({m.mu[0]:.4f}, {m.nu[0]:.4f}): {m.value:.4f}")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, -0.13), ncol=1, frameon=False)
+    xs, ys = state_tex(game.blue.states[0]), state_tex(game.red.states[0])
+    t1 = p.t
+    ax.set_xlabel(rf"$\mu_{{{t1}}}({xs})$")
+    ax.set_ylabel(rf"$\nu_{{{t1}}}({ys})$")
+    ax_top.plot(x, p.arrays["maxmin_marginal"], color=GREEN, lw=1.5)
+    ax_top.plot([mm.mu[0]], [mm.value], "o", mfc=GREEN, mec="black", ms=7)  # type: ignore[index]
+    ax_top.set_ylabel(r"$\min_{\nu'} J$", fontsize=9)
+    ax_top.tick_params(labelbottom=False, labelsize=7)
+    ax_top.grid(alpha=0.3)
+    ax_right.plot(p.arrays["minmax_marginal"], y, color=ORANGE, lw=1.5)
+    ax_right.plot([mx.value], [mx.nu[0]], "o", mfc=ORANGE, mec="black", ms=7)  # type: ignore[index]
+    ax_right.set_xlabel(r"$\max_{\mu'} J$", fontsize=9)
+    ax_right.tick_params(labelleft=False, labelsize=7)
+    ax_right.grid(alpha=0.3)

@@ -1,0 +1,122 @@
+"""The max-min and min-max trajectories (``mftg plot RESULT.h5 trajectory``); paper: Example 1's
+figure "Max-min and min-max trajectory of the coordinator game".
+
+From ``(mu0, nu0)`` the trajectories of :func:`mftg_cli.coordinator.solver.trajectory` (those
+``mftg solve`` prints): at each ``t < T`` the one-step max-min (``kind="lower"``: Blue's max-min
+target, Red's reply) or min-max (``"upper"``: Red's min-max target, Blue's reply) moves the pair,
+and ``value`` is the lower (upper) value ``J_t`` there (``r_T`` at ``T``). Arrays per trajectory:
+``mu: (T+1, X)``, ``nu: (T+1, Y)``, ``value: (T+1,)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..coordinator.solution import Solution
+from ..coordinator.solver import trajectory
+from ..game.compiled import CompiledGame
+from .common import (
+    GREEN,
+    ORANGE,
+    STATE_COLOURS,
+    Figure,
+    FloatArray,
+    Mark,
+    Panel,
+    fmt_mf,
+    pyplot,
+    save,
+    state_tex,
+)
+
+KINDS = (("maxmin", "lower"), ("minmax", "upper"))
+
+
+def trajectory_data(game: CompiledGame, sol: Solution, mu0: FloatArray, nu0: FloatArray) -> Figure:
+    """What :func:`draw_trajectory` draws: panels ``blue``, ``red`` (arrays ``t`` and, per
+    trajectory, ``maxmin``/``minmax: (T+1, S)``) and ``value`` (``(T+1,)`` each), and a mark per
+    step of each trajectory."""
+    mu0 = np.asarray(mu0, dtype=np.float64)
+    nu0 = np.asarray(nu0, dtype=np.float64)
+    ts = np.arange(game.horizon + 1, dtype=np.float64)
+    paths = {name: trajectory(game, sol, mu0, nu0, kind) for name, kind in KINDS}
+    arr: dict[str, dict[str, FloatArray]] = {}
+    for name, steps in paths.items():
+        arr[name] = {
+            "mu": np.array([s["mu"] for s in steps], dtype=np.float64),
+            "nu": np.array([s["nu"] for s in steps], dtype=np.float64),
+            "value": np.array([s["value"] for s in steps], dtype=np.float64),
+        }
+    marks = [
+        Mark(name, arr[name]["mu"][k].tolist(), arr[name]["nu"][k].tolist(),
+             float(arr[name]["value"][k]), k)  # fmt: skip
+        for name in arr
+        for k in range(len(ts))
+    ]
+    panels = [
+        Panel("Blue's mean field $\\mu_t$", "blue",
+              {"t": ts, "maxmin": arr["maxmin"]["mu"], "minmax": arr["minmax"]["mu"]}),
+        Panel("Red's mean field $\\nu_t$", "red",
+              {"t": ts, "maxmin": arr["maxmin"]["nu"], "minmax": arr["minmax"]["nu"]}),
+        Panel("value along the trajectories", "value",
+              {"t": ts, "maxmin": arr["maxmin"]["value"], "minmax": arr["minmax"]["value"]},
+              marks),
+    ]  # fmt: skip
+    title = (
+        f"{game.name}: max-min and min-max trajectories from $\\mu_0 = {fmt_mf(mu0)}$, "
+        f"$\\nu_0 = {fmt_mf(nu0)}$"
+    )
+    return Figure("trajectory", title, panels)
+
+
+def draw_trajectory(fig_data: Figure, path: Any, game: CompiledGame) -> Figure:
+    """Draw ``fig_data`` (from :func:`trajectory_data`) to ``path``; returns it with ``file``."""
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(13.0, 4.3), layout="constrained")
+    for ax, p in zip(axes, fig_data.panels, strict=True):
+        t = p.arrays["t"]
+        if p.kind in ("blue", "red"):
+            team = game.blue if p.kind == "blue" else game.red
+            sym = r"\mu_t" if p.kind == "blue" else r"\nu_t"
+            for s, state in enumerate(team.states):
+                c = STATE_COLOURS[s % len(STATE_COLOURS)]
+                lab = rf"${sym}({state_tex(state)})$"
+                ax.plot(t, p.arrays["maxmin"][:, s], "o-", color=c, lw=1.6, label=f"{lab} max-min")
+                ax.plot(t, p.arrays["minmax"][:, s], "s--", color=c, lw=1.2, mfc="white",
+                        label=f"{lab} min-max")  # fmt: skip
+            if team.n_states == 2:  # the paper quotes state 1's moves: label them
+                _label_pair(ax, t, p.arrays["maxmin"][:, 0], p.arrays["minmax"][:, 0],
+                            (STATE_COLOURS[0], STATE_COLOURS[0]), first=1)  # fmt: skip
+            ax.set_ylabel("mean field")
+            ax.set_ylim(-0.05, 1.05)
+        else:
+            ax.plot(t, p.arrays["maxmin"], "o-", color=GREEN, lw=1.6, label="max-min (lower)")
+            ax.plot(t, p.arrays["minmax"], "s--", color=ORANGE, lw=1.2, mfc="white",
+                    label="min-max (upper)")  # fmt: skip
+            _label_pair(ax, t, p.arrays["maxmin"], p.arrays["minmax"], (GREEN, ORANGE), first=0)
+            ax.set_ylabel("$J$")
+            ax.margins(y=0.15)
+        ax.set_xlabel("$t$")
+        ax.set_xticks(t)
+        ax.set_xlim(t[0] - 0.15, t[-1] + 0.45)
+        ax.grid(alpha=0.3)
+        ax.set_title(p.title, fontsize=10)
+        ax.legend(fontsize=7, loc="best")
+    fig.suptitle(fig_data.title, fontsize=11)
+    fig_data.file = save(fig, path)
+    return fig_data
+
+
+def _label_pair(ax: Any, t: FloatArray, a: FloatArray, b: FloatArray, colours: tuple[str, str],
+                first: int) -> None:  # fmt: skip
+    """Label both curves' points from ``t[first]``: the higher of each pair above its point,
+    the lower below, so the two labels never sit on each other."""
+    for k in range(first, len(t)):
+        same = abs(a[k] - b[k]) < 5e-5  # one label for coinciding points
+        pairs = [(a[k], b[k], colours[0])] + ([] if same else [(b[k], a[k], colours[1])])
+        for v, other, c in pairs:
+            up = v >= other
+            ax.annotate(f"{v:.4f}", (t[k], v), xytext=(5, 6 if up else -6), fontsize=7,
+                        va="bottom" if up else "top", textcoords="offset points", color=c)
