@@ -12,11 +12,11 @@ from __future__ import annotations
 import typer
 
 from ..runtime import interrupts
-from . import evaluate, gap, inspect, solve, validate
+from . import evaluate, gap, inspect, plot, solve, validate
 from .app import app
 
 __all__ = ["app", "main"]
-_COMMANDS = (validate, solve, evaluate, gap, inspect)  # registered on import
+_COMMANDS = (validate, solve, evaluate, gap, inspect, plot)  # registered on import
 
 
 def main() -> None:

@@ -297,8 +297,11 @@ def draw_values(fig_data: Figure, path: Any, game: CompiledGame, surface: bool =
     ncols = 2 if n == 4 else min(3, n)
     nrows = math.ceil(n / ncols)
     sub: dict[str, Any] = {"projection": "3d"} if surface and layout != "line" else {}
-    fig, axes = plt.subplots(nrows, ncols, figsize=(4.3 * ncols, 3.7 * nrows + 0.5),
-                             squeeze=False, subplot_kw=sub, layout="constrained")  # fmt: skip
+    # a fixed layout: matplotlib's constrained layout would double the drawing time
+    w, h = 4.4 * ncols, 3.6 * nrows + 0.6
+    fig, axes = plt.subplots(nrows, ncols, figsize=(w, h), squeeze=False, subplot_kw=sub)
+    fig.subplots_adjust(left=0.8 / w, right=1 - 0.75 / w, bottom=0.55 / h, top=1 - 0.75 / h,
+                        wspace=0.45, hspace=0.5)  # fmt: skip
     flat = list(axes.ravel())
     for ax in flat[n:]:
         ax.set_visible(False)
@@ -310,7 +313,6 @@ def draw_values(fig_data: Figure, path: Any, game: CompiledGame, surface: bool =
             lo, hi = scale.get(p.t, (math.inf, -math.inf))
             scale[p.t] = (min(lo, float(z.min())), max(hi, float(z.max())))
     scale = {k: (a, b) if b - a > 1e-12 else (a - 0.5, b + 0.5) for k, (a, b) in scale.items()}
-    groups: dict[int | None, tuple[Any, list[Any]]] = {}
     bs, rs = game.blue.states[0], game.red.states[0]
     for ax, p in zip(flat, panels, strict=False):
         t = "t" if p.t is None else str(p.t)
@@ -326,12 +328,9 @@ def draw_values(fig_data: Figure, path: Any, game: CompiledGame, surface: bool =
         else:
             im = _draw_tri(ax, p, vmin, vmax, game, fig_data)
         ax.set_title(p.title, fontsize=10)
-        if p.kind == "difference":
-            fig.colorbar(im, ax=ax, shrink=0.85, label=r"$\overline{J} - \underline{J}$")
-        else:
-            groups.setdefault(p.t, (im, []))[1].append(ax)
-    for tt, (im, group) in groups.items():
-        fig.colorbar(im, ax=group, shrink=0.85, label=f"$J_{tt}$")
+        # every panel its own colour bar; lower and upper at the same t share the scale
+        label = r"$\overline{J} - \underline{J}$" if p.kind == "difference" else f"$J_{t}$"
+        fig.colorbar(im, ax=ax, fraction=0.05, pad=0.04, label=label)
     fig.suptitle(fig_data.title, fontsize=11)
     fig_data.file = save(fig, path)
     return fig_data
@@ -367,8 +366,10 @@ def _draw_heat(ax: Any, p: Panel, vmin: float, vmax: float, surface: bool, t: st
                    vmin=lo, vmax=hi, aspect="auto", interpolation="nearest")  # fmt: skip
     if hi - lo > 1e-12:
         levels = np.linspace(lo, hi, 9)[1:-1]
-        ax.contour(x, y, z.T, levels=levels, colors="white", linewidths=0.6, alpha=0.8,
-                   negative_linestyles="solid")
+        # contours of a thinned table (at most ~170 points a side): the same lines at this size
+        sx, sy = max(1, len(x) // 170), max(1, len(y) // 170)
+        ax.contour(x[::sx], y[::sy], z[::sx, ::sy].T, levels=levels, colors="white",
+                   linewidths=0.6, alpha=0.8, negative_linestyles="solid")  # fmt: skip
     for m in p.marks:
         assert m.mu is not None and m.nu is not None and m.value is not None
         colour = {"lower": GREEN, "upper": ORANGE}.get(m.label, "white")
