@@ -55,7 +55,11 @@ def gap(
     ] = None,
     plot: Annotated[
         Path | None,
-        typer.Option("--plot", help="Write a PNG: |gap| against N, log-log, N^-1/2 reference."),
+        typer.Option(
+            "--plot",
+            help="Write a figure (.png, .svg, .pdf): |gap| against N, log-log, N^-1/2 "
+            "reference; hollow markers: gap < 0.",
+        ),
     ] = None,
 ) -> None:
     """Suboptimality of the coordinator strategies in finite populations, against N.
@@ -67,6 +71,7 @@ def gap(
     import json
 
     from ..finite import gap as gapmod
+    from ..plots.common import format_of
     from ..plots.gap import write_plot
     from ..runtime.outputs import check_writable, write_csv
     from ..runtime.results_file import read_solution
@@ -81,6 +86,7 @@ def gap(
     if csv_path is not None:
         check_writable(csv_path, "--csv")
     if plot is not None:
+        format_of(plot, "--plot")
         check_writable(plot, "--plot")
     for opt, path in (("--csv", csv_path), ("--plot", plot)):
         if path is not None and path.exists() and result.exists() and path.samefile(result):

@@ -96,9 +96,14 @@ def plot(
     check_writable(output, "--output")
     if output.exists() and result.exists() and output.samefile(result):
         fail(f"--output: {output} is the results file itself (it would be overwritten)")
-    only = {"--slice": (slice_, ("values",)), "--surface": (surface or None, ("values",)),
-            "--t": (t, ("values", "reachable")), "--mu": (mu, ("values", "reachable", "trajectory")),
-            "--nu": (nu, ("values", "reachable", "trajectory"))}  # fmt: skip
+    pair_whats = ("values", "reachable", "trajectory")
+    only = {
+        "--slice": (slice_, ("values",)),
+        "--surface": (surface or None, ("values",)),
+        "--t": (t, ("values", "reachable")),
+        "--mu": (mu, pair_whats),
+        "--nu": (nu, pair_whats),
+    }
     for opt, (val, whats) in only.items():
         if val is not None and what not in whats:
             fail(f"{opt}: not used by {what} (only by {', '.join(whats)})")
@@ -127,7 +132,7 @@ def plot(
         ts = None if t is None else _parse_ts(t, game.horizon, what)
         sl = None if slice_ is None else pv.parse_slice(slice_, game)
         fix = ("blue", mu_p) if mu_p is not None else ("red", nu_p) if nu_p is not None else None
-        data = pv.values_data(game, sol, ts, sl, fix)  # type: ignore[arg-type]
+        data = pv.values_data(game, sol, ts, sl, fix)
         fig = pv.draw_values(data, output, game, surface=surface)
     elif what == "reachable":
         from ..plots import reachable as pr

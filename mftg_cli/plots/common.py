@@ -122,6 +122,8 @@ class Figure:
     panels: list[Panel]
     file: Path | None = None
     notes: list[str] = field(default_factory=list)
+    #: the legend entries drawn (filled by the drawing function)
+    legend: list[str] = field(default_factory=list)
 
     def panel(self, kind: str, t: int | None = None) -> Panel:
         """The first panel of ``kind`` (at ``t`` when given)."""
@@ -137,6 +139,7 @@ class Figure:
             "title": self.title,
             "panels": [p.to_json() for p in self.panels],
             "notes": self.notes,
+            "legend": self.legend,
         }
 
 
@@ -148,8 +151,8 @@ def fmt_mf(p: FloatArray | list[float] | None) -> str:
 
 
 def simplex_xy(p: FloatArray) -> FloatArray:
-    """Points of the 3-state simplex ``p: (..., 3)`` in the plane of an equilateral triangle
-    with corners state 1 ``(0, 0)``, state 2 ``(1, 0)``, state 3 ``(1/2, sqrt(3)/2)``: ``(..., 2)``."""
+    """Points of the 3-state simplex ``p: (..., 3)`` in the plane, ``(..., 2)``: an equilateral
+    triangle with corners state 1 ``(0, 0)``, state 2 ``(1, 0)``, state 3 ``(1/2, sqrt(3)/2)``."""
     p = np.asarray(p, dtype=np.float64)
     return np.stack([p[..., 1] + 0.5 * p[..., 2], p[..., 2] * (np.sqrt(3.0) / 2.0)], axis=-1)
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+
 import numpy as np
 
 from ..finite.gap import PAPER_RATE, GapReport
@@ -79,15 +80,22 @@ def draw_gap(fig_data: Figure, path: Path, report: GapReport) -> Figure:
                 ax.plot(n[sel], a[sel], REFERENCE_MARKERS[kind], ms=7, color=c, mec=c,
                         mfc="white" if neg else c, mew=1.5,
                         label=f"{side}: {sign}, {REFERENCE_LABELS[kind]}")  # fmt: skip
-        ax.plot(n, p.arrays["reference_line"], ":", color=c, alpha=0.7,
-                label=f"{side}: $N^{{-1/2}}$ reference{fit.replace(', slope', '; fitted slope')}")
+        ax.plot(
+            n,
+            p.arrays["reference_line"],
+            ":",
+            color=c,
+            alpha=0.7,
+            label=f"{side}: $N^{{-1/2}}$ reference{fit.replace(', slope', '; fitted slope')}",
+        )
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("$N$ (total agents)")
     ax.set_ylabel("|gap|" + (" (hollow: gap < 0)" if any_neg else ""))
     ax.set_title(fig_data.title, fontsize=11)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
+    leg = ax.legend(fontsize=7)
+    fig_data.legend = [x.get_text() for x in leg.get_texts()]
     fig_data.file = save(fig, path)
     return fig_data
 

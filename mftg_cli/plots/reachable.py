@@ -51,7 +51,7 @@ from .common import (
 
 
 def interpolation_matrix(points: FloatArray, grid_size: int, resolution: int) -> FloatArray:
-    """``W: (C, G)`` with ``W @ f_grid`` the solver's interpolation of ``f`` at ``points: (C, S)``."""
+    """``W: (C, G)``: ``W @ f_grid`` interpolates ``f`` at ``points: (C, S)`` as the solver does."""
     idx, w = kuhn_weights(points, resolution)
     W = np.zeros((points.shape[0], grid_size))
     np.add.at(W, (np.arange(points.shape[0])[:, None], idx), w)
@@ -257,8 +257,17 @@ def _draw_box(fig: Any, p: Panel, ax: Any, ax_top: Any, ax_right: Any, ax_cb: An
     mm, mx = p.marks
     for m, colour, marker in ((mm, GREEN, "o"), (mx, ORANGE, "o")):
         assert m.mu is not None and m.nu is not None
-        ax.plot([m.mu[0]], [m.nu[0]], marker, ms=9, mfc=colour, mec="black", zorder=5,
-                clip_on=False, label=f"{m.label} ({m.mu[0]:.4f}, {m.nu[0]:.4f}): {m.value:.4f}")
+        ax.plot(
+            [m.mu[0]],
+            [m.nu[0]],
+            marker,
+            ms=9,
+            mfc=colour,
+            mec="black",
+            zorder=5,
+            clip_on=False,
+            label=f"{m.label} ({m.mu[0]:.4f}, {m.nu[0]:.4f}): {m.value:.4f}",
+        )
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, -0.13), ncol=1, frameon=False)
     xs, ys = state_tex(game.blue.states[0]), state_tex(game.red.states[0])
     t1 = p.t

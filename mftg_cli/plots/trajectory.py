@@ -50,8 +50,13 @@ def trajectory_data(game: CompiledGame, sol: Solution, mu0: FloatArray, nu0: Flo
             "value": np.array([s["value"] for s in steps], dtype=np.float64),
         }
     marks = [
-        Mark(name, arr[name]["mu"][k].tolist(), arr[name]["nu"][k].tolist(),
-             float(arr[name]["value"][k]), k)  # fmt: skip
+        Mark(
+            name,
+            arr[name]["mu"][k].tolist(),
+            arr[name]["nu"][k].tolist(),
+            float(arr[name]["value"][k]),
+            k,
+        )
         for name in arr
         for k in range(len(ts))
     ]
@@ -118,5 +123,12 @@ def _label_pair(ax: Any, t: FloatArray, a: FloatArray, b: FloatArray, colours: t
         pairs = [(a[k], b[k], colours[0])] + ([] if same else [(b[k], a[k], colours[1])])
         for v, other, c in pairs:
             up = v >= other
-            ax.annotate(f"{v:.4f}", (t[k], v), xytext=(5, 6 if up else -6), fontsize=7,
-                        va="bottom" if up else "top", textcoords="offset points", color=c)
+            ax.annotate(
+                f"{v:.4f}",
+                (t[k], v),
+                xytext=(5, 6 if up else -6),
+                fontsize=7,
+                va="bottom" if up else "top",
+                textcoords="offset points",
+                color=c,
+            )

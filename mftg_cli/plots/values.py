@@ -34,7 +34,9 @@ from .common import (
     CMAP,
     DIFF_CMAP,
     GREEN,
+    GREY,
     ORANGE,
+    STATE_COLOURS,
     Figure,
     FloatArray,
     Mark,
@@ -64,7 +66,7 @@ def parse_slice(text: str, game: CompiledGame) -> Slice:
     name, eq, val = (s.strip() for s in text.partition("="))
     if not eq:
         raise UserError(f"--slice: {text!r}: expected STATE=LEVEL (e.g. {game.blue.states[0]}=0.5)")
-    for side, team in (("blue", game.blue), ("red", game.red)):
+    for side, team in (("blue", game.blue), ("red", game.red)):  # noqa: B007 (used below)
         if name in team.states:
             break
     else:
@@ -144,9 +146,7 @@ def values_data(
     return _fixed_data(game, sol, ts, fix)
 
 
-def _heatmap_data(
-    game: CompiledGame, sol: Solution, ts: list[int], slice_: Slice | None
-) -> Figure:
+def _heatmap_data(game: CompiledGame, sol: Solution, ts: list[int], slice_: Slice | None) -> Figure:
     x = sol.grid_blue[:, 0]
     y = sol.grid_red[:, 0]
     pair = _initial_pair(game)
@@ -154,18 +154,19 @@ def _heatmap_data(
     panels: list[Panel] = []
     for t in ts:
         marks: list[Mark] = []
+        diff_marks: list[Mark] = []
         if t == 0 and pair is not None:
             lo, up = _pair_values(game, sol, 0, *pair)
             mu, nu = pair[0].tolist(), pair[1].tolist()
             marks = [Mark("lower", mu, nu, lo, 0), Mark("upper", mu, nu, up, 0)]
+            diff_marks = [Mark("upper − lower", mu, nu, up - lo, 0)]
         if _tables_differ(sol, t):
             d = sol.upper[t] - sol.lower[t]
             specs = [
                 ("lower", rf"lower value $\underline{{J}}_{t}$", sol.lower[t], marks[:1]),
                 ("upper", rf"upper value $\overline{{J}}_{t}$", sol.upper[t], marks[1:]),
                 ("difference", rf"$\overline{{J}}_{t} - \underline{{J}}_{t}$ (no saddle point)",
-                 d, [Mark("upper − lower", m.mu, m.nu, marks[1].value - marks[0].value, t)
-                     for m in marks[:1] if marks[1].value is not None and m.value is not None]),
+                 d, diff_marks),
             ]  # fmt: skip
         else:
             specs = [("value", rf"$J_{t}$ (lower = upper)", sol.lower[t], marks)]
@@ -246,7 +247,8 @@ def _fixed_data(
         else:
             panels.append(Panel(rf"$J_{t}$ (lower = upper)", "value",
                                 {"points": grid_d, "z": lo_t}, marks, t))  # fmt: skip
-    given = "" if np.allclose(snapped, point, atol=1e-12) else f", nearest grid point to {fmt_mf(point)}"
+    near = f", nearest grid point to {fmt_mf(point)}"
+    given = "" if np.allclose(snapped, point, atol=1e-12) else near
     title = (
         f"{game.name}: value over ${d_sym}_t$ ({drawn.name}) at ${f_sym}_t = {fmt_mf(snapped)}$"
         f" ({other.name}{given})"
@@ -393,13 +395,24 @@ def _draw_slice(ax: Any, p: Panel, fig_data: Figure, game: CompiledGame) -> None
     team, state, level = note[1], int(note[2]), float(note[3])
     coord = p.arrays["coord"]
     styles = ("-", "--", ":", "-.")
-    for i, (name, arr) in enumerate((k, v) for k, v in p.arrays.items() if k != "coord"):
+    for name, arr in ((k, v) for k, v in p.arrays.items() if k != "coord"):
         kind, t = name.split("_t")
-        label = (rf"$J_{t}$" if f"upper_t{t}" not in p.arrays
-                 else rf"$\underline{{J}}_{t}$" if kind == "lower" else rf"$\overline{{J}}_{t}$")
-        ax.plot(coord, arr, styles[int(t) % 4], lw=1.6, label=label,
-                color=("C%d" % int(t)) if kind == "lower" else "C%d" % int(t), alpha=0.9)  # fmt: skip
-        del i
+        label = (
+            rf"$J_{t}$"
+            if f"upper_t{t}" not in p.arrays
+            else rf"$\underline{{J}}_{t}$"
+            if kind == "lower"
+            else rf"$\overline{{J}}_{t}$"
+        )
+        ax.plot(
+            coord,
+            arr,
+            styles[int(t) % 4],
+            lw=1.6,
+            label=label,
+            alpha=0.9,
+            color=STATE_COLOURS[int(t) % len(STATE_COLOURS)] if kind == "lower" else GREY,
+        )
     other = game.red if team == "blue" else game.blue
     sym = r"\nu_t" if team == "blue" else r"\mu_t"
     ax.set_xlabel(rf"${sym}({state_tex(other.states[0])})$")
@@ -449,7 +462,8 @@ def _draw_tri(ax: Any, p: Panel, vmin: float, vmax: float, game: CompiledGame,
     im = ax.tripcolor(tri, p.arrays["z"], cmap=CMAP, vmin=vmin, vmax=vmax, shading="gouraud")
     if vmax - vmin > 1e-12 and np.ptp(p.arrays["z"]) > 1e-12:
         ax.tricontour(tri, p.arrays["z"], levels=np.linspace(vmin, vmax, 9)[1:-1],
-                      colors="white", linewidths=0.6, alpha=0.8, negative_linestyles="solid")  # fmt: skip
+                      colors="white", linewidths=0.6, alpha=0.8,
+                      negative_linestyles="solid")  # fmt: skip
     draw_triangle(ax, drawn.states)
     marks = p.marks
     if marks:
