@@ -3,7 +3,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: install test lint bench examples clean
+.PHONY: install test lint bench examples figures clean
 
 install:  ## create .venv, install mftg with its dev extras, compile its numba kernels once
 	$(PY) -m venv $(VENV)
@@ -23,6 +23,30 @@ bench:  ## speed benchmarks (numbers go into the README)
 
 examples:  ## solve every game in games/ into results/ and print each summary
 	@set -e; for g in games/*.yaml; do echo "== $$g"; $(BIN)/mftg solve $$g; done
+
+# `make figures`: the paper's numerical figures in results/figures/ (issue 11). Results files are
+# solved when missing or older than their game. The gap's reference: `coordinator` (the default
+# of `mftg gap`) or `finite` (J^{N*}, once `mftg gap --reference` exists): one word to change.
+GAP_REFERENCE ?= coordinator
+GAP_REFERENCE_OPT = $(if $(filter-out coordinator,$(GAP_REFERENCE)),--reference $(GAP_REFERENCE))
+FIG := results/figures
+
+results/example1-r500.h5: games/example1.yaml
+	$(BIN)/mftg solve $< -o $@ -q
+results/example2-r100.h5: games/example2.yaml
+	$(BIN)/mftg solve $< -o $@ -q
+results/pairwise-r20.h5: games/pairwise.yaml
+	$(BIN)/mftg solve $< -o $@ -q
+
+figures: results/example1-r500.h5 results/example2-r100.h5 results/pairwise-r20.h5  ## the paper's figures into results/figures/
+	@mkdir -p $(FIG)
+	$(BIN)/mftg plot results/example1-r500.h5 values -o $(FIG)/example1-values.png
+	$(BIN)/mftg plot results/example1-r500.h5 reachable -o $(FIG)/example1-reachable.png
+	$(BIN)/mftg plot results/example1-r500.h5 trajectory -o $(FIG)/example1-trajectory.png
+	$(BIN)/mftg plot results/example2-r100.h5 values --slice x1=0.7071067811865476 -o $(FIG)/example2-values.png
+	$(BIN)/mftg gap results/example2-r100.h5 $(GAP_REFERENCE_OPT) --plot $(FIG)/example2-gap.png
+	$(BIN)/mftg plot results/pairwise-r20.h5 values -o $(FIG)/pairwise-values.png
+	$(BIN)/mftg plot results/pairwise-r20.h5 reachable -o $(FIG)/pairwise-reachable.png
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache results/*.h5

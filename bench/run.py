@@ -88,6 +88,13 @@ def main() -> None:
     add("best response, Example 1, N=40 (Blue vs minmax)", 60,
         gp["best_response_example1_blue_n40_s"])  # fmt: skip
 
+    # issue 11: figures
+    import bench_plot
+
+    pl = bench_plot.bench()
+    for what in bench_plot.WHATS:
+        add(f"`mftg plot` Example 1 R=500 {what} (wall)", 3, pl[f"plot_{what}_s"])
+
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     lines = [
         f"Measured by `make bench` on {time.strftime('%Y-%m-%d')} ({machine}); best of 2 runs "

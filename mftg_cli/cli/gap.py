@@ -86,13 +86,14 @@ def gap(
     if csv_path is not None:
         check_writable(csv_path, "--csv")
     if plot is not None:
-        format_of(plot, "--plot")
         check_writable(plot, "--plot")
     for opt, path in (("--csv", csv_path), ("--plot", plot)):
         if path is not None and path.exists() and result.exists() and path.samefile(result):
             fail(f"{opt}: {path} is the results file itself (it would be overwritten)")
     if csv_path is not None and plot is not None and csv_path.resolve() == plot.resolve():
         fail(f"--plot: {plot} is also the --csv output")
+    if plot is not None:
+        format_of(plot, "--plot")  # before the study: .png, .svg or .pdf
     if seed < 0:
         fail(f"--seed: must be a non-negative integer, not {seed}")
     limit = parse_bytes(max_memory, "--max-memory")

@@ -92,10 +92,10 @@ def plot(
         fail(f"WHAT: {what!r} is not a figure; choose one of {', '.join(WHATS)}")
     if output is None:
         output = Path("results") / f"{result.stem}-{what}.png"
-    format_of(output, "--output")
     check_writable(output, "--output")
     if output.exists() and result.exists() and output.samefile(result):
         fail(f"--output: {output} is the results file itself (it would be overwritten)")
+    format_of(output, "--output")
     pair_whats = ("values", "reachable", "trajectory")
     only = {
         "--slice": (slice_, ("values",)),
@@ -108,10 +108,12 @@ def plot(
         if val is not None and what not in whats:
             fail(f"{opt}: not used by {what} (only by {', '.join(whats)})")
     sol, game = read_solution(result, load_policies=what == "gap")
-    from ..finite.rollouts import parse_distribution
+    mu_p = nu_p = None
+    if mu is not None or nu is not None:
+        from ..finite.rollouts import parse_distribution
 
-    mu_p = None if mu is None else parse_distribution(mu, game.blue, "--mu")
-    nu_p = None if nu is None else parse_distribution(nu, game.red, "--nu")
+        mu_p = None if mu is None else parse_distribution(mu, game.blue, "--mu")
+        nu_p = None if nu is None else parse_distribution(nu, game.red, "--nu")
 
     def pair() -> tuple[np.ndarray, np.ndarray]:
         got = []

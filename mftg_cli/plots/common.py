@@ -70,7 +70,8 @@ def save(fig: Any, path: Path, dpi: int = DPI) -> Path:
         meta: dict[str, Any] = {"Date": None} if fmt == "svg" else {}
         if fmt == "pdf":
             meta = {"CreationDate": None}
-        fig.savefig(tmp, format=fmt, dpi=dpi, metadata=meta)
+        extra: dict[str, Any] = {}
+        fig.savefig(tmp, format=fmt, dpi=dpi, metadata=meta, **extra)
 
     try:
         return write_atomic(Path(path), write)

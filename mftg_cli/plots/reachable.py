@@ -219,7 +219,9 @@ def _draw_segment(ax: Any, p: Panel, team: Team, blue: bool) -> None:
                     va="bottom" if dy > 0 else "top",
                     arrowprops={"arrowstyle": "-", "color": c, "lw": 0.8})  # fmt: skip
     sym = r"\mu" if blue else r"\nu"
-    ax.set_xlabel(rf"${sym}_{{t+1}}({state_tex(team.states[0])})$ (from ${sym}_t$)")
+    t = "t" if p.t is None else p.t
+    t1 = "t+1" if p.t is None else p.t + 1
+    ax.set_xlabel(rf"${sym}_{{{t1}}}({state_tex(team.states[0])})$ (from ${sym}_{{{t}}}$)")
     ax.set_xlim(-0.02, 1.02)
     ax.set_ylim(-1.4, 1.6)
     ax.set_yticks([])

@@ -250,8 +250,8 @@ def _fixed_data(
     near = f", nearest grid point to {fmt_mf(point)}"
     given = "" if np.allclose(snapped, point, atol=1e-12) else near
     title = (
-        f"{game.name}: value over ${d_sym}_t$ ({drawn.name}) at ${f_sym}_t = {fmt_mf(snapped)}$"
-        f" ({other.name}{given})"
+        f"{game.name}: value over ${d_sym}_t$ ({drawn.name.capitalize()}) at "
+        f"${f_sym}_t = {fmt_mf(snapped)}$ ({other.name.capitalize()}{given})"
     )
     fig = Figure("values", title, panels)
     fig.notes += [f"layout:{'line' if drawn.n_states == 2 else 'triangle'}", f"drawn:{drawn.name}",
@@ -302,11 +302,11 @@ def draw_values(fig_data: Figure, path: Any, game: CompiledGame, surface: bool =
     # a fixed layout: matplotlib's constrained layout would double the drawing time
     w, h = 4.4 * ncols, 3.6 * nrows + 0.6
     fig, axes = plt.subplots(nrows, ncols, figsize=(w, h), squeeze=False, subplot_kw=sub)
-    fig.subplots_adjust(left=0.8 / w, right=1 - 0.75 / w, bottom=0.55 / h, top=1 - 0.75 / h,
-                        wspace=0.45, hspace=0.5)  # fmt: skip
+    fig.subplots_adjust(left=0.8 / w, right=1 - 1.0 / w, bottom=0.55 / h, top=1 - 0.75 / h,
+                        wspace=0.6, hspace=0.5)  # fmt: skip
     flat = list(axes.ravel())
     for ax in flat[n:]:
-        ax.set_visible(False)
+        fig.delaxes(ax)
     # one colour scale per t, shared by its lower and upper panels (so they compare at a glance)
     scale: dict[int | None, tuple[float, float]] = {}
     for p in panels:
