@@ -377,6 +377,8 @@ def test_default_output(files: dict[str, Path], tmp_path: Path,
     (["values", "-o", "{tmp}/v.jpg"], "--output: {tmp}/v.jpg: the format follows the extension"),
     (["trajectory", "--surface"], "--surface: not used by trajectory (only by values)"),
     (["values", "--mu", "x1=1", "--nu", "y1=1"], "--mu, --nu: give one"),
+    (["values", "--surface", "--slice", "x1=0.5"], "--surface: not with --slice"),
+    (["values", "--surface", "--nu", "y1=1"], "--surface: 3-D surfaces are drawn for two"),
     (["reachable", "--mu", "x3=1"], "--mu: 'x3' is not a blue state"),
 ])  # fmt: skip
 def test_bad_requests_exit_2(files: dict[str, Path], tmp_path: Path, args: list[str],

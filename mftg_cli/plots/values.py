@@ -293,12 +293,16 @@ def draw_values(fig_data: Figure, path: Any, game: CompiledGame, surface: bool =
     from .common import save
 
     layout = next(n for n in fig_data.notes if n.startswith("layout:")).split(":", 1)[1]
+    if surface and layout != "heatmap":
+        raise UserError("--surface: 3-D surfaces are drawn for two two-state teams (heat maps)")
+    if surface and any(p.kind == "slice" for p in fig_data.panels):
+        raise UserError("--surface: not with --slice (the slice is drawn on the heat maps)")
     plt = pyplot()
     panels = fig_data.panels
     n = len(panels)
     ncols = 2 if n == 4 else min(3, n)
     nrows = math.ceil(n / ncols)
-    sub: dict[str, Any] = {"projection": "3d"} if surface and layout != "line" else {}
+    sub: dict[str, Any] = {"projection": "3d"} if surface else {}
     # a fixed layout: matplotlib's constrained layout would double the drawing time
     w, h = 4.4 * ncols, 3.6 * nrows + 0.6
     fig, axes = plt.subplots(nrows, ncols, figsize=(w, h), squeeze=False, subplot_kw=sub)
