@@ -41,14 +41,14 @@ def plot(
     output: Annotated[
         Path | None,
         typer.Option(
-            "--output", "-o", help="Figure file: .png, .svg or .pdf [default: "
-            "results/<results-file-name>-<what>.png]."
+            "--output", "-o", help="Figure file: .png, .svg or .pdf (default: "
+            "results/RESULT-WHAT.png, RESULT the results file's name without .h5)."
         ),
     ] = None,
     t: Annotated[
         str | None,
-        typer.Option("--t", help="values: times to draw, e.g. 0,1 [default: all]; reachable: "
-                     "the time [default: 0]."),
+        typer.Option("--t", help="values: times to draw, e.g. 0,1 (default: all); reachable: "
+                     "the time (default: 0)."),
     ] = None,
     mu: Annotated[
         str | None,
