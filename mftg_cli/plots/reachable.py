@@ -176,7 +176,8 @@ def draw_reachable(fig_data: Figure, path: Any, game: CompiledGame) -> Figure:
         ax_right = fig.add_subplot(right[1, 1], sharey=ax_box)
         ax_cb = fig.add_subplot(right[1, 2])
     else:
-        fig, axs = plt.subplots(1, 2, figsize=(10.5, 5.0), layout="constrained")
+        fig, axs = plt.subplots(1, 2, figsize=(10.5, 5.6), layout="constrained")
+        fig.get_layout_engine().set(rect=(0.0, 0.0, 1.0, 0.95))  # the title's own row
         set_axes = list(axs)
     for ax, p in zip(set_axes, fig_data.panels[:2], strict=True):
         team = game.blue if p.kind == "set_blue" else game.red
@@ -243,9 +244,11 @@ def _draw_polygon(ax: Any, p: Panel, team: Team, blue: bool) -> None:
     for m in p.marks:
         marker, c, ms, z = _MARK_STYLE[m.label]
         xy = simplex_xy(np.asarray(_own(m, blue)))
-        ax.plot([xy[0]], [xy[1]], marker, color=c, mec="black", ms=ms, zorder=z, label=m.label)
+        label = f"{m.label} {fmt_mf(_own(m, blue))}"
+        ax.plot([xy[0]], [xy[1]], marker, color=c, mec="black", ms=ms, zorder=z, label=label)
     ax.set_title(p.title, fontsize=10)
-    ax.legend(fontsize=7, loc="upper right", frameon=False)
+    ax.set_ylim(-0.42, 0.95)  # room for the legend below the triangle
+    ax.legend(fontsize=7, loc="lower center", ncol=2, frameon=False)
 
 
 def _draw_box(fig: Any, p: Panel, ax: Any, ax_top: Any, ax_right: Any, ax_cb: Any,
