@@ -423,3 +423,13 @@ def test_grid_helper_sanity() -> None:
     # nearest_grid_point: ties go to the lower index (documented in plots/values.py)
     g = simplex_grid(2, 2)  # [0,1], [0.5,0.5], [1,0]
     assert pv.nearest_grid_point(g, np.array([0.25, 0.75])) == 0
+
+
+def test_gap_plot_extension_checked_before_the_study(
+    files: dict[str, Path], tmp_path: Path
+) -> None:
+    code, _, err = invoke("gap", files["ex1"], "--n", "8", "--plot", tmp_path / "g.txt")
+    assert code == 2 and err.startswith("--plot: ") and "the format follows the extension" in err
+    assert list(tmp_path.iterdir()) == []
+    invoke_json("gap", files["ex1"], "--n", "8", "--plot", tmp_path / "g.svg")
+    _check_image(tmp_path / "g.svg", "svg")
