@@ -84,7 +84,8 @@ def reachable_data(
     for team in (game.blue, game.red):
         if team.n_states not in (2, 3):
             raise UserError(
-                f"reachable: {team.name} has {team.n_states} states; reachable sets are drawn "
+                f"reachable: {team.name} has {team.n_states} state"
+                f"{'' if team.n_states == 1 else 's'}; reachable sets are drawn "
                 "for teams of 2 or 3 states (a segment or a polygon); 'trajectory' draws any game"
             )
     mu = np.asarray(mu, dtype=np.float64)
