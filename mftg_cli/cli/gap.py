@@ -64,7 +64,11 @@ def gap(
     ] = None,
     plot: Annotated[
         Path | None,
-        typer.Option("--plot", help="Write a PNG: |gap| against N, log-log, N^-1/2 reference."),
+        typer.Option(
+            "--plot",
+            help="Write a figure (.png, .svg, .pdf): |gap| against N, log-log, N^-1/2 "
+            "reference; hollow markers: gap < 0.",
+        ),
     ] = None,
 ) -> None:
     """Suboptimality of the coordinator strategies in finite populations, against N.
@@ -76,6 +80,7 @@ def gap(
     import json
 
     from ..finite import gap as gapmod
+    from ..plots.common import format_of
     from ..plots.gap import write_plot
     from ..runtime.outputs import check_writable, write_csv
     from ..runtime.results_file import read_solution
@@ -98,6 +103,8 @@ def gap(
             fail(f"{opt}: {path} is the results file itself (it would be overwritten)")
     if csv_path is not None and plot is not None and csv_path.resolve() == plot.resolve():
         fail(f"--plot: {plot} is also the --csv output")
+    if plot is not None:
+        format_of(plot, "--plot")  # before the study: .png, .svg or .pdf
     if seed < 0:
         fail(f"--seed: must be a non-negative integer, not {seed}")
     limit = parse_bytes(max_memory, "--max-memory")
