@@ -26,8 +26,8 @@ examples:  ## solve every game in games/ into results/ and print each summary
 
 # `make figures`: the paper's numerical figures in results/figures/ (issue 11). Results files are
 # solved when missing or older than their game. The gap's reference: `coordinator` (the default
-# of `mftg gap`) or `finite` (J^{N*}, once `mftg gap --reference` exists): one word to change.
-GAP_REFERENCE ?= coordinator
+# of `mftg gap`) or `finite` (J^{N*}: the paper's Example 2 deviation figure, the default here).
+GAP_REFERENCE ?= finite
 GAP_REFERENCE_OPT = $(if $(filter-out coordinator,$(GAP_REFERENCE)),--reference $(GAP_REFERENCE))
 FIG := results/figures
 
