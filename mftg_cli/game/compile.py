@@ -4,7 +4,9 @@ Stages, each reporting *all* its problems (``FILE:LINE: key.path: message``) bef
 YAML (:mod:`~mftg_cli.game.yamlload`), schema and cross-field checks (:mod:`~mftg_cli.game.schema`),
 expressions (:mod:`~mftg_cli.game.expressions`), then a numerical check on a deterministic sample of
 mean-field pairs (:func:`sample_mean_fields`): every kernel and reward expression is finite at
-every ``t``, and every available row is a probability vector for ``t = 0..T-1``.
+every ``t``, every reward within ``+-REWARD_BOUND`` (1e300, :mod:`~mftg_cli.game.compiled`), and
+every available row is a probability vector for ``t = 0..T-1``. The file is read through
+:func:`~mftg_cli.game.yamlload.read_text` (at most ``MAX_FILE_BYTES``).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from ..errors import GameError, KernelError
 from .compiled import CompiledGame, KernelFn, RewardFn, Team
 from .expressions import Expression, ExpressionError, FloatArray, Scope, quote
 from .schema import GameSpec, TeamSpec, by_line, parse
-from .yamlload import KeyPath, Source, load_source
+from .yamlload import KeyPath, Source, load_source, read_text
 
 #: Seed and count of the random mean-field pairs of the load-time check (fixed: loading is
 #: deterministic, so a file that loads once always loads).
@@ -44,20 +46,7 @@ class _Compiled:
 def load_game(path: str | Path) -> CompiledGame:
     """Read and compile a game file; any problem with it is a :class:`GameError` (exit 2)."""
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except FileNotFoundError:
-        raise GameError(f"{p}: no such file") from None
-    except IsADirectoryError:
-        raise GameError(f"{p}: is a directory, not a game file") from None
-    except OSError as e:
-        raise GameError(f"{p}: cannot read: {e.strerror}") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        line = raw[: e.start].count(b"\n") + 1
-        raise GameError(f"{p}:{line}: not UTF-8 text (byte {e.start})") from None
-    return compile_game(text, str(p))
+    return compile_game(read_text(p, "game file"), str(p))
 
 
 def compile_game(text: str, path: str = "<string>") -> CompiledGame:
@@ -244,7 +233,10 @@ def _check(src: Source, game: CompiledGame, c: _Compiled) -> None:
         try:
             game.reward(t, mu, nu)
         except KernelError as e:
-            problems += with_lines(src, e.problems)
+            # Name the expression used at t (reward.2 or reward.default), not just "reward".
+            loc = (c.reward.get(t) or c.reward["default"]).loc
+            head = game.where("reward") + ": "
+            problems += [src.problem(loc, p.removeprefix(head)) for p in e.problems]
     if problems:
         raise GameError(by_line(src, problems))
 

@@ -38,6 +38,11 @@ RewardFn = Callable[[int, FloatArray, FloatArray], FloatArray]
 
 #: Tolerance of the stochasticity check (format page: entries >= 0, rows sum to 1, within 1e-9).
 ROW_TOL = 1e-9
+#: Largest reward magnitude: ``|r_t(mu, nu)| <= REWARD_BOUND`` wherever a reward is computed
+#: (load-time sample, solver grids, rollouts). With the horizon at most
+#: ``schema.MAX_HORIZON = 10^4`` every return, value table entry and sum over ``t`` stays below
+#: ``1e304``, far from float overflow (1.8e308), so no result is ever inf or nan.
+REWARD_BOUND = 1e300
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,13 +121,18 @@ class CompiledGame:
         return self.horizon
 
     def reward(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
-        """``r_t``: ``(B,)`` for ``mu: (B, X)``, ``nu: (B, Y)``; refuses non-finite values."""
+        """``r_t``: ``(B,)`` for ``mu: (B, X)``, ``nu: (B, Y)``; refuses (KernelError, exit 2)
+        values that are not finite or exceed :data:`REWARD_BOUND` in magnitude."""
         mu, nu = _batch(mu, nu)
         r = np.broadcast_to(np.asarray(self.reward_fn(t, mu, nu), dtype=np.float64), mu.shape[:1])
-        if not np.all(np.isfinite(r)):
-            b = int(np.flatnonzero(~np.isfinite(r))[0])
+        ok = np.abs(r) <= REWARD_BOUND  # False for nan too
+        if not ok.all():
+            b = int(np.flatnonzero(~ok)[0])
+            what = (
+                "not finite" if not np.isfinite(r[b]) else f"is {r[b]:.6g}, beyond |r_t| <= 1e300"
+            )
             raise KernelError(
-                f"{self.where('reward')}: not finite at t={t}, mu={_fmt(mu[b])}, nu={_fmt(nu[b])}"
+                f"{self.where('reward')}: {what} at t={t}, mu={_fmt(mu[b])}, nu={_fmt(nu[b])}"
             )
         return np.array(r)
 

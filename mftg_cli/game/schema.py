@@ -15,7 +15,7 @@ import keyword
 import math
 import re
 from collections.abc import Mapping
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 from pydantic import (
     AfterValidator,
@@ -36,6 +36,12 @@ from .yamlload import KeyPath, Source
 
 #: Tolerance for ``initial`` summing to 1 (the format page's 1e-9).
 SUM_TOL = 1e-9
+#: Longest horizon: loading checks every step of a t-dependent game, and the tables hold
+#: ``T + 1`` value and ``T`` policy layers, so a longer one could not be checked or solved in
+#: reasonable time and memory (and rewards bounded by 1e300 sum to a finite return).
+MAX_HORIZON = 10_000
+#: Largest grid resolution (``solver.resolution`` and the options): beyond it no grid fits.
+MAX_RESOLUTION = 10**9
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _NAME = re.compile(r"[A-Za-z0-9_.-]+")
 
@@ -87,6 +93,14 @@ def _reward(v: object) -> object:
     return {"default": v}
 
 
+def _format(v: object) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or v != 1:
+        raise PydanticCustomError(
+            "format", "should be 1 (got {got})", {"got": _show(v)}
+        )
+    return 1
+
+
 def _resolution(v: object) -> object:
     if isinstance(v, Mapping):
         return v
@@ -103,6 +117,7 @@ Identifier = Annotated[StrictStr, AfterValidator(_identifier)]
 #: A probability or reward: an expression string, or a YAML number (a constant).
 Expr = Annotated[str | float, PlainValidator(_expression)]
 PositiveInt = Annotated[StrictInt, Field(ge=1)]
+Resolution = Annotated[StrictInt, Field(ge=1, le=MAX_RESOLUTION)]
 
 
 class _Model(BaseModel):
@@ -119,8 +134,8 @@ class TeamSpec(_Model):
 
 
 class ResolutionSpec(_Model):
-    blue: PositiveInt
-    red: PositiveInt
+    blue: Resolution
+    red: Resolution
 
 
 class SolverSpec(_Model):
@@ -130,10 +145,10 @@ class SolverSpec(_Model):
 class GameSpec(_Model):
     """The whole file. ``reward`` is normalized to a map (one expression -> ``{"default": e}``)."""
 
-    format: Literal[1] = 1
+    format: Annotated[int, PlainValidator(_format)] = 1
     name: Annotated[StrictStr, AfterValidator(_game_name)]
     description: StrictStr | None = None
-    horizon: PositiveInt
+    horizon: Annotated[StrictInt, Field(ge=1, le=MAX_HORIZON)]
     rho: Annotated[float, Field(gt=0.0, lt=1.0)]
     define: dict[Identifier, Expr] | None = None
     blue: TeamSpec
@@ -245,9 +260,9 @@ def _check_reward(spec: GameSpec) -> list[tuple[KeyPath, str]]:
             out.append((("reward", k), f"time step {t} is given twice"))
         else:
             seen.add(t)
-    missing = [t for t in range(spec.horizon + 1) if t not in seen]
-    if missing and "default" not in spec.reward and not out:
-        steps = ", ".join(map(str, missing))
+    if len(seen) < spec.horizon + 1 and "default" not in spec.reward and not out:
+        missing = [t for t in range(spec.horizon + 1) if t not in seen]
+        steps = ", ".join(map(str, missing[:10])) + (", ..." if len(missing) > 10 else "")
         out.append((("reward",), f"no expression for t = {steps}: add 'default'"))
     return out
 
@@ -280,7 +295,8 @@ def _translate(src: Source, err: Any) -> str:
         msg = "should list at least one name"
     else:
         msg = msg.replace("Input should", "should").replace("Value error, ", "")
-    if typ not in ("identifier", "name", "expression", "reward", "resolution", "too_short"):
+    if typ not in ("identifier", "name", "expression", "reward", "resolution", "too_short",
+                   "format"):  # fmt: skip
         msg += f" (got {_show(err.get('input'))})"
     return src.problem(loc, ("key " if is_key else "") + msg)
 

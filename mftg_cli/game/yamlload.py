@@ -21,6 +21,7 @@ from __future__ import annotations
 import re
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import yaml
@@ -119,7 +120,7 @@ class Source:
         for key in loc:
             if isinstance(node, LineMap):
                 k = _match_key(node, key)
-                if k is None:
+                if k is _MISSING:
                     break
                 line, node = node.key_lines[k], node[k]
             elif isinstance(node, LineList) and isinstance(key, int) and 0 <= key < len(node):
@@ -146,38 +147,76 @@ class Source:
                 out += f"[{key}]"
                 node = node[key] if 0 <= key < len(node) else None
                 continue
-            out += ("." if out else "") + str(key)
-            k = _match_key(node, key) if isinstance(node, dict) else None
-            node = node[k] if k is not None else None
+            k = _match_key(node, key) if isinstance(node, dict) else _MISSING
+            # A YAML null key (``~:``) is shown as YAML writes it, not as Python's None.
+            out += ("." if out else "") + ("null" if k is None else str(key))
+            node = node[k] if k is not _MISSING else None
         return out
 
     def is_map(self, loc: Sequence[Any]) -> bool:
         """Whether the value at ``loc`` was written as a YAML mapping."""
         node: Any = self.data
         for key in loc:
-            k = _match_key(node, key) if isinstance(node, dict) else None
-            if k is None:
+            k = _match_key(node, key) if isinstance(node, dict) else _MISSING
+            if k is _MISSING:
                 return False
             node = node[k]
         return isinstance(node, dict)
 
 
+_MISSING = object()
+
+
 def _match_key(node: dict[Any, Any], key: Any) -> Any:
-    if key in node:
-        return key
-    # Pydantic reports some keys as str; the file may hold them as int (reward time steps).
+    """The key of ``node`` that ``key`` names, else :data:`_MISSING` (a key may be None)."""
+    try:
+        if key in node:
+            return key
+    except TypeError:  # an unhashable key path element
+        return _MISSING
+    # Pydantic reports some keys as str; the file may hold them as int (reward time steps) or
+    # as YAML null (reported as 'None').
     for k in node:
         if str(k) == str(key):
             return k
-    return None
+    return _MISSING
 
 
-def load_source(text: str, path: str) -> Source:
-    """Parse ``text``; a syntax error, an empty file or a non-mapping top level is a GameError.
+#: Largest game or policy file read (bytes). Real files are kilobytes; the limit keeps
+#: ``/dev/zero`` or a huge file from being read into memory before any check.
+MAX_FILE_BYTES = 16 * 1024**2
 
-    Duplicate keys do not stop loading: they are collected in ``Source.problems`` so they are
-    reported together with the schema's problems.
-    """
+
+def read_text(path: str | Path, what: str) -> str:
+    """The UTF-8 text of a game or policy file (``what`` names it in messages), at most
+    :data:`MAX_FILE_BYTES` read. Every problem is a :class:`GameError` naming the file."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise GameError(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise GameError(f"{p}: is a directory, not a {what}") from None
+    except OSError as e:
+        raise GameError(f"{p}: cannot read: {e.strerror or e}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise GameError(f"{p}: larger than {MAX_FILE_BYTES // 1024**2} MiB, too large for a {what}")
+    if b"\0" in raw:
+        line = raw[: raw.index(b"\0")].count(b"\n") + 1
+        raise GameError(f"{p}:{line}: not a {what}: holds a NUL byte (binary data?)")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = raw[: e.start].count(b"\n") + 1
+        raise GameError(f"{p}:{line}: not UTF-8 text (byte {e.start})") from None
+
+
+def load_yaml(text: str, path: str) -> Any:
+    """Parse one YAML document with the game format's grammar (YAML 1.2 booleans, ``1e-3``
+    numbers, :class:`LineMap`/:class:`LineList` containers) and the same limits (nesting,
+    alias expansion, self-referring aliases, integer length). Errors are one-line GameErrors;
+    an empty document is None."""
     loader: _Loader | None = None
     try:
         loader = _Loader(text)  # a SafeLoader: no arbitrary objects
@@ -206,6 +245,16 @@ def load_source(text: str, path: str) -> Source:
     finally:
         if loader is not None:
             loader.dispose()
+    return data
+
+
+def load_source(text: str, path: str) -> Source:
+    """Parse ``text``; a syntax error, an empty file or a non-mapping top level is a GameError.
+
+    Duplicate keys do not stop loading: they are collected in ``Source.problems`` so they are
+    reported together with the schema's problems.
+    """
+    data = load_yaml(text, path)
     if data is None:
         raise GameError(f"{path}:1: the file is empty (a game is a mapping: docs/game-format.md)")
     if not isinstance(data, LineMap):
@@ -216,7 +265,7 @@ def load_source(text: str, path: str) -> Source:
     src = Source(path=path, text=text, data=data)
     src.problems = [
         src.problem([*loc, key], f"duplicate key (first given at line {first})", line)
-        for loc, key, line, first in _duplicates(data, ())
+        for loc, key, line, first in duplicates(data)
     ]
     return src
 
@@ -230,14 +279,22 @@ _INT = "tag:yaml.org,2002:int"
 
 
 def _check_nodes(root: yaml.Node, path: str) -> None:
-    """Refuse documents whose alias expansion is too large, and over-long integers (with their
-    line). Expanded sizes are counted per distinct node, so this is linear in the file."""
+    """Refuse documents whose alias expansion is too large, aliases that refer to themselves
+    (``&a [*a]``: an infinite value), and over-long integers (with their line). Expanded sizes
+    are counted per distinct node, so this is linear in the file."""
     size: dict[int, int] = {}
+    open_: set[int] = set()  # nodes whose children are being visited: a cycle returns to one
     stack: list[tuple[yaml.Node, bool]] = [(root, False)]
     while stack:
         node, done = stack.pop()
         if id(node) in size:
             continue
+        if not done and id(node) in open_:
+            line = node.start_mark.line + 1
+            raise GameError(
+                f"{path}:{line}: YAML error: an alias (*name) refers to the value that contains "
+                "it, so the value would be infinite"
+            )
         if isinstance(node, yaml.ScalarNode):
             if node.tag == _INT and len(node.value) > MAX_DIGITS:
                 line = node.start_mark.line + 1
@@ -253,6 +310,7 @@ def _check_nodes(root: yaml.Node, path: str) -> None:
             else list(node.value)
         )
         if done:
+            open_.discard(id(node))
             total = 1 + sum(size.get(id(c), 1) for c in children)
             if total > MAX_NODES:
                 line = node.start_mark.line + 1
@@ -262,17 +320,19 @@ def _check_nodes(root: yaml.Node, path: str) -> None:
                 )
             size[id(node)] = total
             continue
+        open_.add(id(node))
         stack.append((node, True))
         stack += [(c, False) for c in children if id(c) not in size]
 
 
-def _duplicates(node: Any, loc: KeyPath) -> list[tuple[KeyPath, Any, int, int]]:
+def duplicates(node: Any, loc: KeyPath = ()) -> list[tuple[KeyPath, Any, int, int]]:
+    """``(key path of the mapping, key, line, line of the first occurrence)`` per repeated key."""
     out: list[tuple[KeyPath, Any, int, int]] = []
     if isinstance(node, LineMap):
         out += [(loc, k, line, first) for k, line, first in node.duplicates]
         for k, v in node.items():
-            out += _duplicates(v, (*loc, k))
+            out += duplicates(v, (*loc, k))
     elif isinstance(node, LineList):
         for i, v in enumerate(node):
-            out += _duplicates(v, (*loc, i))
+            out += duplicates(v, (*loc, i))
     return out
