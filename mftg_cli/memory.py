@@ -11,15 +11,40 @@ DEFAULT_SHARE = 0.8
 
 
 def available_memory() -> int:
-    """MemAvailable from /proc/meminfo (bytes); a large default where it cannot be read."""
+    """MemAvailable from /proc/meminfo (bytes; a large default where it cannot be read), and
+    no more than the address space this process may still map under ``ulimit -v``
+    (RLIMIT_AS minus what is mapped already), so a capped run is refused, not killed."""
+    avail = 16 * 1024**3
     try:
         with open("/proc/meminfo") as f:
             for line in f:
                 if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
+                    avail = int(line.split()[1]) * 1024
+                    break
     except OSError:
         pass
-    return 16 * 1024**3
+    return min(avail, _address_space_left())
+
+
+def _address_space_left() -> int:
+    try:
+        import resource
+
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    except (ImportError, OSError, ValueError):
+        return 1 << 62
+    if soft == resource.RLIM_INFINITY or soft < 0:
+        return 1 << 62
+    mapped = 0
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmSize:"):
+                    mapped = int(line.split()[1]) * 1024
+                    break
+    except OSError:
+        pass
+    return max(0, soft - mapped)
 
 
 def memory_limit(max_memory: int | None) -> int:

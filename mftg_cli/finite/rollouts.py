@@ -65,6 +65,11 @@ _EXACT_CHUNK = 2048
 MAX_AGENTS = 10**12
 #: Strategy names that respond to the other team (built after it, see ``_strategies``).
 RESPONDERS = ("best-response",)
+#: Most simulated team steps of one Monte Carlo run, ``episodes * T`` (minutes to an hour at
+#: the measured 0.3 to 1 million episode-steps per second): a larger run is refused up front.
+MAX_EPISODE_STEPS = 10**9
+#: Bytes per episode (the returns) and per seeded block (its SeedSequence) of a Monte Carlo run.
+_EPISODE_BYTES, _BLOCK_BYTES = 8, 1024
 #: z for the two-sided 95% normal confidence interval.
 Z95 = 1.959963984540054
 
@@ -370,6 +375,34 @@ def check_exact_size(
     return states
 
 
+def monte_carlo_memory(game: CompiledGame, episodes: int) -> int:
+    """Bytes a Monte Carlo run holds at its peak: the returns ``(episodes,)``, one SeedSequence
+    per block, and one batch of :data:`BATCH_BLOCKS` blocks (counts, draws, temporaries)."""
+    X, Y = game.blue.n_states, game.red.n_states
+    n_blocks = -(-episodes // BLOCK)
+    batch = min(episodes, BATCH_BLOCKS * BLOCK)
+    return _EPISODE_BYTES * episodes + _BLOCK_BYTES * n_blocks + batch * 8 * (8 * (X + Y) + 16)
+
+
+def check_episodes(game: CompiledGame, episodes: int, max_memory: int | None = None) -> None:
+    """Refuse (:class:`ResourceError`, exit 2) a Monte Carlo run whose work ``episodes * T``
+    exceeds :data:`MAX_EPISODE_STEPS` or whose memory exceeds the limit (``max_memory`` bytes;
+    default 80% of the free memory). Checked from the sizes alone, before anything is built."""
+    steps = episodes * game.horizon
+    if steps > MAX_EPISODE_STEPS:
+        raise ResourceError(
+            f"--episodes: {episodes:,} episodes of {game.horizon} steps are {float(steps):.3g} "
+            f"episode-steps, above the limit of {float(MAX_EPISODE_STEPS):.0e} (over an hour "
+            "of work); use fewer episodes"
+        )
+    need, limit = monte_carlo_memory(game, episodes), memory_limit(max_memory)
+    if need > limit:
+        raise ResourceError(
+            f"--episodes: {episodes:,} episodes need about {format_bytes(need)} of memory, over "
+            f"the limit of {format_bytes(limit)} (--max-memory); use fewer episodes"
+        )
+
+
 def _grouped_pmf(sizes: IntArray, probs: FloatArray) -> FloatArray:
     """``sizes: (P, M)``, ``probs: (P, M, S')`` -> ``(P, C(N, S'))``: the law of
     ``sum_m Multinomial(sizes[:, m], probs[:, m])``, one convolution per distinct size row."""
@@ -427,6 +460,26 @@ def exact_expectation(
 
 
 # --------------------------------------------------------------------------- evaluate
+def _std(x: FloatArray) -> float:
+    """Sample standard deviation (ddof 1) of ``x: (E,)``, without overflow: returns up to
+    ``(T + 1) * REWARD_BOUND`` would overflow when squared, so large ones are scaled first
+    (ordinary returns take the plain formula, bit for bit as before)."""
+    scale = float(np.max(np.abs(x))) if x.size else 0.0
+    if scale < 1e150:
+        return float(x.std(ddof=1))
+    return float((x / scale).std(ddof=1)) * scale
+
+
+def _check_finite(values: Mapping[str, float | None]) -> None:
+    """No result is ever inf or nan: bounded rewards make every one finite, so a non-finite
+    value is refused rather than printed."""
+    bad = [k for k, v in values.items() if v is not None and not math.isfinite(v)]
+    if bad:
+        raise UserError(
+            f"evaluate: the {', '.join(bad)} is not finite (rewards too large for float64?)"
+        )
+
+
 def _strategies(
     game: CompiledGame,
     solution: Solution | None,
@@ -490,6 +543,8 @@ def evaluate(
         raise UserError(f"--seed: must be a non-negative integer, not {seed}")
     if exact:
         check_exact_size(game, n1, n2, max_states, max_memory)
+    else:
+        check_episodes(game, episodes, max_memory)
     k0 = initial_counts(game.blue, _initial(game.blue, mu0, "--mu0"), n1)
     l0 = initial_counts(game.red, _initial(game.red, nu0, "--nu0"), n2)
     cache = StepCache(game, solution, step_fn) if solution is not None else None
@@ -506,8 +561,9 @@ def evaluate(
     else:
         returns = simulate(game, bs, rs, k0, l0, episodes, seed, progress)
         mean = float(returns.mean())
-        stderr = float(returns.std(ddof=1) / math.sqrt(episodes))
+        stderr = _std(returns) / math.sqrt(episodes)
         n_ep = episodes
+    _check_finite({"mean": mean, "stderr": stderr, "lower value": lower, "upper value": upper})
     return EvalResult(
         n1=n1,
         n2=n2,

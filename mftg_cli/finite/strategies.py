@@ -33,13 +33,13 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 from ..coordinator.solution import Solution
 from ..coordinator.solver import Step, StepBatch, one_step_batch
-from ..errors import UserError
+from ..errors import GameError, UserError
 from ..game.compiled import CompiledGame, Team
+from ..game.yamlload import duplicates, load_yaml, read_text
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -325,29 +325,6 @@ register_strategy("policy", _policy, takes_arg=True, help="fixed local policies 
 
 
 # --------------------------------------------------------------------------- policy files
-class _PolicyLoader(yaml.SafeLoader):
-    """SafeLoader refusing duplicate keys: a repeated state or action must not silently
-    replace an earlier one."""
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
-        self.flatten_mapping(node)
-        seen: set[object] = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            try:
-                dup = key in seen
-            except TypeError:
-                raise yaml.constructor.ConstructorError(
-                    None, None, "a key must be a name or a number", key_node.start_mark
-                ) from None
-            if dup:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key {key!r}", key_node.start_mark
-                )
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
-
-
 def load_policy_file(path: str | Path, team: Team, horizon: int) -> FloatArray:
     """Read fixed local policies for ``team``: ``(T, S, A)``.
 
@@ -367,24 +344,24 @@ def load_policy_file(path: str | Path, team: Team, horizon: int) -> FloatArray:
     """
     path = Path(path)
     where = str(path)
+    head = f"{where}: "
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise UserError(f"{where}: cannot read policy file: {e.strerror or e}") from None
-    except UnicodeDecodeError as e:
-        raise UserError(f"{where}: not a policy file: not UTF-8 text (byte {e.start})") from None
-    try:
-        data = yaml.load(text, Loader=_PolicyLoader)  # a SafeLoader: no arbitrary objects
-    except RecursionError:
-        raise UserError(f"{where}: nested too deeply") from None
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark is not None else ""
-        problem = getattr(e, "problem", None) or "invalid YAML"
-        raise UserError(f"{where}{line}: {problem}") from None
+        # The game files' reader and YAML grammar (1e-1 is a number, only true/false are
+        # booleans), with their limits: file size, nesting, aliases.
+        text = read_text(path, "policy file")
+        data = load_yaml(text, where)
+    except GameError as e:
+        raise UserError(
+            [f"{head}cannot read policy file: {p.removeprefix(head)}" if p.startswith(head)
+             else p for p in e.problems]
+        ) from None  # fmt: skip
     if not isinstance(data, dict) or not data:
         raise UserError(f"{where}: expected a map of states (or of time steps) to local policies")
-    problems: list[str] = []
+    problems: list[str] = [
+        f"{where}:{line}: {'.'.join(map(str, (*loc, key)))}: duplicate key (first given at "
+        f"line {first})"
+        for loc, key, line, first in duplicates(data)
+    ]
     keys = list(data)
     per_t = all(_is_time_key(k) for k in keys)
     out = np.zeros((horizon, team.n_states, team.n_actions))

@@ -95,9 +95,7 @@ def _reward(v: object) -> object:
 
 def _format(v: object) -> int:
     if isinstance(v, bool) or not isinstance(v, int) or v != 1:
-        raise PydanticCustomError(
-            "format", "should be 1 (got {got})", {"got": _show(v)}
-        )
+        raise PydanticCustomError("format", "should be 1 (got {got})", {"got": _show(v)})
     return 1
 
 
