@@ -384,9 +384,9 @@ def test_describe_lists_every_problem(results: Path, tmp_path: Path) -> None:
 
 
 def test_read_solution_of_an_invalid_embedded_game(results: Path, tmp_path: Path) -> None:
-    def edit(f: h5py.File) -> None:
+    def edit(f: h5py.File) -> None:  # a consistent hash: the text itself is what is wrong
         f.attrs["game_yaml"] = "name: [\n"
-        del f.attrs["game_sha256"]
+        f.attrs["game_sha256"] = hashlib.sha256(b"name: [\n").hexdigest()
 
     path = _variant(results, tmp_path / "bad-game.h5", edit)
     line = refused("evaluate", path, "--n", "10")[0]

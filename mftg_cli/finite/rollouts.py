@@ -543,8 +543,8 @@ def evaluate(
         raise UserError(f"--seed: must be a non-negative integer, not {seed}")
     if exact:
         check_exact_size(game, n1, n2, max_states, max_memory)
-    else:
-        check_episodes(game, episodes, max_memory)
+    else:  # Monte Carlo is the fallback of exact values under --max-memory: the free memory
+        check_episodes(game, episodes)
     k0 = initial_counts(game.blue, _initial(game.blue, mu0, "--mu0"), n1)
     l0 = initial_counts(game.red, _initial(game.red, nu0, "--nu0"), n2)
     cache = StepCache(game, solution, step_fn) if solution is not None else None

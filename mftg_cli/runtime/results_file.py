@@ -21,15 +21,20 @@ import datetime as _dt
 import hashlib
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
 import numpy as np
 
 from .._version import __version__
+from ..coordinator.simplex import grid_size, simplex_grid
 from ..coordinator.solution import POLICY_NAMES, PolicyTable, Solution
-from ..errors import UserError
-from ..game.compiled import CompiledGame
+from ..errors import ResourceError, UserError
+from ..game.compiled import REWARD_BOUND, CompiledGame
+from ..game.schema import MAX_RESOLUTION
+from ..game.yamlload import MAX_FILE_BYTES
+from ..memory import format_bytes, memory_limit
 from .outputs import atomic_path
 
 FORMAT = "mftg-solution"
@@ -82,13 +87,13 @@ def write_solution(
 
 def _open(path: Path) -> h5py.File:
     path = Path(path)
-    if not path.exists():
-        raise UserError(f"{path}: no such results file")
-    if path.is_dir():
-        raise UserError(f"{path}: is a directory, not a results file")
     try:
+        if not path.exists():
+            raise UserError(f"{path}: no such results file")
+        if path.is_dir():
+            raise UserError(f"{path}: is a directory, not a results file")
         is_hdf5 = h5py.is_hdf5(path)
-    except OSError as e:
+    except OSError as e:  # a name too long, a loop of links, permissions
         raise UserError(f"{path}: cannot be read: {_one_line(e)}") from None
     if not is_hdf5:
         raise UserError(f"{path}: not an HDF5 file (expected a results file from `mftg solve`)")
@@ -104,10 +109,124 @@ def _one_line(e: BaseException) -> str:
     return " ".join(str(e).split())
 
 
-def _attrs(f: h5py.File, path: Path) -> dict[str, object]:
+# --------------------------------------------------------------------------- reading, checked
+#
+# A results file is read as untrusted input. What is checked, in this order, before any table
+# is used (each failure a UserError ``RESULT.h5: what is wrong``, exit 2):
+#
+# 1. the root attributes: each at most MAX_ATTR_BYTES stored (checked before reading it); the
+#    required ones present and of their type (:data:`REQUIRED_ATTRS`), the optional ones of
+#    their type when present (:data:`OPTIONAL_ATTRS`); ``format`` and ``format_version`` the
+#    supported ones; resolutions in ``1..MAX_RESOLUTION``;
+# 2. ``game_sha256`` present and equal to the sha256 of ``game_yaml`` (recomputed: a file whose
+#    hash was removed is refused, so the tables of one game are never used with another's
+#    kernels);
+# 3. the tables the game and resolutions imply (:func:`table_specs`; the ``policies`` option,
+#    "full", "targets" or "none", says which policy tables are absent by design): the bytes
+#    they need against the memory limit, before any is read; then each present, a float64
+#    dataset of exactly its shape;
+# 4. their contents: the grids equal ``simplex_grid(states, resolution)``; values finite and
+#    within ``(T + 1) * REWARD_BOUND``; targets and local policies finite, in ``[0, 1]``.
+
+#: Required root attributes and their types.
+REQUIRED_ATTRS: dict[str, type] = {
+    "format": str,
+    "format_version": int,
+    "game_yaml": str,
+    "game_sha256": str,
+    "resolution_blue": int,
+    "resolution_red": int,
+}
+#: Optional root attributes and their types (``options``/``timings``: JSON objects as text).
+OPTIONAL_ATTRS: dict[str, type] = {
+    "mftg_version": str,
+    "game_name": str,
+    "created": str,
+    "solve_seconds": float,
+    "options": str,
+    "timings": str,
+    "policies": str,
+}
+#: Largest root attribute read (bytes stored); the game text is the only large one.
+MAX_ATTR_BYTES = MAX_FILE_BYTES
+#: Which policy tables a file holds (issue 13's ``policies`` option): with "targets" the
+#: ``/policies/*/local`` datasets are absent, with "none" the whole ``/policies`` group.
+POLICY_MODES = ("full", "targets", "none")
+#: Slack of the range checks of stored probabilities (targets and local policies).
+_PROB_TOL = 1e-9
+#: Tolerance of the grid check (the grids are ``k / R``, written as computed).
+_GRID_TOL = 1e-12
+
+_TYPE_NAMES = {str: "text", int: "an integer", float: "a number"}
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """A dataset a results file must hold: its shape and what its numbers must satisfy
+    (``kind``: ``grid:blue``/``grid:red``, ``values`` or ``probability``)."""
+
+    name: str
+    shape: tuple[int, ...]
+    kind: str
+
+    @property
+    def nbytes(self) -> int:
+        return 8 * math.prod(self.shape)
+
+
+def table_specs(
+    X: int, U: int, Y: int, V: int, T: int, Gm: int, Gn: int, policies: str = "full",
+    load_policies: bool = True,
+) -> list[TableSpec]:  # fmt: skip
+    """The tables of a results file (schema in the module docstring): grids, values and the
+    policy tables the ``policies`` mode keeps (none when ``load_policies`` is False)."""
+    out = [
+        TableSpec("grid/blue", (Gm, X), "grid:blue"),
+        TableSpec("grid/red", (Gn, Y), "grid:red"),
+        TableSpec("values/lower", (T + 1, Gm, Gn), "values"),
+        TableSpec("values/upper", (T + 1, Gm, Gn), "values"),
+    ]
+    if not load_policies or policies == "none":
+        return out
+    for name in POLICY_NAMES:
+        S, A = (X, U) if name.startswith("blue") else (Y, V)
+        out.append(TableSpec(f"policies/{name}/target", (T, Gm, Gn, S), "probability"))
+        if policies == "full":
+            out.append(TableSpec(f"policies/{name}/local", (T, Gm, Gn, S, A), "probability"))
+    return out
+
+
+@dataclass
+class _Header:
+    attrs: dict[str, object]
+    text: str
+    resolution_blue: int
+    resolution_red: int
+    options: object
+    timings: object
+    policies: str
+
+
+def _header(f: h5py.File, path: Path, more: list[str] | None = None) -> _Header:
+    """The root attributes, checked (steps 1 and 2 above); every problem listed at once.
+
+    With ``more``, problems that leave the tables checkable (a hash that does not match, bad
+    provenance attributes) are appended to it instead of raised, so a caller can list them
+    together with the tables' problems."""
+    problems: list[str] = []
     try:
-        attrs = {k: _plain(v) for k, v in f.attrs.items()}
-    except (OSError, TypeError, ValueError) as e:  # UnicodeDecodeError is a ValueError
+        names = list(f.attrs.keys())
+        for k in names:
+            size = f.attrs.get_id(k).get_storage_size()
+            if size > MAX_ATTR_BYTES:
+                problems.append(
+                    f"{path}: attribute {k!r} holds {format_bytes(size)}, more than a results "
+                    f"file's attributes may ({format_bytes(MAX_ATTR_BYTES)})"
+                )
+        if problems:
+            raise UserError(problems)
+        attrs = {k: _plain(f.attrs[k]) for k in names}
+    except (OSError, KeyError, TypeError, ValueError) as e:  # UnicodeDecodeError: a ValueError
         raise UserError(
             f"{path}: the attributes cannot be read (damaged?): {_one_line(e)}"
         ) from None
@@ -115,26 +234,60 @@ def _attrs(f: h5py.File, path: Path) -> dict[str, object]:
     if fmt != FORMAT:
         raise UserError(f"{path}: format is {fmt!r}, not {FORMAT!r} (not a results file of mftg)")
     ver = attrs.get("format_version")
+    if isinstance(ver, bool) or not isinstance(ver, int):
+        raise UserError(
+            f"{path}: format_version is {ver!r}, not an integer (this mftg reads {FORMAT_VERSION})"
+        )
     if ver != FORMAT_VERSION:
         raise UserError(
             f"{path}: format_version {ver!r} is not supported (this mftg reads {FORMAT_VERSION})"
         )
-    problems = []
-    for key in ("game_yaml", "resolution_blue", "resolution_red"):
+    for key, typ in (*REQUIRED_ATTRS.items(), *OPTIONAL_ATTRS.items()):
         if key not in attrs:
-            problems.append(f"{path}: attribute {key!r} is missing")
-    if not isinstance(attrs.get("game_yaml", ""), str):
-        problems.append(f"{path}: attribute 'game_yaml' is not text")
+            if key in REQUIRED_ATTRS:
+                problems.append(f"{path}: attribute {key!r} is missing")
+            continue
+        v = attrs[key]
+        ok = not isinstance(v, bool) and (
+            isinstance(v, int | float) if typ is float else isinstance(v, typ)
+        )
+        if not ok:
+            want = "a positive integer" if key.startswith("resolution") else _TYPE_NAMES[typ]
+            problems.append(f"{path}: attribute {key!r} is {_show(v)}, not {want}")
+    res = []
     for key in ("resolution_blue", "resolution_red"):
-        v = attrs.get(key, 1)
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            problems.append(f"{path}: attribute {key!r} is {v!r}, not a positive integer")
+        v = attrs.get(key)
+        if isinstance(v, int) and not isinstance(v, bool):
+            if not 1 <= v <= MAX_RESOLUTION:
+                problems.append(f"{path}: attribute {key!r} is {v}, not in 1..{MAX_RESOLUTION:,}")
+            res.append(v)
     v = attrs.get("solve_seconds", 0.0)
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        problems.append(f"{path}: attribute 'solve_seconds' is {v!r}, not a number")
-    if problems:
-        raise UserError(problems)
-    return attrs
+    if isinstance(v, int | float) and not isinstance(v, bool) and not (0 <= v < math.inf):
+        problems.append(f"{path}: attribute 'solve_seconds' is {v!r}, not a duration")
+    text = attrs.get("game_yaml")
+    digest = attrs.get("game_sha256")
+    if isinstance(text, str) and isinstance(digest, str) and digest != sha256(text):
+        problems.append(f"{path}: the embedded game text does not match its game_sha256")
+    options = _json_attr(attrs, "options", path, problems)
+    timings = _json_attr(attrs, "timings", path, problems)
+    mode = attrs.get("policies")
+    if mode is None and isinstance(options, dict):
+        mode = options.get("policies")
+    mode = "full" if mode is None else mode
+    if mode not in POLICY_MODES:
+        problems.append(f"{path}: policies is {_show(mode)}, not one of {', '.join(POLICY_MODES)}")
+    usable = isinstance(text, str) and len(res) == 2 and mode in POLICY_MODES
+    if problems and (more is None or not usable):
+        raise UserError([*(more or []), *problems])
+    if more is not None:
+        more += problems
+    assert isinstance(text, str) and len(res) == 2
+    return _Header(attrs, text, res[0], res[1], options, timings, str(mode))
+
+
+def _show(v: object) -> str:
+    text = repr(v)
+    return text if len(text) <= 40 else text[:40] + "..."
 
 
 def _plain(v: object) -> object:
@@ -147,69 +300,148 @@ def _plain(v: object) -> object:
     return v
 
 
-def _dataset(f: h5py.File, name: str, path: Path, shape: tuple[int, ...]) -> np.ndarray:
-    if name not in f:
-        raise UserError(f"{path}: dataset /{name} is missing")
+def _json_attr(attrs: dict[str, object], key: str, path: Path, problems: list[str]) -> object:
+    raw = attrs.get(key)
+    if not isinstance(raw, str):
+        return None  # absent, or of the wrong type (reported by _header)
     try:
+        value = json.loads(raw)
+    except (ValueError, RecursionError):
+        problems.append(f"{path}: attribute {key!r} is not JSON")
+        return raw
+    if not isinstance(value, dict):
+        problems.append(f"{path}: attribute {key!r} is not a JSON object")
+    return value
+
+
+def _check_memory(specs: list[TableSpec], path: Path, largest_only: bool = False) -> None:
+    """Refuse (exit 2) before reading when the tables would not fit in the memory limit."""
+    sizes = [t.nbytes for t in specs]
+    need = max(sizes, default=0) if largest_only else sum(sizes)
+    limit = memory_limit(None)
+    if need > limit:
+        raise ResourceError(
+            f"{path}: its tables would need {format_bytes(need)} of memory, over the limit of "
+            f"{format_bytes(limit)} (resolutions {_res_text(specs)})"
+        )
+
+
+def _res_text(specs: list[TableSpec]) -> str:
+    return "x".join(str(n) for n in specs[2].shape) if len(specs) > 2 else "?"
+
+
+def _layout(f: h5py.File, spec: TableSpec, path: Path) -> h5py.Dataset | str:
+    """The dataset of ``spec`` from its metadata alone (nothing read), or the problem."""
+    name = spec.name
+    try:
+        if name not in f:
+            return f"{path}: dataset /{name} is missing"
         obj = f[name]
-    except (OSError, KeyError) as e:
-        raise UserError(f"{path}: /{name} cannot be read (damaged?): {_one_line(e)}") from None
+    except (OSError, KeyError, ValueError) as e:
+        return f"{path}: /{name} cannot be read (damaged?): {_one_line(e)}"
     if not isinstance(obj, h5py.Dataset):
-        raise UserError(f"{path}: /{name} is not a dataset")
-    if obj.dtype.kind not in "fiu":
-        raise UserError(f"{path}: dataset /{name} holds {obj.dtype}, not numbers")
+        return f"{path}: /{name} is not a dataset"
+    if obj.dtype != np.float64:
+        return f"{path}: dataset /{name} holds {obj.dtype}, not float64"
+    if tuple(obj.shape) != spec.shape:
+        return f"{path}: dataset /{name} has shape {tuple(obj.shape)}, expected {spec.shape}"
+    return obj
+
+
+def _read(d: h5py.Dataset, name: str, path: Path) -> np.ndarray:
     try:
-        data = np.asarray(obj[()], dtype=np.float64)
+        return np.asarray(d[()], dtype=np.float64)
     except (OSError, KeyError, TypeError, ValueError) as e:
         raise UserError(
             f"{path}: dataset /{name} cannot be read (damaged?): {_one_line(e)}"
         ) from None
-    if data.shape != shape:
-        raise UserError(f"{path}: dataset /{name} has shape {data.shape}, expected {shape}")
-    return data
+
+
+def _check_contents(
+    spec: TableSpec, data: np.ndarray, resolutions: dict[str, int], T: int, path: Path
+) -> str | None:
+    """Step 4 for one table; None when it is fine. Two passes (min, max) over the data: NaN
+    propagates through both, so one comparison each catches nan, inf and values out of range."""
+    name = spec.name
+    if spec.kind.startswith("grid:"):
+        side = spec.kind.split(":")[1]
+        R = resolutions[side]
+        expected = simplex_grid(spec.shape[1], R)
+        err = float(np.max(np.abs(data - expected))) if data.size else 0.0
+        if not err <= _GRID_TOL:
+            return (
+                f"{path}: /{name} is not the grid of resolution {R} (the points k/{R} in "
+                "lexicographic order)"
+            )
+        return None
+    if data.size == 0:
+        return None
+    lo, hi = float(data.min()), float(data.max())
+    if spec.kind == "values":
+        bound = (T + 1) * REWARD_BOUND
+        if lo >= -bound and hi <= bound:
+            return None
+        bad = np.argwhere(~(np.abs(data) <= bound))[0]
+        what = f"beyond +-{bound:.3g}"
+    else:
+        if lo >= -_PROB_TOL and hi <= 1 + _PROB_TOL:
+            return None
+        bad = np.argwhere(~((data >= -_PROB_TOL) & (data <= 1 + _PROB_TOL)))[0]
+        what = "not a probability"
+    v = float(data[tuple(bad)])
+    why = "not finite" if not math.isfinite(v) else what
+    return f"{path}: /{name}[{', '.join(map(str, bad))}] is {v!r}: {why}"
 
 
 def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, CompiledGame]:
-    """Read a results file and compile its embedded game. Problems are UserErrors (exit 2)."""
+    """Read a results file, checked as untrusted input (the steps above), and compile its
+    embedded game. Problems are UserErrors (exit 2), one line each, ``RESULT.h5: ...``.
+    Policy tables absent by design (the ``policies`` option) are left out of
+    ``Solution.policies``; ``load_policies=False`` reads none."""
     from ..game.compile import compile_game
 
     path = Path(path)
     with _open(path) as f:
-        attrs = _attrs(f, path)
-        text = str(attrs["game_yaml"])
-        if "game_sha256" in attrs and attrs["game_sha256"] != sha256(text):
-            raise UserError(f"{path}: the embedded game text does not match its game_sha256")
-        game = compile_game(text, f"{path}:game_yaml")
-        Rb, Rr = int(attrs["resolution_blue"]), int(attrs["resolution_red"])  # type: ignore[call-overload]
-        from ..coordinator.simplex import grid_size
-
+        head = _header(f, path)
+        game = compile_game(head.text, f"{path}:game_yaml")
+        Rb, Rr = head.resolution_blue, head.resolution_red
         X, Y = game.blue.n_states, game.red.n_states
-        Gm, Gn = grid_size(X, Rb), grid_size(Y, Rr)
         T = game.horizon
-        grid_b = _dataset(f, "grid/blue", path, (Gm, X))
-        grid_r = _dataset(f, "grid/red", path, (Gn, Y))
-        lower = _dataset(f, "values/lower", path, (T + 1, Gm, Gn))
-        upper = _dataset(f, "values/upper", path, (T + 1, Gm, Gn))
-        policies: dict[str, PolicyTable] = {}
-        if load_policies:
-            for name in POLICY_NAMES:
-                team = game.blue if name.startswith("blue") else game.red
-                S, A = team.n_states, team.n_actions
-                policies[name] = PolicyTable(
-                    target=_dataset(f, f"policies/{name}/target", path, (T, Gm, Gn, S)),
-                    local=_dataset(f, f"policies/{name}/local", path, (T, Gm, Gn, S, A)),
-                )
-        meta = {k: v for k, v in attrs.items() if k not in ("game_yaml",)}
+        specs = table_specs(
+            X, game.blue.n_actions, Y, game.red.n_actions, T, grid_size(X, Rb), grid_size(Y, Rr),
+            head.policies, load_policies,
+        )  # fmt: skip
+        _check_memory(specs, path)
+        found = [_layout(f, spec, path) for spec in specs]
+        problems = [p for p in found if isinstance(p, str)]
+        if problems:
+            raise UserError(problems)
+        res = {"blue": Rb, "red": Rr}
+        data: dict[str, np.ndarray] = {}
+        for spec, d in zip(specs, found, strict=True):
+            assert isinstance(d, h5py.Dataset)
+            data[spec.name] = _read(d, spec.name, path)
+            bad = _check_contents(spec, data[spec.name], res, T, path)
+            if bad is not None:
+                problems.append(bad)
+        if problems:
+            raise UserError(problems)
+        meta = {k: v for k, v in head.attrs.items() if k not in ("game_yaml",)}
+    policies: dict[str, PolicyTable] = {}
+    for name in POLICY_NAMES:
+        target, local = data.get(f"policies/{name}/target"), data.get(f"policies/{name}/local")
+        if target is not None and local is not None:
+            policies[name] = PolicyTable(target=target, local=local)
     sol = Solution(
-        game_yaml=text,
+        game_yaml=head.text,
         resolution_blue=Rb,
         resolution_red=Rr,
-        grid_blue=grid_b,
-        grid_red=grid_r,
-        lower=lower,
-        upper=upper,
+        grid_blue=data["grid/blue"],
+        grid_red=data["grid/red"],
+        lower=data["values/lower"],
+        upper=data["values/upper"],
         policies=policies,
-        solve_seconds=float(attrs.get("solve_seconds", 0.0)),  # type: ignore[arg-type]
+        solve_seconds=float(head.attrs.get("solve_seconds", 0.0)),  # type: ignore[arg-type]
         meta=meta,
     )
     return sol, game
@@ -228,7 +460,7 @@ def check_same_game(sol: Solution | str, game_text: str, game_path: str, result_
         )
 
 
-#: Every dataset a results file holds (schema in the module docstring).
+#: Every dataset a results file holds with all its policies (schema in the module docstring).
 DATASETS = (
     "grid/blue",
     "grid/red",
@@ -238,15 +470,12 @@ DATASETS = (
 )
 
 
-def _json_attr(attrs: dict[str, object], key: str, path: Path, problems: list[str]) -> object:
-    raw = attrs.get(key)
-    if raw is None:
-        return None
-    try:
-        return json.loads(str(raw))
-    except ValueError:
-        problems.append(f"{path}: attribute {key!r} is not JSON")
-        return raw
+def _expected_datasets(mode: str) -> tuple[str, ...]:
+    if mode == "none":
+        return DATASETS[:4]
+    if mode == "targets":
+        return tuple(n for n in DATASETS if not n.endswith("/local"))
+    return DATASETS
 
 
 def _dataset_info(name: str, d: h5py.Dataset) -> dict[str, object]:
@@ -268,7 +497,9 @@ def _dataset_info(name: str, d: h5py.Dataset) -> dict[str, object]:
     return info
 
 
-def _check_shapes(shapes: dict[str, tuple[int, ...]], rb: int, rr: int, path: Path) -> list[str]:
+def _check_shapes(
+    shapes: dict[str, tuple[int, ...]], rb: int, rr: int, path: Path, mode: str = "full"
+) -> list[str]:
     """Consistency of the tables with each other and with the resolutions (no game needed)."""
     out: list[str] = []
     gb, gr = shapes["grid/blue"], shapes["grid/red"]
@@ -289,13 +520,16 @@ def _check_shapes(shapes: dict[str, tuple[int, ...]], rb: int, rr: int, path: Pa
                 "like /values/lower"
             )
     T = lower[0] - 1 if lower else 0
+    if mode == "none":
+        return out
     for name in POLICY_NAMES:
         s = x if name.startswith("blue") else y
-        tgt, loc = shapes[f"policies/{name}/target"], shapes[f"policies/{name}/local"]
+        tgt = shapes[f"policies/{name}/target"]
         if tgt != (T, gm, gn, s):
             out.append(f"{path}: /policies/{name}/target has shape {tgt}, expected "
                        f"{(T, gm, gn, s)}")  # fmt: skip
-        if len(loc) != 5 or loc[:4] != (T, gm, gn, s):
+        loc = shapes.get(f"policies/{name}/local")
+        if mode == "full" and loc is not None and (len(loc) != 5 or loc[:4] != (T, gm, gn, s)):
             out.append(f"{path}: /policies/{name}/local has shape {loc}, expected "
                        f"{(T, gm, gn, s)} + (actions,)")  # fmt: skip
     return out
@@ -309,20 +543,23 @@ def describe(path: Path) -> dict[str, object]:
     timings, game_yaml`` and ``datasets``: one ``{path, shape, dtype, compression,
     compression_opts, shuffle, chunks, stored_bytes}`` (plus ``states``/``actions`` where
     stored) per dataset, in file order. A file that is not a complete, consistent results file
-    (wrong format or version, a missing or misshapen table, text not matching ``game_sha256``)
-    is a :class:`UserError` listing every problem.
+    (the checks of :func:`read_solution` that need no game: attributes, ``game_sha256``, table
+    presence, types and shapes, grids, finite tables in range) is a :class:`UserError` listing
+    every problem. Tables are read one at a time, each checked against the memory limit first.
     """
     path = Path(path)
     problems: list[str] = []
     with _open(path) as f:
-        attrs = _attrs(f, path)
+        head = _header(f, path, problems)
         datasets: list[dict[str, object]] = []
         shapes: dict[str, tuple[int, ...]] = {}
+        dtypes: dict[str, str] = {}
 
         def visit(name: str, obj: object) -> None:
             if isinstance(obj, h5py.Dataset):
                 datasets.append(_dataset_info(name, obj))
                 shapes[name] = tuple(obj.shape)
+                dtypes[name] = str(obj.dtype)
 
         try:
             f.visititems(visit)
@@ -330,23 +567,38 @@ def describe(path: Path) -> dict[str, object]:
             raise UserError(
                 f"{path}: the tables cannot be listed (damaged?): {_one_line(e)}"
             ) from None
-    missing = [name for name in DATASETS if name not in shapes]
-    problems += [f"{path}: dataset /{name} is missing" for name in missing]
-    for d in datasets:
-        if d["dtype"] != "float64" and str(d["path"])[1:] in DATASETS:
-            problems.append(f"{path}: dataset {d['path']} holds {d['dtype']}, not float64")
-    rb, rr = int(attrs["resolution_blue"]), int(attrs["resolution_red"])  # type: ignore[call-overload]
-    if not missing:
-        problems += _check_shapes(shapes, rb, rr, path)
-    text = str(attrs["game_yaml"])
-    digest = attrs.get("game_sha256")
-    if digest is not None and digest != sha256(text):
-        problems.append(f"{path}: the embedded game text does not match its game_sha256")
-    options = _json_attr(attrs, "options", path, problems)
-    timings = _json_attr(attrs, "timings", path, problems)
+        n_header = len(problems)
+        expected = _expected_datasets(head.policies)
+        missing = [name for name in expected if name not in shapes]
+        problems += [f"{path}: dataset /{name} is missing" for name in missing]
+        for name in expected:
+            if name in dtypes and dtypes[name] != "float64":
+                problems.append(f"{path}: dataset /{name} holds {dtypes[name]}, not float64")
+        rb, rr = head.resolution_blue, head.resolution_red
+        if not missing:
+            problems += _check_shapes(shapes, rb, rr, path, head.policies)
+        if len(problems) == n_header:  # the layout is sound: check the contents
+            lower = shapes["values/lower"]
+            kinds = {"grid/blue": "grid:blue", "grid/red": "grid:red"}
+            specs = [
+                TableSpec(
+                    n,
+                    shapes[n],
+                    kinds.get(n, "values" if n.startswith("values") else "probability"),
+                )
+                for n in expected
+            ]
+            _check_memory(specs, path, largest_only=True)
+            for spec in specs:
+                data = _read(f[spec.name], spec.name, path)
+                bad = _check_contents(spec, data, {"blue": rb, "red": rr}, lower[0] - 1, path)
+                del data
+                if bad is not None:
+                    problems.append(bad)
     if problems:
         raise UserError(problems)
     lower = shapes["values/lower"]
+    attrs = head.attrs
     return {
         "path": str(path),
         "file_bytes": path.stat().st_size,
@@ -354,14 +606,14 @@ def describe(path: Path) -> dict[str, object]:
         "format_version": attrs["format_version"],
         "mftg_version": attrs.get("mftg_version"),
         "game_name": attrs.get("game_name"),
-        "game_sha256": digest if digest is not None else sha256(text),
+        "game_sha256": attrs["game_sha256"],
         "created": attrs.get("created"),
         "resolution": {"blue": rb, "red": rr},
         "grid_points": {"blue": shapes["grid/blue"][0], "red": shapes["grid/red"][0]},
         "horizon": lower[0] - 1,
         "solve_seconds": attrs.get("solve_seconds"),
-        "options": options,
-        "timings": timings,
-        "game_yaml": text,
+        "options": head.options,
+        "timings": head.timings,
+        "game_yaml": head.text,
         "datasets": datasets,
     }
