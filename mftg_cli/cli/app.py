@@ -8,6 +8,7 @@ Every command's work is done by a plain function elsewhere; here we parse option
 
 from __future__ import annotations
 
+import errno
 import math
 import traceback
 from typing import Annotated
@@ -84,7 +85,11 @@ class _Group(TyperGroup):
         except Exception as e:
             if _STATE["debug"]:
                 traceback.print_exc()
-            else:
+            if isinstance(e, OSError) and e.errno == errno.ENAMETOOLONG:
+                # a path the user gave that no file system can hold: their input, exit 2
+                typer.echo(f"{e.filename}: {e.strerror}", err=True)
+                ctx.exit(2)
+            elif not _STATE["debug"]:
                 typer.echo(
                     f"internal error: {type(e).__name__}: {e} (run with --debug for a traceback)",
                     err=True,

@@ -14,9 +14,10 @@ import numpy as np
 from ..coordinator.simplex import default_resolution, grid_size
 from ..coordinator.solution import Solution
 from ..coordinator.solver import ProgressFn, check_memory, one_step, solve, trajectory
-from ..errors import UserError
+from ..errors import ResourceError, UserError
 from ..game.compile import load_game
 from ..game.compiled import CompiledGame
+from ..game.schema import MAX_RESOLUTION
 from .outputs import check_writable
 from .results_file import write_solution
 
@@ -35,12 +36,26 @@ def resolve_resolution(
         ("--blue-resolution", blue_resolution),
         ("--red-resolution", red_resolution),
     ):
-        if v is not None and v < 1:
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
             raise UserError(f"{opt}: must be a positive integer, not {v}")
+        if v is not None and v > MAX_RESOLUTION:
+            raise UserError(f"{opt}: {v} is too large (at most {MAX_RESOLUTION:,})")
     file_b, file_r = game.default_resolution or (None, None)
     rb = resolution or blue_resolution or file_b or default_resolution(game.blue.n_states)
     rr = resolution or red_resolution or file_r or default_resolution(game.red.n_states)
+    for team, r in ((game.blue, rb), (game.red, rr)):
+        g = grid_size(team.n_states, int(r))
+        if g > MAX_GRID_POINTS:  # checked exactly, before any float or numpy sees the size
+            raise ResourceError(
+                f"solve: resolution {r} over {team.n_states} {team.name} states gives a grid of "
+                f"{float(g):.3g} points, which no memory holds (lower the resolution)"
+            )
     return int(rb), int(rr)
+
+
+#: Most grid points a team may have (8 bytes each would be 64 PiB): larger grids are refused
+#: from their exact size, before any estimate that works in floats or int64.
+MAX_GRID_POINTS = 2**53
 
 
 def default_output(game: CompiledGame, rb: int, rr: int) -> Path:

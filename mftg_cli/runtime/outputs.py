@@ -92,8 +92,20 @@ def atomic_path(path: Path) -> Iterator[Path]:
 
 
 def check_writable(path: Path, option: str = "--output") -> None:
-    """Refuse (exit 2) an output path whose folder does not exist or cannot be written."""
+    """Refuse (exit 2) an output path whose folder does not exist or cannot be written, or
+    that the file system cannot hold (a name too long: ENAMETOOLONG)."""
     path = Path(path)
+    try:
+        _check_writable(path, option)
+    except OSError as e:
+        raise UserError(f"{option}: {path}: {e.strerror or _one_line(e)}") from None
+
+
+def _one_line(e: BaseException) -> str:
+    return " ".join(str(e).split())
+
+
+def _check_writable(path: Path, option: str) -> None:
     parent = path.parent if str(path.parent) else Path(".")
     if path.is_dir():
         raise UserError(f"{option}: {path} is a directory")
