@@ -114,7 +114,8 @@ def _one_line(e: BaseException) -> str:
 # A results file is read as untrusted input. What is checked, in this order, before any table
 # is used (each failure a UserError ``RESULT.h5: what is wrong``, exit 2):
 #
-# 1. the root attributes: each at most MAX_ATTR_BYTES stored (checked before reading it); the
+# 1. the root attributes: each at most MAX_ATTR_BYTES (fixed-size ones checked before reading,
+#    text after: attributes are not compressed, so reading one costs at most the file); the
 #    required ones present and of their type (:data:`REQUIRED_ATTRS`), the optional ones of
 #    their type when present (:data:`OPTIONAL_ATTRS`); ``format`` and ``format_version`` the
 #    supported ones; resolutions in ``1..MAX_RESOLUTION``;
@@ -225,7 +226,17 @@ def _header(f: h5py.File, path: Path, more: list[str] | None = None) -> _Header:
                 )
         if problems:
             raise UserError(problems)
+        # Variable-length text stores only a reference (its size is unknown until read), but
+        # attributes are never compressed: reading one costs at most the file's own size.
         attrs = {k: _plain(f.attrs[k]) for k in names}
+        for k, v in attrs.items():
+            if isinstance(v, str) and len(v) > MAX_ATTR_BYTES:
+                problems.append(
+                    f"{path}: attribute {k!r} holds {len(v):,} characters, more than a results "
+                    f"file's attributes may ({format_bytes(MAX_ATTR_BYTES)})"
+                )
+        if problems:
+            raise UserError(problems)
     except (OSError, KeyError, TypeError, ValueError) as e:  # UnicodeDecodeError: a ValueError
         raise UserError(
             f"{path}: the attributes cannot be read (damaged?): {_one_line(e)}"
@@ -258,9 +269,10 @@ def _header(f: h5py.File, path: Path, more: list[str] | None = None) -> _Header:
     for key in ("resolution_blue", "resolution_red"):
         v = attrs.get(key)
         if isinstance(v, int) and not isinstance(v, bool):
-            if not 1 <= v <= MAX_RESOLUTION:
+            if 1 <= v <= MAX_RESOLUTION:
+                res.append(v)
+            else:
                 problems.append(f"{path}: attribute {key!r} is {v}, not in 1..{MAX_RESOLUTION:,}")
-            res.append(v)
     v = attrs.get("solve_seconds", 0.0)
     if isinstance(v, int | float) and not isinstance(v, bool) and not (0 <= v < math.inf):
         problems.append(f"{path}: attribute 'solve_seconds' is {v!r}, not a duration")
