@@ -352,7 +352,8 @@ def load_policy_file(path: str | Path, team: Team, horizon: int) -> FloatArray:
         data = load_yaml(text, where)
     except GameError as e:
         raise UserError(
-            [f"{head}cannot read policy file: {p.removeprefix(head)}" if p.startswith(head)
+            [f"{head}cannot read policy file: {p.removeprefix(head).removeprefix('cannot read: ')}"
+             if p.startswith(head)
              else p for p in e.problems]
         ) from None  # fmt: skip
     if not isinstance(data, dict) or not data:
