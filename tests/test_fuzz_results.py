@@ -183,6 +183,8 @@ def test_edited_game_without_its_hash_is_refused(
         ("solve_seconds", float("inf")),
         ("options", "{not json"),
         ("options", "[1, 2]"),
+        ("options", '{"resolution_blue": NaN}'),  # inspect --json would print it
+        ("timings", '{"solve": Infinity}'),
         ("timings", "3"),
         ("policies", "some"),
     ],

@@ -317,13 +317,17 @@ def _json_attr(attrs: dict[str, object], key: str, path: Path, problems: list[st
     if not isinstance(raw, str):
         return None  # absent, or of the wrong type (reported by _header)
     try:
-        value = json.loads(raw)
+        value = json.loads(raw, parse_constant=_no_constant)  # NaN/Infinity are not JSON
     except (ValueError, RecursionError):
         problems.append(f"{path}: attribute {key!r} is not JSON")
         return raw
     if not isinstance(value, dict):
         problems.append(f"{path}: attribute {key!r} is not a JSON object")
     return value
+
+
+def _no_constant(name: str) -> object:
+    raise ValueError(f"{name} is not a JSON number")
 
 
 def _check_memory(specs: list[TableSpec], path: Path, largest_only: bool = False) -> None:
