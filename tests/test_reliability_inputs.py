@@ -25,7 +25,7 @@ from mftg_cli.coordinator.solver import solve
 from mftg_cli.errors import ResourceError, UserError
 from mftg_cli.finite import rollouts
 from mftg_cli.finite.strategies import load_policy_file, make_strategy
-from mftg_cli.game.compile import compile_game, load_game
+from mftg_cli.game.compile import MAX_CHECK_EVALUATIONS, compile_game, load_game
 from mftg_cli.game.compiled import REWARD_BOUND
 from mftg_cli.game.schema import MAX_HORIZON
 from mftg_cli.game.yamlload import MAX_FILE_BYTES
@@ -148,7 +148,7 @@ def test_rewards_beyond_the_bound_at_new_points_are_refused_during_solve_and_eva
 def test_reward_bound_is_the_documented_one() -> None:
     assert REWARD_BOUND == 1e300
     # the horizon bound keeps every sum of rewards finite, with room to spare
-    assert (MAX_HORIZON + 1) * REWARD_BOUND < np.finfo(np.float64).max / 1e3
+    assert (MAX_HORIZON + 1) * REWARD_BOUND < np.finfo(np.float64).max / 100
 
 
 # --------------------------------------------------------------------------- sizes
@@ -159,7 +159,21 @@ def test_horizons_beyond_the_limit_are_refused_at_once(tmp_path: Path) -> None:
         line = refused("validate", game_file(tmp_path, text))
         assert f"horizon: should be less than or equal to {MAX_HORIZON}" in line
         assert time.perf_counter() - start < 5
-    # without a default the missing steps are listed, but not all ten thousand of them
+    # a t-dependent game is checked at every step: its cost is estimated and refused first
+    text = (
+        BASE_GAME.replace("horizon: 2", "horizon: 100000")
+        .replace('"0.5*(1 + adv)"', '"0.5*(1 + adv*(t < 5))"')
+        .replace('"0.5*(1 - adv)"', '"0.5*(1 - adv*(t < 5))"')
+    )
+    start = time.perf_counter()
+    line = refused("validate", game_file(tmp_path, text))
+    assert "2: horizon: 100,000 steps of t-dependent expressions need" in line
+    assert f"above the limit of {MAX_CHECK_EVALUATIONS:,}" in line
+    assert time.perf_counter() - start < 5
+    # within the estimate it loads, and is checked at every step (test_solve_cli has the rest)
+    text = text.replace("horizon: 100000", "horizon: 3000")
+    assert compile_game(text).horizon == 3000
+    # without a default the missing steps are listed, but not all million of them
     text = BASE_GAME.replace("horizon: 2", f"horizon: {MAX_HORIZON}").replace("  default: 0\n", "")
     line = refused("validate", game_file(tmp_path, text))
     assert "no expression for t = 0, 1, 3, 4" in line and ", ..." in line and len(line) < 300
@@ -245,11 +259,19 @@ def test_grown_inputs_exit_2_within_seconds_under_a_4gb_cap(tmp_path: Path, resu
     horizon = game_file(
         tmp_path, BASE_GAME.replace("horizon: 2", "horizon: 1000000000000"), "T.yaml"
     )
+    t_horizon = game_file(
+        tmp_path,
+        BASE_GAME.replace("horizon: 2", f"horizon: {MAX_HORIZON}").replace(
+            "default: 0", "default: t"
+        ),
+        "Tt.yaml",
+    )
     ok = capped("validate", str(GAMES / "example1.yaml"))
     assert ok[0] == 0, ok  # the cap leaves room for ordinary work
     cases = {
         "alias": ("validate", str(alias)),
         "horizon": ("validate", str(horizon)),
+        "t-dependent horizon": ("validate", str(t_horizon)),
         "/dev/zero": ("validate", "/dev/zero"),
         "episodes 10^12": ("evaluate", str(results), "--n", "10", "--episodes", str(10**12)),
         # within the work limit, but 3 GB of returns do not fit in what the cap leaves

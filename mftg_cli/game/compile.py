@@ -26,6 +26,10 @@ from .yamlload import KeyPath, Source, load_source, read_text
 #: deterministic, so a file that loads once always loads).
 SAMPLE_SEED = 20240611
 SAMPLE_RANDOM = 64
+#: Most (step, expression) evaluations of the load-time check, each over the whole sample
+#: (a few seconds at the limit): a t-dependent game is checked at every step, so its horizon
+#: times its expressions is estimated first and a larger check refused, not started.
+MAX_CHECK_EVALUATIONS = 100_000
 
 
 @dataclass(frozen=True)
@@ -210,6 +214,7 @@ def _check(src: Source, game: CompiledGame, c: _Compiled) -> None:
     extra: tuple[tuple[FloatArray, FloatArray], ...] = ()
     if game.blue.initial is not None and game.red.initial is not None:
         extra = ((game.blue.initial, game.red.initial),)
+    _check_cost(src, game, c)
     mu, nu = sample_mean_fields(game.blue.n_states, game.red.n_states, extra)
     kernel_ts, reward_ts = _check_steps(game, c)
     kernel_entries = [e for team in c.kernels.values() for *_, e in team]
@@ -239,6 +244,28 @@ def _check(src: Source, game: CompiledGame, c: _Compiled) -> None:
             problems += [src.problem(loc, p.removeprefix(head)) for p in e.problems]
     if problems:
         raise GameError(by_line(src, problems))
+
+
+def _check_cost(src: Source, game: CompiledGame, c: _Compiled) -> None:
+    """Refuse a load-time check estimated above :data:`MAX_CHECK_EVALUATIONS` (from the counts
+    :func:`_check_steps` would give, without listing the steps)."""
+    T = game.horizon
+    entries = sum(len(team) for team in c.kernels.values()) + len(c.scope.defines)
+    kernel_steps = T if (game.blue.uses_t or game.red.uses_t) else 1
+    default = c.reward.get("default")
+    reward_steps = len(c.reward) + (
+        T + 1 if default is not None and "t" in default.expr.uses else 0
+    )
+    cost = kernel_steps * entries + reward_steps
+    if cost > MAX_CHECK_EVALUATIONS:
+        raise GameError(
+            src.problem(
+                ("horizon",),
+                f"{T:,} steps of t-dependent expressions need {cost:,} evaluations to check, "
+                f"above the limit of {MAX_CHECK_EVALUATIONS:,} (shorten the horizon, or make "
+                "the kernels and the default reward independent of t)",
+            )
+        )
 
 
 def _check_steps(game: CompiledGame, c: _Compiled) -> tuple[list[int], list[int]]:

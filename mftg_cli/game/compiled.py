@@ -40,8 +40,8 @@ RewardFn = Callable[[int, FloatArray, FloatArray], FloatArray]
 ROW_TOL = 1e-9
 #: Largest reward magnitude: ``|r_t(mu, nu)| <= REWARD_BOUND`` wherever a reward is computed
 #: (load-time sample, solver grids, rollouts). With the horizon at most
-#: ``schema.MAX_HORIZON = 10^4`` every return, value table entry and sum over ``t`` stays below
-#: ``1e304``, far from float overflow (1.8e308), so no result is ever inf or nan.
+#: ``schema.MAX_HORIZON = 10^6`` every return, value table entry and sum over ``t`` stays below
+#: ``1.000001e306``, below float overflow (1.8e308), so no result is ever inf or nan.
 REWARD_BOUND = 1e300
 
 

@@ -36,10 +36,10 @@ from .yamlload import KeyPath, Source
 
 #: Tolerance for ``initial`` summing to 1 (the format page's 1e-9).
 SUM_TOL = 1e-9
-#: Longest horizon: loading checks every step of a t-dependent game, and the tables hold
-#: ``T + 1`` value and ``T`` policy layers, so a longer one could not be checked or solved in
-#: reasonable time and memory (and rewards bounded by 1e300 sum to a finite return).
-MAX_HORIZON = 10_000
+#: Longest horizon. Rewards bounded by 1e300 then sum to at most ~1e306 over the horizon, a
+#: finite float; what a horizon costs is bounded separately, from estimates: the load-time
+#: check (``compile.MAX_CHECK_EVALUATIONS``), the solver's tables and the rollouts' work.
+MAX_HORIZON = 1_000_000
 #: Largest grid resolution (``solver.resolution`` and the options): beyond it no grid fits.
 MAX_RESOLUTION = 10**9
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
