@@ -390,10 +390,12 @@ def load_policy_file(path: str | Path, team: Team, horizon: int) -> FloatArray:
                 )
                 continue
             out[t] = _parse_local(data[k], team, where, f"{k}.", problems)
-        missing = [t for t in range(horizon) if t not in {int(k) for k in keys if k != "default"}]
+        given = {int(k) for k in keys if k != "default"}  # once, not once per t
+        missing = [t for t in range(horizon) if t not in given]
         if missing and default is None:
             problems.append(
-                f"{where}: no local policy for t = {', '.join(map(str, missing))} "
+                f"{where}: no local policy for t = {', '.join(map(str, missing[:10]))}"
+                f"{', ...' if len(missing) > 10 else ''} "
                 "(list them or add 'default')"
             )
         elif default is not None:
