@@ -88,6 +88,17 @@ def main() -> None:
     add("best response, Example 1, N=40 (Blue vs minmax)", 60,
         gp["best_response_example1_blue_n40_s"])  # fmt: skip
 
+    # issue 10: reading a results file as untrusted input (every check) must cost little
+    import bench_results
+
+    rd = bench_results.bench()
+    add("read results file, Example 1 R=500, all checks (evaluate/gap read)", None,
+        rd["read_example1_r500_s"])  # fmt: skip
+    add("  of which the content checks (grids, finite tables)", None,
+        rd["read_checks_example1_r500_s"])  # fmt: skip
+    add("describe (`mftg inspect`), Example 1 R=500, every table checked", None,
+        rd["describe_example1_r500_s"])  # fmt: skip
+
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     lines = [
         f"Measured by `make bench` on {time.strftime('%Y-%m-%d')} ({machine}); best of 2 runs "
