@@ -202,6 +202,8 @@ def test_files_above_the_size_limit_are_refused_without_reading_them_whole(
     assert big.stat().st_size > MAX_FILE_BYTES
     assert "larger than 16 MiB, too large for a game file" in refused("validate", big)
     assert "too large for a game file" in refused("validate", "/dev/zero")
+    line = refused("inspect", results, "--game", "/dev/zero")
+    assert line == "--game: /dev/zero: larger than 16 MiB, too large for a game file"
     line = refused("evaluate", results, "--n", "4", "--blue", "policy:/dev/zero")
     assert line.startswith("/dev/zero: cannot read policy file: larger than 16 MiB")
 

@@ -11,19 +11,15 @@ from .app import app, fail, out
 
 
 def _read_text(path: Path, option: str) -> str:
-    """A game file's text exactly as ``load_game`` reads it (UTF-8, newlines untouched)."""
+    """A game file's text exactly as ``load_game`` reads it (UTF-8, newlines untouched, at most
+    the game-file size limit, so ``--game /dev/zero`` is refused rather than read forever)."""
+    from ..errors import GameError
+    from ..game.yamlload import read_text
+
     try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        fail(f"{option}: {path}: no such file")
-    except IsADirectoryError:
-        fail(f"{option}: {path}: is a directory, not a game file")
-    except OSError as e:
-        fail(f"{option}: {path}: cannot read: {e.strerror or e}")
-    try:
-        return raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        fail(f"{option}: {path}: not UTF-8 text (byte {e.start})")
+        return read_text(path, "game file")
+    except GameError as e:
+        fail([f"{option}: {p}" for p in e.problems])
     raise AssertionError("unreachable")
 
 
