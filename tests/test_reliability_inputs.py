@@ -225,6 +225,17 @@ def test_episode_counts_are_bounded_by_work_and_memory(
         rollouts.check_episodes(game, 10**6)
 
 
+def test_exact_mode_is_bounded_over_the_whole_horizon() -> None:
+    """The per-step limit (--max-states) times a long horizon: the total is estimated too."""
+    text = BASE_GAME.replace("horizon: 2", "horizon: 500000")
+    game = compile_game(text.replace('  2: "mu[x2]"\n', ""))
+    _, work = rollouts.exact_cost(game, 60, 60)
+    assert work * game.horizon > rollouts.MAX_EXACT_WORK
+    with pytest.raises(ResourceError, match="500,000 steps need about"):
+        rollouts.check_exact_size(game, 60, 60, max_states=10**6)
+    rollouts.check_exact_size(game, 4, 4, max_states=10**6)  # small N: fine
+
+
 # --------------------------------------------------------------------------- under a cap
 #: Address-space cap of the subprocess tests: the issue's 4 GB. `mftg validate` runs in under
 #: 1 GB and `mftg evaluate` (numba, llvmlite) in under 1 GB of address space (measured).

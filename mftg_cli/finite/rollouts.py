@@ -59,6 +59,9 @@ DEFAULT_SEED = 0
 #: Largest number of joint count vectors exact mode accepts; a step then costs about
 #: ``states * (C_blue + C_red)`` transition terms and up to ``states**2`` multiply-adds.
 DEFAULT_MAX_STATES = 20_000
+#: Most multiply-adds of one exact run over all its steps (``T`` times :func:`exact_cost`'s
+#: per-step work; at most 20000 states and T = 2 make 8e8): beyond, hours of work.
+MAX_EXACT_WORK = 10**12
 #: Support rows per matrix product in exact mode (bounds memory).
 _EXACT_CHUNK = 2048
 #: Most agents per team: counts stay exact integers and ``k / N`` keeps full float precision.
@@ -363,6 +366,12 @@ def check_exact_size(
             f"--exact: N1={n1}, N2={n2} give {states:,} joint count vectors ({cb:,} Blue x "
             f"{cr:,} Red; about {float(work):.2g} operations per step), above --max-states "
             f"{max_states:,}; use Monte Carlo (drop --exact) or raise --max-states"
+        )
+    if work * game.horizon > MAX_EXACT_WORK:  # long horizons: each step costs `work`
+        raise ResourceError(
+            f"--exact: N1={n1}, N2={n2} over {game.horizon:,} steps need about "
+            f"{float(work * game.horizon):.2g} operations, above the limit of "
+            f"{float(MAX_EXACT_WORK):.0e}; use Monte Carlo (drop --exact)"
         )
     need = exact_memory(game, n1, n2)
     limit = memory_limit(max_memory)
