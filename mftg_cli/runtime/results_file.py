@@ -11,6 +11,10 @@ Schema (format ``mftg-solution``, version 1; readable with h5py alone):
   (T, G_mu, G_nu, |X| or |Y|)`` and ``/local: (T, G_mu, G_nu, |X|, |U|)`` (Red: ``|Y|, |V|``),
   attributes ``states`` and ``actions``
 
+An optional root attribute (or ``options`` key) ``policies`` in ``full``/``targets``/``none``
+says which policy tables are absent by design (issue 13). Reading checks everything as
+untrusted input (see "reading, checked" below; a missing ``game_sha256`` is an error).
+
 Datasets are gzip-compressed (with the shuffle filter). Files are written to a temporary file in
 the target folder and renamed when complete, so an interrupted write leaves nothing behind.
 """
