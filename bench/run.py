@@ -114,6 +114,17 @@ def main() -> None:
     for what in bench_plot.WHATS:
         add(f"`mftg plot` Example 1 R=500 {what} (wall)", 3, pl[f"plot_{what}_s"])
 
+    # issue 10: reading a results file as untrusted input (every check) must cost little
+    import bench_results
+
+    rd = bench_results.bench()
+    add("read results file, Example 1 R=500, all checks (evaluate/gap read)", None,
+        rd["read_example1_r500_s"])  # fmt: skip
+    add("  of which the content checks (grids, finite tables)", None,
+        rd["read_checks_example1_r500_s"])  # fmt: skip
+    add("describe (`mftg inspect`), Example 1 R=500, every table checked", None,
+        rd["describe_example1_r500_s"])  # fmt: skip
+
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     lines = [
         f"Measured by `make bench` on {time.strftime('%Y-%m-%d')} ({machine}); best of 2 runs "

@@ -4,7 +4,9 @@ Stages, each reporting *all* its problems (``FILE:LINE: key.path: message``) bef
 YAML (:mod:`~mftg_cli.game.yamlload`), schema and cross-field checks (:mod:`~mftg_cli.game.schema`),
 expressions (:mod:`~mftg_cli.game.expressions`), then a numerical check on a deterministic sample of
 mean-field pairs (:func:`sample_mean_fields`): every kernel and reward expression is finite at
-every ``t``, and every available row is a probability vector for ``t = 0..T-1``.
+every ``t``, every reward within ``+-REWARD_BOUND`` (1e300, :mod:`~mftg_cli.game.compiled`), and
+every available row is a probability vector for ``t = 0..T-1``. The file is read through
+:func:`~mftg_cli.game.yamlload.read_text` (at most ``MAX_FILE_BYTES``).
 """
 
 from __future__ import annotations
@@ -18,12 +20,16 @@ from ..errors import GameError, KernelError
 from .compiled import CompiledGame, KernelFn, RewardFn, Team
 from .expressions import Expression, ExpressionError, FloatArray, Scope, quote
 from .schema import GameSpec, TeamSpec, by_line, parse
-from .yamlload import KeyPath, Source, load_source
+from .yamlload import KeyPath, Source, load_source, read_text
 
 #: Seed and count of the random mean-field pairs of the load-time check (fixed: loading is
 #: deterministic, so a file that loads once always loads).
 SAMPLE_SEED = 20240611
 SAMPLE_RANDOM = 64
+#: Most (step, expression) evaluations of the load-time check, each over the whole sample
+#: (a few seconds at the limit): a t-dependent game is checked at every step, so its horizon
+#: times its expressions is estimated first and a larger check refused, not started.
+MAX_CHECK_EVALUATIONS = 100_000
 
 
 @dataclass(frozen=True)
@@ -44,20 +50,7 @@ class _Compiled:
 def load_game(path: str | Path) -> CompiledGame:
     """Read and compile a game file; any problem with it is a :class:`GameError` (exit 2)."""
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except FileNotFoundError:
-        raise GameError(f"{p}: no such file") from None
-    except IsADirectoryError:
-        raise GameError(f"{p}: is a directory, not a game file") from None
-    except OSError as e:
-        raise GameError(f"{p}: cannot read: {e.strerror}") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        line = raw[: e.start].count(b"\n") + 1
-        raise GameError(f"{p}:{line}: not UTF-8 text (byte {e.start})") from None
-    return compile_game(text, str(p))
+    return compile_game(read_text(p, "game file"), str(p))
 
 
 def compile_game(text: str, path: str = "<string>") -> CompiledGame:
@@ -221,6 +214,7 @@ def _check(src: Source, game: CompiledGame, c: _Compiled) -> None:
     extra: tuple[tuple[FloatArray, FloatArray], ...] = ()
     if game.blue.initial is not None and game.red.initial is not None:
         extra = ((game.blue.initial, game.red.initial),)
+    _check_cost(src, game, c)
     mu, nu = sample_mean_fields(game.blue.n_states, game.red.n_states, extra)
     kernel_ts, reward_ts = _check_steps(game, c)
     kernel_entries = [e for team in c.kernels.values() for *_, e in team]
@@ -244,9 +238,34 @@ def _check(src: Source, game: CompiledGame, c: _Compiled) -> None:
         try:
             game.reward(t, mu, nu)
         except KernelError as e:
-            problems += with_lines(src, e.problems)
+            # Name the expression used at t (reward.2 or reward.default), not just "reward".
+            loc = (c.reward.get(t) or c.reward["default"]).loc
+            head = game.where("reward") + ": "
+            problems += [src.problem(loc, p.removeprefix(head)) for p in e.problems]
     if problems:
         raise GameError(by_line(src, problems))
+
+
+def _check_cost(src: Source, game: CompiledGame, c: _Compiled) -> None:
+    """Refuse a load-time check estimated above :data:`MAX_CHECK_EVALUATIONS` (from the counts
+    :func:`_check_steps` would give, without listing the steps)."""
+    T = game.horizon
+    entries = sum(len(team) for team in c.kernels.values()) + len(c.scope.defines)
+    kernel_steps = T if (game.blue.uses_t or game.red.uses_t) else 1
+    default = c.reward.get("default")
+    reward_steps = len(c.reward) + (
+        T + 1 if default is not None and "t" in default.expr.uses else 0
+    )
+    cost = kernel_steps * entries + reward_steps
+    if cost > MAX_CHECK_EVALUATIONS:
+        raise GameError(
+            src.problem(
+                ("horizon",),
+                f"{T:,} steps of t-dependent expressions need {cost:,} evaluations to check, "
+                f"above the limit of {MAX_CHECK_EVALUATIONS:,} (shorten the horizon, or make "
+                "the kernels and the default reward independent of t)",
+            )
+        )
 
 
 def _check_steps(game: CompiledGame, c: _Compiled) -> tuple[list[int], list[int]]:
