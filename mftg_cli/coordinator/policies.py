@@ -6,8 +6,12 @@ dynamics are linear in the policy). The weights are read off the target's positi
 
 - 2 states: the target's position on the segment between the two vertices;
 - 3 states: barycentric coordinates in a fan triangle ``(v_0, v_k, v_{k+1})`` of the polygon;
-- 4 or more: barycentric coordinates in a Delaunay simplex of the vertices (in the set's affine
-  hull); targets that fall outside by rounding use a small LP (scipy HiGHS) instead.
+- 4 or more (compiled, :func:`_ray_decompose`): from the image ``p`` of a pure policy of the
+  current face, shoot the ray from ``p`` through the target to the face's boundary: the target is
+  a convex combination of ``p`` and the exit point, which lies on a lower-dimensional face (the
+  Minkowski sum of the per-state faces maximizing the exit facet's normal); repeat there. At most
+  ``k + 1 <= S`` pure policies. (:func:`_delaunay`, barycentric coordinates in a Delaunay simplex
+  of the vertices with an LP for targets outside by rounding, is kept as a reference.)
 
 Shapes: ``N`` targets, ``S`` states, ``A`` actions, ``K`` pure policies, ``W`` weights per target.
 """
@@ -19,7 +23,7 @@ from numba import njit, prange
 from numpy.typing import NDArray
 from scipy.spatial import Delaunay, QhullError
 
-from .reachable import ReachableSets, hull_of_points
+from .reachable import TIGHT_TOL, ReachableSets, _support, face_frame, hull_of_points, pure_index_table
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -42,9 +46,16 @@ def target_points(
 
 
 def decompose(
-    sets: ReachableSets, set_id: IntArray, code: IntArray, grid: FloatArray
+    sets: ReachableSets,
+    set_id: IntArray,
+    code: IntArray,
+    grid: FloatArray,
+    kernels: tuple[FloatArray, FloatArray, NDArray[np.bool_]] | None = None,
 ) -> tuple[IntArray, FloatArray]:
-    """Convex weights over pure policies: ``(policy (N, W), weight (N, W))``."""
+    """Convex weights over pure policies: ``(policy (N, W), weight (N, W))``.
+
+    ``kernels = (P: (n_sets, S, A, S'), m: (n_sets, S), available: (S, A))`` selects the compiled
+    ray decomposition for 4 or more states (else the Delaunay reference)."""
     G = grid.shape[0]
     N = code.shape[0]
     S = grid.shape[1]
@@ -57,14 +68,17 @@ def decompose(
     wt[vert, 0] = 1.0
     g = np.flatnonzero(~vert)
     if g.size:
-        p, w = _decompose_points(sets, set_id[g], grid[code[g]])
+        p, w = _decompose_points(sets, set_id[g], grid[code[g]], kernels)
         pol[g, : p.shape[1]] = p
         wt[g, : w.shape[1]] = w
     return pol, wt
 
 
 def _decompose_points(
-    sets: ReachableSets, sid: IntArray, x: FloatArray
+    sets: ReachableSets,
+    sid: IntArray,
+    x: FloatArray,
+    kernels: tuple[FloatArray, FloatArray, NDArray[np.bool_]] | None = None,
 ) -> tuple[IntArray, FloatArray]:
     S = x.shape[1]
     nv = sets.n_vertices[sid]
@@ -76,7 +90,10 @@ def _decompose_points(
         return _segment(V, VP, nv, x)
     if S == 3:
         return _fan(V, VP, nv, x)
-    return _delaunay(V, VP, nv, x)
+    if kernels is None:
+        return _delaunay(V, VP, nv, x)
+    P, m, available = kernels
+    return ray_decompose(P, m, available, sid, x)
 
 
 def _fan(V: FloatArray, VP: IntArray, nv: IntArray, x: FloatArray) -> tuple[IntArray, FloatArray]:
@@ -252,3 +269,100 @@ def local_policies_checked(
 def reproduce(P: FloatArray, m: FloatArray, local: FloatArray) -> FloatArray:
     """``(N, S')``: the next mean field ``m F(pi)`` for ``P: (N, S, A, S')``, ``m: (N, S)``."""
     return np.sum((m[:, :, None] * local)[..., None] * P, axis=(1, 2))
+
+
+@njit(cache=True, parallel=True)
+def _ray_kernel(P, m, avail, pos, stride, sid, x, out_pol, out_wt):  # type: ignore[no-untyped-def]
+    N, S = x.shape
+    A = P.shape[2]
+    Wn = out_pol.shape[1]
+    for n in prange(N):
+        Pb = P[sid[n]]
+        mb = m[sid[n]]
+        mask = avail.copy()
+        cur = x[n].copy()
+        omega = 1.0
+        cnt = 0
+        p = np.empty(S)
+        d = np.empty(S)
+        for _level in range(S + 1):
+            # p: the image of the first action of the face in every state
+            pidx = 0
+            p[:] = 0.0
+            for s in range(S):
+                for u in range(A):
+                    if mask[s, u]:
+                        pidx += pos[s, u] * stride[s]
+                        for y in range(S):
+                            p[y] += mb[s] * Pb[s, u, y]
+                        break
+            k, _, W = face_frame(Pb, mb, mask)
+            dmax = 0.0
+            for y in range(S):
+                d[y] = cur[y] - p[y]
+                dmax = max(dmax, abs(d[y]))
+            best = -1
+            lam = np.inf
+            if k > 0 and dmax > 1e-15 and cnt < Wn - 1:
+                h, Mx = _support(Pb, mb, mask, W)
+                for i in range(W.shape[0]):
+                    wd = 0.0
+                    wp = 0.0
+                    for y in range(S):
+                        wd += W[i, y] * d[y]
+                        wp += W[i, y] * p[y]
+                    if wd > 1e-15:
+                        t = (h[i] - wp) / wd
+                        if t < lam:
+                            lam = t
+                            best = i
+            if best < 0:
+                out_pol[n, cnt] = pidx
+                out_wt[n, cnt] = omega
+                cnt += 1
+                break
+            lam = max(lam, 1.0)
+            w0 = omega * (1.0 - 1.0 / lam)
+            if w0 > 0.0:
+                out_pol[n, cnt] = pidx
+                out_wt[n, cnt] = w0
+                cnt += 1
+            omega /= lam
+            for y in range(S):
+                cur[y] = p[y] + lam * d[y]
+            # the exit point's face: per state, the actions maximizing the exit normal
+            for s in range(S):
+                first = True
+                for u in range(A):
+                    if not mask[s, u]:
+                        continue
+                    if mb[s] > 0.0:
+                        v = 0.0
+                        for y in range(S):
+                            v += W[best, y] * Pb[s, u, y]
+                        mask[s, u] = v >= Mx[best, s] - TIGHT_TOL
+                    else:
+                        mask[s, u] = first
+                    first = False
+        for c in range(cnt, Wn):
+            out_pol[n, c] = out_pol[n, 0]
+            out_wt[n, c] = 0.0
+
+
+def ray_decompose(
+    P: FloatArray, m: FloatArray, available: NDArray[np.bool_], sid: IntArray, x: FloatArray
+) -> tuple[IntArray, FloatArray]:
+    """Convex weights over pure policies ``(policy (N, S), weight (N, S))`` reaching the targets
+    ``x: (N, S)`` in the sets ``sid: (N,)`` with kernels ``P: (n_sets, S, A, S')`` and own mean
+    fields ``m: (n_sets, S)`` (see the module docstring)."""
+    N, S = x.shape
+    pos, stride = pure_index_table(available)
+    pol = np.zeros((N, max(2, S)), dtype=np.int64)
+    wt = np.zeros((N, max(2, S)))
+    if N:
+        _ray_kernel(
+            np.ascontiguousarray(P, dtype=np.float64), np.ascontiguousarray(m, dtype=np.float64),
+            np.ascontiguousarray(available), pos, stride, np.ascontiguousarray(sid, dtype=np.int64),
+            np.ascontiguousarray(x, dtype=np.float64), pol, wt,
+        )  # fmt: skip
+    return pol, wt

@@ -98,7 +98,7 @@ def reachable_sets(
         return _sets_1d(P, m, available, resolution, tol)
     if S == 3:
         return _sets_2d_fast(P, m, available, resolution, tol)
-    return _sets_general(P, m, available, resolution, tol)
+    return _sets_nd(P, m, available, resolution, tol)
 
 
 # ----------------------------------------------------------------------------- 1 and 2 states
@@ -488,3 +488,442 @@ def _sets_2d_fast(
     )  # fmt: skip
     V = int(out_nv.max()) if n else 1
     return ReachableSets(out_v[:, :V].copy(), out_nv, out_pol[:, :V].copy(), out_runs)
+
+
+# ----------------------------------------------------------------------------- 4+ states, compiled
+# The set is the Minkowski sum over states x of m(x) conv{P[x, u, .]}. Inside the affine hull
+# (dimension k, spanned by the per-state edges P[x, u] - P[x, u'] of states with mass) every facet
+# normal is orthogonal to k - 1 independent edges, so the generalized cross products of all
+# (k - 1)-tuples of edges (both signs) contain every facet normal; each candidate w gives the valid
+# inequality w.g <= h(w) with the support function h(w) = sum_x m(x) max_u w.P[x, u]. A pure
+# image is a vertex iff the candidates tight at it span the hull's directions (a point inside a
+# face of dimension >= 1 is tight only for normals orthogonal to that face).
+
+#: edges shorter than this (after scaling by the state's mass) are no edges: duplicate points
+EDGE_TOL = DUP_TOL
+#: an edge direction is independent of earlier ones when its residual exceeds this
+RANK_TOL = 1e-10
+#: an action attains the per-state maximum of w.P when within this (w is a unit vector)
+TIGHT_TOL = 1e-12
+
+
+@njit(cache=True)
+def _det(M, a):  # type: ignore[no-untyped-def]
+    """Determinant of a small square matrix ``M`` by Gaussian elimination with partial pivoting
+    (``a``: scratch of the same shape)."""
+    n = M.shape[0]
+    a[:, :] = M
+    d = 1.0
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(a[r, c]) > abs(a[p, c]):
+                p = r
+        if a[p, c] == 0.0:
+            return 0.0
+        if p != c:
+            for j in range(n):
+                a[c, j], a[p, j] = a[p, j], a[c, j]
+            d = -d
+        d *= a[c, c]
+        for r in range(c + 1, n):
+            f = a[r, c] / a[c, c]
+            for j in range(c, n):
+                a[r, j] -= f * a[c, j]
+    return d
+
+
+@njit(cache=True)
+def face_frame(P, m, mask):  # type: ignore[no-untyped-def]
+    """The face ``sum_x m(x) conv{P[x, u] : mask[x, u]}`` of one set: ``P: (S, A, S')``,
+    ``m: (S,)``, ``mask: (S, A)``.
+
+    Returns ``(k, Q, W)``: its dimension ``k``, an orthonormal basis ``Q: (k, S')`` of its
+    directions and the candidate normals ``W: (n_w, S')`` (unit, in ``span Q``, both signs)."""
+    S, A, Y = P.shape
+    cap = 0
+    for x in range(S):
+        c = 0
+        for u in range(A):
+            if mask[x, u]:
+                c += 1
+        cap += c * (c - 1) // 2
+    E = np.empty((max(cap, 1), Y))
+    nE = 0
+    for x in range(S):
+        if m[x] <= 0.0:
+            continue
+        for u in range(A):
+            if not mask[x, u]:
+                continue
+            for v in range(u + 1, A):
+                if not mask[x, v]:
+                    continue
+                nrm = 0.0
+                for y in range(Y):
+                    nrm += (P[x, v, y] - P[x, u, y]) ** 2
+                nrm = np.sqrt(nrm)
+                if m[x] * nrm <= EDGE_TOL:
+                    continue
+                for y in range(Y):
+                    E[nE, y] = (P[x, v, y] - P[x, u, y]) / nrm
+                nE += 1
+    # Gram-Schmidt (twice) over the unit edges
+    Q = np.empty((min(nE, Y), Y))
+    k = 0
+    r = np.empty(Y)
+    for e in range(nE):
+        if k == Y - 1:
+            break
+        for y in range(Y):
+            r[y] = E[e, y]
+        for _ in range(2):
+            for i in range(k):
+                d = 0.0
+                for y in range(Y):
+                    d += r[y] * Q[i, y]
+                for y in range(Y):
+                    r[y] -= d * Q[i, y]
+        nrm = np.sqrt(np.sum(r * r))
+        if nrm > RANK_TOL:
+            for y in range(Y):
+                Q[k, y] = r[y] / nrm
+            k += 1
+    if k == 0:
+        return 0, np.empty((0, Y)), np.empty((0, Y))
+    if k == 1:
+        W = np.empty((2, Y))
+        for y in range(Y):
+            W[0, y] = Q[0, y]
+            W[1, y] = -Q[0, y]
+        return 1, Q[:1].copy(), W
+    Z = np.zeros((nE, k))  # edge coordinates in the face's basis
+    for e in range(nE):
+        for j in range(k):
+            for y in range(Y):
+                Z[e, j] += E[e, y] * Q[j, y]
+    t = k - 1
+    n_tup = 1
+    for i in range(t):
+        n_tup = n_tup * (nE - i) // (i + 1)
+    W = np.empty((2 * n_tup, Y))
+    nw = 0
+    idx = np.arange(t)
+    M = np.empty((t, t))
+    scratch = np.empty((t, t))
+    nvec = np.empty(k)
+    while True:
+        if k == 2:
+            nvec[0] = Z[idx[0], 1]
+            nvec[1] = -Z[idx[0], 0]
+        elif k == 3:
+            e, f = idx[0], idx[1]
+            nvec[0] = Z[e, 1] * Z[f, 2] - Z[e, 2] * Z[f, 1]
+            nvec[1] = Z[e, 2] * Z[f, 0] - Z[e, 0] * Z[f, 2]
+            nvec[2] = Z[e, 0] * Z[f, 1] - Z[e, 1] * Z[f, 0]
+        else:
+            for j in range(k):
+                for a in range(t):
+                    cc = 0
+                    for b in range(k):
+                        if b != j:
+                            M[a, cc] = Z[idx[a], b]
+                            cc += 1
+                dj = _det(M, scratch)
+                nvec[j] = dj if j % 2 == 0 else -dj
+        nrm = np.sqrt(np.sum(nvec * nvec))
+        if nrm > 1e-12:
+            for y in range(Y):
+                acc = 0.0
+                for j in range(k):
+                    acc += nvec[j] * Q[j, y]
+                W[nw, y] = acc / nrm
+                W[nw + 1, y] = -acc / nrm
+            nw += 2
+        # next (k-1)-subset of range(nE) in lexicographic order
+        i = t - 1
+        while i >= 0 and idx[i] == nE - t + i:
+            i -= 1
+        if i < 0:
+            break
+        idx[i] += 1
+        for j in range(i + 1, t):
+            idx[j] = idx[j - 1] + 1
+    return k, Q[:k].copy(), W[:nw].copy()
+
+
+@njit(cache=True)
+def _support(P, m, mask, W):  # type: ignore[no-untyped-def]
+    """``h: (n_w,)`` support values and ``M: (n_w, S)`` per-state maxima of ``w.P[x, u]``."""
+    S, A, Y = P.shape
+    nw = W.shape[0]
+    h = np.zeros(nw)
+    Mx = np.full((nw, S), -np.inf)
+    for i in range(nw):
+        for x in range(S):
+            best = -np.inf
+            for u in range(A):
+                if mask[x, u]:
+                    d = 0.0
+                    for y in range(Y):
+                        d += W[i, y] * P[x, u, y]
+                    if d > best:
+                        best = d
+            Mx[i, x] = best
+            if m[x] > 0.0:
+                h[i] += m[x] * best
+    return h, Mx
+
+
+@njit(cache=True)
+def _lex_less(a, b):  # type: ignore[no-untyped-def]
+    for y in range(a.shape[0]):
+        if a[y] < b[y]:
+            return True
+        if a[y] > b[y]:
+            return False
+    return False
+
+
+@njit(cache=True, parallel=True)
+def _sets_nd_kernel(  # type: ignore[no-untyped-def]
+    P, m, avail, pos, stride, tol, row_start, row_len, row_prefix, R, out_pidx, out_nv, out_runs
+):  # fmt: skip
+    for b in prange(m.shape[0]):
+        _one_set_nd(
+            P, m, avail, pos, stride, tol, row_start, row_len, row_prefix, R, out_pidx, out_nv,
+            out_runs, b,
+        )  # fmt: skip
+
+
+@njit(cache=True)
+def _one_set_nd(  # type: ignore[no-untyped-def]
+    P, m, avail, pos, stride, tol, row_start, row_len, row_prefix, R, out_pidx, out_nv, out_runs, b
+):  # fmt: skip
+    """Set ``b`` of :func:`_sets_nd_kernel` (a plain function: keeps the parallel one small)."""
+    S = m.shape[1]
+    A = P.shape[2]
+    L = row_start.shape[0]
+    Pb = P[b]
+    mb = m[b]
+    k, Q, W = face_frame(Pb, mb, avail)
+    h, Mx = _support(Pb, mb, avail, W)
+    nw = W.shape[0]
+    # actions kept per state: first available for a massless state; otherwise every
+    # available action whose point differs from all earlier ones (repeated images)
+    keep = np.zeros((S, A), dtype=np.bool_)
+    for x in range(S):
+        for u in range(A):
+            if not avail[x, u]:
+                continue
+            ok = True
+            for v in range(u):
+                if avail[x, v]:
+                    if mb[x] <= 0.0:
+                        ok = False
+                        break
+                    nrm = 0.0
+                    for y in range(S):
+                        nrm += (Pb[x, u, y] - Pb[x, v, y]) ** 2
+                    if mb[x] * np.sqrt(nrm) <= EDGE_TOL:
+                        ok = False
+                        break
+            keep[x, u] = ok
+    # tight[x, u]: bitset of the normals w_i for which action u attains max w_i.P[x, .]
+    nwd = (nw + 63) // 64
+    tight = np.zeros((S, A, max(nwd, 1)), dtype=np.uint64)
+    for x in range(S):
+        for u in range(A):
+            if keep[x, u]:
+                for i in range(nw):
+                    d = 0.0
+                    for y in range(S):
+                        d += W[i, y] * Pb[x, u, y]
+                    if d >= Mx[i, x] - TIGHT_TOL:
+                        tight[x, u, i >> 6] |= np.uint64(1) << np.uint64(i & 63)
+    # enumerate pure combinations of kept actions (odometer in pure-policy order)
+    choice = np.empty(S, dtype=np.int64)
+    for x in range(S):
+        for u in range(A):
+            if keep[x, u]:
+                choice[x] = u
+                break
+    nv = 0
+    verts = np.empty((out_pidx.shape[1], S))
+    basis = np.empty((max(k, 1), S))
+    r = np.empty(S)
+    acc = np.empty(max(nwd, 1), dtype=np.uint64)
+    while True:
+        # rank of the tight normals, up to k
+        rank = 0
+        if k > 0:
+            for wi in range(nwd):
+                a = ~np.uint64(0)
+                for x in range(S):
+                    if mb[x] > 0.0:
+                        a &= tight[x, choice[x], wi]
+                acc[wi] = a
+            for wi in range(nwd):
+                word = acc[wi]
+                i = wi * 64
+                while word != np.uint64(0) and rank < k:
+                    if word & np.uint64(1):
+                        for y in range(S):
+                            r[y] = W[i, y]
+                        for _ in range(2):
+                            for j in range(rank):
+                                d = 0.0
+                                for y in range(S):
+                                    d += r[y] * basis[j, y]
+                                for y in range(S):
+                                    r[y] -= d * basis[j, y]
+                        nrm = np.sqrt(np.sum(r * r))
+                        if nrm > 1e-9:
+                            for y in range(S):
+                                basis[rank, y] = r[y] / nrm
+                            rank += 1
+                    word >>= np.uint64(1)
+                    i += 1
+                if rank == k:
+                    break
+        if rank == k:
+            pidx = 0
+            for x in range(S):
+                pidx += pos[x, choice[x]] * stride[x]
+            pt = np.zeros(S)
+            for x in range(S):
+                for y in range(S):
+                    pt[y] += mb[x] * Pb[x, choice[x], y]
+            # insertion in lexicographic order of the coordinates
+            j = nv
+            while j > 0 and _lex_less(pt, verts[j - 1]):
+                verts[j] = verts[j - 1]
+                out_pidx[b, j] = out_pidx[b, j - 1]
+                j -= 1
+            verts[j] = pt
+            out_pidx[b, j] = pidx
+            nv += 1
+        # next combination: last state fastest, as Team.pure_policies
+        x = S - 1
+        while x >= 0:
+            u = choice[x] + 1
+            while u < A and not keep[x, u]:
+                u += 1
+            if u < A:
+                choice[x] = u
+                break
+            for u0 in range(A):
+                if keep[x, u0]:
+                    choice[x] = u0
+                    break
+            x -= 1
+        if x < 0:
+            break
+    if nv == 0:  # not reached for exact arithmetic: keep the first combination's image
+        pidx = 0
+        for x in range(S):
+            for u in range(A):
+                if keep[x, u]:
+                    pidx += pos[x, u] * stride[x]
+                    break
+        verts[0, :] = 0.0
+        for x in range(S):
+            for u in range(A):
+                if keep[x, u]:
+                    for y in range(S):
+                        verts[0, y] += mb[x] * Pb[x, u, y]
+                    break
+        out_pidx[b, 0] = pidx
+        nv = 1
+    out_nv[b] = nv
+    # grid runs: on row l the points are prefix / R + (j, len - 1 - j) / R in the last two
+    # coordinates, j = 0..len-1; each candidate normal bounds j from one side
+    c = np.empty(S)
+    for y in range(S):
+        c[y] = verts[0, y]
+    resid_dims = k < S - 1
+    g = np.empty(S)
+    for l in range(L):
+        ln = row_len[l]
+        rem = R
+        for y in range(S - 2):
+            rem -= row_prefix[l, y]
+        lo = 0.0
+        hi = float(ln - 1)
+        for i in range(nw):
+            base = 0.0
+            for y in range(S - 2):
+                base += W[i, y] * row_prefix[l, y]
+            base = (base + W[i, S - 1] * rem) / R
+            a = (W[i, S - 2] - W[i, S - 1]) / R
+            slack = h[i] + tol - base
+            if a > 0.0:
+                hi = min(hi, np.floor(slack / a))
+            elif a < 0.0:
+                lo = max(lo, np.ceil(slack / a))
+            elif slack < 0.0:
+                hi = -1.0
+            if hi < lo:
+                break
+        out_runs[b, l, 0] = 0
+        out_runs[b, l, 1] = -1
+        if hi < lo:
+            continue
+        jlo, jhi = int(lo), int(hi)
+        if resid_dims:  # lower-dimensional set: also within tol of its affine hull
+            first, last = -1, -1
+            for j in range(jlo, jhi + 1):
+                for y in range(S - 2):
+                    g[y] = row_prefix[l, y] / R - c[y]
+                g[S - 2] = j / R - c[S - 2]
+                g[S - 1] = (rem - j) / R - c[S - 1]
+                for q in range(k):
+                    d = 0.0
+                    for y in range(S):
+                        d += g[y] * Q[q, y]
+                    for y in range(S):
+                        g[y] -= d * Q[q, y]
+                if np.sqrt(np.sum(g * g)) <= tol:
+                    if first < 0:
+                        first = j
+                    last = j
+            if first < 0:
+                continue
+            jlo, jhi = first, last
+        out_runs[b, l, 0] = row_start[l] + jlo
+        out_runs[b, l, 1] = row_start[l] + jhi
+
+
+def _sets_nd(
+    P: FloatArray, m: FloatArray, available: BoolArray, R: int, tol: float
+) -> ReachableSets:
+    """Compiled exact sets for 4 or more states (the same vertices, order, policies and runs as
+    :func:`_sets_general` on all pure images, without qhull)."""
+    n, S, A, _ = P.shape
+    pos, stride = pure_index_table(available)
+    n_pure = int(np.prod(available.sum(axis=1)))
+    start, length = row_layout(S, R)
+    prefix = np.ascontiguousarray(grid_counts(S, R)[start, : S - 2], dtype=np.int64)
+    out_pidx = np.zeros((n, n_pure), dtype=np.int64)
+    out_nv = np.empty(n, dtype=np.int64)
+    out_runs = np.empty((n, start.size, 2), dtype=np.int64)
+    Pc, mc = np.ascontiguousarray(P, dtype=np.float64), np.ascontiguousarray(m, dtype=np.float64)
+    if n:
+        _sets_nd_kernel(
+            Pc, mc, np.ascontiguousarray(available), pos, stride, tol, start, length, prefix, R,
+            out_pidx, out_nv, out_runs,
+        )  # fmt: skip
+    V = int(out_nv.max()) if n else 1
+    pol = out_pidx[:, :V].copy()
+    pad = np.arange(V)[None, :] >= out_nv[:, None]
+    pol[pad] = np.broadcast_to(pol[:, :1], pol.shape)[pad]
+    pure = _pure_table(available)
+    ch = pure[pol]  # (n, V, S) action per state
+    verts = np.einsum("ns,nvsy->nvy", mc, Pc[np.arange(n)[:, None, None], np.arange(S), ch])
+    return ReachableSets(verts, out_nv, pol, out_runs)
+
+
+def _pure_table(available: BoolArray) -> IntArray:
+    """``(K, S)``: the pure local policies in ``Team.pure_policies`` order."""
+    choices = [np.flatnonzero(available[s]) for s in range(available.shape[0])]
+    return np.array(list(itertools.product(*choices)), dtype=np.int64).reshape(-1, len(choices))

@@ -24,6 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, prange
 from numpy.typing import NDArray
 
 from .._version import __version__
@@ -57,6 +58,7 @@ class _Side:
     vw: FloatArray
     P: FloatArray
     m: FloatArray
+    available: NDArray[np.bool_]
 
     def packed(self) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
         s = self.sets
@@ -72,8 +74,26 @@ def _side(game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray
     P = game.kernel(team, t, mu, nu, check=True)
     m = mu if team is game.blue else nu
     sets = reachable_sets(P, m, team.available, R)
-    vidx, vw = kuhn_weights(sets.vertices, R)
-    return _Side(sets, vidx, vw, P, np.asarray(m))
+    vidx, vw = _vertex_weights(sets, R)
+    return _Side(sets, vidx, vw, P, np.asarray(m), team.available)
+
+
+def _vertex_weights(sets: ReachableSets, R: int) -> tuple[IntArray, FloatArray]:
+    """Kuhn interpolation of the vertices ``(n, V, S)``: computed for the real vertices only, the
+    padded slots (repeats of vertex 0) copy slot 0's weights."""
+    n, V, S = sets.vertices.shape
+    real = np.arange(V)[None, :] < sets.n_vertices[:, None]
+    kw = kuhn_compiled if S >= 3 else kuhn_weights
+    if real.all():
+        return kw(sets.vertices, R)
+    ri, rj = np.nonzero(real)
+    idx_r, w_r = kw(sets.vertices[ri, rj], R)
+    vidx = np.empty((n, V, idx_r.shape[-1]), dtype=np.int64)
+    vw = np.empty((n, V, w_r.shape[-1]))
+    vidx[ri, rj], vw[ri, rj] = idx_r, w_r
+    pi, pj = np.nonzero(~real)
+    vidx[pi, pj], vw[pi, pj] = vidx[pi, 0], vw[pi, 0]
+    return vidx, vw
 
 
 def _policy(
@@ -85,7 +105,7 @@ def _policy(
     rounding (tests check :data:`REPRODUCE_TOL`), and the slack covers grid points admitted within
     the 1e-9 tolerance just outside a set."""
     target = target_points(side.sets, ids, codes, grid)
-    pol, wt = decompose(side.sets, ids, codes, grid)
+    pol, wt = decompose(side.sets, ids, codes, grid, (side.P, side.m, side.available))
     local, err = local_policies_checked(pure, pol, wt, side.P, side.m, ids, target, n_actions)
     # a grid point admitted within the 1e-9 tolerance can sit that far outside the set
     if err.size and err.max() > 10 * REPRODUCE_TOL:
@@ -363,3 +383,73 @@ def trajectory(
     out.append({"t": game.horizon, "mu": mu.tolist(), "nu": nu.tolist(),
                 "value": float(game.reward(game.horizon, mu[None], nu[None])[0])})  # fmt: skip
     return out
+
+
+# ----------------------------------------------------------------------------- compiled Kuhn
+@njit(cache=True, parallel=True)
+def _kuhn_kernel(p, R, F, out_idx, out_w):  # type: ignore[no-untyped-def]
+    N, n = p.shape
+    d = n - 1
+    for r in prange(N):
+        c = np.empty(d)
+        acc = 0.0
+        for l in range(d):
+            acc += p[r, l]
+            c[l] = acc * R
+        prev = 0.0
+        for l in range(d):
+            v = min(max(c[l], 0.0), float(R))
+            v = max(v, prev)
+            c[l] = v
+            prev = v
+        base = np.empty(d, dtype=np.int64)
+        frac = np.empty(d)
+        for l in range(d):
+            bl = min(np.floor(c[l]), float(R - 1))
+            base[l] = int(bl)
+            frac[l] = c[l] - bl
+        # decreasing fractional parts, ties to the higher coordinate first (stable insertion)
+        order = np.empty(d, dtype=np.int64)
+        for q in range(d):
+            l = d - 1 - q
+            j = q
+            while j > 0 and frac[order[j - 1]] < frac[l]:
+                order[j] = order[j - 1]
+                j -= 1
+            order[j] = l
+        out_w[r, 0] = 1.0 - frac[order[0]]
+        for a in range(1, d):
+            out_w[r, a] = frac[order[a - 1]] - frac[order[a]]
+        out_w[r, d] = frac[order[d - 1]]
+        cur = base.copy()
+        for a in range(n):
+            if a > 0:
+                cur[order[a - 1]] += 1
+            # cumulative coordinates -> counts -> lexicographic index
+            idx = 0
+            rem = R
+            last = 0
+            for pos in range(d):
+                k = cur[pos] - last
+                last = cur[pos]
+                mm = n - 1 - pos
+                idx += F[mm, rem + 1] - F[mm, rem - k + 1]
+                rem -= k
+            out_idx[r, a] = idx
+
+
+def kuhn_compiled(points: FloatArray, R: int) -> tuple[IntArray, FloatArray]:
+    """Compiled, parallel twin of :func:`mftg_cli.coordinator.simplex.kuhn_weights` for 3 or
+    more states (the same indices and weights): ``points: (..., n)``."""
+    from .simplex import _count_table
+
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    n = p.shape[-1]
+    flat = p.reshape(-1, n)
+    table = _count_table(n, R)
+    F = np.concatenate([np.zeros((n + 1, 1), dtype=np.int64), np.cumsum(table, axis=1)], axis=1)
+    idx = np.empty(flat.shape, dtype=np.int64)
+    w = np.empty(flat.shape)
+    if flat.shape[0]:
+        _kuhn_kernel(flat, R, F, idx, w)
+    return idx.reshape(p.shape), w.reshape(p.shape)
