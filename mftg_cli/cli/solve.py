@@ -40,6 +40,23 @@ def solve(
             help="Refuse a solve estimated to need more (e.g. 4G) [default: 80% of free memory].",
         ),
     ] = None,
+    policies: Annotated[
+        str,
+        typer.Option(
+            "--policies",
+            help="Policy tables to keep: full (targets and local policies), targets (target "
+            "mean fields only) or none (value tables only; enough for evaluate and gap).",
+        ),
+    ] = "full",
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            "--scheduler",
+            help="Run the blocks on the dask.distributed scheduler at ADDRESS (e.g. "
+            "tcp://10.0.0.5:8786) [default: $MFTG_SCHEDULER, else in-process on every core].",
+            metavar="ADDRESS",
+        ),
+    ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print one JSON object, no progress.")
     ] = False,
@@ -54,7 +71,9 @@ def solve(
     from ..runtime.jobs import plan_solve, run_solve
 
     limit = parse_bytes(max_memory, "--max-memory")
-    plan = plan_solve(game, resolution, blue_resolution, red_resolution, output, limit)
+    plan = plan_solve(
+        game, resolution, blue_resolution, red_resolution, output, limit, policies, scheduler
+    )
     show = not (as_json or quiet)
     if show:
         from ..memory import format_bytes
@@ -63,9 +82,13 @@ def solve(
             f"grid: blue {plan.grid_points_blue} x red {plan.grid_points_red} = "
             f"{plan.grid_points_blue * plan.grid_points_red} mean-field pairs "
             f"(resolution {plan.resolution_blue}/{plan.resolution_red}), "
-            f"T = {plan.game.horizon}, memory ~{format_bytes(plan.memory_bytes)}",
+            f"T = {plan.game.horizon}, memory ~{format_bytes(plan.memory_bytes)} "
+            f"(policies: {plan.policies})",
             highlight=False,
         )
+        if plan.engine is not None and plan.engine.describe()["kind"] == "dask":
+            info = plan.engine.describe()
+            err.print(f"cluster: {info['address']} ({info['workers']} workers)", highlight=False)
     if show:
         with Progress(
             TextColumn("solving {task.description}"),

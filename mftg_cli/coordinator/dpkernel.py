@@ -164,7 +164,7 @@ def _inner(  # type: ignore[no-untyped-def]
     return m, mq
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def maxmin_kernel(  # type: ignore[no-untyped-def]
     J, JT, spv, spi, a_set, b_set,
     A_runs, A_nv, A_vidx, A_vw,
@@ -305,7 +305,7 @@ def maxmin_numpy(
 # vertex) and every B set ``j``, then take range maxima over the A sets' grid runs.
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def _inner_rows(  # type: ignore[no-untyped-def]
     J, A_nv, A_vidx, A_vw, B_runs, B_nv, B_vidx, B_vw, r0, r1, thresh, probe, out_val, out_arg
 ):  # fmt: skip
@@ -396,7 +396,7 @@ def _inner_rows(  # type: ignore[no-untyped-def]
             out_arg[o, j] = mq
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def _outer_grid(inner_val, inner_arg, spv, spi, A_runs, out_val, out_a, out_b):  # type: ignore[no-untyped-def]
     """Best grid candidate of every pair: range maxima of the grid rows' inner minima over each
     A set's runs (first index on ties); ``-inf`` and ``-1`` where a set has no grid point."""
@@ -435,7 +435,7 @@ def compact_runs(runs: IntArray) -> IntArray:
     return np.ascontiguousarray(out[:, :width])
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def _fold_vertices(inner_val, inner_arg, r0, G_A, VA, A_nv, out_val, out_a, out_b):  # type: ignore[no-untyped-def]
     """Fold the vertex rows ``r0..`` (a block of whole A sets) into the grid-only result, in
     vertex order with strict improvement: the same choice as a full outer pass."""

@@ -216,7 +216,7 @@ def _lp_weights(pts: FloatArray, x: FloatArray) -> FloatArray:
     return np.asarray(lam / lam.sum())
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def _local_and_error(pure, pol, wt, P, m, ids, target, out_local, out_err):  # type: ignore[no-untyped-def]
     N, W = pol.shape
     S, A = out_local.shape[1], out_local.shape[2]
@@ -271,7 +271,7 @@ def reproduce(P: FloatArray, m: FloatArray, local: FloatArray) -> FloatArray:
     return np.sum((m[:, :, None] * local)[..., None] * P, axis=(1, 2))
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def _ray_kernel(P, m, avail, pos, stride, sid, x, out_pol, out_wt):  # type: ignore[no-untyped-def]
     N, S = x.shape
     A = P.shape[2]

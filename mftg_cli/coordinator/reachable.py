@@ -353,7 +353,7 @@ __all__ = [
 
 
 # ----------------------------------------------------------------------------- 3 states, compiled
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def _sets_2d_kernel(  # type: ignore[no-untyped-def]
     P, m, acts, n_acts, pos, stride, R, tol, row_start, out_v, out_pol, out_nv, out_runs
 ):  # fmt: skip
@@ -685,7 +685,7 @@ def _lex_less(a, b):  # type: ignore[no-untyped-def]
     return False
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def _sets_nd_kernel(  # type: ignore[no-untyped-def]
     P, m, avail, pos, stride, tol, row_start, row_len, row_prefix, R, out_pidx, out_nv, out_runs
 ):  # fmt: skip
@@ -707,8 +707,23 @@ def _one_set_nd(  # type: ignore[no-untyped-def]
     Pb = P[b]
     mb = m[b]
     k, Q, W = face_frame(Pb, mb, avail)
-    h, Mx = _support(Pb, mb, avail, W)
     nw = W.shape[0]
+    D = np.empty((S, A, nw))  # D[x, u, i] = w_i . P[x, u]
+    Mx = np.full((S, nw), -np.inf)
+    h = np.zeros(nw)
+    for x in range(S):
+        for u in range(A):
+            if avail[x, u]:
+                for i in range(nw):
+                    d = 0.0
+                    for y in range(S):
+                        d += W[i, y] * Pb[x, u, y]
+                    D[x, u, i] = d
+                    if d > Mx[x, i]:
+                        Mx[x, i] = d
+        if mb[x] > 0.0:
+            for i in range(nw):
+                h[i] += mb[x] * Mx[x, i]
     # actions kept per state: first available for a massless state; otherwise every
     # available action whose point differs from all earlier ones (repeated images)
     keep = np.zeros((S, A), dtype=np.bool_)
@@ -736,10 +751,7 @@ def _one_set_nd(  # type: ignore[no-untyped-def]
         for u in range(A):
             if keep[x, u]:
                 for i in range(nw):
-                    d = 0.0
-                    for y in range(S):
-                        d += W[i, y] * Pb[x, u, y]
-                    if d >= Mx[i, x] - TIGHT_TOL:
+                    if D[x, u, i] >= Mx[x, i] - TIGHT_TOL:
                         tight[x, u, i >> 6] |= np.uint64(1) << np.uint64(i & 63)
     # enumerate pure combinations of kept actions (odometer in pure-policy order)
     choice = np.empty(S, dtype=np.int64)
@@ -753,6 +765,7 @@ def _one_set_nd(  # type: ignore[no-untyped-def]
     basis = np.empty((max(k, 1), S))
     r = np.empty(S)
     acc = np.empty(max(nwd, 1), dtype=np.uint64)
+    n_at = np.zeros(nw, dtype=np.int64)  # vertices on each candidate's hyperplane
     while True:
         # rank of the tight normals, up to k
         rank = 0
@@ -787,6 +800,14 @@ def _one_set_nd(  # type: ignore[no-untyped-def]
                 if rank == k:
                     break
         if rank == k:
+            for wi in range(nwd):
+                word = acc[wi]
+                i = wi * 64
+                while word != np.uint64(0):
+                    if word & np.uint64(1):
+                        n_at[i] += 1
+                    word >>= np.uint64(1)
+                    i += 1
             pidx = 0
             for x in range(S):
                 pidx += pos[x, choice[x]] * stride[x]
@@ -851,6 +872,8 @@ def _one_set_nd(  # type: ignore[no-untyped-def]
         lo = 0.0
         hi = float(ln - 1)
         for i in range(nw):
+            if n_at[i] < k:  # not a facet (a facet holds at least k vertices)
+                continue
             base = 0.0
             for y in range(S - 2):
                 base += W[i, y] * row_prefix[l, y]
@@ -917,10 +940,24 @@ def _sets_nd(
     pol = out_pidx[:, :V].copy()
     pad = np.arange(V)[None, :] >= out_nv[:, None]
     pol[pad] = np.broadcast_to(pol[:, :1], pol.shape)[pad]
-    pure = _pure_table(available)
-    ch = pure[pol]  # (n, V, S) action per state
-    verts = np.einsum("ns,nvsy->nvy", mc, Pc[np.arange(n)[:, None, None], np.arange(S), ch])
+    verts = np.empty((n, V, S))
+    if n:
+        _images(Pc, mc, _pure_table(available), pol, verts)
     return ReachableSets(verts, out_nv, pol, out_runs)
+
+
+@njit(cache=True, parallel=True, nogil=True)
+def _images(P, m, pure, pol, out):  # type: ignore[no-untyped-def]
+    """``out[b, v] = sum_x m[b, x] P[b, x, pure[pol[b, v], x]]``."""
+    n, V = pol.shape
+    S, Y = m.shape[1], P.shape[3]
+    for b in prange(n):
+        for v in range(V):
+            for y in range(Y):
+                acc = 0.0
+                for x in range(S):
+                    acc += m[b, x] * P[b, x, pure[pol[b, v], x], y]
+                out[b, v, y] = acc
 
 
 def _pure_table(available: BoolArray) -> IntArray:

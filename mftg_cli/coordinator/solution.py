@@ -6,6 +6,8 @@ Shapes, in the paper's symbols (``G_mu``/``G_nu`` grid points per team, ``T`` th
 - ``lower, upper: (T+1, G_mu, G_nu)``: lower (max-min) and upper (min-max) values
 - ``policies[name].target: (T, G_mu, G_nu, S)`` and ``.local: (T, G_mu, G_nu, S, A)`` for
   ``name`` in ``blue_maxmin, red_maxmin_reply, red_minmax, blue_minmax_reply`` (S, A: that team's)
+  -- ``policies`` is empty for a solve with ``--policies none``, and ``.local`` is None for
+  ``--policies targets``
 
 :mod:`mftg_cli.runtime.results_file` writes and reads it as HDF5.
 """
@@ -27,7 +29,7 @@ class PolicyTable:
     """A coordination policy on the grid: the target next mean field and the local policy."""
 
     target: FloatArray  # (T, G_mu, G_nu, S)
-    local: FloatArray  # (T, G_mu, G_nu, S, A)
+    local: FloatArray | None  # (T, G_mu, G_nu, S, A); None when solved with --policies targets
 
 
 @dataclass

@@ -20,9 +20,11 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import Protocol
 
+import numba
 import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
@@ -125,16 +127,20 @@ def _n_pure(team: Team) -> int:
     return math.prod(int(c) for c in team.available.sum(axis=1))
 
 
-def memory_estimate(game: CompiledGame, R_blue: int, R_red: int, block: int = BLOCK) -> int:
-    """Bytes the solve will hold at its peak (tables, policies, sparse tables, one block, and
-    the enumerated pure local policies with their images). Computed from sizes alone, so it is
-    cheap even for a grid or a policy set far too large to build."""
+def memory_estimate(
+    game: CompiledGame, R_blue: int, R_red: int, block: int = BLOCK, policies: str = "full"
+) -> int:
+    """Bytes the solve will hold at its peak (tables, the policy tables ``policies`` keeps,
+    sparse tables, one block, and the enumerated pure local policies with their images).
+    Computed from sizes alone, so it is cheap even for a grid or a policy set far too large to
+    build."""
     X, U, Y, V = game.blue.n_states, game.blue.n_actions, game.red.n_states, game.red.n_actions
     Gm, Gn = grid_size(X, R_blue), grid_size(Y, R_red)
     P = Gm * Gn
     T = game.horizon
     values = 2 * (T + 1) * P * 8
-    policies = 2 * T * P * 8 * (X + X * U + Y + Y * V)
+    per_point = {"full": X + X * U + Y + Y * V, "targets": X + Y, "none": 0}[policies]
+    policy_bytes = 2 * T * P * 8 * per_point
     levels = int(np.log2(max(Gm, Gn))) + 1
     sparse = 2 * levels * P * 12
     nb = min(block, P)
@@ -145,12 +151,14 @@ def memory_estimate(game: CompiledGame, R_blue: int, R_red: int, block: int = BL
         _n_pure(team) * (56 + 16 * S + 8 * S * A + 8 * S * S)
         for team, S, A in ((game.blue, X, U), (game.red, Y, V))
     )
-    return int(values + policies + sparse + work + pure)
+    return int(values + policy_bytes + sparse + work + pure)
 
 
-def check_memory(game: CompiledGame, R_blue: int, R_red: int, max_memory: int | None) -> int:
+def check_memory(
+    game: CompiledGame, R_blue: int, R_red: int, max_memory: int | None, policies: str = "full"
+) -> int:
     """Refuse (ResourceError, exit 2) when the estimate exceeds the limit; returns the estimate."""
-    need = memory_estimate(game, R_blue, R_red)
+    need = memory_estimate(game, R_blue, R_red, policies=policies)
     limit = memory_limit(max_memory)
     if need > limit:
         many = [
@@ -162,94 +170,245 @@ def check_memory(game: CompiledGame, R_blue: int, R_red: int, max_memory: int | 
         raise ResourceError(
             f"solve: resolution blue={R_blue}, red={R_red} needs about {format_bytes(need)} of "
             f"memory, over the limit of {format_bytes(limit)}{why} (lower the resolution or set "
-            "--max-memory)"
+            "--max-memory" + (", or --policies targets|none)" if policies != "none" else ")")
         )
     return need
 
 
 # ----------------------------------------------------------------------------- the DP
+#: what ``--policies`` keeps: every table, the targets only, or no policy table
+POLICY_MODES = ("full", "targets", "none")
+
+
+def block_bounds(npts: int, block: int = BLOCK) -> list[tuple[int, int]]:
+    """The blocks ``[k0, k1)`` of joint grid points of one ``t``: at least 16 blocks when the grid
+    allows (so threads and workers share the work), at most ``block`` points, at least 1024.
+    A function of the grid size alone, so every engine computes the same blocks."""
+    size = max(1, min(block, max(1024, -(-npts // 16))))
+    return [(k0, min(npts, k0 + size)) for k0 in range(0, npts, size)]
+
+
+@dataclass
+class StepInput:
+    """What every block of one ``t`` needs: ``J_{t+1}`` for both passes (``lower[t+1]`` and
+    ``-upper[t+1].T``) and, for games whose kernels ignore the opponent, the shared sets and the
+    whole-grid max-min (``prep``)."""
+
+    t: int
+    J_lower: FloatArray
+    J_upper_T: FloatArray
+    prep: IndependentStep | None = None
+
+
+@dataclass
+class IndependentStep:
+    """Sets shared across the opponent's grid and the max-min at every joint point (flat)."""
+
+    side_b: _Side
+    side_r: _Side
+    v: FloatArray
+    ca: IntArray
+    cb: IntArray
+    w: FloatArray
+    cr: IntArray
+    cbl: IntArray
+
+
+@dataclass
+class BlockResult:
+    """One block's values ``(n,)`` and policy tables (targets ``(n, S)``, locals ``(n, S, A)``;
+    absent according to the policies mode)."""
+
+    k0: int
+    k1: int
+    lower: FloatArray
+    upper: FloatArray
+    targets: dict[str, FloatArray]
+    locals: dict[str, FloatArray]
+
+
+def _grids(game: CompiledGame, Rb: int, Rr: int) -> tuple[FloatArray, FloatArray]:
+    return simplex_grid(game.blue.n_states, Rb), simplex_grid(game.red.n_states, Rr)
+
+
+def independent_step(game: CompiledGame, Rb: int, Rr: int, t: int, J_lower: FloatArray,
+                     J_upper_T: FloatArray) -> IndependentStep | None:  # fmt: skip
+    """The whole-grid part of step ``t`` when neither kernel depends on the opponent, else None."""
+    blue, red = game.blue, game.red
+    if blue.uses_nu or red.uses_mu:
+        return None
+    grid_b, grid_r = _grids(game, Rb, Rr)
+    sb = _side(game, blue, t, grid_b, grid_r[:1], Rb)
+    sr = _side(game, red, t, grid_b[:1], grid_r, Rr)
+    v, ca, cb = maxmin_independent(J_lower, sb.packed(), sr.packed())
+    w, cr, cbl = maxmin_independent(J_upper_T, sr.packed(), sb.packed())
+    # the upper pass is indexed (red point, blue point): back to joint-point order
+    return IndependentStep(sb, sr, v.ravel(), ca.ravel(), cb.ravel(),
+                           w.T.ravel(), cr.T.ravel(), cbl.T.ravel())  # fmt: skip
+
+
+def solve_block(
+    game: CompiledGame,
+    Rb: int,
+    Rr: int,
+    step: StepInput,
+    k0: int,
+    k1: int,
+    tables: tuple[Tables, Tables] | None = None,
+    policies: str = "full",
+) -> BlockResult:
+    """Values and policies of the joint grid points ``k0..k1-1`` at ``step.t`` (a pure function
+    of its inputs: the same numbers wherever it runs). ``tables``: ``prepare`` of the two
+    ``J`` (computed here when not given; unused for independent games)."""
+    blue, red = game.blue, game.red
+    t = step.t
+    grid_b, grid_r = _grids(game, Rb, Rr)
+    Gn = grid_r.shape[0]
+    i, j = np.divmod(np.arange(k0, k1), Gn)
+    mu, nu = grid_b[i], grid_r[j]
+    local_ids = np.arange(k1 - k0)
+    prep = step.prep
+    r = game.reward(t, mu, nu)
+    if prep is not None:
+        sb, bid, sr, rid = prep.side_b, i, prep.side_r, j
+        v, ca, cb = prep.v[k0:k1], prep.ca[k0:k1], prep.cb[k0:k1]
+        w, cr, cbl = prep.w[k0:k1], prep.cr[k0:k1], prep.cbl[k0:k1]
+    else:
+        if tables is None:
+            tables = (prepare(step.J_lower), prepare(step.J_upper_T))
+        sb = _side(game, blue, t, mu, nu, Rb) if blue.uses_nu else None  # type: ignore[assignment]
+        sr = _side(game, red, t, mu, nu, Rr) if red.uses_mu else None  # type: ignore[assignment]
+        # a team whose kernel ignores the opponent: its sets at this block's own points only
+        if sb is None:
+            ub, inv = np.unique(i, return_inverse=True)
+            sb, bid = _side(game, blue, t, grid_b[ub], grid_r[:1].repeat(ub.size, 0), Rb), inv
+        else:
+            bid = local_ids
+        if sr is None:
+            ur, inv = np.unique(j, return_inverse=True)
+            sr, rid = _side(game, red, t, grid_b[:1].repeat(ur.size, 0), grid_r[ur], Rr), inv
+        else:
+            rid = local_ids
+        v, ca, cb = maxmin(step.J_lower, bid, rid, sb.packed(), sr.packed(), tables[0])
+        w, cr, cbl = maxmin(step.J_upper_T, rid, bid, sr.packed(), sb.packed(), tables[1])
+    targets: dict[str, FloatArray] = {}
+    locs: dict[str, FloatArray] = {}
+    if policies != "none":
+        for name, side, ids, codes, grid, team in (
+            ("blue_maxmin", sb, bid, ca, grid_b, blue),
+            ("red_maxmin_reply", sr, rid, cb, grid_r, red),
+            ("red_minmax", sr, rid, cr, grid_r, red),
+            ("blue_minmax_reply", sb, bid, cbl, grid_b, blue),
+        ):
+            if policies == "targets":
+                targets[name] = target_points(side.sets, ids, codes, grid)
+            else:
+                tg, loc = _policy(side, ids, codes, grid, team.pure_policies, team.n_actions)
+                targets[name], locs[name] = tg, loc
+    return BlockResult(k0, k1, r + v, r - w, targets, locs)
+
+
+class Engine(Protocol):
+    """Runs the blocks of one ``t`` (and, for independent games, :func:`independent_step`
+    first); yields each block's result, in any order."""
+
+    def run_step(
+        self, game: CompiledGame, Rb: int, Rr: int, t: int, J_lower: FloatArray,
+        J_upper_T: FloatArray, blocks: list[tuple[int, int]], policies: str,
+    ) -> Iterator[BlockResult]: ...  # fmt: skip
+
+    def describe(self) -> dict[str, object]: ...
+
+
+class LocalEngine:
+    """In-process: blocks on a pool of ``threads`` threads (the numba kernels release the GIL;
+    each block's kernels then run on one thread), or one after another with the numba kernels
+    on every core when ``threads == 1``."""
+
+    def __init__(self, threads: int | None = None) -> None:
+        self.threads = max(1, threads or os.cpu_count() or 1)
+        self.tasks = 0
+
+    def describe(self) -> dict[str, object]:
+        return {"kind": "local", "threads": self.threads}
+
+    def run_step(
+        self, game: CompiledGame, Rb: int, Rr: int, t: int, J_lower: FloatArray,
+        J_upper_T: FloatArray, blocks: list[tuple[int, int]], policies: str,
+    ) -> Iterator[BlockResult]:  # fmt: skip
+        step = StepInput(t, J_lower, J_upper_T, independent_step(game, Rb, Rr, t, J_lower, J_upper_T))
+        tables = None
+        if step.prep is None:
+            tables = (prepare(step.J_lower), prepare(step.J_upper_T))
+        self.tasks += len(blocks)
+        if self.threads == 1 or len(blocks) == 1:
+            for k0, k1 in blocks:
+                yield solve_block(game, Rb, Rr, step, k0, k1, tables, policies)
+            return
+        from concurrent.futures import ThreadPoolExecutor
+
+        def one(kk: tuple[int, int]) -> BlockResult:
+            numba.set_num_threads(1)  # thread-local: this pool thread's kernels
+            return solve_block(game, Rb, Rr, step, kk[0], kk[1], tables, policies)
+
+        with ThreadPoolExecutor(self.threads) as pool:
+            yield from pool.map(one, blocks)
+
+
 def solve(
     game: CompiledGame,
     resolution_blue: int,
     resolution_red: int,
     progress: ProgressFn | None = None,
     block: int = BLOCK,
+    engine: Engine | None = None,
+    policies: str = "full",
 ) -> Solution:
-    """Lower and upper value tables and the four coordination policies on the product grid."""
+    """Lower and upper value tables and the four coordination policies on the product grid.
+
+    ``policies``: ``"full"`` (targets and local policies), ``"targets"`` (targets only) or
+    ``"none"`` (value tables only). ``engine``: where the blocks run (default: in-process on
+    every core); every engine gives the same numbers."""
+    if policies not in POLICY_MODES:
+        raise ValueError(f"policies must be one of {POLICY_MODES}, not {policies!r}")
     t0 = time.perf_counter()
+    engine = engine if engine is not None else LocalEngine()
     blue, red = game.blue, game.red
     Rb, Rr = resolution_blue, resolution_red
-    grid_b, grid_r = simplex_grid(blue.n_states, Rb), simplex_grid(red.n_states, Rr)
+    grid_b, grid_r = _grids(game, Rb, Rr)
     Gm, Gn = grid_b.shape[0], grid_r.shape[0]
     T = game.horizon
     npts = Gm * Gn
     ii, jj = np.divmod(np.arange(npts), Gn)
     lower = np.empty((T + 1, Gm, Gn))
     upper = np.empty((T + 1, Gm, Gn))
-    pol = {
-        name: PolicyTable(
-            target=np.empty((T, Gm, Gn, team.n_states)),
-            local=np.empty((T, Gm, Gn, team.n_states, team.n_actions)),
-        )
-        for name, team in zip(POLICY_NAMES, (blue, red, red, blue), strict=True)
-    }
+    pol: dict[str, PolicyTable] = {}
+    if policies != "none":
+        for name, team in zip(POLICY_NAMES, (blue, red, red, blue), strict=True):
+            local = None
+            if policies == "full":
+                local = np.empty((T, Gm, Gn, team.n_states, team.n_actions))
+            pol[name] = PolicyTable(target=np.empty((T, Gm, Gn, team.n_states)), local=local)
     for k0 in range(0, npts, block):
         k1 = min(npts, k0 + block)
         lower[T].flat[k0:k1] = game.reward(T, grid_b[ii[k0:k1]], grid_r[jj[k0:k1]])
     upper[T] = lower[T]
+    blocks = block_bounds(npts, block)
     total = T * npts
     done = 0
     for t in range(T - 1, -1, -1):
-        # sets shared across the opponent's grid when the kernel ignores the opponent
-        shared_b = None if blue.uses_nu else _side(game, blue, t, grid_b, grid_r[:1], Rb)
-        shared_r = None if red.uses_mu else _side(game, red, t, grid_b[:1], grid_r, Rr)
-        independent = shared_b is not None and shared_r is not None
-        if independent:
-            assert shared_b is not None and shared_r is not None
-            v_all, ca_all, cb_all = maxmin_independent(
-                lower[t + 1], shared_b.packed(), shared_r.packed()
-            )
-            w_all, cr_all, cbl_all = maxmin_independent(
-                np.ascontiguousarray(-upper[t + 1].T), shared_r.packed(), shared_b.packed()
-            )
-            # the upper pass is indexed (red point, blue point): back to joint-point order
-            w_all, cr_all, cbl_all = w_all.T.ravel(), cr_all.T.ravel(), cbl_all.T.ravel()
-            v_all, ca_all, cb_all = v_all.ravel(), ca_all.ravel(), cb_all.ravel()
-        else:
-            tab_lo = prepare(lower[t + 1])
-            Jup = np.ascontiguousarray(-upper[t + 1].T)
-            tab_up = prepare(Jup)
-        for k0 in range(0, npts, block):
-            k1 = min(npts, k0 + block)
-            i, j = ii[k0:k1], jj[k0:k1]
-            mu, nu = grid_b[i], grid_r[j]
-            local_ids = np.arange(k1 - k0)
-            if shared_b is None:
-                sb, bid = _side(game, blue, t, mu, nu, Rb), local_ids
-            else:
-                sb, bid = shared_b, i
-            if shared_r is None:
-                sr, rid = _side(game, red, t, mu, nu, Rr), local_ids
-            else:
-                sr, rid = shared_r, j
-            r = game.reward(t, mu, nu)
-            if independent:
-                v, ca, cb = v_all[k0:k1], ca_all[k0:k1], cb_all[k0:k1]
-                w, cr, cbl = w_all[k0:k1], cr_all[k0:k1], cbl_all[k0:k1]
-            else:
-                v, ca, cb = maxmin(lower[t + 1], bid, rid, sb.packed(), sr.packed(), tab_lo)
-                w, cr, cbl = maxmin(Jup, rid, bid, sr.packed(), sb.packed(), tab_up)
-            lower[t].flat[k0:k1] = r + v
-            upper[t].flat[k0:k1] = r - w
-            for name, side, ids, codes, grid, team in (
-                ("blue_maxmin", sb, bid, ca, grid_b, blue),
-                ("red_maxmin_reply", sr, rid, cb, grid_r, red),
-                ("red_minmax", sr, rid, cr, grid_r, red),
-                ("blue_minmax_reply", sb, bid, cbl, grid_b, blue),
-            ):
-                tg, loc = _policy(side, ids, codes, grid, team.pure_policies, team.n_actions)
+        J_lower = np.ascontiguousarray(lower[t + 1])
+        J_upper_T = np.ascontiguousarray(-upper[t + 1].T)
+        for res in engine.run_step(game, Rb, Rr, t, J_lower, J_upper_T, blocks, policies):
+            k0, k1 = res.k0, res.k1
+            lower[t].flat[k0:k1] = res.lower
+            upper[t].flat[k0:k1] = res.upper
+            for name, tg in res.targets.items():
                 pol[name].target[t].reshape(npts, -1)[k0:k1] = tg
-                pol[name].local[t].reshape(npts, *loc.shape[1:])[k0:k1] = loc
+            for name, loc in res.locals.items():
+                table = pol[name].local
+                assert table is not None
+                table[t].reshape(npts, *loc.shape[1:])[k0:k1] = loc
             done += k1 - k0
             if progress is not None:
                 progress(f"t={t}", done, total)
@@ -264,7 +423,7 @@ def solve(
         upper=upper,
         policies=pol,
         solve_seconds=seconds,
-        meta={"mftg_version": __version__, "threads": os.cpu_count() or 1},
+        meta={"mftg_version": __version__, "engine": engine.describe(), "policies": policies},
     )
 
 
@@ -386,7 +545,7 @@ def trajectory(
 
 
 # ----------------------------------------------------------------------------- compiled Kuhn
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def _kuhn_kernel(p, R, F, out_idx, out_w):  # type: ignore[no-untyped-def]
     N, n = p.shape
     d = n - 1

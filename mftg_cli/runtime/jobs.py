@@ -13,7 +13,16 @@ import numpy as np
 
 from ..coordinator.simplex import default_resolution, grid_size
 from ..coordinator.solution import Solution
-from ..coordinator.solver import ProgressFn, check_memory, one_step, solve, trajectory
+from ..coordinator.solver import (
+    POLICY_MODES,
+    Engine,
+    LocalEngine,
+    ProgressFn,
+    check_memory,
+    one_step,
+    solve,
+    trajectory,
+)
 from ..errors import UserError
 from ..game.compile import load_game
 from ..game.compiled import CompiledGame
@@ -59,6 +68,8 @@ class SolvePlan:
     grid_points_red: int
     memory_bytes: int
     output: Path
+    policies: str = "full"
+    engine: Engine | None = None
 
 
 def plan_solve(
@@ -68,7 +79,14 @@ def plan_solve(
     red_resolution: int | None = None,
     output: Path | None = None,
     max_memory: int | None = None,
+    policies: str = "full",
+    scheduler: str | None = None,
 ) -> SolvePlan:
+    """Everything checked before the solve: the game, resolutions, output, memory (for the
+    policy tables ``policies`` keeps) and, with ``scheduler`` (``--scheduler``, else
+    ``$MFTG_SCHEDULER``), a connection to the cluster (UserError naming the address)."""
+    if policies not in POLICY_MODES:
+        raise UserError(f"--policies: must be one of {', '.join(POLICY_MODES)}, not {policies!r}")
     game = load_game(game_path)
     rb, rr = resolve_resolution(game, resolution, blue_resolution, red_resolution)
     out = Path(output) if output is not None else default_output(game, rb, rr)
@@ -83,10 +101,15 @@ def plan_solve(
     check_writable(out)
     if out.exists() and Path(game_path).exists() and out.samefile(game_path):
         raise UserError(f"--output: {out} is the game file itself (it would be overwritten)")
-    need = check_memory(game, rb, rr, max_memory)
+    need = check_memory(game, rb, rr, max_memory, policies)
+    from .cluster import scheduler_address
+    from .engine import make_engine
+
+    engine = make_engine(scheduler_address(scheduler))
     return SolvePlan(
-        game, rb, rr, grid_size(game.blue.n_states, rb), grid_size(game.red.n_states, rr), need, out
-    )
+        game, rb, rr, grid_size(game.blue.n_states, rb), grid_size(game.red.n_states, rr), need,
+        out, policies, engine,
+    )  # fmt: skip
 
 
 @dataclass
@@ -98,6 +121,7 @@ class SolveReport:
     trajectories: dict[str, list[dict[str, object]]] = field(default_factory=dict)
     seconds: float = 0.0
     timings: dict[str, float] = field(default_factory=dict)
+    engine: dict[str, object] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, object]:
         return {
@@ -107,6 +131,8 @@ class SolveReport:
             "seconds": round(self.seconds, 4),
             "resolution": {"blue": self.plan.resolution_blue, "red": self.plan.resolution_red},
             "grid_points": {"blue": self.plan.grid_points_blue, "red": self.plan.grid_points_red},
+            "policies": self.plan.policies,
+            "engine": self.engine,
             "trajectories": self.trajectories,
         }
 
@@ -125,7 +151,15 @@ def run_solve(plan: SolvePlan, progress: ProgressFn | None = None) -> SolveRepor
     """Solve, write the results file atomically, and summarize at the initial mean fields."""
     game = plan.game
     t0 = time.perf_counter()
-    sol = solve(game, plan.resolution_blue, plan.resolution_red, progress=progress)
+    engine = plan.engine if plan.engine is not None else LocalEngine()
+    close = getattr(engine, "close", None)
+    try:
+        sol = solve(game, plan.resolution_blue, plan.resolution_red, progress=progress,
+                    engine=engine, policies=plan.policies)  # fmt: skip
+        described = engine.describe()
+    finally:
+        if close is not None:
+            close()
     t1 = time.perf_counter()
     lower = upper = None
     trajs: dict[str, list[dict[str, object]]] = {}
@@ -141,9 +175,11 @@ def run_solve(plan: SolvePlan, progress: ProgressFn | None = None) -> SolveRepor
         "resolution_blue": plan.resolution_blue,
         "resolution_red": plan.resolution_red,
         "game_path": game.source_path,
+        "policies": plan.policies,
+        "engine": described,
     }
     timings = {"solve": round(t1 - t0, 4), "summary": round(t2 - t1, 4)}
     write_solution(sol, game, plan.output, options=options, timings=timings)
     t3 = time.perf_counter()
     timings["write"] = round(t3 - t2, 4)
-    return SolveReport(plan, sol, lower, upper, trajs, t3 - t0, timings)
+    return SolveReport(plan, sol, lower, upper, trajs, t3 - t0, timings, described)

@@ -9,7 +9,9 @@ Schema (format ``mftg-solution``, version 1; readable with h5py alone):
 - ``/values/lower``, ``/values/upper: (T+1, G_mu, G_nu)``
 - ``/policies/{blue_maxmin, red_maxmin_reply, red_minmax, blue_minmax_reply}/target:
   (T, G_mu, G_nu, |X| or |Y|)`` and ``/local: (T, G_mu, G_nu, |X|, |U|)`` (Red: ``|Y|, |V|``),
-  attributes ``states`` and ``actions``
+  attributes ``states`` and ``actions``. A solve with ``--policies targets`` has no ``local``
+  datasets and one with ``--policies none`` no ``/policies`` group; the ``options`` attribute
+  then says ``"policies": "targets"`` or ``"none"`` (``"full"`` otherwise)
 
 Datasets are gzip-compressed (with the shuffle filter). Files are written to a temporary file in
 the target folder and renamed when complete, so an interrupted write leaves nothing behind.
@@ -51,6 +53,8 @@ def write_solution(
     """Write ``sol`` atomically to ``path`` (HDF5, schema in the module docstring)."""
     path = Path(path)
     comp = {"compression": "gzip", "compression_opts": _GZIP_LEVEL, "shuffle": True}
+    options = dict(options or {})
+    options.setdefault("policies", policies_kept(sol))
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         a = f.attrs
         a["format"] = FORMAT
@@ -70,14 +74,23 @@ def write_solution(
             d.attrs["states"] = list(getattr(game, side).states)
         f.create_dataset("values/lower", data=sol.lower, **comp)
         f.create_dataset("values/upper", data=sol.upper, **comp)
-        for name in POLICY_NAMES:
+        for name in POLICY_NAMES if sol.policies else ():
             team = game.blue if name.startswith("blue") else game.red
             g = f.create_group(f"policies/{name}")
             g.attrs["states"] = list(team.states)
             g.attrs["actions"] = list(team.actions)
             g.create_dataset("target", data=sol.policies[name].target, **comp)
-            g.create_dataset("local", data=sol.policies[name].local, **comp)
+            local = sol.policies[name].local
+            if local is not None:
+                g.create_dataset("local", data=local, **comp)
     return path
+
+
+def policies_kept(sol: Solution) -> str:
+    """``"full"``, ``"targets"`` or ``"none"``: which policy tables ``sol`` holds."""
+    if not sol.policies:
+        return "none"
+    return "full" if all(p.local is not None for p in sol.policies.values()) else "targets"
 
 
 def _open(path: Path) -> h5py.File:
@@ -191,13 +204,16 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
         lower = _dataset(f, "values/lower", path, (T + 1, Gm, Gn))
         upper = _dataset(f, "values/upper", path, (T + 1, Gm, Gn))
         policies: dict[str, PolicyTable] = {}
-        if load_policies:
+        kept = _policies_option(attrs)
+        if load_policies and kept != "none":
             for name in POLICY_NAMES:
                 team = game.blue if name.startswith("blue") else game.red
                 S, A = team.n_states, team.n_actions
                 policies[name] = PolicyTable(
                     target=_dataset(f, f"policies/{name}/target", path, (T, Gm, Gn, S)),
-                    local=_dataset(f, f"policies/{name}/local", path, (T, Gm, Gn, S, A)),
+                    local=None
+                    if kept == "targets"
+                    else _dataset(f, f"policies/{name}/local", path, (T, Gm, Gn, S, A)),
                 )
         meta = {k: v for k, v in attrs.items() if k not in ("game_yaml",)}
     sol = Solution(
@@ -213,6 +229,16 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
         meta=meta,
     )
     return sol, game
+
+
+def _policies_option(attrs: dict[str, object]) -> str:
+    """The ``policies`` entry of the ``options`` attribute (``"full"`` when absent)."""
+    try:
+        opts = json.loads(str(attrs.get("options") or "{}"))
+    except ValueError:
+        return "full"
+    kept = opts.get("policies", "full") if isinstance(opts, dict) else "full"
+    return kept if kept in ("full", "targets", "none") else "full"
 
 
 def check_same_game(sol: Solution | str, game_text: str, game_path: str, result_path: Path) -> None:
@@ -330,13 +356,21 @@ def describe(path: Path) -> dict[str, object]:
             raise UserError(
                 f"{path}: the tables cannot be listed (damaged?): {_one_line(e)}"
             ) from None
-    missing = [name for name in DATASETS if name not in shapes]
+    kept = _policies_option(attrs)
+    absent_ok = {  # tables a --policies targets|none solve does not write
+        name
+        for name in DATASETS
+        if (kept == "none" and name.startswith("policies/"))
+        or (kept == "targets" and name.endswith("/local"))
+    }
+    missing = [name for name in DATASETS if name not in shapes and name not in absent_ok]
+    shapes_ok = all(name in shapes for name in DATASETS)
     problems += [f"{path}: dataset /{name} is missing" for name in missing]
     for d in datasets:
         if d["dtype"] != "float64" and str(d["path"])[1:] in DATASETS:
             problems.append(f"{path}: dataset {d['path']} holds {d['dtype']}, not float64")
     rb, rr = int(attrs["resolution_blue"]), int(attrs["resolution_red"])  # type: ignore[call-overload]
-    if not missing:
+    if not missing and shapes_ok:
         problems += _check_shapes(shapes, rb, rr, path)
     text = str(attrs["game_yaml"])
     digest = attrs.get("game_sha256")
