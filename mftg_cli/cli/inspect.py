@@ -42,6 +42,18 @@ def _mapping(v: object, unit: str = "") -> str:
     return "-" if v is None else str(v)
 
 
+def _policies_line(info: dict[str, object]) -> str:
+    """What the file holds of the coordination policies, and what it lacks."""
+    kept = info.get("policies", "full")
+    if kept == "none":
+        return ("none: value tables only (solved with --policies none); evaluate and gap work, "
+                "the policy tables are not in the file")  # fmt: skip
+    if kept == "targets":
+        return ("targets only (solved with --policies targets): no /policies/*/local tables; "
+                "evaluate and gap work")  # fmt: skip
+    return "full: targets and local policies"
+
+
 @app.command("inspect")
 def inspect_result(
     result: Annotated[Path, typer.Argument(help="Results file written by `mftg solve`.")],
@@ -94,6 +106,7 @@ def inspect_result(
         ("solve_seconds", str(info["solve_seconds"])),
         ("options", _mapping(info["options"])),
         ("timings", _mapping(info["timings"], " s")),
+        ("policies", _policies_line(info)),
     ]
     width = max(len(k) for k, _ in rows)
     for key, value in rows:

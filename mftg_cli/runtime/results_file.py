@@ -54,7 +54,8 @@ def write_solution(
     path = Path(path)
     comp = {"compression": "gzip", "compression_opts": _GZIP_LEVEL, "shuffle": True}
     options = dict(options or {})
-    options.setdefault("policies", policies_kept(sol))
+    if policies_kept(sol) != "full":  # readers find the absent tables announced here
+        options["policies"] = policies_kept(sol)
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         a = f.attrs
         a["format"] = FORMAT
@@ -396,6 +397,8 @@ def describe(path: Path) -> dict[str, object]:
         "solve_seconds": attrs.get("solve_seconds"),
         "options": options,
         "timings": timings,
+        "policies": kept,
+        "absent": sorted(absent_ok),
         "game_yaml": text,
         "datasets": datasets,
     }
