@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import threading
+import time
 import uuid
 from collections import OrderedDict
 from collections.abc import Iterator
@@ -43,6 +44,8 @@ if TYPE_CHECKING:
 
 #: times a failed block task is retried before the solve gives up
 RETRIES = 2
+#: seconds a solve waits with no worker left before it gives up
+LOST_TIMEOUT = 60.0
 
 
 def make_engine(address: str | None, threads: int | None = None, option: str = "--scheduler") -> Engine:
@@ -132,12 +135,40 @@ class DaskEngine:
             f"({type(e).__name__}: {why[:300]}); no results file was written"
         )
 
+    def _gather(self, pending: list[object]) -> Iterator[BlockResult]:
+        """Results as they complete; a cluster without workers for :data:`LOST_TIMEOUT`
+        seconds is a failure (dask would wait for new workers forever)."""
+        from .cluster import n_workers
+
+        left = list(pending)
+        alone_since: float | None = None
+        checked = time.monotonic()
+        while left:
+            done = [f for f in left if f.done()]  # type: ignore[attr-defined]
+            for fut in done:
+                left.remove(fut)
+                yield fut.result()  # type: ignore[attr-defined]
+            if done:
+                alone_since = None
+                continue
+            time.sleep(0.02)
+            if time.monotonic() - checked < 1.0:
+                continue
+            checked = time.monotonic()
+            if n_workers(self.client) == 0:
+                alone_since = alone_since or checked
+                if checked - alone_since > LOST_TIMEOUT:
+                    raise UserError(
+                        f"{self.option}: the dask cluster at {self.address!r} has had no "
+                        f"worker for {LOST_TIMEOUT:g} s; no results file was written"
+                    )
+            else:
+                alone_since = None
+
     def run_step(
         self, game: CompiledGame, Rb: int, Rr: int, t: int, J_lower: np.ndarray,
         J_upper_T: np.ndarray, blocks: list[tuple[int, int]], policies: str,
     ) -> Iterator[BlockResult]:  # fmt: skip
-        from distributed import as_completed
-
         c = self.client
         futures: list[object] = []
         try:
@@ -158,8 +189,7 @@ class DaskEngine:
             ]
             futures += blocks_f
             self.tasks += len(futures)
-            for fut in as_completed(blocks_f):
-                yield fut.result()  # type: ignore[attr-defined]
+            yield from self._gather(blocks_f)
         except GeneratorExit:
             c.cancel(futures)
             raise

@@ -1,0 +1,218 @@
+"""Solves on a dask.distributed cluster started by the tests (a `dask scheduler` and two
+`dask worker` processes on 127.0.0.1, random free ports, one thread each): the same tables as the
+in-process solve bit for bit, a worker killed mid-solve changes nothing, and an address nobody
+listens on is refused within seconds."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from mftg_cli.cli import app
+from mftg_cli.coordinator.solver import LocalEngine, solve
+from mftg_cli.game.compile import load_game
+from mftg_cli.runtime.warmup import ensure_compiled
+
+ROOT = Path(__file__).resolve().parents[1]
+DASK = Path(sys.executable).parent / "dask"
+GAME = ROOT / "bench" / "games" / "three_state_coupled.yaml"  # coupled: one set per pair
+INDEPENDENT = ROOT / "games" / "example2.yaml"
+R = 6
+BLOCK = 100  # several blocks (tasks) per t
+
+pytestmark = pytest.mark.skipif(not DASK.exists(), reason="the dask command is not installed")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Cluster:
+    """A scheduler and ``n`` workers as subprocesses; :meth:`close` always stops them."""
+
+    def __init__(self, tmp: Path, n: int = 2) -> None:
+        ensure_compiled()  # the numba cache is warm before the workers load it
+        self.port = _free_port()
+        self.address = f"tcp://127.0.0.1:{self.port}"
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        self.procs: list[subprocess.Popen[bytes]] = []
+        log = open(tmp / "cluster.log", "wb")  # noqa: SIM115 (kept open for the processes)
+        self.log = log
+        self.procs.append(subprocess.Popen(
+            [str(DASK), "scheduler", "--host", "127.0.0.1", "--port", str(self.port),
+             "--no-dashboard"], env=env, stdout=log, stderr=log, cwd=tmp,
+        ))  # fmt: skip
+        self.workers = [
+            subprocess.Popen(
+                [str(DASK), "worker", self.address, "--nthreads", "1", "--no-nanny",
+                 "--no-dashboard", "--host", "127.0.0.1", "--death-timeout", "30"],
+                env=env, stdout=log, stderr=log, cwd=tmp,
+            )  # fmt: skip
+            for _ in range(n)
+        ]
+        self.procs += self.workers
+        from distributed import Client
+
+        deadline = time.monotonic() + 40
+        client = None
+        while time.monotonic() < deadline:
+            try:
+                client = Client(self.address, timeout=2, set_as_default=False)
+                break
+            except OSError:
+                time.sleep(0.3)
+        assert client is not None, "the scheduler did not start"
+        client.wait_for_workers(n, timeout=40)
+        client.close()
+
+    def close(self) -> None:
+        for p in reversed(self.procs):
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in self.procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=10)
+        self.log.close()
+
+
+@pytest.fixture
+def cluster(tmp_path: Path) -> Iterator[Cluster]:
+    c = Cluster(tmp_path)
+    try:
+        yield c
+    finally:
+        c.close()
+
+
+def _same(a: object, b: object) -> None:
+    """Bit-identical tables: values and every policy table."""
+    np.testing.assert_array_equal(a.lower, b.lower)  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(a.upper, b.upper)  # type: ignore[attr-defined]
+    pa, pb = a.policies, b.policies  # type: ignore[attr-defined]
+    assert pa.keys() == pb.keys()
+    for name in pa:
+        np.testing.assert_array_equal(pa[name].target, pb[name].target)
+        np.testing.assert_array_equal(pa[name].local, pb[name].local)
+
+
+def test_cluster_solve_equals_local_and_survives_a_killed_worker(cluster: Cluster) -> None:
+    """Coupled and independent games on two workers give the in-process tables exactly (same
+    blocks, each computed by the same function); then one worker is SIGKILLed as soon as the
+    first block has come back: its tasks run again on the other worker and the tables are still
+    the in-process ones."""
+    from mftg_cli.runtime.engine import make_engine
+
+    for path in (GAME, INDEPENDENT):
+        game = load_game(path)
+        local = solve(game, R, R, block=BLOCK, engine=LocalEngine())
+        engine = make_engine(cluster.address)
+        try:
+            remote = solve(game, R, R, block=BLOCK, engine=engine)
+            info = engine.describe()
+        finally:
+            engine.close()  # type: ignore[attr-defined]
+        _same(local, remote)
+        assert info["kind"] == "dask" and info["workers"] == 2 and info["tasks"] >= game.horizon
+
+    game = load_game(GAME)
+    local = solve(game, R, R, block=BLOCK, engine=LocalEngine())
+    engine = make_engine(cluster.address)
+    victim = cluster.workers[0]
+
+    def kill_one(stage: str, done: int, total: int) -> None:
+        if victim.poll() is None:
+            victim.kill()
+            victim.wait(timeout=10)
+
+    try:
+        remote = solve(game, R, R, block=BLOCK, engine=engine, progress=kill_one)
+    finally:
+        engine.close()  # type: ignore[attr-defined]
+    assert victim.poll() is not None  # it was killed mid-solve (after the first block)
+    _same(local, remote)
+
+
+def test_cli_on_cluster_records_engine_and_writes_the_local_file(
+    cluster: Cluster, tmp_path: Path
+) -> None:
+    """`mftg solve --scheduler` writes tables identical to the in-process file and records
+    ``{"kind": "dask", ...}`` in --json and in the file's options; MFTG_SCHEDULER works too."""
+    import h5py
+
+    runner = CliRunner()
+    a, b = tmp_path / "local.h5", tmp_path / "dask.h5"
+    r1 = runner.invoke(app, ["solve", str(GAME), "-r", str(R), "-o", str(a), "--json"])
+    assert r1.exit_code == 0, r1.output
+    r2 = runner.invoke(app, ["solve", str(GAME), "-r", str(R), "-o", str(b), "--json"],
+                       env={"MFTG_SCHEDULER": cluster.address})  # fmt: skip
+    assert r2.exit_code == 0, r2.output
+    j1, j2 = json.loads(r1.stdout), json.loads(r2.stdout)
+    assert j1["engine"]["kind"] == "local"
+    assert j2["engine"]["kind"] == "dask" and j2["engine"]["address"] == cluster.address
+    assert j2["engine"]["workers"] == 2 and j2["engine"]["tasks"] > 0
+    assert j1["lower_value"] == j2["lower_value"] and j1["upper_value"] == j2["upper_value"]
+    with h5py.File(a) as fa, h5py.File(b) as fb:
+        names: list[str] = []
+        fa.visit(lambda n: names.append(n) if isinstance(fa[n], h5py.Dataset) else None)
+        for n in names:
+            np.testing.assert_array_equal(fa[n][()], fb[n][()])
+        assert json.loads(fb.attrs["options"])["engine"]["kind"] == "dask"
+
+
+def test_cluster_that_loses_every_worker_fails_cleanly(cluster: Cluster, tmp_path: Path) -> None:
+    """Both workers killed mid-solve: one line naming the scheduler, exit 2, no results file."""
+    from mftg_cli.errors import UserError
+    from mftg_cli.runtime.engine import make_engine
+
+    game = load_game(GAME)
+    engine = make_engine(cluster.address)
+
+    def kill_all(stage: str, done: int, total: int) -> None:
+        for w in cluster.workers:
+            if w.poll() is None:
+                w.kill()
+                w.wait(timeout=10)
+
+    from mftg_cli.runtime import engine as engine_mod
+
+    old = engine_mod.LOST_TIMEOUT
+    engine_mod.LOST_TIMEOUT = 3.0
+    try:
+        with pytest.raises(UserError) as e:
+            solve(game, R, R, block=BLOCK, engine=engine, progress=kill_all)
+    finally:
+        engine_mod.LOST_TIMEOUT = old
+        engine.close()  # type: ignore[attr-defined]
+    (line,) = e.value.problems
+    assert cluster.address in line and "no results file" in line
+
+
+def test_nobody_listening_exits_2_within_seconds(tmp_path: Path) -> None:
+    """A scheduler address nobody listens on: exit 2 within seconds, naming the address, and
+    no results file."""
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    out = tmp_path / "x.h5"
+    t0 = time.monotonic()
+    r = CliRunner().invoke(app, ["solve", str(GAME), "-r", "3", "-o", str(out), "--scheduler",
+                                 address])  # fmt: skip
+    assert r.exit_code == 2, r.output
+    assert time.monotonic() - t0 < 20
+    assert address in r.output and "--scheduler" in r.output
+    assert len(r.output.strip().splitlines()) == 1
+    assert not out.exists()
