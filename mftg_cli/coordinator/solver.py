@@ -81,21 +81,11 @@ def _side(game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray
 
 
 def _vertex_weights(sets: ReachableSets, R: int) -> tuple[IntArray, FloatArray]:
-    """Kuhn interpolation of the vertices ``(n, V, S)``: computed for the real vertices only, the
-    padded slots (repeats of vertex 0) copy slot 0's weights."""
-    n, V, S = sets.vertices.shape
-    real = np.arange(V)[None, :] < sets.n_vertices[:, None]
-    kw = kuhn_compiled if S >= 3 else kuhn_weights
-    if real.all():
-        return kw(sets.vertices, R)
-    ri, rj = np.nonzero(real)
-    idx_r, w_r = kw(sets.vertices[ri, rj], R)
-    vidx = np.empty((n, V, idx_r.shape[-1]), dtype=np.int64)
-    vw = np.empty((n, V, w_r.shape[-1]))
-    vidx[ri, rj], vw[ri, rj] = idx_r, w_r
-    pi, pj = np.nonzero(~real)
-    vidx[pi, pj], vw[pi, pj] = vidx[pi, 0], vw[pi, 0]
-    return vidx, vw
+    """Kuhn interpolation of the vertices ``(n, V, S)`` (compiled for 3 or more states; padded
+    slots repeat vertex 0 and so get its weights)."""
+    if sets.vertices.shape[-1] >= 3:
+        return kuhn_compiled(sets.vertices, R)
+    return kuhn_weights(sets.vertices, R)
 
 
 def _policy(
