@@ -88,6 +88,19 @@ def main() -> None:
     add("best response, Example 1, N=40 (Blue vs minmax)", 60,
         gp["best_response_example1_blue_n40_s"])  # fmt: skip
 
+    # issue 13: 4- and 5-state games, the coupled 3-state game at R = 40, --policies targets
+    import bench_scale
+
+    sc = bench_scale.bench()
+    add("solve 4 states x 3 actions, mean-field-coupled kernels, R=8", 4,
+        sc["four_state_coupled_r8_s"])  # fmt: skip
+    add("solve 4 states x 3 actions, mean-field-coupled kernels, R=12", 60,
+        sc["four_state_coupled_r12_s"])  # fmt: skip
+    add("solve 3 states x 3 actions, mean-field-coupled kernels, R=40", 10,
+        sc["three_state_coupled_r40_s"])  # fmt: skip
+    add("peak memory, 5 states x 2 actions, independent, R=12, --policies targets", 2,
+        sc["five_state_independent_r12_targets_gb"], "GB")  # fmt: skip
+
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     lines = [
         f"Measured by `make bench` on {time.strftime('%Y-%m-%d')} ({machine}); best of 2 runs "

@@ -49,7 +49,7 @@ class Cluster:
         self.address = f"tcp://127.0.0.1:{self.port}"
         env = {**os.environ, "PYTHONPATH": str(ROOT)}
         self.procs: list[subprocess.Popen[bytes]] = []
-        log = open(tmp / "cluster.log", "wb")  # noqa: SIM115 (kept open for the processes)
+        log = open(tmp / "cluster.log", "wb")
         self.log = log
         self.procs.append(subprocess.Popen(
             [str(DASK), "scheduler", "--host", "127.0.0.1", "--port", str(self.port),
@@ -57,10 +57,24 @@ class Cluster:
         ))  # fmt: skip
         self.workers = [
             subprocess.Popen(
-                [str(DASK), "worker", self.address, "--nthreads", "1", "--no-nanny",
-                 "--no-dashboard", "--host", "127.0.0.1", "--death-timeout", "30"],
-                env=env, stdout=log, stderr=log, cwd=tmp,
-            )  # fmt: skip
+                [
+                    str(DASK),
+                    "worker",
+                    self.address,
+                    "--nthreads",
+                    "1",
+                    "--no-nanny",
+                    "--no-dashboard",
+                    "--host",
+                    "127.0.0.1",
+                    "--death-timeout",
+                    "30",
+                ],
+                env=env,
+                stdout=log,
+                stderr=log,
+                cwd=tmp,
+            )
             for _ in range(n)
         ]
         self.procs += self.workers

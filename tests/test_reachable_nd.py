@@ -9,7 +9,7 @@ import itertools
 import numpy as np
 import pytest
 
-from mftg_cli.coordinator.policies import decompose, local_policies_checked, REPRODUCE_TOL
+from mftg_cli.coordinator.policies import REPRODUCE_TOL, decompose, local_policies_checked
 from mftg_cli.coordinator.reachable import _sets_general, _sets_nd, candidate_mask
 from mftg_cli.coordinator.simplex import grid_size, simplex_grid
 
@@ -87,3 +87,35 @@ def test_ray_decomposition_reaches_every_grid_candidate(S: int, A: int, R: int) 
     # a grid point admitted within the 1e-9 tolerance may sit that far outside its set
     inside = err <= REPRODUCE_TOL
     assert inside.mean() > 0.99 and err.max() <= 10 * REPRODUCE_TOL
+
+
+@pytest.mark.parametrize(
+    ("path", "R"),
+    [("bench/games/three_state_coupled.yaml", 6), ("bench/games/four_state_coupled.yaml", 3)],
+)
+def test_small_one_step_batches_equal_full_tables(path: str, R: int) -> None:
+    """One-step batches of up to SMALL_BATCH pairs use lookup tables over the rows their sets
+    need only (bounded memory for the summary of a large solve); every output equals the
+    whole-grid tables' exactly."""
+    from pathlib import Path
+
+    from mftg_cli.coordinator import solver
+    from mftg_cli.game.compile import load_game
+
+    game = load_game(Path(__file__).resolve().parents[1] / path)
+    sol = solver.solve(game, R, R)
+    rng = np.random.default_rng(1)
+    mu = rng.dirichlet(np.ones(game.blue.n_states), 6)
+    nu = rng.dirichlet(np.ones(game.red.n_states), 6)
+    fields = ("value", "blue_target", "red_target", "blue_local", "red_local")
+    for t in range(game.horizon):
+        for kind in ("lower", "upper"):
+            small = solver.one_step_batch(game, sol, t, mu, nu, kind)
+            old = solver.SMALL_BATCH
+            solver.SMALL_BATCH = 0
+            try:
+                full = solver.one_step_batch(game, sol, t, mu, nu, kind)
+            finally:
+                solver.SMALL_BATCH = old
+            for f in fields:
+                np.testing.assert_array_equal(getattr(small, f), getattr(full, f))

@@ -485,9 +485,20 @@ def maxmin_independent(
     #    grid winner, folded in vertex order (strict improvement, as the per-point kernel does).
     no_prune = np.zeros((1, 1)), np.zeros((1, 1), dtype=np.int64)
     grid_val, grid_arg = rows(0, G_A, *no_prune)
-    spv, spi = sparse_table_min(np.ascontiguousarray(-grid_val.T))
-    _outer_grid(grid_val, grid_arg, spv, spi, A_runs, val, arg_a, arg_b)
-    del spv, spi
+    # range-maximum tables over A for a slab of B sets at a time (bounded memory; every pair's
+    # result is the same as with one table for all B sets)
+    slab = max(1, (1 << 22) // max(1, G_A))
+    for j0 in range(0, n_Bsets, slab):
+        j1 = min(n_Bsets, j0 + slab)
+        spv, spi = sparse_table_min(np.ascontiguousarray(-grid_val[:, j0:j1].T))
+        v_s = np.empty((G_A, j1 - j0))
+        a_s = np.empty((G_A, j1 - j0), dtype=np.int64)
+        b_s = np.empty((G_A, j1 - j0), dtype=np.int64)
+        gv = np.ascontiguousarray(grid_val[:, j0:j1])
+        ga = np.ascontiguousarray(grid_arg[:, j0:j1])
+        _outer_grid(gv, ga, spv, spi, A_runs, v_s, a_s, b_s)
+        val[:, j0:j1], arg_a[:, j0:j1], arg_b[:, j0:j1] = v_s, a_s, b_s
+        del spv, spi
     thresh, probe = val.copy(), arg_b.copy()
     sets_per_block = max(1, rows_per_block // max(VA, 1))
     for i0 in range(0, G_A, sets_per_block):

@@ -23,7 +23,14 @@ from numba import njit, prange
 from numpy.typing import NDArray
 from scipy.spatial import Delaunay, QhullError
 
-from .reachable import TIGHT_TOL, ReachableSets, _support, face_frame, hull_of_points, pure_index_table
+from .reachable import (
+    TIGHT_TOL,
+    ReachableSets,
+    _support,
+    face_frame,
+    hull_of_points,
+    pure_index_table,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -857,18 +857,18 @@ def _one_set_nd(  # type: ignore[no-untyped-def]
         out_pidx[b, 0] = pidx
         nv = 1
     out_nv[b] = nv
-    # grid runs: on row l the points are prefix / R + (j, len - 1 - j) / R in the last two
+    # grid runs: on row row the points are prefix / R + (j, len - 1 - j) / R in the last two
     # coordinates, j = 0..len-1; each candidate normal bounds j from one side
     c = np.empty(S)
     for y in range(S):
         c[y] = verts[0, y]
     resid_dims = k < S - 1
     g = np.empty(S)
-    for l in range(L):
-        ln = row_len[l]
+    for row in range(L):
+        ln = row_len[row]
         rem = R
         for y in range(S - 2):
-            rem -= row_prefix[l, y]
+            rem -= row_prefix[row, y]
         lo = 0.0
         hi = float(ln - 1)
         for i in range(nw):
@@ -876,7 +876,7 @@ def _one_set_nd(  # type: ignore[no-untyped-def]
                 continue
             base = 0.0
             for y in range(S - 2):
-                base += W[i, y] * row_prefix[l, y]
+                base += W[i, y] * row_prefix[row, y]
             base = (base + W[i, S - 1] * rem) / R
             a = (W[i, S - 2] - W[i, S - 1]) / R
             slack = h[i] + tol - base
@@ -888,8 +888,8 @@ def _one_set_nd(  # type: ignore[no-untyped-def]
                 hi = -1.0
             if hi < lo:
                 break
-        out_runs[b, l, 0] = 0
-        out_runs[b, l, 1] = -1
+        out_runs[b, row, 0] = 0
+        out_runs[b, row, 1] = -1
         if hi < lo:
             continue
         jlo, jhi = int(lo), int(hi)
@@ -897,7 +897,7 @@ def _one_set_nd(  # type: ignore[no-untyped-def]
             first, last = -1, -1
             for j in range(jlo, jhi + 1):
                 for y in range(S - 2):
-                    g[y] = row_prefix[l, y] / R - c[y]
+                    g[y] = row_prefix[row, y] / R - c[y]
                 g[S - 2] = j / R - c[S - 2]
                 g[S - 1] = (rem - j) / R - c[S - 1]
                 for q in range(k):
@@ -913,8 +913,8 @@ def _one_set_nd(  # type: ignore[no-untyped-def]
             if first < 0:
                 continue
             jlo, jhi = first, last
-        out_runs[b, l, 0] = row_start[l] + jlo
-        out_runs[b, l, 1] = row_start[l] + jhi
+        out_runs[b, row, 0] = row_start[row] + jlo
+        out_runs[b, row, 1] = row_start[row] + jhi
 
 
 def _sets_nd(
@@ -922,7 +922,7 @@ def _sets_nd(
 ) -> ReachableSets:
     """Compiled exact sets for 4 or more states (the same vertices, order, policies and runs as
     :func:`_sets_general` on all pure images, without qhull)."""
-    n, S, A, _ = P.shape
+    n, S = P.shape[:2]
     pos, stride = pure_index_table(available)
     n_pure = int(np.prod(available.sum(axis=1)))
     start, length = row_layout(S, R)

@@ -47,6 +47,8 @@ ProgressFn = Callable[[str, int, int], None]
 
 #: Joint grid points per block: bounds the working memory of coupled reachable sets.
 BLOCK = 1 << 16
+#: Blocks per t when the grid has enough points (enough tasks for 64 workers).
+MIN_BLOCKS = 64
 
 
 # ----------------------------------------------------------------------------- one team's sets
@@ -171,10 +173,11 @@ POLICY_MODES = ("full", "targets", "none")
 
 
 def block_bounds(npts: int, block: int = BLOCK) -> list[tuple[int, int]]:
-    """The blocks ``[k0, k1)`` of joint grid points of one ``t``: at least 16 blocks when the grid
-    allows (so threads and workers share the work), at most ``block`` points, at least 1024.
-    A function of the grid size alone, so every engine computes the same blocks."""
-    size = max(1, min(block, max(1024, -(-npts // 16))))
+    """The blocks ``[k0, k1)`` of joint grid points of one ``t``: at least :data:`MIN_BLOCKS`
+    blocks when the grid allows (so threads and workers share the work), at most ``block``
+    points, at least 1024. A function of the grid size alone, so every engine computes the same
+    blocks."""
+    size = max(1, min(block, max(1024, -(-npts // MIN_BLOCKS))))
     return [(k0, min(npts, k0 + size)) for k0 in range(0, npts, size)]
 
 
@@ -326,7 +329,9 @@ class LocalEngine:
         self, game: CompiledGame, Rb: int, Rr: int, t: int, J_lower: FloatArray,
         J_upper_T: FloatArray, blocks: list[tuple[int, int]], policies: str,
     ) -> Iterator[BlockResult]:  # fmt: skip
-        step = StepInput(t, J_lower, J_upper_T, independent_step(game, Rb, Rr, t, J_lower, J_upper_T))
+        step = StepInput(
+            t, J_lower, J_upper_T, independent_step(game, Rb, Rr, t, J_lower, J_upper_T)
+        )
         tables = None
         if step.prep is None:
             tables = (prepare(step.J_lower), prepare(step.J_upper_T))
@@ -466,10 +471,48 @@ def _tables(sol: Solution, t: int, kind: str) -> tuple[FloatArray, Tables]:
     cache = sol.cache.setdefault("tables", {})  # type: ignore[assignment]
     key = (t, kind)
     if key not in cache:
+        # one table at a time: each is levels x G_mu x G_nu x 12 bytes (a trajectory asks for
+        # each (t, kind) in turn, so keeping all of them would multiply the peak memory)
+        cache.clear()
         J = sol.lower[t + 1] if kind == "lower" else -sol.upper[t + 1].T
         J = np.ascontiguousarray(J)
         cache[key] = (J, prepare(J))
     return cache[key]
+
+
+#: one-step batches up to this size use lookup tables over the rows their sets need only
+SMALL_BATCH = 16
+
+
+def _maxmin_rows(
+    J: FloatArray,
+    negate: bool,
+    ids: IntArray,
+    A: tuple[IntArray, IntArray, IntArray, FloatArray],
+    B: tuple[IntArray, IntArray, IntArray, FloatArray],
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """:func:`maxmin` on ``J`` (``-J`` when ``negate``) restricted to the rows the A sets use
+    (their grid runs and their vertices' interpolation points): the same numbers and choices
+    (the rows keep their order), with lookup tables over those rows only instead of the grid."""
+    runs, nv, vidx, vw = A
+    G_A = J.shape[0]
+    need = np.zeros(G_A, dtype=bool)
+    for lo, hi in runs.reshape(-1, 2):
+        if hi >= lo:
+            need[lo : hi + 1] = True
+    real = np.arange(vidx.shape[1])[None, :] < nv[:, None]
+    need[vidx[real].ravel()] = True
+    rows = np.flatnonzero(need)
+    pos = np.cumsum(need) - 1  # new index of each needed row
+    sub = J[rows]
+    sub = np.ascontiguousarray(-sub if negate else sub)
+    runs2 = np.where(runs[..., 1:] >= runs[..., :1], pos[np.clip(runs, 0, G_A - 1)], runs)
+    runs2 = np.ascontiguousarray(np.where(runs[..., 1:] >= runs[..., :1], runs2, runs))
+    A2 = (runs2.astype(np.int64), nv, np.ascontiguousarray(pos[vidx]), vw)
+    v, ca, cb = maxmin(sub, ids, ids, A2, B, prepare(sub))
+    n = rows.size
+    ca = np.where(ca < n, rows[np.clip(ca, 0, n - 1)], ca - n + G_A)
+    return v, ca, cb
 
 
 def one_step_batch(
@@ -491,14 +534,18 @@ def one_step_batch(
     sb = _side(game, game.blue, t, mu, nu, Rb)
     sr = _side(game, game.red, t, mu, nu, Rr)
     ids = np.arange(B)
-    J, tab = _tables(sol, t, kind)
     r = game.reward(t, mu, nu)
-    if kind == "lower":
-        v, ca, cb = maxmin(J, ids, ids, sb.packed(), sr.packed(), tab)
-        value = r + v
+    outer, inner = (sb, sr) if kind == "lower" else (sr, sb)
+    if B <= SMALL_BATCH:
+        J = sol.lower[t + 1] if kind == "lower" else sol.upper[t + 1].T
+        v, c_out, c_in = _maxmin_rows(J, kind == "upper", ids, outer.packed(), inner.packed())
     else:
-        v, cb, ca = maxmin(J, ids, ids, sr.packed(), sb.packed(), tab)
-        value = r - v
+        J, tab = _tables(sol, t, kind)
+        v, c_out, c_in = maxmin(J, ids, ids, outer.packed(), inner.packed(), tab)
+    if kind == "lower":
+        ca, cb, value = c_out, c_in, r + v
+    else:
+        cb, ca, value = c_out, c_in, r - v
     bt, bl = _policy(sb, ids, ca, sol.grid_blue, game.blue.pure_policies, game.blue.n_actions)
     rt, rl = _policy(sr, ids, cb, sol.grid_red, game.red.pure_policies, game.red.n_actions)
     return StepBatch(value, bt, rt, bl, rl)
@@ -542,30 +589,30 @@ def _kuhn_kernel(p, R, F, out_idx, out_w):  # type: ignore[no-untyped-def]
     for r in prange(N):
         c = np.empty(d)
         acc = 0.0
-        for l in range(d):
-            acc += p[r, l]
-            c[l] = acc * R
+        for q in range(d):
+            acc += p[r, q]
+            c[q] = acc * R
         prev = 0.0
-        for l in range(d):
-            v = min(max(c[l], 0.0), float(R))
+        for q in range(d):
+            v = min(max(c[q], 0.0), float(R))
             v = max(v, prev)
-            c[l] = v
+            c[q] = v
             prev = v
         base = np.empty(d, dtype=np.int64)
         frac = np.empty(d)
-        for l in range(d):
-            bl = min(np.floor(c[l]), float(R - 1))
-            base[l] = int(bl)
-            frac[l] = c[l] - bl
+        for q in range(d):
+            bl = min(np.floor(c[q]), float(R - 1))
+            base[q] = int(bl)
+            frac[q] = c[q] - bl
         # decreasing fractional parts, ties to the higher coordinate first (stable insertion)
         order = np.empty(d, dtype=np.int64)
-        for q in range(d):
-            l = d - 1 - q
-            j = q
-            while j > 0 and frac[order[j - 1]] < frac[l]:
+        for qq in range(d):
+            q = d - 1 - qq
+            j = qq
+            while j > 0 and frac[order[j - 1]] < frac[q]:
                 order[j] = order[j - 1]
                 j -= 1
-            order[j] = l
+            order[j] = q
         out_w[r, 0] = 1.0 - frac[order[0]]
         for a in range(1, d):
             out_w[r, a] = frac[order[a - 1]] - frac[order[a]]

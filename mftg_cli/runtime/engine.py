@@ -22,7 +22,7 @@ import threading
 import time
 import uuid
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -48,7 +48,9 @@ RETRIES = 2
 LOST_TIMEOUT = 60.0
 
 
-def make_engine(address: str | None, threads: int | None = None, option: str = "--scheduler") -> Engine:
+def make_engine(
+    address: str | None, threads: int | None = None, option: str = "--scheduler"
+) -> Engine:
     """A :class:`DaskEngine` connected to ``address`` (UserError naming it when nobody answers),
     or, without an address, the in-process :class:`LocalEngine`."""
     if address is None:
@@ -87,7 +89,9 @@ def _tables(token: str, J_lower: np.ndarray, J_upper_T: np.ndarray) -> tuple[Tab
         return _TABLES[token]
 
 
-def _remote_prep(text: str, Rb: int, Rr: int, t: int, J_lower: np.ndarray, J_upper_T: np.ndarray) -> object:
+def _remote_prep(
+    text: str, Rb: int, Rr: int, t: int, J_lower: np.ndarray, J_upper_T: np.ndarray
+) -> object:
     from .warmup import ensure_compiled
 
     ensure_compiled()
@@ -135,7 +139,7 @@ class DaskEngine:
             f"({type(e).__name__}: {why[:300]}); no results file was written"
         )
 
-    def _gather(self, pending: list[object]) -> Iterator[BlockResult]:
+    def _gather(self, pending: Sequence[object]) -> Iterator[BlockResult]:
         """Results as they complete; a cluster without workers for :data:`LOST_TIMEOUT`
         seconds is a failure (dask would wait for new workers forever)."""
         from .cluster import n_workers
@@ -183,8 +187,23 @@ class DaskEngine:
                                 retries=RETRIES, pure=False)  # fmt: skip
                 futures.append(prep)
             blocks_f = [
-                c.submit(_remote_block, text_f, Rb, Rr, t, tag, Jl, Ju, prep, k0, k1, policies,
-                         key=f"mftg-block-{tag}-{k0}", retries=RETRIES, pure=False)  # fmt: skip
+                c.submit(
+                    _remote_block,
+                    text_f,
+                    Rb,
+                    Rr,
+                    t,
+                    tag,
+                    Jl,
+                    Ju,
+                    prep,
+                    k0,
+                    k1,
+                    policies,
+                    key=f"mftg-block-{tag}-{k0}",
+                    retries=RETRIES,
+                    pure=False,
+                )
                 for k0, k1 in blocks
             ]
             futures += blocks_f
