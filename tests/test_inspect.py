@@ -45,8 +45,8 @@ def test_describe(solved: Path) -> None:
     assert info["grid_points"] == {"blue": 13, "red": 10} and info["horizon"] == 2
     engine = {"kind": "local", "threads": os.cpu_count() or 1}
     game_path = str(GAMES / "example2.yaml")
-    assert info["options"] == {"game_path": game_path, "resolution_blue": 12,
-                               "resolution_red": 9, "policies": "full", "engine": engine}  # fmt: skip
+    assert info["options"] == {"game_path": game_path, "resolution_blue": 12, "resolution_red": 9,
+                               "policies": "full", "engine": engine}  # fmt: skip
     assert isinstance(info["timings"], dict) and {"solve", "summary"} <= set(info["timings"])
     assert isinstance(info["solve_seconds"], float) and info["file_bytes"] == solved.stat().st_size
     datasets = {d["path"]: d for d in info["datasets"]}  # type: ignore[union-attr, index]
