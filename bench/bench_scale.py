@@ -71,7 +71,9 @@ def cluster_seconds(path: Path, r: int, workers: int, threads: int = 1) -> float
     dask = str(Path(sys.executable).parent / "dask")
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    # one core per worker (NUMBA_NUM_THREADS=1), so 1 against 2 workers measures the scaling
+    cores = 1
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "NUMBA_NUM_THREADS": str(cores)}
     procs: list[subprocess.Popen[bytes]] = []
 
     def start(args: list[str]) -> None:
@@ -107,7 +109,11 @@ def cluster_seconds(path: Path, r: int, workers: int, threads: int = 1) -> float
         for p in procs[::-1]:
             p.terminate()
         for p in procs:
-            p.wait(timeout=20)
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=20)
 
 
 def bench() -> dict[str, float]:
@@ -128,6 +134,7 @@ if __name__ == "__main__":
         g = BGAMES / "four_state_coupled.yaml"
         local = solve_seconds(g, 8, 1)
         one = cluster_seconds(g, 8, 1)
+        print(json.dumps({"local_s": local, "one_worker_s": one}), flush=True)
         two = cluster_seconds(g, 8, 2)
         print(json.dumps({"local_s": local, "one_worker_s": one, "two_workers_s": two}))
     else:
