@@ -336,8 +336,12 @@ class LocalEngine:
         if step.prep is None:
             tables = (prepare(step.J_lower), prepare(step.J_upper_T))
         self.tasks += len(blocks)
-        if self.threads == 1 or len(blocks) == 1:
-            for k0, k1 in blocks:
+        # the first block in this thread: it also starts numba's threading layer, and only the
+        # omp and tbb layers take parallel kernels from several threads at once
+        yield solve_block(game, Rb, Rr, step, *blocks[0], tables, policies)
+        rest = blocks[1:]
+        if self.threads == 1 or not rest or _threading_layer() not in ("omp", "tbb"):
+            for k0, k1 in rest:
                 yield solve_block(game, Rb, Rr, step, k0, k1, tables, policies)
             return
         from concurrent.futures import ThreadPoolExecutor
@@ -347,7 +351,15 @@ class LocalEngine:
             return solve_block(game, Rb, Rr, step, kk[0], kk[1], tables, policies)
 
         with ThreadPoolExecutor(self.threads) as pool:
-            yield from pool.map(one, blocks)
+            yield from pool.map(one, rest)
+
+
+def _threading_layer() -> str | None:
+    """numba's threading layer, once a parallel kernel has run (else None)."""
+    try:
+        return str(numba.threading_layer())
+    except ValueError:
+        return None
 
 
 def solve(
