@@ -669,8 +669,10 @@ def test_results_file_records_provenance(tmp_path: Path) -> None:
     text = (GAMES / "example2.yaml").read_text()
     assert info["mftg_version"] == __version__ and info["game_yaml"] == text
     assert info["game_sha256"] == hashlib.sha256(text.encode()).hexdigest()
+    engine = {"kind": "local", "threads": os.cpu_count() or 1}
     assert info["options"] == {"game_path": str(GAMES / "example2.yaml"), "resolution_blue": 10,
-                               "resolution_red": 10}  # fmt: skip
+                               "resolution_red": 10, "policies": "full",
+                               "engine": engine}  # fmt: skip
     timings = info["timings"]
     assert isinstance(timings, dict) and {"solve", "summary"} <= set(timings)
     assert isinstance(info["solve_seconds"], float) and str(info["created"]).startswith("20")
