@@ -53,7 +53,7 @@ def solve(
         typer.Option(
             "--scheduler",
             help="Run the blocks on the dask.distributed scheduler at ADDRESS (e.g. "
-            "tcp://10.0.0.5:8786) [default: $MFTG_SCHEDULER, else in-process on every core].",
+            "tcp://HEAD:8786) [default: $MFTG_SCHEDULER, else in-process on every core].",
             metavar="ADDRESS",
         ),
     ] = None,
