@@ -93,9 +93,11 @@ class Cluster:
         client.close()
 
     def close(self) -> None:
-        for p in reversed(self.procs):
+        for p in reversed(
+            self.procs
+        ):  # workers first (nothing of theirs is kept), then the scheduler
             if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
+                p.send_signal(signal.SIGKILL if p in self.workers else signal.SIGTERM)
         for p in self.procs:
             try:
                 p.wait(timeout=10)
