@@ -483,16 +483,14 @@ def _tables(sol: Solution, t: int, kind: str) -> tuple[FloatArray, Tables]:
     cache = sol.cache.setdefault("tables", {})  # type: ignore[assignment]
     key = (t, kind)
     if key not in cache:
-        # one table at a time: each is levels x G_mu x G_nu x 12 bytes (a trajectory asks for
-        # each (t, kind) in turn, so keeping all of them would multiply the peak memory)
-        cache.clear()
         J = sol.lower[t + 1] if kind == "lower" else -sol.upper[t + 1].T
         J = np.ascontiguousarray(J)
         cache[key] = (J, prepare(J))
     return cache[key]
 
 
-#: one-step batches up to this size use lookup tables over the rows their sets need only
+#: one-step batches up to this size use lookup tables over the rows their sets need only (the
+#: summary of a solve, at one pair per t, then never builds a grid-sized table per t and pass)
 SMALL_BATCH = 16
 
 
