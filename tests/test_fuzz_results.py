@@ -315,7 +315,13 @@ def test_policy_tables_absent_by_design(written: tuple[Path, Solution], tmp_path
         path = variant(written[0], tmp_path / "t.h5", edit)
         back, _ = read_solution(path)
         np.testing.assert_array_equal(back.lower, sol.lower)
-        assert back.policies == {}
+        if edit is none:
+            assert back.policies == {}
+        else:  # the targets are kept, the local policies are absent
+            assert set(back.policies) == set(POLICY_NAMES)
+            for name, table in back.policies.items():
+                assert table.local is None
+                np.testing.assert_array_equal(table.target, sol.policies[name].target)
         describe(path)
     # without the option the same file is incomplete
     no_local = variant(

@@ -9,7 +9,9 @@ Schema (format ``mftg-solution``, version 1; readable with h5py alone):
 - ``/values/lower``, ``/values/upper: (T+1, G_mu, G_nu)``
 - ``/policies/{blue_maxmin, red_maxmin_reply, red_minmax, blue_minmax_reply}/target:
   (T, G_mu, G_nu, |X| or |Y|)`` and ``/local: (T, G_mu, G_nu, |X|, |U|)`` (Red: ``|Y|, |V|``),
-  attributes ``states`` and ``actions``
+  attributes ``states`` and ``actions``. A solve with ``--policies targets`` has no ``local``
+  datasets and one with ``--policies none`` no ``/policies`` group; the ``options`` attribute
+  then says ``"policies": "targets"`` or ``"none"`` (``"full"`` otherwise)
 
 An optional root attribute (or ``options`` key) ``policies`` in ``full``/``targets``/``none``
 says which policy tables are absent by design (issue 13). Reading checks everything as
@@ -60,6 +62,9 @@ def write_solution(
     """Write ``sol`` atomically to ``path`` (HDF5, schema in the module docstring)."""
     path = Path(path)
     comp = {"compression": "gzip", "compression_opts": _GZIP_LEVEL, "shuffle": True}
+    options = dict(options or {})
+    if policies_kept(sol) != "full":  # readers find the absent tables announced here
+        options["policies"] = policies_kept(sol)
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         a = f.attrs
         a["format"] = FORMAT
@@ -79,14 +84,23 @@ def write_solution(
             d.attrs["states"] = list(getattr(game, side).states)
         f.create_dataset("values/lower", data=sol.lower, **comp)
         f.create_dataset("values/upper", data=sol.upper, **comp)
-        for name in POLICY_NAMES:
+        for name in POLICY_NAMES if sol.policies else ():
             team = game.blue if name.startswith("blue") else game.red
             g = f.create_group(f"policies/{name}")
             g.attrs["states"] = list(team.states)
             g.attrs["actions"] = list(team.actions)
             g.create_dataset("target", data=sol.policies[name].target, **comp)
-            g.create_dataset("local", data=sol.policies[name].local, **comp)
+            local = sol.policies[name].local
+            if local is not None:
+                g.create_dataset("local", data=local, **comp)
     return path
+
+
+def policies_kept(sol: Solution) -> str:
+    """``"full"``, ``"targets"`` or ``"none"``: which policy tables ``sol`` holds."""
+    if not sol.policies:
+        return "none"
+    return "full" if all(p.local is not None for p in sol.policies.values()) else "targets"
 
 
 def _open(path: Path) -> h5py.File:
@@ -450,7 +464,7 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
     policies: dict[str, PolicyTable] = {}
     for name in POLICY_NAMES:
         target, local = data.get(f"policies/{name}/target"), data.get(f"policies/{name}/local")
-        if target is not None and local is not None:
+        if target is not None:  # local is None in a --policies targets file
             policies[name] = PolicyTable(target=target, local=local)
     sol = Solution(
         game_yaml=head.text,
@@ -634,6 +648,8 @@ def describe(path: Path) -> dict[str, object]:
         "solve_seconds": attrs.get("solve_seconds"),
         "options": head.options,
         "timings": head.timings,
+        "policies": head.policies,
+        "absent": sorted(set(DATASETS) - set(_expected_datasets(head.policies))),
         "game_yaml": head.text,
         "datasets": datasets,
     }
