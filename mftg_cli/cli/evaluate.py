@@ -58,8 +58,8 @@ def evaluate(
         str | None,
         typer.Option(
             "--max-memory",
-            help="Refuse --exact when estimated to need more (e.g. 4G) [default: 80% of free "
-            "memory].",
+            help="Refuse --exact when estimated to need more (e.g. 4G) (default: 80% of free "
+            "memory).",
         ),
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,

@@ -46,7 +46,7 @@ def gap(
         typer.Option(
             "--max-memory",
             help="Exact values and best responses only when estimated to need at most this "
-            "much memory (e.g. 4G) [default: 80% of free memory].",
+            "much memory (e.g. 4G) (default: 80% of free memory).",
         ),
     ] = None,
     reference: Annotated[

@@ -31,13 +31,13 @@ def solve(
     ] = None,
     output: Annotated[
         Path | None,
-        typer.Option("--output", "-o", help="Results file [default: results/<name>-r<R>.h5]."),
+        typer.Option("--output", "-o", help="Results file (default: results/<name>-r<R>.h5)."),
     ] = None,
     max_memory: Annotated[
         str | None,
         typer.Option(
             "--max-memory",
-            help="Refuse a solve estimated to need more (e.g. 4G) [default: 80% of free memory].",
+            help="Refuse a solve estimated to need more (e.g. 4G) (default: 80% of free memory).",
         ),
     ] = None,
     policies: Annotated[
@@ -53,7 +53,7 @@ def solve(
         typer.Option(
             "--scheduler",
             help="Run the blocks on the dask.distributed scheduler at ADDRESS (e.g. "
-            "tcp://HEAD:8786) [default: $MFTG_SCHEDULER, else in-process on every core].",
+            "tcp://HEAD:8786) (default: $MFTG_SCHEDULER, else in-process on every core).",
             metavar="ADDRESS",
         ),
     ] = None,
