@@ -103,7 +103,7 @@ app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     help="Zero-sum mean-field team games: solve the coordinator game, roll out finite teams, "
-    "and measure the suboptimality gap.",
+    "compute the finite game's value, measure the suboptimality gap, plot and sweep.",
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 

@@ -28,7 +28,9 @@ def _read_result(path: Path) -> tuple[object, object]:
     return read_solution(path)
 
 
-@app.command()
+@app.command(
+    short_help="Roll out team strategies with N1 Blue and N2 Red agents: expected return (Monte Carlo or exact).",
+)
 def evaluate(
     result: Annotated[Path, typer.Argument(help="Results file written by `mftg solve`.")],
     n: Annotated[

@@ -26,7 +26,7 @@ def _is_hdf5(path: Path) -> bool:
         return False  # load_game reports the problem with the file
 
 
-@app.command()
+@app.command(short_help="The finite game's own value J^N (pure_lower, value, pure_upper).")
 def finite(
     source: Annotated[
         Path, typer.Argument(help="A game file, or a results file written by `mftg solve`.")

@@ -10,7 +10,9 @@ import typer
 from .app import app, err, fail, out, parse_bytes
 
 
-@app.command()
+@app.command(
+    short_help="Suboptimality of the coordinator strategies against N, with the fitted rate.",
+)
 def gap(
     result: Annotated[Path, typer.Argument(help="Results file written by `mftg solve`.")],
     n: Annotated[

@@ -28,7 +28,9 @@ def _parse_ts(text: str, horizon: int, what: str) -> list[int]:
     return ts
 
 
-@app.command()
+@app.command(
+    short_help="Draw a figure from a results file: values, reachable sets, trajectories, gap.",
+)
 def plot(
     result: Annotated[Path, typer.Argument(help="Results file written by `mftg solve`.")],
     what: Annotated[

@@ -16,7 +16,9 @@ def _fmt_vec(v: object) -> str:
     return "[" + ", ".join(f"{x:.4f}" for x in v) + "]"  # type: ignore[attr-defined]
 
 
-@app.command()
+@app.command(
+    short_help="Solve the coordinator game: lower and upper value tables and policies, to HDF5.",
+)
 def solve(
     game: Annotated[Path, typer.Argument(help="Game file (YAML).")],
     resolution: Annotated[

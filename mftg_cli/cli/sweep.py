@@ -11,7 +11,9 @@ import typer
 from .app import app, err, fail, out, parse_bytes
 
 
-@app.command()
+@app.command(
+    short_help="Solve variants of a game (--set, --resolution) and gather their values in one table.",
+)
 def sweep(
     game: Annotated[Path, typer.Argument(help="Game file (YAML).")],
     sets: Annotated[

@@ -10,7 +10,9 @@ import typer
 from .app import app, out
 
 
-@app.command()
+@app.command(
+    short_help="Check a game file and print a summary (or one line per problem, exit 2).",
+)
 def validate(
     game: Annotated[Path, typer.Argument(help="Game file (YAML), see docs/game-format.md.")],
 ) -> None:
