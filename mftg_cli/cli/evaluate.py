@@ -29,7 +29,7 @@ def _read_result(path: Path) -> tuple[object, object]:
 
 
 @app.command(
-    short_help="Roll out team strategies with N1 Blue and N2 Red agents: expected return (Monte Carlo or exact).",
+    short_help="Roll out team strategies with N1 Blue, N2 Red agents: the expected return.",
 )
 def evaluate(
     result: Annotated[Path, typer.Argument(help="Results file written by `mftg solve`.")],

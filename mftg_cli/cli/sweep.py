@@ -12,7 +12,7 @@ from .app import app, err, fail, out, parse_bytes
 
 
 @app.command(
-    short_help="Solve variants of a game (--set, --resolution) and gather their values in one table.",
+    short_help="Solve variants of a game (--set, --resolution) and tabulate them.",
 )
 def sweep(
     game: Annotated[Path, typer.Argument(help="Game file (YAML).")],
