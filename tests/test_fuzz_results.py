@@ -138,13 +138,19 @@ def _accepts(key: str, kind: str) -> bool:
     )
 
 
-@pytest.mark.parametrize("key", sorted(set(REQUIRED_ATTRS) | set(OPTIONAL_ATTRS) - {"policies"}))
-@pytest.mark.parametrize("kind", sorted(WRONG))
+#: (attribute, wrong kind) pairs: every kind the attribute does not accept
+WRONG_PAIRS = [
+    (key, kind)
+    for key in sorted(set(REQUIRED_ATTRS) | set(OPTIONAL_ATTRS) - {"policies"})
+    for kind in sorted(WRONG)
+    if not _accepts(key, kind)
+]
+
+
+@pytest.mark.parametrize(("key", "kind"), WRONG_PAIRS)
 def test_attributes_of_the_wrong_type_are_refused(
     written: tuple[Path, Solution], tmp_path: Path, key: str, kind: str
 ) -> None:
-    if _accepts(key, kind):
-        pytest.skip("a value of the attribute's own type (other values are tested elsewhere)")
     path = variant(written[0], tmp_path / "t.h5", set_attr(key, WRONG[kind]))
     refused_everywhere(path, key)
 
