@@ -121,12 +121,15 @@ def _probe(JT, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw):  # type: i
 
 @njit(cache=True, inline="always")
 def _inner(  # type: ignore[no-untyped-def]
-    J, JT, spv, spi, ca, m, best, G_A, G_B, sa, sb, B_runs, B_nv, A_vidx, A_vw, B_vidx, B_vw
-):
+    J, JT, spv, spi, ca, m, thr, G_A, G_B, sa, sb, B_runs, r_lo, r_hi, B_nv, A_vidx, A_vw,
+    B_vidx, B_vw,
+):  # fmt: skip
     """Inner minimum over B candidates for A candidate ``ca``, starting from the upper bound
-    ``m`` (a probe value, or +inf); stops early once the minimum is ``<= best``."""
+    ``m`` (a probe value, or +inf); stops early once the minimum is ``<= thr``. Only the rows
+    ``r_lo..r_hi`` of B's runs can be non-empty. Without an early stop the result is the exact
+    minimum and the first B candidate attaining it (canonical order)."""
     mq = -1
-    for r in range(B_runs.shape[1]):
+    for r in range(r_lo, r_hi + 1):
         lo = B_runs[sb, r, 0]
         hi = B_runs[sb, r, 1]
         if hi < lo:
@@ -143,7 +146,7 @@ def _inner(  # type: ignore[no-untyped-def]
             if v < m or (v == m and mq < 0):
                 m = v
                 mq = q
-                if m <= best:
+                if m <= thr:
                     return m, mq
         else:
             for q in range(lo, hi + 1):
@@ -151,7 +154,7 @@ def _inner(  # type: ignore[no-untyped-def]
                 if v < m or (v == m and mq < 0):
                     m = v
                     mq = q
-                    if m <= best:
+                    if m <= thr:
                         return m, mq
     for s in range(B_nv[sb]):
         cb = G_B + s
@@ -159,9 +162,45 @@ def _inner(  # type: ignore[no-untyped-def]
         if v < m or (v == m and mq < 0):
             m = v
             mq = cb
-            if m <= best:
+            if m <= thr:
                 return m, mq
     return m, mq
+
+
+@njit(cache=True, inline="always")
+def _row_range(runs, s):  # type: ignore[no-untyped-def]
+    """First and last non-empty row of set ``s``'s runs (``(0, -1)`` when all are empty)."""
+    L = runs.shape[1]
+    r_lo = 0
+    while r_lo < L and runs[s, r_lo, 1] < runs[s, r_lo, 0]:
+        r_lo += 1
+    r_hi = L - 1
+    while r_hi >= r_lo and runs[s, r_hi, 1] < runs[s, r_hi, 0]:
+        r_hi -= 1
+    if r_lo == L:
+        return 0, -1
+    return r_lo, r_hi
+
+
+@njit(cache=True, inline="always")
+def _in_runs(runs, s, r_lo, r_hi, g):  # type: ignore[no-untyped-def]
+    """Position of grid index ``g`` among set ``s``'s grid candidates (canonical order), or -1
+    when ``g`` is not one of them."""
+    pos = 0
+    for r in range(r_lo, r_hi + 1):
+        lo = runs[s, r, 0]
+        hi = runs[s, r, 1]
+        if hi < lo:
+            continue
+        if lo <= g <= hi:
+            return pos + g - lo
+        pos += hi - lo + 1
+    return -1
+
+
+#: points per chunk of the parallel loop; each chunk walks its points in order and starts each
+#: point's search from the previous point's winner (only the speed depends on it)
+CHUNK = 256
 
 
 @njit(cache=True, parallel=True, nogil=True)
@@ -171,66 +210,84 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
     B_runs, B_nv, B_vidx, B_vw,
     out_val, out_a, out_b,
 ):  # fmt: skip
+    """The max-min at every point (see the module docstring for the tie rule).
+
+    Each point starts from an incumbent: the previous point's winner (of the same chunk) when it
+    is a candidate of this point's A set, valued exactly. The walk in canonical order then keeps
+    the tie rule: a candidate before the incumbent replaces it when its inner minimum is ``>=``
+    the incumbent's, one after it when ``>``; a candidate is pruned when an upper bound of its
+    inner minimum (its value at the incumbent's reply, or a partial minimum) already fails that
+    test. Inner minima are exact functions of (candidate, B set), so the result does not depend
+    on the incumbent (only the work does)."""
     G_A, G_B = J.shape
-    n_a_cand_rows = A_runs.shape[1]
-    for k in prange(a_set.shape[0]):
-        sa = a_set[k]
-        sb = b_set[k]
-        best = -np.inf
-        ba = -1
-        bb = -1
-        n_grid_cand = 0
-        for r in range(n_a_cand_rows):
-            lo = A_runs[sa, r, 0]
-            hi = A_runs[sa, r, 1]
-            if hi >= lo:
-                n_grid_cand += hi - lo + 1
-        total = n_grid_cand + A_nv[sa]
-        r = 0
-        p = A_runs[sa, 0, 0]
-        # walk the A candidates in canonical order: grid runs, then vertices
-        idx = 0
-        while idx < total:
-            if idx < n_grid_cand:
-                while A_runs[sa, r, 1] < A_runs[sa, r, 0] or p > A_runs[sa, r, 1]:
-                    r += 1
-                    p = A_runs[sa, r, 0]
-                ca = p
-                p += 1
-            else:
-                ca = G_A + (idx - n_grid_cand)
-            idx += 1
-            m = np.inf
-            if bb >= 0:
-                m = _probe(JT, ca, bb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
-                if m <= best:
+    n = a_set.shape[0]
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    for c in prange(n_chunks):
+        prev = -1
+        for k in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
+            sa = a_set[k]
+            sb = b_set[k]
+            a_lo, a_hi = _row_range(A_runs, sa)
+            b_lo, b_hi = _row_range(B_runs, sb)
+            n_grid_cand = 0
+            for r in range(a_lo, a_hi + 1):
+                lo = A_runs[sa, r, 0]
+                hi = A_runs[sa, r, 1]
+                if hi >= lo:
+                    n_grid_cand += hi - lo + 1
+            total = n_grid_cand + A_nv[sa]
+            best = -np.inf
+            ba = -1
+            bb = -1
+            # the incumbent's canonical position (total: none)
+            inc = total
+            if prev >= 0:
+                if prev < G_A:
+                    inc = _in_runs(A_runs, sa, a_lo, a_hi, prev)
+                    if inc < 0:
+                        inc = total
+                elif prev - G_A < A_nv[sa]:
+                    inc = n_grid_cand + prev - G_A
+            if inc < total:
+                best, bb = _inner(
+                    J, JT, spv, spi, prev, np.inf, -np.inf, G_A, G_B, sa, sb, B_runs, b_lo, b_hi,
+                    B_nv, A_vidx, A_vw, B_vidx, B_vw,
+                )  # fmt: skip
+                ba = prev
+            r = a_lo
+            p = A_runs[sa, r, 0] if a_lo <= a_hi else 0
+            # walk the A candidates in canonical order: grid runs, then vertices
+            for idx in range(total):
+                if idx < n_grid_cand:
+                    while A_runs[sa, r, 1] < A_runs[sa, r, 0] or p > A_runs[sa, r, 1]:
+                        r += 1
+                        p = A_runs[sa, r, 0]
+                    ca = p
+                    p += 1
+                else:
+                    ca = G_A + (idx - n_grid_cand)
+                if idx == inc:
                     continue
-            m, mq = _inner(
-                J,
-                JT,
-                spv,
-                spi,
-                ca,
-                m,
-                best,
-                G_A,
-                G_B,
-                sa,
-                sb,
-                B_runs,
-                B_nv,
-                A_vidx,
-                A_vw,
-                B_vidx,
-                B_vw,
-            )
-            if m > best:
-                best = m
-                ba = ca
-                bb = mq
-        out_val[k] = best
-        out_a[k] = ba
-        out_b[k] = bb
+                # before the incumbent a tie wins (prune only below best), after it it loses
+                thr = np.nextafter(best, -np.inf) if idx < inc else best
+                m = np.inf
+                if bb >= 0:
+                    m = _probe(JT, ca, bb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+                    if m <= thr:
+                        continue
+                m, mq = _inner(
+                    J, JT, spv, spi, ca, m, thr, G_A, G_B, sa, sb, B_runs, b_lo, b_hi, B_nv,
+                    A_vidx, A_vw, B_vidx, B_vw,
+                )  # fmt: skip
+                if m > thr:
+                    best = m
+                    ba = ca
+                    bb = mq
+                    inc = idx
+            out_val[k] = best
+            out_a[k] = ba
+            out_b[k] = bb
+            prev = ba
 
 
 def maxmin(
