@@ -353,117 +353,155 @@ __all__ = [
 
 
 # ----------------------------------------------------------------------------- 3 states, compiled
+#: sets per chunk of the parallel loop of :func:`_sets_2d_kernel` (scratch arrays per chunk)
+SETS_CHUNK = 256
+
+
 @njit(cache=True, parallel=True, nogil=True)
 def _sets_2d_kernel(  # type: ignore[no-untyped-def]
     P, m, acts, n_acts, pos, stride, R, tol, row_start, out_v, out_pol, out_nv, out_runs
 ):  # fmt: skip
     n, S = m.shape
     Vmax = out_v.shape[1]
-    for b in prange(n):
+    n_chunks = (n + SETS_CHUNK - 1) // SETS_CHUNK
+    for ch in prange(n_chunks):
         ang = np.empty(Vmax)
-        cnt = 0
-        for s in range(S):
-            for i in range(n_acts[s]):
-                for j in range(i + 1, n_acts[s]):
-                    a, c = acts[s, i], acts[s, j]
-                    dx = P[b, s, c, 0] - P[b, s, a, 0]
-                    dy = P[b, s, c, 1] - P[b, s, a, 1]
-                    if np.hypot(dx, dy) > 1e-15:
-                        th = np.arctan2(dy, dx) + np.pi / 2
-                        ang[cnt] = th % (2 * np.pi)
-                        ang[cnt + 1] = (th + np.pi) % (2 * np.pi)
-                        cnt += 2
-        srt = np.sort(ang[:cnt])
-        mids = np.empty(cnt + 1)
-        nm = 0
-        for k in range(cnt):
-            a1 = srt[k + 1] if k + 1 < cnt else srt[0] + 2 * np.pi
-            if a1 - srt[k] > 1e-12:
-                mids[nm] = 0.5 * (srt[k] + a1)
-                nm += 1
-        if nm == 0:
-            mids[0] = 0.0
-            nm = 1
-        # support points of the arcs, in angular order
-        pts = np.empty((nm, S))
-        pidx = np.empty(nm, dtype=np.int64)
+        mids = np.empty(Vmax + 1)
+        pts = np.empty((Vmax + 1, S))
+        pidx = np.empty(Vmax + 1, dtype=np.int64)
         choice = np.empty(S, dtype=np.int64)
-        for k in range(nm):
-            ux, uy = np.cos(mids[k]), np.sin(mids[k])
-            idx = 0
+        ylo_r = np.empty(R + 1)
+        yhi_r = np.empty(R + 1)
+        for b in range(ch * SETS_CHUNK, min(n, (ch + 1) * SETS_CHUNK)):
+            _one_set_2d(P, m, acts, n_acts, pos, stride, R, tol, row_start, out_v, out_pol,
+                        out_nv, out_runs, b, ang, mids, pts, pidx, choice, ylo_r, yhi_r)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _one_set_2d(  # type: ignore[no-untyped-def]
+    P, m, acts, n_acts, pos, stride, R, tol, row_start, out_v, out_pol, out_nv, out_runs, b,
+    ang, mids, pts, pidx, choice, ylo_r, yhi_r,
+):  # fmt: skip
+    """Set ``b`` of :func:`_sets_2d_kernel` (the rest: scratch arrays)."""
+    S = m.shape[1]
+    Vmax = out_v.shape[1]
+    cnt = 0
+    for s in range(S):
+        for i in range(n_acts[s]):
+            for j in range(i + 1, n_acts[s]):
+                a, c = acts[s, i], acts[s, j]
+                dx = P[b, s, c, 0] - P[b, s, a, 0]
+                dy = P[b, s, c, 1] - P[b, s, a, 1]
+                if np.hypot(dx, dy) > 1e-15:
+                    th = np.arctan2(dy, dx) + np.pi / 2
+                    ang[cnt] = th % (2 * np.pi)
+                    ang[cnt + 1] = (th + np.pi) % (2 * np.pi)
+                    cnt += 2
+    # ascending (insertion sort: the same values as np.sort)
+    for k in range(1, cnt):
+        x = ang[k]
+        q = k
+        while q > 0 and ang[q - 1] > x:
+            ang[q] = ang[q - 1]
+            q -= 1
+        ang[q] = x
+    srt = ang
+    nm = 0
+    for k in range(cnt):
+        a1 = srt[k + 1] if k + 1 < cnt else srt[0] + 2 * np.pi
+        if a1 - srt[k] > 1e-12:
+            mids[nm] = 0.5 * (srt[k] + a1)
+            nm += 1
+    if nm == 0:
+        mids[0] = 0.0
+        nm = 1
+    # support points of the arcs, in angular order
+    for k in range(nm):
+        ux, uy = np.cos(mids[k]), np.sin(mids[k])
+        idx = 0
+        for s in range(S):
+            best = -np.inf
+            ba = acts[s, 0]
+            for i in range(n_acts[s]):
+                a = acts[s, i]
+                sc = P[b, s, a, 0] * ux + P[b, s, a, 1] * uy
+                if sc > best:
+                    best = sc
+                    ba = a
+            choice[s] = ba
+            idx += pos[s, ba] * stride[s]
+        for y in range(S):
+            acc = 0.0
             for s in range(S):
-                best = -np.inf
-                ba = acts[s, 0]
-                for i in range(n_acts[s]):
-                    a = acts[s, i]
-                    sc = P[b, s, a, 0] * ux + P[b, s, a, 1] * uy
-                    if sc > best:
-                        best = sc
-                        ba = a
-                choice[s] = ba
-                idx += pos[s, ba] * stride[s]
-            for y in range(S):
-                acc = 0.0
-                for s in range(S):
-                    acc += m[b, s] * P[b, s, choice[s], y]
-                pts[k, y] = acc
-            pidx[k] = idx
-        # drop each point equal to its cyclic predecessor (as _compact_cyclic does)
-        nv = 0
-        for k in range(nm):
-            prev = k - 1 if k > 0 else nm - 1
-            d = 0.0
-            for y in range(S):
-                d = max(d, abs(pts[k, y] - pts[prev, y]))
-            if d <= 1e-12 and not (k == 0 and nm == 1):
-                continue
-            for y in range(S):
-                out_v[b, nv, y] = pts[k, y]
-            out_pol[b, nv] = pidx[k]
-            nv += 1
-        if nv == 0:
-            for y in range(S):
-                out_v[b, 0, y] = pts[0, y]
-            out_pol[b, 0] = pidx[0]
-            nv = 1
-        out_nv[b] = nv
-        for k in range(nv, Vmax):
-            for y in range(S):
-                out_v[b, k, y] = out_v[b, 0, y]
-            out_pol[b, k] = out_pol[b, 0]
-        # grid runs, one per row k0 (p0 = k0 / R)
-        xmin, xmax = np.inf, -np.inf
-        for k in range(nv):
-            xmin = min(xmin, out_v[b, k, 0])
-            xmax = max(xmax, out_v[b, k, 0])
-        for k0 in range(R + 1):
-            out_runs[b, k0, 0] = 0
-            out_runs[b, k0, 1] = -1
+                acc += m[b, s] * P[b, s, choice[s], y]
+            pts[k, y] = acc
+        pidx[k] = idx
+    # drop each point equal to its cyclic predecessor (as _compact_cyclic does)
+    nv = 0
+    for k in range(nm):
+        prev = k - 1 if k > 0 else nm - 1
+        d = 0.0
+        for y in range(S):
+            d = max(d, abs(pts[k, y] - pts[prev, y]))
+        if d <= 1e-12 and not (k == 0 and nm == 1):
+            continue
+        for y in range(S):
+            out_v[b, nv, y] = pts[k, y]
+        out_pol[b, nv] = pidx[k]
+        nv += 1
+    if nv == 0:
+        for y in range(S):
+            out_v[b, 0, y] = pts[0, y]
+        out_pol[b, 0] = pidx[0]
+        nv = 1
+    out_nv[b] = nv
+    for k in range(nv, Vmax):
+        for y in range(S):
+            out_v[b, k, y] = out_v[b, 0, y]
+        out_pol[b, k] = out_pol[b, 0]
+    # grid runs, one per row k0 (p0 = k0 / R): per row, the extent in p1 over the edges whose
+    # p0-range holds the row's (clamped) abscissa. Each edge visits only the rows its p0-range
+    # can reach (a superset: one row of slack each side, which also covers the tol clamp), so the
+    # minima and maxima are over the same edges as a scan of every edge at every row.
+    xmin, xmax = np.inf, -np.inf
+    for k in range(nv):
+        xmin = min(xmin, out_v[b, k, 0])
+        xmax = max(xmax, out_v[b, k, 0])
+    for k0 in range(R + 1):
+        out_runs[b, k0, 0] = 0
+        out_runs[b, k0, 1] = -1
+        ylo_r[k0] = np.inf
+        yhi_r[k0] = -np.inf
+    for e in range(nv):
+        f = (e + 1) % nv
+        ax, ay = out_v[b, e, 0], out_v[b, e, 1]
+        bx, by = out_v[b, f, 0], out_v[b, f, 1]
+        ex_lo, ex_hi = min(ax, bx), max(ax, bx)
+        k_first = max(0, int(np.floor(ex_lo * R)) - 1)
+        k_last = min(R, int(np.ceil(ex_hi * R)) + 1)
+        for k0 in range(k_first, k_last + 1):
             c = k0 / R
             if c < xmin - tol or c > xmax + tol:
                 continue
             cc = min(max(c, xmin), xmax)
-            ylo, yhi = np.inf, -np.inf
-            for e in range(nv):
-                f = (e + 1) % nv
-                ax, ay = out_v[b, e, 0], out_v[b, e, 1]
-                bx, by = out_v[b, f, 0], out_v[b, f, 1]
-                if min(ax, bx) <= cc <= max(ax, bx):
-                    dx = bx - ax
-                    if abs(dx) > 0:
-                        yc = ay + (cc - ax) * (by - ay) / dx
-                        ylo = min(ylo, yc)
-                        yhi = max(yhi, yc)
-                    else:
-                        ylo = min(ylo, min(ay, by))
-                        yhi = max(yhi, max(ay, by))
-            if not np.isfinite(ylo):
-                continue
-            lo = max(np.ceil(R * (ylo - tol)), 0.0)
-            hi = min(np.floor(R * (yhi + tol)), float(R - k0))
-            if hi >= lo:
-                out_runs[b, k0, 0] = row_start[k0] + int(lo)
-                out_runs[b, k0, 1] = row_start[k0] + int(hi)
+            if ex_lo <= cc <= ex_hi:
+                dx = bx - ax
+                if abs(dx) > 0:
+                    yc = ay + (cc - ax) * (by - ay) / dx
+                    ylo_r[k0] = min(ylo_r[k0], yc)
+                    yhi_r[k0] = max(yhi_r[k0], yc)
+                else:
+                    ylo_r[k0] = min(ylo_r[k0], min(ay, by))
+                    yhi_r[k0] = max(yhi_r[k0], max(ay, by))
+    for k0 in range(R + 1):
+        ylo, yhi = ylo_r[k0], yhi_r[k0]
+        if not np.isfinite(ylo):
+            continue
+        lo = max(np.ceil(R * (ylo - tol)), 0.0)
+        hi = min(np.floor(R * (yhi + tol)), float(R - k0))
+        if hi >= lo:
+            out_runs[b, k0, 0] = row_start[k0] + int(lo)
+            out_runs[b, k0, 1] = row_start[k0] + int(hi)
 
 
 def _sets_2d_fast(
