@@ -254,34 +254,45 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
                     B_nv, A_vidx, A_vw, B_vidx, B_vw,
                 )  # fmt: skip
                 ba = prev
+            # walk the A candidates in canonical order: grid runs, then vertices; before the
+            # incumbent a tie wins (prune only below best: thr_lo), after it a tie loses
+            thr_lo = np.nextafter(best, -np.inf)
+            idx = 0
             r = a_lo
-            p = A_runs[sa, r, 0] if a_lo <= a_hi else 0
-            # walk the A candidates in canonical order: grid runs, then vertices
+            lo = 0
+            hi = -1
+            ca = 0
             for idx in range(total):
                 if idx < n_grid_cand:
-                    while A_runs[sa, r, 1] < A_runs[sa, r, 0] or p > A_runs[sa, r, 1]:
-                        r += 1
-                        p = A_runs[sa, r, 0]
-                    ca = p
-                    p += 1
+                    if ca >= hi:  # next non-empty run
+                        if idx > 0:
+                            r += 1
+                        while A_runs[sa, r, 1] < A_runs[sa, r, 0]:
+                            r += 1
+                        lo = A_runs[sa, r, 0]
+                        hi = A_runs[sa, r, 1]
+                        ca = lo
+                    else:
+                        ca += 1
+                    g = ca
                 else:
-                    ca = G_A + (idx - n_grid_cand)
+                    g = G_A + (idx - n_grid_cand)
                 if idx == inc:
                     continue
-                # before the incumbent a tie wins (prune only below best), after it it loses
-                thr = np.nextafter(best, -np.inf) if idx < inc else best
+                thr = thr_lo if idx < inc else best
                 m = np.inf
                 if bb >= 0:
-                    m = _probe(JT, ca, bb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+                    m = _probe(JT, g, bb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
                     if m <= thr:
                         continue
                 m, mq = _inner(
-                    J, JT, spv, spi, ca, m, thr, G_A, G_B, sa, sb, B_runs, b_lo, b_hi, B_nv,
+                    J, JT, spv, spi, g, m, thr, G_A, G_B, sa, sb, B_runs, b_lo, b_hi, B_nv,
                     A_vidx, A_vw, B_vidx, B_vw,
                 )  # fmt: skip
                 if m > thr:
                     best = m
-                    ba = ca
+                    thr_lo = np.nextafter(best, -np.inf)
+                    ba = g
                     bb = mq
                     inc = idx
             out_val[k] = best
