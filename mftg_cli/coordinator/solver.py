@@ -592,56 +592,72 @@ def trajectory(
 
 
 # ----------------------------------------------------------------------------- compiled Kuhn
+#: points per chunk of :func:`_kuhn_kernel`'s parallel loop (scratch arrays per chunk)
+KUHN_CHUNK = 512
+
+
 @njit(cache=True, parallel=True, nogil=True)
 def _kuhn_kernel(p, R, F, out_idx, out_w):  # type: ignore[no-untyped-def]
     N, n = p.shape
     d = n - 1
-    for r in prange(N):
+    n_chunks = (N + KUHN_CHUNK - 1) // KUHN_CHUNK
+    for ch in prange(n_chunks):
         c = np.empty(d)
-        acc = 0.0
-        for q in range(d):
-            acc += p[r, q]
-            c[q] = acc * R
-        prev = 0.0
-        for q in range(d):
-            v = min(max(c[q], 0.0), float(R))
-            v = max(v, prev)
-            c[q] = v
-            prev = v
         base = np.empty(d, dtype=np.int64)
         frac = np.empty(d)
-        for q in range(d):
-            bl = min(np.floor(c[q]), float(R - 1))
-            base[q] = int(bl)
-            frac[q] = c[q] - bl
-        # decreasing fractional parts, ties to the higher coordinate first (stable insertion)
         order = np.empty(d, dtype=np.int64)
-        for qq in range(d):
-            q = d - 1 - qq
-            j = qq
-            while j > 0 and frac[order[j - 1]] < frac[q]:
-                order[j] = order[j - 1]
-                j -= 1
-            order[j] = q
-        out_w[r, 0] = 1.0 - frac[order[0]]
-        for a in range(1, d):
-            out_w[r, a] = frac[order[a - 1]] - frac[order[a]]
-        out_w[r, d] = frac[order[d - 1]]
-        cur = base.copy()
-        for a in range(n):
-            if a > 0:
-                cur[order[a - 1]] += 1
-            # cumulative coordinates -> counts -> lexicographic index
-            idx = 0
-            rem = R
-            last = 0
-            for pos in range(d):
-                k = cur[pos] - last
-                last = cur[pos]
-                mm = n - 1 - pos
-                idx += F[mm, rem + 1] - F[mm, rem - k + 1]
-                rem -= k
-            out_idx[r, a] = idx
+        cur = np.empty(d, dtype=np.int64)
+        for r in range(ch * KUHN_CHUNK, min(N, (ch + 1) * KUHN_CHUNK)):
+            _kuhn_one(p, R, F, out_idx, out_w, r, c, base, frac, order, cur)
+
+
+@njit(cache=True, inline="always")
+def _kuhn_one(p, R, F, out_idx, out_w, r, c, base, frac, order, cur):  # type: ignore[no-untyped-def]
+    """Point ``r`` of :func:`_kuhn_kernel` (the rest: scratch arrays)."""
+    n = p.shape[1]
+    d = n - 1
+    acc = 0.0
+    for q in range(d):
+        acc += p[r, q]
+        c[q] = acc * R
+    prev = 0.0
+    for q in range(d):
+        v = min(max(c[q], 0.0), float(R))
+        v = max(v, prev)
+        c[q] = v
+        prev = v
+    for q in range(d):
+        bl = min(np.floor(c[q]), float(R - 1))
+        base[q] = int(bl)
+        frac[q] = c[q] - bl
+    # decreasing fractional parts, ties to the higher coordinate first (stable insertion)
+    for qq in range(d):
+        q = d - 1 - qq
+        j = qq
+        while j > 0 and frac[order[j - 1]] < frac[q]:
+            order[j] = order[j - 1]
+            j -= 1
+        order[j] = q
+    out_w[r, 0] = 1.0 - frac[order[0]]
+    for a in range(1, d):
+        out_w[r, a] = frac[order[a - 1]] - frac[order[a]]
+    out_w[r, d] = frac[order[d - 1]]
+    for q in range(d):
+        cur[q] = base[q]
+    for a in range(n):
+        if a > 0:
+            cur[order[a - 1]] += 1
+        # cumulative coordinates -> counts -> lexicographic index
+        idx = 0
+        rem = R
+        last = 0
+        for pos in range(d):
+            k = cur[pos] - last
+            last = cur[pos]
+            mm = n - 1 - pos
+            idx += F[mm, rem + 1] - F[mm, rem - k + 1]
+            rem -= k
+        out_idx[r, a] = idx
 
 
 def kuhn_compiled(points: FloatArray, R: int) -> tuple[IntArray, FloatArray]:
