@@ -58,3 +58,25 @@ def test_kernel_matches_numpy_reference(name: str, fixture: dict[str, np.ndarray
         np.testing.assert_allclose(fast[0], ref[0], rtol=0, atol=1e-14)
         np.testing.assert_array_equal(fast[1], ref[1])
         np.testing.assert_array_equal(fast[2], ref[2])
+
+
+def test_coupled_sets_shared_between_equal_rows() -> None:
+    """The bench game's kernels see the opponent through one coordinate (``w_blue`` uses
+    ``nu[y1]``), so joint points share sets: the shared side has far fewer sets than points,
+    and each point's set (vertices, vertex policies, runs) is the one computed for it alone."""
+    from mftg_cli.coordinator.solver import _side_shared
+
+    game = game_of("bench")
+    R = 12
+    gb, gr = _grids(game, R, R)
+    i, j = np.divmod(np.arange(gb.shape[0] * gr.shape[0]), gr.shape[0])
+    for team in (game.blue, game.red):
+        shared, ids = _side_shared(game, team, 0, gb[i], gr[j], R)
+        alone = _side(game, team, 0, gb[i], gr[j], R)
+        assert len(shared.sets) < i.size // 4
+        assert np.array_equal(shared.sets.n_vertices[ids], alone.sets.n_vertices)
+        for a, b in ((shared.sets.vertices, alone.sets.vertices),
+                     (shared.sets.vertex_policy, alone.sets.vertex_policy),
+                     (shared.sets.runs, alone.sets.runs), (shared.vidx, alone.vidx),
+                     (shared.vw, alone.vw), (shared.P, alone.P), (shared.m, alone.m)):  # fmt: skip
+            assert np.array_equal(a[ids], b)

@@ -82,6 +82,38 @@ def _side(game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray
     return _Side(sets, vidx, vw, P, np.asarray(m), team.available)
 
 
+def _side_shared(
+    game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, R: int
+) -> tuple[_Side, IntArray]:
+    """:func:`_side` at ``n`` points with one set per distinct input: returns the side over the
+    distinct ``(P, m)`` rows and ``ids: (n,)``, the set of each point.
+
+    A kernel often depends on the opponent's mean field through a few of its coordinates, so
+    many joint points share a team's kernel and own mean field, hence its reachable set. Rows
+    are shared only when their bytes are equal (hashed, then verified), and a set is a function
+    of its own row alone (3 states: the compiled per-set kernel), so every number is the one
+    the unshared computation gives. Other state counts are not shared."""
+    P = game.kernel(team, t, mu, nu, check=True)
+    m = np.ascontiguousarray(mu if team is game.blue else nu, dtype=np.float64)
+    n = m.shape[0]
+    ids = np.arange(n)
+    if team.n_states == 3 and n > 1:
+        P = np.ascontiguousarray(P, dtype=np.float64)
+        rows = np.concatenate([P.reshape(n, -1), m], axis=1).view(np.uint64)
+        # a multiply-xor hash of each row's bits, then exact verification
+        mult = (np.arange(rows.shape[1], dtype=np.uint64) * np.uint64(2) + np.uint64(1)) * (
+            np.uint64(0x9E3779B97F4A7C15)
+        )
+        with np.errstate(over="ignore"):
+            h = np.bitwise_xor.reduce(rows * mult, axis=1)
+        _, first, inv = np.unique(h, return_index=True, return_inverse=True)
+        if first.size < n and np.array_equal(rows[first][inv], rows):
+            P, m, ids = P[first], m[first], inv.ravel().astype(np.int64)
+    sets = reachable_sets(P, m, team.available, R)
+    vidx, vw = _vertex_weights(sets, R)
+    return _Side(sets, vidx, vw, P, m, team.available), ids
+
+
 def _vertex_weights(sets: ReachableSets, R: int) -> tuple[IntArray, FloatArray]:
     """Kuhn interpolation of the vertices ``(n, V, S)`` (compiled for 3 or more states; padded
     slots repeat vertex 0 and so get its weights)."""
@@ -259,7 +291,6 @@ def solve_block(
     Gn = grid_r.shape[0]
     i, j = np.divmod(np.arange(k0, k1), Gn)
     mu, nu = grid_b[i], grid_r[j]
-    local_ids = np.arange(k1 - k0)
     prep = step.prep
     r = game.reward(t, mu, nu)
     if prep is not None:
@@ -269,19 +300,17 @@ def solve_block(
     else:
         if tables is None:
             tables = (prepare(step.J_lower), prepare(step.J_upper_T))
-        sb = _side(game, blue, t, mu, nu, Rb) if blue.uses_nu else None  # type: ignore[assignment]
-        sr = _side(game, red, t, mu, nu, Rr) if red.uses_mu else None  # type: ignore[assignment]
         # a team whose kernel ignores the opponent: its sets at this block's own points only
-        if sb is None:
+        if blue.uses_nu:
+            sb, bid = _side_shared(game, blue, t, mu, nu, Rb)
+        else:
             ub, inv = np.unique(i, return_inverse=True)
             sb, bid = _side(game, blue, t, grid_b[ub], grid_r[:1].repeat(ub.size, 0), Rb), inv
+        if red.uses_mu:
+            sr, rid = _side_shared(game, red, t, mu, nu, Rr)
         else:
-            bid = local_ids
-        if sr is None:
             ur, inv = np.unique(j, return_inverse=True)
             sr, rid = _side(game, red, t, grid_b[:1].repeat(ur.size, 0), grid_r[ur], Rr), inv
-        else:
-            rid = local_ids
         v, ca, cb = maxmin(step.J_lower, bid, rid, sb.packed(), sr.packed(), tables[0])
         w, cr, cbl = maxmin(step.J_upper_T, rid, bid, sr.packed(), sb.packed(), tables[1])
     targets: dict[str, FloatArray] = {}
