@@ -373,8 +373,10 @@ def _sets_2d_kernel(  # type: ignore[no-untyped-def]
         ylo_r = np.empty(R + 1)
         yhi_r = np.empty(R + 1)
         for b in range(ch * SETS_CHUNK, min(n, (ch + 1) * SETS_CHUNK)):
-            _one_set_2d(P, m, acts, n_acts, pos, stride, R, tol, row_start, out_v, out_pol,
-                        out_nv, out_runs, b, ang, mids, pts, pidx, choice, ylo_r, yhi_r)  # fmt: skip
+            _one_set_2d(
+                P, m, acts, n_acts, pos, stride, R, tol, row_start, out_v, out_pol, out_nv,
+                out_runs, b, ang, mids, pts, pidx, choice, ylo_r, yhi_r,
+            )  # fmt: skip
 
 
 @njit(cache=True, inline="always")

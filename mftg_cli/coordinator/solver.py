@@ -104,8 +104,10 @@ def _side_shared(
         mult = (np.arange(rows.shape[1], dtype=np.uint64) * np.uint64(2) + np.uint64(1)) * (
             np.uint64(0x9E3779B97F4A7C15)
         )
+        h = np.zeros(n, dtype=np.uint64)
         with np.errstate(over="ignore"):
-            h = np.bitwise_xor.reduce(rows * mult, axis=1)
+            for c in range(rows.shape[1]):
+                h ^= rows[:, c] * mult[c]
         _, first, inv = np.unique(h, return_index=True, return_inverse=True)
         if first.size < n and np.array_equal(rows[first][inv], rows):
             P, m, ids = P[first], m[first], inv.ravel().astype(np.int64)
