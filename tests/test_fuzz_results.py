@@ -69,15 +69,19 @@ def set_attr(key: str, value: object) -> Edit:
     return lambda f: f.attrs.__setitem__(key, value)
 
 
-def refused_everywhere(path: Path, fragment: str = "") -> list[str]:
-    """read_solution and describe raise UserError naming the file; evaluate exits 2 with one
-    line per problem, each starting with the path, and no traceback. Returns the lines."""
+EVALUATE = ["evaluate", "--n", "4", "--episodes", "10"]
+
+
+def refused_everywhere(path: Path, fragment: str = "", command: list[str] = EVALUATE) -> list[str]:
+    """read_solution and describe raise UserError naming the file; the CLI ``command``
+    (evaluate by default) exits 2 with one line per problem, each starting with the path, and no
+    traceback. Returns the lines."""
     for read in (read_solution, describe):
         with pytest.raises(UserError) as e:
             read(path)
         assert all(p.startswith(str(path)) and "\n" not in p for p in e.value.problems)
         assert any(fragment in p for p in e.value.problems), e.value.problems
-    r = runner.invoke(app, ["evaluate", str(path), "--n", "4", "--episodes", "10"])
+    r = runner.invoke(app, [command[0], str(path), *command[1:]])
     lines = r.stderr.strip().splitlines()
     assert r.exit_code == 2, (r.exit_code, r.stdout, r.stderr)
     assert "Traceback" not in r.stdout + r.stderr and lines
@@ -247,8 +251,20 @@ def test_non_finite_entries_are_refused_anywhere(
     rng = np.random.default_rng(abs(hash((name, str(value)))) % 2**32)
     where = tuple(int(rng.integers(n)) for n in data.shape)
     data[where] = value
-    lines = refused_everywhere(variant(written[0], tmp_path / "n.h5", replace(name, data)))
+    path = variant(written[0], tmp_path / "n.h5", replace(name, data))
+    lines = refused_everywhere(path, command=_reader_of(name))
     assert any(f"/{name}" in line for line in lines), lines
+    if name.startswith("policies/"):
+        # evaluate reads only the value tables (their contents checked); of the policy tables it
+        # checks presence, dtype and shape: this damage does not touch what it computes with.
+        r = runner.invoke(app, [EVALUATE[0], str(path), *EVALUATE[1:]])
+        assert r.exit_code == 0, r.stderr
+
+
+def _reader_of(name: str) -> list[str]:
+    """A command that reads the contents of table ``name``: evaluate reads the grids and value
+    tables, inspect (describe) every table."""
+    return ["inspect"] if name.startswith("policies/") else EVALUATE
 
 
 def test_grids_that_are_not_the_resolutions_grid_are_refused(
@@ -270,7 +286,7 @@ def test_probabilities_out_of_range_and_huge_values_are_refused(
     local[0, 0, 0, 0, 0] = 1.5
     lower[1, 2, 3] = 1e308  # above (T + 1) * 1e300: no game's values can be that large
     path = variant(written[0], tmp_path / "p.h5", replace("policies/blue_maxmin/local", local))
-    refused_everywhere(path, "/policies/blue_maxmin/local[0, 0, 0, 0, 0] is 1.5")
+    refused_everywhere(path, "/policies/blue_maxmin/local[0, 0, 0, 0, 0] is 1.5", ["inspect"])
     path = variant(written[0], tmp_path / "v.h5", replace("values/lower", lower))
     refused_everywhere(path, "/values/lower[1, 2, 3]")
 

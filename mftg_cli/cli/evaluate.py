@@ -25,7 +25,7 @@ def _read_result(path: Path) -> tuple[object, object]:
     """``(Solution, CompiledGame)`` from a results file (a seam for tests)."""
     from ..runtime.results_file import read_solution
 
-    return read_solution(path)
+    return read_solution(path, load_policies=False)  # rollouts need only the value tables
 
 
 @app.command(

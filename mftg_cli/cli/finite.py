@@ -76,7 +76,7 @@ def finite(
     if _is_hdf5(source):
         from ..runtime.results_file import read_solution
 
-        solution, game = read_solution(source)
+        solution, game = read_solution(source, load_policies=False)  # values suffice
     else:
         from ..game.compile import load_game
 

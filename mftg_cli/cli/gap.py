@@ -110,7 +110,7 @@ def gap(
     if seed < 0:
         fail(f"--seed: must be a non-negative integer, not {seed}")
     limit = parse_bytes(max_memory, "--max-memory")
-    solution, game = read_solution(result)
+    solution, game = read_solution(result, load_policies=False)  # values suffice
     if as_json:
         report = gapmod.gap_study(
             game, solution, ns, episodes, seed, side, exact_up_to, max_memory=limit,

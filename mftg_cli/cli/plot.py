@@ -109,7 +109,7 @@ def plot(
     for opt, (val, whats) in only.items():
         if val is not None and what not in whats:
             fail(f"{opt}: not used by {what} (only by {', '.join(whats)})")
-    sol, game = read_solution(result, load_policies=what == "gap")
+    sol, game = read_solution(result, load_policies=False)  # every figure needs only values
     mu_p = nu_p = None
     if mu is not None or nu is not None:
         from ..finite.rollouts import parse_distribution

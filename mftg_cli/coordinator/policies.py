@@ -21,7 +21,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
-from scipy.spatial import Delaunay, QhullError
 
 from .reachable import (
     TIGHT_TOL,
@@ -182,6 +181,8 @@ def _simplex_weights(pts: FloatArray, x: FloatArray) -> tuple[IntArray, FloatArr
         i0, i1 = int(np.argmin(z[:, 0])), int(np.argmax(z[:, 0]))
         lam = np.clip((zx[:, 0] - z[i0, 0]) / (z[i1, 0] - z[i0, 0]), 0.0, 1.0)
         return np.tile([i0, i1], (n, 1)), np.stack([1 - lam, lam], axis=1)
+    from scipy.spatial import Delaunay, QhullError  # the reference path only (slow import)
+
     try:
         tri = Delaunay(z)
     except QhullError:

@@ -27,7 +27,6 @@ from functools import lru_cache
 import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
-from scipy.spatial import ConvexHull, QhullError
 
 from .simplex import grid_counts
 
@@ -271,6 +270,8 @@ def hull_of_points(pts: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, F
         i0, i1 = int(np.argmin(z[:, 0])), int(np.argmax(z[:, 0]))
         eq = np.array([[-1.0, z[i0, 0]], [1.0, -z[i1, 0]]])
         return np.array([i0, i1]), center, basis, eq
+    from scipy.spatial import ConvexHull, QhullError  # the reference path only (slow import)
+
     try:
         hull = ConvexHull(z)
     except QhullError:  # numerically flat beyond the SVD's judgement: joggle

@@ -195,17 +195,16 @@ class TableSpec:
 
 def table_specs(
     X: int, U: int, Y: int, V: int, T: int, Gm: int, Gn: int, policies: str = "full",
-    load_policies: bool = True,
 ) -> list[TableSpec]:  # fmt: skip
     """The tables of a results file (schema in the module docstring): grids, values and the
-    policy tables the ``policies`` mode keeps (none when ``load_policies`` is False)."""
+    policy tables the ``policies`` mode keeps."""
     out = [
         TableSpec("grid/blue", (Gm, X), "grid:blue"),
         TableSpec("grid/red", (Gn, Y), "grid:red"),
         TableSpec("values/lower", (T + 1, Gm, Gn), "values"),
         TableSpec("values/upper", (T + 1, Gm, Gn), "values"),
     ]
-    if not load_policies or policies == "none":
+    if policies == "none":
         return out
     for name in POLICY_NAMES:
         S, A = (X, U) if name.startswith("blue") else (Y, V)
@@ -431,7 +430,8 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
     """Read a results file, checked as untrusted input (the steps above), and compile its
     embedded game. Problems are UserErrors (exit 2), one line each, ``RESULT.h5: ...``.
     Policy tables absent by design (the ``policies`` option) are left out of
-    ``Solution.policies``; ``load_policies=False`` reads none."""
+    ``Solution.policies``; ``load_policies=False`` reads none (their datasets must still be
+    present with their dtype and shape: a damaged file is refused whatever reads it)."""
     from ..game.compile import compile_game
 
     path = Path(path)
@@ -443,9 +443,12 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
         T = game.horizon
         specs = table_specs(
             X, game.blue.n_actions, Y, game.red.n_actions, T, grid_size(X, Rb), grid_size(Y, Rr),
-            head.policies, load_policies,
+            head.policies,
         )  # fmt: skip
-        _check_memory(specs, path)
+        # Every table the mode declares must be there with its dtype and shape (metadata only);
+        # without load_policies the policy tables are not read (nor their contents checked).
+        wanted = [s for s in specs if load_policies or not s.name.startswith("policies/")]
+        _check_memory(wanted, path)
         found = [_layout(f, spec, path) for spec in specs]
         problems = [p for p in found if isinstance(p, str)]
         if problems:
@@ -454,6 +457,8 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
         data: dict[str, np.ndarray] = {}
         for spec, d in zip(specs, found, strict=True):
             assert isinstance(d, h5py.Dataset)
+            if spec not in wanted:
+                continue
             data[spec.name] = _read(d, spec.name, path)
             bad = _check_contents(spec, data[spec.name], res, T, path)
             if bad is not None:
