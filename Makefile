@@ -9,6 +9,7 @@ install:  ## create .venv, install mftg with its dev extras, compile its numba k
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[dev]'
+	$(BIN)/python -m compileall -q mftg_cli  # an editable install skips it; PYTHONDONTWRITEBYTECODE may forbid it at import
 	$(BIN)/python -m mftg_cli.runtime.warmup
 
 test:  ## run the test suite

@@ -2,8 +2,9 @@
 
 ``plot_<what>_s``: wall time of a fresh ``mftg plot RESULT.h5 WHAT -o FILE.png`` process
 (imports, reading the file, the one-step max-min at the marked pairs, drawing, the atomic
-write), best of ``repeat`` after one warm-up run; ``what`` is ``values`` (t = 0, 1, 2 and the
-difference panel), ``reachable`` (both sets and the box with its marginals) and
+write), best of ``repeat`` (5) after one warm-up run: the least disturbed run, as a few seconds
+of a shared virtual machine vary by a third run to run. ``what`` is ``values`` (t = 0, 1, 2 and
+the difference panel), ``reachable`` (both sets and the box with its marginals) and
 ``trajectory``. Target: each under 3 s.
 
 Run: ``.venv/bin/python bench/bench_plot.py``.
@@ -26,7 +27,7 @@ GAMES = Path(__file__).resolve().parent.parent / "games"
 WHATS = ("values", "reachable", "trajectory")
 
 
-def bench(repeat: int = 2) -> dict[str, float]:
+def bench(repeat: int = 5) -> dict[str, float]:
     """Seconds of each ``mftg plot`` of Example 1 at R = 500 (see the module docstring)."""
     mftg = str(Path(sys.executable).parent / "mftg")
     out: dict[str, float] = {}

@@ -51,8 +51,20 @@ def _command_seconds(args: list[str], repeat: int = 2) -> float:
     return best
 
 
+def _reference_loop_seconds() -> float:
+    """Seconds of a fixed pure-Python loop (best of 3): how fast this machine was while the
+    benchmarks ran (a shared virtual machine's speed varies; compare this number across runs)."""
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        sum(i * i for i in range(10**7))
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
 def main() -> None:
     rows: list[tuple[str, str, str, bool]] = []
+    speed_before = _reference_loop_seconds()
 
     def add(name: str, target: float | None, value: float, unit: str = "s") -> None:
         ok = True if target is None else value <= target
@@ -138,11 +150,15 @@ def main() -> None:
     add("peak memory, 5 states x 2 actions, independent, R=12, --policies targets", 2,
         sc["five_state_independent_r12_targets_gb"], "GB")  # fmt: skip
 
+    speed_after = _reference_loop_seconds()
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     lines = [
         f"Measured by `make bench` on {time.strftime('%Y-%m-%d')} ({machine}); best of 2 runs "
-        "after a warm-up that compiles the numba kernels. The paper's published code takes about "
-        "450 s for Example 1's tables at R = 500 on this machine (issue 3).",
+        "(of 5 for `mftg plot`) after a warm-up that compiles the numba kernels. The paper's "
+        "published code takes about 450 s for Example 1's tables at R = 500 on this machine "
+        "(issue 3). Machine speed while measuring: a fixed pure-Python loop took "
+        f"{speed_before:.2f} s before and {speed_after:.2f} s after (0.8 s when the machine is "
+        "idle; it has taken 1.5 s on a busy host, and every number here scales with it).",
         "",
         "| benchmark | target | measured | ok |",
         "|---|---|---|---|",
