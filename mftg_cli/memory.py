@@ -61,3 +61,30 @@ def format_bytes(n: float) -> str:
     if n >= 1024**2:
         return f"{n / 1024**2:.1f} MiB"
     return f"{n / 1024:.1f} KiB" if n >= 1024 else f"{int(n)} bytes"
+
+
+_TRIM: object = None  # glibc's malloc_trim once looked up (False where there is none)
+
+
+def release_freed_memory() -> None:
+    """Give the C heap's free pages back to the system (glibc ``malloc_trim(0)``; a no-op
+    elsewhere). numpy frees large arrays to the heap, and glibc keeps freed chunks below its
+    (self-raising) mmap threshold: between the solver's time steps this returns what the last
+    step's temporaries left (about 0.2 GB of the 5-state benchmark's peak). Numbers are unchanged."""
+    global _TRIM
+    if _TRIM is None:
+        _TRIM = False
+        try:
+            import ctypes
+            import ctypes.util
+
+            name = ctypes.util.find_library("c")
+            if name:
+                fn = getattr(ctypes.CDLL(name), "malloc_trim", None)
+                if fn is not None:
+                    fn.argtypes, fn.restype = [ctypes.c_size_t], ctypes.c_int
+                    _TRIM = fn
+        except (OSError, AttributeError):
+            _TRIM = False
+    if _TRIM:
+        _TRIM(0)  # type: ignore[operator]

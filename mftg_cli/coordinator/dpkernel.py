@@ -520,6 +520,12 @@ def _fold_vertices(inner_val, inner_arg, r0, G_A, VA, A_nv, out_val, out_a, out_
                     out_b[i, j] = inner_arg[di * VA + s, j]
 
 
+#: entries ``G_A x slab`` of one slab of :func:`maxmin_independent`'s range-maximum tables: their
+#: ``floor(log2 G_A) + 1`` levels take 12 bytes an entry each (2^20 entries: about 140 MB at
+#: G_A = 1820, the 5-state grid at R = 12; 2^22 made the 5-state solve's peak 0.4 GB higher)
+SLAB_ENTRIES = 1 << 20
+
+
 def maxmin_independent(
     J: FloatArray,
     A: tuple[IntArray, IntArray, IntArray, FloatArray],
@@ -555,7 +561,7 @@ def maxmin_independent(
     grid_val, grid_arg = rows(0, G_A, *no_prune)
     # range-maximum tables over A for a slab of B sets at a time (bounded memory; every pair's
     # result is the same as with one table for all B sets)
-    slab = max(1, (1 << 22) // max(1, G_A))
+    slab = max(1, SLAB_ENTRIES // max(1, G_A))
     for j0 in range(0, n_Bsets, slab):
         j1 = min(n_Bsets, j0 + slab)
         spv, spi = sparse_table_min(np.ascontiguousarray(-grid_val[:, j0:j1].T))

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from .._version import __version__
 from ..errors import ResourceError
 from ..game.compiled import CompiledGame, Team
-from ..memory import format_bytes, memory_limit
+from ..memory import format_bytes, memory_limit, release_freed_memory
 from .dpkernel import Tables, maxmin, maxmin_independent, prepare
 from .policies import REPRODUCE_TOL, decompose, local_policies_checked, target_points
 from .reachable import ReachableSets, reachable_sets
@@ -417,7 +417,6 @@ def solve(
     Gm, Gn = grid_b.shape[0], grid_r.shape[0]
     T = game.horizon
     npts = Gm * Gn
-    ii, jj = np.divmod(np.arange(npts), Gn)
     lower = np.empty((T + 1, Gm, Gn))
     upper = np.empty((T + 1, Gm, Gn))
     pol: dict[str, PolicyTable] = {}
@@ -429,7 +428,8 @@ def solve(
             pol[name] = PolicyTable(target=np.empty((T, Gm, Gn, team.n_states)), local=local)
     for k0 in range(0, npts, block):
         k1 = min(npts, k0 + block)
-        lower[T].flat[k0:k1] = game.reward(T, grid_b[ii[k0:k1]], grid_r[jj[k0:k1]])
+        ii, jj = np.divmod(np.arange(k0, k1), Gn)  # a block's indices (not the whole grid's)
+        lower[T].flat[k0:k1] = game.reward(T, grid_b[ii], grid_r[jj])
     upper[T] = lower[T]
     blocks = block_bounds(npts, block)
     total = T * npts
@@ -448,6 +448,7 @@ def solve(
                 assert table is not None
                 table[t].reshape(npts, *loc.shape[1:])[k0:k1] = loc
             done += k1 - k0
+            release_freed_memory()  # the block's temporaries, freed to the C heap
             if progress is not None:
                 progress(f"t={t}", done, total)
     seconds = time.perf_counter() - t0
