@@ -69,8 +69,8 @@ _TRIM: object = None  # glibc's malloc_trim once looked up (False where there is
 def release_freed_memory() -> None:
     """Give the C heap's free pages back to the system (glibc ``malloc_trim(0)``; a no-op
     elsewhere). numpy frees large arrays to the heap, and glibc keeps freed chunks below its
-    (self-raising) mmap threshold: between the solver's time steps this returns what the last
-    step's temporaries left (about 0.2 GB of the 5-state benchmark's peak). Numbers are unchanged."""
+    (self-raising) mmap threshold: called by the solver after each block, this returns what the
+    block's temporaries left (about 0.2 GB of the 5-state benchmark's peak). Numbers unchanged."""
     global _TRIM
     if _TRIM is None:
         _TRIM = False
