@@ -1,9 +1,11 @@
 """Issue 10: the cost of reading a results file as untrusted input (every check of
 ``runtime/results_file.py``: attributes, hash, sizes, shapes, grids, finite tables).
 
-``bench()`` solves Example 1 at R = 500, writes it, and times ``read_solution`` (the read of
-``mftg evaluate``/``gap``) and ``describe`` (``mftg inspect``, which reads every table to check
-it), best of 3 in-process, plus the share of the read spent in the content checks.
+``bench()`` solves Example 1 at R = 500, writes it, and times ``read_solution`` (every table,
+as the Python API reads by default), ``read_solution(load_policies=False)`` (the read of
+``mftg evaluate``/``gap``/``finite``/``plot``: the value tables, the policy tables' layout only)
+and ``describe`` (``mftg inspect``, which reads every table to check it), best of 3 in-process,
+plus the share of the full read spent in the content checks.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ def bench() -> dict[str, float]:
         rf.write_solution(sol, game, path)
         rf.read_solution(path)
         read = _best(lambda: rf.read_solution(path))
+        read_values = _best(lambda: rf.read_solution(path, load_policies=False))
         describe = _best(lambda: rf.describe(path))
         back, _ = rf.read_solution(path)
     T, X, Y = game.horizon, game.blue.n_states, game.red.n_states
@@ -54,6 +57,7 @@ def bench() -> dict[str, float]:
 
     return {
         "read_example1_r500_s": read,
+        "read_values_example1_r500_s": read_values,
         "describe_example1_r500_s": describe,
         "read_checks_example1_r500_s": _best(checks),
     }

@@ -130,9 +130,11 @@ def main() -> None:
     import bench_results
 
     rd = bench_results.bench()
-    add("read results file, Example 1 R=500, all checks (evaluate/gap read)", None,
+    add("read results file, Example 1 R=500, every table and check (read_solution)", None,
         rd["read_example1_r500_s"])  # fmt: skip
-    add("  of which the content checks (grids, finite tables)", None,
+    add("  its value tables only (the read of evaluate, gap, finite, plot)", None,
+        rd["read_values_example1_r500_s"])  # fmt: skip
+    add("  content checks of every table (grids, finite tables) in the full read", None,
         rd["read_checks_example1_r500_s"])  # fmt: skip
     add("describe (`mftg inspect`), Example 1 R=500, every table checked", None,
         rd["describe_example1_r500_s"])  # fmt: skip
@@ -157,8 +159,8 @@ def main() -> None:
         "(of 5 for `mftg plot`) after a warm-up that compiles the numba kernels. The paper's "
         "published code takes about 450 s for Example 1's tables at R = 500 on this machine "
         "(issue 3). Machine speed while measuring: a fixed pure-Python loop took "
-        f"{speed_before:.2f} s before and {speed_after:.2f} s after (0.8 s when the machine is "
-        "idle; it has taken 1.5 s on a busy host, and every number here scales with it).",
+        f"{speed_before:.2f} s before and {speed_after:.2f} s after (0.65 to 0.8 s on an idle "
+        "host; it has taken 1.5 s on a busy one, and every number here scales with it).",
         "",
         "| benchmark | target | measured | ok |",
         "|---|---|---|---|",
