@@ -11,17 +11,18 @@ from __future__ import annotations
 import errno
 import math
 import traceback
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
+from typer._click.core import Context, Parameter
 from typer._click.exceptions import (
     BadParameter,
     MissingParameter,
     NoArgsIsHelpError,
     UsageError,
 )
-from typer.core import TyperGroup
+from typer.core import TyperCommand, TyperGroup
 
 from ..errors import UserError
 from ..runtime import interrupts
@@ -43,7 +44,23 @@ def _usage_line(e: UsageError, ctx: typer.Context) -> str:
     return " ".join(f"{what} (see '{where} -h')".split())
 
 
-class _Group(TyperGroup):
+class _FlagsTakeNoValue:
+    """typer 0.29 prints a boolean flag's type, ``--json <bool>``, as if it took a value (and
+    ``--json true`` is then a usage error): flags show none."""
+
+    def get_params(self, ctx: Context) -> list[Parameter]:
+        params: list[Parameter] = super().get_params(ctx)  # type: ignore[misc]
+        for p in params:
+            if getattr(p, "is_flag", False) and p.metavar is None:
+                p.metavar = ""
+        return params
+
+
+class _Command(_FlagsTakeNoValue, TyperCommand):
+    """Every mftg command (help rendering only; parsing is typer's)."""
+
+
+class _Group(_FlagsTakeNoValue, TyperGroup):
     """Maps exceptions to exit codes, for the console script and CliRunner alike."""
 
     def parse_args(self, ctx: typer.Context, args: list[str]) -> list[str]:  # type: ignore[override]
@@ -98,7 +115,15 @@ class _Group(TyperGroup):
         return None
 
 
-app = typer.Typer(
+class _App(typer.Typer):
+    """The app whose commands are :class:`_Command`."""
+
+    def command(self, *args: Any, **kwargs: Any) -> Any:
+        kwargs.setdefault("cls", _Command)
+        return super().command(*args, **kwargs)
+
+
+app = _App(
     cls=_Group,
     add_completion=False,
     no_args_is_help=True,
