@@ -6,6 +6,10 @@ Every command that may allocate a lot estimates the bytes first and refuses (exi
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import lru_cache
+from typing import cast
+
 #: Share of the available memory a command may plan to use without ``--max-memory``.
 DEFAULT_SHARE = 0.8
 
@@ -63,28 +67,28 @@ def format_bytes(n: float) -> str:
     return f"{n / 1024:.1f} KiB" if n >= 1024 else f"{int(n)} bytes"
 
 
-_TRIM: object = None  # glibc's malloc_trim once looked up (False where there is none)
-
-
 def release_freed_memory() -> None:
     """Give the C heap's free pages back to the system (glibc ``malloc_trim(0)``; a no-op
     elsewhere). numpy frees large arrays to the heap, and glibc keeps freed chunks below its
     (self-raising) mmap threshold: called by the solver after each block, this returns what the
     block's temporaries left (about 0.2 GB of the 5-state benchmark's peak). Numbers unchanged."""
-    global _TRIM
-    if _TRIM is None:
-        _TRIM = False
-        try:
-            import ctypes
-            import ctypes.util
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
 
-            name = ctypes.util.find_library("c")
-            if name:
-                fn = getattr(ctypes.CDLL(name), "malloc_trim", None)
-                if fn is not None:
-                    fn.argtypes, fn.restype = [ctypes.c_size_t], ctypes.c_int
-                    _TRIM = fn
-        except (OSError, AttributeError):
-            _TRIM = False
-    if _TRIM:
-        _TRIM(0)  # type: ignore[operator]
+
+@lru_cache(maxsize=1)
+def _malloc_trim() -> Callable[[int], int] | None:
+    """glibc's ``malloc_trim``, looked up once; None where the C library has none."""
+    try:
+        import ctypes
+        import ctypes.util
+
+        name = ctypes.util.find_library("c")
+        fn = getattr(ctypes.CDLL(name), "malloc_trim", None) if name else None
+    except OSError:
+        return None
+    if fn is None:
+        return None
+    fn.argtypes, fn.restype = [ctypes.c_size_t], ctypes.c_int
+    return cast(Callable[[int], int], fn)

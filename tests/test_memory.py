@@ -62,4 +62,6 @@ def test_release_freed_memory_is_callable_anywhere() -> None:
     """Where there is no malloc_trim the call does nothing; twice is as good as once."""
     memory.release_freed_memory()
     memory.release_freed_memory()
-    assert memory._TRIM is False or callable(memory._TRIM)
+    trim = memory._malloc_trim()
+    assert trim is None or callable(trim)
+    assert memory._malloc_trim() is trim  # looked up once
