@@ -447,17 +447,17 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
         )  # fmt: skip
         # Every table the mode declares must be there with its dtype and shape (metadata only);
         # without load_policies the policy tables are not read (nor their contents checked).
-        wanted = [s for s in specs if load_policies or not s.name.startswith("policies/")]
-        _check_memory(wanted, path)
+        reads = [load_policies or not s.name.startswith("policies/") for s in specs]
+        _check_memory([s for s, read in zip(specs, reads, strict=True) if read], path)
         found = [_layout(f, spec, path) for spec in specs]
         problems = [p for p in found if isinstance(p, str)]
         if problems:
             raise UserError(problems)
         res = {"blue": Rb, "red": Rr}
         data: dict[str, np.ndarray] = {}
-        for spec, d in zip(specs, found, strict=True):
+        for spec, d, read in zip(specs, found, reads, strict=True):
             assert isinstance(d, h5py.Dataset)
-            if spec not in wanted:
+            if not read:
                 continue
             data[spec.name] = _read(d, spec.name, path)
             bad = _check_contents(spec, data[spec.name], res, T, path)
