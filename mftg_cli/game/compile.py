@@ -63,6 +63,30 @@ def compile_game(text: str, path: str = "<string>") -> CompiledGame:
     return game
 
 
+def _stationary_problems(src: Source, spec: GameSpec, c: _Compiled) -> list[str]:
+    """An infinite-horizon game is stationary: every expression that mentions ``t`` itself
+    (not through a define, which is reported where it is written) is refused at its place."""
+    if not spec.infinite:
+        return []
+    entries: list[Entry] = [
+        Entry(("define", n), e) for n, e in c.scope.defines.items()
+    ]  # fmt: skip
+    entries += [e for team in c.kernels.values() for *_, e in team]
+    entries += list(c.reward.values())
+    out = []
+    for e in entries:
+        via_define = any("t" in c.scope.defines[d].uses for d in e.expr.defines)
+        if "t" in e.expr.uses and not via_define:
+            out.append(
+                src.problem(
+                    e.loc,
+                    f"expression {quote(e.expr.source)} mentions t, but a game with horizon: "
+                    "infinite is stationary (kernels and reward may not depend on t)",
+                )
+            )
+    return out
+
+
 def _compile_expressions(src: Source, spec: GameSpec) -> _Compiled:
     scope = Scope(spec.blue.states, spec.red.states)
     defines = spec.define or {}
@@ -103,7 +127,11 @@ def _compile_expressions(src: Source, spec: GameSpec) -> _Compiled:
             reward[key] = entry
     if problems:
         raise GameError(by_line(src, problems))
-    return _Compiled(scope, kernels, reward)
+    compiled = _Compiled(scope, kernels, reward)
+    stationary = _stationary_problems(src, spec, compiled)
+    if stationary:
+        raise GameError(by_line(src, stationary))
+    return compiled
 
 
 def _raw_key(spec: GameSpec, key: int | str) -> object:
@@ -115,11 +143,12 @@ def _build(src: Source, spec: GameSpec, c: _Compiled) -> CompiledGame:
     res = spec.solver.resolution if spec.solver and spec.solver.resolution else None
     return CompiledGame(
         name=spec.name,
-        horizon=spec.horizon,
+        horizon=spec.T,
+        discount=1.0 if spec.discount is None else spec.discount,
         rho=rho,
         blue=_team("blue", spec.blue, c.kernels["blue"], c.scope, rho),
         red=_team("red", spec.red, c.kernels["red"], c.scope, rho),
-        reward_fn=_reward_fn(c, spec.horizon, rho),
+        reward_fn=_reward_fn(c, spec.T, rho),
         description=(spec.description or "").strip(),
         source_text=src.text,
         source_path=src.path,
@@ -178,13 +207,14 @@ def _kernel_fn(
     return kernel
 
 
-def _reward_fn(c: _Compiled, horizon: int, rho: float) -> RewardFn:
-    """``(t, mu: (B, X), nu: (B, Y)) -> (B,)``: the step's expression, else ``default``."""
+def _reward_fn(c: _Compiled, horizon: int | None, rho: float) -> RewardFn:
+    """``(t, mu: (B, X), nu: (B, Y)) -> (B,)``: the step's expression, else ``default`` (an
+    infinite horizon has only ``default``, at every ``t >= 0``)."""
     by_step = {t: e.expr for t, e in c.reward.items()}
 
     def reward(t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
         expr = by_step.get(t, by_step.get("default"))
-        if expr is None or not 0 <= t <= horizon:
+        if expr is None or t < 0 or (horizon is not None and t > horizon):
             raise ValueError(f"reward: t={t} is outside 0..{horizon}")
         return c.scope.evaluate(expr, mu, nu, t, rho)
 
@@ -249,7 +279,7 @@ def _check(src: Source, game: CompiledGame, c: _Compiled) -> None:
 def _check_cost(src: Source, game: CompiledGame, c: _Compiled) -> None:
     """Refuse a load-time check estimated above :data:`MAX_CHECK_EVALUATIONS` (from the counts
     :func:`_check_steps` would give, without listing the steps)."""
-    T = game.horizon
+    T = 1 if game.horizon is None else game.horizon
     entries = sum(len(team) for team in c.kernels.values()) + len(c.scope.defines)
     kernel_steps = T if (game.blue.uses_t or game.red.uses_t) else 1
     default = c.reward.get("default")
@@ -271,7 +301,10 @@ def _check_cost(src: Source, game: CompiledGame, c: _Compiled) -> None:
 def _check_steps(game: CompiledGame, c: _Compiled) -> tuple[list[int], list[int]]:
     """The steps at which loading checks kernels and rewards. A kernel that does not depend on
     ``t`` is the same at every step, so one step suffices (a long horizon then loads at once);
-    likewise the reward's ``default`` is checked at its first step when it ignores ``t``."""
+    likewise the reward's ``default`` is checked at its first step when it ignores ``t``. An
+    infinite horizon is stationary: ``t = 0`` stands for every step."""
+    if game.horizon is None:
+        return [0], [0]
     T = game.horizon
     kernel_ts = list(range(T)) if (game.blue.uses_t or game.red.uses_t) else [0]
     named = sorted(k for k in c.reward if isinstance(k, int) and 0 <= k <= T)

@@ -8,6 +8,10 @@ Symbols (the paper's): Blue states ``X`` and actions ``U``, Red states ``Y`` and
 - ``G = game.red_kernel(t, mu, nu)``: ``(B, Y, V, Y')``
 - ``r = game.reward(t, mu, nu)``: ``(B,)``, ``r_t(mu_b, nu_b)`` for ``t = 0..T``
 
+What kind of game it is (finite horizon ``T`` with a discount, or the discounted infinite horizon
+with stationary kernels and reward, where ``t`` is ignored) is ``game.kind``
+(:class:`~mftg_cli.game.kind.GameKind`); ``game.horizon`` is ``T`` or None.
+
 Rows of actions that are not available in a state are all zero; local policies put no mass there.
 A *pure local policy* picks one available action per state; ``Team.pure_policies()`` lists them.
 
@@ -25,7 +29,8 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import KernelError
+from ..errors import KernelError, UserError
+from .kind import GameKind
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -94,10 +99,14 @@ class Team:
 
 @dataclass(frozen=True, eq=False)
 class CompiledGame:
-    """A ZS-MFTG ready for the solver and the rollouts (see the module docstring for shapes)."""
+    """A ZS-MFTG ready for the solver and the rollouts (see the module docstring for shapes).
+
+    ``horizon``: ``T``, or None for the discounted infinite horizon; ``discount``: ``gamma`` in
+    (0, 1] (1: undiscounted). Both are summarized by :attr:`kind`.
+    """
 
     name: str
-    horizon: int
+    horizon: int | None
     rho: float
     blue: Team
     red: Team
@@ -110,6 +119,19 @@ class CompiledGame:
     extras: dict[str, object] = field(default_factory=dict)
     #: ``line_of("blue.kernel.x1.u2")`` -> the line of that key in the source, when known
     line_of: Callable[[str], int | None] | None = None
+    #: ``gamma``: the objective is ``sum_t gamma**t r_t``
+    discount: float = 1.0
+
+    @cached_property
+    def kind(self) -> GameKind:
+        """Finite or infinite horizon, and the discount (:mod:`mftg_cli.game.kind`)."""
+        return GameKind(self.horizon, self.discount)
+
+    def finite_horizon(self, what: str) -> int:
+        """``T``, or a UserError saying that ``what`` needs a finite horizon."""
+        if self.horizon is None:
+            raise UserError(f"{what}: needs a finite horizon; {self.name} has horizon: infinite")
+        return self.horizon
 
     def where(self, key_path: str) -> str:
         """``FILE:LINE: key.path`` (``FILE: key.path`` when the line is unknown)."""
@@ -117,7 +139,7 @@ class CompiledGame:
         return f"{self.source_path}{'' if line is None else f':{line}'}: {key_path}"
 
     @property
-    def T(self) -> int:
+    def T(self) -> int | None:
         return self.horizon
 
     def reward(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:

@@ -99,6 +99,37 @@ def _format(v: object) -> int:
     return 1
 
 
+def _horizon(v: object) -> int | str:
+    if v == "infinite" and isinstance(v, str):
+        return "infinite"
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise PydanticCustomError(
+            "horizon",
+            "should be an integer T >= 1 or 'infinite' (got {got})",
+            {"got": _show(v)},
+        )
+    if not 1 <= v <= MAX_HORIZON:
+        raise PydanticCustomError(
+            "horizon",
+            "should be an integer in 1..{hi} or 'infinite' (got {got})",
+            {"hi": f"{MAX_HORIZON:,}", "got": _show(v)},
+        )
+    return v
+
+
+def _discount(v: object) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise PydanticCustomError(
+            "discount", "should be a number gamma in (0, 1] (got {got})", {"got": _show(v)}
+        )
+    g = float(v)
+    if not (0.0 < g <= 1.0):  # nan fails too
+        raise PydanticCustomError(
+            "discount", "should be a number gamma in (0, 1] (got {got})", {"got": _show(v)}
+        )
+    return g
+
+
 def _resolution(v: object) -> object:
     if isinstance(v, Mapping):
         return v
@@ -146,13 +177,25 @@ class GameSpec(_Model):
     format: Annotated[int, PlainValidator(_format)] = 1
     name: Annotated[StrictStr, AfterValidator(_game_name)]
     description: StrictStr | None = None
-    horizon: Annotated[StrictInt, Field(ge=1, le=MAX_HORIZON)]
+    #: ``T``, or ``"infinite"`` (a discounted stationary game, :mod:`mftg_cli.game.kind`)
+    horizon: Annotated[int | str, PlainValidator(_horizon)]
+    #: ``gamma`` in (0, 1]; required (below 1) with ``horizon: infinite``
+    discount: Annotated[float, PlainValidator(_discount)] | None = None
     rho: Annotated[float, Field(gt=0.0, lt=1.0)]
     define: dict[Identifier, Expr] | None = None
     blue: TeamSpec
     red: TeamSpec
     reward: Annotated[dict[Any, Expr], BeforeValidator(_reward)]
     solver: SolverSpec | None = None
+
+    @property
+    def infinite(self) -> bool:
+        return self.horizon == "infinite"
+
+    @property
+    def T(self) -> int | None:
+        """The finite horizon, or None for ``horizon: infinite``."""
+        return None if isinstance(self.horizon, str) else self.horizon
 
     def reward_steps(self) -> dict[int | str, str | float]:
         """``{t: expr}`` for the named steps and ``"default"``; keys validated by cross_checks."""
@@ -200,8 +243,19 @@ def cross_checks(spec: GameSpec) -> list[tuple[KeyPath, str]]:
     for name in spec.define or {}:
         if name in RESERVED:
             out.append((("define", name), f"'{name}' is a built-in name of expressions"))
+    out += _check_horizon(spec)
     out += _check_reward(spec)
     return out
+
+
+def _check_horizon(spec: GameSpec) -> list[tuple[KeyPath, str]]:
+    if not spec.infinite:
+        return []
+    if spec.discount is None:
+        return [(("horizon",), "an infinite horizon needs 'discount: gamma' with 0 < gamma < 1")]
+    if spec.discount >= 1.0:
+        return [(("discount",), "an infinite horizon needs a discount 0 < gamma < 1 (got 1)")]
+    return []
 
 
 def _check_team(team: str, spec: TeamSpec) -> list[tuple[KeyPath, str]]:
@@ -246,20 +300,31 @@ def _check_team(team: str, spec: TeamSpec) -> list[tuple[KeyPath, str]]:
 def _check_reward(spec: GameSpec) -> list[tuple[KeyPath, str]]:
     out: list[tuple[KeyPath, str]] = []
     seen: set[int] = set()
+    T = spec.T
     for k in spec.reward:
         t = _time_key(k)
         if t == "default":
             continue
+        if T is None:
+            out.append(
+                (("reward", k), "a reward by time step, but an infinite-horizon game is "
+                 "stationary: give one expression (or only 'default')")
+            )  # fmt: skip
+            continue
         if not isinstance(t, int):
-            out.append((("reward", k), f"not a time step (keys: 0..{spec.horizon} or default)"))
-        elif not 0 <= t <= spec.horizon:
-            out.append((("reward", k), f"time step {t} is outside 0..{spec.horizon}"))
+            out.append((("reward", k), f"not a time step (keys: 0..{T} or default)"))
+        elif not 0 <= t <= T:
+            out.append((("reward", k), f"time step {t} is outside 0..{T}"))
         elif t in seen:
             out.append((("reward", k), f"time step {t} is given twice"))
         else:
             seen.add(t)
-    if len(seen) < spec.horizon + 1 and "default" not in spec.reward and not out:
-        missing = [t for t in range(spec.horizon + 1) if t not in seen]
+    if T is None:
+        if "default" not in spec.reward and not out:
+            out.append((("reward",), "no reward expression: give one"))
+        return out
+    if len(seen) < T + 1 and "default" not in spec.reward and not out:
+        missing = [t for t in range(T + 1) if t not in seen]
         steps = ", ".join(map(str, missing[:10])) + (", ..." if len(missing) > 10 else "")
         out.append((("reward",), f"no expression for t = {steps}: add 'default'"))
     return out
@@ -294,7 +359,7 @@ def _translate(src: Source, err: Any) -> str:
     else:
         msg = msg.replace("Input should", "should").replace("Value error, ", "")
     if typ not in ("identifier", "name", "expression", "reward", "resolution", "too_short",
-                   "format"):  # fmt: skip
+                   "format", "horizon", "discount"):  # fmt: skip
         msg += f" (got {_show(err.get('input'))})"
     return src.problem(loc, ("key " if is_key else "") + msg)
 

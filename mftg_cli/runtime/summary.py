@@ -22,8 +22,7 @@ def game_summary(game: CompiledGame) -> str:
     lines = [f"{game.name}  ({game.source_path})"]
     if game.description:
         lines.append(f"  {game.description.splitlines()[0].strip()}")
-    steps = "t = 0" if game.horizon == 1 else f"t = 0..{game.horizon - 1}"
-    lines.append(f"horizon T = {game.horizon} (decisions at {steps}), rho = {game.rho:g}")
+    lines.append(f"{_horizon_line(game)}, rho = {game.rho:g}")
     sizes = []
     for team, symbol, r in ((game.blue, "mu", res[0]), (game.red, "nu", res[1])):
         lines += _team_lines(team, symbol, r)
@@ -33,6 +32,18 @@ def game_summary(game: CompiledGame) -> str:
         f"(resolution {res[0]}/{res[1]}, {origin})"
     )
     return "\n".join(lines)
+
+
+def _horizon_line(game: CompiledGame) -> str:
+    """``horizon T = 2 (decisions at t = 0..1)``, with the discount when there is one, or the
+    infinite horizon's stationary objective."""
+    kind = game.kind
+    if kind.horizon is None:
+        return f"horizon: infinite, discount gamma = {kind.discount:g} (stationary policies)"
+    T = kind.horizon
+    steps = "t = 0" if T == 1 else f"t = 0..{T - 1}"
+    disc = f", discount gamma = {kind.discount:g}" if kind.discounted else ""
+    return f"horizon T = {T} (decisions at {steps}){disc}"
 
 
 def _team_lines(team: Team, symbol: str, resolution: int) -> list[str]:
