@@ -22,7 +22,9 @@ attaining the minimum for that target. Values are compared exactly as computed.
 
 The numba kernel prunes: a candidate ``a`` cannot beat the current best if
 ``Jhat(a, b*) <= best`` for the reply ``b*`` to the current best, and an inner minimum stops as
-soon as it drops to ``best``. Grid-grid minima over runs come from a sparse table in O(1).
+soon as it drops to ``best``; a segment of a grid run is pruned at once when the range maximum of
+its values at ``b*`` fails the same test (halving segments that do not). Grid-grid minima over
+runs come from a sparse table in O(1).
 :func:`maxmin_numpy` is the plain reference the kernel is tested against.
 """
 
@@ -60,14 +62,33 @@ def sparse_table_min(J: FloatArray) -> tuple[FloatArray, NDArray[np.int32]]:
     return val, arg
 
 
-#: ``(J.T, range-min values, range-min indices)`` for one value table ``J``.
-Tables = tuple[FloatArray, FloatArray, NDArray[np.int32]]
+def sparse_table_max_a(J: FloatArray) -> FloatArray:
+    """Range-maximum tables of ``J: (G_A, G_B)`` along its A axis, B-major:
+    ``val[k, b, a] = max J[a : a + 2**k, b]``, shape ``(K, G_B, G_A)``,
+    ``K = floor(log2 G_A) + 1`` (entries past the end are ``-inf``). They bound a whole run of A
+    grid candidates at one reply in O(1) (the kernel's segment pruning)."""
+    JT = np.ascontiguousarray(J.T)
+    G_B, G_A = JT.shape
+    K = max(1, int(np.floor(np.log2(max(G_A, 1)))) + 1)
+    val = np.empty((K, G_B, G_A))
+    val[0] = JT
+    for k in range(1, K):
+        h = 1 << (k - 1)
+        w = G_A - (1 << k) + 1
+        np.maximum(val[k - 1, :, :w], val[k - 1, :, h : h + w], out=val[k, :, :w])
+        val[k, :, w:] = -np.inf
+    return val
+
+
+#: ``(J.T, range-min values, range-min indices, range-max values along A)`` for one table ``J``.
+Tables = tuple[FloatArray, FloatArray, NDArray[np.int32], FloatArray]
 
 
 def prepare(J: FloatArray) -> Tables:
-    """The lookup tables of :func:`maxmin` for ``J``: its transpose and the sparse table."""
+    """The lookup tables of :func:`maxmin` for ``J``: its transpose, the range-minimum sparse
+    table along B and the range-maximum table along A."""
     spv, spi = sparse_table_min(J)
-    return np.ascontiguousarray(J.T), spv, spi
+    return np.ascontiguousarray(J.T), spv, spi, sparse_table_max_a(J)
 
 
 @njit(cache=True, inline="always")
@@ -198,32 +219,83 @@ def _in_runs(runs, s, r_lo, r_hi, g):  # type: ignore[no-untyped-def]
     return -1
 
 
+@njit(cache=True, inline="always")
+def _seg_bound(smax, s0, s1, cb, G_B, sb, B_vidx, B_vw):  # type: ignore[no-untyped-def]
+    """An upper bound of ``Jhat(a, cb)`` over the A grid indices ``a = s0..s1``: the range
+    maximum of column ``cb`` (a grid reply), or for a vertex reply the same weighted sum as
+    :func:`_probe` of its columns' range maxima. IEEE rounding is monotone and the sum is taken
+    in the same order, so the bound is >= every probe value as computed (ties stay exact)."""
+    k = _log2(s1 - s0 + 1)
+    h2 = s1 - (1 << k) + 1
+    if cb < G_B:
+        return max(smax[k, cb, s0], smax[k, cb, h2])
+    s = cb - G_B
+    acc = 0.0
+    for li in range(B_vidx.shape[2]):
+        col = B_vidx[sb, s, li]
+        acc += B_vw[sb, s, li] * max(smax[k, col, s0], smax[k, col, h2])
+    return acc
+
+
+@njit(cache=True, inline="always")
+def _witness(wit, nw, q):  # type: ignore[no-untyped-def]
+    """Add reply ``q`` (a B candidate of this point) to the witnesses unless present; when full,
+    the oldest gives way. Returns the new count."""
+    if q < 0:
+        return nw
+    for wi in range(nw):
+        if wit[wi] == q:
+            return nw
+    if nw < wit.shape[0]:
+        wit[nw] = q
+        return nw + 1
+    for wi in range(wit.shape[0] - 1):
+        wit[wi] = wit[wi + 1]
+    wit[wit.shape[0] - 1] = q
+    return nw
+
+
 #: points per chunk of the parallel loop; each chunk walks its points in order and starts each
 #: point's search from the previous point's winner (only the speed depends on it)
 CHUNK = 256
+#: runs of A grid candidates are bounded as a whole (range maxima at the current reply) and
+#: split in halves down to this length, then walked one by one
+SEGMENT = 8
+#: deepest split stack of one run (halving a run of at most 2**62 candidates)
+_STACK = 130
+#: replies kept per point as witnesses: every candidate's inner minimum is at most its value at
+#: each of them, so the smallest such value (or range maximum, for a segment) bounds it
+WITNESSES = 4
 
 
 @njit(cache=True, parallel=True, nogil=True)
 def maxmin_kernel(  # type: ignore[no-untyped-def]
-    J, JT, spv, spi, a_set, b_set,
+    J, JT, spv, spi, smax, a_set, b_set,
     A_runs, A_nv, A_vidx, A_vw,
     B_runs, B_nv, B_vidx, B_vw,
-    out_val, out_a, out_b,
+    init, out_val, out_a, out_b,
 ):  # fmt: skip
     """The max-min at every point (see the module docstring for the tie rule).
 
-    Each point starts from an incumbent: the previous point's winner (of the same chunk) when it
-    is a candidate of this point's A set, valued exactly. The walk in canonical order then keeps
-    the tie rule: a candidate before the incumbent replaces it when its inner minimum is ``>=``
-    the incumbent's, one after it when ``>``; a candidate is pruned when an upper bound of its
-    inner minimum (its value at the incumbent's reply, or a partial minimum) already fails that
-    test. Inner minima are exact functions of (candidate, B set), so the result does not depend
-    on the incumbent (only the work does)."""
+    Each point starts from an incumbent: ``init[k]`` when it is a candidate of this point's A set
+    (a warm start, e.g. the previous iteration's winner), else the previous point's winner (of
+    the same chunk) when it is one, valued exactly. The walk in canonical order then keeps the
+    tie rule: a candidate before the incumbent replaces it when its inner minimum is ``>=`` the
+    incumbent's, one after it when ``>``; a candidate is pruned when an upper bound of its inner
+    minimum (its value at the incumbent's reply, or a partial minimum) already fails that test,
+    and a whole segment of a grid run when the range maximum of its values at the reply does.
+    Inner minima are exact functions of (candidate, B set), so the result does not depend on the
+    incumbent (only the work does)."""
     G_A, G_B = J.shape
     n = a_set.shape[0]
     n_chunks = (n + CHUNK - 1) // CHUNK
     for c in prange(n_chunks):
         prev = -1
+        st_lo = np.empty(_STACK, dtype=np.int64)
+        st_hi = np.empty(_STACK, dtype=np.int64)
+        wit = np.empty(WITNESSES, dtype=np.int64)
+        pwit = np.empty(WITNESSES, dtype=np.int64)
+        npw = 0
         for k in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
             sa = a_set[k]
             sb = b_set[k]
@@ -239,56 +311,129 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
             best = -np.inf
             ba = -1
             bb = -1
-            # the incumbent's canonical position (total: none)
+            # the incumbent's canonical position (total: none); the warm start first
             inc = total
-            if prev >= 0:
-                if prev < G_A:
-                    inc = _in_runs(A_runs, sa, a_lo, a_hi, prev)
-                    if inc < 0:
-                        inc = total
-                elif prev - G_A < A_nv[sa]:
-                    inc = n_grid_cand + prev - G_A
+            start = -1
+            for cand in (init[k], prev):
+                if cand < 0 or inc < total:
+                    continue
+                if cand < G_A:
+                    pos = _in_runs(A_runs, sa, a_lo, a_hi, cand)
+                    if pos >= 0:
+                        inc = pos
+                        start = cand
+                elif cand - G_A < A_nv[sa]:
+                    inc = n_grid_cand + cand - G_A
+                    start = cand
+            nw = 0
             if inc < total:
                 best, bb = _inner(
-                    J, JT, spv, spi, prev, np.inf, -np.inf, G_A, G_B, sa, sb, B_runs, b_lo, b_hi,
-                    B_nv, A_vidx, A_vw, B_vidx, B_vw,
+                    J, JT, spv, spi, start, np.inf, -np.inf, G_A, G_B, sa, sb, B_runs, b_lo,
+                    b_hi, B_nv, A_vidx, A_vw, B_vidx, B_vw,
                 )  # fmt: skip
-                ba = prev
-            # walk the A candidates in canonical order: grid runs, then vertices; before the
-            # incumbent a tie wins (prune only below best: thr_lo), after it a tie loses
+                ba = start
+                wit[0] = bb
+                nw = 1
+            # the previous point's grid witnesses that are candidates of this point's B set
+            # (neighbouring points' replies are good bounds here too)
+            for wi in range(npw):
+                q = pwit[wi]
+                if q < G_B and _in_runs(B_runs, sb, b_lo, b_hi, q) >= 0:
+                    nw = _witness(wit, nw, q)
+            # walk the A candidates in canonical order: grid runs (a segment at a time), then
+            # vertices; before the incumbent a tie wins (prune only below best: thr_lo), after
+            # it a tie loses
             thr_lo = np.nextafter(best, -np.inf)
-            idx = 0
-            r = a_lo
-            lo = 0
-            hi = -1
-            ca = 0
-            for idx in range(total):
-                if idx < n_grid_cand:
-                    if ca >= hi:  # next non-empty run
-                        if idx > 0:
-                            r += 1
-                        while A_runs[sa, r, 1] < A_runs[sa, r, 0]:
-                            r += 1
-                        lo = A_runs[sa, r, 0]
-                        hi = A_runs[sa, r, 1]
-                        ca = lo
-                    else:
-                        ca += 1
-                    g = ca
-                else:
-                    g = G_A + (idx - n_grid_cand)
+            base = 0  # canonical position of the current run's first grid point
+            for r in range(a_lo, a_hi + 1):
+                lo = A_runs[sa, r, 0]
+                hi = A_runs[sa, r, 1]
+                if hi < lo:
+                    continue
+                top = 0
+                st_lo[0] = lo
+                st_hi[0] = hi
+                top = 1
+                while top > 0:
+                    top -= 1
+                    s0 = st_lo[top]
+                    s1 = st_hi[top]
+                    p0 = base + s0 - lo
+                    p1 = base + s1 - lo
+                    if p0 <= inc <= p1:  # never bound a segment holding the incumbent
+                        g_inc = lo + inc - base
+                        if g_inc + 1 <= s1:
+                            st_lo[top] = g_inc + 1
+                            st_hi[top] = s1
+                            top += 1
+                        if s0 <= g_inc - 1:
+                            st_lo[top] = s0
+                            st_hi[top] = g_inc - 1
+                            top += 1
+                        continue
+                    thr = thr_lo if p1 < inc else best
+                    if nw > 0 and s1 > s0:
+                        pruned = False
+                        for wi in range(nw):
+                            ub = _seg_bound(smax, s0, s1, wit[wi], G_B, sb, B_vidx, B_vw)
+                            if ub <= thr:
+                                pruned = True
+                                break
+                        if pruned:
+                            continue
+                    if s1 - s0 + 1 > SEGMENT:
+                        mid = (s0 + s1) // 2
+                        st_lo[top] = mid + 1
+                        st_hi[top] = s1
+                        top += 1
+                        st_lo[top] = s0
+                        st_hi[top] = mid
+                        top += 1
+                        continue
+                    for g in range(s0, s1 + 1):
+                        idx = base + g - lo
+                        if idx == inc:
+                            continue
+                        thr = thr_lo if idx < inc else best
+                        m = np.inf
+                        for wi in range(nw):
+                            pv = _probe(
+                                JT, g, wit[wi], G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw
+                            )
+                            if pv < m:
+                                m = pv
+                        if m <= thr:
+                            continue
+                        m, mq = _inner(
+                            J, JT, spv, spi, g, m, thr, G_A, G_B, sa, sb, B_runs, b_lo, b_hi,
+                            B_nv, A_vidx, A_vw, B_vidx, B_vw,
+                        )  # fmt: skip
+                        nw = _witness(wit, nw, mq)
+                        if m > thr:
+                            best = m
+                            thr_lo = np.nextafter(best, -np.inf)
+                            ba = g
+                            bb = mq
+                            inc = idx
+                base += hi - lo + 1
+            for vs in range(A_nv[sa]):
+                idx = n_grid_cand + vs
                 if idx == inc:
                     continue
+                g = G_A + vs
                 thr = thr_lo if idx < inc else best
                 m = np.inf
-                if bb >= 0:
-                    m = _probe(JT, g, bb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
-                    if m <= thr:
-                        continue
+                for wi in range(nw):
+                    pv = _probe(JT, g, wit[wi], G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+                    if pv < m:
+                        m = pv
+                if m <= thr:
+                    continue
                 m, mq = _inner(
                     J, JT, spv, spi, g, m, thr, G_A, G_B, sa, sb, B_runs, b_lo, b_hi, B_nv,
                     A_vidx, A_vw, B_vidx, B_vw,
                 )  # fmt: skip
+                nw = _witness(wit, nw, mq)
                 if m > thr:
                     best = m
                     thr_lo = np.nextafter(best, -np.inf)
@@ -299,6 +444,9 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
             out_a[k] = ba
             out_b[k] = bb
             prev = ba
+            for wi in range(nw):
+                pwit[wi] = wit[wi]
+            npw = nw
 
 
 def maxmin(
@@ -308,19 +456,24 @@ def maxmin(
     A: tuple[IntArray, IntArray, IntArray, FloatArray],
     B: tuple[IntArray, IntArray, IntArray, FloatArray],
     tables: Tables | None = None,
+    init: IntArray | None = None,
 ) -> tuple[FloatArray, IntArray, IntArray]:
     """Run the kernel. ``A = (runs, nv, vidx, vw)`` for the maximizing side; likewise ``B``.
-    ``tables`` (from :func:`prepare`) may be passed to reuse them across calls on one ``J``."""
-    JT, spv, spi = prepare(J) if tables is None else tables
+    ``tables`` (from :func:`prepare`) may be passed to reuse them across calls on one ``J``;
+    ``init: (P,)`` optional warm-start incumbents (candidate codes as returned in ``arg_a``, -1
+    for none): the same results, less work when they are the winners."""
+    JT, spv, spi, smax = prepare(J) if tables is None else tables
     n = a_set.shape[0]
     val = np.empty(n)
     arg_a = np.empty(n, dtype=np.int64)
     arg_b = np.empty(n, dtype=np.int64)
+    if init is None:
+        init = np.full(n, -1, dtype=np.int64)
     maxmin_kernel(
-        np.ascontiguousarray(J), JT, spv, spi,
+        np.ascontiguousarray(J), JT, spv, spi, smax,
         np.ascontiguousarray(a_set, dtype=np.int64), np.ascontiguousarray(b_set, dtype=np.int64),
         A[0], A[1], A[2], A[3], B[0], B[1], B[2], B[3],
-        val, arg_a, arg_b,
+        np.ascontiguousarray(init, dtype=np.int64), val, arg_a, arg_b,
     )  # fmt: skip
     return val, arg_a, arg_b
 

@@ -3,13 +3,21 @@
 Shapes, in the paper's symbols (``G_mu``/``G_nu`` grid points per team, ``T`` the horizon):
 
 - ``grid_blue: (G_mu, X)``, ``grid_red: (G_nu, Y)``: simplex grids in lexicographic order
-- ``lower, upper: (T+1, G_mu, G_nu)``: lower (max-min) and upper (min-max) values
-- ``policies[name].target: (T, G_mu, G_nu, S)`` and ``.local: (T, G_mu, G_nu, S, A)`` for
-  ``name`` in ``blue_maxmin, red_maxmin_reply, red_minmax, blue_minmax_reply`` (S, A: that team's)
-  -- ``policies`` is empty for a solve with ``--policies none``, and ``.local`` is None for
-  ``--policies targets``
+- ``lower, upper``: lower (max-min) and upper (min-max) values, ``(T+1, G_mu, G_nu)`` for a
+  finite horizon (``lower[t]`` is ``J_t``); ``(G_mu, G_nu)``, no ``t`` axis, for the discounted
+  infinite horizon (``stationary``: the fixed point ``J = r + gamma max-min J``)
+- ``policies[name].target`` and ``.local`` for ``name`` in ``blue_maxmin, red_maxmin_reply,
+  red_minmax, blue_minmax_reply`` (S, A: that team's states and actions): ``(T, G_mu, G_nu, S)``
+  and ``(T, G_mu, G_nu, S, A)`` for a finite horizon, ``(G_mu, G_nu, S)`` and
+  ``(G_mu, G_nu, S, A)`` when stationary -- ``policies`` is empty for a solve with
+  ``--policies none``, and ``.local`` is None for ``--policies targets``
+- stationary solves also carry ``convergence``: the certified stop of the fixed-point iteration
+  (iterations, the last sup-norm change ``residual``, ``error_bound`` on ``|J - J*|``, and the
+  per-iteration history)
 
-:mod:`mftg_cli.runtime.results_file` writes and reads it as HDF5.
+Use :meth:`Solution.value_table` and :meth:`Solution.next_table` (``J_t`` and ``J_{t+1}``, the
+one table when stationary) and :meth:`PolicyTable.at` instead of indexing a ``t`` axis, so code
+works for both kinds. :mod:`mftg_cli.runtime.results_file` writes and reads it as HDF5.
 """
 
 from __future__ import annotations
@@ -26,15 +34,50 @@ POLICY_NAMES = ("blue_maxmin", "red_maxmin_reply", "red_minmax", "blue_minmax_re
 
 @dataclass
 class PolicyTable:
-    """A coordination policy on the grid: the target next mean field and the local policy."""
+    """A coordination policy on the grid: the target next mean field and the local policy.
 
-    target: FloatArray  # (T, G_mu, G_nu, S)
-    local: FloatArray | None  # (T, G_mu, G_nu, S, A); None when solved with --policies targets
+    ``target: (T, G_mu, G_nu, S)`` and ``local: (T, G_mu, G_nu, S, A)`` (no ``T`` axis when
+    stationary); ``local`` is None when solved with ``--policies targets``."""
+
+    target: FloatArray
+    local: FloatArray | None
+
+    def at(self, t: int, stationary: bool) -> tuple[FloatArray, FloatArray | None]:
+        """``(target: (G_mu, G_nu, S), local: (G_mu, G_nu, S, A) or None)`` at ``t``."""
+        if stationary:
+            return self.target, self.local
+        return self.target[t], None if self.local is None else self.local[t]
+
+
+@dataclass
+class Convergence:
+    """The certified stop of a stationary solve.
+
+    ``iterations``: full max-min sweeps (the first computes the reachable sets);
+    ``evaluations``: cheap sweeps with the selections held fixed between them;
+    ``residual``: the sup-norm change ``delta`` of the last full sweep (lower and upper tables
+    together); ``error_bound``: ``gamma delta / (1 - gamma)`` plus the rounding allowance, a
+    bound on the distance of the stored tables to the fixed point ``J*`` of the grid operator;
+    ``history: (n, 3)``: per full sweep ``(sweep, residual, bound)`` (``sweep`` counts full and
+    evaluation sweeps)."""
+
+    iterations: int
+    evaluations: int
+    residual: float
+    error_bound: float
+    tolerance: float
+    max_iterations: int
+    history: FloatArray
+    seconds_first: float = 0.0
+    seconds_later: float = 0.0
 
 
 @dataclass
 class Solution:
-    """Everything ``mftg solve`` computes; see the module docstring for shapes."""
+    """Everything ``mftg solve`` computes; see the module docstring for shapes.
+
+    ``stationary``: value and policy tables without a ``t`` axis (``horizon: infinite``);
+    ``discount``: the game's ``gamma`` (1 undiscounted)."""
 
     game_yaml: str
     resolution_blue: int
@@ -49,3 +92,23 @@ class Solution:
     meta: dict[str, object] = field(default_factory=dict)
     #: derived lookup tables (not stored): see solver.one_step
     cache: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
+    stationary: bool = False
+    discount: float = 1.0
+    convergence: Convergence | None = None
+
+    @property
+    def horizon(self) -> int | None:
+        """``T`` (the tables hold ``t = 0..T``), or None when stationary."""
+        return None if self.stationary else int(self.lower.shape[0]) - 1
+
+    def value_table(self, kind: str, t: int = 0) -> FloatArray:
+        """``J_t: (G_mu, G_nu)`` of ``kind`` (``"lower"`` or ``"upper"``); the one table when
+        stationary (any ``t``)."""
+        table = self.lower if kind == "lower" else self.upper
+        return table if self.stationary else table[t]
+
+    def next_table(self, kind: str, t: int) -> FloatArray:
+        """``J_{t+1}``: what the one-step max-min at ``t`` maximizes over (``J`` itself when
+        stationary)."""
+        table = self.lower if kind == "lower" else self.upper
+        return table if self.stationary else table[t + 1]

@@ -22,7 +22,7 @@ import os
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, TypeVar
 
 import numba
 import numpy as np
@@ -41,6 +41,8 @@ from .solution import POLICY_NAMES, PolicyTable, Solution
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+
+T_ = TypeVar("T_")
 
 #: ``progress(stage, done, total)``: called as blocks of grid points finish.
 ProgressFn = Callable[[str, int, int], None]
@@ -164,11 +166,18 @@ def memory_estimate(
     Gm, Gn = grid_size(X, R_blue), grid_size(Y, R_red)
     P = Gm * Gn
     T = game.horizon
-    values = 2 * (T + 1) * P * 8
     per_point = {"full": X + X * U + Y + Y * V, "targets": X + Y, "none": 0}[policies]
-    policy_bytes = 2 * T * P * 8 * per_point
+    if T is None:
+        # the stationary solve: two tables, their next sweep, the rewards and a difference;
+        # the choices and their stencils (both passes); every block's sets, kept between sweeps
+        values = 6 * P * 8 + 4 * P * 8 + 2 * P * 16 * (X + Y)
+        policy_bytes = 2 * P * 8 * per_point
+        values += _cached_sets(game, R_blue, R_red)
+    else:
+        values = 2 * (T + 1) * P * 8
+        policy_bytes = 2 * T * P * 8 * per_point
     levels = int(np.log2(max(Gm, Gn))) + 1
-    sparse = 2 * levels * P * 12
+    sparse = 2 * levels * P * 20  # range minima (value, index) along B, maxima along A
     nb = min(block, P)
     rows = max(_n_rows(X, R_blue), _n_rows(Y, R_red))
     work = nb * 8 * (4 * (X * U * X + Y * V * Y) + 8 * rows + 64 + 4 * (X * U + Y * V))
@@ -178,6 +187,23 @@ def memory_estimate(
         for team, S, A in ((game.blue, X, U), (game.red, Y, V))
     )
     return int(values + policy_bytes + sparse + work + pure)
+
+
+def _cached_sets(game: CompiledGame, R_blue: int, R_red: int) -> int:
+    """Bytes of the sets a stationary solve keeps: per joint point for a team whose kernel sees
+    the opponent, per own grid point otherwise; each set its kernel ``(S, A, S)``, own mean field,
+    grid runs and vertices with their interpolation (at most ``min(K, 8 S)`` vertices of ``K``
+    pure images, the bound of the sets seen in practice; a larger count shows in the measured
+    peak, not here)."""
+    Gm, Gn = grid_size(game.blue.n_states, R_blue), grid_size(game.red.n_states, R_red)
+    total = 0
+    for team, R, coupled, own in ((game.blue, R_blue, game.blue.uses_nu, Gm),
+                                  (game.red, R_red, game.red.uses_mu, Gn)):  # fmt: skip
+        S, A = team.n_states, team.n_actions
+        nv = min(_n_pure(team), 8 * S)
+        per_set = 8 * (S * A * S + S + 2 * _n_rows(S, R) + 3 * nv * S + 2 + nv)
+        total += (Gm * Gn if coupled else own) * per_set + Gm * Gn * 8
+    return total
 
 
 def check_memory(
@@ -258,20 +284,148 @@ def _grids(game: CompiledGame, Rb: int, Rr: int) -> tuple[FloatArray, FloatArray
     return simplex_grid(game.blue.n_states, Rb), simplex_grid(game.red.n_states, Rr)
 
 
+def independent_sides(game: CompiledGame, Rb: int, Rr: int, t: int) -> tuple[_Side, _Side]:
+    """Each team's sets at every own grid point, for kernels that ignore the opponent."""
+    grid_b, grid_r = _grids(game, Rb, Rr)
+    sb = _side(game, game.blue, t, grid_b, grid_r[:1], Rb)
+    sr = _side(game, game.red, t, grid_b[:1], grid_r, Rr)
+    return sb, sr
+
+
 def independent_step(game: CompiledGame, Rb: int, Rr: int, t: int, J_lower: FloatArray,
                      J_upper_T: FloatArray) -> IndependentStep | None:  # fmt: skip
     """The whole-grid part of step ``t`` when neither kernel depends on the opponent, else None."""
-    blue, red = game.blue, game.red
-    if blue.uses_nu or red.uses_mu:
+    if game.blue.uses_nu or game.red.uses_mu:
         return None
-    grid_b, grid_r = _grids(game, Rb, Rr)
-    sb = _side(game, blue, t, grid_b, grid_r[:1], Rb)
-    sr = _side(game, red, t, grid_b[:1], grid_r, Rr)
+    return independent_maxmin(independent_sides(game, Rb, Rr, t), J_lower, J_upper_T)
+
+
+def independent_maxmin(
+    sides: tuple[_Side, _Side], J_lower: FloatArray, J_upper_T: FloatArray
+) -> IndependentStep:
+    """Both passes at every joint point from the whole-grid sides (:func:`independent_sides`)."""
+    sb, sr = sides
     v, ca, cb = maxmin_independent(J_lower, sb.packed(), sr.packed())
     w, cr, cbl = maxmin_independent(J_upper_T, sr.packed(), sb.packed())
     # the upper pass is indexed (red point, blue point): back to joint-point order
     return IndependentStep(sb, sr, v.ravel(), ca.ravel(), cb.ravel(),
                            w.T.ravel(), cr.T.ravel(), cbl.T.ravel())  # fmt: skip
+
+
+@dataclass
+class BlockSets:
+    """The candidate sets of the joint grid points ``k0..k1-1`` at one ``t``: each team's sets
+    (:class:`_Side`) and which set each point has (``bid, rid: (n,)``), and the rewards
+    ``r: (n,)``. A stationary solve computes them once and reuses them every iteration."""
+
+    k0: int
+    k1: int
+    sb: _Side
+    bid: IntArray
+    sr: _Side
+    rid: IntArray
+    r: FloatArray
+
+    @property
+    def nbytes(self) -> int:
+        return sum(
+            int(a.nbytes)
+            for side in (self.sb, self.sr)
+            for a in (side.sets.runs, side.sets.n_vertices, side.sets.vertices, side.vidx,
+                      side.vw, side.P, side.m)  # fmt: skip
+        ) + int(self.bid.nbytes + self.rid.nbytes + self.r.nbytes)
+
+
+def block_sets(
+    game: CompiledGame, Rb: int, Rr: int, t: int, k0: int, k1: int,
+    prep: IndependentStep | None = None,
+) -> BlockSets:  # fmt: skip
+    """The sets of block ``k0..k1-1`` at ``t`` (a pure function of its inputs). With ``prep``
+    (kernels that ignore the opponent) the whole-grid sides are shared, indexed by own point."""
+    blue, red = game.blue, game.red
+    grid_b, grid_r = _grids(game, Rb, Rr)
+    Gn = grid_r.shape[0]
+    i, j = np.divmod(np.arange(k0, k1), Gn)
+    mu, nu = grid_b[i], grid_r[j]
+    r = game.reward(t, mu, nu)
+    if prep is not None:
+        return BlockSets(k0, k1, prep.side_b, i, prep.side_r, j, r)
+    # a team whose kernel ignores the opponent: its sets at this block's own points only
+    if blue.uses_nu:
+        sb, bid = _side_shared(game, blue, t, mu, nu, Rb)
+    else:
+        ub, inv = np.unique(i, return_inverse=True)
+        sb, bid = _side(game, blue, t, grid_b[ub], grid_r[:1].repeat(ub.size, 0), Rb), inv
+    if red.uses_mu:
+        sr, rid = _side_shared(game, red, t, mu, nu, Rr)
+    else:
+        ur, inv = np.unique(j, return_inverse=True)
+        sr, rid = _side(game, red, t, grid_b[:1].repeat(ur.size, 0), grid_r[ur], Rr), inv
+    return BlockSets(k0, k1, sb, bid, sr, rid, r)
+
+
+@dataclass
+class Choices:
+    """One block's max-min (``v``; Blue's target ``ca``, Red's reply ``cb``) and min-max pass
+    (``w`` of ``-J^T``; Red's target ``cr``, Blue's reply ``cbl``): ``(n,)`` each, candidate
+    codes as in :mod:`mftg_cli.coordinator.dpkernel`."""
+
+    v: FloatArray
+    ca: IntArray
+    cb: IntArray
+    w: FloatArray
+    cr: IntArray
+    cbl: IntArray
+
+    def codes(self) -> IntArray:
+        """``(4, n)``: the four choices, to compare or warm-start an iteration."""
+        return np.stack([self.ca, self.cb, self.cr, self.cbl])
+
+
+def block_maxmin(
+    bs: BlockSets, J_lower: FloatArray, J_upper_T: FloatArray, tables: tuple[Tables, Tables],
+    init: IntArray | None = None,
+) -> Choices:  # fmt: skip
+    """Both passes of the one-step max-min at the block's points; ``init: (4, n)`` optional warm
+    starts (a previous iteration's :meth:`Choices.codes`; only the work depends on them)."""
+    sb, sr = bs.sb.packed(), bs.sr.packed()
+    ia = None if init is None else init[0]
+    ir = None if init is None else init[2]
+    v, ca, cb = maxmin(J_lower, bs.bid, bs.rid, sb, sr, tables[0], ia)
+    w, cr, cbl = maxmin(J_upper_T, bs.rid, bs.bid, sr, sb, tables[1], ir)
+    return Choices(v, ca, cb, w, cr, cbl)
+
+
+def block_policies(
+    game: CompiledGame, Rb: int, Rr: int, bs: BlockSets, ch: Choices, policies: str
+) -> tuple[dict[str, FloatArray], dict[str, FloatArray]]:
+    """Targets ``(n, S)`` and local policies ``(n, S, A)`` of the four coordination policies
+    (those ``policies`` keeps)."""
+    blue, red = game.blue, game.red
+    grid_b, grid_r = _grids(game, Rb, Rr)
+    targets: dict[str, FloatArray] = {}
+    locs: dict[str, FloatArray] = {}
+    if policies == "none":
+        return targets, locs
+    for name, side, ids, codes, grid, team in (
+        ("blue_maxmin", bs.sb, bs.bid, ch.ca, grid_b, blue),
+        ("red_maxmin_reply", bs.sr, bs.rid, ch.cb, grid_r, red),
+        ("red_minmax", bs.sr, bs.rid, ch.cr, grid_r, red),
+        ("blue_minmax_reply", bs.sb, bs.bid, ch.cbl, grid_b, blue),
+    ):
+        if policies == "targets":
+            targets[name] = target_points(side.sets, ids, codes, grid)
+        else:
+            tg, loc = _policy(side, ids, codes, grid, team.pure_policies, team.n_actions)
+            targets[name], locs[name] = tg, loc
+    return targets, locs
+
+
+def discounted(r: FloatArray, gamma: float, v: FloatArray, sign: float = 1.0) -> FloatArray:
+    """``r + sign * gamma * v`` (exactly ``r + sign * v`` when undiscounted)."""
+    gv = v if gamma == 1.0 else gamma * v
+    out: FloatArray = r + gv if sign > 0 else r - gv
+    return out
 
 
 def solve_block(
@@ -287,59 +441,73 @@ def solve_block(
     """Values and policies of the joint grid points ``k0..k1-1`` at ``step.t`` (a pure function
     of its inputs: the same numbers wherever it runs). ``tables``: ``prepare`` of the two
     ``J`` (computed here when not given; unused for independent games)."""
-    blue, red = game.blue, game.red
-    t = step.t
-    grid_b, grid_r = _grids(game, Rb, Rr)
-    Gn = grid_r.shape[0]
-    i, j = np.divmod(np.arange(k0, k1), Gn)
-    mu, nu = grid_b[i], grid_r[j]
     prep = step.prep
-    r = game.reward(t, mu, nu)
+    bs = block_sets(game, Rb, Rr, step.t, k0, k1, prep)
     if prep is not None:
-        sb, bid, sr, rid = prep.side_b, i, prep.side_r, j
-        v, ca, cb = prep.v[k0:k1], prep.ca[k0:k1], prep.cb[k0:k1]
-        w, cr, cbl = prep.w[k0:k1], prep.cr[k0:k1], prep.cbl[k0:k1]
+        ch = Choices(prep.v[k0:k1], prep.ca[k0:k1], prep.cb[k0:k1],
+                     prep.w[k0:k1], prep.cr[k0:k1], prep.cbl[k0:k1])  # fmt: skip
     else:
         if tables is None:
             tables = (prepare(step.J_lower), prepare(step.J_upper_T))
-        # a team whose kernel ignores the opponent: its sets at this block's own points only
-        if blue.uses_nu:
-            sb, bid = _side_shared(game, blue, t, mu, nu, Rb)
-        else:
-            ub, inv = np.unique(i, return_inverse=True)
-            sb, bid = _side(game, blue, t, grid_b[ub], grid_r[:1].repeat(ub.size, 0), Rb), inv
-        if red.uses_mu:
-            sr, rid = _side_shared(game, red, t, mu, nu, Rr)
-        else:
-            ur, inv = np.unique(j, return_inverse=True)
-            sr, rid = _side(game, red, t, grid_b[:1].repeat(ur.size, 0), grid_r[ur], Rr), inv
-        v, ca, cb = maxmin(step.J_lower, bid, rid, sb.packed(), sr.packed(), tables[0])
-        w, cr, cbl = maxmin(step.J_upper_T, rid, bid, sr.packed(), sb.packed(), tables[1])
-    targets: dict[str, FloatArray] = {}
-    locs: dict[str, FloatArray] = {}
-    if policies != "none":
-        for name, side, ids, codes, grid, team in (
-            ("blue_maxmin", sb, bid, ca, grid_b, blue),
-            ("red_maxmin_reply", sr, rid, cb, grid_r, red),
-            ("red_minmax", sr, rid, cr, grid_r, red),
-            ("blue_minmax_reply", sb, bid, cbl, grid_b, blue),
-        ):
-            if policies == "targets":
-                targets[name] = target_points(side.sets, ids, codes, grid)
-            else:
-                tg, loc = _policy(side, ids, codes, grid, team.pure_policies, team.n_actions)
-                targets[name], locs[name] = tg, loc
-    return BlockResult(k0, k1, r + v, r - w, targets, locs)
+        ch = block_maxmin(bs, step.J_lower, step.J_upper_T, tables)
+    targets, locs = block_policies(game, Rb, Rr, bs, ch, policies)
+    g = game.discount
+    return BlockResult(k0, k1, discounted(bs.r, g, ch.v), discounted(bs.r, g, ch.w, -1.0),
+                       targets, locs)  # fmt: skip
+
+
+@dataclass
+class SweepBlock:
+    """One block's result of a stationary sweep (:meth:`LocalEngine.run_sweep`): the
+    :class:`Choices`, the stencils of the chosen pairs for the evaluation sweeps
+    (:func:`mftg_cli.coordinator.stationary.evaluate_sweep`): ``lower = (ia, wa, ib, wb)`` with
+    ``Jhat(ca, cb) = sum_i wa[:, i] sum_j wb[:, j] J[ia[:, i], ib[:, j]]`` on the lower table, and
+    ``upper`` likewise for ``Uhat(cbl, cr)`` on the upper table (Blue's reply first); and, on the
+    final sweep, the policy tables."""
+
+    k0: int
+    k1: int
+    r: FloatArray
+    choices: Choices
+    lower: tuple[IntArray, FloatArray, IntArray, FloatArray]
+    upper: tuple[IntArray, FloatArray, IntArray, FloatArray]
+    targets: dict[str, FloatArray]
+    locals: dict[str, FloatArray]
+
+
+def stencil(side: _Side, ids: IntArray, codes: IntArray, G: int) -> tuple[IntArray, FloatArray]:
+    """Interpolation points ``(n, S)`` and weights ``(n, S)`` of candidates ``codes`` of sets
+    ``ids``: a grid point is itself (weight 1, the other slots 0), a vertex its Kuhn weights."""
+    S = side.vidx.shape[2]
+    n = codes.shape[0]
+    idx = np.zeros((n, S), dtype=np.int64)
+    w = np.zeros((n, S))
+    on_grid = codes < G
+    idx[on_grid, 0] = codes[on_grid]
+    w[on_grid, 0] = 1.0
+    vert = ~on_grid
+    if vert.any():
+        slot = codes[vert] - G
+        idx[vert] = side.vidx[ids[vert], slot]
+        w[vert] = side.vw[ids[vert], slot]
+    return idx, w
 
 
 class Engine(Protocol):
     """Runs the blocks of one ``t`` (and, for independent games, :func:`independent_step`
-    first); yields each block's result, in any order."""
+    first); yields each block's result, in any order. ``run_sweep`` is the same for the
+    stationary solve, with the sets of every block kept between sweeps."""
 
     def run_step(
         self, game: CompiledGame, Rb: int, Rr: int, t: int, J_lower: FloatArray,
         J_upper_T: FloatArray, blocks: list[tuple[int, int]], policies: str,
     ) -> Iterator[BlockResult]: ...  # fmt: skip
+
+    def run_sweep(
+        self, game: CompiledGame, Rb: int, Rr: int, J_lower: FloatArray, J_upper_T: FloatArray,
+        blocks: list[tuple[int, int]], init: dict[int, IntArray] | None,
+        policies: str | None,
+    ) -> Iterator[SweepBlock]: ...  # fmt: skip
 
     def describe(self) -> dict[str, object]: ...
 
@@ -352,9 +520,33 @@ class LocalEngine:
     def __init__(self, threads: int | None = None) -> None:
         self.threads = max(1, threads or os.cpu_count() or 1)
         self.tasks = 0
+        #: the stationary solve's sets, per block (computed on its first sweep)
+        self._sets: dict[int, BlockSets] = {}
+        self._sets_of: tuple[int, int, int] | None = None
+        self._sides: tuple[_Side, _Side] | None = None
 
     def describe(self) -> dict[str, object]:
         return {"kind": "local", "threads": self.threads}
+
+    def _map(self, fn: Callable[[int, int], T_], blocks: list[tuple[int, int]]) -> Iterator[T_]:
+        """``fn(k0, k1)`` for every block: the first in this thread (it also starts numba's
+        threading layer, and only the omp and tbb layers take parallel kernels from several
+        threads at once), the rest on the pool."""
+        self.tasks += len(blocks)
+        yield fn(*blocks[0])
+        rest = blocks[1:]
+        if self.threads == 1 or not rest or _threading_layer() not in ("omp", "tbb"):
+            for k0, k1 in rest:
+                yield fn(k0, k1)
+            return
+        from concurrent.futures import ThreadPoolExecutor
+
+        def one(kk: tuple[int, int]) -> T_:
+            numba.set_num_threads(1)  # thread-local: this pool thread's kernels
+            return fn(kk[0], kk[1])
+
+        with ThreadPoolExecutor(self.threads) as pool:
+            yield from pool.map(one, rest)
 
     def run_step(
         self, game: CompiledGame, Rb: int, Rr: int, t: int, J_lower: FloatArray,
@@ -366,23 +558,83 @@ class LocalEngine:
         tables = None
         if step.prep is None:
             tables = (prepare(step.J_lower), prepare(step.J_upper_T))
-        self.tasks += len(blocks)
-        # the first block in this thread: it also starts numba's threading layer, and only the
-        # omp and tbb layers take parallel kernels from several threads at once
-        yield solve_block(game, Rb, Rr, step, *blocks[0], tables, policies)
-        rest = blocks[1:]
-        if self.threads == 1 or not rest or _threading_layer() not in ("omp", "tbb"):
-            for k0, k1 in rest:
-                yield solve_block(game, Rb, Rr, step, k0, k1, tables, policies)
-            return
-        from concurrent.futures import ThreadPoolExecutor
 
-        def one(kk: tuple[int, int]) -> BlockResult:
-            numba.set_num_threads(1)  # thread-local: this pool thread's kernels
-            return solve_block(game, Rb, Rr, step, kk[0], kk[1], tables, policies)
+        def one(k0: int, k1: int) -> BlockResult:
+            return solve_block(game, Rb, Rr, step, k0, k1, tables, policies)
 
-        with ThreadPoolExecutor(self.threads) as pool:
-            yield from pool.map(one, rest)
+        yield from self._map(one, blocks)
+
+    def run_sweep(
+        self, game: CompiledGame, Rb: int, Rr: int, J_lower: FloatArray, J_upper_T: FloatArray,
+        blocks: list[tuple[int, int]], init: dict[int, IntArray] | None,
+        policies: str | None,
+    ) -> Iterator[SweepBlock]:  # fmt: skip
+        key = (id(game), Rb, Rr)
+        if self._sets_of != key:
+            self._sets, self._sets_of, self._sides = {}, key, None
+        shared = self._sweep_tables(game, Rb, Rr, J_lower, J_upper_T)
+
+        def one(k0: int, k1: int) -> SweepBlock:
+            return sweep_block(
+                game, Rb, Rr, J_lower, J_upper_T, k0, k1, self._sets, init, policies, shared
+            )
+
+        yield from self._map(one, blocks)
+
+    def _sweep_tables(
+        self, game: CompiledGame, Rb: int, Rr: int, J_lower: FloatArray, J_upper_T: FloatArray
+    ) -> SweepTables:
+        """What every block of one sweep shares: the lookup tables of both ``J`` (coupled
+        kernels), or the whole-grid sides and max-min (kernels that ignore the opponent)."""
+        if game.blue.uses_nu or game.red.uses_mu:
+            return SweepTables((prepare(J_lower), prepare(J_upper_T)), None)
+        if self._sides is None:
+            self._sides = independent_sides(game, Rb, Rr, 0)
+        return SweepTables(None, independent_maxmin(self._sides, J_lower, J_upper_T))
+
+    def release(self) -> None:
+        """Drop the stationary solve's cached sets."""
+        self._sets, self._sets_of, self._sides = {}, None, None
+
+
+@dataclass
+class SweepTables:
+    """Shared by the blocks of one stationary sweep (see :meth:`LocalEngine._sweep_tables`)."""
+
+    tables: tuple[Tables, Tables] | None
+    prep: IndependentStep | None
+
+
+def sweep_block(
+    game: CompiledGame, Rb: int, Rr: int, J_lower: FloatArray, J_upper_T: FloatArray,
+    k0: int, k1: int, cache: dict[int, BlockSets], init: dict[int, IntArray] | None,
+    policies: str | None, shared: SweepTables,
+) -> SweepBlock:  # fmt: skip
+    """One block of a stationary sweep: its sets from ``cache`` (computed and stored on the
+    first sweep), both passes of the max-min warm-started from ``init[k0]``, the stencils of
+    the choices and, with ``policies``, the policy tables. A pure function of its inputs."""
+    prep = shared.prep
+    bs = cache.get(k0)
+    if bs is None:  # (dict insertion from pool threads is atomic under the GIL)
+        bs = block_sets(game, Rb, Rr, 0, k0, k1, prep)
+        cache[k0] = bs
+    if prep is not None:
+        ch = Choices(prep.v[k0:k1], prep.ca[k0:k1], prep.cb[k0:k1],
+                     prep.w[k0:k1], prep.cr[k0:k1], prep.cbl[k0:k1])  # fmt: skip
+    else:
+        assert shared.tables is not None
+        ch = block_maxmin(bs, J_lower, J_upper_T, shared.tables,
+                          None if init is None else init.get(k0))  # fmt: skip
+    Gm, Gn = J_lower.shape
+    ia, wa = stencil(bs.sb, bs.bid, ch.ca, Gm)
+    ib, wb = stencil(bs.sr, bs.rid, ch.cb, Gn)
+    ua, uwa = stencil(bs.sb, bs.bid, ch.cbl, Gm)
+    ub, uwb = stencil(bs.sr, bs.rid, ch.cr, Gn)
+    targets: dict[str, FloatArray] = {}
+    locs: dict[str, FloatArray] = {}
+    if policies is not None:
+        targets, locs = block_policies(game, Rb, Rr, bs, ch, policies)
+    return SweepBlock(k0, k1, bs.r, ch, (ia, wa, ib, wb), (ua, uwa, ub, uwb), targets, locs)
 
 
 def _threading_layer() -> str | None:
@@ -401,12 +653,25 @@ def solve(
     block: int = BLOCK,
     engine: Engine | None = None,
     policies: str = "full",
+    tolerance: float | None = None,
+    max_iterations: int | None = None,
 ) -> Solution:
     """Lower and upper value tables and the four coordination policies on the product grid.
 
     ``policies``: ``"full"`` (targets and local policies), ``"targets"`` (targets only) or
     ``"none"`` (value tables only). ``engine``: where the blocks run (default: in-process on
-    every core); every engine gives the same numbers."""
+    every core); every engine gives the same numbers. A finite horizon is a backward
+    induction (``J_t = r_t + gamma max-min J_{t+1}``); the infinite horizon a fixed-point
+    iteration with a certified stop at ``tolerance`` (default 1e-9) within ``max_iterations``
+    (:func:`mftg_cli.coordinator.stationary.solve_stationary`)."""
+    if game.kind.infinite:
+        from ..game.kind import DEFAULT_TOLERANCE
+        from .stationary import solve_stationary
+
+        return solve_stationary(
+            game, resolution_blue, resolution_red, progress, block, engine, policies,
+            DEFAULT_TOLERANCE if tolerance is None else tolerance, max_iterations,
+        )  # fmt: skip
     if policies not in POLICY_MODES:
         raise ValueError(f"policies must be one of {POLICY_MODES}, not {policies!r}")
     t0 = time.perf_counter()
@@ -415,7 +680,7 @@ def solve(
     Rb, Rr = resolution_blue, resolution_red
     grid_b, grid_r = _grids(game, Rb, Rr)
     Gm, Gn = grid_b.shape[0], grid_r.shape[0]
-    T = game.horizon
+    T = game.finite_horizon("solve")
     npts = Gm * Gn
     lower = np.empty((T + 1, Gm, Gn))
     upper = np.empty((T + 1, Gm, Gn))
@@ -463,6 +728,7 @@ def solve(
         policies=pol,
         solve_seconds=seconds,
         meta={"mftg_version": __version__, "engine": engine.describe(), "policies": policies},
+        discount=game.discount,
     )
 
 
@@ -513,10 +779,10 @@ def _tables(sol: Solution, t: int, kind: str) -> tuple[FloatArray, Tables]:
     """``J_{t+1}`` as the kernel wants it, and its lookup tables, cached on the solution."""
     cache: dict[tuple[int, str], tuple[FloatArray, Tables]]
     cache = sol.cache.setdefault("tables", {})  # type: ignore[assignment]
-    key = (t, kind)
+    key = (0 if sol.stationary else t, kind)
     if key not in cache:
-        J = sol.lower[t + 1] if kind == "lower" else -sol.upper[t + 1].T
-        J = np.ascontiguousarray(J)
+        J = sol.next_table(kind, t)
+        J = np.ascontiguousarray(J if kind == "lower" else -J.T)
         cache[key] = (J, prepare(J))
     return cache[key]
 
@@ -562,13 +828,18 @@ def one_step_batch(
 ) -> StepBatch:
     """The one-step max-min (``kind="lower"``) or min-max (``"upper"``) at exact pairs.
 
-    ``mu: (B, X)``, ``nu: (B, Y)``, ``t in 0..T-1``; uses the stored ``J_{t+1}``. Lower: Blue's
-    max-min target and Red's reply; upper: Red's min-max target and Blue's reply.
+    ``mu: (B, X)``, ``nu: (B, Y)``, ``t in 0..T-1``; uses the stored ``J_{t+1}`` (the stationary
+    table, whatever ``t >= 0``, for a stationary solution) and the value is
+    ``r_t + gamma * max-min``. Lower: Blue's max-min target and Red's reply; upper: Red's
+    min-max target and Blue's reply.
     """
     if kind not in ("lower", "upper"):
         raise ValueError(f"kind must be 'lower' or 'upper', not {kind!r}")
-    if not 0 <= t < game.horizon:
-        raise ValueError(f"t must be in 0..{game.horizon - 1}, not {t}")
+    if sol.stationary != game.kind.stationary:
+        raise ValueError("the solution and the game are not of the same kind")
+    T = game.horizon
+    if t < 0 or (T is not None and t >= T):
+        raise ValueError(f"t must be in 0..{'' if T is None else T - 1}, not {t}")
     mu = np.atleast_2d(np.asarray(mu, dtype=np.float64))
     nu = np.atleast_2d(np.asarray(nu, dtype=np.float64))
     B = mu.shape[0]
@@ -579,15 +850,17 @@ def one_step_batch(
     r = game.reward(t, mu, nu)
     outer, inner = (sb, sr) if kind == "lower" else (sr, sb)
     if B <= SMALL_BATCH:
-        J = sol.lower[t + 1] if kind == "lower" else sol.upper[t + 1].T
+        J = sol.next_table(kind, t)
+        J = J if kind == "lower" else J.T
         v, c_out, c_in = _maxmin_rows(J, kind == "upper", ids, outer.packed(), inner.packed())
     else:
         J, tab = _tables(sol, t, kind)
         v, c_out, c_in = maxmin(J, ids, ids, outer.packed(), inner.packed(), tab)
+    g = game.discount
     if kind == "lower":
-        ca, cb, value = c_out, c_in, r + v
+        ca, cb, value = c_out, c_in, discounted(r, g, v)
     else:
-        cb, ca, value = c_out, c_in, r - v
+        cb, ca, value = c_out, c_in, discounted(r, g, v, -1.0)
     bt, bl = _policy(sb, ids, ca, sol.grid_blue, game.blue.pure_policies, game.blue.n_actions)
     rt, rl = _policy(sr, ids, cb, sol.grid_red, game.red.pure_policies, game.red.n_actions)
     return StepBatch(value, bt, rt, bl, rl)
@@ -603,23 +876,36 @@ def one_step(
     )
 
 
+#: steps of a stationary solution's trajectories unless asked (``--steps``)
+DEFAULT_STEPS = 10
+
+
 def trajectory(
-    game: CompiledGame, sol: Solution, mu0: FloatArray, nu0: FloatArray, kind: str
-) -> list[dict[str, object]]:
+    game: CompiledGame, sol: Solution, mu0: FloatArray, nu0: FloatArray, kind: str,
+    steps: int | None = None,
+) -> list[dict[str, object]]:  # fmt: skip
     """The max-min (``"lower"``) or min-max (``"upper"``) trajectory from ``(mu0, nu0)``: each
     step's mean fields and the local policies played there (paper: "Max-min and min-max
-    trajectory" figure)."""
+    trajectory" figure). A finite horizon gives ``t = 0..T`` (the last step, the terminal
+    reward, has no policies); a stationary solution the first ``steps`` decisions
+    (default :data:`DEFAULT_STEPS`) and the mean fields they lead to, each step valued by the
+    one-step operator on the stationary table."""
     mu, nu = np.asarray(mu0, dtype=np.float64), np.asarray(nu0, dtype=np.float64)
+    T = game.horizon
+    n = (DEFAULT_STEPS if steps is None else steps) if T is None else T
     out: list[dict[str, object]] = []
-    for t in range(game.horizon):
+    for t in range(n):
         s = one_step(game, sol, t, mu, nu, kind)
         out.append(
             {"t": t, "mu": mu.tolist(), "nu": nu.tolist(), "value": s.value,
              "blue_local": s.blue_local.tolist(), "red_local": s.red_local.tolist()}
         )  # fmt: skip
         mu, nu = s.blue_target, s.red_target
-    out.append({"t": game.horizon, "mu": mu.tolist(), "nu": nu.tolist(),
-                "value": float(game.reward(game.horizon, mu[None], nu[None])[0])})  # fmt: skip
+    if T is None:
+        last = one_step(game, sol, n, mu, nu, kind).value
+    else:
+        last = float(game.reward(T, mu[None], nu[None])[0])
+    out.append({"t": n, "mu": mu.tolist(), "nu": nu.tolist(), "value": last})
     return out
 
 

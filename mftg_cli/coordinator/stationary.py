@@ -1,0 +1,343 @@
+"""The stationary solve of a discounted infinite-horizon game: a fixed-point iteration of the
+coordinator's one-step operator with a certified stop (paper, Conclusion: future work).
+
+On the finite-horizon solver's grids, candidate sets, interpolation and tie rule
+(:mod:`mftg_cli.coordinator.solver`):
+
+    lower = r + gamma max_{mu' in C_mu} min_{nu' in C_nu} lower(mu', nu')
+    upper = r + gamma min_{nu' in C_nu} max_{mu' in C_mu} upper(mu', nu')
+
+Tables ``lower, upper: (G_mu, G_nu)``, no ``t`` axis. Kernels and reward are stationary, so the
+reachable sets do not change between iterations: the engine computes them on the first sweep
+and keeps them.
+
+**The certified stop.** The operator ``T`` is a ``gamma``-contraction in the sup norm
+(interpolation weights are convex, max and min are non-expansive), so for any table ``J`` the
+sweep ``J' = T(J)`` with change ``delta = |J' - J|`` satisfies
+``|J' - J*| <= gamma |J - J*| <= gamma (delta + |J' - J*|)``, i.e.
+``|J' - J*| <= (gamma delta + eps) / (1 - gamma)``, where ``eps`` bounds the floating-point
+rounding of one sweep (:func:`rounding`) and ``J*`` is the exact fixed point of the grid operator.
+The iteration stops after the first full sweep whose bound is at most the tolerance; the tables
+stored are that sweep's output. From ``J_0 = r`` the ``k``-th plain sweep is exactly the value
+``J_0`` of the finite game with horizon ``k`` and ``discount: gamma`` (the same operator applied
+``k`` times to ``J_T = r``), which is how the two kinds are tested against each other.
+
+**Acceleration** (only the work depends on it; the bound is always that of a full sweep):
+
+- every full sweep starts each point's max-min from the previous sweep's winner there (the
+  kernel's warm start: the same choices, fewer candidates looked at);
+- when two consecutive full sweeps make the same choices at all but :data:`SETTLED` of the
+  points, *evaluation sweeps* follow: the choices held fixed, ``J <- r + gamma Jhat(choice)`` at the cost of an
+  interpolation per point, until they change the table by at most a tenth of what the
+  tolerance needs; then a full sweep again (it certifies the result, or brings new choices).
+  An evaluation round that leaves the next full sweep's change larger than the previous one
+  turns them off for the rest of the solve (plain value iteration always converges).
+
+Policies: after the stop, one more max-min pass on the stored tables gives the four coordination
+policies, so they are those :func:`~mftg_cli.coordinator.solver.one_step` gives at grid points.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numba import njit, prange
+from numpy.typing import NDArray
+
+from .._version import __version__
+from ..errors import UserError
+from ..game.compiled import CompiledGame
+from ..game.kind import DEFAULT_TOLERANCE
+from ..memory import release_freed_memory
+from .solution import POLICY_NAMES, Convergence, PolicyTable, Solution
+from .solver import (
+    BLOCK,
+    POLICY_MODES,
+    Engine,
+    LocalEngine,
+    ProgressFn,
+    _grids,
+    block_bounds,
+    discounted,
+)
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: evaluation rounds start once at most this share of the choices changed in the last full sweep
+#: (near-ties flip at a few points for many sweeps; the next full sweep corrects what they cost)
+SETTLED = 0.01
+#: evaluation sweeps stop once their change is at most this share of the change a full sweep
+#: may have for the bound to meet the tolerance
+EVAL_SHARE = 0.1
+
+
+def rounding(game: CompiledGame, scale: float) -> float:
+    """A bound on the floating-point error of one sweep at values of magnitude ``scale``:
+    an interpolated value sums ``S_A S_B`` products (``S`` the states of each side), weights
+    that sum to 1 within ``S`` roundings, then ``r + gamma v``; each step errs by at most
+    ``2**-52`` relative. Twice that count, for margin."""
+    X, Y = game.blue.n_states, game.red.n_states
+    ops = X * Y + X + Y + 4
+    return float(2 * ops * 2.0**-52 * max(1.0, scale))
+
+
+def check_tolerance(game: CompiledGame, tolerance: float, reward_scale: float) -> None:
+    """Refuse a tolerance the rounding of float64 cannot reach (or that is not a number > 0)."""
+    if not (isinstance(tolerance, float | int) and math.isfinite(tolerance) and tolerance > 0):
+        raise UserError(f"--tolerance: must be a number > 0, not {tolerance!r}")
+    g = game.discount
+    floor = rounding(game, reward_scale / (1.0 - g)) / (1.0 - g)
+    if tolerance < 10 * floor:
+        raise UserError(
+            f"--tolerance: {tolerance:g} is below what float64 rounding certifies for this game "
+            f"(about {floor:.1g} at gamma = {g:g}); use at least {10 * floor:.1g}"
+        )
+
+
+@njit(cache=True, parallel=True, nogil=True)
+def _evaluate(J, r, gamma, ia, wa, ib, wb, out):  # type: ignore[no-untyped-def]
+    """``out[k] = r[k] + gamma sum_i wa[k, i] sum_j wb[k, j] J[ia[k, i], ib[k, j]]``."""
+    n = r.shape[0]
+    SA = ia.shape[1]
+    SB = ib.shape[1]
+    Gn = J.shape[1]
+    for k in prange(n):
+        acc = 0.0
+        for i in range(SA):
+            w = wa[k, i]
+            if w == 0.0:
+                continue
+            row = ia[k, i] * Gn
+            part = 0.0
+            for j in range(SB):
+                part += wb[k, j] * J.flat[row + ib[k, j]]
+            acc += w * part
+        out[k] = r[k] + gamma * acc
+
+
+def evaluate_sweep(
+    J: FloatArray, r: FloatArray, gamma: float,
+    stencil: tuple[IntArray, FloatArray, IntArray, FloatArray],
+) -> FloatArray:  # fmt: skip
+    """One evaluation sweep with fixed choices: ``J: (G_mu, G_nu)`` -> the same shape;
+    ``stencil = (ia, wa, ib, wb)`` with ``(P, S_A)`` and ``(P, S_B)`` arrays over the ``P``
+    joint points (see :class:`~mftg_cli.coordinator.solver.SweepBlock`)."""
+    out = np.empty(J.size)
+    ia, wa, ib, wb = stencil
+    _evaluate(np.ascontiguousarray(J), r.ravel(), float(gamma), ia, wa, ib, wb, out)
+    return out.reshape(J.shape)
+
+
+def solve_stationary(
+    game: CompiledGame,
+    resolution_blue: int,
+    resolution_red: int,
+    progress: ProgressFn | None = None,
+    block: int = BLOCK,
+    engine: Engine | None = None,
+    policies: str = "full",
+    tolerance: float = DEFAULT_TOLERANCE,
+    max_iterations: int | None = None,
+    evaluations: bool = True,
+) -> Solution:
+    """The stationary lower and upper tables and policies of a discounted infinite-horizon
+    game (module docstring). ``max_iterations``: full sweeps allowed (default
+    ``game.kind.default_max_iterations(tolerance)``); not converged within them raises
+    UserError (exit 2) with the bound reached. ``evaluations=False``: plain value iteration."""
+    kind = game.kind
+    if kind.horizon is not None:
+        raise ValueError("solve_stationary: the game has a finite horizon")
+    if policies not in POLICY_MODES:
+        raise ValueError(f"policies must be one of {POLICY_MODES}, not {policies!r}")
+    start = time.perf_counter()
+    engine = engine if engine is not None else LocalEngine()
+    gamma = kind.discount
+    Rb, Rr = resolution_blue, resolution_red
+    grid_b, grid_r = _grids(game, Rb, Rr)
+    Gm, Gn = grid_b.shape[0], grid_r.shape[0]
+    npts = Gm * Gn
+    blocks = block_bounds(npts, block)
+    r = np.empty((Gm, Gn))
+    for k0, k1 in blocks:
+        ii, jj = np.divmod(np.arange(k0, k1), Gn)
+        r.flat[k0:k1] = game.reward(0, grid_b[ii], grid_r[jj])
+    r_scale = float(np.abs(r).max())
+    check_tolerance(game, tolerance, r_scale)
+    limit = kind.default_max_iterations(tolerance) if max_iterations is None else max_iterations
+    if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+        raise UserError(f"--max-iterations: must be a positive integer, not {limit!r}")
+    L, U = r.copy(), r.copy()
+    sel: dict[int, IntArray] | None = None
+    history: list[tuple[float, float, float, float]] = []
+    full = evals = 0
+    use_eval = evaluations
+    prev_delta = math.inf
+    seconds_first = 0.0
+    later: list[float] = []
+    bound = math.inf
+    delta = math.inf
+    eps_eval = EVAL_SHARE * tolerance * (1.0 - gamma) / gamma
+    while True:
+        t_sweep = time.perf_counter()
+        Ln, Un = np.empty_like(L), np.empty_like(U)
+        new_sel: dict[int, IntArray] = {}
+        stencils = _Stencils(npts)
+        done = 0
+        for sb in engine.run_sweep(game, Rb, Rr, L, np.ascontiguousarray(-U.T), blocks, sel,
+                                   None):  # fmt: skip
+            k0, k1, ch = sb.k0, sb.k1, sb.choices
+            Ln.flat[k0:k1] = discounted(r.flat[k0:k1], gamma, ch.v)
+            Un.flat[k0:k1] = discounted(r.flat[k0:k1], gamma, ch.w, -1.0)
+            new_sel[k0] = ch.codes()
+            stencils.put(k0, k1, sb.lower, sb.upper)
+            done += k1 - k0
+            if full == 0:
+                release_freed_memory()
+                if progress is not None:
+                    progress("iteration 1 (reachable sets)", done, npts)
+        full += 1
+        delta = max(float(np.abs(Ln - L).max()), float(np.abs(Un - U).max()))
+        scale = max(float(np.abs(Ln).max()), float(np.abs(Un).max()))
+        bound = (gamma * delta + rounding(game, scale)) / (1.0 - gamma)
+        changed = (
+            1.0 if sel is None
+            else sum(int(np.count_nonzero(new_sel[k] != sel[k])) for k in new_sel) / (4 * npts)
+        )  # fmt: skip
+        L, U, sel = Ln, Un, new_sel
+        seconds = time.perf_counter() - t_sweep
+        if full == 1:
+            seconds_first = seconds
+        else:
+            later.append(seconds)
+        history.append((float(full + evals), delta, bound, seconds))
+        if progress is not None:
+            need = full + _more(bound, tolerance, gamma)
+            progress(f"iteration {full}: error bound {bound:.1e}", full, max(need, full))
+        if bound <= tolerance:
+            break
+        if full >= limit:
+            more = _more(bound, tolerance, gamma)
+            raise UserError(
+                f"solve: not converged after {full} iterations ({evals} evaluation sweeps): "
+                f"error bound {bound:.3g} > --tolerance {tolerance:g}; raise --max-iterations "
+                f"(about {full + more} would do) or --tolerance"
+            )
+        if use_eval and delta > prev_delta:
+            use_eval = False  # the last evaluation round did not help: plain value iteration
+        prev_delta = delta
+        if use_eval and changed <= SETTLED:
+            L, U, m = _evaluation_round(L, U, r, gamma, stencils, eps_eval, delta, limit)
+            evals += m
+        release_freed_memory()
+    pol: dict[str, PolicyTable] = {}
+    if policies != "none":
+        pol = _final_policies(game, engine, Rb, Rr, L, U, blocks, sel, policies)
+    release = getattr(engine, "release", None)
+    if release is not None:
+        release()
+    conv = Convergence(
+        iterations=full,
+        evaluations=evals,
+        residual=delta,
+        error_bound=bound,
+        tolerance=float(tolerance),
+        max_iterations=int(limit),
+        history=np.array(history, dtype=np.float64).reshape(-1, 4),
+        seconds_first=seconds_first,
+        seconds_later=max(later) if later else 0.0,
+    )
+    return Solution(
+        game_yaml=game.source_text,
+        resolution_blue=Rb,
+        resolution_red=Rr,
+        grid_blue=grid_b,
+        grid_red=grid_r,
+        lower=L,
+        upper=U,
+        policies=pol,
+        solve_seconds=time.perf_counter() - start,
+        meta={"mftg_version": __version__, "engine": engine.describe(), "policies": policies},
+        stationary=True,
+        discount=gamma,
+        convergence=conv,
+    )
+
+
+def _more(bound: float, tolerance: float, gamma: float) -> int:
+    """Plain sweeps that take ``bound`` to ``tolerance`` at the contraction rate ``gamma``."""
+    if bound <= tolerance:
+        return 0
+    return int(math.ceil(math.log(tolerance / bound) / math.log(gamma)))
+
+
+class _Stencils:
+    """The stencils of one full sweep's choices over all joint points (both passes)."""
+
+    def __init__(self, npts: int) -> None:
+        self.npts = npts
+        self.lower: list[np.ndarray] | None = None
+        self.upper: list[np.ndarray] | None = None
+
+    def put(self, k0: int, k1: int, lower: tuple[np.ndarray, ...],
+            upper: tuple[np.ndarray, ...]) -> None:  # fmt: skip
+        if self.lower is None or self.upper is None:
+            self.lower = [np.empty((self.npts, *a.shape[1:]), a.dtype) for a in lower]
+            self.upper = [np.empty((self.npts, *a.shape[1:]), a.dtype) for a in upper]
+        for dst, src in zip(self.lower, lower, strict=True):
+            dst[k0:k1] = src
+        for dst, src in zip(self.upper, upper, strict=True):
+            dst[k0:k1] = src
+
+    def of(self, which: str) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
+        arrs = self.lower if which == "lower" else self.upper
+        assert arrs is not None
+        return arrs[0], arrs[1], arrs[2], arrs[3]
+
+
+def _evaluation_round(
+    L: FloatArray, U: FloatArray, r: FloatArray, gamma: float, st: _Stencils, eps: float,
+    delta: float, limit: int,
+) -> tuple[FloatArray, FloatArray, int]:  # fmt: skip
+    """Evaluation sweeps with the choices held fixed until they change the tables by at most
+    ``eps`` (at most as many as plain sweeps would need from ``delta``, and ``limit``)."""
+    most = min(limit, _more(delta, eps, gamma) + 1)
+    low, up = st.of("lower"), st.of("upper")
+    m = 0
+    for m in range(1, most + 1):
+        Ln = evaluate_sweep(L, r, gamma, low)
+        Un = evaluate_sweep(U, r, gamma, up)
+        change = max(float(np.abs(Ln - L).max()), float(np.abs(Un - U).max()))
+        L, U = Ln, Un
+        if change <= eps:
+            break
+    return L, U, m
+
+
+def _final_policies(
+    game: CompiledGame, engine: Engine, Rb: int, Rr: int, L: FloatArray, U: FloatArray,
+    blocks: list[tuple[int, int]], sel: dict[int, IntArray] | None, policies: str,
+) -> dict[str, PolicyTable]:  # fmt: skip
+    """The four coordination policies of the max-min on the stored tables (one more pass)."""
+    grid_b, grid_r = _grids(game, Rb, Rr)
+    Gm, Gn = grid_b.shape[0], grid_r.shape[0]
+    npts = Gm * Gn
+    pol: dict[str, PolicyTable] = {}
+    for name, team in zip(POLICY_NAMES, (game.blue, game.red, game.red, game.blue), strict=True):
+        local = None
+        if policies == "full":
+            local = np.empty((Gm, Gn, team.n_states, team.n_actions))
+        pol[name] = PolicyTable(target=np.empty((Gm, Gn, team.n_states)), local=local)
+    for sb in engine.run_sweep(game, Rb, Rr, L, np.ascontiguousarray(-U.T), blocks, sel,
+                               policies):  # fmt: skip
+        k0, k1 = sb.k0, sb.k1
+        for name, tg in sb.targets.items():
+            pol[name].target.reshape(npts, -1)[k0:k1] = tg
+        for name, loc in sb.locals.items():
+            table = pol[name].local
+            assert table is not None
+            table.reshape(npts, *loc.shape[1:])[k0:k1] = loc
+        release_freed_memory()
+    return pol
