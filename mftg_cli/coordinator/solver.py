@@ -332,7 +332,7 @@ class BlockSets:
             int(a.nbytes)
             for side in (self.sb, self.sr)
             for a in (side.sets.runs, side.sets.n_vertices, side.sets.vertices, side.vidx,
-                      side.vw, side.P, side.m)  # fmt: skip
+                      side.vw, side.P, side.m)
         ) + int(self.bid.nbytes + self.rid.nbytes + self.r.nbytes)
 
 

@@ -27,11 +27,11 @@ stored are that sweep's output. From ``J_0 = r`` the ``k``-th plain sweep is exa
 - every full sweep starts each point's max-min from the previous sweep's winner there (the
   kernel's warm start: the same choices, fewer candidates looked at);
 - when two consecutive full sweeps make the same choices at all but :data:`SETTLED` of the
-  points, *evaluation sweeps* follow: the choices held fixed, ``J <- r + gamma Jhat(choice)`` at the cost of an
-  interpolation per point, until they change the table by at most a tenth of what the
-  tolerance needs; then a full sweep again (it certifies the result, or brings new choices).
-  An evaluation round that leaves the next full sweep's change larger than the previous one
-  turns them off for the rest of the solve (plain value iteration always converges).
+  points, *evaluation sweeps* follow: the choices held fixed, ``J <- r + gamma Jhat(choice)``
+  at the cost of an interpolation per point, until they change the table by at most a tenth of
+  what the tolerance needs; then a full sweep again (it certifies the result, or brings new
+  choices). An evaluation round that leaves the next full sweep's change larger than the
+  previous one turns them off for the rest of the solve (plain value iteration converges).
 
 Policies: after the stop, one more max-min pass on the stored tables gives the four coordination
 policies, so they are those :func:`~mftg_cli.coordinator.solver.one_step` gives at grid points.
@@ -270,7 +270,7 @@ def _more(bound: float, tolerance: float, gamma: float) -> int:
     """Plain sweeps that take ``bound`` to ``tolerance`` at the contraction rate ``gamma``."""
     if bound <= tolerance:
         return 0
-    return int(math.ceil(math.log(tolerance / bound) / math.log(gamma)))
+    return math.ceil(math.log(tolerance / bound) / math.log(gamma))
 
 
 class _Stencils:
@@ -306,11 +306,12 @@ def _evaluation_round(
     most = min(limit, _more(delta, eps, gamma) + 1)
     low, up = st.of("lower"), st.of("upper")
     m = 0
-    for m in range(1, most + 1):
+    while m < most:
         Ln = evaluate_sweep(L, r, gamma, low)
         Un = evaluate_sweep(U, r, gamma, up)
         change = max(float(np.abs(Ln - L).max()), float(np.abs(Un - U).max()))
         L, U = Ln, Un
+        m += 1
         if change <= eps:
             break
     return L, U, m
