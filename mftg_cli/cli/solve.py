@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from ..game.compiled import Team
 from ..runtime import interrupts
 from .app import app, err, out, parse_bytes
+
+if TYPE_CHECKING:
+    from ..runtime.jobs import SolvePlan
 
 
 def _fmt_vec(v: object) -> str:
@@ -59,6 +62,33 @@ def solve(
             metavar="ADDRESS",
         ),
     ] = None,
+    tolerance: Annotated[
+        float | None,
+        typer.Option(
+            "--tolerance",
+            help="Infinite horizon: stop when the certified bound on |J - J*| is at most EPS "
+            "(default: 1e-9).",
+            metavar="EPS",
+        ),
+    ] = None,
+    max_iterations: Annotated[
+        int | None,
+        typer.Option(
+            "--max-iterations",
+            help="Infinite horizon: most full sweeps (default: what plain value iteration needs "
+            "from the tolerance and gamma, twice over).",
+            metavar="N",
+        ),
+    ] = None,
+    steps: Annotated[
+        int | None,
+        typer.Option(
+            "--steps",
+            help="Infinite horizon: steps of the max-min and min-max trajectories printed "
+            "(default: 10).",
+            metavar="K",
+        ),
+    ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print one JSON object, no progress.")
     ] = False,
@@ -74,8 +104,9 @@ def solve(
 
     limit = parse_bytes(max_memory, "--max-memory")
     plan = plan_solve(
-        game, resolution, blue_resolution, red_resolution, output, limit, policies, scheduler
-    )
+        game, resolution, blue_resolution, red_resolution, output, limit, policies, scheduler,
+        tolerance, max_iterations, steps,
+    )  # fmt: skip
     show = not (as_json or quiet)
     if show:
         from ..memory import format_bytes
@@ -84,7 +115,7 @@ def solve(
             f"grid: blue {plan.grid_points_blue} x red {plan.grid_points_red} = "
             f"{plan.grid_points_blue * plan.grid_points_red} mean-field pairs "
             f"(resolution {plan.resolution_blue}/{plan.resolution_red}), "
-            f"T = {plan.game.horizon}, memory ~{format_bytes(plan.memory_bytes)} "
+            f"{_kind_text(plan)}, memory ~{format_bytes(plan.memory_bytes)} "
             f"(policies: {plan.policies})",
             highlight=False,
         )
@@ -95,16 +126,18 @@ def solve(
         with Progress(
             TextColumn("solving {task.description}"),
             BarColumn(),
-            TextColumn("{task.completed}/{task.total} points"),
+            TextColumn("{task.completed}/{task.total} {task.fields[unit]}"),
             TimeElapsedColumn(),
             console=err,
             transient=True,
         ) as bar:
-            task = bar.add_task("", total=None)
+            task = bar.add_task("", total=None, unit="points")
 
             def progress(stage: str, done: int, total: int) -> None:
                 interrupts.check()
-                bar.update(task, description=stage, completed=done, total=total)
+                # a stationary solve reports its sweeps (and an estimate of how many it needs)
+                unit = "iterations" if ": error bound" in stage else "points"
+                bar.update(task, description=stage, completed=done, total=total, unit=unit)
 
             report = run_solve(plan, progress)
     else:
@@ -117,6 +150,15 @@ def solve(
         return
     g = plan.game
     out.print(f"wrote {plan.output}  ({report.seconds:.2f} s)", highlight=False)
+    conv = report.solution.convergence
+    if conv is not None:
+        out.print(
+            f"converged: {conv.iterations} iterations ({conv.evaluations} evaluation sweeps), "
+            f"residual {conv.residual:.2e}, error bound |J - J*| <= {conv.error_bound:.2e} "
+            f"(tolerance {conv.tolerance:g}; first iteration {conv.seconds_first:.2f} s, "
+            f"later ones at most {conv.seconds_later:.2f} s)",
+            highlight=False,
+        )
     if report.lower_value is None:
         out.print("(no initial mean fields in the game file: no values at a start point)")
         return
@@ -127,8 +169,9 @@ def solve(
         f"{report.upper_value:.6f}",
         highlight=False,
     )
+    first = "" if g.horizon is not None else f" (the first {plan.steps} steps)"
     for kind, label in (("maxmin", "max-min"), ("minmax", "min-max")):
-        out.print(f"{label} trajectory:", highlight=False)
+        out.print(f"{label} trajectory{first}:", highlight=False)
         for step in report.trajectories[kind]:
             out.print(
                 f"  t={step['t']}: mu = {_fmt_vec(step['mu'])}  nu = {_fmt_vec(step['nu'])}",
@@ -139,6 +182,13 @@ def solve(
                           highlight=False, markup=False)  # fmt: skip
                 out.print(f"       red plays  {_fmt_local(step['red_local'], g.red)}",
                           highlight=False, markup=False)  # fmt: skip
+
+
+def _kind_text(plan: SolvePlan) -> str:
+    kind = plan.game.kind
+    if kind.horizon is None:
+        return f"infinite horizon, gamma = {kind.discount:g}, tolerance {plan.tolerance:g}"
+    return kind.describe()
 
 
 def _fmt_local(local: object, team: Team) -> str:

@@ -5,6 +5,7 @@ No printing here: the CLI renders what these return; long work reports through `
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,6 +15,7 @@ import numpy as np
 from ..coordinator.simplex import default_resolution, grid_size
 from ..coordinator.solution import Solution
 from ..coordinator.solver import (
+    DEFAULT_STEPS,
     POLICY_MODES,
     Engine,
     LocalEngine,
@@ -26,6 +28,7 @@ from ..coordinator.solver import (
 from ..errors import ResourceError, UserError
 from ..game.compile import load_game
 from ..game.compiled import CompiledGame
+from ..game.kind import DEFAULT_TOLERANCE
 from ..game.schema import MAX_RESOLUTION
 from .outputs import check_writable
 from .results_file import write_solution
@@ -85,6 +88,11 @@ class SolvePlan:
     output: Path
     policies: str = "full"
     engine: Engine | None = None
+    #: the stationary solve's certified stop (infinite horizons): ``--tolerance``,
+    #: ``--max-iterations`` (None: from the tolerance and gamma), ``--steps`` of the summary
+    tolerance: float = DEFAULT_TOLERANCE
+    max_iterations: int | None = None
+    steps: int = DEFAULT_STEPS
 
 
 def plan_solve(
@@ -96,13 +104,19 @@ def plan_solve(
     max_memory: int | None = None,
     policies: str = "full",
     scheduler: str | None = None,
+    tolerance: float | None = None,
+    max_iterations: int | None = None,
+    steps: int | None = None,
 ) -> SolvePlan:
     """Everything checked before the solve: the game, resolutions, output, memory (for the
     policy tables ``policies`` keeps) and, with ``scheduler`` (``--scheduler``, else
-    ``$MFTG_SCHEDULER``), a connection to the cluster (UserError naming the address)."""
+    ``$MFTG_SCHEDULER``), a connection to the cluster (UserError naming the address).
+    ``tolerance``, ``max_iterations`` and ``steps`` are for infinite horizons (refused for a
+    finite one, which has neither iterations nor a choice of steps)."""
     if policies not in POLICY_MODES:
         raise UserError(f"--policies: must be one of {', '.join(POLICY_MODES)}, not {policies!r}")
     game = load_game(game_path)
+    tol, limit, n_steps = stationary_options(game, tolerance, max_iterations, steps)
     rb, rr = resolve_resolution(game, resolution, blue_resolution, red_resolution)
     out = Path(output) if output is not None else default_output(game, rb, rr)
     if output is None:
@@ -123,8 +137,37 @@ def plan_solve(
     engine = make_engine(scheduler_address(scheduler))
     return SolvePlan(
         game, rb, rr, grid_size(game.blue.n_states, rb), grid_size(game.red.n_states, rr), need,
-        out, policies, engine,
+        out, policies, engine, tol, limit, n_steps,
     )  # fmt: skip
+
+
+def stationary_options(
+    game: CompiledGame, tolerance: float | None, max_iterations: int | None, steps: int | None
+) -> tuple[float, int | None, int]:
+    """``(tolerance, max_iterations, steps)`` checked: numbers in range, and only for a game
+    with an infinite horizon (a finite one is a backward induction of ``T`` steps)."""
+    if game.kind.horizon is not None:
+        for opt, v in (("--tolerance", tolerance), ("--max-iterations", max_iterations),
+                       ("--steps", steps)):  # fmt: skip
+            if v is not None:
+                raise UserError(
+                    f"{opt}: only for an infinite horizon ({game.name} has T = "
+                    f"{game.kind.horizon}: a backward induction, no iterations)"
+                )
+        return DEFAULT_TOLERANCE, None, DEFAULT_STEPS
+    tol = DEFAULT_TOLERANCE if tolerance is None else tolerance
+    if isinstance(tol, bool) or not isinstance(tol, int | float) or not (0 < tol < math.inf):
+        raise UserError(f"--tolerance: must be a number > 0, not {tolerance!r}")
+    for opt, v in (("--max-iterations", max_iterations), ("--steps", steps)):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
+            raise UserError(f"{opt}: must be a positive integer, not {v!r}")
+    if steps is not None and steps > MAX_STEPS:
+        raise UserError(f"--steps: at most {MAX_STEPS:,} (got {steps:,})")
+    return float(tol), max_iterations, DEFAULT_STEPS if steps is None else steps
+
+
+#: Most trajectory steps a stationary summary computes (each is a one-step max-min)
+MAX_STEPS = 10_000
 
 
 @dataclass
@@ -139,7 +182,7 @@ class SolveReport:
     engine: dict[str, object] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, object]:
-        return {
+        out: dict[str, object] = {
             "lower_value": self.lower_value,
             "upper_value": self.upper_value,
             "output": str(self.plan.output),
@@ -149,7 +192,21 @@ class SolveReport:
             "policies": self.plan.policies,
             "engine": self.engine,
             "trajectories": self.trajectories,
+            **self.plan.game.kind.to_json(),
         }
+        conv = self.solution.convergence
+        if conv is not None:
+            out.update(
+                iterations=conv.iterations,
+                evaluations=conv.evaluations,
+                residual=conv.residual,
+                error_bound=conv.error_bound,
+                tolerance=conv.tolerance,
+                max_iterations=conv.max_iterations,
+                seconds_first_iteration=round(conv.seconds_first, 4),
+                seconds_later_iteration=round(conv.seconds_later, 4),
+            )
+        return out
 
 
 def initial_values(
@@ -170,7 +227,8 @@ def run_solve(plan: SolvePlan, progress: ProgressFn | None = None) -> SolveRepor
     close = getattr(engine, "close", None)
     try:
         sol = solve(game, plan.resolution_blue, plan.resolution_red, progress=progress,
-                    engine=engine, policies=plan.policies)  # fmt: skip
+                    engine=engine, policies=plan.policies, tolerance=plan.tolerance,
+                    max_iterations=plan.max_iterations)  # fmt: skip
         described = engine.describe()
     finally:
         if close is not None:
@@ -182,8 +240,8 @@ def run_solve(plan: SolvePlan, progress: ProgressFn | None = None) -> SolveRepor
         mu0, nu0 = game.blue.initial, game.red.initial
         lower, upper = initial_values(game, sol, mu0, nu0)
         trajs = {
-            "maxmin": trajectory(game, sol, mu0, nu0, "lower"),
-            "minmax": trajectory(game, sol, mu0, nu0, "upper"),
+            "maxmin": trajectory(game, sol, mu0, nu0, "lower", plan.steps),
+            "minmax": trajectory(game, sol, mu0, nu0, "upper", plan.steps),
         }
     t2 = time.perf_counter()
     options = {

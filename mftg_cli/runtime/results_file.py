@@ -14,7 +14,15 @@ Schema (format ``mftg-solution``, version 1; readable with h5py alone):
   then says ``"policies": "targets"`` or ``"none"`` (``"full"`` otherwise)
 
 An optional root attribute (or ``options`` key) ``policies`` in ``full``/``targets``/``none``
-says which policy tables are absent by design (issue 13). Reading checks everything as
+says which policy tables are absent by design (issue 13).
+
+Discounted games (issue 17): root attributes ``horizon`` (``T``, or ``"infinite"``) and
+``discount`` (``gamma``; absent in older files: a finite horizon, undiscounted). A stationary
+solution (``horizon = "infinite"``) has no ``t`` axis: ``/values/lower, upper: (G_mu, G_nu)``,
+``/policies/*/target: (G_mu, G_nu, S)``, ``local: (G_mu, G_nu, S, A)``; and the certified stop:
+attributes ``iterations``, ``evaluations``, ``residual``, ``error_bound``, ``tolerance``,
+``max_iterations`` and ``/convergence/history: (n, 4)`` (per full sweep: the sweep count,
+residual, bound and seconds). Reading checks everything as
 untrusted input (see "reading, checked" below; a missing ``game_sha256`` is an error).
 
 Datasets are gzip-compressed (with the shuffle filter). Files are written to a temporary file in
@@ -35,7 +43,7 @@ import numpy as np
 
 from .._version import __version__
 from ..coordinator.simplex import grid_size, simplex_grid
-from ..coordinator.solution import POLICY_NAMES, PolicyTable, Solution
+from ..coordinator.solution import POLICY_NAMES, Convergence, PolicyTable, Solution
 from ..errors import ResourceError, UserError
 from ..game.compiled import REWARD_BOUND, CompiledGame
 from ..game.schema import MAX_RESOLUTION
@@ -79,6 +87,19 @@ def write_solution(
         a["solve_seconds"] = float(sol.solve_seconds)
         a["options"] = json.dumps(options or {}, sort_keys=True)
         a["timings"] = json.dumps(timings or {}, sort_keys=True)
+        a["horizon"] = "infinite" if sol.stationary else int(sol.lower.shape[0]) - 1
+        a["discount"] = float(sol.discount)
+        conv = sol.convergence
+        if sol.stationary:
+            if conv is None:
+                raise ValueError("a stationary solution needs its convergence record")
+            a["iterations"] = int(conv.iterations)
+            a["evaluations"] = int(conv.evaluations)
+            a["residual"] = float(conv.residual)
+            a["error_bound"] = float(conv.error_bound)
+            a["tolerance"] = float(conv.tolerance)
+            a["max_iterations"] = int(conv.max_iterations)
+            f.create_dataset("convergence/history", data=conv.history)
         for side, grid in (("blue", sol.grid_blue), ("red", sol.grid_red)):
             d = f.create_dataset(f"grid/{side}", data=grid)
             d.attrs["states"] = list(getattr(game, side).states)
@@ -165,6 +186,16 @@ OPTIONAL_ATTRS: dict[str, type] = {
     "options": str,
     "timings": str,
     "policies": str,
+    "discount": float,
+}
+#: Root attributes of a stationary solution (``horizon = "infinite"``), required there.
+STATIONARY_ATTRS: dict[str, type] = {
+    "iterations": int,
+    "evaluations": int,
+    "residual": float,
+    "error_bound": float,
+    "tolerance": float,
+    "max_iterations": int,
 }
 #: Largest root attribute read (bytes stored); the game text is the only large one.
 MAX_ATTR_BYTES = MAX_FILE_BYTES
@@ -194,24 +225,38 @@ class TableSpec:
 
 
 def table_specs(
-    X: int, U: int, Y: int, V: int, T: int, Gm: int, Gn: int, policies: str = "full",
+    X: int, U: int, Y: int, V: int, T: int | None, Gm: int, Gn: int, policies: str = "full",
+    history: int = 0,
 ) -> list[TableSpec]:  # fmt: skip
     """The tables of a results file (schema in the module docstring): grids, values and the
-    policy tables the ``policies`` mode keeps."""
+    policy tables the ``policies`` mode keeps; ``T = None``: a stationary solution (no ``t``
+    axis, and ``history`` rows of its convergence record)."""
+    tv: tuple[int, ...] = () if T is None else (T + 1,)
+    tp: tuple[int, ...] = () if T is None else (T,)
     out = [
         TableSpec("grid/blue", (Gm, X), "grid:blue"),
         TableSpec("grid/red", (Gn, Y), "grid:red"),
-        TableSpec("values/lower", (T + 1, Gm, Gn), "values"),
-        TableSpec("values/upper", (T + 1, Gm, Gn), "values"),
+        TableSpec("values/lower", (*tv, Gm, Gn), "values"),
+        TableSpec("values/upper", (*tv, Gm, Gn), "values"),
     ]
+    if T is None:
+        out.append(TableSpec("convergence/history", (history, 4), "history"))
     if policies == "none":
         return out
     for name in POLICY_NAMES:
         S, A = (X, U) if name.startswith("blue") else (Y, V)
-        out.append(TableSpec(f"policies/{name}/target", (T, Gm, Gn, S), "probability"))
+        out.append(TableSpec(f"policies/{name}/target", (*tp, Gm, Gn, S), "probability"))
         if policies == "full":
-            out.append(TableSpec(f"policies/{name}/local", (T, Gm, Gn, S, A), "probability"))
+            out.append(TableSpec(f"policies/{name}/local", (*tp, Gm, Gn, S, A), "probability"))
     return out
+
+
+def value_bound(T: int | None, discount: float) -> float:
+    """The largest magnitude a value table may hold: ``(T + 1) |r|`` at most, or
+    ``|r| / (1 - gamma)`` for the infinite horizon, with ``|r| <= REWARD_BOUND``."""
+    if T is None:
+        return REWARD_BOUND / (1.0 - discount)
+    return (T + 1) * REWARD_BOUND
 
 
 @dataclass
@@ -297,6 +342,22 @@ def _header(f: h5py.File, path: Path, more: list[str] | None = None) -> _Header:
     digest = attrs.get("game_sha256")
     if isinstance(text, str) and isinstance(digest, str) and digest != sha256(text):
         problems.append(f"{path}: the embedded game text does not match its game_sha256")
+    hz = attrs.get("horizon")
+    stationary = hz == "infinite"
+    if hz is not None and not stationary and (isinstance(hz, bool) or not isinstance(hz, int)):
+        problems.append(f"{path}: attribute 'horizon' is {_show(hz)}, not T or 'infinite'")
+    g = attrs.get("discount")
+    if isinstance(g, int | float) and not isinstance(g, bool) and not 0 < g <= 1:
+        problems.append(f"{path}: attribute 'discount' is {g!r}, not in (0, 1]")
+    if stationary:
+        for key, typ in STATIONARY_ATTRS.items():
+            v = attrs.get(key)
+            if v is None:
+                problems.append(f"{path}: attribute {key!r} is missing (a stationary solution)")
+            elif isinstance(v, bool) or not isinstance(v, int | float if typ is float else typ):
+                problems.append(f"{path}: attribute {key!r} is {_show(v)}, not {_TYPE_NAMES[typ]}")
+            elif not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                problems.append(f"{path}: attribute {key!r} is {v!r}, not a number >= 0")
     options = _json_attr(attrs, "options", path, problems)
     timings = _json_attr(attrs, "timings", path, problems)
     mode = attrs.get("policies")
@@ -391,7 +452,7 @@ def _read(d: h5py.Dataset, name: str, path: Path) -> np.ndarray:
 
 
 def _check_contents(
-    spec: TableSpec, data: np.ndarray, resolutions: dict[str, int], T: int, path: Path
+    spec: TableSpec, data: np.ndarray, resolutions: dict[str, int], bound: float, path: Path
 ) -> str | None:
     """Step 4 for one table; None when it is fine. Two passes (min, max) over the data: NaN
     propagates through both, so one comparison each catches nan, inf and values out of range."""
@@ -410,8 +471,12 @@ def _check_contents(
     if data.size == 0:
         return None
     lo, hi = float(data.min()), float(data.max())
-    if spec.kind == "values":
-        bound = (T + 1) * REWARD_BOUND
+    if spec.kind == "history":
+        if math.isfinite(lo) and math.isfinite(hi) and lo >= 0:
+            return None
+        bad = np.argwhere(~(np.isfinite(data) & (data >= 0)))[0]
+        what = "not a count, residual, bound or duration"
+    elif spec.kind == "values":
         if lo >= -bound and hi <= bound:
             return None
         bad = np.argwhere(~(np.abs(data) <= bound))[0]
@@ -441,9 +506,11 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
         Rb, Rr = head.resolution_blue, head.resolution_red
         X, Y = game.blue.n_states, game.red.n_states
         T = game.horizon
+        _check_kind(head, game, path)
+        n_hist = int(head.attrs["iterations"]) if T is None else 0  # type: ignore[call-overload]
         specs = table_specs(
             X, game.blue.n_actions, Y, game.red.n_actions, T, grid_size(X, Rb), grid_size(Y, Rr),
-            head.policies,
+            head.policies, n_hist,
         )  # fmt: skip
         # Every table the mode declares must be there with its dtype and shape (metadata only);
         # without load_policies the policy tables are not read (nor their contents checked).
@@ -460,7 +527,7 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
             if not read:
                 continue
             data[spec.name] = _read(d, spec.name, path)
-            bad = _check_contents(spec, data[spec.name], res, T, path)
+            bad = _check_contents(spec, data[spec.name], res, value_bound(T, game.discount), path)
             if bad is not None:
                 problems.append(bad)
         if problems:
@@ -482,8 +549,47 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
         policies=policies,
         solve_seconds=float(head.attrs.get("solve_seconds", 0.0)),  # type: ignore[arg-type]
         meta=meta,
+        stationary=T is None,
+        discount=game.discount,
+        convergence=None if T is None else _convergence(head.attrs, data["convergence/history"]),
     )
     return sol, game
+
+
+def _check_kind(head: _Header, game: CompiledGame, path: Path) -> None:
+    """The file's ``horizon``/``discount`` attributes (when present) are its game's."""
+    hz = head.attrs.get("horizon")
+    kind = game.kind
+    want: object = "infinite" if kind.horizon is None else kind.horizon
+    problems = []
+    if hz is None and kind.horizon is None:
+        problems.append(f"{path}: attribute 'horizon' is missing (the game's is infinite)")
+    elif hz is not None and hz != want:
+        problems.append(f"{path}: attribute 'horizon' is {_show(hz)}, but its game's is {want!r}")
+    g = head.attrs.get("discount")
+    if g is not None and g != kind.discount:
+        problems.append(
+            f"{path}: attribute 'discount' is {g!r}, but its game's is {kind.discount!r}"
+        )
+    if problems:
+        raise UserError(problems)
+
+
+def _convergence(attrs: dict[str, object], history: np.ndarray) -> Convergence:
+    def num(key: str) -> float:
+        v = attrs[key]
+        assert isinstance(v, int | float)
+        return float(v)
+
+    return Convergence(
+        iterations=int(num("iterations")),
+        evaluations=int(num("evaluations")),
+        residual=num("residual"),
+        error_bound=num("error_bound"),
+        tolerance=num("tolerance"),
+        max_iterations=int(num("max_iterations")),
+        history=history,
+    )
 
 
 def check_same_game(sol: Solution | str, game_text: str, game_path: str, result_path: Path) -> None:
@@ -509,12 +615,13 @@ DATASETS = (
 )
 
 
-def _expected_datasets(mode: str) -> tuple[str, ...]:
+def _expected_datasets(mode: str, stationary: bool = False) -> tuple[str, ...]:
+    extra = ("convergence/history",) if stationary else ()
     if mode == "none":
-        return DATASETS[:4]
+        return (*DATASETS[:4], *extra)
     if mode == "targets":
-        return tuple(n for n in DATASETS if not n.endswith("/local"))
-    return DATASETS
+        return (*(n for n in DATASETS if not n.endswith("/local")), *extra)
+    return (*DATASETS, *extra)
 
 
 def _dataset_info(name: str, d: h5py.Dataset) -> dict[str, object]:
@@ -537,8 +644,9 @@ def _dataset_info(name: str, d: h5py.Dataset) -> dict[str, object]:
 
 
 def _check_shapes(
-    shapes: dict[str, tuple[int, ...]], rb: int, rr: int, path: Path, mode: str = "full"
-) -> list[str]:
+    shapes: dict[str, tuple[int, ...]], rb: int, rr: int, path: Path, mode: str = "full",
+    stationary: bool = False, iterations: int = 0,
+) -> list[str]:  # fmt: skip
     """Consistency of the tables with each other and with the resolutions (no game needed)."""
     out: list[str] = []
     gb, gr = shapes["grid/blue"], shapes["grid/red"]
@@ -552,25 +660,39 @@ def _check_shapes(
                 f"gives {math.comb(r + s - 1, s - 1)}"
             )
     lower = shapes["values/lower"]
-    for name in ("values/lower", "values/upper"):
-        if len(shapes[name]) != 3 or shapes[name][1:] != (gm, gn) or shapes[name] != lower:
-            out.append(
-                f"{path}: /{name} has shape {shapes[name]}, expected (T+1, {gm}, {gn}) "
-                "like /values/lower"
-            )
-    T = lower[0] - 1 if lower else 0
+    if stationary:
+        for name in ("values/lower", "values/upper"):
+            if shapes[name] != (gm, gn):
+                out.append(f"{path}: /{name} has shape {shapes[name]}, expected ({gm}, {gn}) "
+                           "(a stationary solution)")  # fmt: skip
+        hist = shapes.get("convergence/history")
+        if hist is not None and hist != (iterations, 4):
+            out.append(f"{path}: /convergence/history has shape {hist}, expected "
+                       f"({iterations}, 4) (one row per iteration)")  # fmt: skip
+        head: tuple[int, ...] = (gm, gn)
+    else:
+        for name in ("values/lower", "values/upper"):
+            if len(shapes[name]) != 3 or shapes[name][1:] != (gm, gn) or shapes[name] != lower:
+                out.append(
+                    f"{path}: /{name} has shape {shapes[name]}, expected (T+1, {gm}, {gn}) "
+                    "like /values/lower"
+                )
+        T = lower[0] - 1 if lower else 0
+        head = (T, gm, gn)
     if mode == "none":
         return out
     for name in POLICY_NAMES:
         s = x if name.startswith("blue") else y
         tgt = shapes[f"policies/{name}/target"]
-        if tgt != (T, gm, gn, s):
+        if tgt != (*head, s):
             out.append(f"{path}: /policies/{name}/target has shape {tgt}, expected "
-                       f"{(T, gm, gn, s)}")  # fmt: skip
+                       f"{(*head, s)}")  # fmt: skip
         loc = shapes.get(f"policies/{name}/local")
-        if mode == "full" and loc is not None and (len(loc) != 5 or loc[:4] != (T, gm, gn, s)):
+        if mode == "full" and loc is not None and (
+            len(loc) != len(head) + 2 or loc[: len(head) + 1] != (*head, s)
+        ):
             out.append(f"{path}: /policies/{name}/local has shape {loc}, expected "
-                       f"{(T, gm, gn, s)} + (actions,)")  # fmt: skip
+                       f"{(*head, s)} + (actions,)")  # fmt: skip
     return out
 
 
@@ -607,7 +729,10 @@ def describe(path: Path) -> dict[str, object]:
                 f"{path}: the tables cannot be listed (damaged?): {_one_line(e)}"
             ) from None
         n_header = len(problems)
-        expected = _expected_datasets(head.policies)
+        stationary = head.attrs.get("horizon") == "infinite"
+        iterations = head.attrs.get("iterations", 0) if stationary else 0
+        iterations = iterations if isinstance(iterations, int) else 0
+        expected = _expected_datasets(head.policies, stationary)
         missing = [name for name in expected if name not in shapes]
         problems += [f"{path}: dataset /{name} is missing" for name in missing]
         for name in expected:
@@ -615,10 +740,16 @@ def describe(path: Path) -> dict[str, object]:
                 problems.append(f"{path}: dataset /{name} holds {dtypes[name]}, not float64")
         rb, rr = head.resolution_blue, head.resolution_red
         if not missing:
-            problems += _check_shapes(shapes, rb, rr, path, head.policies)
+            problems += _check_shapes(
+                shapes, rb, rr, path, head.policies, stationary, iterations
+            )
         if len(problems) == n_header:  # the layout is sound: check the contents
             lower = shapes["values/lower"]
-            kinds = {"grid/blue": "grid:blue", "grid/red": "grid:red"}
+            g = head.attrs.get("discount", 1.0)
+            gamma = float(g) if isinstance(g, int | float) and 0 < g < 1 else 1.0
+            vbound = value_bound(None if stationary else lower[0] - 1, gamma)
+            kinds = {"grid/blue": "grid:blue", "grid/red": "grid:red",
+                     "convergence/history": "history"}  # fmt: skip
             specs = [
                 TableSpec(
                     n,
@@ -630,7 +761,7 @@ def describe(path: Path) -> dict[str, object]:
             _check_memory(specs, path, largest_only=True)
             for spec in specs:
                 data = _read(f[spec.name], spec.name, path)
-                bad = _check_contents(spec, data, {"blue": rb, "red": rr}, lower[0] - 1, path)
+                bad = _check_contents(spec, data, {"blue": rb, "red": rr}, vbound, path)
                 del data
                 if bad is not None:
                     problems.append(bad)
@@ -649,12 +780,16 @@ def describe(path: Path) -> dict[str, object]:
         "created": attrs.get("created"),
         "resolution": {"blue": rb, "red": rr},
         "grid_points": {"blue": shapes["grid/blue"][0], "red": shapes["grid/red"][0]},
-        "horizon": lower[0] - 1,
+        "horizon": "infinite" if stationary else lower[0] - 1,
+        "discount": attrs.get("discount", 1.0),
+        "convergence": (
+            {k: attrs.get(k) for k in STATIONARY_ATTRS} if stationary else None
+        ),
         "solve_seconds": attrs.get("solve_seconds"),
         "options": head.options,
         "timings": head.timings,
         "policies": head.policies,
-        "absent": sorted(set(DATASETS) - set(_expected_datasets(head.policies))),
+        "absent": sorted(set(DATASETS) - set(_expected_datasets(head.policies, stationary))),
         "game_yaml": head.text,
         "datasets": datasets,
     }
