@@ -75,6 +75,8 @@ def solve(
     red_resolution: int | None = None,
     max_memory: int | None = None,
     progress: Callable[[str, int, int], None] | None = None,
+    tolerance: float | None = None,
+    max_iterations: int | None = None,
 ) -> Solution:
     """Lower (max-min) and upper (min-max) value tables and the coordination policies.
 
@@ -89,15 +91,25 @@ def solve(
     ``grid_red: (G_nu, Y)``, ``lower, upper: (T+1, G_mu, G_nu)`` and ``policies[name]`` with
     ``.target: (T, G_mu, G_nu, S)`` and ``.local: (T, G_mu, G_nu, S, A)`` for ``name`` in
     ``blue_maxmin, red_maxmin_reply, red_minmax, blue_minmax_reply``.
+
+    A game with ``horizon: infinite`` (discounted, stationary) gives the same fields without the
+    ``t`` axis: ``lower, upper: (G_mu, G_nu)``, ``.target: (G_mu, G_nu, S)``, ``.local:
+    (G_mu, G_nu, S, A)``, ``sol.stationary`` True, and ``sol.convergence`` (``iterations``,
+    ``residual``, ``error_bound``, ``history``): the fixed point is certified to within
+    ``error_bound <= tolerance`` (default 1e-9) in at most ``max_iterations`` full sweeps.
+    ``sol.value_table(kind, t)`` reads ``J_t`` of either kind.
     """
     from .coordinator.solver import check_memory
     from .coordinator.solver import solve as _solve
     from .runtime.jobs import resolve_resolution
 
+    from .runtime.jobs import stationary_options
+
     g = _game(game)
     rb, rr = resolve_resolution(g, resolution, blue_resolution, red_resolution)
+    tol, limit, _ = stationary_options(g, tolerance, max_iterations, None)
     check_memory(g, rb, rr, max_memory)
-    sol = _solve(g, rb, rr, progress=progress)
+    sol = _solve(g, rb, rr, progress=progress, tolerance=tol, max_iterations=limit)
     sol.cache["game"] = g
     return sol
 
@@ -139,7 +151,8 @@ def one_step(
     """The one-step max-min (``kind="lower"``) or min-max (``"upper"``) at an exact pair.
 
     ``mu: (X,)``, ``nu: (Y,)`` are any points of the simplices (not only grid points),
-    ``t in 0..T-1``; the stored ``J_{t+1}`` is interpolated at off-grid candidates. Returns a
+    ``t in 0..T-1`` (any ``t >= 0`` for a stationary solution: the same table every step);
+    the stored ``J_{t+1}`` is interpolated at off-grid candidates. Returns a
     :class:`~mftg_cli.coordinator.solver.Step`: ``value`` (``r_t(mu, nu)`` plus the max-min or
     min-max), ``blue_target: (X,)``, ``red_target: (Y,)``, ``blue_local: (X, U)``,
     ``red_local: (Y, V)``. Lower: Blue's max-min target and Red's reply; upper: Red's min-max
@@ -151,8 +164,9 @@ def one_step(
     n = _distribution(nu, game.red.n_states, "nu")
     if kind not in ("lower", "upper"):
         raise UserError(f"kind: must be 'lower' or 'upper', not {kind!r}")
-    if not 0 <= int(t) < game.horizon:
-        raise UserError(f"t: must be in 0..{game.horizon - 1}, not {t}")
+    T = game.horizon
+    if int(t) < 0 or (T is not None and int(t) >= T):
+        raise UserError(f"t: must be in 0..{'' if T is None else T - 1}, not {t}")
     return _one_step(game, sol, int(t), m, n, kind)
 
 
@@ -162,17 +176,21 @@ def trajectory(
     mu0: ArrayLike | None = None,
     nu0: ArrayLike | None = None,
     kind: str = "lower",
+    steps: int | None = None,
 ) -> list[dict[str, object]]:
     """The max-min (``kind="lower"``) or min-max (``"upper"``) trajectory from ``(mu0, nu0)``
     (default the game's initial mean fields): a list of ``{t, mu, nu, value, blue_local,
-    red_local}`` for ``t = 0..T`` (the last step has no local policies)."""
+    red_local}`` for ``t = 0..T`` (the last step has no local policies); for a stationary
+    solution the first ``steps`` decisions (default 10) and where they lead."""
     from .coordinator.solver import trajectory as _trajectory
 
     if kind not in ("lower", "upper"):
         raise UserError(f"kind: must be 'lower' or 'upper', not {kind!r}")
     m = _initial(mu0, game.blue.initial, game.blue.n_states, "mu0")
     n = _initial(nu0, game.red.initial, game.red.n_states, "nu0")
-    return _trajectory(game, sol, m, n, kind)
+    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps < 1):
+        raise UserError(f"steps: must be a positive integer, not {steps!r}")
+    return _trajectory(game, sol, m, n, kind, steps)
 
 
 def evaluate(

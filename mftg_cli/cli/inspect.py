@@ -23,6 +23,15 @@ def _read_text(path: Path, option: str) -> str:
     raise AssertionError("unreachable")
 
 
+def _kind(info: dict[str, object]) -> str:
+    """``T = 2``, ``T = 50, gamma = 0.9`` or ``infinite horizon, gamma = 0.9``."""
+    g = info.get("discount", 1.0)
+    gamma = f"gamma = {g:g}" if isinstance(g, int | float) else ""
+    if info["horizon"] == "infinite":
+        return f"infinite horizon, {gamma}"
+    return f"T = {info['horizon']}" + (f", {gamma}" if g != 1.0 else "")
+
+
 def _size(n: object) -> str:
     b = float(n)  # type: ignore[arg-type]
     for unit in ("bytes", "KiB", "MiB", "GiB"):
@@ -88,7 +97,7 @@ def inspect_result(
         ("results file", f"{info['path']} ({_size(info['file_bytes'])})"),
         ("format", f"{info['format']}, format_version {info['format_version']}"),
         ("mftg_version", str(info["mftg_version"])),
-        ("game", f"{info['game_name']} (T = {info['horizon']})"),
+        ("game", f"{info['game_name']} ({_kind(info)})"),
         ("game_sha256", str(info["game_sha256"])),
     ]
     if game is not None:
@@ -104,6 +113,14 @@ def inspect_result(
         ("timings", _mapping(info["timings"], " s")),
         ("policies", _policies_line(info)),
     ]
+    conv = info.get("convergence")
+    if isinstance(conv, dict):
+        rows.append((
+            "convergence",
+            f"{conv['iterations']} iterations ({conv['evaluations']} evaluation sweeps), residual "
+            f"{conv['residual']:.3g}, error bound {conv['error_bound']:.3g} (tolerance "
+            f"{conv['tolerance']:g}, at most {conv['max_iterations']} iterations)",
+        ))  # fmt: skip
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         out.print(f"{key:<{width}}  {value}", markup=False, highlight=False)

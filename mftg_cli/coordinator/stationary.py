@@ -90,10 +90,10 @@ def check_tolerance(game: CompiledGame, tolerance: float, reward_scale: float) -
         raise UserError(f"--tolerance: must be a number > 0, not {tolerance!r}")
     g = game.discount
     floor = rounding(game, reward_scale / (1.0 - g)) / (1.0 - g)
-    if tolerance < 10 * floor:
+    if tolerance < 2 * floor:
         raise UserError(
             f"--tolerance: {tolerance:g} is below what float64 rounding certifies for this game "
-            f"(about {floor:.1g} at gamma = {g:g}); use at least {10 * floor:.1g}"
+            f"(about {floor:.1g} at gamma = {g:g}); use at least {2 * floor:.1g}"
         )
 
 
