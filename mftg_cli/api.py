@@ -101,9 +101,7 @@ def solve(
     """
     from .coordinator.solver import check_memory
     from .coordinator.solver import solve as _solve
-    from .runtime.jobs import resolve_resolution
-
-    from .runtime.jobs import stationary_options
+    from .runtime.jobs import resolve_resolution, stationary_options
 
     g = _game(game)
     rb, rr = resolve_resolution(g, resolution, blue_resolution, red_resolution)

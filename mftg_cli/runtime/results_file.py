@@ -551,7 +551,9 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
         meta=meta,
         stationary=T is None,
         discount=game.discount,
-        convergence=None if T is not None else _convergence(head.attrs, data["convergence/history"]),
+        convergence=(
+            None if T is not None else _convergence(head.attrs, data["convergence/history"])
+        ),
     )
     return sol, game
 
