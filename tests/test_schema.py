@@ -90,8 +90,10 @@ def test_state_without_kernel_entry(base_game: str) -> None:
     [
         ("name: base", "name: 'two words'", "1: name: 'two words' is not a short name"),
         ("horizon: 2", "horizon: 0", "2: horizon: should be greater than or equal to 1 (got 0)"),
-        ("horizon: 2", "horizon: 2.5", "2: horizon: should be a valid integer (got 2.5)"),
-        ("horizon: 2", "horizon: true", "2: horizon: should be a valid integer (got True)"),
+        ("horizon: 2", "horizon: 2.5",
+         "2: horizon: should be a valid integer or 'infinite' (got 2.5)"),
+        ("horizon: 2", "horizon: true",
+         "2: horizon: should be a valid integer or 'infinite' (got True)"),
         ("rho: 0.5", "rho: 0", "3: rho: should be greater than 0 (got 0)"),
         ("rho: 0.5", "rho: 1", "3: rho: should be less than 1 (got 1)"),
         ("rho: 0.5", "rho: '0.5'", "3: rho: should be a valid number (got '0.5')"),

@@ -100,19 +100,27 @@ def _format(v: object) -> int:
 
 
 def _horizon(v: object) -> int | str:
-    if v == "infinite" and isinstance(v, str):
-        return "infinite"
+    """``T`` (an integer in ``1..MAX_HORIZON``) or ``"infinite"``; the messages for integers are
+    pydantic's own, as before the infinite horizon existed."""
+    if isinstance(v, str):
+        if v == "infinite":
+            return "infinite"
+        raise PydanticCustomError(
+            "horizon", "should be an integer T >= 1 or 'infinite' (got {got})", {"got": _show(v)}
+        )
     if isinstance(v, bool) or not isinstance(v, int):
         raise PydanticCustomError(
-            "horizon",
-            "should be an integer T >= 1 or 'infinite' (got {got})",
-            {"got": _show(v)},
+            "horizon", "should be a valid integer or 'infinite' (got {got})", {"got": _show(v)}
         )
-    if not 1 <= v <= MAX_HORIZON:
+    if v < 1:
+        raise PydanticCustomError(
+            "horizon", "should be greater than or equal to 1 (got {got})", {"got": _show(v)}
+        )
+    if v > MAX_HORIZON:
         raise PydanticCustomError(
             "horizon",
-            "should be an integer in 1..{hi} or 'infinite' (got {got})",
-            {"hi": f"{MAX_HORIZON:,}", "got": _show(v)},
+            "should be less than or equal to {hi} (got {got})",
+            {"hi": MAX_HORIZON, "got": _show(v)},
         )
     return v
 

@@ -37,10 +37,11 @@ def _team(prefix: str, action: str, n: int, coupled: str | None) -> str:
             f"  initial: {{{init}}}\n  kernel:\n" + "\n".join(rows))  # fmt: skip
 
 
-def _game(n: int, coupled: bool) -> str:
+def _game(n: int, coupled: bool, horizon: str = "1") -> str:
     blue = _team("x", "u", n, "nu[y1]" if coupled else None)
     red = _team("y", "v", n, "mu[x1]" if coupled else None)
-    head = "name: warmup\nhorizon: 1\nrho: 0.5\n"
+    disc = "discount: 0.5\n" if horizon == "infinite" else ""
+    head = f"name: warmup\nhorizon: {horizon}\n{disc}rho: 0.5\n"
     return f'{head}blue:\n{blue}\nred:\n{red}\nreward: "mu[x1] - nu[y1]"\n'
 
 
@@ -51,6 +52,8 @@ def compile_all() -> None:
         sol = solve(game, 2, 2)
         assert game.blue.initial is not None and game.red.initial is not None
         one_step(game, sol, 0, game.blue.initial, game.red.initial, "lower")
+    # the stationary solve's own kernel (evaluation sweeps)
+    solve(compile_game(_game(2, True, "infinite"), "<warmup>"), 2, 2, tolerance=1e-6)
 
 
 _WARM = {"done": False}
