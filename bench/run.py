@@ -152,6 +152,25 @@ def main() -> None:
     add("peak memory, 5 states x 2 actions, independent, R=12, --policies targets", 2,
         sc["five_state_independent_r12_targets_gb"], "GB")  # fmt: skip
 
+    # issue 17: discounted infinite-horizon games (stationary solves, certified to 1e-9)
+    import bench_stationary
+
+    st = bench_stationary.bench()
+    for key, label, target in (
+        ("example1_discounted_r200", "Example 1 dynamics discounted, gamma=0.9, R=200", 10),
+        ("example1_discounted_r500_g095", "Example 1 dynamics discounted, gamma=0.95, R=500", 60),
+        ("three_state_coupled_discounted_r20", "3 states x 3 actions coupled, gamma=0.9, R=20",
+         60),
+    ):  # fmt: skip
+        its, evs = st[key + "_iterations"], st[key + "_evaluations"]
+        add(f"stationary solve, {label}, bound 1e-9 ({its:.0f} iterations, {evs:.0f} "
+            "evaluation sweeps)", target, st[key + "_s"])  # fmt: skip
+        ratio = st[key + "_first_over_later"]
+        first, later = st[key + "_first_s"], st[key + "_later_s"]
+        rows.append((f"  first iteration / slowest later one ({first:.2f} s / {later:.2f} s)",
+                     ">= 5", f"{ratio:.1f}", ratio >= 5))  # fmt: skip
+        print(f"{key} first/later: {ratio:.2f}", file=sys.stderr)
+
     speed_after = _reference_loop_seconds()
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     lines = [
