@@ -11,15 +11,17 @@ every available row is a probability vector for ``t = 0..T-1``. The file is read
 
 from __future__ import annotations
 
+import itertools
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import GameError, KernelError
-from .compiled import CompiledGame, KernelFn, RewardFn, Team
+from .compiled import CompiledGame, KernelFn, Population, RewardFn, Team, TeamResolution
 from .expressions import Expression, ExpressionError, FloatArray, Scope, quote
-from .schema import GameSpec, TeamSpec, by_line, parse
+from .schema import GameSpec, PopulationSpec, TeamSpec, by_line, parse
 from .yamlload import KeyPath, Source, load_source, read_text
 
 #: Seed and count of the random mean-field pairs of the load-time check (fixed: loading is
@@ -88,7 +90,7 @@ def _stationary_problems(src: Source, spec: GameSpec, c: _Compiled) -> list[str]
 
 
 def _compile_expressions(src: Source, spec: GameSpec) -> _Compiled:
-    scope = Scope(spec.blue.states, spec.red.states)
+    scope = Scope(spec.team_states("blue"), spec.team_states("red"))
     defines = spec.define or {}
     scope.declare(defines)
     problems: list[str] = []
@@ -109,15 +111,18 @@ def _compile_expressions(src: Source, spec: GameSpec) -> _Compiled:
 
     kernels: dict[str, list[tuple[int, int, int, Entry]]] = {}
     for team in ("blue", "red"):
-        ts: TeamSpec = getattr(spec, team)
         kernels[team] = []
-        for s, row in ts.kernel.items():
-            for a, dist in row.items():
-                for nxt, text in dist.items():
-                    entry = compile_at((team, "kernel", s, a, nxt), text)
-                    if entry is not None:
-                        i, j, k = ts.states.index(s), ts.actions.index(a), ts.states.index(nxt)
-                        kernels[team].append((i, j, k, entry))
+        # a sub-population's states and action slots follow those of the ones written before
+        s0 = a0 = 0
+        for base, ts in _parts(spec, team):
+            for s, row in ts.kernel.items():
+                for a, dist in row.items():
+                    for nxt, text in dist.items():
+                        entry = compile_at((*base, "kernel", s, a, nxt), text)
+                        if entry is not None:
+                            i, k = s0 + ts.states.index(s), s0 + ts.states.index(nxt)
+                            kernels[team].append((i, a0 + ts.actions.index(a), k, entry))
+            s0, a0 = s0 + len(ts.states), a0 + len(ts.actions)
     reward: dict[int | str, Entry] = {}
     as_map = src.is_map(("reward",))
     for key, text in spec.reward_steps().items():
@@ -134,6 +139,14 @@ def _compile_expressions(src: Source, spec: GameSpec) -> _Compiled:
     return compiled
 
 
+def _parts(spec: GameSpec, team: str) -> list[tuple[KeyPath, TeamSpec]]:
+    """``[(key path, spec)]``: the team itself, or each of its sub-populations in order."""
+    pops = spec.populations(team)
+    if pops is None:
+        return [((team,), getattr(spec, team))]
+    return [((team, "populations", name), ps) for name, ps in pops]
+
+
 def _raw_key(spec: GameSpec, key: int | str) -> object:
     return next(k for k in spec.reward if str(k) == str(key))
 
@@ -141,45 +154,72 @@ def _raw_key(spec: GameSpec, key: int | str) -> object:
 def _build(src: Source, spec: GameSpec, c: _Compiled) -> CompiledGame:
     rho = spec.rho
     res = spec.solver.resolution if spec.solver and spec.solver.resolution else None
+
+    def team_res(team: str) -> TeamResolution:
+        r = getattr(res, team)
+        if isinstance(r, dict):  # in the order the sub-populations are written
+            return tuple(r[name] for name, _ in spec.populations(team) or [])
+        return int(r)
+
     return CompiledGame(
         name=spec.name,
         horizon=spec.T,
         discount=1.0 if spec.discount is None else spec.discount,
         rho=rho,
-        blue=_team("blue", spec.blue, c.kernels["blue"], c.scope, rho),
-        red=_team("red", spec.red, c.kernels["red"], c.scope, rho),
+        blue=_team("blue", spec, c.kernels["blue"], c.scope, rho),
+        red=_team("red", spec, c.kernels["red"], c.scope, rho),
         reward_fn=_reward_fn(c, spec.T, rho),
         description=(spec.description or "").strip(),
         source_text=src.text,
         source_path=src.path,
-        default_resolution=(res.blue, res.red) if res else None,
+        default_resolution=(team_res("blue"), team_res("red")) if res else None,
         extras={"spec": spec},
         line_of=lambda key_path: src.line(_int_keys(tuple(key_path.split(".")))),
     )
 
 
 def _team(
-    name: str, ts: TeamSpec, entries: list[tuple[int, int, int, Entry]], scope: Scope, rho: float
-) -> Team:
-    S, A = len(ts.states), len(ts.actions)
+    name: str, spec: GameSpec, entries: list[tuple[int, int, int, Entry]], scope: Scope,
+    rho: float,
+) -> Team:  # fmt: skip
+    """The compiled team: over the union of its sub-populations' states and action slots (one
+    population when written without ``populations:``), with a block-diagonal kernel."""
+    parts = _parts(spec, name)
+    states = [s for _, ts in parts for s in ts.states]
+    actions = [a for _, ts in parts for a in ts.actions]
+    S, A = len(states), len(actions)
     available = np.zeros((S, A), dtype=bool)
-    for s, row in ts.kernel.items():
-        for a in row:
-            available[ts.states.index(s), ts.actions.index(a)] = True
+    pops: list[Population] = []
+    s0 = a0 = 0
+    for base, ts in parts:
+        for s, row in ts.kernel.items():
+            for a in row:
+                available[s0 + ts.states.index(s), a0 + ts.actions.index(a)] = True
+        init = None
+        if ts.initial is not None:
+            init = np.array([ts.initial.get(s, 0.0) for s in ts.states], dtype=np.float64)
+        share = ts.share if isinstance(ts, PopulationSpec) else 1.0
+        sl, al = slice(s0, s0 + len(ts.states)), slice(a0, a0 + len(ts.actions))
+        pops.append(Population(str(base[-1]), share, sl, al, init))
+        s0, a0 = sl.stop, al.stop
+    # the team's mu_0: every block's initial distribution (None unless every block has one)
     initial = None
-    if ts.initial is not None:
-        initial = np.array([ts.initial.get(s, 0.0) for s in ts.states], dtype=np.float64)
+    if all(p.initial is not None for p in pops):
+        initial = np.concatenate([p.initial for p in pops if p.initial is not None])
     uses = frozenset().union(*(e.expr.uses for *_, e in entries))
+    written = spec.populations(name) is not None
     return Team(
         name=name,
-        states=tuple(ts.states),
-        actions=tuple(ts.actions),
+        states=tuple(states),
+        actions=tuple(actions),
         available=available,
         kernel=_kernel_fn(S, A, entries, scope, rho),
         initial=initial,
         uses_mu="mu" in uses,
         uses_nu="nu" in uses,
         uses_t="t" in uses,
+        populations=tuple(pops) if written else (),
+        written_populations=written,
     )
 
 
@@ -221,19 +261,48 @@ def _reward_fn(c: _Compiled, horizon: int | None, rho: float) -> RewardFn:
     return reward
 
 
+#: Most corner points (every sub-population at a vertex or its centre) of a team's product of
+#: simplices in the load-time sample; beyond it every sub-population takes its k-th corner
+#: together (each corner of each sub-population still appears)
+MAX_CORNERS = 64
+
+
+def _corners(blocks: tuple[int, ...]) -> FloatArray:
+    """``(C, X)``: block vectors whose every block is a vertex or the centre of its simplex."""
+    each = [np.vstack([np.eye(n), np.full((1, n), 1.0 / n)]) for n in blocks]
+    if len(each) == 1:
+        return each[0]
+    if math.prod(len(e) for e in each) <= MAX_CORNERS:
+        rows = [list(r) for r in itertools.product(*each)]
+    else:
+        rows = [[e[min(k, len(e) - 1)] for e in each] for k in range(max(map(len, each)))]
+    return np.array([np.concatenate(r) for r in rows])
+
+
+def _dirichlet(rng: np.random.Generator, blocks: tuple[int, ...], n: int) -> FloatArray:
+    """``(n, X)``: every block uniform (Dirichlet(1)) on its simplex."""
+    if len(blocks) == 1:
+        return rng.dirichlet(np.ones(blocks[0]), n)
+    return np.concatenate([rng.dirichlet(np.ones(b), n) for b in blocks], axis=1)
+
+
 def sample_mean_fields(
-    n_blue: int, n_red: int, extra: tuple[tuple[FloatArray, FloatArray], ...] = ()
-) -> tuple[FloatArray, FloatArray]:
+    n_blue: int | tuple[int, ...], n_red: int | tuple[int, ...],
+    extra: tuple[tuple[FloatArray, FloatArray], ...] = (),
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
     """The load-time check's pairs: ``mu: (B, X)``, ``nu: (B, Y)``.
 
-    Every pair of (vertex or centre) of one simplex with (vertex or centre) of the other, then
-    ``SAMPLE_RANDOM`` uniform (Dirichlet(1)) pairs from a fixed seed, then ``extra``.
+    ``n_blue``/``n_red``: a team's number of states, or its sub-populations' (block vectors).
+    Every pair of (vertex or centre) of one simplex with (vertex or centre) of the other (of a
+    product of simplices: see :data:`MAX_CORNERS`), then ``SAMPLE_RANDOM`` uniform
+    (Dirichlet(1)) pairs from a fixed seed, then ``extra``.
     """
-    px = np.vstack([np.eye(n_blue), np.full((1, n_blue), 1.0 / n_blue)])
-    py = np.vstack([np.eye(n_red), np.full((1, n_red), 1.0 / n_red)])
+    bb = (n_blue,) if isinstance(n_blue, int) else tuple(n_blue)
+    br = (n_red,) if isinstance(n_red, int) else tuple(n_red)
+    px, py = _corners(bb), _corners(br)
     rng = np.random.default_rng(SAMPLE_SEED)
-    mus = [np.repeat(px, len(py), axis=0), rng.dirichlet(np.ones(n_blue), SAMPLE_RANDOM)]
-    nus = [np.tile(py, (len(px), 1)), rng.dirichlet(np.ones(n_red), SAMPLE_RANDOM)]
+    mus = [np.repeat(px, len(py), axis=0), _dirichlet(rng, bb, SAMPLE_RANDOM)]
+    nus = [np.tile(py, (len(px), 1)), _dirichlet(rng, br, SAMPLE_RANDOM)]
     for m, n in extra:
         mus.append(np.asarray(m, dtype=np.float64)[None, :])
         nus.append(np.asarray(n, dtype=np.float64)[None, :])
@@ -245,7 +314,7 @@ def _check(src: Source, game: CompiledGame, c: _Compiled) -> None:
     if game.blue.initial is not None and game.red.initial is not None:
         extra = ((game.blue.initial, game.red.initial),)
     _check_cost(src, game, c)
-    mu, nu = sample_mean_fields(game.blue.n_states, game.red.n_states, extra)
+    mu, nu = sample_mean_fields(_blocks(game.blue), _blocks(game.red), extra)
     kernel_ts, reward_ts = _check_steps(game, c)
     kernel_entries = [e for team in c.kernels.values() for *_, e in team]
     steps: dict[int, list[Entry]] = {t: list(kernel_entries) for t in kernel_ts}
@@ -274,6 +343,10 @@ def _check(src: Source, game: CompiledGame, c: _Compiled) -> None:
             problems += [src.problem(loc, p.removeprefix(head)) for p in e.problems]
     if problems:
         raise GameError(by_line(src, problems))
+
+
+def _blocks(team: Team) -> tuple[int, ...]:
+    return tuple(p.n_states for p in team.populations)
 
 
 def _check_cost(src: Source, game: CompiledGame, c: _Compiled) -> None:

@@ -15,6 +15,23 @@ with stationary kernels and reward, where ``t`` is ignored) is ``game.kind``
 Rows of actions that are not available in a state are all zero; local policies put no mass there.
 A *pure local policy* picks one available action per state; ``Team.pure_policies()`` lists them.
 
+**Sub-populations** (issue 18; paper, Conclusion: heterogeneous sub-populations as future work).
+A team is one object over the union of its sub-populations' states, in the order written, and
+its action *slots* (each sub-population's actions, one after another: the same name may be a
+slot of several sub-populations). ``Team.populations`` describes them (:class:`Population`: name,
+share, its slice of the states and of the action slots, its initial distribution); every layer
+asks it. A team written without ``populations:`` has one population covering everything.
+
+- A mean field ``mu: (B, X)`` is a *block vector*: sub-population ``p``'s block
+  ``mu[:, p.states]`` is the distribution of that sub-population's agents (it sums to 1), so the
+  whole vector sums to the number of sub-populations.
+- The kernel is block-diagonal: an agent of ``p`` in state ``x`` (in ``p.states``) may use only
+  ``p``'s action slots and moves to states of ``p`` (``F[:, p.states, p.actions, p.states]`` is
+  ``p``'s own kernel; every other entry of its rows is 0). Kernels and rewards may depend on
+  every block of both teams.
+- A local policy ``(X, U)`` is the block local policy: row ``x`` of ``p`` has its mass on
+  ``p``'s slots only.
+
 A game is usually built from a game file (:func:`mftg_cli.game.compile.load_game`), but any Python
 callables with these shapes make a valid game (the tests build random games that way).
 """
@@ -41,6 +58,10 @@ KernelFn = Callable[[int, FloatArray, FloatArray], FloatArray]
 #: ``(t, mu: (B, X), nu: (B, Y)) -> (B,)``.
 RewardFn = Callable[[int, FloatArray, FloatArray], FloatArray]
 
+#: A team's grid resolution: one ``R`` for every sub-population, or one per sub-population in
+#: the order written (``solver.resolution: {blue: {A: R1, B: R2}}``)
+TeamResolution = int | tuple[int, ...]
+
 #: Tolerance of the stochasticity check (format page: entries >= 0, rows sum to 1, within 1e-9).
 ROW_TOL = 1e-9
 #: Largest reward magnitude: ``|r_t(mu, nu)| <= REWARD_BOUND`` wherever a reward is computed
@@ -50,6 +71,38 @@ ROW_TOL = 1e-9
 REWARD_BOUND = 1e300
 
 
+def pure_policies_of(available: BoolArray) -> IntArray:
+    """``(K, S)``: every choice of one available action per state of ``available: (S, A)``.
+
+    Order: lexicographic in the action indices, state 0 varying slowest."""
+    S = available.shape[0]
+    choices = [np.flatnonzero(available[s]) for s in range(S)]
+    return np.array(list(itertools.product(*choices)), dtype=np.int64).reshape(-1, S)
+
+
+@dataclass(frozen=True, eq=False)
+class Population:
+    """One sub-population of a team (see the module docstring).
+
+    ``states``/``actions``: its contiguous slices of ``Team.states`` and of the action slots
+    ``Team.actions``; ``share``: its fraction of the team's agents, in (0, 1] (the shares of a
+    team sum to 1); ``initial: (S_p,)``, its own initial distribution, or None."""
+
+    name: str
+    share: float
+    states: slice
+    actions: slice
+    initial: FloatArray | None = None
+
+    @property
+    def n_states(self) -> int:
+        return int(self.states.stop - self.states.start)
+
+    @property
+    def n_actions(self) -> int:
+        return int(self.actions.stop - self.actions.start)
+
+
 @dataclass(frozen=True, eq=False)
 class Team:
     """One team: its states, actions, available actions, initial mean field and kernel.
@@ -57,6 +110,8 @@ class Team:
     ``available: (S, A)`` bool; ``initial: (S,)`` or None; ``kernel`` as :data:`KernelFn`.
     ``uses_mu``/``uses_nu``/``uses_t`` say whether the kernel may depend on Blue's mean field, on
     Red's and on ``t`` (conservatively True when unknown); the solver exploits a False.
+    ``populations``: its sub-populations (default: one, named after the team, covering every
+    state and action); ``written_populations``: the game file gave them (``populations:``).
     """
 
     name: str
@@ -68,6 +123,77 @@ class Team:
     uses_mu: bool = True
     uses_nu: bool = True
     uses_t: bool = True
+    populations: tuple[Population, ...] = ()
+    written_populations: bool = False
+
+    def __post_init__(self) -> None:
+        S, A = len(self.states), len(self.actions)
+        if not self.populations:
+            one = Population(self.name, 1.0, slice(0, S), slice(0, A), self.initial)
+            object.__setattr__(self, "populations", (one,))
+            return
+        s0 = a0 = 0
+        for p in self.populations:
+            if p.states.start != s0 or p.actions.start != a0 or p.n_states < 1:
+                raise ValueError(f"{self.name}: sub-populations must tile the states in order")
+            outside = np.ones(A, dtype=bool)
+            outside[p.actions] = False
+            if self.available[p.states][:, outside].any():
+                raise ValueError(f"{self.name}.{p.name}: an action slot of another sub-population")
+            s0, a0 = p.states.stop, p.actions.stop
+        if (s0, a0) != (S, A):
+            raise ValueError(f"{self.name}: sub-populations must cover every state and action")
+
+    @property
+    def is_product(self) -> bool:
+        """Several sub-populations: the coordinator's grid is a product of simplex grids."""
+        return len(self.populations) > 1
+
+    def population_of(self, state: int) -> int:
+        """The index of the sub-population that state index ``state`` belongs to."""
+        for k, p in enumerate(self.populations):
+            if p.states.start <= state < p.states.stop:
+                return k
+        raise IndexError(state)
+
+    def population_available(self, k: int) -> BoolArray:
+        """``(S_p, A_p)``: sub-population ``k``'s available actions."""
+        p = self.populations[k]
+        return self.available[p.states, p.actions]
+
+    @cached_property
+    def population_pure_policies(self) -> tuple[IntArray, ...]:
+        """Per sub-population, ``(K_p, S_p)``: its pure local policies in its own indices (the
+        order of :func:`pure_policies_of`)."""
+        return tuple(pure_policies_of(self.population_available(k))
+                     for k in range(len(self.populations)))  # fmt: skip
+
+    def kernel_key(self, state: int, action: int) -> str:
+        """The key path of kernel row ``(state, action)``: ``blue.kernel.x1.u2``, or
+        ``blue.populations.A.kernel.a1.u2`` for a team written with sub-populations."""
+        if not self.written_populations:
+            return f"{self.name}.kernel.{self.states[state]}.{self.actions[action]}"
+        p = self.populations[self.population_of(state)]
+        row = f"{self.states[state]}.{self.actions[action]}"
+        return f"{self.name}.populations.{p.name}.kernel.{row}"
+
+    def block_sums(self, mu: FloatArray) -> FloatArray:
+        """``(..., P)``: the sum of each sub-population's block of ``mu: (..., X)``."""
+        m = np.asarray(mu, dtype=np.float64)
+        return np.stack([m[..., p.states].sum(axis=-1) for p in self.populations], axis=-1)
+
+    def split(self, n: int) -> tuple[int, ...]:
+        """Sizes of the sub-populations of ``n`` agents: the largest remainder of
+        ``share * n`` (each gets ``floor(share n)``, the rest go to the largest remainders,
+        ties to the sub-population written first)."""
+        shares = np.array([p.share for p in self.populations])
+        exact = shares * n
+        base = np.floor(exact + 1e-12).astype(np.int64)
+        left = int(n - base.sum())
+        order = sorted(range(len(shares)), key=lambda k: (-(exact[k] - base[k]), k))
+        for k in order[: max(0, left)]:
+            base[k] += 1
+        return tuple(int(b) for b in base)
 
     @property
     def n_states(self) -> int:
@@ -83,10 +209,7 @@ class Team:
 
         Order: lexicographic in the action indices, state 0 varying slowest.
         """
-        choices = [np.flatnonzero(self.available[s]) for s in range(self.n_states)]
-        return np.array(list(itertools.product(*choices)), dtype=np.int64).reshape(
-            -1, self.n_states
-        )
+        return pure_policies_of(self.available)
 
     def uniform_local(self) -> FloatArray:
         """``(S, A)``: uniform over the available actions of each state."""
@@ -114,8 +237,9 @@ class CompiledGame:
     description: str = ""
     source_text: str = ""
     source_path: str = "<memory>"
-    #: ``(R_blue, R_red)`` from the file's ``solver.resolution``, or None.
-    default_resolution: tuple[int, int] | None = None
+    #: ``(R_blue, R_red)`` from the file's ``solver.resolution``, or None (a team of several
+    #: sub-populations may have a tuple, one resolution per sub-population).
+    default_resolution: tuple[TeamResolution, TeamResolution] | None = None
     extras: dict[str, object] = field(default_factory=dict)
     #: ``line_of("blue.kernel.x1.u2")`` -> the line of that key in the source, when known
     line_of: Callable[[str], int | None] | None = None
@@ -211,7 +335,7 @@ def check_stochastic(
             why = f"has a negative entry {team.states[k]}={row[k]:.12g}"
         else:
             why = f"sums to {sums[b, s, a]:.12g}, not 1"
-        key = f"{team.name}.kernel.{team.states[s]}.{team.actions[a]}"
+        key = team.kernel_key(int(s), int(a))
         problems.append(
             f"{game.where(key)}: row {why} at t={t}, mu={_fmt(mu[b])}, nu={_fmt(nu[b])}"
         )

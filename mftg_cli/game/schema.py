@@ -22,10 +22,12 @@ from pydantic import (
     BaseModel,
     BeforeValidator,
     ConfigDict,
+    Discriminator,
     Field,
     PlainValidator,
     StrictInt,
     StrictStr,
+    Tag,
     ValidationError,
 )
 from pydantic_core import PydanticCustomError
@@ -150,6 +152,20 @@ def _resolution(v: object) -> object:
     )
 
 
+def _share(v: object) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise PydanticCustomError(
+            "share", "should be a number in (0, 1] (got {got})", {"got": _show(v)}
+        )
+    x = float(v)
+    if not (0.0 < x <= 1.0):  # nan fails too
+        why = " (a sub-population of no agents: leave it out)" if x == 0 else ""
+        raise PydanticCustomError(
+            "share", "should be a number in (0, 1] (got {got}){why}", {"got": _show(v), "why": why}
+        )
+    return x
+
+
 Identifier = Annotated[StrictStr, AfterValidator(_identifier)]
 #: A probability or reward: an expression string, or a YAML number (a constant).
 Expr = Annotated[str | float, PlainValidator(_expression)]
@@ -170,9 +186,50 @@ class TeamSpec(_Model):
     kernel: dict[StrictStr, dict[StrictStr, dict[StrictStr, Expr]]]
 
 
+class PopulationSpec(TeamSpec):
+    """One sub-population: a team's keys plus its ``share`` of the team's agents."""
+
+    share: Annotated[float, PlainValidator(_share)]
+
+
+class PopulationsTeamSpec(_Model):
+    """A team of several kinds of agents: ``populations``, an ordered map of sub-populations."""
+
+    populations: dict[Identifier, PopulationSpec]
+
+    def items(self) -> list[tuple[str, PopulationSpec]]:
+        return list(self.populations.items())
+
+
+def _team_kind(v: object) -> str:
+    """Which model a team is: written with ``populations:`` or with the plain keys."""
+    return "team:populations" if isinstance(v, Mapping) and "populations" in v else "team:plain"
+
+
+#: A team: the plain keys (one population), or ``populations:`` (docs/game-format.md)
+AnyTeamSpec = Annotated[
+    Annotated[TeamSpec, Tag("team:plain")]
+    | Annotated[PopulationsTeamSpec, Tag("team:populations")],
+    Discriminator(_team_kind),
+]
+#: The tags pydantic puts in error locations of the tagged unions (removed from messages)
+_TAGS = ("team:plain", "team:populations", "tag:one", "tag:per-population")
+
+def _resolution_kind(v: object) -> str:
+    return "tag:per-population" if isinstance(v, Mapping) else "tag:one"
+
+
+#: A team's resolution in ``solver.resolution``: one ``R``, or ``{sub-population: R}``
+TeamResolutionSpec = Annotated[
+    Annotated[Resolution, Tag("tag:one")]
+    | Annotated[dict[Identifier, Resolution], Tag("tag:per-population")],
+    Discriminator(_resolution_kind),
+]
+
+
 class ResolutionSpec(_Model):
-    blue: Resolution
-    red: Resolution
+    blue: TeamResolutionSpec
+    red: TeamResolutionSpec
 
 
 class SolverSpec(_Model):
@@ -191,8 +248,8 @@ class GameSpec(_Model):
     discount: Annotated[float, PlainValidator(_discount)] | None = None
     rho: Annotated[float, Field(gt=0.0, lt=1.0)]
     define: dict[Identifier, Expr] | None = None
-    blue: TeamSpec
-    red: TeamSpec
+    blue: AnyTeamSpec
+    red: AnyTeamSpec
     reward: Annotated[dict[Any, Expr], BeforeValidator(_reward)]
     solver: SolverSpec | None = None
 
@@ -204,6 +261,19 @@ class GameSpec(_Model):
     def T(self) -> int | None:
         """The finite horizon, or None for ``horizon: infinite``."""
         return None if isinstance(self.horizon, str) else self.horizon
+
+    def populations(self, team: str) -> list[tuple[str, PopulationSpec]] | None:
+        """``[(name, spec)]`` of a team written with ``populations:``, else None."""
+        ts = getattr(self, team)
+        return ts.items() if isinstance(ts, PopulationsTeamSpec) else None
+
+    def team_states(self, team: str) -> list[str]:
+        """The team's states: its own, or its sub-populations' one after another."""
+        pops = self.populations(team)
+        if pops is None:
+            states: list[str] = getattr(self, team).states
+            return states
+        return [s for _, ps in pops for s in ps.states]
 
     def reward_steps(self) -> dict[int | str, str | float]:
         """``{t: expr}`` for the named steps and ``"default"``; keys validated by cross_checks."""
@@ -217,6 +287,16 @@ _MODELS: dict[tuple[str, ...], type[BaseModel]] = {
     ("solver",): SolverSpec,
     ("solver", "resolution"): ResolutionSpec,
 }
+
+
+def _model_at(loc: tuple[str, ...], populations: bool) -> type[BaseModel] | None:
+    """The model whose keys are allowed at ``loc`` (``populations``: the team at ``loc[0]`` is
+    written with sub-populations)."""
+    if len(loc) == 1 and loc[0] in ("blue", "red") and populations:
+        return PopulationsTeamSpec
+    if len(loc) == 3 and loc[0] in ("blue", "red") and loc[1] == "populations":
+        return PopulationSpec
+    return _MODELS.get(loc)
 
 
 def parse(src: Source) -> GameSpec:
@@ -247,7 +327,12 @@ def cross_checks(spec: GameSpec) -> list[tuple[KeyPath, str]]:
     """Problems that involve several fields, as ``(key path, message)``."""
     out: list[tuple[KeyPath, str]] = []
     for team in ("blue", "red"):
-        out += _check_team(team, getattr(spec, team))
+        pops = spec.populations(team)
+        if pops is None:
+            out += _check_team(team, getattr(spec, team))
+        else:
+            out += _check_populations(team, pops)
+    out += _check_resolution(spec)
     for name in spec.define or {}:
         if name in RESERVED:
             out.append((("define", name), f"'{name}' is a built-in name of expressions"))
@@ -266,42 +351,113 @@ def _check_horizon(spec: GameSpec) -> list[tuple[KeyPath, str]]:
     return []
 
 
-def _check_team(team: str, spec: TeamSpec) -> list[tuple[KeyPath, str]]:
+def _check_populations(
+    team: str, pops: list[tuple[str, PopulationSpec]]
+) -> list[tuple[KeyPath, str]]:
+    """A team written with sub-populations: each checked as a team, state names unique across
+    the team, kernels that stay within their sub-population, shares summing to 1."""
     out: list[tuple[KeyPath, str]] = []
+    if not pops:
+        return [((team, "populations"), "needs at least one sub-population")]
+    owner: dict[str, str] = {}
+    for name, ps in pops:
+        for i, s in enumerate(ps.states):
+            if s in owner and owner[s] != name:
+                out.append(
+                    ((team, "populations", name, "states", i), f"'{s}' is also a state of "
+                     f"sub-population {owner[s]} (state names are unique within the team)")
+                )  # fmt: skip
+            owner.setdefault(s, name)
+    for name, ps in pops:
+        base: KeyPath = (team, "populations", name)
+        out += _check_team(team, ps, base, f"{team}.{name}", owner)
+    total = math.fsum(ps.share for _, ps in pops)
+    if abs(total - 1.0) > SUM_TOL:
+        shares = " + ".join(f"{ps.share:g}" for _, ps in pops)
+        out.append(
+            ((team, "populations"), f"the shares sum to {total:.12g} ({shares}), not 1 "
+             "(tolerance 1e-9)")
+        )  # fmt: skip
+    return out
+
+
+def _check_resolution(spec: GameSpec) -> list[tuple[KeyPath, str]]:
+    """``solver.resolution: {blue: {A: R1, B: R2}}`` names every sub-population of that team."""
+    res = spec.solver.resolution if spec.solver else None
+    if res is None:
+        return []
+    out: list[tuple[KeyPath, str]] = []
+    for team in ("blue", "red"):
+        r = getattr(res, team)
+        if not isinstance(r, dict):
+            continue
+        pops = spec.populations(team)
+        loc: KeyPath = ("solver", "resolution", team)
+        if pops is None:
+            out.append((loc, f"{team} has no sub-populations: give one resolution R"))
+            continue
+        names = [n for n, _ in pops]
+        for k in r:
+            if k not in names:
+                out.append(((*loc, k), f"'{k}' is not a sub-population of {team} "
+                            f"({', '.join(names)})"))  # fmt: skip
+        missing = [n for n in names if n not in r]
+        if missing:
+            out.append((loc, f"no resolution for {', '.join(missing)} (give every "
+                        "sub-population, or one R for the team)"))  # fmt: skip
+    return out
+
+
+def _check_team(
+    team: str, spec: TeamSpec, base: KeyPath | None = None, label: str | None = None,
+    owner: dict[str, str] | None = None,
+) -> list[tuple[KeyPath, str]]:  # fmt: skip
+    """One team's (or, with ``base``/``label``, one sub-population's) own checks; ``owner``:
+    which sub-population each state of the team belongs to."""
+    out: list[tuple[KeyPath, str]] = []
+    at: KeyPath = (team,) if base is None else base
+    label = team if label is None else label
     for field in ("states", "actions"):
         names: list[str] = getattr(spec, field)
         for i, n in enumerate(names):
             if n in names[:i]:
-                out.append(((team, field, i), f"'{n}' is listed twice"))
+                out.append(((*at, field, i), f"'{n}' is listed twice"))
     states, actions = set(spec.states), set(spec.actions)
     known_s, known_a = ", ".join(spec.states), ", ".join(spec.actions)
+
+    def not_ours(s: str, move: bool = False) -> str:
+        other = (owner or {}).get(s)
+        if other is None or other == label.split(".")[-1]:
+            return f"'{s}' is not a {label} state ({known_s})"
+        why = " (an agent cannot move to another sub-population)" if move else ""
+        return f"'{s}' is a state of sub-population {other}, not of {label}{why}"
+
     for s in spec.states:
         if s not in spec.kernel:
-            out.append(((team, "kernel", s), f"state '{s}' has no entry (list its actions)"))
+            out.append(((*at, "kernel", s), f"state '{s}' has no entry (list its actions)"))
     for s, row in spec.kernel.items():
         if s not in states:
-            out.append(((team, "kernel", s), f"'{s}' is not a {team} state ({known_s})"))
+            out.append(((*at, "kernel", s), not_ours(s)))
             continue
         if not row:
-            out.append(((team, "kernel", s), f"state '{s}' needs at least one available action"))
+            out.append(((*at, "kernel", s), f"state '{s}' needs at least one available action"))
         for a, dist in row.items():
             if a not in actions:
-                out.append(((team, "kernel", s, a), f"'{a}' is not a {team} action ({known_a})"))
+                out.append(((*at, "kernel", s, a), f"'{a}' is not a {label} action ({known_a})"))
             for nxt in dist:
                 if nxt not in states:
-                    loc = (team, "kernel", s, a, nxt)
-                    out.append((loc, f"'{nxt}' is not a {team} state ({known_s})"))
+                    out.append(((*at, "kernel", s, a, nxt), not_ours(nxt, move=True)))
     if spec.initial is not None:
         for s, p in spec.initial.items():
             if s not in states:
-                out.append(((team, "initial", s), f"'{s}' is not a {team} state ({known_s})"))
+                out.append(((*at, "initial", s), not_ours(s)))
             elif not math.isfinite(p):
-                out.append(((team, "initial", s), f"is not a finite number ({p})"))
+                out.append(((*at, "initial", s), f"is not a finite number ({p})"))
             elif p < 0:
-                out.append(((team, "initial", s), f"is negative ({p:.12g})"))
+                out.append(((*at, "initial", s), f"is negative ({p:.12g})"))
         total = sum(spec.initial.values())
         if math.isfinite(total) and abs(total - 1.0) > SUM_TOL:
-            out.append(((team, "initial"), f"sums to {total:.12g}, not 1 (tolerance 1e-9)"))
+            out.append(((*at, "initial"), f"sums to {total:.12g}, not 1 (tolerance 1e-9)"))
     return out
 
 
@@ -349,13 +505,20 @@ def _time_key(k: object) -> int | str:
 def _translate(src: Source, err: Any) -> str:
     loc = tuple(err["loc"])
     typ, msg = err["type"], err["msg"]
+    populations = len(loc) > 1 and loc[1] == "team:populations"
+    loc = tuple(k for k in loc if k not in _TAGS)  # the unions' tags are no keys of the file
     is_key = bool(loc) and loc[-1] == "[key]"
     if is_key:
         loc = loc[:-1]
     if typ == "missing":
         return src.problem(loc, "required key is missing")
     if typ == "extra_forbidden":
-        model = _MODELS.get(tuple(str(k) for k in loc[:-1]))
+        if populations and len(loc) == 2 and loc[1] in TeamSpec.model_fields:
+            return src.problem(
+                loc, f"a team written with populations: has no {loc[1]} of its own (give it "
+                "under each sub-population)",
+            )  # fmt: skip
+        model = _model_at(tuple(str(k) for k in loc[:-1]), populations)
         allowed = f" (allowed here: {', '.join(model.model_fields)})" if model else ""
         return src.problem(loc, f"unknown key{allowed}")
     if typ in ("dict_type", "model_type"):
@@ -367,7 +530,7 @@ def _translate(src: Source, err: Any) -> str:
     else:
         msg = msg.replace("Input should", "should").replace("Value error, ", "")
     if typ not in ("identifier", "name", "expression", "reward", "resolution", "too_short",
-                   "format", "horizon", "discount"):  # fmt: skip
+                   "format", "horizon", "discount", "share"):  # fmt: skip
         msg += f" (got {_show(err.get('input'))})"
     return src.problem(loc, ("key " if is_key else "") + msg)
 
