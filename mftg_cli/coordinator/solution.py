@@ -2,7 +2,10 @@
 
 Shapes, in the paper's symbols (``G_mu``/``G_nu`` grid points per team, ``T`` the horizon):
 
-- ``grid_blue: (G_mu, X)``, ``grid_red: (G_nu, Y)``: simplex grids in lexicographic order
+- ``grid_blue: (G_mu, X)``, ``grid_red: (G_nu, Y)``: simplex grids in lexicographic order (for
+  a team of several sub-populations the product of theirs, rows block vectors:
+  :mod:`mftg_cli.coordinator.product`; ``resolutions_blue``/``resolutions_red`` then hold one
+  resolution per sub-population and ``resolution_blue``/``resolution_red`` the largest)
 - ``lower, upper``: lower (max-min) and upper (min-max) values, ``(T+1, G_mu, G_nu)`` for a
   finite horizon (``lower[t]`` is ``J_t``); ``(G_mu, G_nu)``, no ``t`` axis, for the discounted
   infinite horizon (``stationary``: the fixed point ``J = r + gamma max-min J``)
@@ -95,6 +98,18 @@ class Solution:
     stationary: bool = False
     discount: float = 1.0
     convergence: Convergence | None = None
+    #: a team of several sub-populations: one resolution each, in the order written (None: the
+    #: team's ``resolution_blue``/``resolution_red`` for every sub-population)
+    resolutions_blue: tuple[int, ...] | None = None
+    resolutions_red: tuple[int, ...] | None = None
+
+    def team_resolution(self, side: str) -> int | tuple[int, ...]:
+        """``side``'s resolution for the solver: its sub-populations' tuple when recorded, else
+        its one number."""
+        per = self.resolutions_blue if side == "blue" else self.resolutions_red
+        if per is not None:
+            return per
+        return self.resolution_blue if side == "blue" else self.resolution_red
 
     @property
     def horizon(self) -> int | None:

@@ -31,8 +31,9 @@ from numpy.typing import NDArray
 
 from .._version import __version__
 from ..errors import ResourceError
-from ..game.compiled import CompiledGame, Team
+from ..game.compiled import CompiledGame, Team, TeamResolution
 from ..memory import format_bytes, memory_limit, release_freed_memory
+from . import product
 from .dpkernel import Tables, maxmin, maxmin_independent, prepare
 from .policies import REPRODUCE_TOL, decompose, local_policies_checked, target_points
 from .reachable import ReachableSets, reachable_sets
@@ -43,6 +44,9 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 T_ = TypeVar("T_")
+#: A team's resolution as the solver passes it: an int for a team of one population, a tuple
+#: (one per sub-population, in the order written) for a product team
+Res = TeamResolution
 
 #: ``progress(stage, done, total)``: called as blocks of grid points finish.
 ProgressFn = Callable[[str, int, int], None]
@@ -66,6 +70,12 @@ class _Side:
     m: FloatArray
     available: NDArray[np.bool_]
 
+    @property
+    def nbytes(self) -> int:
+        s = self.sets
+        return sum(int(a.nbytes) for a in (s.runs, s.n_vertices, s.vertices, self.vidx, self.vw,
+                                           self.P, self.m))  # fmt: skip
+
     def packed(self) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
         s = self.sets
         return (
@@ -76,7 +86,13 @@ class _Side:
         )
 
 
-def _side(game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, R: int) -> _Side:
+def _side(game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray,
+          R: TeamResolution) -> AnySide:  # fmt: skip
+    """The team's candidate sets at the ``n`` pairs ``(mu, nu)`` (a product of its
+    sub-populations' sets for a team of several)."""
+    if team.is_product:
+        return _product_side(game, team, t, mu, nu, R)
+    assert isinstance(R, int)
     P = game.kernel(team, t, mu, nu, check=True)
     m = mu if team is game.blue else nu
     sets = reachable_sets(P, m, team.available, R)
@@ -85,8 +101,8 @@ def _side(game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray
 
 
 def _side_shared(
-    game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, R: int
-) -> tuple[_Side, IntArray]:
+    game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, R: TeamResolution
+) -> tuple[AnySide, IntArray]:
     """:func:`_side` at ``n`` points with one set per distinct input: returns the side over the
     distinct ``(P, m)`` rows and ``ids: (n,)``, the set of each point.
 
@@ -94,7 +110,11 @@ def _side_shared(
     many joint points share a team's kernel and own mean field, hence its reachable set. Rows
     are shared only when their bytes are equal (hashed, then verified), and a set is a function
     of its own row alone (3 states: the compiled per-set kernel), so every number is the one
-    the unshared computation gives. Other state counts are not shared."""
+    the unshared computation gives. Other state counts are not shared (a product team shares
+    its sub-populations' sets in :func:`_product_side`)."""
+    if team.is_product:
+        return _product_side_shared(game, team, t, mu, nu, R)
+    assert isinstance(R, int)
     P = game.kernel(team, t, mu, nu, check=True)
     m = np.ascontiguousarray(mu if team is game.blue else nu, dtype=np.float64)
     n = m.shape[0]
@@ -128,7 +148,7 @@ def _vertex_weights(sets: ReachableSets, R: int) -> tuple[IntArray, FloatArray]:
 
 def _policy(
     side: _Side, ids: IntArray, codes: IntArray, grid: FloatArray, pure: IntArray, n_actions: int
-) -> tuple[FloatArray, FloatArray]:
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
     """Targets ``(N, S)`` and local policies ``(N, S, A)`` for candidate ``codes`` of sets ``ids``.
 
     Each must reproduce its target in L1 within ``10 * REPRODUCE_TOL``: exact targets are met to
@@ -144,6 +164,133 @@ def _policy(
     return target, local
 
 
+# ----------------------------------------------------------------------------- product teams
+@dataclass
+class ProductSide:
+    """A team of several sub-populations' candidate sets at ``n`` points: the product of its
+    sub-populations' sets (:mod:`mftg_cli.coordinator.product`). ``factors[p]``: sub-population
+    ``p``'s distinct sets (a :class:`_Side` on its own block), ``fids: (n, P)`` the factor set of
+    each product set; ``runs, nv, vidx, vw``: the product sets in the kernel's layout;
+    ``pairs``: the slots' factor codes per combination; ``sizes``, ``resolutions``: the factor
+    grids'."""
+
+    factors: list[_Side]
+    fids: IntArray
+    runs: IntArray
+    nv: IntArray
+    vidx: IntArray
+    vw: FloatArray
+    pairs: list[IntArray]
+    sizes: tuple[int, ...]
+    resolutions: tuple[int, ...]
+
+    def packed(self) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
+        return self.runs, self.nv, self.vidx, self.vw
+
+    def take(self, rows: IntArray) -> ProductSide:
+        """The product sets ``rows`` (in that order; the factor sets stay shared)."""
+        return ProductSide(
+            self.factors, self.fids[rows], self.runs[rows], self.nv[rows], self.vidx[rows],
+            self.vw[rows], [p[rows] for p in self.pairs], self.sizes, self.resolutions,
+        )  # fmt: skip
+
+    @property
+    def nbytes(self) -> int:
+        own = sum(int(a.nbytes) for a in (self.fids, self.runs, self.nv, self.vidx, self.vw))
+        return own + sum(int(p.nbytes) for p in self.pairs) + sum(f.nbytes for f in self.factors)
+
+
+#: a team's candidate sets: one simplex, or a product of sub-populations' simplices
+AnySide = _Side | ProductSide
+
+
+def _distinct_rows(rows: NDArray[np.generic]) -> tuple[IntArray, IntArray]:
+    """``(first, inv)``: a row of each distinct row of ``rows: (n, w)`` and which distinct row
+    every row is (``rows[first][inv] == rows``)."""
+    if rows.shape[0] <= 1:
+        return np.zeros(rows.shape[0], dtype=np.int64), np.zeros(rows.shape[0], dtype=np.int64)
+    _, first, inv = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+    return first.astype(np.int64), inv.ravel().astype(np.int64)
+
+
+def _float_rows(*arrays: FloatArray) -> NDArray[np.uint64]:
+    """The arrays side by side, one row per point, as their bits (equal rows: equal bytes)."""
+    n = arrays[0].shape[0]
+    flat = [np.asarray(a, dtype=np.float64).reshape(n, -1) for a in arrays]
+    return np.ascontiguousarray(np.concatenate(flat, axis=1)).view(np.uint64)
+
+
+def _product_side_shared(
+    game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, R: TeamResolution
+) -> tuple[ProductSide, IntArray]:
+    """The sets of a team of several sub-populations at the ``n`` pairs ``(mu, nu)``: each
+    sub-population's set from its block of the kernel (evaluated at everyone's mean fields)
+    and its own distribution, once per distinct (block kernel, block distribution); then one
+    product per distinct tuple of factor sets. Returns the side over those products and
+    ``ids: (n,)``, each point's product. Sets are shared only between equal inputs (bytes),
+    so every number is the one the unshared computation gives."""
+    P = game.kernel(team, t, mu, nu, check=True)
+    m = np.asarray(mu if team is game.blue else nu, dtype=np.float64)
+    Rs = product.resolutions(team, R)
+    factors: list[_Side] = []
+    fids = np.empty((m.shape[0], len(team.populations)), dtype=np.int64)
+    for k, (pop, r) in enumerate(zip(team.populations, Rs, strict=True)):
+        Pk = np.ascontiguousarray(P[:, pop.states, pop.actions, pop.states])
+        mk = np.ascontiguousarray(m[:, pop.states])
+        first, fids[:, k] = _distinct_rows(_float_rows(Pk, mk))
+        avail = team.population_available(k)
+        sets = reachable_sets(Pk[first], mk[first], avail, r)
+        vidx, vw = _vertex_weights(sets, r)
+        factors.append(_Side(sets, vidx, vw, Pk[first], mk[first], avail))
+    sizes = product.factor_sizes(team, Rs)
+    first, inv = _distinct_rows(fids)
+    (runs, nv, vidx, vw), pairs = product.product_sets(
+        [f.packed() for f in factors], fids[first], sizes
+    )
+    return ProductSide(factors, fids[first], runs, nv, vidx, vw, pairs, sizes, Rs), inv
+
+
+def _product_side(
+    game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, R: TeamResolution
+) -> ProductSide:
+    """:func:`_product_side_shared` with one product set per point (set ``k`` of point ``k``)."""
+    side, ids = _product_side_shared(game, team, t, mu, nu, R)
+    return side.take(ids)
+
+
+def side_targets(side: AnySide, ids: IntArray, codes: IntArray, grid: FloatArray) -> FloatArray:
+    """``(N, S)``: the candidates ``codes`` of sets ``ids`` as mean fields (block vectors)."""
+    if isinstance(side, _Side):
+        return target_points(side.sets, ids, codes, grid)
+    fc = product.factor_codes(codes, ids, side.pairs, side.sizes)
+    parts = [
+        target_points(f.sets, side.fids[ids, k], fc[:, k], simplex_grid(f.m.shape[1], r))
+        for k, (f, r) in enumerate(zip(side.factors, side.resolutions, strict=True))
+    ]
+    return np.concatenate(parts, axis=1)
+
+
+def side_policy(
+    side: AnySide, ids: IntArray, codes: IntArray, grid: FloatArray, team: Team
+) -> tuple[FloatArray, FloatArray]:
+    """Targets ``(N, X)`` and local policies ``(N, X, U)`` of candidates ``codes``: for a
+    product team the block local policy, one local policy per sub-population reaching its
+    block of the target (each checked as :func:`_policy` checks)."""
+    if isinstance(side, _Side):
+        return _policy(side, ids, codes, grid, team.pure_policies, team.n_actions)
+    fc = product.factor_codes(codes, ids, side.pairs, side.sizes)
+    N = codes.shape[0]
+    target = np.empty((N, team.n_states))
+    local = np.zeros((N, team.n_states, team.n_actions))
+    for k, (f, pop) in enumerate(zip(side.factors, team.populations, strict=True)):
+        fgrid = simplex_grid(pop.n_states, side.resolutions[k])
+        tg, loc = _policy(f, side.fids[ids, k], fc[:, k], fgrid,
+                          team.population_pure_policies[k], pop.n_actions)  # fmt: skip
+        target[:, pop.states] = tg
+        local[:, pop.states, pop.actions] = loc
+    return target, local
+
+
 # ----------------------------------------------------------------------------- sizes
 def _n_rows(n_states: int, resolution: int) -> int:
     """``row_layout(n_states, resolution)[0].size`` without enumerating the grid."""
@@ -155,15 +302,44 @@ def _n_pure(team: Team) -> int:
     return math.prod(int(c) for c in team.available.sum(axis=1))
 
 
+def _n_pure_factors(team: Team) -> list[int]:
+    """Each sub-population's number of pure local policies (counted)."""
+    return [math.prod(int(c) for c in team.population_available(k).sum(axis=1))
+            for k in range(len(team.populations))]  # fmt: skip
+
+
+def _team_terms(team: Team, R: TeamResolution) -> tuple[int, int, int]:
+    """``(G, rows, extra)`` of a team for the estimates: its grid size, the rows of runs of one
+    set, and the bytes of one product set's slots beyond them (0 for one population). A product
+    set has a run per grid tuple of the first factors and run of the last, and a slot per
+    other tuple with a stencil of ``S_1 ... S_P`` entries (each factor counted with its whole
+    grid and at most ``min(K_p, 8 S_p)`` vertices: an upper bound of what the solve holds)."""
+    if not team.is_product:
+        assert isinstance(R, int)
+        return grid_size(team.n_states, R), _n_rows(team.n_states, R), 0
+    Rs = product.resolutions(team, R)
+    sizes = product.factor_sizes(team, Rs)
+    pops = team.populations
+    rows = math.prod(sizes[:-1]) * _n_rows(pops[-1].n_states, Rs[-1])
+    nv = [min(k, 8 * p.n_states) for k, p in zip(_n_pure_factors(team), pops, strict=True)]
+    slots = math.prod(g + v for g, v in zip(sizes, nv, strict=True)) - math.prod(sizes)
+    stencil_size = math.prod(p.n_states for p in pops)
+    extra = 16 * slots * stencil_size + 16 * slots + 8 * len(pops)
+    return math.prod(sizes), rows, extra
+
+
 def memory_estimate(
-    game: CompiledGame, R_blue: int, R_red: int, block: int = BLOCK, policies: str = "full"
-) -> int:
+    game: CompiledGame, R_blue: TeamResolution, R_red: TeamResolution, block: int = BLOCK,
+    policies: str = "full",
+) -> int:  # fmt: skip
     """Bytes the solve will hold at its peak (tables, the policy tables ``policies`` keeps,
     sparse tables, one block, and the enumerated pure local policies with their images).
     Computed from sizes alone, so it is cheap even for a grid or a policy set far too large to
     build."""
     X, U, Y, V = game.blue.n_states, game.blue.n_actions, game.red.n_states, game.red.n_actions
-    Gm, Gn = grid_size(X, R_blue), grid_size(Y, R_red)
+    (Gm, rows_b, extra_b), (Gn, rows_r, extra_r) = (
+        _team_terms(game.blue, R_blue), _team_terms(game.red, R_red)
+    )
     P = Gm * Gn
     T = game.horizon
     per_point = {"full": X + X * U + Y + Y * V, "targets": X + Y, "none": 0}[policies]
@@ -179,36 +355,52 @@ def memory_estimate(
     levels = int(np.log2(max(Gm, Gn))) + 1
     sparse = 2 * levels * P * 20  # range minima (value, index) along B, maxima along A
     nb = min(block, P)
-    rows = max(_n_rows(X, R_blue), _n_rows(Y, R_red))
+    rows = max(rows_b, rows_r)
     work = nb * 8 * (4 * (X * U * X + Y * V * Y) + 8 * rows + 64 + 4 * (X * U + Y * V))
+    work += nb * (extra_b + extra_r)
     # pure policies: Python tuples and the (K, S) table, one-hot (K, S, A), images (K, S, S')
+    # (a product team enumerates each sub-population's own)
     pure = sum(
-        _n_pure(team) * (56 + 16 * S + 8 * S * A + 8 * S * S)
-        for team, S, A in ((game.blue, X, U), (game.red, Y, V))
+        k * (56 + 16 * p.n_states + 8 * p.n_states * p.n_actions + 8 * p.n_states**2)
+        for team in (game.blue, game.red)
+        for k, p in zip(_pure_counts(team), team.populations, strict=True)
     )
     return int(values + policy_bytes + sparse + work + pure)
 
 
-def _cached_sets(game: CompiledGame, R_blue: int, R_red: int) -> int:
+def _pure_counts(team: Team) -> list[int]:
+    """The pure local policies the solver enumerates: the team's, or each sub-population's."""
+    return _n_pure_factors(team) if team.is_product else [_n_pure(team)]
+
+
+def _cached_sets(game: CompiledGame, R_blue: TeamResolution, R_red: TeamResolution) -> int:
     """Bytes of the sets a stationary solve keeps: per joint point for a team whose kernel sees
     the opponent, per own grid point otherwise; each set its kernel ``(S, A, S)``, own mean field,
     grid runs and vertices with their interpolation (at most ``min(K, 8 S)`` vertices of ``K``
     pure images, the bound of the sets seen in practice; a larger count shows in the measured
-    peak, not here)."""
-    Gm, Gn = grid_size(game.blue.n_states, R_blue), grid_size(game.red.n_states, R_red)
+    peak, not here; a product team's sets as :func:`_team_terms` counts them)."""
+    (Gm, rows_b, extra_b), (Gn, rows_r, extra_r) = (
+        _team_terms(game.blue, R_blue), _team_terms(game.red, R_red)
+    )
     total = 0
-    for team, R, coupled, own in ((game.blue, R_blue, game.blue.uses_nu, Gm),
-                                  (game.red, R_red, game.red.uses_mu, Gn)):  # fmt: skip
+    for team, rows, extra, coupled, own in (
+        (game.blue, rows_b, extra_b, game.blue.uses_nu, Gm),
+        (game.red, rows_r, extra_r, game.red.uses_mu, Gn),
+    ):
         S, A = team.n_states, team.n_actions
-        nv = min(_n_pure(team), 8 * S)
-        per_set = 8 * (S * A * S + S + 2 * _n_rows(S, R) + 3 * nv * S + 2 + nv)
+        if team.is_product:
+            per_set = 8 * (S * A * S + S + 2 * rows + 2) + extra
+        else:
+            nv = min(_n_pure(team), 8 * S)
+            per_set = 8 * (S * A * S + S + 2 * rows + 3 * nv * S + 2 + nv)
         total += (Gm * Gn if coupled else own) * per_set + Gm * Gn * 8
     return total
 
 
 def check_memory(
-    game: CompiledGame, R_blue: int, R_red: int, max_memory: int | None, policies: str = "full"
-) -> int:
+    game: CompiledGame, R_blue: TeamResolution, R_red: TeamResolution, max_memory: int | None,
+    policies: str = "full",
+) -> int:  # fmt: skip
     """Refuse (ResourceError, exit 2) when the estimate exceeds the limit; returns the estimate."""
     need = memory_estimate(game, R_blue, R_red, policies=policies)
     limit = memory_limit(max_memory)
@@ -220,7 +412,8 @@ def check_memory(
         ]
         why = f"; {' and '.join(many)} (available actions multiplied over states)" if many else ""
         raise ResourceError(
-            f"solve: resolution blue={R_blue}, red={R_red} needs about {format_bytes(need)} of "
+            f"solve: resolution blue={product.describe(game.blue, R_blue)}, "
+            f"red={product.describe(game.red, R_red)} needs about {format_bytes(need)} of "
             f"memory, over the limit of {format_bytes(limit)}{why} (lower the resolution or set "
             "--max-memory" + (", or --policies targets|none)" if policies != "none" else ")")
         )
@@ -257,8 +450,8 @@ class StepInput:
 class IndependentStep:
     """Sets shared across the opponent's grid and the max-min at every joint point (flat)."""
 
-    side_b: _Side
-    side_r: _Side
+    side_b: AnySide
+    side_r: AnySide
     v: FloatArray
     ca: IntArray
     cb: IntArray
@@ -280,11 +473,17 @@ class BlockResult:
     locals: dict[str, FloatArray]
 
 
-def _grids(game: CompiledGame, Rb: int, Rr: int) -> tuple[FloatArray, FloatArray]:
-    return simplex_grid(game.blue.n_states, Rb), simplex_grid(game.red.n_states, Rr)
+def _grids(
+    game: CompiledGame, Rb: Res, Rr: Res
+) -> tuple[FloatArray, FloatArray]:
+    """Both teams' grids (products of simplex grids for teams of several sub-populations)."""
+    if not (game.blue.is_product or game.red.is_product):
+        assert isinstance(Rb, int) and isinstance(Rr, int)
+        return simplex_grid(game.blue.n_states, Rb), simplex_grid(game.red.n_states, Rr)
+    return product.team_grid(game.blue, Rb), product.team_grid(game.red, Rr)
 
 
-def independent_sides(game: CompiledGame, Rb: int, Rr: int, t: int) -> tuple[_Side, _Side]:
+def independent_sides(game: CompiledGame, Rb: Res, Rr: Res, t: int) -> tuple[AnySide, AnySide]:
     """Each team's sets at every own grid point, for kernels that ignore the opponent."""
     grid_b, grid_r = _grids(game, Rb, Rr)
     sb = _side(game, game.blue, t, grid_b, grid_r[:1], Rb)
@@ -292,7 +491,7 @@ def independent_sides(game: CompiledGame, Rb: int, Rr: int, t: int) -> tuple[_Si
     return sb, sr
 
 
-def independent_step(game: CompiledGame, Rb: int, Rr: int, t: int, J_lower: FloatArray,
+def independent_step(game: CompiledGame, Rb: Res, Rr: Res, t: int, J_lower: FloatArray,
                      J_upper_T: FloatArray) -> IndependentStep | None:  # fmt: skip
     """The whole-grid part of step ``t`` when neither kernel depends on the opponent, else None."""
     if game.blue.uses_nu or game.red.uses_mu:
@@ -301,7 +500,7 @@ def independent_step(game: CompiledGame, Rb: int, Rr: int, t: int, J_lower: Floa
 
 
 def independent_maxmin(
-    sides: tuple[_Side, _Side], J_lower: FloatArray, J_upper_T: FloatArray
+    sides: tuple[AnySide, AnySide], J_lower: FloatArray, J_upper_T: FloatArray
 ) -> IndependentStep:
     """Both passes at every joint point from the whole-grid sides (:func:`independent_sides`)."""
     sb, sr = sides
@@ -320,24 +519,20 @@ class BlockSets:
 
     k0: int
     k1: int
-    sb: _Side
+    sb: AnySide
     bid: IntArray
-    sr: _Side
+    sr: AnySide
     rid: IntArray
     r: FloatArray
 
     @property
     def nbytes(self) -> int:
-        return sum(
-            int(a.nbytes)
-            for side in (self.sb, self.sr)
-            for a in (side.sets.runs, side.sets.n_vertices, side.sets.vertices, side.vidx,
-                      side.vw, side.P, side.m)
-        ) + int(self.bid.nbytes + self.rid.nbytes + self.r.nbytes)
+        return (self.sb.nbytes + self.sr.nbytes
+                + int(self.bid.nbytes + self.rid.nbytes + self.r.nbytes))  # fmt: skip
 
 
 def block_sets(
-    game: CompiledGame, Rb: int, Rr: int, t: int, k0: int, k1: int,
+    game: CompiledGame, Rb: Res, Rr: Res, t: int, k0: int, k1: int,
     prep: IndependentStep | None = None,
 ) -> BlockSets:  # fmt: skip
     """The sets of block ``k0..k1-1`` at ``t`` (a pure function of its inputs). With ``prep``
@@ -397,7 +592,7 @@ def block_maxmin(
 
 
 def block_policies(
-    game: CompiledGame, Rb: int, Rr: int, bs: BlockSets, ch: Choices, policies: str
+    game: CompiledGame, Rb: Res, Rr: Res, bs: BlockSets, ch: Choices, policies: str
 ) -> tuple[dict[str, FloatArray], dict[str, FloatArray]]:
     """Targets ``(n, S)`` and local policies ``(n, S, A)`` of the four coordination policies
     (those ``policies`` keeps)."""
@@ -414,10 +609,9 @@ def block_policies(
         ("blue_minmax_reply", bs.sb, bs.bid, ch.cbl, grid_b, blue),
     ):
         if policies == "targets":
-            targets[name] = target_points(side.sets, ids, codes, grid)
+            targets[name] = side_targets(side, ids, codes, grid)
         else:
-            tg, loc = _policy(side, ids, codes, grid, team.pure_policies, team.n_actions)
-            targets[name], locs[name] = tg, loc
+            targets[name], locs[name] = side_policy(side, ids, codes, grid, team)
     return targets, locs
 
 
@@ -430,8 +624,8 @@ def discounted(r: FloatArray, gamma: float, v: FloatArray, sign: float = 1.0) ->
 
 def solve_block(
     game: CompiledGame,
-    Rb: int,
-    Rr: int,
+    Rb: Res,
+    Rr: Res,
     step: StepInput,
     k0: int,
     k1: int,
@@ -475,7 +669,7 @@ class SweepBlock:
     locals: dict[str, FloatArray]
 
 
-def stencil(side: _Side, ids: IntArray, codes: IntArray, G: int) -> tuple[IntArray, FloatArray]:
+def stencil(side: AnySide, ids: IntArray, codes: IntArray, G: int) -> tuple[IntArray, FloatArray]:
     """Interpolation points ``(n, S)`` and weights ``(n, S)`` of candidates ``codes`` of sets
     ``ids``: a grid point is itself (weight 1, the other slots 0), a vertex its Kuhn weights."""
     S = side.vidx.shape[2]
@@ -499,12 +693,12 @@ class Engine(Protocol):
     stationary solve, with the sets of every block kept between sweeps."""
 
     def run_step(
-        self, game: CompiledGame, Rb: int, Rr: int, t: int, J_lower: FloatArray,
+        self, game: CompiledGame, Rb: Res, Rr: Res, t: int, J_lower: FloatArray,
         J_upper_T: FloatArray, blocks: list[tuple[int, int]], policies: str,
     ) -> Iterator[BlockResult]: ...  # fmt: skip
 
     def run_sweep(
-        self, game: CompiledGame, Rb: int, Rr: int, J_lower: FloatArray, J_upper_T: FloatArray,
+        self, game: CompiledGame, Rb: Res, Rr: Res, J_lower: FloatArray, J_upper_T: FloatArray,
         blocks: list[tuple[int, int]], init: dict[int, IntArray] | None,
         policies: str | None,
     ) -> Iterator[SweepBlock]: ...  # fmt: skip
@@ -522,8 +716,8 @@ class LocalEngine:
         self.tasks = 0
         #: the stationary solve's sets, per block (computed on its first sweep)
         self._sets: dict[int, BlockSets] = {}
-        self._sets_of: tuple[int, int, int] | None = None
-        self._sides: tuple[_Side, _Side] | None = None
+        self._sets_of: tuple[int, Res, Res] | None = None
+        self._sides: tuple[AnySide, AnySide] | None = None
 
     def describe(self) -> dict[str, object]:
         return {"kind": "local", "threads": self.threads}
@@ -549,7 +743,7 @@ class LocalEngine:
             yield from pool.map(one, rest)
 
     def run_step(
-        self, game: CompiledGame, Rb: int, Rr: int, t: int, J_lower: FloatArray,
+        self, game: CompiledGame, Rb: Res, Rr: Res, t: int, J_lower: FloatArray,
         J_upper_T: FloatArray, blocks: list[tuple[int, int]], policies: str,
     ) -> Iterator[BlockResult]:  # fmt: skip
         step = StepInput(
@@ -565,7 +759,7 @@ class LocalEngine:
         yield from self._map(one, blocks)
 
     def run_sweep(
-        self, game: CompiledGame, Rb: int, Rr: int, J_lower: FloatArray, J_upper_T: FloatArray,
+        self, game: CompiledGame, Rb: Res, Rr: Res, J_lower: FloatArray, J_upper_T: FloatArray,
         blocks: list[tuple[int, int]], init: dict[int, IntArray] | None,
         policies: str | None,
     ) -> Iterator[SweepBlock]:  # fmt: skip
@@ -582,7 +776,7 @@ class LocalEngine:
         yield from self._map(one, blocks)
 
     def _sweep_tables(
-        self, game: CompiledGame, Rb: int, Rr: int, J_lower: FloatArray, J_upper_T: FloatArray
+        self, game: CompiledGame, Rb: Res, Rr: Res, J_lower: FloatArray, J_upper_T: FloatArray
     ) -> SweepTables:
         """What every block of one sweep shares: the lookup tables of both ``J`` (coupled
         kernels), or the whole-grid sides and max-min (kernels that ignore the opponent)."""
@@ -606,7 +800,7 @@ class SweepTables:
 
 
 def sweep_block(
-    game: CompiledGame, Rb: int, Rr: int, J_lower: FloatArray, J_upper_T: FloatArray,
+    game: CompiledGame, Rb: Res, Rr: Res, J_lower: FloatArray, J_upper_T: FloatArray,
     k0: int, k1: int, cache: dict[int, BlockSets], init: dict[int, IntArray] | None,
     policies: str | None, shared: SweepTables,
 ) -> SweepBlock:  # fmt: skip
@@ -637,6 +831,28 @@ def sweep_block(
     return SweepBlock(k0, k1, bs.r, ch, (ia, wa, ib, wb), (ua, uwa, ub, uwb), targets, locs)
 
 
+def solver_resolutions(
+    game: CompiledGame, Rb: Res, Rr: Res
+) -> tuple[TeamResolution, TeamResolution]:
+    """Both teams' resolutions as the solver passes them (:func:`product.solver_resolution`):
+    an int for a team of one population, a tuple per sub-population otherwise."""
+    return product.solver_resolution(game.blue, Rb), product.solver_resolution(game.red, Rr)
+
+
+def solution_resolutions(
+    game: CompiledGame, Rb: Res, Rr: Res
+) -> dict[str, int | tuple[int, ...] | None]:
+    """The :class:`Solution` fields of the resolutions (``Solution(**...)``): each team's one
+    number and, for a team written with sub-populations, theirs (None for the others)."""
+    out: dict[str, int | tuple[int, ...] | None] = {}
+    for side, team, R in (("blue", game.blue, Rb), ("red", game.red, Rr)):
+        out[f"resolution_{side}"] = product.team_resolution(team, R)
+        out[f"resolutions_{side}"] = (
+            product.resolutions(team, R) if team.written_populations else None
+        )
+    return out
+
+
 def _threading_layer() -> str | None:
     """numba's threading layer, once a parallel kernel has run (else None)."""
     try:
@@ -647,8 +863,8 @@ def _threading_layer() -> str | None:
 
 def solve(
     game: CompiledGame,
-    resolution_blue: int,
-    resolution_red: int,
+    resolution_blue: TeamResolution,
+    resolution_red: TeamResolution,
     progress: ProgressFn | None = None,
     block: int = BLOCK,
     engine: Engine | None = None,
@@ -663,7 +879,9 @@ def solve(
     every core); every engine gives the same numbers. A finite horizon is a backward
     induction (``J_t = r_t + gamma max-min J_{t+1}``); the infinite horizon a fixed-point
     iteration with a certified stop at ``tolerance`` (default 1e-9) within ``max_iterations``
-    (:func:`mftg_cli.coordinator.stationary.solve_stationary`)."""
+    (:func:`mftg_cli.coordinator.stationary.solve_stationary`). A team of several
+    sub-populations may have one resolution per sub-population (a tuple, in the order
+    written); its grid is the product of theirs (:mod:`mftg_cli.coordinator.product`)."""
     if game.kind.infinite:
         from ..game.kind import DEFAULT_TOLERANCE
         from .stationary import solve_stationary
@@ -677,7 +895,7 @@ def solve(
     t0 = time.perf_counter()
     engine = engine if engine is not None else LocalEngine()
     blue, red = game.blue, game.red
-    Rb, Rr = resolution_blue, resolution_red
+    Rb, Rr = solver_resolutions(game, resolution_blue, resolution_red)
     grid_b, grid_r = _grids(game, Rb, Rr)
     Gm, Gn = grid_b.shape[0], grid_r.shape[0]
     T = game.finite_horizon("solve")
@@ -719,8 +937,7 @@ def solve(
     seconds = time.perf_counter() - t0
     return Solution(
         game_yaml=game.source_text,
-        resolution_blue=Rb,
-        resolution_red=Rr,
+        **solution_resolutions(game, Rb, Rr),  # type: ignore[arg-type]
         grid_blue=grid_b,
         grid_red=grid_r,
         lower=lower,
@@ -843,7 +1060,7 @@ def one_step_batch(
     mu = np.atleast_2d(np.asarray(mu, dtype=np.float64))
     nu = np.atleast_2d(np.asarray(nu, dtype=np.float64))
     B = mu.shape[0]
-    Rb, Rr = sol.resolution_blue, sol.resolution_red
+    Rb, Rr = solver_resolutions(game, sol.team_resolution("blue"), sol.team_resolution("red"))
     sb = _side(game, game.blue, t, mu, nu, Rb)
     sr = _side(game, game.red, t, mu, nu, Rr)
     ids = np.arange(B)
@@ -861,8 +1078,8 @@ def one_step_batch(
         ca, cb, value = c_out, c_in, discounted(r, g, v)
     else:
         cb, ca, value = c_out, c_in, discounted(r, g, v, -1.0)
-    bt, bl = _policy(sb, ids, ca, sol.grid_blue, game.blue.pure_policies, game.blue.n_actions)
-    rt, rl = _policy(sr, ids, cb, sol.grid_red, game.red.pure_policies, game.red.n_actions)
+    bt, bl = side_policy(sb, ids, ca, sol.grid_blue, game.blue)
+    rt, rl = side_policy(sr, ids, cb, sol.grid_red, game.red)
     return StepBatch(value, bt, rt, bl, rl)
 
 

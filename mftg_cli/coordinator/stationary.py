@@ -61,6 +61,8 @@ from .solver import (
     _grids,
     block_bounds,
     discounted,
+    solution_resolutions,
+    solver_resolutions,
 )
 
 FloatArray = NDArray[np.float64]
@@ -76,11 +78,15 @@ EVAL_SHARE = 0.1
 
 def rounding(game: CompiledGame, scale: float) -> float:
     """A bound on the floating-point error of one sweep at values of magnitude ``scale``:
-    an interpolated value sums ``S_A S_B`` products (``S`` the states of each side), weights
-    that sum to 1 within ``S`` roundings, then ``r + gamma v``; each step errs by at most
-    ``2**-52`` relative. Twice that count, for margin."""
+    an interpolated value sums ``S_A S_B`` products (``S`` the stencil entries of each side:
+    its states, or the product of its sub-populations' states), weights that sum to 1 within
+    ``X`` roundings (``X`` its states), each a product of ``P`` factors' weights (``P - 1``
+    more roundings per product, ``P`` its sub-populations), then ``r + gamma v``; each step
+    errs by at most ``2**-52`` relative. Twice that count, for margin."""
     X, Y = game.blue.n_states, game.red.n_states
-    ops = X * Y + X + Y + 4
+    SA, SB = (math.prod(p.n_states for p in t.populations) for t in (game.blue, game.red))
+    PA, PB = len(game.blue.populations), len(game.red.populations)
+    ops = SA * SB + (PA - 1 + PB - 1) * SA * SB + X + Y + 4
     return float(2 * ops * 2.0**-52 * max(1.0, scale))
 
 
@@ -133,8 +139,8 @@ def evaluate_sweep(
 
 def solve_stationary(
     game: CompiledGame,
-    resolution_blue: int,
-    resolution_red: int,
+    resolution_blue: int | tuple[int, ...],
+    resolution_red: int | tuple[int, ...],
     progress: ProgressFn | None = None,
     block: int = BLOCK,
     engine: Engine | None = None,
@@ -155,7 +161,7 @@ def solve_stationary(
     start = time.perf_counter()
     engine = engine if engine is not None else LocalEngine()
     gamma = kind.discount
-    Rb, Rr = resolution_blue, resolution_red
+    Rb, Rr = solver_resolutions(game, resolution_blue, resolution_red)
     grid_b, grid_r = _grids(game, Rb, Rr)
     Gm, Gn = grid_b.shape[0], grid_r.shape[0]
     npts = Gm * Gn
@@ -251,8 +257,7 @@ def solve_stationary(
     )
     return Solution(
         game_yaml=game.source_text,
-        resolution_blue=Rb,
-        resolution_red=Rr,
+        **solution_resolutions(game, Rb, Rr),  # type: ignore[arg-type]
         grid_blue=grid_b,
         grid_red=grid_r,
         lower=L,
@@ -318,8 +323,9 @@ def _evaluation_round(
 
 
 def _final_policies(
-    game: CompiledGame, engine: Engine, Rb: int, Rr: int, L: FloatArray, U: FloatArray,
-    blocks: list[tuple[int, int]], sel: dict[int, IntArray] | None, policies: str,
+    game: CompiledGame, engine: Engine, Rb: int | tuple[int, ...], Rr: int | tuple[int, ...],
+    L: FloatArray, U: FloatArray, blocks: list[tuple[int, int]],
+    sel: dict[int, IntArray] | None, policies: str,
 ) -> dict[str, PolicyTable]:  # fmt: skip
     """The four coordination policies of the max-min on the stored tables (one more pass)."""
     grid_b, grid_r = _grids(game, Rb, Rr)
