@@ -69,10 +69,10 @@ def compile_game(text: str, path: str = "<string>") -> CompiledGame:
 
 def solve(
     game: CompiledGame | str | Path,
-    resolution: int | None = None,
+    resolution: int | Mapping[str, int | Mapping[str, int]] | None = None,
     *,
-    blue_resolution: int | None = None,
-    red_resolution: int | None = None,
+    blue_resolution: int | Mapping[str, int] | None = None,
+    red_resolution: int | Mapping[str, int] | None = None,
     max_memory: int | None = None,
     progress: Callable[[str, int, int], None] | None = None,
     tolerance: float | None = None,
@@ -82,7 +82,11 @@ def solve(
 
     ``game``: a compiled game or the path of a game file. ``resolution`` (both teams) or
     ``blue_resolution``/``red_resolution``; default the file's ``solver.resolution``, else 100
-    for two states, 20 for three, 8 for four, 4 beyond (as ``mftg solve``). ``max_memory``
+    for two states, 20 for three, 8 for four, 4 beyond (as ``mftg solve``). A team of several
+    sub-populations takes one resolution per sub-population by name, e.g.
+    ``blue_resolution={"A": 10, "B": 20}`` or ``resolution={"blue": {"A": 10, "B": 20},
+    "red": 5}`` (one not named: the file's, else the default); its grid is the product of theirs
+    and ``sol.resolutions_blue`` lists them. ``max_memory``
     (bytes, default 80% of the free memory): a solve estimated above it raises ResourceError
     before anything large is allocated. ``progress(stage, done, total)`` is called as grid
     points are finished.
@@ -101,10 +105,10 @@ def solve(
     """
     from .coordinator.solver import check_memory
     from .coordinator.solver import solve as _solve
-    from .runtime.jobs import resolve_resolution, stationary_options
+    from .runtime.jobs import resolve_team_resolutions, stationary_options
 
     g = _game(game)
-    rb, rr = resolve_resolution(g, resolution, blue_resolution, red_resolution)
+    rb, rr = resolve_team_resolutions(g, resolution, blue_resolution, red_resolution)
     tol, limit, _ = stationary_options(g, tolerance, max_iterations, None)
     check_memory(g, rb, rr, max_memory)
     sol = _solve(g, rb, rr, progress=progress, tolerance=tol, max_iterations=limit)

@@ -108,6 +108,15 @@ def inspect_result(
             "resolution",
             f"blue {res['blue']}, red {res['red']} ({pts['blue']} x {pts['red']} grid points)",
         ),
+    ]
+    pops = info.get("populations")
+    for side, subs in (pops.items() if isinstance(pops, dict) else ()):
+        # a team of several kinds of agents: its grid is the product of theirs
+        parts = [f"{p['name']} (share {p['share']:g}, {len(p['states'])} states "
+                 f"{', '.join(p['states'])}, resolution {p['resolution']}, {p['grid_points']} "
+                 "points)" for p in subs]  # fmt: skip
+        rows.append((f"{side} populations", "; ".join(parts)))
+    rows += [
         ("solve_seconds", str(info["solve_seconds"])),
         ("options", _mapping(info["options"])),
         ("timings", _mapping(info["timings"], " s")),

@@ -15,6 +15,21 @@ if TYPE_CHECKING:
     from ..runtime.jobs import SolvePlan
 
 
+def _resolution_option(text: str) -> str:
+    """``--resolution``: a positive integer, or ``TEAM[.SUBPOPULATION]=R,...`` (checked in
+    full by :func:`mftg_cli.runtime.jobs.resolve_team_resolutions`; the usage error of a value
+    that is neither names the option, as typer's own would)."""
+    t = text.strip()
+    if t.isdigit() and int(t) >= 1:
+        return t
+    if "=" not in t:
+        raise typer.BadParameter(
+            f"{text!r} is not a positive integer or TEAM[.SUBPOPULATION]=R,... "
+            "(e.g. blue.A=10,blue.B=20,red=5)"
+        )
+    return t
+
+
 def _fmt_vec(v: object) -> str:
     return "[" + ", ".join(f"{x:.4f}" for x in v) + "]"  # type: ignore[attr-defined]
 
@@ -25,8 +40,16 @@ def _fmt_vec(v: object) -> str:
 def solve(
     game: Annotated[Path, typer.Argument(help="Game file (YAML).")],
     resolution: Annotated[
-        int | None,
-        typer.Option("--resolution", "-r", help="Grid resolution R for both teams.", min=1),
+        str | None,
+        typer.Option(
+            "--resolution",
+            "-r",
+            help="Grid resolution R for both teams, or per team and sub-population: "
+            "blue.A=10,blue.B=20,red=5 (teams or sub-populations not named: the file's, else "
+            "the default).",
+            parser=_resolution_option,
+            metavar="R",
+        ),
     ] = None,
     blue_resolution: Annotated[
         int | None, typer.Option("--blue-resolution", help="Blue's grid resolution.", min=1)

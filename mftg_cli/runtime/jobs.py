@@ -7,12 +7,14 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..coordinator.simplex import default_resolution, grid_size
+from ..coordinator import product
+from ..coordinator.simplex import grid_size
 from ..coordinator.solution import Solution
 from ..coordinator.solver import (
     DEFAULT_STEPS,
@@ -27,42 +29,155 @@ from ..coordinator.solver import (
 )
 from ..errors import ResourceError, UserError
 from ..game.compile import load_game
-from ..game.compiled import CompiledGame
+from ..game.compiled import CompiledGame, Team, TeamResolution
 from ..game.kind import DEFAULT_TOLERANCE
 from ..game.schema import MAX_RESOLUTION
 from .outputs import check_writable
 from .results_file import write_solution
 
+#: ``--resolution`` (and the API's resolution arguments) as given: ``R`` for both teams, or per
+#: team and sub-population, ``"blue.A=10,blue.B=20,red=5"`` or
+#: ``{"blue": {"A": 10, "B": 20}, "red": 5}``
+ResolutionOption = int | str | Mapping[str, int | Mapping[str, int]] | Mapping[str, int]
+
+
+def parse_resolution_option(
+    text: str, option: str = "--resolution"
+) -> dict[str, int | dict[str, int]]:
+    """``"blue.A=10,blue.B=20,red=5"`` -> ``{"blue": {"A": 10, "B": 20}, "red": 5}``: items
+    ``TEAM=R`` or ``TEAM.SUBPOPULATION=R`` (UserError naming ``option`` otherwise)."""
+    out: dict[str, int | dict[str, int]] = {}
+    for item in text.split(","):
+        key, eq, value = item.strip().partition("=")
+        key, value = key.strip(), value.strip()
+        if not eq or not key:
+            raise UserError(
+                f"{option}: {item.strip()!r} is not R or TEAM[.SUBPOPULATION]=R (e.g. 20, or "
+                "blue.A=10,blue.B=20,red=5)"
+            )
+        team, dot, pop = key.partition(".")
+        if team not in ("blue", "red"):
+            raise UserError(f"{option}: {team!r} is not a team (blue or red) in {item.strip()!r}")
+        if not value.isdigit():
+            raise UserError(f"{option}: {value!r} is not a positive integer in {item.strip()!r}")
+        r = int(value)
+        if dot:
+            per = out.setdefault(team, {})
+            if not isinstance(per, dict):
+                raise UserError(f"{option}: {team} is given a resolution twice")
+            if pop in per:
+                raise UserError(f"{option}: {key} is given twice")
+            per[pop] = r
+        else:
+            if team in out:
+                raise UserError(f"{option}: {team} is given a resolution twice")
+            out[team] = r
+    return out
+
+
+def _check_value(option: str, v: object) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        raise UserError(f"{option}: must be a positive integer, not {v}")
+    if v > MAX_RESOLUTION:
+        raise UserError(f"{option}: {v} is too large (at most {MAX_RESOLUTION:,})")
+    return v
+
+
+def _team_option(
+    team: Team, given: object, option: str
+) -> tuple[int | None, dict[int, int]]:
+    """A team's part of a resolution option: its one R (or None) and R per sub-population
+    index (names checked against the team's)."""
+    if given is None:
+        return None, {}
+    if not isinstance(given, Mapping):
+        return _check_value(option, given), {}
+    if not team.written_populations:
+        raise UserError(f"{option}: {team.name} has no sub-populations (give one resolution R)")
+    names = [p.name for p in team.populations]
+    per: dict[int, int] = {}
+    for name, v in given.items():
+        if name not in names:
+            raise UserError(
+                f"{option}: {name!r} is not a sub-population of {team.name} ({', '.join(names)})"
+            )
+        per[names.index(name)] = _check_value(f"{option}: {team.name}.{name}", v)
+    return None, per
+
+
+def resolve_team_resolutions(
+    game: CompiledGame,
+    resolution: ResolutionOption | None,
+    blue_resolution: int | Mapping[str, int] | None,
+    red_resolution: int | Mapping[str, int] | None,
+) -> tuple[TeamResolution, TeamResolution]:
+    """Each team's resolution (an int, or a tuple per sub-population in the order written).
+    Per sub-population, the first given of: the command line for it (``blue.A=R``), the
+    command line for its team (``-r R``, ``blue=R``, ``--blue-resolution R``), the game file's
+    ``solver.resolution`` (for it, else its team), the default
+    (:func:`~mftg_cli.coordinator.product.default_team_resolution`)."""
+    if resolution is not None and (blue_resolution is not None or red_resolution is not None):
+        raise UserError("--resolution: give either --resolution or --blue-/--red-resolution")
+    for opt, v in (("--blue-resolution", blue_resolution), ("--red-resolution", red_resolution)):
+        if v is not None and not isinstance(v, Mapping):
+            _check_value(opt, v)
+    given: dict[str, object] = {"blue": blue_resolution, "red": red_resolution}
+    option = {"blue": "--blue-resolution", "red": "--red-resolution"}
+    if isinstance(resolution, str):
+        text = resolution.strip()
+        resolution = int(text) if text.isdigit() else parse_resolution_option(text)
+    if isinstance(resolution, Mapping):
+        for key in resolution:
+            if key not in ("blue", "red"):
+                raise UserError(f"--resolution: {key!r} is not a team (blue or red)")
+        given = {"blue": resolution.get("blue"), "red": resolution.get("red")}
+        option = {"blue": "--resolution", "red": "--resolution"}
+    elif resolution is not None:
+        _check_value("--resolution", resolution)
+        given = {"blue": resolution, "red": resolution}
+        option = {"blue": "--resolution", "red": "--resolution"}
+    file_res = game.default_resolution or (None, None)
+    out: list[TeamResolution] = []
+    for side, team, from_file in (("blue", game.blue, file_res[0]), ("red", game.red, file_res[1])):
+        R, per = _team_option(team, given[side], option[side])
+        P = len(team.populations)
+        if isinstance(from_file, tuple):
+            file_per: list[int | None] = list(from_file)
+        else:
+            file_per = [from_file] * P
+        default = product.default_team_resolution(team)
+        Rs = tuple(
+            per.get(k, R if R is not None else (file_per[k] or default)) for k in range(P)
+        )
+        for pop, r in zip(team.populations, Rs, strict=True):
+            g = grid_size(pop.n_states, int(r))
+            if g > MAX_GRID_POINTS:  # checked exactly, before any float or numpy sees the size
+                where = team.name if P == 1 else f"{team.name}.{pop.name}"
+                raise ResourceError(
+                    f"solve: resolution {r} over {pop.n_states} {where} states gives a grid of "
+                    f"{float(g):.3g} points, which no memory holds (lower the resolution)"
+                )
+        if product.team_grid_size(team, Rs) > MAX_GRID_POINTS:
+            raise ResourceError(
+                f"solve: resolution {product.describe(team, Rs)} gives {team.name} a product "
+                f"grid of {float(product.team_grid_size(team, Rs)):.3g} points, which no memory "
+                "holds (lower the resolution)"
+            )
+        out.append(Rs[0] if not team.written_populations else Rs)
+    return out[0], out[1]
+
 
 def resolve_resolution(
     game: CompiledGame,
-    resolution: int | None,
-    blue_resolution: int | None,
-    red_resolution: int | None,
+    resolution: ResolutionOption | None,
+    blue_resolution: int | Mapping[str, int] | None,
+    red_resolution: int | Mapping[str, int] | None,
 ) -> tuple[int, int]:
-    """Command line, else the game file's ``solver.resolution``, else the per-size default."""
-    if resolution is not None and (blue_resolution is not None or red_resolution is not None):
-        raise UserError("--resolution: give either --resolution or --blue-/--red-resolution")
-    for opt, v in (
-        ("--resolution", resolution),
-        ("--blue-resolution", blue_resolution),
-        ("--red-resolution", red_resolution),
-    ):
-        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
-            raise UserError(f"{opt}: must be a positive integer, not {v}")
-        if v is not None and v > MAX_RESOLUTION:
-            raise UserError(f"{opt}: {v} is too large (at most {MAX_RESOLUTION:,})")
-    file_b, file_r = game.default_resolution or (None, None)
-    rb = resolution or blue_resolution or file_b or default_resolution(game.blue.n_states)
-    rr = resolution or red_resolution or file_r or default_resolution(game.red.n_states)
-    for team, r in ((game.blue, rb), (game.red, rr)):
-        g = grid_size(team.n_states, int(r))
-        if g > MAX_GRID_POINTS:  # checked exactly, before any float or numpy sees the size
-            raise ResourceError(
-                f"solve: resolution {r} over {team.n_states} {team.name} states gives a grid of "
-                f"{float(g):.3g} points, which no memory holds (lower the resolution)"
-            )
-    return int(rb), int(rr)
+    """Command line, else the game file's ``solver.resolution``, else the per-size default:
+    each team's one resolution number (the largest of its sub-populations';
+    :func:`resolve_team_resolutions` gives them all)."""
+    rb, rr = resolve_team_resolutions(game, resolution, blue_resolution, red_resolution)
+    return product.team_resolution(game.blue, rb), product.team_resolution(game.red, rr)
 
 
 #: Most grid points a team may have (8 bytes each would be 64 PiB): larger grids are refused
@@ -70,9 +185,18 @@ def resolve_resolution(
 MAX_GRID_POINTS = 2**53
 
 
-def default_output(game: CompiledGame, rb: int, rr: int) -> Path:
-    tag = f"r{rb}" if rb == rr else f"r{rb}-{rr}"
-    return Path("results") / f"{game.name}-{tag}.h5"
+def default_output(game: CompiledGame, rb: TeamResolution, rr: TeamResolution) -> Path:
+    """``results/<name>-r<R>.h5``, ``-r<R1>-<R2>`` for two resolutions; a team whose
+    sub-populations have different resolutions is written ``A10.B20``."""
+
+    def tag(team: Team, R: TeamResolution) -> str:
+        Rs = product.resolutions(team, R)
+        if len(set(Rs)) == 1:
+            return str(Rs[0])
+        return ".".join(f"{p.name}{r}" for p, r in zip(team.populations, Rs, strict=True))
+
+    b, r = tag(game.blue, rb), tag(game.red, rr)
+    return Path("results") / f"{game.name}-r{b if b == r else f'{b}-{r}'}.h5"
 
 
 @dataclass
@@ -93,11 +217,19 @@ class SolvePlan:
     tolerance: float = DEFAULT_TOLERANCE
     max_iterations: int | None = None
     steps: int = DEFAULT_STEPS
+    #: each team's resolution as the solver takes it (a tuple per sub-population for a team
+    #: written with ``populations:``); None: ``resolution_blue``, ``resolution_red``
+    team_resolutions: tuple[TeamResolution, TeamResolution] | None = None
+
+    def solver_resolutions(self) -> tuple[TeamResolution, TeamResolution]:
+        if self.team_resolutions is not None:
+            return self.team_resolutions
+        return self.resolution_blue, self.resolution_red
 
 
 def plan_solve(
     game_path: Path,
-    resolution: int | None = None,
+    resolution: ResolutionOption | None = None,
     blue_resolution: int | None = None,
     red_resolution: int | None = None,
     output: Path | None = None,
@@ -117,8 +249,9 @@ def plan_solve(
         raise UserError(f"--policies: must be one of {', '.join(POLICY_MODES)}, not {policies!r}")
     game = load_game(game_path)
     tol, limit, n_steps = stationary_options(game, tolerance, max_iterations, steps)
-    rb, rr = resolve_resolution(game, resolution, blue_resolution, red_resolution)
-    out = Path(output) if output is not None else default_output(game, rb, rr)
+    tb, tr = resolve_team_resolutions(game, resolution, blue_resolution, red_resolution)
+    rb, rr = product.team_resolution(game.blue, tb), product.team_resolution(game.red, tr)
+    out = Path(output) if output is not None else default_output(game, tb, tr)
     if output is None:
         try:
             out.parent.mkdir(parents=True, exist_ok=True)
@@ -130,14 +263,14 @@ def plan_solve(
     check_writable(out)
     if out.exists() and Path(game_path).exists() and out.samefile(game_path):
         raise UserError(f"--output: {out} is the game file itself (it would be overwritten)")
-    need = check_memory(game, rb, rr, max_memory, policies)
+    need = check_memory(game, tb, tr, max_memory, policies)
     from .cluster import scheduler_address
     from .engine import make_engine
 
     engine = make_engine(scheduler_address(scheduler))
     return SolvePlan(
-        game, rb, rr, grid_size(game.blue.n_states, rb), grid_size(game.red.n_states, rr), need,
-        out, policies, engine, tol, limit, n_steps,
+        game, rb, rr, product.team_grid_size(game.blue, tb), product.team_grid_size(game.red, tr),
+        need, out, policies, engine, tol, limit, n_steps, (tb, tr),
     )  # fmt: skip
 
 
@@ -194,6 +327,9 @@ class SolveReport:
             "trajectories": self.trajectories,
             **self.plan.game.kind.to_json(),
         }
+        pops = populations_json(self.plan.game, *self.plan.solver_resolutions())
+        if pops:
+            out["populations"] = pops
         conv = self.solution.convergence
         if conv is not None:
             out.update(
@@ -207,6 +343,23 @@ class SolveReport:
                 seconds_later_iteration=round(conv.seconds_later, 4),
             )
         return out
+
+
+def populations_json(
+    game: CompiledGame, rb: TeamResolution, rr: TeamResolution
+) -> dict[str, list[dict[str, object]]]:
+    """The sub-populations of the teams written with ``populations:``: per team a list of
+    ``{name, share, states, resolution, grid_points}`` in the order written (empty: none)."""
+    out: dict[str, list[dict[str, object]]] = {}
+    for team, R in ((game.blue, rb), (game.red, rr)):
+        if not team.written_populations:
+            continue
+        out[team.name] = [
+            {"name": p.name, "share": p.share, "states": list(team.states[p.states]),
+             "resolution": r, "grid_points": grid_size(p.n_states, r)}
+            for p, r in zip(team.populations, product.resolutions(team, R), strict=True)
+        ]  # fmt: skip
+    return out
 
 
 def initial_values(
@@ -226,7 +379,7 @@ def run_solve(plan: SolvePlan, progress: ProgressFn | None = None) -> SolveRepor
     engine = plan.engine if plan.engine is not None else LocalEngine()
     close = getattr(engine, "close", None)
     try:
-        sol = solve(game, plan.resolution_blue, plan.resolution_red, progress=progress,
+        sol = solve(game, *plan.solver_resolutions(), progress=progress,
                     engine=engine, policies=plan.policies, tolerance=plan.tolerance,
                     max_iterations=plan.max_iterations)  # fmt: skip
         described = engine.describe()

@@ -25,6 +25,15 @@ attributes ``iterations``, ``evaluations``, ``residual``, ``error_bound``, ``tol
 residual, bound and seconds). Reading checks everything as
 untrusted input (see "reading, checked" below; a missing ``game_sha256`` is an error).
 
+Teams of several sub-populations (issue 18): a root attribute ``populations`` (a JSON object,
+present when a team of the game is written with ``populations:``) lists, per such team, its
+sub-populations in the order written: ``{"blue": [{"name", "share", "states", "resolution"},
+...]}``. That team's grid is the product of its sub-populations' simplex grids at their
+resolutions (rows are block vectors, lexicographic in the factor indices;
+:mod:`mftg_cli.coordinator.product`) and its ``resolution_*`` attribute is the largest of
+theirs. Reading checks the attribute against the game (names, shares, states) and every grid
+against the product it names.
+
 Datasets are gzip-compressed (with the shuffle filter). Files are written to a temporary file in
 the target folder and renamed when complete, so an interrupted write leaves nothing behind.
 """
@@ -35,14 +44,15 @@ import datetime as _dt
 import hashlib
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 import numpy as np
 
 from .._version import __version__
-from ..coordinator.simplex import grid_size, simplex_grid
+from ..coordinator import product
+from ..coordinator.simplex import grid_size
 from ..coordinator.solution import POLICY_NAMES, Convergence, PolicyTable, Solution
 from ..errors import ResourceError, UserError
 from ..game.compiled import REWARD_BOUND, CompiledGame
@@ -87,6 +97,9 @@ def write_solution(
         a["solve_seconds"] = float(sol.solve_seconds)
         a["options"] = json.dumps(options or {}, sort_keys=True)
         a["timings"] = json.dumps(timings or {}, sort_keys=True)
+        pops = populations_attr(game, sol)
+        if pops:
+            a["populations"] = json.dumps(pops, sort_keys=True)
         a["horizon"] = "infinite" if sol.stationary else int(sol.lower.shape[0]) - 1
         a["discount"] = float(sol.discount)
         conv = sol.convergence
@@ -115,6 +128,23 @@ def write_solution(
             if local is not None:
                 g.create_dataset("local", data=local, **comp)
     return path
+
+
+def populations_attr(game: CompiledGame, sol: Solution) -> dict[str, list[dict[str, object]]]:
+    """The ``populations`` attribute: per team written with sub-populations, each one's
+    ``{name, share, states, resolution}`` in the order written (empty: no such team)."""
+    out: dict[str, list[dict[str, object]]] = {}
+    for side in ("blue", "red"):
+        team = getattr(game, side)
+        if not team.written_populations:
+            continue
+        Rs = product.resolutions(team, sol.team_resolution(side))
+        out[side] = [
+            {"name": p.name, "share": p.share, "states": list(team.states[p.states]),
+             "resolution": int(r)}
+            for p, r in zip(team.populations, Rs, strict=True)
+        ]  # fmt: skip
+    return out
 
 
 def policies_kept(sol: Solution) -> str:
@@ -187,6 +217,7 @@ OPTIONAL_ATTRS: dict[str, type] = {
     "timings": str,
     "policies": str,
     "discount": float,
+    "populations": str,
 }
 #: Root attributes of a stationary solution (``horizon = "infinite"``), required there.
 STATIONARY_ATTRS: dict[str, type] = {
@@ -259,6 +290,25 @@ def value_bound(T: int | None, discount: float) -> float:
     return (T + 1) * REWARD_BOUND
 
 
+#: A team's grid as a results file names it: ``(states, resolution)`` per sub-population (one
+#: pair for a team of one population)
+Factors = list[tuple[int, int]]
+
+
+@dataclass(frozen=True)
+class PopulationRecord:
+    """One sub-population as the ``populations`` attribute records it."""
+
+    name: str
+    share: float
+    states: tuple[str, ...]
+    resolution: int
+
+    def to_json(self) -> dict[str, object]:
+        return {"name": self.name, "share": self.share, "states": list(self.states),
+                "resolution": self.resolution}  # fmt: skip
+
+
 @dataclass
 class _Header:
     attrs: dict[str, object]
@@ -268,6 +318,70 @@ class _Header:
     options: object
     timings: object
     policies: str
+    #: the ``populations`` attribute, checked (:func:`_populations`): per team written with
+    #: sub-populations, its records in order
+    populations: dict[str, list[PopulationRecord]] = field(default_factory=dict)
+
+    def factors(self, side: str, n_states: int) -> Factors:
+        """``side``'s grid: its sub-populations' ``(states, resolution)``, or one simplex of
+        ``n_states`` at its ``resolution_*``."""
+        pops = self.populations.get(side)
+        if pops:
+            return [(len(p.states), p.resolution) for p in pops]
+        return [(n_states, self.resolution_blue if side == "blue" else self.resolution_red)]
+
+
+def _populations(
+    attrs: dict[str, object], res: dict[str, int], path: Path, problems: list[str]
+) -> dict[str, list[PopulationRecord]]:
+    """The ``populations`` attribute checked as untrusted input: a JSON object of teams, each a
+    list of sub-populations ``{name: text, share: number in (0, 1], states: [text], resolution:
+    integer in 1..MAX_RESOLUTION}`` whose largest resolution is the team's ``resolution_*``.
+    Problems go to ``problems``; what is malformed is left out of the result."""
+    value = _json_attr(attrs, "populations", path, problems)
+    if not isinstance(value, dict):
+        return {}
+    out: dict[str, list[PopulationRecord]] = {}
+    where = f"{path}: attribute 'populations'"
+    for side, pops in value.items():
+        if side not in ("blue", "red"):
+            problems.append(f"{where}: {_show(side)} is not a team (blue or red)")
+            continue
+        if not isinstance(pops, list) or not pops:
+            problems.append(f"{where}: {side} is not a non-empty list of sub-populations")
+            continue
+        records: list[PopulationRecord] = []
+        for k, p in enumerate(pops):
+            ok = (
+                isinstance(p, dict) and set(p) == {"name", "share", "states", "resolution"}
+                and isinstance(p["name"], str)
+                and isinstance(p["share"], int | float) and not isinstance(p["share"], bool)
+                and 0 < p["share"] <= 1
+                and isinstance(p["states"], list) and len(p["states"]) >= 1
+                and all(isinstance(x, str) for x in p["states"])
+                and isinstance(p["resolution"], int) and not isinstance(p["resolution"], bool)
+                and 1 <= p["resolution"] <= MAX_RESOLUTION
+            )  # fmt: skip
+            if not ok:
+                problems.append(
+                    f"{where}: {side}[{k}] is not {{name, share in (0, 1], states, resolution "
+                    f"in 1..{MAX_RESOLUTION:,}}}"
+                )
+                continue
+            rec = PopulationRecord(p["name"], float(p["share"]), tuple(p["states"]),
+                                   int(p["resolution"]))  # fmt: skip
+            records.append(rec)
+        if len(records) != len(pops):
+            continue
+        top = max(r.resolution for r in records)
+        if side in res and res[side] != top:
+            problems.append(
+                f"{where}: {side}'s largest resolution is {top}, but resolution_{side} is "
+                f"{res[side]}"
+            )
+            continue
+        out[side] = records
+    return out
 
 
 def _header(f: h5py.File, path: Path, more: list[str] | None = None) -> _Header:
@@ -360,6 +474,7 @@ def _header(f: h5py.File, path: Path, more: list[str] | None = None) -> _Header:
                 problems.append(f"{path}: attribute {key!r} is {v!r}, not a number >= 0")
     options = _json_attr(attrs, "options", path, problems)
     timings = _json_attr(attrs, "timings", path, problems)
+    pops = _populations(attrs, dict(zip(("blue", "red"), res, strict=False)), path, problems)
     mode = attrs.get("policies")
     if mode is None and isinstance(options, dict):
         mode = options.get("policies")
@@ -372,7 +487,7 @@ def _header(f: h5py.File, path: Path, more: list[str] | None = None) -> _Header:
     if more is not None:
         more += problems
     assert isinstance(text, str) and len(res) == 2
-    return _Header(attrs, text, res[0], res[1], options, timings, str(mode))
+    return _Header(attrs, text, res[0], res[1], options, timings, str(mode), pops)
 
 
 def _show(v: object) -> str:
@@ -452,20 +567,28 @@ def _read(d: h5py.Dataset, name: str, path: Path) -> np.ndarray:
 
 
 def _check_contents(
-    spec: TableSpec, data: np.ndarray, resolutions: dict[str, int], bound: float, path: Path
+    spec: TableSpec, data: np.ndarray, grids: dict[str, Factors], bound: float, path: Path
 ) -> str | None:
     """Step 4 for one table; None when it is fine. Two passes (min, max) over the data: NaN
-    propagates through both, so one comparison each catches nan, inf and values out of range."""
+    propagates through both, so one comparison each catches nan, inf and values out of range.
+    ``grids``: each team's grid (:data:`Factors`)."""
     name = spec.name
     if spec.kind.startswith("grid:"):
         side = spec.kind.split(":")[1]
-        R = resolutions[side]
-        expected = simplex_grid(spec.shape[1], R)
+        factors = grids[side]
+        expected = product.product_grid([n for n, _ in factors], [r for _, r in factors])
         err = float(np.max(np.abs(data - expected))) if data.size else 0.0
         if not err <= _GRID_TOL:
+            if len(factors) == 1:
+                R = factors[0][1]
+                return (
+                    f"{path}: /{name} is not the grid of resolution {R} (the points k/{R} in "
+                    "lexicographic order)"
+                )
+            res = ", ".join(str(r) for _, r in factors)
             return (
-                f"{path}: /{name} is not the grid of resolution {R} (the points k/{R} in "
-                "lexicographic order)"
+                f"{path}: /{name} is not the product of the sub-populations' grids of "
+                f"resolutions {res} (lexicographic in the factors)"
             )
         return None
     if data.size == 0:
@@ -507,10 +630,12 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
         X, Y = game.blue.n_states, game.red.n_states
         T = game.horizon
         _check_kind(head, game, path)
+        _check_populations(head, game, path)
+        grids = {"blue": head.factors("blue", X), "red": head.factors("red", Y)}
         n_hist = int(head.attrs["iterations"]) if T is None else 0  # type: ignore[call-overload]
         specs = table_specs(
-            X, game.blue.n_actions, Y, game.red.n_actions, T, grid_size(X, Rb), grid_size(Y, Rr),
-            head.policies, n_hist,
+            X, game.blue.n_actions, Y, game.red.n_actions, T, _grid_points(grids["blue"]),
+            _grid_points(grids["red"]), head.policies, n_hist,
         )  # fmt: skip
         # Every table the mode declares must be there with its dtype and shape (metadata only);
         # without load_policies the policy tables are not read (nor their contents checked).
@@ -520,14 +645,15 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
         problems = [p for p in found if isinstance(p, str)]
         if problems:
             raise UserError(problems)
-        res = {"blue": Rb, "red": Rr}
         data: dict[str, np.ndarray] = {}
         for spec, d, read in zip(specs, found, reads, strict=True):
             assert isinstance(d, h5py.Dataset)
             if not read:
                 continue
             data[spec.name] = _read(d, spec.name, path)
-            bad = _check_contents(spec, data[spec.name], res, value_bound(T, game.discount), path)
+            bad = _check_contents(
+                spec, data[spec.name], grids, value_bound(T, game.discount), path
+            )
             if bad is not None:
                 problems.append(bad)
         if problems:
@@ -538,10 +664,16 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
         target, local = data.get(f"policies/{name}/target"), data.get(f"policies/{name}/local")
         if target is not None:  # local is None in a --policies targets file
             policies[name] = PolicyTable(target=target, local=local)
+    per = {
+        side: tuple(r for _, r in grids[side]) if getattr(game, side).written_populations else None
+        for side in ("blue", "red")
+    }
     sol = Solution(
         game_yaml=head.text,
         resolution_blue=Rb,
         resolution_red=Rr,
+        resolutions_blue=per["blue"],
+        resolutions_red=per["red"],
         grid_blue=data["grid/blue"],
         grid_red=data["grid/red"],
         lower=data["values/lower"],
@@ -556,6 +688,52 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
         ),
     )
     return sol, game
+
+
+def _grid_points(factors: Factors) -> int:
+    return math.prod(grid_size(n, r) for n, r in factors)
+
+
+def _check_populations(head: _Header, game: CompiledGame, path: Path) -> None:
+    """The ``populations`` attribute names exactly the sub-populations of the embedded game
+    (names, shares, states, in order), for the teams written with them and no other."""
+    problems = []
+    for side in ("blue", "red"):
+        team = getattr(game, side)
+        got = head.populations.get(side)
+        if not team.written_populations:
+            if got is not None or side in _raw_populations(head):
+                problems.append(
+                    f"{path}: attribute 'populations' names sub-populations of {side}, but its "
+                    "game's team has none"
+                )
+            continue
+        if got is None:
+            problems.append(
+                f"{path}: attribute 'populations' is missing or lacks {side} (its game's team "
+                "has sub-populations)"
+            )
+            continue
+        want = [(p.name, p.share, tuple(team.states[p.states])) for p in team.populations]
+        have = [(p.name, p.share, p.states) for p in got]
+        if have != want:
+            problems.append(
+                f"{path}: attribute 'populations' does not match its game's sub-populations of "
+                f"{side} ({', '.join(f'{n} {s:g}' for n, s, _ in want)})"
+            )
+    if problems:
+        raise UserError(problems)
+
+
+def _raw_populations(head: _Header) -> dict[str, object]:
+    raw = head.attrs.get("populations")
+    if not isinstance(raw, str):
+        return {}
+    try:
+        v = json.loads(raw, parse_constant=_no_constant)
+    except (ValueError, RecursionError):
+        return {}
+    return v if isinstance(v, dict) else {}
 
 
 def _check_kind(head: _Header, game: CompiledGame, path: Path) -> None:
@@ -648,14 +826,26 @@ def _dataset_info(name: str, d: h5py.Dataset) -> dict[str, object]:
 def _check_shapes(
     shapes: dict[str, tuple[int, ...]], rb: int, rr: int, path: Path, mode: str = "full",
     stationary: bool = False, iterations: int = 0,
+    populations: dict[str, list[PopulationRecord]] | None = None,
 ) -> list[str]:  # fmt: skip
-    """Consistency of the tables with each other and with the resolutions (no game needed)."""
+    """Consistency of the tables with each other and with the resolutions (no game needed);
+    ``populations``: the checked attribute, whose teams' grids are products."""
     out: list[str] = []
     gb, gr = shapes["grid/blue"], shapes["grid/red"]
     if len(gb) != 2 or len(gr) != 2:
         return [f"{path}: /grid/blue and /grid/red must be (points, states) tables"]
     (gm, x), (gn, y) = gb, gr
     for team, g, s, r in (("blue", gm, x, rb), ("red", gn, y, rr)):
+        pops = (populations or {}).get(team)
+        if pops:
+            factors = [(len(p.states), p.resolution) for p in pops]
+            want = _grid_points(factors)
+            if s != sum(n for n, _ in factors) or g != want:
+                out.append(
+                    f"{path}: /grid/{team} has shape ({g}, {s}), but its sub-populations "
+                    f"(attribute 'populations') give ({want}, {sum(n for n, _ in factors)})"
+                )
+            continue
         if s >= 1 and g != math.comb(r + s - 1, s - 1):
             out.append(
                 f"{path}: /grid/{team} has {g} points, but resolution {r} over {s} states "
@@ -702,7 +892,9 @@ def describe(path: Path) -> dict[str, object]:
     """Provenance and table layout of a results file, read with h5py alone (nothing compiled).
 
     Returns ``path, file_bytes, format, format_version, mftg_version, game_name, game_sha256,
-    created, resolution {blue, red}, grid_points {blue, red}, horizon, solve_seconds, options,
+    created, resolution {blue, red}, grid_points {blue, red}, populations (per team written
+    with sub-populations: ``[{name, share, states, resolution, grid_points}]``), horizon,
+    solve_seconds, options,
     timings, game_yaml`` and ``datasets``: one ``{path, shape, dtype, compression,
     compression_opts, shuffle, chunks, stored_bytes}`` (plus ``states``/``actions`` where
     stored) per dataset, in file order. A file that is not a complete, consistent results file
@@ -743,7 +935,7 @@ def describe(path: Path) -> dict[str, object]:
         rb, rr = head.resolution_blue, head.resolution_red
         if not missing:
             problems += _check_shapes(
-                shapes, rb, rr, path, head.policies, stationary, iterations
+                shapes, rb, rr, path, head.policies, stationary, iterations, head.populations
             )
         if len(problems) == n_header:  # the layout is sound: check the contents
             lower = shapes["values/lower"]
@@ -763,7 +955,9 @@ def describe(path: Path) -> dict[str, object]:
             _check_memory(specs, path, largest_only=True)
             for spec in specs:
                 data = _read(f[spec.name], spec.name, path)
-                bad = _check_contents(spec, data, {"blue": rb, "red": rr}, vbound, path)
+                grids = {"blue": head.factors("blue", shapes["grid/blue"][1]),
+                         "red": head.factors("red", shapes["grid/red"][1])}  # fmt: skip
+                bad = _check_contents(spec, data, grids, vbound, path)
                 del data
                 if bad is not None:
                     problems.append(bad)
@@ -782,6 +976,13 @@ def describe(path: Path) -> dict[str, object]:
         "created": attrs.get("created"),
         "resolution": {"blue": rb, "red": rr},
         "grid_points": {"blue": shapes["grid/blue"][0], "red": shapes["grid/red"][0]},
+        "populations": {
+            side: [
+                {**p.to_json(), "grid_points": grid_size(len(p.states), p.resolution)}
+                for p in pops
+            ]
+            for side, pops in head.populations.items()
+        },
         "horizon": "infinite" if stationary else lower[0] - 1,
         "discount": attrs.get("discount", 1.0),
         "convergence": (
