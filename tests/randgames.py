@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mftg_cli.game.compiled import CompiledGame, Team
+from mftg_cli.game.compiled import CompiledGame, Population, Team
 
 
 def _stoch(rng: np.random.Generator, *shape: int) -> np.ndarray:
@@ -93,3 +93,97 @@ def random_game(
         red=red,
         reward_fn=reward,
     )
+
+
+def random_product_team(
+    rng: np.random.Generator,
+    name: str,
+    blocks: list[tuple[int, int]],
+    n_other: int,
+    coupled: bool,
+    own_first: bool,
+    independent: bool = False,
+) -> Team:
+    """A team of sub-populations ``blocks = [(states, actions), ...]``: each sub-population's
+    rows are ``(1-w) A + w (c own @ Bo + (1-c) other @ Bx)`` on its own states, with ``own`` the
+    team's block vector divided by the number of sub-populations (so it sums to 1) and
+    ``other`` the opponent's mean field normalized the same way; with ``independent`` each
+    sub-population sees only its own block (and nothing of the opponent)."""
+    X = sum(s for s, _ in blocks)
+    U = sum(a for _, a in blocks)
+    parts = []
+    pops = []
+    s0 = a0 = 0
+    shares = rng.dirichlet(np.ones(len(blocks)))
+    for k, (S, A) in enumerate(blocks):
+        n_own = S if independent else X
+        parts.append((s0, a0, S, A, _stoch(rng, S, A, S), _stoch(rng, S, A, n_own, S),
+                      _stoch(rng, S, A, n_other, S)))  # fmt: skip
+        pops.append(Population(f"P{k}", float(shares[k]), slice(s0, s0 + S),
+                               slice(a0, a0 + A), _stoch(rng, S)))  # fmt: skip
+        s0, a0 = s0 + S, a0 + A
+    w = float(rng.uniform(0.2, 0.8)) if coupled else 0.0
+    c = 1.0 if independent else float(rng.uniform(0.0, 1.0))
+    available = np.zeros((X, U), dtype=bool)
+    for s0, a0, S, A, *_ in parts:
+        available[s0 : s0 + S, a0 : a0 + A] = True
+    n_pops = len(blocks)
+
+    def kernel(t: int, mu: np.ndarray, nu: np.ndarray) -> np.ndarray:
+        own, other = (mu, nu) if own_first else (nu, mu)
+        P = np.zeros((mu.shape[0], X, U, X))
+        for s0, a0, S, A, Ab, Bo, Bx in parts:
+            base = np.broadcast_to(Ab, (mu.shape[0], S, A, S))
+            if w == 0.0:
+                block = np.array(base)
+            else:
+                o = own[:, s0 : s0 + S] if independent else own / n_pops
+                mix = c * np.einsum("bz,xuzy->bxuy", o, Bo)
+                if c < 1.0:
+                    x = other / other.sum(axis=1, keepdims=True)
+                    mix = mix + (1 - c) * np.einsum("bz,xuzy->bxuy", x, Bx)
+                block = (1 - w) * base + w * mix
+            P[:, s0 : s0 + S, a0 : a0 + A, s0 : s0 + S] = block
+        return P
+
+    init = np.concatenate([p.initial for p in pops if p.initial is not None])
+    return Team(
+        name=name,
+        states=tuple(f"{name[0]}{i + 1}" for i in range(X)),
+        actions=tuple(f"{name[0]}a{i + 1}" for i in range(U)),
+        available=available,
+        kernel=kernel,
+        initial=init,
+        uses_mu=coupled and (own_first or not independent),
+        uses_nu=coupled and (not own_first or not independent),
+        uses_t=False,
+        populations=tuple(pops),
+        written_populations=True,
+    )
+
+
+def random_product_game(
+    seed: int,
+    blue: list[tuple[int, int]],
+    red: list[tuple[int, int]],
+    horizon: int = 2,
+    coupled: bool = True,
+) -> CompiledGame:
+    """A random game between two teams of sub-populations (:func:`random_product_team`; a
+    list of one block is a team of one sub-population), bilinear reward as
+    :func:`random_game`'s."""
+    rng = np.random.default_rng(seed)
+    nx, ny = sum(s for s, _ in blue), sum(s for s, _ in red)
+    b = random_product_team(rng, "blue", blue, ny, coupled, True)
+    r = random_product_team(rng, "red", red, nx, coupled, False)
+    Q = rng.normal(size=(horizon + 1, nx, ny))
+    a = rng.normal(size=(horizon + 1, nx))
+    c = rng.normal(size=(horizon + 1, ny))
+
+    def reward(t: int, mu: np.ndarray, nu: np.ndarray) -> np.ndarray:
+        return np.einsum("bx,xy,by->b", mu, Q[t], nu) + mu @ a[t] + nu @ c[t]
+
+    return CompiledGame(
+        name=f"product{seed}", horizon=horizon, rho=float(rng.uniform(0.2, 0.8)), blue=b,
+        red=r, reward_fn=reward,
+    )  # fmt: skip

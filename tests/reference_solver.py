@@ -86,3 +86,77 @@ def reference_solve(game: CompiledGame, Rb: int, Rr: int) -> tuple[np.ndarray, n
                 else:
                     out[t, i, j] = r + M.max(axis=0).min()
     return lower, upper
+
+
+# ----------------------------------------------------------------------------- sub-populations
+def _factor_team(team: Team, k: int) -> Team:
+    """Sub-population ``k`` of ``team`` as a team of its own (for :func:`candidates`)."""
+    p = team.populations[k]
+    return Team(f"{team.name}.{p.name}", team.states[p.states], team.actions[p.actions],
+                team.available[p.states, p.actions], team.kernel)  # fmt: skip
+
+
+def product_points(team: Team, Rs: tuple[int, ...]) -> np.ndarray:
+    """The team's grid listed directly: every tuple of sub-population grid points,
+    lexicographic (the first sub-population slowest), as block vectors."""
+    grids = [simplex_grid(p.n_states, r) for p, r in zip(team.populations, Rs, strict=True)]
+    return np.array([np.concatenate(c) for c in itertools.product(*grids)])
+
+
+def product_stencil(team: Team, Rs: tuple[int, ...], x: np.ndarray) -> list[tuple[int, float]]:
+    """``[(product-grid index, weight)]`` of the tensor product of the sub-populations' Kuhn
+    interpolations at the block vector ``x``, by enumerating every combination."""
+    from mftg_cli.coordinator.simplex import grid_size, kuhn_weights
+
+    sizes = [grid_size(p.n_states, r) for p, r in zip(team.populations, Rs, strict=True)]
+    per = []
+    for p, r in zip(team.populations, Rs, strict=True):
+        idx, w = kuhn_weights(x[p.states], r)
+        per.append(list(zip(idx.tolist(), w.tolist(), strict=True)))
+    out = []
+    for combo in itertools.product(*per):
+        g, w = 0, 1.0
+        for (i, wi), G in zip(combo, sizes, strict=True):
+            g, w = g * G + i, w * wi
+        out.append((g, w))
+    return out
+
+
+def product_candidates(team: Team, P: np.ndarray, m: np.ndarray, Rs: tuple[int, ...]) -> np.ndarray:
+    """Every tuple of one candidate per sub-population (:func:`candidates` of each, with its
+    block of the kernel ``P: (X, U, X)`` and of ``m``), as block vectors."""
+    per = []
+    for k, (p, r) in enumerate(zip(team.populations, Rs, strict=True)):
+        sub = _factor_team(team, k)
+        per.append(candidates(sub, P[p.states, p.actions, p.states], m[p.states],
+                              simplex_grid(p.n_states, r)))  # fmt: skip
+    return np.array([np.concatenate(c) for c in itertools.product(*per)])
+
+
+def reference_solve_product(
+    game: CompiledGame, Rb: tuple[int, ...], Rr: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`reference_solve` for teams of sub-populations (either team may have one): the
+    max over every Blue candidate tuple of the min over every Red candidate tuple of the
+    tensor-product interpolation of ``J_{t+1}``, everything enumerated."""
+    gb, gr = product_points(game.blue, Rb), product_points(game.red, Rr)
+    T = game.horizon
+    assert T is not None
+    lower = np.zeros((T + 1, len(gb), len(gr)))
+    upper = np.zeros_like(lower)
+    for i, j in itertools.product(range(len(gb)), range(len(gr))):
+        lower[T, i, j] = upper[T, i, j] = game.reward(T, gb[i][None], gr[j][None])[0]
+    for t in range(T - 1, -1, -1):
+        for i, j in itertools.product(range(len(gb)), range(len(gr))):
+            mu, nu = gb[i][None], gr[j][None]
+            cb = product_candidates(game.blue, game.blue_kernel(t, mu, nu)[0], gb[i], Rb)
+            cr = product_candidates(game.red, game.red_kernel(t, mu, nu)[0], gr[j], Rr)
+            sb = [product_stencil(game.blue, Rb, x) for x in cb]
+            sr = [product_stencil(game.red, Rr, y) for y in cr]
+            r = game.reward(t, mu, nu)[0]
+            for table, sign in ((lower, 1), (upper, -1)):
+                J = table[t + 1]
+                M = np.array([[sum(wa * sum(wb * J[a, b] for b, wb in y) for a, wa in x)
+                               for y in sr] for x in sb])  # fmt: skip
+                table[t, i, j] = r + (M.min(axis=1).max() if sign == 1 else M.max(axis=0).min())
+    return lower, upper
