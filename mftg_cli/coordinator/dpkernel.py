@@ -101,28 +101,40 @@ def _log2(n: int) -> int:
 
 @njit(cache=True, inline="always")
 def _value(J, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw):  # type: ignore[no-untyped-def]
-    """Jhat at candidate pair (ca, cb)."""
+    """Jhat at candidate pair (ca, cb). Stencil entries of weight 0 are skipped: ``J`` is
+    finite, so such a term adds a zero to a sum that is never -0.0 (it starts at +0.0), which
+    leaves it unchanged; the values are the full sums' bit for bit (a product team's stencils
+    have many such entries, :mod:`mftg_cli.coordinator.product`)."""
     if ca < G_A:
         if cb < G_B:
             return J[ca, cb]
         s = cb - G_B
         acc = 0.0
         for li in range(B_vidx.shape[2]):
-            acc += B_vw[sb, s, li] * J[ca, B_vidx[sb, s, li]]
+            w = B_vw[sb, s, li]
+            if w != 0.0:
+                acc += w * J[ca, B_vidx[sb, s, li]]
         return acc
     s = ca - G_A
     if cb < G_B:
         acc = 0.0
         for li in range(A_vidx.shape[2]):
-            acc += A_vw[sa, s, li] * J[A_vidx[sa, s, li], cb]
+            w = A_vw[sa, s, li]
+            if w != 0.0:
+                acc += w * J[A_vidx[sa, s, li], cb]
         return acc
     s2 = cb - G_B
     acc = 0.0
     for li in range(A_vidx.shape[2]):
+        wa = A_vw[sa, s, li]
+        if wa == 0.0:
+            continue
         row = 0.0
         for lj in range(B_vidx.shape[2]):
-            row += B_vw[sb, s2, lj] * J[A_vidx[sa, s, li], B_vidx[sb, s2, lj]]
-        acc += A_vw[sa, s, li] * row
+            w = B_vw[sb, s2, lj]
+            if w != 0.0:
+                row += w * J[A_vidx[sa, s, li], B_vidx[sb, s2, lj]]
+        acc += wa * row
     return acc
 
 
@@ -135,7 +147,9 @@ def _probe(JT, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw):  # type: i
         s = cb - G_B
         acc = 0.0
         for li in range(B_vidx.shape[2]):
-            acc += B_vw[sb, s, li] * JT[B_vidx[sb, s, li], ca]
+            w = B_vw[sb, s, li]
+            if w != 0.0:
+                acc += w * JT[B_vidx[sb, s, li], ca]
         return acc
     return _value(JT.T, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
 

@@ -163,107 +163,97 @@ def _counts(runs: IntArray, nv: IntArray) -> tuple[IntArray, IntArray, IntArray]
     return n_grid, n_runs, n_grid + nv
 
 
+#: product sets per chunk of :func:`_combine_kernel`'s parallel loop (scratch arrays per chunk)
+COMBINE_CHUNK = 64
+
+
 @njit(cache=True, parallel=True, nogil=True)
 def _combine_kernel(  # type: ignore[no-untyped-def]
-    ia, ib, a_runs, a_nv, a_vidx, a_vw, b_runs, b_nv, b_vidx, b_vw, G_A, G_B,
+    ia, ib, a_runs, a_nv, a_vidx, a_vw, b_runs, b_nv, b_vidx, b_vw, G_A, G_B, na_max, nb_max,
     out_runs, out_nv, out_vidx, out_vw, out_pair,
 ):  # fmt: skip
     """The product of A set ``ia[k]`` and B set ``ib[k]`` for every ``k`` (module docstring):
-    runs, then the other tuples in lexicographic order of positions with their stencils."""
+    runs, then the other tuples in lexicographic order of positions with their stencils.
+    ``na_max``/``nb_max``: the most grid candidates of an A / B set (scratch sizes)."""
     n = ia.shape[0]
+    n_chunks = (n + COMBINE_CHUNK - 1) // COMBINE_CHUNK
+    for c in prange(n_chunks):
+        ga = np.empty(max(na_max, 1), dtype=np.int64)
+        gb = np.empty(max(nb_max, 1), dtype=np.int64)
+        for k in range(c * COMBINE_CHUNK, min(n, (c + 1) * COMBINE_CHUNK)):
+            _combine_one(ia[k], ib[k], a_runs, a_nv, a_vidx, a_vw, b_runs, b_nv, b_vidx, b_vw,
+                         G_A, G_B, ga, gb, k, out_runs, out_nv, out_vidx, out_vw, out_pair)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _combine_one(  # type: ignore[no-untyped-def]
+    sa, sb, a_runs, a_nv, a_vidx, a_vw, b_runs, b_nv, b_vidx, b_vw, G_A, G_B, ga, gb, k,
+    out_runs, out_nv, out_vidx, out_vw, out_pair,
+):  # fmt: skip
+    """Product set ``k`` of :func:`_combine_kernel` (``ga``, ``gb``: scratch)."""
     SA = a_vidx.shape[2]
     SB = b_vidx.shape[2]
     L = out_runs.shape[1]
     V = out_vidx.shape[1]
-    for k in prange(n):
-        sa = ia[k]
-        sb = ib[k]
-        # A's grid candidates in order (runs are ascending and disjoint)
-        na = 0
-        for r in range(a_runs.shape[1]):
-            lo = a_runs[sa, r, 0]
-            hi = a_runs[sa, r, 1]
-            if hi >= lo:
-                na += hi - lo + 1
-        ga = np.empty(na, dtype=np.int64)
-        q = 0
-        for r in range(a_runs.shape[1]):
-            for g in range(a_runs[sa, r, 0], a_runs[sa, r, 1] + 1):
-                ga[q] = g
-                q += 1
-        nb = 0
+    # each factor's grid candidates in order (runs are ascending and disjoint)
+    na = 0
+    for r in range(a_runs.shape[1]):
+        for g in range(a_runs[sa, r, 0], a_runs[sa, r, 1] + 1):
+            ga[na] = g
+            na += 1
+    nb = 0
+    for r in range(b_runs.shape[1]):
+        for g in range(b_runs[sb, r, 0], b_runs[sb, r, 1] + 1):
+            gb[nb] = g
+            nb += 1
+    # grid tuples: per A grid point, B's runs shifted into the product index
+    nr = 0
+    for i in range(na):
+        base = ga[i] * G_B
         for r in range(b_runs.shape[1]):
             lo = b_runs[sb, r, 0]
             hi = b_runs[sb, r, 1]
             if hi >= lo:
-                nb += hi - lo + 1
-        gb = np.empty(nb, dtype=np.int64)
-        q = 0
-        for r in range(b_runs.shape[1]):
-            for g in range(b_runs[sb, r, 0], b_runs[sb, r, 1] + 1):
-                gb[q] = g
-                q += 1
-        # grid tuples: per A grid point, B's runs shifted into the product index
-        nr = 0
-        for i in range(na):
-            base = ga[i] * G_B
-            for r in range(b_runs.shape[1]):
-                lo = b_runs[sb, r, 0]
-                hi = b_runs[sb, r, 1]
-                if hi >= lo:
-                    out_runs[k, nr, 0] = base + lo
-                    out_runs[k, nr, 1] = base + hi
-                    nr += 1
-        for r in range(nr, L):
-            out_runs[k, r, 0] = 0
-            out_runs[k, r, 1] = -1
-        # the other tuples: positions (i, j) in lexicographic order, not both on the grid
-        ia_st = np.empty(SA, dtype=np.int64)
-        wa_st = np.empty(SA)
-        ib_st = np.empty(SB, dtype=np.int64)
-        wb_st = np.empty(SB)
-        s = 0
-        for i in range(na + a_nv[sa]):
-            if i < na:
-                code_a = ga[i]
-                for e in range(SA):
-                    ia_st[e] = code_a
-                    wa_st[e] = 0.0
-                wa_st[0] = 1.0
-            else:
-                code_a = G_A + (i - na)
-                for e in range(SA):
-                    ia_st[e] = a_vidx[sa, i - na, e]
-                    wa_st[e] = a_vw[sa, i - na, e]
-            for j in range(nb + b_nv[sb]):
-                if i < na and j < nb:
-                    continue
-                if j < nb:
-                    code_b = gb[j]
-                    for e in range(SB):
-                        ib_st[e] = code_b
-                        wb_st[e] = 0.0
-                    wb_st[0] = 1.0
+                out_runs[k, nr, 0] = base + lo
+                out_runs[k, nr, 1] = base + hi
+                nr += 1
+    for r in range(nr, L):
+        out_runs[k, r, 0] = 0
+        out_runs[k, r, 1] = -1
+    # the other tuples: positions (i, j) in lexicographic order, not both on the grid; a grid
+    # candidate's stencil is itself with weight 1 (the other entries weight 0)
+    s = 0
+    for i in range(na + a_nv[sa]):
+        for j in range(nb + b_nv[sb]):
+            if i < na and j < nb:
+                continue
+            for ea in range(SA):
+                if i < na:
+                    xa = ga[i]
+                    wa = 1.0 if ea == 0 else 0.0
                 else:
-                    code_b = G_B + (j - nb)
-                    for e in range(SB):
-                        ib_st[e] = b_vidx[sb, j - nb, e]
-                        wb_st[e] = b_vw[sb, j - nb, e]
-                for ea in range(SA):
-                    for eb in range(SB):
-                        out_vidx[k, s, ea * SB + eb] = ia_st[ea] * G_B + ib_st[eb]
-                        out_vw[k, s, ea * SB + eb] = wa_st[ea] * wb_st[eb]
-                out_pair[k, s, 0] = code_a
-                out_pair[k, s, 1] = code_b
-                s += 1
-        out_nv[k] = s
-        # unused slots repeat slot 0 (as a single set's padded vertices do)
-        for s2 in range(s, V):
-            for e in range(SA * SB):
-                out_vidx[k, s2, e] = out_vidx[k, 0, e]
-                out_vw[k, s2, e] = out_vw[k, 0, e]
-            out_pair[k, s2, 0] = out_pair[k, 0, 0]
-            out_pair[k, s2, 1] = out_pair[k, 0, 1]
+                    xa = a_vidx[sa, i - na, ea]
+                    wa = a_vw[sa, i - na, ea]
+                for eb in range(SB):
+                    if j < nb:
+                        xb = gb[j]
+                        wb = 1.0 if eb == 0 else 0.0
+                    else:
+                        xb = b_vidx[sb, j - nb, eb]
+                        wb = b_vw[sb, j - nb, eb]
+                    out_vidx[k, s, ea * SB + eb] = xa * G_B + xb
+                    out_vw[k, s, ea * SB + eb] = wa * wb
+            out_pair[k, s, 0] = ga[i] if i < na else G_A + (i - na)
+            out_pair[k, s, 1] = gb[j] if j < nb else G_B + (j - nb)
+            s += 1
+    out_nv[k] = s
+    # unused slots repeat slot 0 (as a single set's padded vertices do)
+    for s2 in range(s, V):
+        for e in range(SA * SB):
+            out_vidx[k, s2, e] = out_vidx[k, 0, e]
+            out_vw[k, s2, e] = out_vw[k, 0, e]
+        out_pair[k, s2, 0] = out_pair[k, 0, 0]
+        out_pair[k, s2, 1] = out_pair[k, 0, 1]
 
 
 def combine(
@@ -292,7 +282,8 @@ def combine(
             np.ascontiguousarray(a_vidx), np.ascontiguousarray(a_vw),
             np.ascontiguousarray(b_runs), np.ascontiguousarray(b_nv),
             np.ascontiguousarray(b_vidx), np.ascontiguousarray(b_vw),
-            int(G_A), int(G_B), runs, nv, vidx, vw, pair,
+            int(G_A), int(G_B), int(ga.max(initial=0)), int(gb.max(initial=0)),
+            runs, nv, vidx, vw, pair,
         )  # fmt: skip
     return (runs, nv, vidx, vw), pair
 

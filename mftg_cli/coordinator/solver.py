@@ -205,12 +205,28 @@ AnySide = _Side | ProductSide
 
 
 def _distinct_rows(rows: NDArray[np.generic]) -> tuple[IntArray, IntArray]:
-    """``(first, inv)``: a row of each distinct row of ``rows: (n, w)`` and which distinct row
-    every row is (``rows[first][inv] == rows``)."""
-    if rows.shape[0] <= 1:
-        return np.zeros(rows.shape[0], dtype=np.int64), np.zeros(rows.shape[0], dtype=np.int64)
-    _, first, inv = np.unique(rows, axis=0, return_index=True, return_inverse=True)
-    return first.astype(np.int64), inv.ravel().astype(np.int64)
+    """``(first, inv)``: a row of each distinct row of ``rows: (n, w)`` (64-bit entries,
+    compared as bits) and which distinct row every row is (``rows[first][inv] == rows``): a
+    multiply-xor hash of each row, then exact verification (a collision falls back to sorting
+    the rows themselves)."""
+    n = rows.shape[0]
+    if n <= 1:
+        return np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+    bits = np.ascontiguousarray(rows).view(np.uint64).reshape(n, -1)
+    mult = (np.arange(bits.shape[1], dtype=np.uint64) * np.uint64(2) + np.uint64(1)) * (
+        np.uint64(0x9E3779B97F4A7C15)
+    )
+    h = np.zeros(n, dtype=np.uint64)
+    with np.errstate(over="ignore"):
+        for c in range(bits.shape[1]):
+            h ^= (bits[:, c] + np.uint64(c)) * mult[c]
+            h ^= h >> np.uint64(29)
+    _, first, inv = np.unique(h, return_index=True, return_inverse=True)
+    inv = inv.ravel()
+    if not np.array_equal(bits[first][inv], bits):
+        _, first, inv = np.unique(bits, axis=0, return_index=True, return_inverse=True)
+        inv = inv.ravel()
+    return first.astype(np.int64), inv.astype(np.int64)
 
 
 def _float_rows(*arrays: FloatArray) -> NDArray[np.uint64]:
@@ -224,24 +240,36 @@ def _product_side_shared(
     game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, R: TeamResolution
 ) -> tuple[ProductSide, IntArray]:
     """The sets of a team of several sub-populations at the ``n`` pairs ``(mu, nu)``: each
-    sub-population's set from its block of the kernel (evaluated at everyone's mean fields)
-    and its own distribution, once per distinct (block kernel, block distribution); then one
-    product per distinct tuple of factor sets. Returns the side over those products and
-    ``ids: (n,)``, each point's product. Sets are shared only between equal inputs (bytes),
-    so every number is the one the unshared computation gives."""
-    P = game.kernel(team, t, mu, nu, check=True)
-    m = np.asarray(mu if team is game.blue else nu, dtype=np.float64)
+    sub-population's set from its own kernel (evaluated at everyone's mean fields) and its own
+    distribution, once per distinct value of what they read (the mean-field coordinates its
+    kernel reads, :meth:`~mftg_cli.game.compiled.CompiledGame.block_inputs`, and its block; when
+    unknown, per distinct block kernel and block); then one product per distinct tuple of
+    factor sets. Returns the side over those products and ``ids: (n,)``, each point's product.
+    Sets are shared only between equal inputs (bits), so every number is the one the unshared
+    computation gives."""
+    blue = team is game.blue
+    m = np.asarray(mu if blue else nu, dtype=np.float64)
     Rs = product.resolutions(team, R)
     factors: list[_Side] = []
     fids = np.empty((m.shape[0], len(team.populations)), dtype=np.int64)
     for k, (pop, r) in enumerate(zip(team.populations, Rs, strict=True)):
-        Pk = np.ascontiguousarray(P[:, pop.states, pop.actions, pop.states])
-        mk = np.ascontiguousarray(m[:, pop.states])
-        first, fids[:, k] = _distinct_rows(_float_rows(Pk, mk))
+        inputs = game.block_inputs(team, k)
+        if inputs is None:
+            Pk = game.block_kernel(team, k, t, mu, nu, check=True)
+            first, fids[:, k] = _distinct_rows(_float_rows(Pk, m[:, pop.states]))
+            Pk = Pk[first]
+        else:
+            mc, nc = inputs
+            key = _float_rows(np.asarray(mu)[:, list(mc)], np.asarray(nu)[:, list(nc)],
+                              m[:, pop.states])  # fmt: skip
+            first, fids[:, k] = _distinct_rows(key)
+            Pk = game.block_kernel(team, k, t, np.asarray(mu)[first], np.asarray(nu)[first])
+        mk = np.ascontiguousarray(m[first][:, pop.states])
+        Pk = np.ascontiguousarray(Pk)
         avail = team.population_available(k)
-        sets = reachable_sets(Pk[first], mk[first], avail, r)
+        sets = reachable_sets(Pk, mk, avail, r)
         vidx, vw = _vertex_weights(sets, r)
-        factors.append(_Side(sets, vidx, vw, Pk[first], mk[first], avail))
+        factors.append(_Side(sets, vidx, vw, Pk, mk, avail))
     sizes = product.factor_sizes(team, Rs)
     first, inv = _distinct_rows(fids)
     (runs, nv, vidx, vw), pairs = product.product_sets(

@@ -19,7 +19,15 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import GameError, KernelError
-from .compiled import CompiledGame, KernelFn, Population, RewardFn, Team, TeamResolution
+from .compiled import (
+    BlockKernel,
+    CompiledGame,
+    KernelFn,
+    Population,
+    RewardFn,
+    Team,
+    TeamResolution,
+)
 from .expressions import Expression, ExpressionError, FloatArray, Scope, quote
 from .schema import GameSpec, PopulationSpec, TeamSpec, by_line, parse
 from .yamlload import KeyPath, Source, load_source, read_text
@@ -208,6 +216,16 @@ def _team(
         initial = np.concatenate([p.initial for p in pops if p.initial is not None])
     uses = frozenset().union(*(e.expr.uses for *_, e in entries))
     written = spec.populations(name) is not None
+    blocks: list[BlockKernel] = []
+    for p in pops if written else []:
+        own = [(s - p.states.start, a - p.actions.start, n - p.states.start, e)
+               for s, a, n, e in entries if p.states.start <= s < p.states.stop]  # fmt: skip
+        reads = frozenset().union(*(e.expr.reads for *_, e in own))
+        blocks.append(BlockKernel(
+            _kernel_fn(p.n_states, p.n_actions, own, scope, rho),
+            tuple(sorted(i for team, i in reads if team == "mu")),
+            tuple(sorted(j for team, j in reads if team == "nu")),
+        ))  # fmt: skip
     return Team(
         name=name,
         states=tuple(states),
@@ -220,6 +238,7 @@ def _team(
         uses_t="t" in uses,
         populations=tuple(pops) if written else (),
         written_populations=written,
+        block_kernels=tuple(blocks),
     )
 
 

@@ -104,6 +104,18 @@ class Population:
 
 
 @dataclass(frozen=True, eq=False)
+class BlockKernel:
+    """One sub-population's own kernel: ``fn(t, mu, nu) -> (B, S_p, A_p, S_p)`` (its block of
+    the team's kernel, in its own indices) and the mean-field coordinates it reads (``mu_cols``
+    of Blue's, ``nu_cols`` of Red's, through defines too), so the solver evaluates it once per
+    distinct value of those coordinates."""
+
+    fn: KernelFn
+    mu_cols: tuple[int, ...]
+    nu_cols: tuple[int, ...]
+
+
+@dataclass(frozen=True, eq=False)
 class Team:
     """One team: its states, actions, available actions, initial mean field and kernel.
 
@@ -111,7 +123,9 @@ class Team:
     ``uses_mu``/``uses_nu``/``uses_t`` say whether the kernel may depend on Blue's mean field, on
     Red's and on ``t`` (conservatively True when unknown); the solver exploits a False.
     ``populations``: its sub-populations (default: one, named after the team, covering every
-    state and action); ``written_populations``: the game file gave them (``populations:``).
+    state and action); ``written_populations``: the game file gave them (``populations:``);
+    ``block_kernels``: each sub-population's own kernel (:class:`BlockKernel`; optional, else
+    its block is cut out of ``kernel``).
     """
 
     name: str
@@ -125,6 +139,7 @@ class Team:
     uses_t: bool = True
     populations: tuple[Population, ...] = ()
     written_populations: bool = False
+    block_kernels: tuple[BlockKernel, ...] = ()
 
     def __post_init__(self) -> None:
         S, A = len(self.states), len(self.actions)
@@ -295,6 +310,34 @@ class CompiledGame:
     ) -> FloatArray:
         return self._kernel(team, t, mu, nu, check)
 
+    def block_kernel(
+        self, team: Team, k: int, t: int, mu: FloatArray, nu: FloatArray, check: bool = True
+    ) -> FloatArray:
+        """Sub-population ``k``'s own kernel ``(B, S_p, A_p, S_p)`` at the pairs ``(mu, nu)``
+        (its block of :meth:`kernel`), checked to be row-stochastic unless ``check=False``."""
+        mu, nu = _batch(mu, nu)
+        p = team.populations[k]
+        avail = team.population_available(k)
+        if team.block_kernels:
+            P = np.asarray(team.block_kernels[k].fn(t, mu, nu), dtype=np.float64)
+            P = np.broadcast_to(P, (mu.shape[0], p.n_states, p.n_actions, p.n_states))
+        else:
+            full = np.asarray(team.kernel(t, mu, nu), dtype=np.float64)
+            full = np.broadcast_to(full, (mu.shape[0], team.n_states, team.n_actions, team.n_states))
+            P = full[:, p.states, p.actions, p.states]
+        P = np.where(avail[None, :, :, None], P, 0.0)
+        if check:
+            check_stochastic(self, team, t, mu, nu, P, k)
+        return P
+
+    def block_inputs(self, team: Team, k: int) -> tuple[tuple[int, ...], tuple[int, ...]] | None:
+        """The Blue and Red coordinates sub-population ``k``'s kernel reads, or None when not
+        known (a team built from a kernel function alone)."""
+        if not team.block_kernels:
+            return None
+        b = team.block_kernels[k]
+        return b.mu_cols, b.nu_cols
+
     def _kernel(
         self, team: Team, t: int, mu: FloatArray, nu: FloatArray, check: bool
     ) -> FloatArray:
@@ -309,14 +352,22 @@ class CompiledGame:
 
 
 def check_stochastic(
-    game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, P: FloatArray
-) -> None:
+    game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, P: FloatArray,
+    population: int | None = None,
+) -> None:  # fmt: skip
     """Raise :class:`KernelError` naming team, state, action, t and the mean fields of each bad row.
 
-    ``P: (B, S, A, S')``. Only available (state, action) rows are checked. At most one line per
-    (state, action) is reported, at the first offending mean-field pair.
+    ``P: (B, S, A, S')``, or with ``population`` that sub-population's block
+    ``(B, S_p, A_p, S_p)``. Only available (state, action) rows are checked. At most one line
+    per (state, action) is reported, at the first offending mean-field pair.
     """
-    avail = team.available[None, :, :]
+    s0 = a0 = 0
+    available = team.available
+    if population is not None:
+        pop = team.populations[population]
+        s0, a0 = pop.states.start, pop.actions.start
+        available = team.population_available(population)
+    avail = available[None, :, :]
     finite = np.all(np.isfinite(P), axis=-1)
     neg = np.any(P < -ROW_TOL, axis=-1)
     sums = P.sum(axis=-1)
@@ -332,10 +383,10 @@ def check_stochastic(
             why = "is not finite"
         elif neg[b, s, a]:
             k = int(np.argmin(row))
-            why = f"has a negative entry {team.states[k]}={row[k]:.12g}"
+            why = f"has a negative entry {team.states[s0 + k]}={row[k]:.12g}"
         else:
             why = f"sums to {sums[b, s, a]:.12g}, not 1"
-        key = team.kernel_key(int(s), int(a))
+        key = team.kernel_key(s0 + int(s), a0 + int(a))
         problems.append(
             f"{game.where(key)}: row {why} at t={t}, mu={_fmt(mu[b])}, nu={_fmt(nu[b])}"
         )

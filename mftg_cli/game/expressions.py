@@ -98,12 +98,14 @@ class ExpressionError(ValueError):
 
 @dataclass(frozen=True)
 class Expression:
-    """A compiled expression; ``uses`` is a subset of ``{"mu", "nu", "t"}``."""
+    """A compiled expression; ``uses`` is a subset of ``{"mu", "nu", "t"}``; ``reads``: the
+    mean-field coordinates it reads, ``("mu", i)`` / ``("nu", j)``, through its defines too."""
 
     source: str
     node: Node
     uses: frozenset[str]
     defines: frozenset[str]  # the defines it needs, transitively
+    reads: frozenset[tuple[str, int]] = frozenset()
 
     @property
     def is_constant(self) -> bool:
@@ -160,11 +162,12 @@ class Scope:
             raise ExpressionError(f"expression {quote(source)}: syntax error: {e.msg}") from None
         except (ValueError, RecursionError, MemoryError):
             raise ExpressionError(f"expression {quote(source)}: cannot be parsed") from None
+        builder = _Builder(self, source, _defining)
         try:
-            node, uses, needs = _Builder(self, source, _defining).build(tree.body)
+            node, uses, needs = builder.build(tree.body)
         except RecursionError:
             raise ExpressionError(f"expression {quote(source)}: nested too deeply") from None
-        return Expression(source, node, uses, needs)
+        return Expression(source, node, uses, needs, frozenset(builder.reads))
 
     def evaluate(
         self, expr: Expression, mu: FloatArray, nu: FloatArray, t: int, rho: float
@@ -192,6 +195,7 @@ class _Builder:
         self.scope, self.source, self.defining = scope, source, defining
         self.uses: set[str] = set()
         self.needs: set[str] = set()
+        self.reads: set[tuple[str, int]] = set()
 
     def build(self, tree: ast.expr) -> tuple[Node, frozenset[str], frozenset[str]]:
         node = self.visit(tree)
@@ -249,6 +253,7 @@ class _Builder:
             dep = self.scope.defines[name]
             self.uses |= dep.uses
             self.needs |= {name, *dep.defines}
+            self.reads |= dep.reads
             return lambda mu, nu, t, rho, d: d[name]
         if name in ("mu", "nu"):
             eg = f"{name}[{self._eg(name)}]"
@@ -283,6 +288,7 @@ class _Builder:
             )
         i = states.index(key.id)
         self.uses.add(team)
+        self.reads.add((team, i))
         if team == "mu":
             return lambda mu, nu, t, rho, d: mu[:, i]
         return lambda mu, nu, t, rho, d: nu[:, i]
