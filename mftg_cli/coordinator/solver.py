@@ -248,7 +248,11 @@ def _product_side_shared(
     Sets are shared only between equal inputs (bits), so every number is the one the unshared
     computation gives."""
     blue = team is game.blue
-    m = np.asarray(mu if blue else nu, dtype=np.float64)
+    mu, nu = np.atleast_2d(np.asarray(mu, dtype=np.float64)), np.atleast_2d(np.asarray(nu))
+    n = max(mu.shape[0], nu.shape[0])
+    mu = np.broadcast_to(mu, (n, mu.shape[1]))
+    nu = np.broadcast_to(np.asarray(nu, dtype=np.float64), (n, nu.shape[1]))
+    m = mu if blue else nu
     Rs = product.resolutions(team, R)
     factors: list[_Side] = []
     fids = np.empty((m.shape[0], len(team.populations)), dtype=np.int64)
@@ -260,10 +264,9 @@ def _product_side_shared(
             Pk = Pk[first]
         else:
             mc, nc = inputs
-            key = _float_rows(np.asarray(mu)[:, list(mc)], np.asarray(nu)[:, list(nc)],
-                              m[:, pop.states])  # fmt: skip
+            key = _float_rows(mu[:, list(mc)], nu[:, list(nc)], m[:, pop.states])
             first, fids[:, k] = _distinct_rows(key)
-            Pk = game.block_kernel(team, k, t, np.asarray(mu)[first], np.asarray(nu)[first])
+            Pk = game.block_kernel(team, k, t, mu[first], nu[first])
         mk = np.ascontiguousarray(m[first][:, pop.states])
         Pk = np.ascontiguousarray(Pk)
         avail = team.population_available(k)
