@@ -171,6 +171,13 @@ def main() -> None:
                      ">= 5", f"{ratio:.1f}", ratio >= 5))  # fmt: skip
         print(f"{key} first/later: {ratio:.2f}", file=sys.stderr)
 
+    # issue 18: teams of several sub-populations (product grids)
+    import bench_subpop
+
+    sp = bench_subpop.bench()
+    add("solve 2 sub-populations x 2 states x 3 actions per team, coupled kernels, R=20 "
+        "(441 x 441 pairs)", 10, sp["two_by_two_coupled_r20_s"])  # fmt: skip
+
     speed_after = _reference_loop_seconds()
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     lines = [

@@ -181,8 +181,10 @@ def _combine_kernel(  # type: ignore[no-untyped-def]
         ga = np.empty(max(na_max, 1), dtype=np.int64)
         gb = np.empty(max(nb_max, 1), dtype=np.int64)
         for k in range(c * COMBINE_CHUNK, min(n, (c + 1) * COMBINE_CHUNK)):
-            _combine_one(ia[k], ib[k], a_runs, a_nv, a_vidx, a_vw, b_runs, b_nv, b_vidx, b_vw,
-                         G_A, G_B, ga, gb, k, out_runs, out_nv, out_vidx, out_vw, out_pair)  # fmt: skip
+            _combine_one(
+                ia[k], ib[k], a_runs, a_nv, a_vidx, a_vw, b_runs, b_nv, b_vidx, b_vw, G_A, G_B,
+                ga, gb, k, out_runs, out_nv, out_vidx, out_vw, out_pair,
+            )  # fmt: skip
 
 
 @njit(cache=True, inline="always")

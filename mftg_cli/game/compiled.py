@@ -322,8 +322,9 @@ class CompiledGame:
             P = np.asarray(team.block_kernels[k].fn(t, mu, nu), dtype=np.float64)
             P = np.broadcast_to(P, (mu.shape[0], p.n_states, p.n_actions, p.n_states))
         else:
-            full = np.asarray(team.kernel(t, mu, nu), dtype=np.float64)
-            full = np.broadcast_to(full, (mu.shape[0], team.n_states, team.n_actions, team.n_states))
+            X, U = team.n_states, team.n_actions
+            full = np.broadcast_to(np.asarray(team.kernel(t, mu, nu), dtype=np.float64),
+                                   (mu.shape[0], X, U, X))  # fmt: skip
             P = full[:, p.states, p.actions, p.states]
         P = np.where(avail[None, :, :, None], P, 0.0)
         if check:

@@ -54,6 +54,23 @@ def compile_all() -> None:
         one_step(game, sol, 0, game.blue.initial, game.red.initial, "lower")
     # the stationary solve's own kernel (evaluation sweeps)
     solve(compile_game(_game(2, True, "infinite"), "<warmup>"), 2, 2, tolerance=1e-6)
+    # a team of two sub-populations: the product sets' kernel
+    game = compile_game(_two_kinds(), "<warmup>")
+    sol = solve(game, 2, 2)
+    assert game.blue.initial is not None and game.red.initial is not None
+    one_step(game, sol, 0, game.blue.initial, game.red.initial, "lower")
+
+
+def _two_kinds() -> str:
+    """:func:`_game` with Blue made of two 2-state sub-populations."""
+    text = _game(2, True)
+    red = text[text.index("red:") :]
+    pops = []
+    for name, share in (("A", 0.5), ("B", 0.5)):
+        team = _team(name.lower(), "u", 2, "nu[y1]").replace("\n  ", "\n      ")
+        pops.append(f"    {name}:\n      share: {share}\n    {team}")
+    head = text[: text.index("blue:")]
+    return head + "blue:\n  populations:\n" + "\n".join(pops) + "\n" + red.replace("x1", "a1")
 
 
 _WARM = {"done": False}
