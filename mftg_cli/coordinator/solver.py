@@ -344,7 +344,8 @@ def _team_terms(team: Team, R: TeamResolution) -> tuple[int, int, int]:
     set, and the bytes of one product set's slots beyond them (0 for one population). A product
     set has a run per grid tuple of the first factors and run of the last, and a slot per
     other tuple with a stencil of ``S_1 ... S_P`` entries (each factor counted with its whole
-    grid and at most ``min(K_p, 8 S_p)`` vertices: an upper bound of what the solve holds)."""
+    grid and at most ``min(K_p, 8 S_p)`` vertices, 2 for two states: an upper bound of what the
+    solve holds)."""
     if not team.is_product:
         assert isinstance(R, int)
         return grid_size(team.n_states, R), _n_rows(team.n_states, R), 0
@@ -352,7 +353,9 @@ def _team_terms(team: Team, R: TeamResolution) -> tuple[int, int, int]:
     sizes = product.factor_sizes(team, Rs)
     pops = team.populations
     rows = math.prod(sizes[:-1]) * _n_rows(pops[-1].n_states, Rs[-1])
-    nv = [min(k, 8 * p.n_states) for k, p in zip(_n_pure_factors(team), pops, strict=True)]
+    # a set of one state is a point, of two an interval: at most 1 and 2 vertices
+    nv = [min(k, 8 * p.n_states if p.n_states > 2 else p.n_states)
+          for k, p in zip(_n_pure_factors(team), pops, strict=True)]  # fmt: skip
     slots = math.prod(g + v for g, v in zip(sizes, nv, strict=True)) - math.prod(sizes)
     stencil_size = math.prod(p.n_states for p in pops)
     extra = 16 * slots * stencil_size + 16 * slots + 8 * len(pops)
