@@ -537,6 +537,8 @@ def _set_pops(f: h5py.File, edit: object) -> None:
          "red's largest resolution is 4, but resolution_red is 5", True),
         (lambda f: f.attrs.__setitem__("populations", "[1, 2]"),
          "attribute 'populations' is not a JSON object", True),
+        (lambda f: f.attrs.__setitem__("populations", 7),
+         "attribute 'populations' is 7, not text", True),
         (lambda f: f["grid/blue"].__setitem__((3, 0), 0.123),
          "/grid/blue is not the product of the sub-populations' grids of resolutions 4, 3", True),
     ],

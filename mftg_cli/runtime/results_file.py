@@ -217,7 +217,6 @@ OPTIONAL_ATTRS: dict[str, type] = {
     "timings": str,
     "policies": str,
     "discount": float,
-    "populations": str,
 }
 #: Root attributes of a stationary solution (``horizon = "infinite"``), required there.
 STATIONARY_ATTRS: dict[str, type] = {
@@ -337,7 +336,12 @@ def _populations(
     """The ``populations`` attribute checked as untrusted input: a JSON object of teams, each a
     list of sub-populations ``{name: text, share: number in (0, 1], states: [text], resolution:
     integer in 1..MAX_RESOLUTION}`` whose largest resolution is the team's ``resolution_*``.
-    Problems go to ``problems``; what is malformed is left out of the result."""
+    Problems go to ``problems``; what is malformed is left out of the result. (Not in
+    :data:`OPTIONAL_ATTRS`: only a game with sub-populations has it.)"""
+    if "populations" in attrs and not isinstance(attrs["populations"], str):
+        problems.append(f"{path}: attribute 'populations' is {_show(attrs['populations'])}, "
+                        "not text")  # fmt: skip
+        return {}
     value = _json_attr(attrs, "populations", path, problems)
     if not isinstance(value, dict):
         return {}
