@@ -359,19 +359,22 @@ def test_independent_sub_populations_against_a_team_that_cannot_act_sum_up() -> 
 
 # --------------------------------------------------------------------------- (c) the reference
 @pytest.mark.parametrize(
-    ("seed", "blue", "red", "Rb", "Rr", "T"),
+    ("seed", "blue", "red", "Rb", "Rr", "T", "coupled"),
     [
-        (3, [(2, 2), (2, 2)], [(2, 2)], (2, 2), (1,), 2),
-        (4, [(2, 2), (2, 1)], [(2, 1), (2, 2)], (2, 2), (2, 1), 1),
-        (5, [(3, 2), (2, 2)], [(2, 2)], (2, 1), (2,), 1),
-        (6, [(2, 2), (2, 2), (2, 2)], [(2, 2)], (1, 2, 1), (2,), 1),
+        (3, [(2, 2), (2, 2)], [(2, 2)], (2, 2), (1,), 2, True),
+        (4, [(2, 2), (2, 1)], [(2, 1), (2, 2)], (2, 2), (2, 1), 1, True),
+        (5, [(3, 2), (2, 2)], [(2, 2)], (2, 1), (2,), 1, True),
+        (6, [(2, 2), (2, 2), (2, 2)], [(2, 2)], (1, 2, 1), (2,), 1, True),
+        # kernels that ignore the opponent: the shared whole-grid max-min on product sets
+        (7, [(2, 2), (3, 2)], [(2, 2), (2, 2)], (2, 1), (2, 1), 1, False),
     ],
 )  # fmt: skip
 def test_product_solver_matches_the_slow_reference(
     seed: int, blue: list[tuple[int, int]], red: list[tuple[int, int]], Rb: tuple[int, ...],
-    Rr: tuple[int, ...], T: int,
+    Rr: tuple[int, ...], T: int, coupled: bool,
 ) -> None:  # fmt: skip
-    g = random_product_game(seed, blue, red, horizon=T)
+    g = random_product_game(seed, blue, red, horizon=T, coupled=coupled)
+    assert coupled == (g.blue.uses_nu or g.red.uses_mu)
     lo, up = reference_solve_product(g, Rb, Rr)
     sol = solve(g, Rb, Rr)
     # the same candidate tuples and interpolation; the reference finds vertices by LPs on
