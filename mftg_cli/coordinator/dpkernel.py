@@ -15,6 +15,10 @@ interpolation weights per vertex):
 Outputs: ``val: (P,)``, and the chosen candidates ``arg_a, arg_b: (P,)`` coded as a grid index
 ``g < G`` or ``G + slot`` for vertex ``slot``.
 
+A team of several sub-populations comes in the same layout: its product sets' grid tuples as
+runs of consecutive product-grid indices and every other tuple as a "vertex" slot whose stencil
+is the tensor product of its factors' (:mod:`mftg_cli.coordinator.product`).
+
 Tie rule (deterministic, documented in the README): candidates are ordered grid points first,
 ascending grid index, then vertices in their stored order; the max-min target is the first A
 candidate attaining the maximum of the inner minima, and the reply is the first B candidate

@@ -111,7 +111,7 @@ def _side_shared(
     are shared only when their bytes are equal (hashed, then verified), and a set is a function
     of its own row alone (3 states: the compiled per-set kernel), so every number is the one
     the unshared computation gives. Other state counts are not shared (a product team shares
-    its sub-populations' sets in :func:`_product_side`)."""
+    its sub-populations' sets in :func:`_product_side_shared`)."""
     if team.is_product:
         return _product_side_shared(game, team, t, mu, nu, R)
     assert isinstance(R, int)
@@ -148,7 +148,7 @@ def _vertex_weights(sets: ReachableSets, R: int) -> tuple[IntArray, FloatArray]:
 
 def _policy(
     side: _Side, ids: IntArray, codes: IntArray, grid: FloatArray, pure: IntArray, n_actions: int
-) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+) -> tuple[FloatArray, FloatArray]:
     """Targets ``(N, S)`` and local policies ``(N, S, A)`` for candidate ``codes`` of sets ``ids``.
 
     Each must reproduce its target in L1 within ``10 * REPRODUCE_TOL``: exact targets are met to
@@ -507,9 +507,7 @@ class BlockResult:
     locals: dict[str, FloatArray]
 
 
-def _grids(
-    game: CompiledGame, Rb: Res, Rr: Res
-) -> tuple[FloatArray, FloatArray]:
+def _grids(game: CompiledGame, Rb: Res, Rr: Res) -> tuple[FloatArray, FloatArray]:
     """Both teams' grids (products of simplex grids for teams of several sub-populations)."""
     if not (game.blue.is_product or game.red.is_product):
         assert isinstance(Rb, int) and isinstance(Rr, int)
