@@ -206,7 +206,8 @@ class Team:
         base = np.floor(exact + 1e-12).astype(np.int64)
         left = int(n - base.sum())
         # remainders compared to 1e-9, so rounding noise in share * n cannot break a tie
-        order = sorted(range(len(shares)), key=lambda k: (-round(exact[k] - base[k], 9), k))
+        rem = np.round(exact - base, 9)
+        order = sorted(range(len(shares)), key=lambda k: (-float(rem[k]), k))
         for k in order[: max(0, left)]:
             base[k] += 1
         return tuple(int(b) for b in base)
