@@ -658,3 +658,12 @@ def test_sub_populations_in_itertools_order() -> None:
     want = [np.concatenate(c) for c in itertools.product(
         product.product_grid([2], [2]), product.product_grid([2], [3]))]  # fmt: skip
     np.testing.assert_array_equal(product.team_grid(b, (2, 3)), want)
+
+
+def test_a_plain_teams_one_population_follows_the_team() -> None:
+    g = load_game(GAMES / "example1.yaml")
+    (p,) = g.blue.populations
+    assert (p.name, p.share, p.states, p.actions) == ("blue", 1.0, slice(0, 2), slice(0, 2))
+    t = dataclasses.replace(g.blue, initial=np.array([0.5, 0.5]))
+    assert t.populations[0].initial is not None and t.populations[0].initial.tolist() == [0.5, 0.5]
+    assert g.blue.split(7) == (7,) and not g.blue.is_product

@@ -143,7 +143,9 @@ class Team:
 
     def __post_init__(self) -> None:
         S, A = len(self.states), len(self.actions)
-        if not self.populations:
+        # the one population of a team written without populations: is rebuilt from the team's
+        # own fields, so dataclasses.replace(team, initial=...) cannot leave a stale copy
+        if not self.populations or (not self.written_populations and len(self.populations) == 1):
             one = Population(self.name, 1.0, slice(0, S), slice(0, A), self.initial)
             object.__setattr__(self, "populations", (one,))
             return
