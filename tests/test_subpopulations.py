@@ -562,7 +562,9 @@ def test_a_damaged_populations_record_is_refused(
 
 
 # --------------------------------------------------------------------------- commands, API
-def test_solve_command_resolutions_per_sub_population(tmp_path: Path) -> None:
+def test_solve_command_resolutions_per_sub_population(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     out = tmp_path / "tk.h5"
     data = invoke_json("solve", GAMES / "two_kinds.yaml", "-r", "blue.fast=4,blue.slow=3,red=5",
                        "-o", out)  # fmt: skip
@@ -576,8 +578,9 @@ def test_solve_command_resolutions_per_sub_population(tmp_path: Path) -> None:
     # a team not named keeps the file's resolution; a sub-population not named too
     data = invoke_json("solve", GAMES / "two_kinds.yaml", "-r", "blue.slow=2,red=3", "-o", out)
     assert [p["resolution"] for p in data["populations"]["blue"]] == [40, 2]  # type: ignore[index]
-    code, _, _ = invoke("solve", GAMES / "two_kinds.yaml", "-r", "3", "-q")  # default output
-    assert code == 0
+    monkeypatch.chdir(tmp_path)  # the default output goes to results/ of the working folder
+    code, _, _ = invoke("solve", GAMES / "two_kinds.yaml", "-r", "blue.slow=2,red=3", "-q")
+    assert code == 0 and (tmp_path / "results" / "two_kinds-rfast40.slow2-3.h5").exists()
 
 
 @pytest.mark.parametrize(
