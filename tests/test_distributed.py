@@ -28,6 +28,29 @@ ROOT = Path(__file__).resolve().parents[1]
 DASK = Path(sys.executable).parent / "dask"
 GAME = ROOT / "bench" / "games" / "three_state_coupled.yaml"  # coupled: one set per pair
 INDEPENDENT = ROOT / "games" / "example2.yaml"
+#: stationary solves (issue 17): coupled, and kernels that ignore the opponent
+DISCOUNTED = ROOT / "bench" / "games" / "three_state_coupled_discounted.yaml"
+DISCOUNTED_INDEPENDENT = """name: free
+horizon: infinite
+discount: 0.8
+rho: 0.5
+blue:
+  states: [x1, x2]
+  actions: [stay, switch]
+  initial: {x1: 1}
+  kernel:
+    x1: {stay: {x1: 1}, switch: {x1: 0.3, x2: 0.7}}
+    x2: {stay: {x2: 1}, switch: {x1: 0.6, x2: 0.4}}
+red:
+  states: [y1, y2, y3]
+  actions: [a, b]
+  initial: {y1: 1}
+  kernel:
+    y1: {a: {y1: 1}, b: {y2: 0.5, y3: 0.5}}
+    y2: {a: {y2: 1}, b: {y3: 1}}
+    y3: {a: {y3: 0.9, y1: 0.1}, b: {y1: 1}}
+reward: "mu[x2] * nu[y1] - nu[y3]"
+"""
 R = 6
 BLOCK = 100  # several blocks (tasks) per t
 
@@ -134,8 +157,11 @@ def test_cluster_solve_equals_local_and_survives_a_killed_worker(cluster: Cluste
     the in-process ones."""
     from mftg_cli.runtime.engine import make_engine
 
-    for path in (GAME, INDEPENDENT):
-        game = load_game(path)
+    from mftg_cli.game.compile import compile_game
+
+    games = [load_game(GAME), load_game(INDEPENDENT), load_game(DISCOUNTED),
+             compile_game(DISCOUNTED_INDEPENDENT)]  # fmt: skip
+    for game in games:
         local = solve(game, R, R, block=BLOCK, engine=LocalEngine())
         engine = make_engine(cluster.address)
         try:
@@ -144,7 +170,7 @@ def test_cluster_solve_equals_local_and_survives_a_killed_worker(cluster: Cluste
         finally:
             engine.close()  # type: ignore[attr-defined]
         _same(local, remote)
-        assert info["kind"] == "dask" and info["workers"] == 2 and info["tasks"] >= game.horizon
+        assert info["kind"] == "dask" and info["workers"] == 2 and info["tasks"] >= 2
 
     game = load_game(GAME)
     local = solve(game, R, R, block=BLOCK, engine=LocalEngine())

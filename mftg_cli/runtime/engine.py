@@ -30,11 +30,17 @@ import numpy as np
 from ..coordinator.dpkernel import Tables, prepare
 from ..coordinator.solver import (
     BlockResult,
+    BlockSets,
     Engine,
     LocalEngine,
     StepInput,
+    SweepBlock,
+    SweepTables,
+    independent_maxmin,
+    independent_sides,
     independent_step,
     solve_block,
+    sweep_block,
 )
 from ..errors import UserError
 from ..game.compiled import CompiledGame
@@ -89,6 +95,49 @@ def _tables(token: str, J_lower: np.ndarray, J_upper_T: np.ndarray) -> tuple[Tab
         return _TABLES[token]
 
 
+#: a stationary solve's sets, per (solve, block), kept by the worker that computed them
+_SETS: OrderedDict[str, dict[int, BlockSets]] = OrderedDict()
+
+
+def _sweep_cache(solve_id: str) -> dict[int, BlockSets]:
+    """The sets this worker keeps for one stationary solve (the latest two solves' only)."""
+    with _LOCK:
+        if solve_id not in _SETS:
+            _SETS[solve_id] = {}
+            while len(_SETS) > 2:
+                _SETS.popitem(last=False)
+        return _SETS[solve_id]
+
+
+def _remote_sweep_prep(
+    text: str, Rb: int, Rr: int, J_lower: np.ndarray, J_upper_T: np.ndarray
+) -> SweepTables:
+    from .warmup import ensure_compiled
+
+    ensure_compiled()
+    sides = independent_sides(_game(text), Rb, Rr, 0)
+    return SweepTables(None, independent_maxmin(sides, J_lower, J_upper_T))
+
+
+def _remote_sweep_block(
+    text: str, Rb: int, Rr: int, solve_id: str, token: str, J_lower: np.ndarray,
+    J_upper_T: np.ndarray, shared: SweepTables | None, k0: int, k1: int,
+    init: np.ndarray | None, policies: str | None,
+) -> SweepBlock:  # fmt: skip
+    from .warmup import ensure_compiled
+
+    ensure_compiled()
+    game = _game(text)
+    if shared is None:
+        shared = SweepTables(_tables(token, J_lower, J_upper_T), None)
+    # a block's sets are a pure function of the game, the resolutions and the block: a worker
+    # that did not compute them (another was lost) computes the same numbers again
+    cache = _sweep_cache(solve_id)
+    init_map = None if init is None else {k0: init}
+    return sweep_block(game, Rb, Rr, J_lower, J_upper_T, k0, k1, cache, init_map, policies,
+                       shared)  # fmt: skip
+
+
 def _remote_prep(
     text: str, Rb: int, Rr: int, t: int, J_lower: np.ndarray, J_upper_T: np.ndarray
 ) -> object:
@@ -122,6 +171,9 @@ class DaskEngine:
         self.tasks = 0
         self.solve_id = uuid.uuid4().hex[:12]
         self._text: tuple[str, object] | None = None
+        #: a stationary solve's block -> worker assignment, and its sweeps so far
+        self._pins: dict[int, str] | None = None
+        self._sweeps = 0
 
     def describe(self) -> dict[str, object]:
         from .cluster import n_workers
@@ -168,6 +220,56 @@ class DaskEngine:
                     )
             else:
                 alone_since = None
+
+    def run_sweep(
+        self, game: CompiledGame, Rb: int, Rr: int, J_lower: np.ndarray, J_upper_T: np.ndarray,
+        blocks: list[tuple[int, int]], init: dict[int, np.ndarray] | None,
+        policies: str | None,
+    ) -> Iterator[SweepBlock]:  # fmt: skip
+        """One sweep of a stationary solve: a task per block, each block pinned to one worker
+        (round robin over the workers at the first sweep) so that the sets it computed on the
+        first sweep are there on the next ones; another worker takes it over when that one is
+        lost (and computes the same sets again)."""
+        c = self.client
+        futures: list[object] = []
+        try:
+            if self._text is None or self._text[0] != game.source_text:
+                self._text = (game.source_text, c.scatter(game.source_text, broadcast=True))
+            text_f = self._text[1]
+            if self._pins is None:
+                workers = sorted(c.scheduler_info()["workers"])
+                self._pins = {k0: workers[i % len(workers)] for i, (k0, _) in enumerate(blocks)}
+            Jl, Ju = c.scatter([J_lower, J_upper_T], broadcast=True)
+            self._sweeps += 1
+            tag = f"{self.solve_id}-s{self._sweeps}"
+            shared: object = None
+            if not (game.blue.uses_nu or game.red.uses_mu):
+                shared = c.submit(
+                    _remote_sweep_prep, text_f, Rb, Rr, Jl, Ju, key=f"mftg-sweep-prep-{tag}",
+                    retries=RETRIES, pure=False,
+                )  # fmt: skip
+                futures.append(shared)
+            tasks = [
+                c.submit(
+                    _remote_sweep_block, text_f, Rb, Rr, self.solve_id, tag, Jl, Ju, shared,
+                    k0, k1, None if init is None else init.get(k0), policies,
+                    key=f"mftg-sweep-{tag}-{k0}", retries=RETRIES, pure=False,
+                    workers=[self._pins[k0]], allow_other_workers=True,
+                )
+                for k0, k1 in blocks
+            ]
+            futures += tasks
+            self.tasks += len(futures)
+            yield from self._gather(tasks)  # type: ignore[misc]
+        except GeneratorExit:
+            c.cancel(futures)
+            raise
+        except UserError:
+            c.cancel(futures)
+            raise
+        except Exception as e:
+            c.cancel(futures)
+            raise self._fail(e) from None
 
     def run_step(
         self, game: CompiledGame, Rb: int, Rr: int, t: int, J_lower: np.ndarray,
