@@ -155,9 +155,8 @@ def test_cluster_solve_equals_local_and_survives_a_killed_worker(cluster: Cluste
     blocks, each computed by the same function); then one worker is SIGKILLed as soon as the
     first block has come back: its tasks run again on the other worker and the tables are still
     the in-process ones."""
-    from mftg_cli.runtime.engine import make_engine
-
     from mftg_cli.game.compile import compile_game
+    from mftg_cli.runtime.engine import make_engine
 
     games = [load_game(GAME), load_game(INDEPENDENT), load_game(DISCOUNTED),
              compile_game(DISCOUNTED_INDEPENDENT)]  # fmt: skip
