@@ -276,3 +276,24 @@ def test_side_sets_shared_when_kernel_ignores_opponent() -> None:
     b = _side(game, game.blue, 0, gb, np.broadcast_to(gr[5], gb.shape), 4)
     np.testing.assert_array_equal(a.sets.runs, b.sets.runs)
     np.testing.assert_allclose(a.sets.vertices, b.sets.vertices)
+
+
+def test_compiled_sparse_tables_match_their_definitions() -> None:
+    """The compiled range-minimum (first index on ties) and range-maximum tables against the
+    definitions, on tables with many ties (values rounded to one decimal)."""
+    from mftg_cli.coordinator.dpkernel import sparse_table_max_a, sparse_table_min
+
+    rng = np.random.default_rng(3)
+    for shape in [(1, 1), (3, 7), (50, 3), (1, 9), (17, 33)]:
+        J = np.round(rng.random(shape), 1)
+        val, arg = sparse_table_min(J)
+        vmax = sparse_table_max_a(J)
+        G_A, G_B = shape
+        for k in range(val.shape[0]):
+            for b in range(G_B - (1 << k) + 1):
+                seg = J[:, b : b + (1 << k)]
+                np.testing.assert_array_equal(val[k, b], seg.min(axis=1))
+                np.testing.assert_array_equal(arg[k, b], b + seg.argmin(axis=1))
+        for k in range(vmax.shape[0]):
+            for a in range(G_A - (1 << k) + 1):
+                np.testing.assert_array_equal(vmax[k, :, a], J[a : a + (1 << k)].max(axis=0))

@@ -41,25 +41,42 @@ IntArray = NDArray[np.int64]
 def sparse_table_min(J: FloatArray) -> tuple[FloatArray, NDArray[np.int32]]:
     """Range-minimum tables of ``J: (G_A, G_B)`` along its B axis, stored B-major so that
     consecutive A indices are contiguous: ``val[k, b, a] = min J[a, b : b + 2**k]`` and
-    ``arg[k, b, a]`` the first ``b'`` attaining it. Shapes ``(K, G_B, G_A)``,
-    ``K = floor(log2 G_B) + 1``."""
-    JT = np.ascontiguousarray(J.T)
+    ``arg[k, b, a]`` the first ``b'`` attaining it (the left one on ties). Shapes
+    ``(K, G_B, G_A)``, ``K = floor(log2 G_B) + 1``; entries past the end are ``inf`` and -1."""
+    JT = np.ascontiguousarray(J.T, dtype=np.float64)
     G_B, G_A = JT.shape
     K = max(1, int(np.floor(np.log2(max(G_B, 1)))) + 1)
     val = np.empty((K, G_B, G_A))
     arg = np.empty((K, G_B, G_A), dtype=np.int32)
-    val[0] = JT
-    arg[0] = np.arange(G_B, dtype=np.int32)[:, None]
+    _sparse_min_kernel(JT, val, arg)
+    return val, arg
+
+
+@njit(cache=True, parallel=True, nogil=True)
+def _sparse_min_kernel(JT, val, arg):  # type: ignore[no-untyped-def]
+    K, G_B, G_A = val.shape
+    for b in prange(G_B):
+        for a in range(G_A):
+            val[0, b, a] = JT[b, a]
+            arg[0, b, a] = b
     for k in range(1, K):
         h = 1 << (k - 1)
         w = G_B - (1 << k) + 1
-        left, right = val[k - 1, :w], val[k - 1, h : h + w]
-        take_right = right < left
-        val[k, :w] = np.where(take_right, right, left)
-        arg[k, :w] = np.where(take_right, arg[k - 1, h : h + w], arg[k - 1, :w])
-        val[k, w:] = np.inf
-        arg[k, w:] = -1
-    return val, arg
+        for b in prange(G_B):
+            if b < w:
+                for a in range(G_A):
+                    left = val[k - 1, b, a]
+                    right = val[k - 1, b + h, a]
+                    if right < left:
+                        val[k, b, a] = right
+                        arg[k, b, a] = arg[k - 1, b + h, a]
+                    else:
+                        val[k, b, a] = left
+                        arg[k, b, a] = arg[k - 1, b, a]
+            else:
+                for a in range(G_A):
+                    val[k, b, a] = np.inf
+                    arg[k, b, a] = -1
 
 
 def sparse_table_max_a(J: FloatArray) -> FloatArray:
@@ -67,17 +84,28 @@ def sparse_table_max_a(J: FloatArray) -> FloatArray:
     ``val[k, b, a] = max J[a : a + 2**k, b]``, shape ``(K, G_B, G_A)``,
     ``K = floor(log2 G_A) + 1`` (entries past the end are ``-inf``). They bound a whole run of A
     grid candidates at one reply in O(1) (the kernel's segment pruning)."""
-    JT = np.ascontiguousarray(J.T)
+    JT = np.ascontiguousarray(J.T, dtype=np.float64)
     G_B, G_A = JT.shape
     K = max(1, int(np.floor(np.log2(max(G_A, 1)))) + 1)
     val = np.empty((K, G_B, G_A))
-    val[0] = JT
-    for k in range(1, K):
-        h = 1 << (k - 1)
-        w = G_A - (1 << k) + 1
-        np.maximum(val[k - 1, :, :w], val[k - 1, :, h : h + w], out=val[k, :, :w])
-        val[k, :, w:] = -np.inf
+    _sparse_max_kernel(JT, val)
     return val
+
+
+@njit(cache=True, parallel=True, nogil=True)
+def _sparse_max_kernel(JT, val):  # type: ignore[no-untyped-def]
+    K, G_B, G_A = val.shape
+    for b in prange(G_B):
+        for a in range(G_A):
+            val[0, b, a] = JT[b, a]
+        for k in range(1, K):
+            h = 1 << (k - 1)
+            w = G_A - (1 << k) + 1
+            for a in range(G_A):
+                if a < w:
+                    val[k, b, a] = max(val[k - 1, b, a], val[k - 1, b, a + h])
+                else:
+                    val[k, b, a] = -np.inf
 
 
 #: ``(J.T, range-min values, range-min indices, range-max values along A)`` for one table ``J``.

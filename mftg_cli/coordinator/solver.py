@@ -482,15 +482,22 @@ def stencil(side: _Side, ids: IntArray, codes: IntArray, G: int) -> tuple[IntArr
     n = codes.shape[0]
     idx = np.zeros((n, S), dtype=np.int64)
     w = np.zeros((n, S))
-    on_grid = codes < G
-    idx[on_grid, 0] = codes[on_grid]
-    w[on_grid, 0] = 1.0
-    vert = ~on_grid
-    if vert.any():
-        slot = codes[vert] - G
-        idx[vert] = side.vidx[ids[vert], slot]
-        w[vert] = side.vw[ids[vert], slot]
+    _stencil_kernel(side.vidx, side.vw, np.ascontiguousarray(ids, dtype=np.int64),
+                    np.ascontiguousarray(codes, dtype=np.int64), G, idx, w)  # fmt: skip
     return idx, w
+
+
+@njit(cache=True, nogil=True)
+def _stencil_kernel(vidx, vw, ids, codes, G, idx, w):  # type: ignore[no-untyped-def]
+    for k in range(codes.shape[0]):
+        c = codes[k]
+        if c < G:
+            idx[k, 0] = c
+            w[k, 0] = 1.0
+        else:
+            for q in range(vidx.shape[2]):
+                idx[k, q] = vidx[ids[k], c - G, q]
+                w[k, q] = vw[ids[k], c - G, q]
 
 
 class Engine(Protocol):

@@ -43,7 +43,7 @@ import math
 import time
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 from numpy.typing import NDArray
 
 from .._version import __version__
@@ -97,14 +97,15 @@ def check_tolerance(game: CompiledGame, tolerance: float, reward_scale: float) -
         )
 
 
-@njit(cache=True, parallel=True, nogil=True)
-def _evaluate(J, r, gamma, ia, wa, ib, wb, out):  # type: ignore[no-untyped-def]
-    """``out[k] = r[k] + gamma sum_i wa[k, i] sum_j wb[k, j] J[ia[k, i], ib[k, j]]``."""
+@njit(cache=True, nogil=True, inline="always")
+def _evaluate_into(J, Gn, r, gamma, ia, wa, ib, wb, out):  # type: ignore[no-untyped-def]
+    """``out[k] = r[k] + gamma sum_i wa[k, i] sum_j wb[k, j] J[ia[k, i] Gn + ib[k, j]]``
+    (``J`` flat, row-major with ``Gn`` columns); returns ``max_k |out[k] - J[k]|``."""
     n = r.shape[0]
     SA = ia.shape[1]
     SB = ib.shape[1]
-    Gn = J.shape[1]
-    for k in prange(n):
+    change = 0.0
+    for k in range(n):
         acc = 0.0
         for i in range(SA):
             w = wa[k, i]
@@ -113,9 +114,35 @@ def _evaluate(J, r, gamma, ia, wa, ib, wb, out):  # type: ignore[no-untyped-def]
             row = ia[k, i] * Gn
             part = 0.0
             for j in range(SB):
-                part += wb[k, j] * J.flat[row + ib[k, j]]
+                part += wb[k, j] * J[row + ib[k, j]]
             acc += w * part
-        out[k] = r[k] + gamma * acc
+        v = r[k] + gamma * acc
+        out[k] = v
+        d = abs(v - J[k])
+        if d > change:
+            change = d
+    return change
+
+
+@njit(cache=True, nogil=True)
+def _evaluation_kernel(  # type: ignore[no-untyped-def]
+    L, U, Gn, r, gamma, lia, lwa, lib, lwb, uia, uwa, uib, uwb, eps, most
+):  # fmt: skip
+    """Up to ``most`` evaluation sweeps of both flat tables, in place, until one changes them
+    by at most ``eps``; returns the sweeps done. Serial: a sweep is a short, memory-bound pass,
+    and a parallel region per sweep costs more than it saves on a busy machine."""
+    L2 = np.empty_like(L)
+    U2 = np.empty_like(U)
+    m = 0
+    while m < most:
+        c1 = _evaluate_into(L, Gn, r, gamma, lia, lwa, lib, lwb, L2)
+        c2 = _evaluate_into(U, Gn, r, gamma, uia, uwa, uib, uwb, U2)
+        L[:] = L2
+        U[:] = U2
+        m += 1
+        if max(c1, c2) <= eps:
+            break
+    return m
 
 
 def evaluate_sweep(
@@ -127,7 +154,8 @@ def evaluate_sweep(
     joint points (see :class:`~mftg_cli.coordinator.solver.SweepBlock`)."""
     out = np.empty(J.size)
     ia, wa, ib, wb = stencil
-    _evaluate(np.ascontiguousarray(J), r.ravel(), float(gamma), ia, wa, ib, wb, out)
+    flat = np.ascontiguousarray(J).ravel()
+    _evaluate_into(flat, J.shape[1], r.ravel(), float(gamma), ia, wa, ib, wb, out)
     return out.reshape(J.shape)
 
 
@@ -305,16 +333,10 @@ def _evaluation_round(
     ``eps`` (at most as many as plain sweeps would need from ``delta``, and ``limit``)."""
     most = min(limit, _more(delta, eps, gamma) + 1)
     low, up = st.of("lower"), st.of("upper")
-    m = 0
-    while m < most:
-        Ln = evaluate_sweep(L, r, gamma, low)
-        Un = evaluate_sweep(U, r, gamma, up)
-        change = max(float(np.abs(Ln - L).max()), float(np.abs(Un - U).max()))
-        L, U = Ln, Un
-        m += 1
-        if change <= eps:
-            break
-    return L, U, m
+    Lf, Uf = np.ascontiguousarray(L).ravel().copy(), np.ascontiguousarray(U).ravel().copy()
+    m = _evaluation_kernel(Lf, Uf, L.shape[1], r.ravel(), float(gamma), *low, *up, float(eps),
+                           int(most))  # fmt: skip
+    return Lf.reshape(L.shape), Uf.reshape(U.shape), int(m)
 
 
 def _final_policies(
