@@ -13,32 +13,39 @@ an MDP on the joint count vector ``(m, n)`` (opponent counts, own counts) and de
 allocations are optimal::
 
     J_T(m, n) = r_T(m / N_d, n / N_r)
-    J_t(m, n) = r_t + opt_k  E[ J_{t+1}(M', N') ],   M' ~ deployed law,  N' ~ law under k
+    J_t(m, n) = r_t + gamma opt_k  E[ J_{t+1}(M', N') ],   M' ~ deployed law,  N' ~ law under k
 
-where ``opt`` is ``min`` when Red responds and ``max`` when Blue does. Given ``(m, n)``, ``M'`` and
-``N'`` are independent; ``M'`` is a sum over states of ``Multinomial(m_s, q[s])`` with
-``q[s, s'] = sum_a pi[s, a] f(s'|s, a)``, and ``N'`` a sum over ``(s, a)`` of
-``Multinomial(k[s, a], g(.|s, a))``.
+where ``opt`` is ``min`` when Red responds and ``max`` when Blue does and ``gamma`` the game's
+discount (1: the paper's game). Given ``(m, n)``, ``M'`` and ``N'`` are independent; ``M'`` is a
+sum over states of ``Multinomial(m_s, q[s])`` with ``q[s, s'] = sum_a pi[s, a] f(s'|s, a)``, and
+``N'`` a sum over ``(s, a)`` of ``Multinomial(k[s, a], g(.|s, a))``. For the discounted infinite
+horizon (stationary kernels, reward and deployed strategy) the same operator is iterated to its
+fixed point ``J = r + gamma opt_k E[J(M', N')]`` with the certified stop of
+:func:`mftg_cli.finite.engine.value_iteration`; the allocations are then stationary.
 
-How it is fast. Expectations are taken in the Fourier domain of the count lattice
-``{0..N}^(S-1)`` (the first ``S - 1`` counts fix the last): the probability generating function of
-a sum of independent multinomials is the product of ``(sum_s' P[s'] z_s')^k`` per (state, action),
-so with ``W^(l)``, the FFT of the continuation value over the lattice,
-``E[W(N')] = Re sum_l W^(l) prod_{s,a} phi_{s,a}(l)^{k[s,a]} / M`` (``M`` lattice points; exact
-up to rounding, no aliasing since counts never exceed ``N``). Per own state ``s`` the factor
-``A_s[k_s, l]`` is tabulated once for all allocations ``k_s`` of the ``c_s`` agents there, and the
-allocations of different states combine by a product and one contraction over ``l`` (a batched
-matrix product for two states). Actions whose kernel rows coincide at a pair are merged (their split
-cannot matter), the deployed policy is evaluated once per ``(t, joint count state)``, and only the
-joint count states reachable from the start are visited (supports by Gale's transport condition).
+This is the count-space engine (:mod:`mftg_cli.finite.engine`) with the one-side-optimizing stage
+operator (:class:`~mftg_cli.finite.operators.ResponseOperator`). How it is fast: the deployed
+team's law ``p`` is contracted with ``J'`` in the count domain, ``w(n') = sum_m' p(m')
+J'(m', n')``, and ``E_k[w(N')]`` for every allocation ``k`` at once in the Fourier domain of the
+responding team's count lattice ``{0..N}^(S-1)``: the generating function of a sum of independent
+multinomials is the product of ``(sum_s' P[s'] z_s')^k`` per (state, action), so with ``w^``, the
+FFT of ``w`` over the lattice, ``E[w(N')] = Re sum_l w^(l) prod_{s,a} phi_{s,a}(l)^{k[s,a]} / M``
+(``M`` lattice points; exact up to rounding, no aliasing since counts never exceed ``N``). Per own
+state ``s`` the factor ``A_s[k_s, l]`` is tabulated once for all allocations ``k_s`` of the ``c_s``
+agents there, and the allocations of different states combine by a product and one contraction
+over ``l`` (a batched matrix product for two states). Actions whose kernel rows coincide at a pair
+are merged (their split cannot matter), the deployed policy is evaluated once per ``(t, joint
+count state)`` (once per state for the infinite horizon), and only the joint count states reachable
+from the start are visited (supports by Gale's transport condition) and stored.
 
-Cost per reachable joint state at ``t < T``: about ``M_own * (M_opp + prod_s C(c_s + A_s - 1,
+Cost per reachable joint state and step: about ``M_own * (M_opp + prod_s C(c_s + A_s - 1,
 A_s - 1))`` complex multiply-adds. Example 1 at ``N = 40`` (24 Blue, 16 Red agents, 2 states and
 2 actions each): 425 joint states, at most 81 allocations each; milliseconds.
 
 Shapes: ``C_own, C_opp`` count vectors of each team
 (:func:`mftg_cli.coordinator.simplex.grid_counts` order), value tables ``(C_opp, C_own)`` with NaN
-where unreachable, allocations ``(C_opp, C_own, S, A)``.
+where unreachable, allocations ``(C_opp, C_own, S, A)`` (:attr:`BestResponseResult.values`,
+``.allocations``: dense views of the tables over reachable states kept in ``.tables``).
 """
 
 from __future__ import annotations
@@ -52,11 +59,35 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from ..coordinator.simplex import grid_counts, grid_index
+from ..coordinator.simplex import grid_counts
 from ..coordinator.solution import Solution
 from ..errors import ResourceError, UserError
 from ..game.compiled import CompiledGame, Team
+from ..game.kind import DEFAULT_TOLERANCE
 from ..memory import format_bytes, memory_limit
+from .engine import (
+    CountSpace,
+    Limits,
+    Tables,
+    backward_induction,
+    expected_iterations,
+    value_iteration,
+)
+from .laws import (
+    BLOCK,
+    Lattice,
+    allocation_matrix,
+    classes,
+    expectations,
+    lattice,
+    lattice_bytes,
+    lattice_size,
+    merge_actions,
+    n_allocations,
+    powers,
+    support,
+)
+from .operators import ResponseOperator, response_work
 from .strategies import Strategy, StrategyContext, make_strategy, register_strategy
 
 FloatArray = NDArray[np.float64]
@@ -64,18 +95,31 @@ IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 ComplexArray = NDArray[np.complex128]
 
+# The count-lattice primitives under their old names (tests and other modules use them).
+_Lattice = Lattice
+_lattice = lattice
+_powers = powers
+_support = support
+_merge_actions = merge_actions
+_classes = classes
+_n_allocations = n_allocations
+_expectations = expectations
+_work = response_work
+
 SIDES = ("blue", "red")
-#: Default cap on the joint count states reachable at one decision time ``t < T``: the deployed
-#: strategy is evaluated at each (one ``solver.one_step`` per state for coordinator strategies).
+#: Default cap on the joint count states reachable at one decision time ``t < T`` (or in the
+#: closed set of an infinite horizon): the deployed strategy is evaluated at each (one
+#: ``solver.one_step`` per state for coordinator strategies).
 DEFAULT_MAX_STATES = 20_000
-#: Cap on the points of the joint count lattice (value tables and their FFT are that large).
+#: Cap on the points of the responding team's count lattice (its FFT is taken per state).
 MAX_LATTICE = 10_000_000
 #: Default cap on the estimated complex multiply-adds of the allocation search.
 DEFAULT_MAX_WORK = 4e10
 #: Elements per temporary block (complex) when batching joint states.
-_BLOCK = 4_000_000
+_BLOCK = BLOCK
 
-#: ``progress(t, horizon)`` after each backward step (``t`` counts down to 0).
+#: ``progress(t, horizon)`` after each backward step (``t`` counts down to 0); infinite horizon:
+#: ``(iteration, max_iterations)``.
 Progress = Callable[[int, int], None]
 
 
@@ -93,7 +137,8 @@ class SizeEstimate:
     ``allocations`` sums over own count vectors the number of allocations ``k: (S, A)`` (without
     merging equal actions): ``C(N + K - 1, K - 1)`` for ``K`` available (state, action) pairs.
     ``work`` bounds the complex multiply-adds:
-    ``T * C_opp * M_own * (allocations + C_own * M_opp)``.
+    ``steps * C_opp * M_own * (allocations + C_own * M_opp)``, ``steps`` the horizon ``T`` or, for
+    an infinite horizon, the expected iterations of the certified stop.
     """
 
     own_states: int
@@ -113,7 +158,14 @@ def _other(side: str) -> str:
 
 
 def _lattice_size(n: int, s: int) -> int:
-    return (n + 1) ** (s - 1)
+    return lattice_size(n, s)
+
+
+def _steps(game: CompiledGame, t0: int = 0) -> int:
+    """Backups a run does: ``T - t0``, or the expected iterations of an infinite horizon."""
+    if game.horizon is None:
+        return expected_iterations(game, DEFAULT_TOLERANCE)
+    return max(game.horizon - t0, 0)
 
 
 def estimate_size(game: CompiledGame, side: str, n1: int, n2: int) -> SizeEstimate:
@@ -137,122 +189,31 @@ def estimate_size(game: CompiledGame, side: str, n1: int, n2: int) -> SizeEstima
         best = allocs
     m_own = _lattice_size(n_own, own.n_states)
     m_opp = _lattice_size(n_opp, opp.n_states)
-    work = float(game.horizon) * c_opp * m_own * (allocs + c_own * m_opp)
+    work = float(_steps(game)) * c_opp * m_own * (allocs + c_own * m_opp)
     return SizeEstimate(c_own, c_opp, c_own * c_opp, allocs, best, work)
 
 
-def memory_estimate(game: CompiledGame, side: str, n1: int, n2: int, t0: int = 0) -> int:
-    """Bytes a best response holds at its peak: dense value tables ``(C_opp, C_own)`` for
-    ``t = t0..T``, allocation tables ``(C_opp, C_own, S, A)`` for ``t < T``, the FFT of the joint
-    count lattice (a few complex copies) and one block of temporaries."""
+def memory_estimate(
+    game: CompiledGame, side: str, n1: int, n2: int, t0: int = 0,
+    max_states: int = DEFAULT_MAX_STATES,
+) -> int:  # fmt: skip
+    """Bytes a best response holds at its peak, before knowing which states are reachable: at
+    most ``min(C_own C_opp, max_states)`` joint states per step (``T - t0`` steps, one for the
+    infinite horizon), each with its value, allocation ``(S, A)``, kernel, and supports and law
+    on both teams' count vectors; the responding team's lattice and a spectrum per state; one
+    block of temporaries."""
     own, opp = _team(game, side), _team(game, _other(side))
     n_own, n_opp = (n1, n2) if side == "blue" else (n2, n1)
-    joint = comb(n_own + own.n_states - 1, own.n_states - 1) * comb(
-        n_opp + opp.n_states - 1, opp.n_states - 1
-    )
-    steps = max(game.horizon - t0, 0)
-    lattice = _lattice_size(n_own, own.n_states) * _lattice_size(n_opp, opp.n_states)
-    tables = 8 * joint * ((steps + 1) + steps * own.n_states * own.n_actions)
-    block = min(_BLOCK, 4 * joint * _lattice_size(n_own, own.n_states))
-    return int(tables + 48 * lattice + 3 * 16 * block)
-
-
-# --------------------------------------------------------------------------- lattices
-@dataclass(frozen=True)
-class _Lattice:
-    """The count lattice ``{0..N}^(S-1)`` of one team and its Fourier phases.
-
-    ``counts: (C, S)``; ``index: (C,)`` flat lattice index of each count vector;
-    ``phase: (M, S)`` with ``phase[l, s'] = exp(2 pi i l_s' / (N + 1))`` and 1 for the last state.
-    ``half: (H,)`` the frequencies with last coordinate ``<= (N + 1) // 2`` and ``weight: (H,)``
-    (2, or 1 on the self-conjugate slices): for real ``W`` and a real law ``p``,
-    ``sum_l W^(l) p^(l) = sum_half weight * Re(W^(l) p^(l))``.
-    """
-
-    n: int
-    n_states: int
-    counts: IntArray
-    shape: tuple[int, ...]
-    index: IntArray
-    phase: ComplexArray
-    half: IntArray
-    weight: FloatArray
-
-    @property
-    def size(self) -> int:
-        return int(self.phase.shape[0])
-
-
-def _lattice(n: int, n_states: int) -> _Lattice:
-    counts = grid_counts(n_states, n)
-    shape = (n + 1,) * (n_states - 1)
-    if n_states == 1:
-        index = np.zeros(counts.shape[0], dtype=np.int64)
-        phase = np.ones((1, 1), dtype=np.complex128)
-        half, weight = np.zeros(1, dtype=np.int64), np.ones(1)
-    else:
-        index = np.ravel_multi_index(tuple(counts[:, :-1].T), shape).astype(np.int64)
-        ls = np.indices(shape).reshape(n_states - 1, -1).T  # (M, S-1)
-        phase = np.ones((ls.shape[0], n_states), dtype=np.complex128)
-        phase[:, :-1] = np.exp(2j * np.pi * ls / (n + 1))
-        last = ls[:, -1]
-        half = np.flatnonzero(2 * last <= n + 1)
-        self_conj = (last[half] == 0) | (2 * last[half] == n + 1)
-        weight = np.where(self_conj, 1.0, 2.0)
-    return _Lattice(n, n_states, counts, shape, index, phase, half, weight)
-
-
-def _cpow(z: ComplexArray, k: IntArray | int) -> ComplexArray:
-    """``z ** k`` for integer ``k >= 0`` (broadcast), with ``0 ** 0 = 1``."""
-    k_arr = np.asarray(k)
-    out: ComplexArray = np.power(np.abs(z), k_arr) * np.exp(1j * k_arr * np.angle(z))
-    return out
-
-
-def _powers(z: ComplexArray, top: int) -> ComplexArray:
-    """``z ** 0 .. z ** top``: ``z: (B, M)`` -> ``(B, top + 1, M)`` (repeated products)."""
-    table = np.empty((z.shape[0], top + 1, z.shape[1]), dtype=np.complex128)
-    table[:, 0] = 1.0
-    if top >= 1:
-        table[:, 1:] = z[:, None, :]
-        np.cumprod(table[:, 1:], axis=1, out=table[:, 1:])
-    return table
-
-
-def _pgf(q: FloatArray, counts: IntArray, lat: _Lattice) -> ComplexArray:
-    """PGF at the lattice phases of ``sum_s Multinomial(counts[b, s], q[b, s])``.
-
-    ``q: (B, S, S')``, ``counts: (B, S)`` -> ``(B, M)``.
-    """
-    z = np.einsum("bsk,mk->bsm", q.astype(np.complex128), lat.phase)  # (B, S, M)
-    out: ComplexArray = np.prod(_cpow(z, counts[:, :, None]), axis=1)
-    return out
-
-
-# --------------------------------------------------------------------------- supports
-def _subsets(n: int) -> BoolArray:
-    """``(2^n - 1, n)``: the non-empty subsets of ``range(n)`` as indicator rows."""
-    ids = np.arange(1, 2**n)
-    return ((ids[:, None] >> np.arange(n)[None, :]) & 1).astype(bool)
-
-
-def _support(counts: IntArray, edges: BoolArray, targets: IntArray) -> BoolArray:
-    """Which next count vectors have positive probability (Gale's transport condition).
-
-    ``counts: (B, S)`` agents now, ``edges: (B, S, S')`` where an agent may move, ``targets:
-    (C, S')`` -> ``(B, C)``. ``n'`` is reachable iff for every set ``U`` of next states,
-    ``sum_{U} n' <= sum of c_s over states s with an edge into U``.
-    """
-    subs = _subsets(targets.shape[1]).astype(np.int64)  # (U, S')
-    demand = targets @ subs.T  # (C, U)
-    touches = (edges.astype(np.int64) @ subs.T) > 0  # (B, S, U)
-    supply = np.einsum("bs,bsu->bu", counts, touches.astype(np.int64))  # (B, U)
-    out = np.empty((counts.shape[0], targets.shape[0]), dtype=bool)
-    step = max(1, _BLOCK // max(1, demand.size))
-    for lo in range(0, counts.shape[0], step):
-        hi = lo + step
-        out[lo:hi] = np.all(demand[None, :, :] <= supply[lo:hi, None, :], axis=-1)
-    return out
+    c_own = comb(n_own + own.n_states - 1, own.n_states - 1)
+    c_opp = comb(n_opp + opp.n_states - 1, opp.n_states - 1)
+    states = min(c_own * c_opp, max_states)
+    steps = 1 if game.horizon is None else max(game.horizon - t0, 0)
+    S, A = own.n_states, own.n_actions
+    per_state = 8 * (2 + S * A * (1 + S) + 2 * (c_own + c_opp))
+    m_own = _lattice_size(n_own, own.n_states)
+    block = min(_BLOCK, 4 * states * m_own)
+    return int(states * per_state * (steps + 1) + lattice_bytes(n_own, own.n_states)
+               + 16 * states * m_own + 3 * 16 * block)  # fmt: skip
 
 
 # --------------------------------------------------------------------------- result
@@ -260,9 +221,14 @@ def _support(counts: IntArray, edges: BoolArray, targets: IntArray) -> BoolArray
 class BestResponseResult:
     """The exact best response of ``side`` and its value.
 
-    ``values[t]: (C_opp, C_own)``: ``J_t`` at reachable joint count states (NaN elsewhere);
-    ``allocations[t]: (C_opp, C_own, S, A)``: the optimal action counts (-1 where unreachable),
-    ``t = 0..T-1``. ``reachable[t]``: number of reachable joint count states.
+    ``value``: ``J_{t0}`` at the start (``J`` for an infinite horizon). ``tables``: the value
+    tables and optimal allocations over the reachable joint count states, one per ``t = t0..T``
+    (:class:`~mftg_cli.finite.engine.Tables`; one stationary table for the infinite horizon).
+    Dense views: ``values[t]: (C_opp, C_own)`` with NaN where unreachable and
+    ``allocations[t]: (C_opp, C_own, S, A)`` (-1 there), ``t = t0..T-1`` (one entry each when
+    ``stationary``). ``reachable[t]``: joint count states reachable at each ``t`` (the closed
+    set's size for the infinite horizon). Infinite horizon: ``iterations``, ``residual`` (the last
+    sup-norm change) and ``error_bound`` (certified ``|J - J*|``); None for a finite horizon.
     """
 
     value: float
@@ -277,65 +243,85 @@ class BestResponseResult:
     work: float
     seconds: float
     estimate: SizeEstimate
-    values: list[FloatArray] = field(repr=False)
-    allocations: list[IntArray] = field(repr=False)
+    tables: Tables = field(repr=False)
+    space: CountSpace = field(repr=False)
+    horizon: int | None = None
+    discount: float = 1.0
+    iterations: int | None = None
+    residual: float | None = None
+    error_bound: float | None = None
 
-    def _index(self, blue_counts: IntArray, red_counts: IntArray) -> tuple[int, int]:
-        b = np.asarray(blue_counts, dtype=np.int64)
-        r = np.asarray(red_counts, dtype=np.int64)
-        ib, ir = int(grid_index(b, self.n1)), int(grid_index(r, self.n2))
-        return (ir, ib) if self.side == "blue" else (ib, ir)
+    @property
+    def stationary(self) -> bool:
+        """True for the infinite horizon: one table and allocations for every ``t``."""
+        return self.horizon is None
+
+    def _orient(self, a: np.ndarray) -> np.ndarray:
+        """``(C1, C2, ...)`` in Blue-Red order -> ``(C_opp, C_own, ...)``."""
+        return np.swapaxes(a, 0, 1) if self.side == "blue" else a
+
+    @property
+    def values(self) -> list[FloatArray]:
+        """``values[t - t0]: (C_opp, C_own)``, NaN where unreachable (built on each access)."""
+        return [self._orient(self.tables.dense(self.space, t + self.tables.t0))
+                for t in range(len(self.tables.sets))]  # fmt: skip
+
+    @property
+    def allocations(self) -> list[IntArray]:
+        """``allocations[t - t0]: (C_opp, C_own, S, A)``, -1 where unreachable."""
+        out = []
+        sp = self.space
+        for s, ch in zip(self.tables.sets, self.tables.choices, strict=True):
+            if ch is None:
+                continue
+            a = np.full((sp.joint, *ch.shape[1:]), -1, dtype=np.int64)
+            a[s.keys] = ch
+            out.append(self._orient(a.reshape(sp.C1, sp.C2, *ch.shape[1:])))
+        return out
+
+    def _find(self, t: int, blue_counts: IntArray, red_counts: IntArray) -> tuple[int, int]:
+        """``(table index, position)`` of a joint count state at ``t``, position -1 if not
+        reachable (table index -1 if ``t`` is outside the tables)."""
+        i = 0 if self.stationary else t - self.t0
+        if not 0 <= i < len(self.tables.sets) or (self.stationary and t < 0):
+            return -1, -1
+        key = self.space.key(blue_counts, red_counts)
+        return i, self.tables.sets[i].position(key)
 
     def value_at(self, t: int, blue_counts: IntArray, red_counts: IntArray) -> float:
         """``J_t`` at a joint count state (NaN if not reachable from the start)."""
-        i = self._index(blue_counts, red_counts)
-        return float(self.values[t - self.t0][i])
+        i, pos = self._find(t, blue_counts, red_counts)
+        return float("nan") if pos < 0 else float(self.tables.values[i][0, pos])
 
     def allocation(self, t: int, blue_counts: IntArray, red_counts: IntArray) -> IntArray | None:
-        """``(S, A)`` action counts of the responding team at ``t``, or None if unreachable."""
-        if not self.t0 <= t < self.t0 + len(self.allocations):
+        """``(S, A)`` action counts of the responding team at ``t``, or None if unreachable
+        (any ``t >= 0`` for a stationary best response)."""
+        i, pos = self._find(t, blue_counts, red_counts)
+        if pos < 0:
             return None
-        a = self.allocations[t - self.t0][self._index(blue_counts, red_counts)]
-        return None if a[0, 0] < 0 else np.array(a)
+        ch = self.tables.choices[i]
+        return None if ch is None else np.array(ch[pos])
 
 
 # --------------------------------------------------------------------------- the DP
-def _merge_actions(K: FloatArray, available: BoolArray) -> IntArray:
-    """``rep: (B, S, A)``: the first available action with the same kernel row, -1 if unavailable.
-
-    ``K: (B, S, A, S')``.
-    """
-    B, S, A, _ = K.shape
-    rep = np.full((B, S, A), -1, dtype=np.int64)
-    for s in range(S):
-        for a in np.flatnonzero(available[s]):
-            rep[:, s, a] = a
-            for a2 in np.flatnonzero(available[s]):
-                if a2 >= a:
-                    break
-                same = np.all(K[:, s, a, :] == K[:, s, a2, :], axis=-1) & (rep[:, s, a] == a)
-                rep[same, s, a] = rep[same, s, a2]
-    return rep
-
-
-def _classes(rep_row: IntArray) -> list[IntArray]:
-    """Representative actions per state from one ``rep: (S, A)`` row."""
-    return [np.unique(r[r >= 0]) for r in rep_row]
-
-
-def _n_allocations(c: IntArray, classes: list[IntArray]) -> int:
-    p = 1
-    for s, cl in enumerate(classes):
-        p *= comb(int(c[s]) + len(cl) - 1, len(cl) - 1)
-    return p
-
-
 def _opponent_policy(opponent: Any, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
     if hasattr(opponent, "batch"):
         return np.asarray(opponent.batch(t, mu, nu), dtype=np.float64)
     if hasattr(opponent, "local"):
         return np.stack([np.asarray(opponent.local(t, m, n)) for m, n in zip(mu, nu, strict=True)])
     raise TypeError("opponent must have batch(t, mu, nu) or local(t, mu, nu)")
+
+
+class _Policy:
+    """An opponent given by ``batch(t, mu, nu)`` or ``local(t, mu, nu)``, as a strategy."""
+
+    allocation = False
+
+    def __init__(self, opponent: Any) -> None:
+        self.opponent = opponent
+
+    def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
+        return _opponent_policy(self.opponent, t, mu, nu)
 
 
 def _deployed(solution: Solution, game: CompiledGame, side: str) -> Strategy:
@@ -358,6 +344,8 @@ def best_response(
     t0: int = 0,
     progress: Progress | None = None,
     max_memory: int | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    max_iterations: int | None = None,
 ) -> BestResponseResult:
     """Best response of team ``side`` (``"blue"`` maximizes, ``"red"`` minimizes) to ``opponent``.
 
@@ -366,10 +354,13 @@ def best_response(
     ``n1, n2``: Blue and Red agents. ``blue0: (X,)``, ``red0: (Y,)``: counts at ``t0`` (default:
     the teams' initial mean fields rounded by largest remainder). Raises :class:`ResourceError`
     when more than ``max_states`` joint count states are reachable at some decision time
-    ``t < T``, when the estimated work exceeds ``max_work`` complex multiply-adds, or when the
-    joint count lattice exceeds :data:`MAX_LATTICE` points, or when :func:`memory_estimate`
-    exceeds ``max_memory`` bytes (default: 80% of the free memory). These checks come before the
-    deployed strategy is evaluated at a step, so a refusal costs little.
+    ``t < T`` (in the closed set of an infinite horizon), when the estimated work exceeds
+    ``max_work`` complex multiply-adds, when the responding team's count lattice exceeds
+    :data:`MAX_LATTICE` points, or when :func:`memory_estimate` exceeds ``max_memory`` bytes
+    (default: 80% of the free memory). These checks come before the deployed strategy is
+    evaluated at a step, so a refusal costs little. An infinite horizon iterates to the certified
+    ``tolerance`` within ``max_iterations`` (default from the tolerance and the discount), else a
+    :class:`UserError` with the bound reached.
     """
     t_start = time.perf_counter()
     if side not in SIDES:
@@ -383,130 +374,64 @@ def best_response(
             f"--{side} best-response: the other team plays count allocations (a best response "
             "itself); it must play an identical strategy"
         )
-    own, opp = _team(game, side), _team(game, _other(side))
+    if not isinstance(opponent, Strategy):
+        opponent = _Policy(opponent)
+    own = _team(game, side)
     blue_c = _initial_counts(game.blue, n1, blue0)
     red_c = _initial_counts(game.red, n2, red0)
-    n_own, n_opp = (n1, n2) if side == "blue" else (n2, n1)
-    own0, opp0 = (blue_c, red_c) if side == "blue" else (red_c, blue_c)
+    n_own = n1 if side == "blue" else n2
     est = estimate_size(game, side, n1, n2)
-    lattice = _lattice_size(n_own, own.n_states) * _lattice_size(n_opp, opp.n_states)
-    if lattice > MAX_LATTICE:
+    label = f"best response ({side}, N1={n1}, N2={n2})"
+    m_own = _lattice_size(n_own, own.n_states)
+    if m_own > MAX_LATTICE:
         raise ResourceError(
-            f"best response ({side}, N1={n1}, N2={n2}): the joint count lattice has {lattice:,} "
-            f"points, above {MAX_LATTICE:,} (memory)"
+            f"{label}: the {own.name} count lattice has {m_own:,} points, above "
+            f"{MAX_LATTICE:,} (memory)"
         )
-    need = memory_estimate(game, side, n1, n2, t0)
+    need = memory_estimate(game, side, n1, n2, t0, max_states)
     limit = memory_limit(max_memory)
     if need > limit:
         raise ResourceError(
-            f"best response ({side}, N1={n1}, N2={n2}): needs about {format_bytes(need)} of memory "
+            f"{label}: needs about {format_bytes(need)} of memory "
             f"({est.joint_states:,} joint count states), over the limit of {format_bytes(limit)} "
             "(--max-memory)"
         )
-    T = game.horizon
-    L_own, L_opp = _lattice(n_own, own.n_states), _lattice(n_opp, opp.n_states)
-    sign = 1.0 if side == "blue" else -1.0  # optimize sign * E: argmax
-
-    def pairs(i_opp: IntArray, i_own: IntArray) -> tuple[FloatArray, FloatArray]:
-        m = L_opp.counts[i_opp] / float(n_opp)
-        n = L_own.counts[i_own] / float(n_own)
-        return (n, m) if side == "blue" else (m, n)
-
-    # Forward: reachable joint states, the deployed team's per-agent law q and own kernels.
-    reach: list[tuple[IntArray, IntArray]] = [
-        (
-            np.array([int(grid_index(opp0, n_opp))], dtype=np.int64),
-            np.array([int(grid_index(own0, n_own))], dtype=np.int64),
-        )
-    ]
-    stage: list[tuple[FloatArray, FloatArray, IntArray]] = []  # (q_opp, K_own, rep) per t
-    work = 0.0
-    for t in range(t0, T):
-        i_opp, i_own = reach[-1]
-        if i_opp.size > max_states:
-            raise ResourceError(
-                f"best response ({side}, N1={n1}, N2={n2}): {i_opp.size:,} joint count states "
-                f"reachable at t={t} exceed the limit {max_states:,}"
-            )
-        mu, nu = pairs(i_opp, i_own)
-        K_own = game.kernel(own, t, mu, nu)  # (B, S, A, S)
-        rep = _merge_actions(K_own, own.available)
-        work += _work(L_own.counts[i_own], rep, L_own.half.size, L_opp.size)
-        if work > max_work:
-            raise ResourceError(
-                f"best response ({side}, N1={n1}, N2={n2}): about {work:.3g} operations "
-                f"by t={t} exceed the limit {max_work:.3g}"
-            )
-        K_opp = game.kernel(opp, t, mu, nu)
-        pi = _opponent_policy(opponent, t, mu, nu)  # (B, S_opp, A_opp)
-        q = np.clip(np.einsum("bsa,bsaz->bsz", pi, K_opp), 0.0, None)
-        tot = q.sum(axis=-1, keepdims=True)
-        q = np.divide(q, tot, out=np.zeros_like(q), where=tot > 0)
-        stage.append((q, K_own, rep))
-        e_own = np.any((K_own > 0) & own.available[None, :, :, None], axis=2)
-        sup_opp = _support(L_opp.counts[i_opp], q > 0, L_opp.counts)
-        sup_own = _support(L_own.counts[i_own], e_own, L_own.counts)
-        nxt = (sup_opp.T.astype(np.float64) @ sup_own.astype(np.float64)) > 0
-        reach.append(tuple(np.nonzero(nxt)))  # type: ignore[arg-type]
-
-    # Backward.
-    shape = (L_opp.counts.shape[0], L_own.counts.shape[0])
-    i_opp, i_own = reach[-1]
-    J = np.full(shape, np.nan)
-    J[i_opp, i_own] = game.reward(T, *pairs(i_opp, i_own))
-    values: list[FloatArray] = [J]
-    allocs: list[IntArray] = []
-    evaluated = 0
-    for t in range(T - 1, t0 - 1, -1):
-        q, K_own, rep = stage[t - t0]
-        i_opp, i_own = reach[t - t0]
-        Jhat = _joint_fft(np.nan_to_num(values[0], nan=0.0), L_opp, L_own)[:, L_own.half]
-        pgf_opp = _pgf(q, L_opp.counts[i_opp], L_opp)  # (B, M_opp)
-        best = np.empty(i_opp.shape[0])
-        alloc = np.full((*shape, own.n_states, own.n_actions), -1, dtype=np.int64)
-        # group joint states by own counts and merged-action pattern: same allocation sets
-        key = np.concatenate([i_own[:, None], rep.reshape(rep.shape[0], -1)], axis=1)
-        _, group = np.unique(key, axis=0, return_inverse=True)
-        order = np.argsort(group.reshape(-1), kind="stable")
-        cuts = np.flatnonzero(np.diff(group.reshape(-1)[order])) + 1
-        for sel in np.split(order, cuts):
-            c = L_own.counts[i_own[sel[0]]]
-            classes = _classes(rep[sel[0]])
-            comps = [grid_counts(len(cl), int(c[s])) for s, cl in enumerate(classes)]
-            n_alloc = int(np.prod([x.shape[0] for x in comps]))
-            evaluated += n_alloc * sel.size
-            per_b = L_own.half.size * (n_alloc + 2 * sum(x.shape[0] for x in comps))
-            step = max(1, _BLOCK // max(1, per_b))
-            for lo in range(0, sel.size, step):
-                b = sel[lo : lo + step]
-                what = pgf_opp[b] @ Jhat / L_opp.size  # (Bc, H_own)
-                e = _expectations(K_own[b], classes, comps, what, L_own)  # (Bc, n_alloc)
-                k = np.argmax(sign * e, axis=1)
-                best[b] = e[np.arange(b.size), k]
-                alloc[i_opp[b], i_own[b]] = _allocation_matrix(k, classes, comps, own)
-        r = game.reward(t, *pairs(i_opp, i_own))
-        J = np.full(shape, np.nan)
-        J[i_opp, i_own] = r + best
-        values.insert(0, J)
-        allocs.insert(0, alloc)
-        if progress is not None:
-            progress(t, T)
-    i0 = (int(reach[0][0][0]), int(reach[0][1][0]))
+    space = CountSpace.of(game, n1, n2)
+    op = ResponseOperator(game, side, opponent, label, block=_BLOCK)
+    limits = Limits(max_states, max_work, limit)
+    start = space.key(blue_c, red_c)
+    iterations = residual = bound = None
+    if game.horizon is None:
+        fp = value_iteration(game, space, op, start, limits, tolerance=tolerance,
+                             max_iterations=max_iterations, progress=progress)  # fmt: skip
+        tables = Tables([fp.states], [fp.values], [fp.choice])
+        value = float(fp.values[0, fp.states.position(start)])
+        iterations, residual, bound = fp.iterations, float(fp.residual[0]), float(fp.error_bound[0])
+        reachable = [fp.states.size]
+    else:
+        tables = backward_induction(game, space, op, start, limits, t0=t0, progress=progress)
+        value = float(tables.values[0][0, 0])
+        reachable = [s.size for s in tables.sets]
     return BestResponseResult(
-        value=float(values[0][i0]),
+        value=value,
         side=side,
         n1=n1,
         n2=n2,
         blue0=blue_c,
         red0=red_c,
         t0=t0,
-        reachable=[int(r[0].size) for r in reach],
-        evaluated=evaluated,
-        work=work,
+        reachable=reachable,
+        evaluated=op.evaluated,
+        work=op.work_done * (1 if iterations is None else iterations),
         seconds=time.perf_counter() - t_start,
         estimate=est,
-        values=values,
-        allocations=allocs,
+        tables=tables,
+        space=space,
+        horizon=game.horizon,
+        discount=game.discount,
+        iterations=iterations,
+        residual=residual,
+        error_bound=bound,
     )
 
 
@@ -526,75 +451,11 @@ def _initial_counts(team: Team, n: int, given: IntArray | None) -> IntArray:
     return np.asarray(round_to_counts(team.initial, n), dtype=np.int64)
 
 
-def _work(own_counts: IntArray, rep: IntArray, m_own: int, m_opp: int) -> float:
-    """Estimated complex multiply-adds of one backward step over these joint states.
-
-    ``own_counts: (B, S)``, ``rep: (B, S, A)`` from :func:`_merge_actions`.
-    """
-    key = np.concatenate([own_counts, rep.reshape(rep.shape[0], -1)], axis=1)
-    rows, mult = np.unique(key, axis=0, return_counts=True)
-    S = own_counts.shape[1]
-    total = 0.0
-    for row, k in zip(rows, mult, strict=True):
-        n_alloc = _n_allocations(row[:S], _classes(row[S:].reshape(rep.shape[1:])))
-        total += float(k) * m_own * (n_alloc + m_opp)
-    return total
-
-
-def _joint_fft(J: FloatArray, L_opp: _Lattice, L_own: _Lattice) -> ComplexArray:
-    """FFT of ``J: (C_opp, C_own)`` placed on the joint lattice -> ``(M_opp, M_own)``."""
-    arr = np.zeros((L_opp.size, L_own.size))
-    arr[L_opp.index[:, None], L_own.index[None, :]] = J
-    out: ComplexArray = np.fft.fftn(arr.reshape(L_opp.shape + L_own.shape)).reshape(
-        L_opp.size, L_own.size
-    )
-    return out
-
-
-def _expectations(
-    K: FloatArray,
-    classes: list[IntArray],
-    comps: list[IntArray],
-    what: ComplexArray,
-    lat: _Lattice,
-) -> FloatArray:
-    """``E[W(N')]`` for every allocation: ``(B, prod_s N_s)``, allocations in C order over states.
-
-    ``K: (B, S, A, S')`` own kernels, ``comps[s]: (N_s, |classes[s]|)`` action counts at state
-    ``s`` over its merged actions (lexicographic), ``what: (B, H)`` the FFT of the continuation
-    value on the half spectrum ``lat.half``.
-    """
-    B = K.shape[0]
-    phase = lat.phase[lat.half]  # (H, S')
-    acc: ComplexArray = (what * lat.weight)[:, None, :]  # (B, 1, H): running product over states
-    for s, cl in enumerate(classes):
-        c_s = int(comps[s][0].sum())
-        phi = np.einsum("bak,mk->bam", K[:, s, cl, :].astype(np.complex128), phase)  # (B, A', H)
-        if len(cl) == 1:
-            a_s = _powers(phi[:, 0], c_s)[:, c_s:, :]  # (B, 1, H)
-        elif len(cl) == 2:  # comps are (0, c), (1, c - 1), ..., (c, 0)
-            a_s = _powers(phi[:, 0], c_s) * _powers(phi[:, 1], c_s)[:, ::-1, :]
-        else:
-            a_s = np.ones((B, comps[s].shape[0], phase.shape[0]), dtype=np.complex128)
-            for j in range(len(cl)):
-                a_s *= _powers(phi[:, j], c_s)[:, comps[s][:, j], :]
-        if s == len(classes) - 1:
-            e = np.matmul(acc, a_s.transpose(0, 2, 1))  # (B, P, N_s)
-            return np.asarray(e.real.reshape(B, -1) / lat.size)
-        acc = (acc[:, :, None, :] * a_s[:, None, :, :]).reshape(B, -1, phase.shape[0])
-    raise AssertionError("a team has at least one state")
-
-
 def _allocation_matrix(
-    k: IntArray, classes: list[IntArray], comps: list[IntArray], team: Team
+    k: IntArray, cls: list[IntArray], comps: list[IntArray], team: Team
 ) -> IntArray:
     """``(B, S, A)`` action counts from flat allocation indices ``k: (B,)``."""
-    sizes = [x.shape[0] for x in comps]
-    parts = np.unravel_index(k, sizes)
-    out = np.zeros((k.shape[0], team.n_states, team.n_actions), dtype=np.int64)
-    for s, cl in enumerate(classes):
-        out[:, s, cl] = comps[s][parts[s]]
-    return out
+    return allocation_matrix(k, cls, comps, team.n_states, team.n_actions)
 
 
 # --------------------------------------------------------------------------- as a strategy
@@ -642,7 +503,7 @@ class BestResponseStrategy(Strategy):
             red,
             self.max_states,
             max_work=self.max_work,
-            t0=t,
+            t0=0 if self.game.horizon is None else t,
         )
         self.results.append(res)
         a = res.allocation(t, blue, red)

@@ -3,8 +3,9 @@
 A finite game has ``N1`` Blue and ``N2`` Red agents; under identical team strategies a team is
 its count vector (:mod:`mftg_cli.finite.counts`): Blue counts ``k: (X,)`` with ``mu^N = k / N1``,
 Red counts ``l: (Y,)`` with ``nu^N = l / N2``. The return of an episode is
-``sum_{t=0..T} r_t(mu^N_t, nu^N_t)``; :func:`evaluate` estimates its expectation
-``J^{N, phi, psi}`` by Monte Carlo, or computes it exactly.
+``sum_{t=0..T} gamma^t r_t(mu^N_t, nu^N_t)`` (``gamma`` the game's discount, 1 for the paper's
+game); :func:`evaluate` estimates its expectation ``J^{N, phi, psi}`` by Monte Carlo, or computes
+it exactly.
 
 Monte Carlo. Episodes run in blocks of :data:`BLOCK` (fixed), block ``b`` drawing from
 ``Generator(PCG64(SeedSequence(seed).spawn(n_blocks)[b]))``. A step samples, for each state,
@@ -17,9 +18,20 @@ its own generator in the same order however blocks are batched, and strategies a
 evaluated row by row. ``spawn`` children are indexed, so the complete blocks of a run with more
 episodes repeat those of a run with fewer.
 
-Exact mode propagates the law of ``(k_t, l_t)`` over the ``C(N1+|X|-1, |X|-1) *
-C(N2+|Y|-1, |Y|-1)`` joint count vectors; it refuses (:class:`ResourceError`) above
-``max_states`` joint count vectors (default :data:`DEFAULT_MAX_STATES`).
+The discounted infinite horizon (``horizon: infinite``; stationary kernels, reward and
+strategies) cuts episodes at ``H = game.kind.truncation(R)`` steps (rewards at ``t = 0..H-1``),
+``R`` a bound on ``|r|`` over the count pairs the game can visit (:func:`reward_bound`); the
+rewards left out add at most ``gamma^H R / (1 - gamma)``, reported as the bias bound (it is at
+most ``1e-9 max(1, R)``).
+
+Exact mode is the count-space engine (:mod:`mftg_cli.finite.engine`) with the fixed-policy stage
+operator (:class:`~mftg_cli.finite.operators.EvaluationOperator`). A finite horizon propagates the
+law of ``(k_t, l_t)`` forward over the ``C(N1+|X|-1, |X|-1) * C(N2+|Y|-1, |Y|-1)`` joint count
+vectors (the adjoint of the backward induction ``J_t = r_t + gamma E[J_{t+1}]``: the same value,
+one ``t`` held at a time); an infinite horizon solves the linear system ``(I - gamma P) J = r``
+on the joint count states reachable from the start (a closed set), with a certified error bound.
+It refuses (:class:`ResourceError`) above ``max_states`` joint count vectors (default
+:data:`DEFAULT_MAX_STATES`).
 """
 
 from __future__ import annotations
@@ -35,16 +47,17 @@ from numpy.typing import NDArray
 from ..coordinator.solution import Solution
 from ..errors import ResourceError, UserError
 from ..game.compiled import CompiledGame, Team
+from ..game.kind import DEFAULT_TOLERANCE
 from ..memory import format_bytes, memory_limit
 from .counts import (
-    count_index,
     enumerate_counts,
     n_count_states,
-    next_state_probs,
     round_to_counts,
     sample_sum_multinomials,
-    sum_multinomials_pmf,
 )
+from .engine import CountSpace, Limits, StateSet, closed_set, rewards, solve_linear
+from .laws import grouped_pmf
+from .operators import EvaluationOperator, strategy_moves
 from .strategies import StepCache, StepFn, Strategy, make_strategy
 
 FloatArray = NDArray[np.float64]
@@ -60,8 +73,13 @@ DEFAULT_SEED = 0
 #: ``states * (C_blue + C_red)`` transition terms and up to ``states**2`` multiply-adds.
 DEFAULT_MAX_STATES = 20_000
 #: Most multiply-adds of one exact run over all its steps (``T`` times :func:`exact_cost`'s
-#: per-step work; at most 20000 states and T = 2 make 8e8): beyond, hours of work.
+#: per-step work, each step counted at least :data:`EXACT_STEP_COST`; at most 20000 states and
+#: T = 2 make 8e8; an infinite horizon's linear solve ``n^3 / 3`` for ``n`` states): beyond,
+#: hours of work.
 MAX_EXACT_WORK = 10**12
+#: The fixed cost of one exact step in multiply-adds (its Python work: strategies, kernels and
+#: laws called per step, about a millisecond), so that a long horizon over few states counts.
+EXACT_STEP_COST = 10**6
 #: Support rows per matrix product in exact mode (bounds memory).
 _EXACT_CHUNK = 2048
 #: Most agents per team: counts stay exact integers and ``k / N`` keeps full float precision.
@@ -75,6 +93,8 @@ MAX_EPISODE_STEPS = 10**9
 _EPISODE_BYTES, _BLOCK_BYTES = 8, 1024
 #: z for the two-sided 95% normal confidence interval.
 Z95 = 1.959963984540054
+#: :func:`reward_bound` evaluates the reward at every joint count pair up to this many of them.
+REWARD_PAIRS = 1_000_000
 
 #: ``progress(done, total)``: episodes simulated (Monte Carlo) or steps propagated (exact).
 Progress = Callable[[int, int], None]
@@ -110,8 +130,23 @@ class EvalResult:
     seconds: float = 0.0
     one_step_calls: int = 0
     #: exact mode: the largest number of joint count vectors with positive probability at a t
+    #: (the closed set's size for an infinite horizon)
     exact_support: int = 0
     extras: dict[str, object] = field(default_factory=dict)
+    #: the game's horizon ``T`` (None: infinite) and discount ``gamma``
+    horizon: int | None = None
+    discount: float = 1.0
+    #: infinite horizon, Monte Carlo: episodes cut at ``truncation`` steps, which leaves out at
+    #: most ``bias_bound`` of the return; ``reward_bound`` the ``max|r|`` behind both, exact
+    #: (``reward_bound_exact``: over every joint count pair) or an estimate (over a grid)
+    truncation: int | None = None
+    bias_bound: float | None = None
+    reward_bound: float | None = None
+    reward_bound_exact: bool | None = None
+    #: infinite horizon, exact: the linear solve's iterations, residual and certified bound
+    iterations: int | None = None
+    residual: float | None = None
+    error_bound: float | None = None
 
     @property
     def gap(self) -> float | None:
@@ -137,6 +172,15 @@ class EvalResult:
             "nu0": dict(zip(self.red_states, map(float, self.nu0), strict=True)),
             "mu0_counts": dict(zip(self.blue_states, map(int, self.mu0_counts), strict=True)),
             "nu0_counts": dict(zip(self.red_states, map(int, self.nu0_counts), strict=True)),
+            "horizon": "infinite" if self.horizon is None else self.horizon,
+            "discount": self.discount,
+            "truncation": self.truncation,
+            "bias_bound": self.bias_bound,
+            "reward_bound": self.reward_bound,
+            "reward_bound_exact": self.reward_bound_exact,
+            "iterations": self.iterations,
+            "residual": self.residual,
+            "error_bound": self.error_bound,
             "seconds": self.seconds,
         }
 
@@ -227,21 +271,13 @@ def _movers(
     ``sum_m Multinomial(sizes_b[:, m], probs_b[:, m])``, ``sizes_b: (P, M)``,
     ``probs_b: (P, M, X')``; for an identical local policy ``pi`` the terms are the states
     (``M = X``, ``sizes = K``, ``probs = q = pi . F``), for an allocation strategy the
-    (state, action) pairs (``M = X U``, ``sizes = k[s, a]``, ``probs = F[s, a]``).
+    (state, action) pairs (``M = X U``, ``sizes = k[s, a]``, ``probs = F[s, a]``)
+    (:func:`~mftg_cli.finite.operators.strategy_moves`).
     """
     n1, n2 = int(K[0].sum()), int(L[0].sum())
     mu, nu = K / n1, L / n2
-
-    def one(strategy: Strategy, own: IntArray, P: FloatArray) -> tuple[IntArray, FloatArray]:
-        nb, ns, na, nz = P.shape
-        if strategy.allocation:
-            alloc = np.asarray(strategy.allocate_batch(t, K, L), dtype=np.int64)  # (P, S, A)
-            return alloc.reshape(nb, ns * na), P.reshape(nb, ns * na, nz)
-        pi = strategy.batch(t, mu, nu)  # (P, S, A)
-        return own, next_state_probs(pi, P)
-
-    sb, pb = one(blue, K, game.blue_kernel(t, mu, nu))  # F: (P, X, U, X')
-    sr, pr = one(red, L, game.red_kernel(t, mu, nu))  # G: (P, Y, V, Y')
+    sb, pb = strategy_moves(blue, t, K, L, K, game.blue_kernel(t, mu, nu))  # F: (P, X, U, X')
+    sr, pr = strategy_moves(red, t, K, L, L, game.red_kernel(t, mu, nu))  # G: (P, Y, V, Y')
     return sb, pb, sr, pr
 
 
@@ -271,29 +307,41 @@ def simulate_blocks(
     l0: IntArray,
     sizes: list[int],
     rngs: list[np.random.Generator],
+    steps: int | None = None,
 ) -> FloatArray:
     """Several seeded blocks at once: ``(sum(sizes),)``, block ``j`` of ``sizes[j]`` episodes
     drawing from ``rngs[j]`` exactly as if simulated alone. The blocks share the
     strategy and kernel evaluation at their distinct count pairs (row by row, so a pair's values
     do not depend on which other pairs are evaluated with it): the numbers do not depend on how
-    blocks are grouped."""
+    blocks are grouped. Returns ``sum_t gamma^t r_t`` over ``t = 0..T`` (finite horizon) or
+    ``t = 0..steps-1`` (an infinite horizon cut at ``steps``; kernels, rewards and strategies are
+    then stationary and evaluated at ``t = 0``)."""
     n1, n2 = int(k0.sum()), int(l0.sum())
     nx = k0.shape[0]
     cuts = np.cumsum([0, *sizes])
     episodes = int(cuts[-1])
     K = np.broadcast_to(k0, (episodes, nx)).copy()  # (E, X) Blue counts
     L = np.broadcast_to(l0, (episodes, l0.shape[0])).copy()  # (E, Y) Red counts
+    gamma = game.discount
+    stationary = game.horizon is None
+    if stationary:
+        assert steps is not None and steps >= 1
+        n_moves = steps - 1  # rewards at t = 0..steps-1
+    else:
+        n_moves = game.finite_horizon("simulate")
     total = game.reward(0, K / n1, L / n2)
-    for t in range(game.horizon):
+    for t in range(n_moves):
+        tk = 0 if stationary else t
         uniq, inv = _distinct_pairs(K, L)  # (P, X + Y), episode -> distinct pair
-        sb, pb, sr, pr = _movers(game, blue, red, t, uniq[:, :nx], uniq[:, nx:])
+        sb, pb, sr, pr = _movers(game, blue, red, tk, uniq[:, :nx], uniq[:, nx:])
         K, L = np.empty_like(K), np.empty_like(L)
         for j, rng in enumerate(rngs):
             sl = slice(int(cuts[j]), int(cuts[j + 1]))
             rows = inv[sl]
             K[sl] = sample_sum_multinomials(rng, sb[rows], pb[rows])
             L[sl] = sample_sum_multinomials(rng, sr[rows], pr[rows])
-        total = total + game.reward(t + 1, K / n1, L / n2)
+        # gamma = 1: 1.0 * r is r, so undiscounted returns are unchanged bit for bit
+        total = total + gamma ** (t + 1) * game.reward(0 if stationary else t + 1, K / n1, L / n2)
     return total
 
 
@@ -307,11 +355,12 @@ def simulate(
     seed: int,
     progress: Progress | None = None,
     batch_blocks: int | None = None,
+    steps: int | None = None,
 ) -> FloatArray:
     """Returns ``(episodes,)``, seeded per block of :data:`BLOCK` episodes (module docstring).
 
     ``batch_blocks`` (default :data:`BATCH_BLOCKS`) blocks are simulated together; it changes
-    speed and memory only, never the numbers.
+    speed and memory only, never the numbers. ``steps``: an infinite horizon's truncation.
     """
     per = BATCH_BLOCKS if batch_blocks is None else batch_blocks
     if per < 1:
@@ -324,7 +373,7 @@ def simulate(
         sizes = [min(episodes, (b + 1) * BLOCK) - b * BLOCK for b in group]
         rngs = [np.random.default_rng(seqs[b]) for b in group]
         lo, hi = b0 * BLOCK, b0 * BLOCK + sum(sizes)
-        out[lo:hi] = simulate_blocks(game, blue, red, k0, l0, sizes, rngs)
+        out[lo:hi] = simulate_blocks(game, blue, red, k0, l0, sizes, rngs, steps)
         if progress is not None:
             progress(hi, episodes)
     return out
@@ -342,14 +391,36 @@ def exact_cost(game: CompiledGame, n1: int, n2: int) -> tuple[int, int]:
 
 
 def exact_memory(game: CompiledGame, n1: int, n2: int) -> int:
-    """Bytes exact mode holds at its peak: the dense next-step law ``(C_blue, C_red)``, the
-    support's indices, counts and reward temporaries, one chunk of transition laws and the
-    enumerated count vectors."""
+    """Bytes exact mode holds at its peak. A finite horizon: the dense next-step law ``(C_blue,
+    C_red)``, the support's indices, counts and reward temporaries, one step's laws on their
+    supports and the enumerated count vectors. An infinite horizon: the sparse transition matrix
+    over the closed set (at most ``states^2`` entries, 16 bytes each) and, up to
+    :data:`~mftg_cli.finite.engine.DENSE_SOLVE` states, its dense LU."""
     X, Y = game.blue.n_states, game.red.n_states
     cb, cr = n_count_states(n1, X), n_count_states(n2, Y)
     states = cb * cr
     chunk = min(states, _EXACT_CHUNK)
-    return states * (40 + 32 * (X + Y)) + 24 * chunk * (cb + cr) + 8 * (cb * X + cr * Y)
+    base = states * (40 + 32 * (X + Y)) + 24 * chunk * (cb + cr) + 8 * (cb * X + cr * Y)
+    if game.horizon is not None:
+        return base + 16 * states * (cb + cr)
+    from .engine import DENSE_SOLVE
+
+    dense = 8 * states * states if states <= DENSE_SOLVE else 0
+    return base + 16 * states * states + 2 * dense
+
+
+def _exact_work(game: CompiledGame, n1: int, n2: int) -> float:
+    """Multiply-adds of an exact run: per step :func:`exact_cost`'s work plus
+    :data:`EXACT_STEP_COST`, over ``T`` steps; an infinite horizon: the closed set's steps of
+    the search plus the linear solve (``n^3 / 3`` dense, about ``60 nnz`` per GMRES restart
+    beyond)."""
+    states, work = exact_cost(game, n1, n2)
+    if game.horizon is not None:
+        return float(work + EXACT_STEP_COST) * game.horizon
+    from .engine import DENSE_SOLVE
+
+    solve = states**3 / 3 if states <= DENSE_SOLVE else 20 * 60 * float(states) ** 2
+    return float(work + EXACT_STEP_COST) + solve
 
 
 def check_exact_size(
@@ -367,11 +438,12 @@ def check_exact_size(
             f"{cr:,} Red; about {float(work):.2g} operations per step), above --max-states "
             f"{max_states:,}; use Monte Carlo (drop --exact) or raise --max-states"
         )
-    if work * game.horizon > MAX_EXACT_WORK:  # long horizons: each step costs `work`
+    total = _exact_work(game, n1, n2)
+    if total > MAX_EXACT_WORK:  # long horizons: each step costs `work`
+        over = "the linear system" if game.horizon is None else f"{game.horizon:,} steps"
         raise ResourceError(
-            f"--exact: N1={n1}, N2={n2} over {game.horizon:,} steps need about "
-            f"{float(work * game.horizon):.2g} operations, above the limit of "
-            f"{float(MAX_EXACT_WORK):.0e}; use Monte Carlo (drop --exact)"
+            f"--exact: N1={n1}, N2={n2} over {over} need about {total:.2g} operations, above "
+            f"the limit of {float(MAX_EXACT_WORK):.0e}; use Monte Carlo (drop --exact)"
         )
     need = exact_memory(game, n1, n2)
     limit = memory_limit(max_memory)
@@ -393,14 +465,19 @@ def monte_carlo_memory(game: CompiledGame, episodes: int) -> int:
     return _EPISODE_BYTES * episodes + _BLOCK_BYTES * n_blocks + batch * 8 * (8 * (X + Y) + 16)
 
 
-def check_episodes(game: CompiledGame, episodes: int, max_memory: int | None = None) -> None:
+def check_episodes(
+    game: CompiledGame, episodes: int, max_memory: int | None = None, steps: int | None = None
+) -> None:
     """Refuse (:class:`ResourceError`, exit 2) a Monte Carlo run whose work ``episodes * T``
-    exceeds :data:`MAX_EPISODE_STEPS` or whose memory exceeds the limit (``max_memory`` bytes;
-    default 80% of the free memory). Checked from the sizes alone, before anything is built."""
-    steps = episodes * game.horizon
-    if steps > MAX_EPISODE_STEPS:
+    (``episodes * steps`` for an infinite horizon cut at ``steps``) exceeds
+    :data:`MAX_EPISODE_STEPS` or whose memory exceeds the limit (``max_memory`` bytes; default 80%
+    of the free memory). Checked from the sizes alone, before anything is built."""
+    length = steps if game.horizon is None else game.horizon
+    assert length is not None, "an infinite horizon needs the truncation"
+    total = episodes * length
+    if total > MAX_EPISODE_STEPS:
         raise ResourceError(
-            f"--episodes: {episodes:,} episodes of {game.horizon} steps are {float(steps):.3g} "
+            f"--episodes: {episodes:,} episodes of {length} steps are {float(total):.3g} "
             f"episode-steps, above the limit of {float(MAX_EPISODE_STEPS):.0e} (over an hour "
             "of work); use fewer episodes"
         )
@@ -412,17 +489,122 @@ def check_episodes(game: CompiledGame, episodes: int, max_memory: int | None = N
         )
 
 
-def _grouped_pmf(sizes: IntArray, probs: FloatArray) -> FloatArray:
-    """``sizes: (P, M)``, ``probs: (P, M, S')`` -> ``(P, C(N, S'))``: the law of
-    ``sum_m Multinomial(sizes[:, m], probs[:, m])``, one convolution per distinct size row."""
-    n = int(sizes[0].sum())
-    out = np.empty((sizes.shape[0], n_count_states(n, probs.shape[-1])))
-    uniq, inv = np.unique(sizes, axis=0, return_inverse=True)
-    inv = inv.reshape(-1)
-    for u in range(uniq.shape[0]):
-        rows = np.flatnonzero(inv == u)
-        out[rows] = sum_multinomials_pmf(uniq[u], probs[rows])
-    return out
+def reward_bound(game: CompiledGame, n1: int, n2: int, k0: IntArray, l0: IntArray
+                 ) -> tuple[float, bool]:  # fmt: skip
+    """``(R, exact)``: ``max |r(m / N1, n / N2)|`` over every joint count pair ``(m, n)``, which
+    are all the pairs the finite game can visit (``exact``, an honest bound), when there are at
+    most :data:`REWARD_PAIRS` of them; beyond, the largest ``|r|`` over the start and the pairs
+    of the coarser count grids ``(R1, R2)`` with at most that many pairs (an estimate: exact for
+    rewards whose extremes are on those grids, e.g. linear ones). Stationary games: ``t = 0``."""
+    X, Y = game.blue.n_states, game.red.n_states
+    r1, r2 = n1, n2
+    exact = n_count_states(r1, X) * n_count_states(r2, Y) <= REWARD_PAIRS
+    while n_count_states(r1, X) * n_count_states(r2, Y) > REWARD_PAIRS:
+        if r1 >= r2 and r1 > 1:
+            r1 = max(1, r1 * 3 // 4)
+        else:
+            r2 = max(1, r2 * 3 // 4)
+    mu, nu = enumerate_counts(r1, X) / float(r1), enumerate_counts(r2, Y) / float(r2)
+    best = float(np.max(np.abs(game.reward(0, (k0 / n1)[None], (l0 / n2)[None]))))
+    step = max(1, REWARD_PAIRS // 16 // max(1, nu.shape[0]))
+    for lo in range(0, mu.shape[0], step):
+        m = mu[lo : lo + step]
+        pairs_mu = np.repeat(m, nu.shape[0], axis=0)
+        pairs_nu = np.tile(nu, (m.shape[0], 1))
+        best = max(best, float(np.max(np.abs(game.reward(0, pairs_mu, pairs_nu)))))
+    return best, exact
+
+
+_grouped_pmf = grouped_pmf
+
+
+@dataclass
+class ExactValue:
+    """What exact mode computed: ``value`` ``J^{N, blue, red}`` from the start; ``support`` the
+    most joint count states with positive probability at one ``t`` (the closed set's size for an
+    infinite horizon); for an infinite horizon ``iterations``, ``residual`` and ``error_bound``
+    of the linear solve (:class:`~mftg_cli.finite.engine.LinearSolution`)."""
+
+    value: float
+    support: int
+    iterations: int | None = None
+    residual: float | None = None
+    error_bound: float | None = None
+
+
+def exact_evaluation(
+    game: CompiledGame,
+    blue: Strategy,
+    red: Strategy,
+    k0: IntArray,
+    l0: IntArray,
+    progress: Progress | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    max_states: int = DEFAULT_MAX_STATES,
+) -> ExactValue:
+    """The exact expected (discounted) return from counts ``k0, l0`` (module docstring).
+
+    A finite horizon propagates the law of ``(k_t, l_t)`` on its support: index arrays ``ib,
+    ir`` into ``enumerate_counts(N1, X)`` and ``enumerate_counts(N2, Y)`` with probabilities
+    ``p``. Given ``(k_t, l_t)`` the teams move independently, so the next joint law is
+    ``sum_i p_i PB_i (x) PR_i``, i.e. ``PB^T diag(p) PR``: ``(C_blue, C_red)``. An infinite
+    horizon solves ``(I - gamma P) J = r`` on the closed set of joint states reachable from the
+    start (strategies evaluated once per state, at ``t = 0``).
+    """
+    n1, n2 = int(k0.sum()), int(l0.sum())
+    space = CountSpace.of(game, n1, n2)
+    op = EvaluationOperator(game, blue, red, chunk=_EXACT_CHUNK)
+    start = space.key(k0, l0)
+    if game.horizon is None:
+        limits = Limits(max_states, float("inf"), memory_limit(None))
+        states, exp = closed_set(space, op, start, limits)
+        P = op.matrix(op.prepare(0, exp, states))
+        sol = solve_linear(P, rewards(game, space, 0, states), game.discount, tolerance,
+                           "--exact")  # fmt: skip
+        if progress is not None:
+            progress(1, 1)
+        return ExactValue(float(sol.J[states.position(start)]), states.size, sol.iterations,
+                          sol.residual, sol.error_bound)  # fmt: skip
+    value, support = _propagate(game, space, op, start, progress)
+    return ExactValue(value, support)
+
+
+def _propagate(game: CompiledGame, space: CountSpace, op: EvaluationOperator, start: int,
+               progress: Progress | None) -> tuple[float, int]:  # fmt: skip
+    """Finite horizon: ``(sum_t gamma^t E[r_t], support)`` by forward law propagation."""
+    T = game.finite_horizon("--exact")
+    gamma = game.discount
+    C1, C2 = space.C1, space.C2
+    states = StateSet.of(space, np.array([start]))
+    p = np.ones(1)
+    support = 1
+    value = float(p @ rewards(game, space, 0, states))
+    for t in range(T):
+        exp = op.expand(t, space, states)
+        assert exp.blue_law is not None and exp.red_law is not None
+        nxt = np.zeros((C1, C2))
+        for lo in range(0, p.size, _EXACT_CHUNK):
+            sl = slice(lo, lo + _EXACT_CHUNK)
+            PB = _dense(exp.blue[sl], exp.blue_law[sl], C1)  # (P, C_blue)
+            PR = _dense(exp.red[sl], exp.red_law[sl], C2)  # (P, C_red)
+            nxt += (PB * p[sl, None]).T @ PR
+        ib, ir = np.nonzero(nxt > 0)
+        p = nxt[ib, ir]
+        p = p / p.sum()  # drop the rounding drift of the products (sum is 1 up to ~1e-15)
+        states = StateSet(ib * C2 + ir, ib, ir)  # row-major nonzeros: ascending keys
+        support = max(support, int(p.size))
+        # gamma = 1: 1.0 * x is x, so undiscounted values are unchanged bit for bit
+        value += gamma ** (t + 1) * float(p @ rewards(game, space, t + 1, states))
+        if progress is not None:
+            progress(t + 1, T)
+    return value, support
+
+
+def _dense(idx: IntArray, law: FloatArray, size: int) -> FloatArray:
+    """Padded support indices ``idx: (P, w)`` and their law -> the dense law ``(P, size)``."""
+    out = np.zeros((idx.shape[0], size + 1))
+    np.put_along_axis(out, np.where(idx >= 0, idx, size), law, axis=1)
+    return out[:, :size]
 
 
 def exact_expectation(
@@ -434,38 +616,9 @@ def exact_expectation(
     progress: Progress | None = None,
 ) -> tuple[float, int]:
     """``(J, support)``: the exact expected return from counts ``k0, l0`` and the largest number
-    of joint count vectors with positive probability at any ``t``.
-
-    The law of ``(k_t, l_t)`` is kept on its support: index arrays ``ib, ir`` into
-    ``enumerate_counts(N1, X)`` and ``enumerate_counts(N2, Y)`` with probabilities ``p``. Given
-    ``(k_t, l_t)`` the teams move independently, so the next joint law is
-    ``sum_i p_i PB_i (x) PR_i``, i.e. ``PB^T diag(p) PR``: ``(C_blue, C_red)``.
-    """
-    n1, n2 = int(k0.sum()), int(l0.sum())
-    cb_all = enumerate_counts(n1, game.blue.n_states)  # (C_blue, X)
-    cr_all = enumerate_counts(n2, game.red.n_states)  # (C_red, Y)
-    ib = np.array([int(count_index(k0, n1))])
-    ir = np.array([int(count_index(l0, n2))])
-    p = np.ones(1)
-    support = 1
-    value = float(p @ game.reward(0, cb_all[ib] / n1, cr_all[ir] / n2))
-    for t in range(game.horizon):
-        K, L = cb_all[ib], cr_all[ir]  # (P, X), (P, Y)
-        nxt = np.zeros((cb_all.shape[0], cr_all.shape[0]))
-        for lo in range(0, p.size, _EXACT_CHUNK):
-            sl = slice(lo, lo + _EXACT_CHUNK)
-            sb, pb, sr, pr = _movers(game, blue, red, t, K[sl], L[sl])
-            PB = _grouped_pmf(sb, pb)  # (P, C_blue)
-            PR = _grouped_pmf(sr, pr)  # (P, C_red)
-            nxt += (PB * p[sl, None]).T @ PR
-        ib, ir = np.nonzero(nxt > 0)
-        p = nxt[ib, ir]
-        p = p / p.sum()  # drop the rounding drift of the products (sum is 1 up to ~1e-15)
-        support = max(support, int(p.size))
-        value += float(p @ game.reward(t + 1, cb_all[ib] / n1, cr_all[ir] / n2))
-        if progress is not None:
-            progress(t + 1, game.horizon)
-    return value, support
+    of joint count vectors with positive probability at any ``t`` (:func:`exact_evaluation`)."""
+    ev = exact_evaluation(game, blue, red, k0, l0, progress)
+    return ev.value, ev.support
 
 
 # --------------------------------------------------------------------------- evaluate
@@ -552,10 +705,17 @@ def evaluate(
         raise UserError(f"--seed: must be a non-negative integer, not {seed}")
     if exact:
         check_exact_size(game, n1, n2, max_states, max_memory)
-    else:  # Monte Carlo is the fallback of exact values under --max-memory: the free memory
-        check_episodes(game, episodes)
     k0 = initial_counts(game.blue, _initial(game.blue, mu0, "--mu0"), n1)
     l0 = initial_counts(game.red, _initial(game.red, nu0, "--nu0"), n2)
+    kind = game.kind
+    steps = bias = bound = None
+    bound_exact: bool | None = None
+    if not exact:  # Monte Carlo is the fallback of exact values under --max-memory: the free memory
+        if kind.infinite:
+            bound, bound_exact = reward_bound(game, n1, n2, k0, l0)
+            steps = kind.truncation(bound)
+            bias = kind.tail_bound(bound, steps)
+        check_episodes(game, episodes, steps=steps)
     cache = StepCache(game, solution, step_fn) if solution is not None else None
     bs, rs = _strategies(game, solution, blue, red, cache, n1, n2)
     mu_e, nu_e = k0 / n1, l0 / n2
@@ -564,11 +724,13 @@ def evaluate(
         lower = float(cache.get(0, "lower", mu_e, nu_e).value)
         upper = float(cache.get(0, "upper", mu_e, nu_e).value)
     support = 0
+    ev: ExactValue | None = None
     if exact:
-        mean, support = exact_expectation(game, bs, rs, k0, l0, progress)
+        ev = exact_evaluation(game, bs, rs, k0, l0, progress, max_states=max_states)
+        mean, support = ev.value, ev.support
         stderr, n_ep = 0.0, None
     else:
-        returns = simulate(game, bs, rs, k0, l0, episodes, seed, progress)
+        returns = simulate(game, bs, rs, k0, l0, episodes, seed, progress, steps=steps)
         mean = float(returns.mean())
         stderr = _std(returns) / math.sqrt(episodes)
         n_ep = episodes
@@ -595,4 +757,13 @@ def evaluate(
         seconds=time.perf_counter() - start,
         one_step_calls=0 if cache is None else cache.calls,
         exact_support=support,
+        horizon=game.horizon,
+        discount=game.discount,
+        truncation=steps,
+        bias_bound=bias,
+        reward_bound=bound,
+        reward_bound_exact=bound_exact,
+        iterations=None if ev is None else ev.iterations,
+        residual=None if ev is None else ev.residual,
+        error_bound=None if ev is None else ev.error_bound,
     )

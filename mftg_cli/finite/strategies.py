@@ -81,16 +81,23 @@ class Strategy:
 
 
 class FixedStrategy(Strategy):
-    """Local policies that depend on ``t`` only: ``policies: (T, S, A)``."""
+    """Local policies that depend on ``t`` only: ``policies: (T, S, A)``; ``stationary``: one
+    policy ``(1, S, A)`` for every ``t`` (an infinite horizon's, or a stationary policy file)."""
 
     state_dependent = False
 
-    def __init__(self, name: str, side: str, policies: FloatArray) -> None:
+    def __init__(
+        self, name: str, side: str, policies: FloatArray, stationary: bool = False
+    ) -> None:
         self.name, self.side = name, side
         self.policies = np.asarray(policies, dtype=np.float64)
+        self.stationary = stationary
+        if stationary and self.policies.shape[0] != 1:
+            raise ValueError("a stationary FixedStrategy has one policy: (1, S, A)")
 
     def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
-        return np.broadcast_to(self.policies[t], (mu.shape[0], *self.policies.shape[1:]))
+        pol = self.policies[0 if self.stationary else t]
+        return np.broadcast_to(pol, (mu.shape[0], *self.policies.shape[1:]))
 
 
 class StepFn(Protocol):
@@ -117,7 +124,9 @@ class StepCache:
     Missing pairs of a batch are solved together by ``solver.one_step_batch``. ``step_fn``, when
     given, replaces it by a per-pair function with ``one_step``'s signature (tests). ``calls``
     counts the one-step problems actually solved. A pair's key is the bytes of ``(mu, nu)``, so
-    callers should compute empirical distributions the same way (``counts / N``).
+    callers should compute empirical distributions the same way (``counts / N``). A stationary
+    solution (``solution.stationary``, the infinite horizon) has one policy for every ``t``:
+    every ``t`` is read as 0, so each pair is solved once.
     """
 
     game: CompiledGame
@@ -137,6 +146,8 @@ class StepCache:
 
     def get_many(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> StepBatch:
         """``mu: (B, X)``, ``nu: (B, Y)`` -> the ``B`` steps as arrays."""
+        if self.stationary:
+            t = 0
         pair = np.ascontiguousarray(np.concatenate([mu, nu], axis=1), dtype=np.float64)
         keys: list[bytes] = pair.view(np.dtype((np.void, pair.shape[1] * 8))).ravel().tolist()  # type: ignore[assignment]
         table = self.tables.setdefault((t, kind), _Table())
@@ -157,6 +168,11 @@ class StepCache:
             found = list(map(index.get, keys))
         assert table.rows is not None
         return table.rows.take(np.array(found, dtype=np.int64))
+
+    @property
+    def stationary(self) -> bool:
+        """The solution has no ``t`` axis (``Solution.stationary``; False when absent)."""
+        return bool(getattr(self.solution, "stationary", False))
 
     def _solve(self, t: int, kind: str, mu: FloatArray, nu: FloatArray) -> StepBatch:
         if self.step_fn is not None:
@@ -298,14 +314,15 @@ def _coordinator(kind: str) -> StrategyFactory:
 
 
 def _uniform(arg: str | None, ctx: StrategyContext) -> Strategy:
-    pol = np.broadcast_to(ctx.team.uniform_local(), (ctx.game.horizon, *ctx.team.available.shape))
-    return FixedStrategy("uniform", ctx.side, np.array(pol))
+    steps = 1 if ctx.game.horizon is None else ctx.game.horizon
+    pol = np.broadcast_to(ctx.team.uniform_local(), (steps, *ctx.team.available.shape))
+    return FixedStrategy("uniform", ctx.side, np.array(pol), stationary=ctx.game.horizon is None)
 
 
 def _policy(arg: str | None, ctx: StrategyContext) -> Strategy:
     assert arg is not None
-    pol = load_policy_file(arg, ctx.team, ctx.game.horizon)
-    return FixedStrategy(f"policy:{arg}", ctx.side, pol)
+    pol = load_policy_file(arg, ctx.team, ctx.game.horizon, option=f"--{ctx.side}")
+    return FixedStrategy(f"policy:{arg}", ctx.side, pol, stationary=ctx.game.horizon is None)
 
 
 register_strategy(
@@ -325,8 +342,12 @@ register_strategy("policy", _policy, takes_arg=True, help="fixed local policies 
 
 
 # --------------------------------------------------------------------------- policy files
-def load_policy_file(path: str | Path, team: Team, horizon: int) -> FloatArray:
-    """Read fixed local policies for ``team``: ``(T, S, A)``.
+def load_policy_file(
+    path: str | Path, team: Team, horizon: int | None, option: str = "policy"
+) -> FloatArray:
+    """Read fixed local policies for ``team``: ``(T, S, A)`` (``(1, S, A)`` for an infinite
+    horizon, ``horizon=None``, which takes only the stationary form: a file keyed by time steps
+    is refused in one line naming ``option``).
 
     Format (YAML), either *stationary* (one local policy for every ``t``)::
 
@@ -365,6 +386,16 @@ def load_policy_file(path: str | Path, team: Team, horizon: int) -> FloatArray:
     ]
     keys = list(data)
     per_t = all(_is_time_key(k) for k in keys)
+    if horizon is None:
+        if any(_is_time_key(k) for k in keys):
+            raise UserError(
+                f"{option}: {where}: local policies by time step, but the game has horizon: "
+                "infinite (stationary policies only: give one local policy per state)"
+            )
+        pol = _parse_local(data, team, where, "", problems)
+        if problems:
+            raise UserError(problems)
+        return pol[None]
     out = np.zeros((horizon, team.n_states, team.n_actions))
     if not per_t:
         bad_t = [k for k in keys if _is_time_key(k)]
