@@ -486,6 +486,27 @@ class FixedPoint:
     rewards: FloatArray
 
 
+#: Full backups between two policy evaluations of :func:`value_iteration`.
+EVALUATE_EVERY = 4
+#: The backups the work estimate counts for an accelerated iteration (policy evaluation reaches
+#: the certified stop in 5 to 10 on the games measured; more are counted as they run).
+ACCELERATED_BACKUPS = 20
+#: Multiply-adds per unit of the operators' work (their units price a multiply-add of a Python
+#: loop over states; a dense LU runs at BLAS speed, about 15 times faster on this machine).
+BLAS_SPEEDUP = 15.0
+
+
+def _solve_work(n: int) -> float:
+    """Work units of one policy evaluation: ``n^3 / 3`` (dense LU) or 90 sparse sweeps."""
+    dense = n**3 / 3.0 if n <= EVALUATE_DENSE else 90.0 * float(n) ** 2
+    return dense / BLAS_SPEEDUP
+
+
+#: Closed sets up to this many states evaluate a policy by a dense LU (``n^3 / 3``
+#: multiply-adds, about 0.1 s at 1200); larger ones by a few GMRES sweeps.
+EVALUATE_DENSE = 1200
+
+
 def value_iteration(
     game: CompiledGame,
     space: CountSpace,
@@ -497,13 +518,22 @@ def value_iteration(
     max_iterations: int | None = None,
     progress: Progress | None = None,
     closed: tuple[StateSet, Expansion] | None = None,
+    accelerate: bool = True,
 ) -> FixedPoint:
     """Infinite horizon: ``J <- r + gamma * op(J)`` from ``J = 0`` on the closed set reachable
     from ``start``, until the certified bound ``(gamma delta + eps) / (1 - gamma)`` is at most
-    ``tolerance`` for every table (module docstring). ``max_iterations`` defaults to
-    ``game.kind.default_max_iterations(tolerance)``; not converged within it: :class:`UserError`
-    with the bound reached and what to raise. Work is refused up front from
-    :func:`expected_iterations` times one backup's :meth:`StageOperator.work`."""
+    ``tolerance`` for every table (module docstring). ``max_iterations`` (full backups) defaults
+    to ``game.kind.default_max_iterations(tolerance)``; not converged within it:
+    :class:`UserError` with the bound reached and what to raise. Work is refused up front from
+    :func:`expected_iterations` times one backup's :meth:`StageOperator.work`.
+
+    Acceleration (``accelerate``, for operators with ``policy_matrices``): every
+    :data:`EVALUATE_EVERY` backups the selections of the last one (allocations, or the stage
+    games' optimal mixtures) are held fixed and evaluated exactly, ``J_e = (I - gamma P)^-1 r``
+    per table (policy iteration's step), and a full backup of ``J_e`` follows. It replaces the
+    iterate only if its change is smaller; either way the certified bound is the one of the last
+    full backup, which holds whatever table it started from, so the stop stays honest.
+    """
     kind = game.kind
     if not kind.infinite:
         raise ValueError("value_iteration: the game has a finite horizon")
@@ -514,30 +544,96 @@ def value_iteration(
     states, exp = closed if closed is not None else closed_set(space, op, start, limits)
     r = rewards(game, space, 0, states)
     scale = float(np.max(np.abs(r))) if r.size else 0.0
+    evaluate = getattr(op, "policy_matrices", None) if accelerate else None
     iters = min(cap, expected_iterations(game, tolerance, scale))
-    work = op.setup_work(exp) + iters * op.work(exp)
+    if evaluate is not None:  # policy evaluation: a few backups, and a solve every few
+        iters = min(iters, ACCELERATED_BACKUPS)
+    per = op.work(exp)
+    solve = op.K * _solve_work(states.size) if evaluate is not None else 0.0
+    work = op.setup_work(exp) + iters * per + (iters // EVALUATE_EVERY) * solve
     _refuse_work(op, work, f"over about {iters:,} iterations", limits, exp)
     _refuse_memory(op, _expansion_bytes(exp) + op.memory(exp) + 32.0 * op.K * states.size,
                    "the stage data of the closed set", limits)  # fmt: skip
     stage = op.prepare(0, exp, states)
-    J = np.zeros((op.K, states.size))
-    bound = np.full(op.K, np.inf)
-    delta = np.full(op.K, np.inf)
-    choice: np.ndarray | None = None
-    for k in range(1, cap + 1):
+    done = work - iters * per - (iters // EVALUATE_EVERY) * solve  # the setup
+
+    def full(J: FloatArray) -> tuple[Backup, FloatArray, FloatArray]:
         b = op.backup(stage, r, gamma, extend(J))
         delta = np.max(np.abs(b.values - J), axis=1) if J.size else np.zeros(op.K)
-        J = b.values
         eps = np.zeros(op.K) if b.eps is None else b.eps
-        eps = eps + ROUNDING * max(1.0, float(np.max(np.abs(J))) if J.size else 1.0)
-        bound = (gamma * delta + eps) / (1.0 - gamma)
-        choice = b.choice
+        eps = eps + ROUNDING * max(1.0, float(np.max(np.abs(b.values))) if J.size else 1.0)
+        return b, delta, (gamma * delta + eps) / (1.0 - gamma)
+
+    J = np.zeros((op.K, states.size))
+    bound = delta = np.full(op.K, np.inf)
+    k = 0
+    while k < cap:
+        # Work beyond the estimate (acceleration slower than expected) is bounded too.
+        if done + per > limits.max_work:
+            raise ResourceError(
+                f"{op.label}: about {done + per:.3g} operations after {k:,} iterations exceed "
+                f"the limit {limits.max_work:.3g}; the error bound reached is "
+                f"{float(np.max(bound)):.3g} (raise --tolerance)"
+            )
+        b, delta, bound = full(J)
+        k += 1
+        done += per
+        J = b.values
         if progress is not None:
             progress(k, cap)
         if float(np.max(bound)) <= tolerance:
-            return FixedPoint(states, J, choice, k, delta, bound, stage, r)
+            return FixedPoint(states, J, b.choice, k, delta, bound, stage, r)
+        if evaluate is not None and k % EVALUATE_EVERY == 0 and k < cap:
+            done += solve + per
+            Je = np.stack([_evaluate_policy(P, r, gamma, J[i])
+                           for i, P in enumerate(evaluate(stage))])  # fmt: skip
+            be, de, boe = full(Je)
+            k += 1
+            if float(np.max(de)) < float(np.max(delta)):
+                b, J, delta, bound = be, be.values, de, boe
+                if progress is not None:
+                    progress(k, cap)
+                if float(np.max(bound)) <= tolerance:
+                    return FixedPoint(states, J, b.choice, k, delta, bound, stage, r)
     raise not_converged(op.label, cap, float(np.max(bound)), tolerance, gamma,
                         float(np.max(delta)))  # fmt: skip
+
+
+def _evaluate_policy(P: object, r: FloatArray, gamma: float, x0: FloatArray) -> FloatArray:
+    """``(I - gamma P)^-1 r`` for a sparse stochastic ``P: (n, n)``: dense LU up to
+    :data:`EVALUATE_DENSE` states, else a few restarted GMRES sweeps from ``x0`` (any table will
+    do: the full backup that follows certifies it)."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import gmres
+
+    assert isinstance(P, sp.csr_matrix | sp.csr_array)
+    n = r.size
+    A = sp.identity(n, format="csr") - gamma * P
+    if n <= EVALUATE_DENSE:
+        return np.asarray(np.linalg.solve(A.toarray(), r), dtype=np.float64)
+    x, _ = gmres(A, r, x0=x0, rtol=1e-13, atol=0.0, restart=30, maxiter=3)
+    return np.asarray(x, dtype=np.float64)
+
+
+def transition_matrix(n: int, pos: IntArray, pa: FloatArray, pb: FloatArray, lo: int = 0
+                      ) -> tuple[IntArray, IntArray, FloatArray]:  # fmt: skip
+    """The nonzeros ``(rows, cols, values)`` of the joint law ``pa (x) pb`` of states ``lo ..
+    lo + B - 1`` of a closed set of ``n``: ``pos: (B, nb, nr)`` positions (``n`` for pads),
+    ``pa: (B, nb)``, ``pb: (B, nr)``."""
+    w = pa[:, :, None] * pb[:, None, :]
+    ok = (pos < n) & (w > 0)
+    rows = np.broadcast_to(np.arange(lo, lo + pos.shape[0])[:, None, None], pos.shape)
+    return rows[ok], pos[ok], w[ok]
+
+
+def csr(n: int, parts: list[tuple[IntArray, IntArray, FloatArray]]) -> object:
+    """A ``scipy.sparse`` ``(n, n)`` matrix from :func:`transition_matrix` pieces."""
+    import scipy.sparse as sp
+
+    rows = np.concatenate([p[0] for p in parts])
+    cols = np.concatenate([p[1] for p in parts])
+    vals = np.concatenate([p[2] for p in parts])
+    return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
 
 
 def _check_tolerance(tolerance: float, max_iterations: int | None) -> None:

@@ -114,6 +114,24 @@ def powers(z: ComplexArray, top: int) -> ComplexArray:
     return table
 
 
+def pgf_laws(q: FloatArray, counts: IntArray, lat: Lattice) -> FloatArray:
+    """The law of ``sum_s Multinomial(counts[b, s], q[b, s])`` from its generating function at
+    the lattice phases and one FFT: ``q: (B, S, S')``, ``counts: (B, S)`` -> ``(B, C)`` (exact
+    up to rounding, about 1e-16 absolute; tiny negative rounding clipped to 0). Cheaper than
+    :func:`grouped_pmf` when the counts differ from state to state."""
+    z = np.einsum("bsk,mk->bsm", q.astype(np.complex128), lat.phase)  # (B, S, M)
+    k = counts[:, :, None]
+    pgf = np.prod(np.power(np.abs(z), k) * np.exp(1j * k * np.angle(z)), axis=1)  # (B, M)
+    if lat.n_states == 1:
+        law = pgf.real.copy()
+    else:
+        axes = tuple(range(1, lat.n_states))
+        spec = np.fft.fftn(pgf.reshape(-1, *lat.shape), axes=axes).reshape(-1, lat.size)
+        law = spec.real[:, lat.index] / lat.size
+    out: FloatArray = np.clip(law, 0.0, None)
+    return out
+
+
 # --------------------------------------------------------------------------- supports
 def _subsets(n: int) -> BoolArray:
     """``(2^n - 1, n)``: the non-empty subsets of ``range(n)`` as indicator rows."""
@@ -296,8 +314,8 @@ def expectations(
     for s, cl in enumerate(cls):
         c_s = int(comps[s][0].sum())
         phi = np.einsum("bak,mk->bam", K[:, s, cl, :].astype(np.complex128), phase)  # (B, A', H)
-        if len(cl) == 1:
-            a_s = powers(phi[:, 0], c_s)[:, c_s:, :]  # (B, 1, H)
+        if len(cl) == 1:  # one allocation: only the c_s-th power is needed
+            a_s = np.power(phi[:, :1], c_s)  # (B, 1, H)
         elif len(cl) == 2:  # comps are (0, c), (1, c - 1), ..., (c, 0)
             a_s = powers(phi[:, 0], c_s) * powers(phi[:, 1], c_s)[:, ::-1, :]
         else:

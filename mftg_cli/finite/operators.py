@@ -42,9 +42,11 @@ from .engine import (
     CountSpace,
     Expansion,
     StateSet,
+    csr,
     pad_columns,
     padded_indices,
     pair_keys,
+    transition_matrix,
 )
 from .laws import (
     Lattice,
@@ -57,9 +59,10 @@ from .laws import (
     merge_actions,
     n_allocations,
     n_allocations_batch,
+    pgf_laws,
     support,
 )
-from .matrixgame import CertifiedGame, MatrixGame, certified_game, matrix_game
+from .matrixgame import SADDLE_TOL, CertifiedGame, MatrixGame, certified_game, matrix_game
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -259,6 +262,7 @@ class _ResponseStage:
     groups: list[_Group]
     place: IntArray  # (B, n_own) own lattice index of each own next count (-1 pads)
     pos: IntArray | None
+    choice: IntArray | None = None  # the last backup's allocations (B, S, A)
 
 
 class ResponseOperator:
@@ -279,6 +283,7 @@ class ResponseOperator:
         self.sign = 1.0 if side == "blue" else -1.0
         self.space: CountSpace | None = None
         self._lat: Lattice | None = None
+        self._opp_lat: Lattice | None = None
         self.m_opp = 1
         #: allocations evaluated over all backups, and the work estimated for the expansions
         self.evaluated = 0
@@ -306,10 +311,7 @@ class ResponseOperator:
         counts = self._own_counts(space, states)
         e_own = np.any((K_own > 0) & own.available[None, :, :, None], axis=2)
         own_idx = padded_indices(support(counts, e_own, lat.counts))
-        blue, red = (self.opponent, None) if self.side == "red" else (None, self.opponent)
-        which = (self.side == "red", self.side == "blue")
-        pb, pr, _, _ = _fixed_laws(self.game, space, t, states, blue, red, which, 2048)
-        opp_idx, opp_law = _cat_padded(pb if self.side == "red" else pr)
+        opp_idx, opp_law = self._opponent_law(t, space, states, mu, nu)
         data = {"K": K_own, "rep": rep, "own": states.ib if self.side == "blue" else states.ir}
         if self.side == "blue":
             exp = Expansion(own_idx, opp_idx, None, opp_law, data)
@@ -317,6 +319,29 @@ class ResponseOperator:
             exp = Expansion(opp_idx, own_idx, opp_law, None, data)
         self.work_done += self.work(exp)
         return exp
+
+    def _opponent_law(self, t: int, space: CountSpace, states: StateSet, mu: FloatArray,
+                      nu: FloatArray) -> tuple[IntArray, FloatArray]:  # fmt: skip
+        """The deployed team's next-count law on its support (Gale's condition on where its
+        agents may land under ``q = pi . f``), from its generating function on its lattice (the
+        states' counts differ, so one FFT each beats convolving multinomials)."""
+        opp = self.opp
+        n_opp = space.n2 if self.side == "blue" else space.n1
+        if self._opp_lat is None or self._opp_lat.n != n_opp:
+            self._opp_lat = lattice(n_opp, opp.n_states)
+        L = self._opp_lat
+        P = self.game.kernel(opp, t, mu, nu)  # (B, S_opp, A_opp, S_opp)
+        pi = np.asarray(self.opponent.batch(t, mu, nu), dtype=np.float64)
+        q = next_state_probs(pi, P)  # (B, S_opp, S_opp)
+        counts = space.red[states.ir] if self.side == "blue" else space.blue[states.ib]
+        idx = padded_indices(support(counts, q > 0, L.counts))
+        law = np.zeros(idx.shape)
+        step = max(1, BLOCK // max(1, opp.n_states * L.size))
+        for lo in range(0, states.size, step):
+            sl = slice(lo, lo + step)
+            full = pgf_laws(q[sl], counts[sl], L)  # (b, C_opp)
+            law[sl] = np.take_along_axis(full, np.maximum(idx[sl], 0), axis=1)
+        return idx, np.where(idx >= 0, law, 0.0)
 
     def _own_idx(self, exp: Expansion) -> IntArray:
         return exp.blue if self.side == "blue" else exp.red
@@ -364,7 +389,10 @@ class ResponseOperator:
             per_b = lat.half.size * (n_alloc + 2 * sum(x.shape[0] for x in comps))
             groups.append(_Group(sel, cls, comps, n_alloc, max(1, self.block // max(1, per_b))))
         place = np.where(own_idx >= 0, lat.index[np.maximum(own_idx, 0)], -1)
-        return _ResponseStage(exp, nxt, groups, place, None)
+        stage = _ResponseStage(exp, nxt, groups, place, None)
+        if self.game.kind.infinite:  # repeated backups: find the next states once
+            self.precompute(stage)
+        return stage
 
     def precompute(self, stage: _ResponseStage) -> None:
         """Positions of every state's next states, kept for repeated backups."""
@@ -389,7 +417,33 @@ class ResponseOperator:
                 best[b] = e[np.arange(b.size), k]
                 alloc[b] = allocation_matrix(k, g.cls, g.comps, S, A)
             self.evaluated += g.n_alloc * g.sel.size
+        stage.choice = alloc
         return Backup((r + gamma * best)[None, :], alloc)
+
+    def policy_matrices(self, stage: object) -> list[Any]:
+        """The transition matrix of the closed set under the last backup's allocations (the
+        responding team's law of each chosen allocation from its generating function)."""
+        assert isinstance(stage, _ResponseStage) and stage.choice is not None
+        assert self._lat is not None and self.space is not None
+        lat, exp = self._lat, stage.exp
+        S, A = self.own.n_states, self.own.n_actions
+        K = exp.data["K"].reshape(exp.size, S * A, -1)
+        own_idx = self._own_idx(exp)
+        law = np.zeros(own_idx.shape)
+        step = max(1, BLOCK // max(1, S * A * lat.size))
+        for lo in range(0, exp.size, step):
+            sl = slice(lo, lo + step)
+            full = pgf_laws(K[sl], stage.choice[sl].reshape(-1, S * A), lat)
+            law[sl] = np.take_along_axis(full, np.maximum(own_idx[sl], 0), axis=1)
+        law = np.where(own_idx >= 0, law, 0.0)
+        if stage.pos is None:
+            self.precompute(stage)
+        assert stage.pos is not None
+        opp_law = exp.blue_law if self.side == "red" else exp.red_law
+        assert opp_law is not None
+        pa, pb = (opp_law, law) if self.side == "red" else (law, opp_law)
+        n = stage.nxt.size
+        return [csr(n, [transition_matrix(n, stage.pos, pa, pb)])]
 
     def _spectrum(self, stage: _ResponseStage, J: FloatArray) -> ComplexArray:
         """``(B, H)``: per state the FFT, on the responding team's half spectrum, of
@@ -494,16 +548,49 @@ class GameDetail:
 
 
 @dataclass
+class _Chunk:
+    """Consecutive states of a closed set, from ``lo``, padded to common sizes: ``P_A: (B, nA,
+    nb)``, ``P_BT: (B, nr, nB)``, ``pos: (B, nb, nr)``, ``n_rows, n_cols: (B,)`` the real
+    allocations. Padded next counts have zero probability (and the appended zero state); padded
+    allocations repeat the first one, so a stage matrix's padded rows and columns are copies of
+    real ones, which change none of max-min, value and min-max."""
+
+    lo: int
+    P_A: FloatArray
+    P_BT: FloatArray
+    pos: IntArray
+    n_rows: IntArray
+    n_cols: IntArray
+    buffers: tuple[FloatArray, FloatArray, FloatArray] | None = None
+    #: the last backup's selections per table: next-count laws ``(3, B, nb)``, ``(3, B, nr)``
+    policy: tuple[FloatArray, FloatArray] | None = None
+
+
+def _pad_chunk(laws: list[tuple[FloatArray, FloatArray, IntArray]], peak: tuple[int, int, int, int],
+               sentinel: int, lo: int) -> _Chunk:  # fmt: skip
+    nA, nb, nB, nr = peak
+    B = len(laws)
+    P_A, P_BT = np.zeros((B, nA, nb)), np.zeros((B, nr, nB))
+    pos = np.full((B, nb, nr), sentinel, dtype=np.int64)
+    n_rows, n_cols = np.empty(B, dtype=np.int64), np.empty(B, dtype=np.int64)
+    for k, (a, b, p) in enumerate(laws):
+        P_A[k, : a.shape[0], : a.shape[1]] = a
+        P_A[k, a.shape[0] :, : a.shape[1]] = a[0]
+        P_BT[k, : b.shape[1], : b.shape[0]] = b.T
+        P_BT[k, : b.shape[1], b.shape[0] :] = b[0][:, None]
+        pos[k, : p.shape[0], : p.shape[1]] = p
+        n_rows[k], n_cols[k] = a.shape[0], b.shape[0]
+    return _Chunk(lo, P_A, P_BT, pos, n_rows, n_cols)
+
+
+@dataclass
 class _GameStage:
     t: int
     exp: Expansion
     nxt: StateSet
-    # infinite horizon: per state laws on the supports and the positions of the next states
-    P_A: list[FloatArray] | None = None
-    P_B: list[FloatArray] | None = None
-    pos: list[IntArray] | None = None
+    # infinite horizon: every state's laws, padded in chunks, and the matrix games' warm starts
+    chunks: list[_Chunk] | None = None
     warm: list[tuple[IntArray, IntArray] | None] | None = None
-    lps: int = 0
 
 
 class GameOperator:
@@ -601,11 +688,14 @@ class GameOperator:
         st = _GameStage(t, exp, nxt)
         if not self.game.kind.infinite:
             return st
-        # Infinite horizon: the laws do not change between iterations (stationary kernels).
+        # Infinite horizon: the laws do not change between iterations (stationary kernels), so
+        # every state's are built once, padded into chunks of states that are backed up as one
+        # batch: P_A (B, nA, nb), P_B^T (B, nr, nB), positions (B, nb, nr) of the next states
+        # (pads: zero laws, the appended zero state), and the number of real rows and columns.
         assert self.space is not None and self.lats is not None
         L1, L2 = self.lats
-        st.P_A, st.P_B, st.pos, st.warm = [], [], [], []
         F, G = exp.data["F"], exp.data["G"]
+        laws: list[tuple[FloatArray, FloatArray, IntArray]] = []
         for b in range(exp.size):
             ia, ib = exp.blue[b][exp.blue[b] >= 0], exp.red[b][exp.red[b] >= 0]
             sup_a = np.zeros(L1.counts.shape[0], dtype=bool)
@@ -616,10 +706,24 @@ class GameOperator:
             rep_b = merge_actions(G[b][None], self.game.red.available)[0]
             _, P_A = allocation_laws(F[b], m, rep_a, L1, sup_a)
             _, P_B = allocation_laws(G[b], n, rep_b, L2, sup_b)
-            st.P_A.append(np.ascontiguousarray(P_A[:, ia]))
-            st.P_B.append(np.ascontiguousarray(P_B[:, ib].T))
-            st.pos.append(nxt.find(ia[:, None] * self.space.C2 + ib[None, :]))
-            st.warm.append(None)
+            pos = nxt.find(ia[:, None] * self.space.C2 + ib[None, :])
+            laws.append((P_A[:, ia], P_B[:, ib], pos))
+        st.chunks = []
+        lo = 0
+        while lo < exp.size:
+            hi, peak = lo, (0, 0, 0, 0)
+            while hi < exp.size:
+                P_A, P_B, _ = laws[hi]
+                cand = (max(peak[0], P_A.shape[0]), max(peak[1], P_A.shape[1]),
+                        max(peak[2], P_B.shape[0]), max(peak[3], P_B.shape[1]))  # fmt: skip
+                size = (hi - lo + 1) * (3 * cand[0] * cand[2] + cand[0] * cand[1]
+                                        + cand[2] * cand[3] + 3 * cand[1] * cand[3])  # fmt: skip
+                if hi > lo and size > BLOCK:
+                    break
+                peak, hi = cand, hi + 1
+            st.chunks.append(_pad_chunk(laws[lo:hi], peak, nxt.size, lo))
+            lo = hi
+        st.warm = [None] * exp.size
         return st
 
     def _sub(self, nxt: StateSet, J: FloatArray) -> Any:
@@ -634,7 +738,7 @@ class GameOperator:
 
     def backup(self, stage: object, r: FloatArray, gamma: float, J: FloatArray) -> Backup:
         assert isinstance(stage, _GameStage)
-        if stage.P_A is not None:
+        if stage.chunks is not None:
             return self._backup_stationary(stage, r, gamma, J)
         assert self.lats is not None
         L1, L2 = self.lats
@@ -664,20 +768,74 @@ class GameOperator:
 
     def _backup_stationary(self, st: _GameStage, r: FloatArray, gamma: float,
                            J: FloatArray) -> Backup:  # fmt: skip
-        assert st.P_A is not None and st.P_B is not None and st.pos is not None
-        assert st.warm is not None
+        """One Shapley iteration of all three tables, chunk by chunk: the stage matrices of a
+        chunk at once, the pure max-min and min-max by masked reductions, the value by the pure
+        saddle where there is one and :func:`certified_game` (warm-started) elsewhere."""
+        assert st.chunks is not None and st.warm is not None
         out = np.empty((3, st.exp.size))
         err = 0.0
-        for b in range(st.exp.size):
-            M = r[b] + gamma * np.matmul(np.matmul(st.P_A[b], J[:, st.pos[b]]), st.P_B[b])
-            out[0, b] = M[0].min(axis=1).max()
-            out[2, b] = M[2].max(axis=0).min()
-            cg = certified_game(M[1], st.warm[b])
-            st.warm[b] = (cg.rows, cg.cols)
-            self.lps += int(cg.lp)
-            out[1, b] = cg.value
-            err = max(err, cg.error)
+        for c in st.chunks:
+            sl = slice(c.lo, c.lo + c.n_rows.size)
+            B, nA, nb = c.P_A.shape
+            nr, nB = c.P_BT.shape[1:]
+            if c.buffers is None:  # reused every iteration: fresh large arrays cost page faults
+                c.buffers = (np.empty((3, B, nb, nr)), np.empty((B, 3, nA, nr)),
+                             np.empty((B, 3, nA, nB)))  # fmt: skip
+            bJ, bA, M = c.buffers
+            np.take(J, c.pos, axis=1, out=bJ)
+            np.matmul(c.P_A[:, None], np.moveaxis(bJ, 0, 1), out=bA)
+            np.matmul(bA, c.P_BT[:, None], out=M)  # (B, 3, nA, nB)
+            M *= gamma
+            M += r[sl, None, None, None]
+            # padded rows and columns repeat the first: plain reductions
+            rowmin = M[:, :2].min(axis=3)  # (B, 2, nA): tables 0, 1
+            colmax = M[:, 1:].max(axis=2)  # (B, 2, nB): tables 1, 2
+            i_lo, j_up = rowmin.argmax(axis=2), colmax.argmin(axis=2)  # first maximin / minimax
+            ar = np.arange(B)
+            lo = rowmin[ar[:, None], np.arange(2)[None, :], i_lo]  # (B, 2)
+            hi = colmax[ar[:, None], np.arange(2)[None, :], j_up]
+            out[0, sl], out[2, sl] = lo[:, 0], hi[:, 1]
+            # the selections (policy evaluation): table 0 Blue's max-min row and Red's reply to
+            # it, table 2 Red's min-max column and Blue's reply, table 1 the saddle or mixtures
+            i0 = i_lo[:, 0]
+            j0 = M[ar, 0, i0, :].argmin(axis=1)
+            j2 = j_up[:, 1]
+            i2 = M[ar, 2, :, j2].argmax(axis=1)
+            pa = np.stack([c.P_A[ar, i0], c.P_A[ar, i_lo[:, 1]], c.P_A[ar, i2]])  # (3, B, nb)
+            pb = np.stack([c.P_BT[ar, :, j0], c.P_BT[ar, :, j_up[:, 0]], c.P_BT[ar, :, j2]])
+            scale = 1.0 + np.abs(M[:, 1]).max(axis=(1, 2))
+            v_lo, v_hi = lo[:, 1], hi[:, 0]
+            gap = v_hi - v_lo
+            saddle = gap <= SADDLE_TOL * scale
+            out[1, sl] = v_lo
+            if saddle.any():
+                err = max(err, float(np.max(gap[saddle])))
+            for b in np.flatnonzero(~saddle):
+                i = c.lo + int(b)
+                na, nb_ = int(c.n_rows[b]), int(c.n_cols[b])
+                cg = certified_game(M[b, 1, :na, :nb_], st.warm[i])
+                st.warm[i] = (cg.rows, cg.cols)
+                self.lps += int(cg.lp)
+                out[1, i] = cg.value
+                err = max(err, cg.error)
+                pa[1, b] = cg.x @ c.P_A[b, :na]
+                pb[1, b] = c.P_BT[b, :, :nb_] @ cg.y
+            c.policy = (pa, pb)
         return Backup(out, eps=np.array([0.0, err, 0.0]))
+
+    def policy_matrices(self, stage: object) -> list[Any]:
+        """Per table, the transition matrix of the closed set under the last backup's
+        selections (:func:`~mftg_cli.finite.engine.value_iteration`'s acceleration)."""
+        assert isinstance(stage, _GameStage) and stage.chunks is not None
+        n = stage.nxt.size
+        mats = []
+        for k in range(3):
+            parts = []
+            for c in stage.chunks:
+                assert c.policy is not None
+                parts.append(transition_matrix(n, c.pos, c.policy[0][k], c.policy[1][k], c.lo))
+            mats.append(csr(n, parts))
+        return mats
 
     def stationary_detail(self, st: _GameStage, i: int, r: float, gamma: float,
                           J: FloatArray) -> GameDetail:  # fmt: skip
