@@ -71,19 +71,25 @@ def random_game(
     nu_: int = 2,
     ny: int = 2,
     nv: int = 2,
-    horizon: int = 2,
+    horizon: int | None = 2,
     coupled: bool = True,
     restrict_actions: bool = False,
+    discount: float = 1.0,
 ) -> CompiledGame:
+    """A random game; ``horizon=None`` (with ``discount < 1``) is the discounted infinite
+    horizon: the kernels are stationary already and the reward is the one of ``t = 0`` at every
+    ``t`` (the same draws as ``horizon=0``)."""
     rng = np.random.default_rng(seed)
     blue = random_team(rng, "blue", nx, nu_, nx, ny, coupled, True, restrict_actions)
     red = random_team(rng, "red", ny, nv, ny, nx, coupled, False, restrict_actions)
-    Q = rng.normal(size=(horizon + 1, nx, ny))
-    a = rng.normal(size=(horizon + 1, nx))
-    b = rng.normal(size=(horizon + 1, ny))
+    steps = 1 if horizon is None else horizon + 1
+    Q = rng.normal(size=(steps, nx, ny))
+    a = rng.normal(size=(steps, nx))
+    b = rng.normal(size=(steps, ny))
 
     def reward(t: int, mu: np.ndarray, nu: np.ndarray) -> np.ndarray:
-        return np.einsum("bx,xy,by->b", mu, Q[t], nu) + mu @ a[t] + nu @ b[t]
+        k = 0 if horizon is None else t
+        return np.einsum("bx,xy,by->b", mu, Q[k], nu) + mu @ a[k] + nu @ b[k]
 
     return CompiledGame(
         name=f"random{seed}",
@@ -92,4 +98,5 @@ def random_game(
         blue=blue,
         red=red,
         reward_fn=reward,
+        discount=discount,
     )

@@ -137,14 +137,25 @@ def _evaluate_table(res: object) -> object:
     t.add_column("quantity", style="bold")
     t.add_column("value")
     t.add_row("N1, N2", f"{res.n1}, {res.n2}")
+    if res.horizon is None or res.discount != 1.0:
+        kind = "infinite" if res.horizon is None else f"T = {res.horizon}"
+        t.add_row("horizon, discount", f"{kind}, gamma = {res.discount:g}")
     mu0 = dist(res.blue_states, res.mu0.tolist(), res.mu0_counts.tolist())
     nu0 = dist(res.red_states, res.nu0.tolist(), res.nu0_counts.tolist())
     t.add_row("initial mu (counts)", mu0)
     t.add_row("initial nu (counts)", nu0)
     if res.exact:
         t.add_row("mode", f"exact ({res.exact_support:,} joint count vectors at most)")
+        if res.error_bound is not None:
+            t.add_row("linear solve: iterations, certified error bound",
+                      f"{res.iterations}, {res.error_bound:.3g}")  # fmt: skip
     else:
         t.add_row("episodes, seed", f"{res.episodes:,}, {res.seed}")
+        if res.truncation is not None:
+            est = "" if res.reward_bound_exact else ", an estimate over a grid"
+            t.add_row("episodes cut at H steps, bias bound",
+                      f"H = {res.truncation:,}, gamma^H max|r| / (1 - gamma) = "
+                      f"{res.bias_bound:.3g} (max|r| = {res.reward_bound:.6g}{est})")  # fmt: skip
     t.add_row("mean return", num(res.mean))
     t.add_row("standard error", num(res.stderr))
     t.add_row("95% CI", f"[{res.ci95[0]:.6f}, {res.ci95[1]:.6f}]")

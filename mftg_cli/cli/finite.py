@@ -50,12 +50,28 @@ def finite(
             help="Refuse when estimated to need more (e.g. 4G) (default: 80% of free memory).",
         ),
     ] = None,
+    tolerance: Annotated[
+        float,
+        typer.Option(
+            "--tolerance",
+            help="Infinite horizon: stop when the certified error bound is at most this.",
+        ),
+    ] = 1e-9,
+    max_iterations: Annotated[
+        int | None,
+        typer.Option(
+            "--max-iterations",
+            help="Infinite horizon: most iterations (default: from the tolerance and discount).",
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """The finite game's value with N1 Blue and N2 Red agents, by backward induction over joint
     count states: pure_lower (max-min over deterministic team strategies), value (mixed
-    allocations, one LP per state) and pure_upper. With a results file, also the coordinator
-    strategies' worst values (exact best responses) and their suboptimality brackets."""
+    allocations, one LP per state) and pure_upper. A discounted infinite horizon iterates the
+    same operators (Shapley's value iteration) to a certified --tolerance. With a results file,
+    also the coordinator strategies' worst values (exact best responses) and their
+    suboptimality brackets."""
     import json
 
     from ..finite import rollouts
@@ -71,6 +87,10 @@ def finite(
             fail(f"{opt}: must be at least 1 (each team needs an agent), not {v}")
     if max_states <= 0:
         fail(f"--max-states: must be positive, not {max_states}")
+    if not tolerance > 0:  # nan too
+        fail(f"--tolerance: must be a positive number, not {tolerance}")
+    if max_iterations is not None and max_iterations < 1:
+        fail(f"--max-iterations: must be at least 1, not {max_iterations}")
     limit = parse_bytes(max_memory, "--max-memory")
     solution: Solution | None = None
     if _is_hdf5(source):
@@ -87,7 +107,7 @@ def finite(
     for team in (game.blue, game.red):
         if team.initial is None:
             fail(f"{source}: {team.name}.initial: the game has no initial mean field")
-    report = finite_report(game, solution, n1, n2, max_states, limit)
+    report = finite_report(game, solution, n1, n2, max_states, limit, tolerance, max_iterations)
     if as_json:
         out.print_json(json.dumps(report))
         return
@@ -101,6 +121,8 @@ def finite_report(
     n2: int,
     max_states: int,
     max_memory: int | None,
+    tolerance: float = 1e-9,
+    max_iterations: int | None = None,
 ) -> dict[str, object]:
     """The plain dictionary behind the command's output (the README's JSON keys)."""
     import time
@@ -113,7 +135,8 @@ def finite_report(
     )
 
     start = time.perf_counter()
-    fv = finite_value(game, n1, n2, max_states=max_states, max_memory=max_memory)
+    fv = finite_value(game, n1, n2, max_states=max_states, max_memory=max_memory,
+                      tolerance=tolerance, max_iterations=max_iterations)  # fmt: skip
     rep: dict[str, object] = {
         "n1": n1,
         "n2": n2,
@@ -129,7 +152,11 @@ def finite_report(
         "states": fv.states,
         "reachable": fv.reachable,
         "lps": fv.lps,
+        **game.kind.to_json(),
     }
+    if fv.stationary:  # the certified stop of the infinite horizon
+        rep |= {"iterations": fv.iterations, "residual": fv.residual,
+                "error_bound": fv.error_bound, "error_bounds": fv.error_bounds}  # fmt: skip
     if solution is not None:
         blue_worst, red_worst = coordinator_worst(game, solution, fv, max_states, max_memory)
         rep["blue_worst"] = blue_worst
@@ -164,6 +191,10 @@ def _table(rep: dict[str, object]) -> object:
               show_header=False)  # fmt: skip
     t.add_column("quantity", style="bold")
     t.add_column("value")
+    infinite = rep.get("horizon") == "infinite"
+    if infinite or rep.get("discount", 1.0) != 1.0:
+        kind = "infinite" if infinite else f"T = {rep['horizon']}"
+        t.add_row("horizon, discount", f"{kind}, gamma = {rep['discount']:g}")
     t.add_row("initial counts", escape(f"blue {rep['blue_counts']}, red {rep['red_counts']}"))
     for key, what in (
         ("pure_lower", "max-min, deterministic teams"),
@@ -192,7 +223,14 @@ def _table(rep: dict[str, object]) -> object:
         t.add_row("Red minmax, worst (exact best response)", f"{rw:.6f}")
         t.add_row(escape("Red suboptimality worst - [pure_upper, value]"),
                   escape(f"[{rs[0]:.6g}, {rs[1]:.6g}]"))  # fmt: skip
-    t.add_row("joint count states", escape(f"{rep['states']:,} (per t: {rep['reachable']})"))
+    if infinite:
+        t.add_row("joint count states", f"{rep['states']:,} (the closed set reachable from the "
+                  "start)")  # fmt: skip
+        t.add_row("iterations, certified error bound",
+                  f"{rep['iterations']:,}, {rep['error_bound']:.3g} (last change "
+                  f"{rep['residual']:.3g})")  # fmt: skip
+    else:
+        t.add_row("joint count states", escape(f"{rep['states']:,} (per t: {rep['reachable']})"))
     t.add_row("LPs (stage games without a pure saddle)", f"{rep['lps']:,}")
     secs = rep["seconds"]
     assert isinstance(secs, float)

@@ -289,6 +289,8 @@ def _distinct_pairs(K: IntArray, L: IntArray) -> tuple[IntArray, IntArray]:
     """
     n1, n2 = int(K[0].sum()), int(L[0].sum())
     radices = [n1 + 1] * (K.shape[1] - 1) + [n2 + 1] * (L.shape[1] - 1)
+    if not radices:  # both teams have one state: every episode is at the one pair
+        return np.concatenate([K, L], axis=1)[:1], np.zeros(K.shape[0], dtype=np.int64)
     if math.prod(radices) < 2**62:
         cols = np.concatenate([K[:, :-1], L[:, :-1]], axis=1)
         weights = np.cumprod([1, *radices[:-1]], dtype=np.int64)
