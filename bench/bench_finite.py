@@ -6,6 +6,12 @@
 - ``gap_finite_example2_s``: ``mftg gap --reference finite`` on Example 2 (solved at its
   resolution, solve not timed) for N = 8, 16, 40, 80, Blue's side: every row against J^{N*}.
   Target: under 60 s. ``gap_finite_example2_rows``: rows measured against the finite value (4).
+- ``finite_example1_discounted_n20_s`` (issue 17): the three values of the discounted infinite
+  horizon (games/example1_discounted.yaml, gamma = 0.9) at N = 20 (12 Blue, 8 Red agents; a
+  closed set of 117 joint count states), certified to 1e-9, in-process; the target (<= 10 s) is
+  on the command, timed by bench/run.py. ``..._iterations``: the full backups it took.
+- ``best_response_example1_discounted_n20_s``: Red's stationary best response to Blue's uniform
+  policy there, certified to 1e-9.
 
 Run: ``.venv/bin/python bench/bench_finite.py``.
 """
@@ -17,7 +23,9 @@ import time
 from pathlib import Path
 
 from mftg_cli.coordinator.solver import solve
+from mftg_cli.finite.best_response import best_response
 from mftg_cli.finite.gap import gap_study
+from mftg_cli.finite.strategies import make_strategy
 from mftg_cli.finite.value import finite_value
 from mftg_cli.game.compile import load_game
 
@@ -47,6 +55,22 @@ def bench(repeat: int = 2) -> dict[str, float]:
     out["gap_finite_example2_rows"] = float(
         sum(1 for r in rep.rows if r.reference_kind == "finite")
     )
+
+    disc = load_game(GAMES / "example1_discounted.yaml")
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fv = finite_value(disc, 12, 8)
+        best = min(best, time.perf_counter() - t0)
+    out["finite_example1_discounted_n20_s"] = best
+    out["finite_example1_discounted_n20_iterations"] = float(fv.iterations or 0)
+    uniform = make_strategy("uniform", "blue", disc, None)
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        best_response(disc, uniform, "red", 12, 8)
+        best = min(best, time.perf_counter() - t0)
+    out["best_response_example1_discounted_n20_s"] = best
     return out
 
 

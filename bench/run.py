@@ -107,6 +107,14 @@ def main() -> None:
         fn["finite_example1_n40_s"])  # fmt: skip
     add("gap --reference finite, Example 2, N=8,16,40,80", 60,
         fn["gap_finite_example2_s"])  # fmt: skip
+    # issue 17: the finite game of the discounted infinite horizon, certified to 1e-9
+    disc = str(GAMES / "example1_discounted.yaml")
+    add("`mftg finite games/example1_discounted.yaml --n 20` (gamma=0.9, wall)", 10,
+        _command_seconds(["finite", disc, "--n", "20"]))  # fmt: skip
+    add("  its three values in-process (117 joint count states)", None,
+        fn["finite_example1_discounted_n20_s"])  # fmt: skip
+    add("best response, Example 1 discounted, N=20 (Red vs uniform, in-process)", None,
+        fn["best_response_example1_discounted_n20_s"])  # fmt: skip
 
     # issue 14: mftg sweep
     import bench_sweep
