@@ -56,6 +56,7 @@ from .laws import (
     expectations,
     grouped_pmf,
     lattice,
+    lattice_size,
     merge_actions,
     n_allocations,
     n_allocations_batch,
@@ -68,6 +69,11 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 ComplexArray = NDArray[np.complex128]
+
+#: A fixed team's law comes from its generating function on the count lattice unless the lattice
+#: has more than this many points per count vector (many states, few agents: 12 states and 4
+#: agents give 5^11 points for 1365 count vectors); then multinomials are convolved directly.
+LATTICE_FACTOR = 16
 
 
 # --------------------------------------------------------------------------- fixed teams
@@ -231,7 +237,7 @@ def response_work(own_counts: IntArray, rep: IntArray, m_own: int, m_opp: int) -
     """Estimated complex multiply-adds of one backward step of the best response over these
     joint states: ``sum m_own * (allocations + m_opp)`` (``own_counts: (B, S)``, ``rep: (B, S,
     A)`` from :func:`~mftg_cli.finite.laws.merge_actions`, ``m_own`` the responding team's half
-    spectrum, ``m_opp`` the opponent's lattice)."""
+    spectrum, ``m_opp`` a cost per state on the opponent's side, 0 for none)."""
     key = np.concatenate([own_counts, rep.reshape(rep.shape[0], -1)], axis=1)
     if key.shape[0] == 0:
         return 0.0
@@ -327,16 +333,22 @@ class ResponseOperator:
         states' counts differ, so one FFT each beats convolving multinomials)."""
         opp = self.opp
         n_opp = space.n2 if self.side == "blue" else space.n1
-        if self._opp_lat is None or self._opp_lat.n != n_opp:
-            self._opp_lat = lattice(n_opp, opp.n_states)
-        L = self._opp_lat
+        counts = space.red[states.ir] if self.side == "blue" else space.blue[states.ib]
         P = self.game.kernel(opp, t, mu, nu)  # (B, S_opp, A_opp, S_opp)
         pi = np.asarray(self.opponent.batch(t, mu, nu), dtype=np.float64)
         q = next_state_probs(pi, P)  # (B, S_opp, S_opp)
-        counts = space.red[states.ir] if self.side == "blue" else space.blue[states.ib]
+        c_opp = counts_size = space.C2 if self.side == "blue" else space.C1
+        if lattice_size(n_opp, opp.n_states) > LATTICE_FACTOR * counts_size:
+            # many states and few agents: the lattice dwarfs the count vectors, convolve instead
+            law_full = np.concatenate([grouped_pmf(counts[lo : lo + 2048], q[lo : lo + 2048])
+                                       for lo in range(0, states.size, 2048)])  # fmt: skip
+            return _law_on_support(law_full)
+        if self._opp_lat is None or self._opp_lat.n != n_opp:
+            self._opp_lat = lattice(n_opp, opp.n_states)
+        L = self._opp_lat
         idx = padded_indices(support(counts, q > 0, L.counts))
         law = np.zeros(idx.shape)
-        step = max(1, BLOCK // max(1, opp.n_states * L.size))
+        step = max(1, BLOCK // max(1, opp.n_states * L.size + c_opp))
         for lo in range(0, states.size, step):
             sl = slice(lo, lo + step)
             full = pgf_laws(q[sl], counts[sl], L)  # (b, C_opp)
@@ -347,13 +359,17 @@ class ResponseOperator:
         return exp.blue if self.side == "blue" else exp.red
 
     def work(self, exp: Expansion) -> float:
+        """Per state: the allocations' expectations ``H_own * allocations`` (complex
+        multiply-adds), the opponent's contraction on the supports ``nb * nr``, the FFT of the
+        result ``M_own log2 M_own``, and :attr:`overhead`."""
         if exp.size == 0:
             return self.overhead
         assert self.space is not None and self._lat is not None
         lat = self._lat
         counts = lat.counts[self._own_counts_of(exp)]
-        w = response_work(counts, exp.data["rep"], lat.half.size, self.m_opp)
-        return w + self.overhead * exp.size
+        w = response_work(counts, exp.data["rep"], lat.half.size, 0)
+        per = exp.blue.shape[1] * exp.red.shape[1] + lat.size * np.log2(lat.size + 1.0)
+        return w + (per + self.overhead) * exp.size
 
     def _own_counts_of(self, exp: Expansion) -> IntArray:
         return exp.data["own"] if "own" in exp.data else np.zeros(0, np.int64)
