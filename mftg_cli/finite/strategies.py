@@ -21,6 +21,12 @@ The coordinator strategies call :func:`mftg_cli.coordinator.solver.one_step` at 
 pair (no nearest-grid lookup); a :class:`StepCache` keeps each ``Step`` per ``(t, kind, mu, nu)``
 and is shared between the two teams of one evaluation (``maxmin`` and ``response`` reuse one call).
 
+A discounted infinite horizon (``game.horizon is None``) is stationary: ``uniform`` and
+``policy:FILE`` give one local policy for every ``t`` (:class:`FixedStrategy` with
+``stationary``; a policy file keyed by time steps is refused), and a stationary solution
+(``solution.stationary``) is asked at ``t = 0`` whatever ``t`` the caller passes, so each count
+pair is solved once.
+
 More strategies plug in with :func:`register_strategy` (the gap work adds ``best-response``).
 """
 
