@@ -20,6 +20,8 @@ before work is done, and two drivers over any operator:
 - :func:`backward_induction` for a finite horizon ``T``: ``J_T = r_T``,
   ``J_t = r_t + gamma * op(J_{t+1})`` over the states reachable at each ``t`` (objective
   ``sum_{t=0..T} gamma^t r_t``; ``gamma = 1`` is the paper's game);
+- exact evaluation of a finite horizon uses its adjoint, :func:`propagate` (the law of the
+  joint count state carried forward, one ``t`` held at a time);
 - :func:`value_iteration` for the discounted infinite horizon (stationary kernels and reward):
   the reachable states form one closed set, computed once, and so is every stage's data; the
   iteration ``J <- r + gamma op(J)`` stops on the certified bound: an iteration whose sup-norm
@@ -433,6 +435,60 @@ def backward_induction(
 def _expansion_bytes(exp: Expansion) -> float:
     arrays = [exp.blue, exp.red, exp.blue_law, exp.red_law, *exp.data.values()]
     return float(sum(a.nbytes for a in arrays if a is not None))
+
+
+def propagate(
+    game: CompiledGame,
+    space: CountSpace,
+    op: StageOperator,
+    start: int,
+    *,
+    chunk: int = 2048,
+    progress: Progress | None = None,
+) -> tuple[float, int]:
+    """Finite horizon, both teams fixed (an operator whose expansions carry both laws, e.g. the
+    evaluation operator): ``(sum_t gamma^t E[r_t], support)`` by propagating the law of the joint
+    count state forward from ``start``, ``support`` the most states with positive probability
+    at one ``t``. The adjoint of :func:`backward_induction` (``p_0 J_0 = sum_t gamma^t p_t r_t``)
+    that holds one ``t`` at a time instead of a table per ``t``: long horizons cost no memory.
+
+    Given ``s_t`` the teams move independently, so the next joint law is ``sum_i p_i PB_i (x)
+    PR_i``, i.e. ``PB^T diag(p) PR: (C1, C2)``, accumulated densely (callers bound ``C1 C2``)
+    ``chunk`` states at a time.
+    """
+    T = game.finite_horizon(op.label)
+    gamma = game.discount
+    C1, C2 = space.C1, space.C2
+    states = StateSet.of(space, np.array([start]))
+    p = np.ones(1)
+    support = 1
+    value = float(p @ rewards(game, space, 0, states))
+    for t in range(T):
+        exp = op.expand(t, space, states)
+        assert exp.blue_law is not None and exp.red_law is not None
+        nxt = np.zeros((C1, C2))
+        for lo in range(0, p.size, chunk):
+            sl = slice(lo, lo + chunk)
+            PB = _dense(exp.blue[sl], exp.blue_law[sl], C1)  # (P, C1)
+            PR = _dense(exp.red[sl], exp.red_law[sl], C2)  # (P, C2)
+            nxt += (PB * p[sl, None]).T @ PR
+        ib, ir = np.nonzero(nxt > 0)
+        p = nxt[ib, ir]
+        p = p / p.sum()  # drop the rounding drift of the products (sum is 1 up to ~1e-15)
+        states = StateSet(ib * C2 + ir, ib, ir)  # row-major nonzeros: ascending keys
+        support = max(support, int(p.size))
+        # gamma = 1: 1.0 * x is x, so undiscounted values are unchanged bit for bit
+        value += gamma ** (t + 1) * float(p @ rewards(game, space, t + 1, states))
+        if progress is not None:
+            progress(t + 1, T)
+    return value, support
+
+
+def _dense(idx: IntArray, law: FloatArray, size: int) -> FloatArray:
+    """Padded support indices ``idx: (P, w)`` and their law -> the dense law ``(P, size)``."""
+    out = np.zeros((idx.shape[0], size + 1))
+    np.put_along_axis(out, np.where(idx >= 0, idx, size), law, axis=1)
+    return out[:, :size]
 
 
 # --------------------------------------------------------------------------- infinite horizon

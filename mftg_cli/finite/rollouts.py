@@ -55,7 +55,7 @@ from .counts import (
     round_to_counts,
     sample_sum_multinomials,
 )
-from .engine import CountSpace, Limits, StateSet, closed_set, rewards, solve_linear
+from .engine import CountSpace, Limits, closed_set, propagate, rewards, solve_linear
 from .laws import grouped_pmf
 from .operators import EvaluationOperator, strategy_moves
 from .strategies import StepCache, StepFn, Strategy, make_strategy
@@ -567,46 +567,8 @@ def exact_evaluation(
             progress(1, 1)
         return ExactValue(float(sol.J[states.position(start)]), states.size, sol.iterations,
                           sol.residual, sol.error_bound)  # fmt: skip
-    value, support = _propagate(game, space, op, start, progress)
+    value, support = propagate(game, space, op, start, chunk=_EXACT_CHUNK, progress=progress)
     return ExactValue(value, support)
-
-
-def _propagate(game: CompiledGame, space: CountSpace, op: EvaluationOperator, start: int,
-               progress: Progress | None) -> tuple[float, int]:  # fmt: skip
-    """Finite horizon: ``(sum_t gamma^t E[r_t], support)`` by forward law propagation."""
-    T = game.finite_horizon("--exact")
-    gamma = game.discount
-    C1, C2 = space.C1, space.C2
-    states = StateSet.of(space, np.array([start]))
-    p = np.ones(1)
-    support = 1
-    value = float(p @ rewards(game, space, 0, states))
-    for t in range(T):
-        exp = op.expand(t, space, states)
-        assert exp.blue_law is not None and exp.red_law is not None
-        nxt = np.zeros((C1, C2))
-        for lo in range(0, p.size, _EXACT_CHUNK):
-            sl = slice(lo, lo + _EXACT_CHUNK)
-            PB = _dense(exp.blue[sl], exp.blue_law[sl], C1)  # (P, C_blue)
-            PR = _dense(exp.red[sl], exp.red_law[sl], C2)  # (P, C_red)
-            nxt += (PB * p[sl, None]).T @ PR
-        ib, ir = np.nonzero(nxt > 0)
-        p = nxt[ib, ir]
-        p = p / p.sum()  # drop the rounding drift of the products (sum is 1 up to ~1e-15)
-        states = StateSet(ib * C2 + ir, ib, ir)  # row-major nonzeros: ascending keys
-        support = max(support, int(p.size))
-        # gamma = 1: 1.0 * x is x, so undiscounted values are unchanged bit for bit
-        value += gamma ** (t + 1) * float(p @ rewards(game, space, t + 1, states))
-        if progress is not None:
-            progress(t + 1, T)
-    return value, support
-
-
-def _dense(idx: IntArray, law: FloatArray, size: int) -> FloatArray:
-    """Padded support indices ``idx: (P, w)`` and their law -> the dense law ``(P, size)``."""
-    out = np.zeros((idx.shape[0], size + 1))
-    np.put_along_axis(out, np.where(idx >= 0, idx, size), law, axis=1)
-    return out[:, :size]
 
 
 def exact_expectation(
