@@ -322,13 +322,14 @@ def _refuse_states(op: StageOperator, n: int, t: int | None, limits: Limits,
                    exp: Expansion | None) -> None:  # fmt: skip
     if n <= limits.max_states:
         return
-    where = (
-        f"reachable at t={t}"
-        if t is not None
-        else "reachable from the start (the infinite horizon's closed set) and more"
-    )
+    if t is None:
+        raise ResourceError(
+            f"{op.label}: more than {limits.max_states:,} joint count states are reachable from "
+            f"the start (the infinite horizon's closed set: {n:,} found so far), above the "
+            f"limit {limits.max_states:,}{op.describe(exp)}"
+        )
     raise ResourceError(
-        f"{op.label}: {n:,} joint count states {where} exceed the limit "
+        f"{op.label}: {n:,} joint count states reachable at t={t} exceed the limit "
         f"{limits.max_states:,}{op.describe(exp)}"
     )
 

@@ -543,6 +543,7 @@ def exact_evaluation(
     progress: Progress | None = None,
     tolerance: float = DEFAULT_TOLERANCE,
     max_states: int = DEFAULT_MAX_STATES,
+    max_memory: int | None = None,
 ) -> ExactValue:
     """The exact expected (discounted) return from counts ``k0, l0`` (module docstring).
 
@@ -558,7 +559,7 @@ def exact_evaluation(
     op = EvaluationOperator(game, blue, red, chunk=_EXACT_CHUNK)
     start = space.key(k0, l0)
     if game.horizon is None:
-        limits = Limits(max_states, float("inf"), memory_limit(None))
+        limits = Limits(max_states, float("inf"), memory_limit(max_memory))
         states, exp = closed_set(space, op, start, limits)
         P = op.matrix(op.prepare(0, exp, states))
         sol = solve_linear(P, rewards(game, space, 0, states), game.discount, tolerance,
@@ -690,7 +691,8 @@ def evaluate(
     support = 0
     ev: ExactValue | None = None
     if exact:
-        ev = exact_evaluation(game, bs, rs, k0, l0, progress, max_states=max_states)
+        ev = exact_evaluation(game, bs, rs, k0, l0, progress, max_states=max_states,
+                              max_memory=max_memory)  # fmt: skip
         mean, support = ev.value, ev.support
         stderr, n_ep = 0.0, None
     else:

@@ -86,7 +86,6 @@ from .engine import (
     Limits,
     Tables,
     backward_induction,
-    expected_iterations,
     value_iteration,
 )
 from .laws import (
@@ -148,10 +147,10 @@ class FiniteSize:
 
     ``joint_states = C1 * C2``; ``blue_allocations`` / ``red_allocations``: the most allocations
     at one count vector (before merging equal actions); ``pairs = steps * joint_states *
-    blue_allocations * red_allocations`` bounds the stage-matrix entries (``steps``: ``T``, or
-    the expected iterations of an infinite horizon); ``memory``: the value tables (three, every
-    ``t``, at most ``min(joint_states, max_states)`` reachable states each) and both count
-    lattices.
+    blue_allocations * red_allocations`` bounds the stage-matrix entries (``steps``: ``T``, or 1
+    for one iteration of an infinite horizon); ``memory``: the value tables (three, every ``t``
+    or one stationary, at most ``min(joint_states, max_states)`` reachable states each) and both
+    count lattices.
     """
 
     n1: int
@@ -178,8 +177,8 @@ def estimate(
     red = estimate_size(game, "red", n1, n2)
     c1, c2 = blue.own_states, blue.opp_states
     a, b = blue.max_allocations, red.max_allocations
-    if game.horizon is None:
-        steps, tables = expected_iterations(game, DEFAULT_TOLERANCE), 1
+    if game.horizon is None:  # one table; pairs of one iteration
+        steps, tables = 1, 0
     else:
         steps = tables = game.horizon
     reach = min(c1 * c2, max_states)
