@@ -344,7 +344,7 @@ def test_zip_pairs_and_product_crosses(write_game: Callable[..., Path], tmp_path
         (["--resolution", "0"], "--resolution: 0 is not a positive integer"),
         (["--resolution", "5", "--red-resolution", "4"], "--resolution: give either"),
         (["--set", "rho=0.1,0.2", "-r", "4,5,6", "--zip"], "--zip: every list needs"),
-        (["--plot", "x.pdf"], "--plot: x.pdf must end in .png"),
+        (["--plot", "x.gif"], "--plot: x.gif: the format follows the extension"),
         (["--scheduler", "127.0.0.1:1", "--jobs", "2"], "--jobs: local processes and"),
     ],
 )

@@ -11,6 +11,7 @@ from __future__ import annotations
 import errno
 import math
 import traceback
+from pathlib import Path
 from typing import Annotated, Any
 
 import typer
@@ -136,13 +137,107 @@ out = Console(soft_wrap=True)
 err = Console(stderr=True, soft_wrap=True)
 
 
+def _show_version(value: bool) -> None:
+    if value:
+        from .._version import __version__
+
+        typer.echo(f"mftg {__version__}")
+        raise typer.Exit()
+
+
 @app.callback()
 def _root(
     debug: Annotated[
         bool, typer.Option("--debug", help="Show tracebacks for errors (for bug reports).")
     ] = False,
-) -> None:
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", help="Print the version and exit.", is_eager=True,
+            callback=_show_version,
+        ),
+    ] = False,
+) -> None:  # fmt: skip
     _STATE["debug"] = debug
+
+
+# ----------------------------------------------------------------------------- shared options
+# One declaration per option that several commands take, so that its name, short form and help
+# text are the same wherever it appears (tests/test_cli_help.py checks every command against
+# every other). A command-specific effect belongs in the command's own help text.
+JsonFlag = Annotated[
+    bool, typer.Option("--json", help="Print one JSON object on stdout (no progress bar).")
+]
+QuietFlag = Annotated[
+    bool,
+    typer.Option(
+        "--quiet", "-q", help="Print only the paths of the files written (no progress bar)."
+    ),
+]
+MaxMemoryOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--max-memory",
+        help="Memory limit, e.g. 512M or 8G (default: 80% of the free memory). Work estimated "
+        "above it is refused before it starts (gap: done by Monte Carlo or skipped instead; "
+        "sweep: per variant).",
+    ),
+]
+SeedOpt = Annotated[
+    int, typer.Option("--seed", help="Random seed of Monte Carlo values (same seed, same numbers).")
+]
+EpisodesOpt = Annotated[int, typer.Option("--episodes", help="Monte Carlo episodes per value.")]
+NTotalOpt = Annotated[
+    int | None, typer.Option("--n", help="Total agents N; N1 = round(rho N), N2 = N - N1.")
+]
+NListOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--n",
+        help="Total populations N, comma-separated; N1 = round(rho N), N2 = N - N1 (default: "
+        "8,16,40,80,160,400,800, or smaller N where the exact best response would not fit).",
+    ),
+]
+N1Opt = Annotated[int | None, typer.Option("--n1", help="Blue agents N1 (with --n2).")]
+N2Opt = Annotated[int | None, typer.Option("--n2", help="Red agents N2 (with --n1).")]
+Mu0Opt = Annotated[
+    str | None,
+    typer.Option(
+        "--mu0",
+        help="Blue's initial mean field, e.g. x1=0.5,x2=0.5 (unnamed states get 0; default: "
+        "the game's blue.initial), rounded to counts by largest remainder.",
+    ),
+]
+Nu0Opt = Annotated[
+    str | None,
+    typer.Option(
+        "--nu0",
+        help="Red's initial mean field, e.g. y1=1 (default: the game's red.initial), rounded "
+        "to counts by largest remainder.",
+    ),
+]
+MaxStatesOpt = Annotated[
+    int,
+    typer.Option(
+        "--max-states",
+        help="Largest number of joint count states an exact computation may visit (evaluate "
+        "--exact: every count vector; finite: those reachable at a decision time).",
+    ),
+]
+SchedulerOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler",
+        help="Run on the dask.distributed scheduler at ADDRESS, e.g. tcp://HEAD:8786 "
+        "(default: $MFTG_SCHEDULER, else in-process or local processes).",
+        metavar="ADDRESS",
+    ),
+]
+ResultArg = Annotated[Path, typer.Argument(help="Results file written by `mftg solve`.")]
+PlotOpt = Annotated[
+    Path | None,
+    typer.Option("--plot", help="Also write the figure to PATH (.png, .svg or .pdf)."),
+]
 
 
 def fail(problems: list[str] | str) -> None:

@@ -7,7 +7,25 @@ from typing import Annotated
 
 import typer
 
-from .app import app, err, fail, out, parse_bytes
+from .app import (
+    EpisodesOpt,
+    JsonFlag,
+    MaxMemoryOpt,
+    MaxStatesOpt,
+    Mu0Opt,
+    N1Opt,
+    N2Opt,
+    NTotalOpt,
+    Nu0Opt,
+    ResultArg,
+    SeedOpt,
+    app,
+    err,
+    fail,
+    out,
+    parse_bytes,
+)
+from .tables import TextTable, num, print_table
 
 _BLUE_HELP = (
     "Blue team strategy: maxmin (the coordinator's max-min policy, default), reply (Blue's reply "
@@ -32,39 +50,23 @@ def _read_result(path: Path) -> tuple[object, object]:
     short_help="Roll out team strategies with N1 Blue, N2 Red agents: the expected return.",
 )
 def evaluate(
-    result: Annotated[Path, typer.Argument(help="Results file written by `mftg solve`.")],
-    n: Annotated[
-        int | None, typer.Option("--n", help="Total agents N; N1 = round(rho N), N2 = N - N1.")
-    ] = None,
-    n1: Annotated[int | None, typer.Option("--n1", help="Blue agents (with --n2).")] = None,
-    n2: Annotated[int | None, typer.Option("--n2", help="Red agents (with --n1).")] = None,
+    result: ResultArg,
+    n: NTotalOpt = None,
+    n1: N1Opt = None,
+    n2: N2Opt = None,
     blue: Annotated[str, typer.Option("--blue", help=_BLUE_HELP)] = "maxmin",
     red: Annotated[str, typer.Option("--red", help=_RED_HELP)] = "minmax",
     # the defaults are rollouts.DEFAULT_EPISODES / DEFAULT_MAX_STATES (tests check they agree)
-    episodes: Annotated[int, typer.Option("--episodes", help="Monte Carlo episodes.")] = 10_000,
-    seed: Annotated[int, typer.Option("--seed", help="Random seed (same seed, same numbers).")] = 0,
+    episodes: EpisodesOpt = 10_000,
+    seed: SeedOpt = 0,
     exact: Annotated[
         bool, typer.Option("--exact", help="Exact expectation over count vectors (small N).")
     ] = False,
-    mu0: Annotated[
-        str | None, typer.Option("--mu0", help="Blue initial mean field, e.g. x1=0.5,x2=0.5.")
-    ] = None,
-    nu0: Annotated[
-        str | None, typer.Option("--nu0", help="Red initial mean field, e.g. y1=1.")
-    ] = None,
-    max_states: Annotated[
-        int,
-        typer.Option("--max-states", help="Largest number of joint count vectors for --exact."),
-    ] = 20_000,
-    max_memory: Annotated[
-        str | None,
-        typer.Option(
-            "--max-memory",
-            help="Refuse --exact when estimated to need more (e.g. 4G) (default: 80% of free "
-            "memory).",
-        ),
-    ] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    mu0: Mu0Opt = None,
+    nu0: Nu0Opt = None,
+    max_states: MaxStatesOpt = 20_000,
+    max_memory: MaxMemoryOpt = None,
+    as_json: JsonFlag = False,
 ) -> None:
     """Roll out team strategies in a finite population (N1 Blue, N2 Red agents) and report the
     expected return (Monte Carlo, or exact with --exact)."""
@@ -117,12 +119,10 @@ def evaluate(
             game, solution, n1, n2, blue, red, episodes, seed, exact, mu, nu, max_states, progress,
             max_memory=limit,
         )  # fmt: skip
-    out.print(_evaluate_table(res))
+    print_table(out, _evaluate_table(res))
 
 
-def _evaluate_table(res: object) -> object:
-    from rich.table import Table
-
+def _evaluate_table(res: object) -> TextTable:
     from ..finite.rollouts import EvalResult
 
     assert isinstance(res, EvalResult)
@@ -130,12 +130,11 @@ def _evaluate_table(res: object) -> object:
     def dist(states: tuple[str, ...], p: list[float], k: list[int]) -> str:
         return ", ".join(f"{s}={v:.6g} ({c})" for s, v, c in zip(states, p, k, strict=True))
 
-    def num(v: float | None) -> str:
-        return "-" if v is None else f"{v:.6f}"
+    def value(v: float | None) -> str:
+        return "-" if v is None else num(v, ".6f")
 
-    t = Table(title=f"evaluate: blue {res.blue} vs red {res.red}", show_header=False)
-    t.add_column("quantity", style="bold")
-    t.add_column("value")
+    t = TextTable([("quantity", "left"), ("value", "left")], show_header=False,
+                  title=f"evaluate: blue {res.blue} vs red {res.red}")  # fmt: skip
     t.add_row("N1, N2", f"{res.n1}, {res.n2}")
     mu0 = dist(res.blue_states, res.mu0.tolist(), res.mu0_counts.tolist())
     nu0 = dist(res.red_states, res.nu0.tolist(), res.nu0_counts.tolist())
@@ -145,11 +144,11 @@ def _evaluate_table(res: object) -> object:
         t.add_row("mode", f"exact ({res.exact_support:,} joint count vectors at most)")
     else:
         t.add_row("episodes, seed", f"{res.episodes:,}, {res.seed}")
-    t.add_row("mean return", num(res.mean))
-    t.add_row("standard error", num(res.stderr))
-    t.add_row("95% CI", f"[{res.ci95[0]:.6f}, {res.ci95[1]:.6f}]")
-    t.add_row("coordinator lower value", num(res.lower_value))
-    t.add_row("coordinator upper value", num(res.upper_value))
-    t.add_row("mean - lower", num(res.gap))
+    t.add_row("mean return", value(res.mean))
+    t.add_row("standard error", value(res.stderr))
+    t.add_row("95% CI", f"[{num(res.ci95[0], '.6f')}, {num(res.ci95[1], '.6f')}]")
+    t.add_row("coordinator lower value", value(res.lower_value))
+    t.add_row("coordinator upper value", value(res.upper_value))
+    t.add_row("mean - lower", value(res.gap))
     t.add_row("time", f"{res.seconds:.2f} s")
     return t

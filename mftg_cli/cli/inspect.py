@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from .app import app, fail, out
+from .app import JsonFlag, ResultArg, app, fail, out
 
 
 def _read_text(path: Path, option: str) -> str:
@@ -52,7 +52,7 @@ def _policies_line(info: dict[str, object]) -> str:
 
 @app.command("inspect")
 def inspect_result(
-    result: Annotated[Path, typer.Argument(help="Results file written by `mftg solve`.")],
+    result: ResultArg,
     game: Annotated[
         Path | None,
         typer.Option(
@@ -61,14 +61,13 @@ def inspect_result(
             "when its text differs from the embedded game).",
         ),
     ] = None,
-    as_json: Annotated[
-        bool, typer.Option("--json", help="Print one JSON object (embedded game text included).")
-    ] = False,
+    as_json: JsonFlag = False,
 ) -> None:
     """Show a results file's provenance and tables; exit 2 if it is damaged.
 
     Provenance: format, mftg version, game and its sha256, creation time, resolutions, options
     and timings. Tables: every dataset's path, shape, dtype, compression and stored size.
+    --json includes the embedded game text.
     """
     import json
 

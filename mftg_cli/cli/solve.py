@@ -9,11 +9,12 @@ import typer
 
 from ..game.compiled import Team
 from ..runtime import interrupts
-from .app import app, err, out, parse_bytes
+from .app import JsonFlag, MaxMemoryOpt, QuietFlag, SchedulerOpt, app, err, out, parse_bytes
+from .tables import num
 
 
 def _fmt_vec(v: object) -> str:
-    return "[" + ", ".join(f"{x:.4f}" for x in v) + "]"  # type: ignore[attr-defined]
+    return "[" + ", ".join(num(x, ".4f") for x in v) + "]"  # type: ignore[attr-defined]
 
 
 @app.command(
@@ -35,13 +36,7 @@ def solve(
         Path | None,
         typer.Option("--output", "-o", help="Results file (default: results/<name>-r<R>.h5)."),
     ] = None,
-    max_memory: Annotated[
-        str | None,
-        typer.Option(
-            "--max-memory",
-            help="Refuse a solve estimated to need more (e.g. 4G) (default: 80% of free memory).",
-        ),
-    ] = None,
+    max_memory: MaxMemoryOpt = None,
     policies: Annotated[
         str,
         typer.Option(
@@ -50,19 +45,9 @@ def solve(
             "mean fields only) or none (value tables only; enough for evaluate and gap).",
         ),
     ] = "full",
-    scheduler: Annotated[
-        str | None,
-        typer.Option(
-            "--scheduler",
-            help="Run the blocks on the dask.distributed scheduler at ADDRESS (e.g. "
-            "tcp://HEAD:8786) (default: $MFTG_SCHEDULER, else in-process on every core).",
-            metavar="ADDRESS",
-        ),
-    ] = None,
-    as_json: Annotated[
-        bool, typer.Option("--json", help="Print one JSON object, no progress.")
-    ] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    scheduler: SchedulerOpt = None,
+    as_json: JsonFlag = False,
+    quiet: QuietFlag = False,
 ) -> None:
     """Solve the coordinator game: lower and upper value tables, reachable sets and coordination
     policies on simplex grids, written to an HDF5 results file."""
@@ -121,10 +106,11 @@ def solve(
         out.print("(no initial mean fields in the game file: no values at a start point)")
         return
     assert g.blue.initial is not None and g.red.initial is not None
+    assert report.upper_value is not None
     out.print(
         f"at mu0 = {_fmt_vec(g.blue.initial)}, nu0 = {_fmt_vec(g.red.initial)}:  "
-        f"lower (max-min) = {report.lower_value:.6f}   upper (min-max) = "
-        f"{report.upper_value:.6f}",
+        f"lower (max-min) = {num(report.lower_value, '.6f')}   upper (min-max) = "
+        f"{num(report.upper_value, '.6f')}",
         highlight=False,
     )
     for kind, label in (("maxmin", "max-min"), ("minmax", "min-max")):

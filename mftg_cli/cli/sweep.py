@@ -4,11 +4,23 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import typer
 
-from .app import app, err, fail, out, parse_bytes
+from .app import (
+    JsonFlag,
+    MaxMemoryOpt,
+    PlotOpt,
+    QuietFlag,
+    SchedulerOpt,
+    app,
+    err,
+    fail,
+    out,
+    parse_bytes,
+)
+from .tables import TextTable, num, print_table
 
 
 @app.command(
@@ -46,36 +58,17 @@ def sweep(
         int | None,
         typer.Option("--jobs", "-j", help="Local processes (default: the cores).", min=1),
     ] = None,
-    scheduler: Annotated[
-        str | None,
-        typer.Option(
-            "--scheduler",
-            help="Run the variants as tasks on this dask scheduler (host:port) "
-            "(default: $MFTG_SCHEDULER, else local processes).",
-        ),
-    ] = None,
+    scheduler: SchedulerOpt = None,
     force: Annotated[
         bool, typer.Option("--force", help="Solve again variants whose results file is current.")
     ] = False,
     yes: Annotated[
         bool, typer.Option("--yes", "-y", help="Allow more than 10,000 variants.")
     ] = False,
-    max_memory: Annotated[
-        str | None,
-        typer.Option(
-            "--max-memory",
-            help="Memory one variant may plan to use, e.g. 4G (default: 80% of free memory "
-            "divided by --jobs).",
-        ),
-    ] = None,
-    plot: Annotated[
-        Path | None,
-        typer.Option("--plot", help="PNG: values against the swept parameter (or resolution)."),
-    ] = None,
-    as_json: Annotated[
-        bool, typer.Option("--json", help="Print one JSON object, no progress.")
-    ] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    max_memory: MaxMemoryOpt = None,
+    plot: PlotOpt = None,
+    as_json: JsonFlag = False,
+    quiet: QuietFlag = False,
 ) -> None:
     """Solve variants of GAME (values substituted with --set, resolutions with --resolution)
     like `mftg solve`, each into its own results file, and gather the lower and upper values at
@@ -92,8 +85,9 @@ def sweep(
         game, sets or [], resolution, blue_resolution, red_resolution, zip_axes, output, yes
     )
     if plot is not None:
-        if plot.suffix.lower() != ".png":
-            fail(f"--plot: {plot} must end in .png")
+        from ..plots.common import format_of
+
+        format_of(plot, "--plot")  # .png, .svg or .pdf, as every figure
         check_writable(plot, "--plot")
     address = cluster.scheduler_address(scheduler)
     if address is not None and jobs is not None:
@@ -176,23 +170,19 @@ def _label(row: dict[str, object]) -> dict[str, object]:
 
 
 def _num(v: object) -> str:
-    text = "" if v is None else f"{v:.6f}"
-    return "0.000000" if text == "-0.000000" else text  # upper - lower rounding below 0
+    return "" if v is None else num(float(v), ".6f")  # type: ignore[arg-type]
 
 
 def _print_table(rows: list[dict[str, object]], keys: list[str]) -> None:
-    from rich.table import Table
-
-    table = Table(box=None, pad_edge=False, header_style="bold")
-    for k in [*keys, "R"]:
-        table.add_column(k, justify="right", no_wrap=True)
-    for k in ("lower", "upper", "upper - lower", "status", "seconds"):
-        table.add_column(k, justify="right" if k != "status" else "left", no_wrap=True)
+    cols: list[tuple[str, Literal["left", "right"]]] = [(k, "right") for k in [*keys, "R"]]
+    cols += [("lower", "right"), ("upper", "right"), ("upper - lower", "right"),
+             ("status", "left"), ("seconds", "right")]  # fmt: skip
+    table = TextTable(cols)
     for r in rows:
         values: Any = r["values"]
         res: Any = r["resolution"]
         lo, up = r["lower_value"], r["upper_value"]
-        gap = up - lo if isinstance(lo, float) and isinstance(up, float) else None
+        diff = up - lo if isinstance(lo, float) and isinstance(up, float) else None
         rcol = "" if res["blue"] is None and res["red"] is None else (
             str(res["blue"]) if res["blue"] == res["red"] else f"{res['blue']}/{res['red']}"
         )  # fmt: skip
@@ -201,8 +191,8 @@ def _print_table(rows: list[dict[str, object]], keys: list[str]) -> None:
             rcol,
             _num(lo),
             _num(up),
-            _num(gap),
+            _num(diff),
             str(r["status"]),
             f"{r['seconds']:.2f}",
         )
-    out.print(table)
+    print_table(out, table)

@@ -10,8 +10,6 @@ from typing import Any
 
 import numpy as np
 
-from ..runtime.outputs import write_atomic
-
 _RES_AXES = ("resolution", "blue_resolution", "red_resolution")
 
 
@@ -53,7 +51,7 @@ def _label(names: Sequence[str], key: tuple[Any, ...]) -> str:
 
 
 def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) -> Path:
-    """PNG of a sweep's solved rows (``ok`` or ``skipped``), written atomically.
+    """The figure (.png, .svg or .pdf) of a sweep's solved rows (``ok`` or ``skipped``), written atomically.
 
     With a swept resolution (two or more values): ``|value(R) - value(R_max)|`` against ``R``
     on log-log axes, lower and upper, one pair of lines per value of the other swept keys, each
@@ -125,10 +123,6 @@ def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) 
         ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
 
-    def write(tmp: Path) -> None:
-        fig.savefig(tmp, format="png", dpi=120)
+    from .common import save
 
-    try:
-        return write_atomic(Path(path), write)
-    finally:
-        plt.close(fig)
+    return save(fig, Path(path))
