@@ -109,4 +109,14 @@ def test_defaults_agree_with_the_module() -> None:
     params = inspect.signature(cli.gap.gap).parameters
     assert params["episodes"].default == DEFAULT_EPISODES
     assert params["exact_up_to"].default == DEFAULT_EXACT_UP_TO
-    assert params["n"].default == ",".join(map(str, DEFAULT_NS))
+    # --n defaults to the module's choice (DEFAULT_NS where the best response fits), which its
+    # help names
+    assert params["n"].default is None
+    assert ",".join(map(str, DEFAULT_NS)) in _help_of("gap", "--n")
+
+
+def _help_of(command: str, option: str) -> str:
+    import typer
+
+    click_cmd = typer.main.get_command(cli.app).commands[command]  # type: ignore[attr-defined]
+    return next(p.help for p in click_cmd.params if option in p.opts)

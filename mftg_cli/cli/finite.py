@@ -9,10 +9,24 @@ import typer
 
 if TYPE_CHECKING:
     from ..coordinator.solution import Solution
-    from ..finite.value import IntArray
+    from ..finite.value import FloatArray, IntArray
     from ..game.compiled import CompiledGame, Team
 
-from .app import app, fail, out, parse_bytes
+from .app import (
+    JsonFlag,
+    MaxMemoryOpt,
+    MaxStatesOpt,
+    Mu0Opt,
+    N1Opt,
+    N2Opt,
+    NTotalOpt,
+    Nu0Opt,
+    app,
+    fail,
+    out,
+    parse_bytes,
+)
+from .tables import TextTable, num, print_table
 
 #: the first bytes of every HDF5 file
 _HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
@@ -31,26 +45,14 @@ def finite(
     source: Annotated[
         Path, typer.Argument(help="A game file, or a results file written by `mftg solve`.")
     ],
-    n: Annotated[
-        int | None, typer.Option("--n", help="Total agents N; N1 = round(rho N), N2 = N - N1.")
-    ] = None,
-    n1: Annotated[int | None, typer.Option("--n1", help="Blue agents (with --n2).")] = None,
-    n2: Annotated[int | None, typer.Option("--n2", help="Red agents (with --n1).")] = None,
-    max_states: Annotated[
-        int,
-        typer.Option(
-            "--max-states",
-            help="Refuse when more joint count states are reachable at a decision time.",
-        ),
-    ] = 20_000,
-    max_memory: Annotated[
-        str | None,
-        typer.Option(
-            "--max-memory",
-            help="Refuse when estimated to need more (e.g. 4G) (default: 80% of free memory).",
-        ),
-    ] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    n: NTotalOpt = None,
+    n1: N1Opt = None,
+    n2: N2Opt = None,
+    mu0: Mu0Opt = None,
+    nu0: Nu0Opt = None,
+    max_states: MaxStatesOpt = 20_000,
+    max_memory: MaxMemoryOpt = None,
+    as_json: JsonFlag = False,
 ) -> None:
     """The finite game's value with N1 Blue and N2 Red agents, by backward induction over joint
     count states: pure_lower (max-min over deterministic team strategies), value (mixed
@@ -84,14 +86,17 @@ def finite(
     if n is not None:
         n1, n2 = rollouts.split_population(game.rho, n)
     assert n1 is not None and n2 is not None
-    for team in (game.blue, game.red):
-        if team.initial is None:
-            fail(f"{source}: {team.name}.initial: the game has no initial mean field")
-    report = finite_report(game, solution, n1, n2, max_states, limit)
+    from .gap import initial_of
+
+    mu = (rollouts.parse_distribution(mu0, game.blue, "--mu0") if mu0 is not None
+          else initial_of(game.blue, "--mu0"))  # fmt: skip
+    nu = (rollouts.parse_distribution(nu0, game.red, "--nu0") if nu0 is not None
+          else initial_of(game.red, "--nu0"))  # fmt: skip
+    report = finite_report(game, solution, n1, n2, max_states, limit, mu, nu)
     if as_json:
         out.print_json(json.dumps(report))
         return
-    out.print(_table(report))
+    print_table(out, _table(report))
 
 
 def finite_report(
@@ -101,10 +106,15 @@ def finite_report(
     n2: int,
     max_states: int,
     max_memory: int | None,
+    mu0: FloatArray | None = None,
+    nu0: FloatArray | None = None,
 ) -> dict[str, object]:
-    """The plain dictionary behind the command's output (the README's JSON keys)."""
+    """The plain dictionary behind the command's output (the README's JSON keys). ``mu0: (X,)``,
+    ``nu0: (Y,)``: the initial mean fields (default: the game's), rounded to counts by largest
+    remainder."""
     import time
 
+    from ..finite.counts import round_to_counts
     from ..finite.value import (
         blue_suboptimality,
         coordinator_worst,
@@ -113,7 +123,9 @@ def finite_report(
     )
 
     start = time.perf_counter()
-    fv = finite_value(game, n1, n2, max_states=max_states, max_memory=max_memory)
+    k0 = None if mu0 is None else round_to_counts(mu0, n1)
+    l0 = None if nu0 is None else round_to_counts(nu0, n2)
+    fv = finite_value(game, n1, n2, k0, l0, max_states=max_states, max_memory=max_memory)
     rep: dict[str, object] = {
         "n1": n1,
         "n2": n2,
@@ -148,10 +160,7 @@ def _named(alloc: IntArray, team: Team) -> dict[str, dict[str, int]]:
     }
 
 
-def _table(rep: dict[str, object]) -> object:
-    from rich.markup import escape
-    from rich.table import Table
-
+def _table(rep: dict[str, object]) -> TextTable:
     def alloc(a: object) -> str:
         assert isinstance(a, dict)
         return "; ".join(
@@ -160,11 +169,9 @@ def _table(rep: dict[str, object]) -> object:
             if any(acts.values())
         )
 
-    t = Table(title=f"finite game: N1={rep['n1']} Blue, N2={rep['n2']} Red agents",
-              show_header=False)  # fmt: skip
-    t.add_column("quantity", style="bold")
-    t.add_column("value")
-    t.add_row("initial counts", escape(f"blue {rep['blue_counts']}, red {rep['red_counts']}"))
+    t = TextTable([("quantity", "left"), ("value", "left")], show_header=False,
+                  title=f"finite game: N1={rep['n1']} Blue, N2={rep['n2']} Red agents")  # fmt: skip
+    t.add_row("initial counts", f"blue {rep['blue_counts']}, red {rep['red_counts']}")
     for key, what in (
         ("pure_lower", "max-min, deterministic teams"),
         ("value", "matrix-game value, mixed allocations"),
@@ -172,7 +179,7 @@ def _table(rep: dict[str, object]) -> object:
     ):
         v = rep[key]
         assert isinstance(v, float)
-        t.add_row(f"{key}", f"{v:.6f}  ({what})")
+        t.add_row(f"{key}", f"{num(v, '.6f')}  ({what})")
     t.add_row("Blue's first allocation (max-min)", alloc(rep["blue_first"]))
     t.add_row("Red's first allocation (min-max)", alloc(rep["red_first"]))
     for side in ("blue", "red"):
@@ -186,13 +193,13 @@ def _table(rep: dict[str, object]) -> object:
         bs, rs = rep["blue_suboptimality"], rep["red_suboptimality"]
         assert isinstance(bw, float) and isinstance(rw, float)
         assert isinstance(bs, list) and isinstance(rs, list)
-        t.add_row("Blue maxmin, worst (exact best response)", f"{bw:.6f}")
-        t.add_row(escape("Blue suboptimality [pure_lower, value] - worst"),
-                  escape(f"[{bs[0]:.6g}, {bs[1]:.6g}]"))  # fmt: skip
-        t.add_row("Red minmax, worst (exact best response)", f"{rw:.6f}")
-        t.add_row(escape("Red suboptimality worst - [pure_upper, value]"),
-                  escape(f"[{rs[0]:.6g}, {rs[1]:.6g}]"))  # fmt: skip
-    t.add_row("joint count states", escape(f"{rep['states']:,} (per t: {rep['reachable']})"))
+        t.add_row("Blue maxmin, worst (exact best response)", num(bw, ".6f"))
+        t.add_row("Blue suboptimality [pure_lower, value] - worst",
+                  f"[{num(bs[0], '.6g')}, {num(bs[1], '.6g')}]")  # fmt: skip
+        t.add_row("Red minmax, worst (exact best response)", num(rw, ".6f"))
+        t.add_row("Red suboptimality worst - [pure_upper, value]",
+                  f"[{num(rs[0], '.6g')}, {num(rs[1], '.6g')}]")  # fmt: skip
+    t.add_row("joint count states", f"{rep['states']:,} (per t: {rep['reachable']})")
     t.add_row("LPs (stage games without a pure saddle)", f"{rep['lps']:,}")
     secs = rep["seconds"]
     assert isinstance(secs, float)

@@ -3,29 +3,43 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import typer
 
-from .app import app, err, fail, out, parse_bytes
+from .app import (
+    EpisodesOpt,
+    JsonFlag,
+    MaxMemoryOpt,
+    Mu0Opt,
+    NListOpt,
+    Nu0Opt,
+    PlotOpt,
+    QuietFlag,
+    ResultArg,
+    SeedOpt,
+    app,
+    err,
+    fail,
+    out,
+    parse_bytes,
+)
+from .tables import Cell, TextTable, num, print_table
+
+if TYPE_CHECKING:
+    from ..finite.gap import FloatArray, GapReport
+    from ..game.compiled import Team
 
 
 @app.command(
     short_help="Suboptimality of the coordinator strategies against N, with the fitted rate.",
 )
 def gap(
-    result: Annotated[Path, typer.Argument(help="Results file written by `mftg solve`.")],
-    n: Annotated[
-        str,
-        typer.Option(
-            "--n", help="Total populations N, comma-separated; N1 = round(rho N), N2 = N - N1."
-        ),
-    ] = "8,16,40,80,160,400,800",
+    result: ResultArg,
+    n: NListOpt = None,
     # the defaults are gap.DEFAULT_EPISODES / DEFAULT_EXACT_UP_TO (tests check they agree)
-    episodes: Annotated[
-        int, typer.Option("--episodes", help="Monte Carlo episodes per value (large N).")
-    ] = 10_000,
-    seed: Annotated[int, typer.Option("--seed", help="Random seed (same seed, same numbers).")] = 0,
+    episodes: EpisodesOpt = 10_000,
+    seed: SeedOpt = 0,
     side: Annotated[
         str,
         typer.Option(
@@ -40,17 +54,11 @@ def gap(
             "--exact-up-to",
             metavar="STATES",
             help="Exact values up to this many joint count states (above: Monte Carlo, and the "
-            "best response is skipped when more states are reachable at a decision time).",
+            "best response is skipped when more states are reachable at a decision time); 0: "
+            "every value by Monte Carlo, no best response.",
         ),
     ] = 20_000,
-    max_memory: Annotated[
-        str | None,
-        typer.Option(
-            "--max-memory",
-            help="Exact values and best responses only when estimated to need at most this "
-            "much memory (e.g. 4G) (default: 80% of free memory).",
-        ),
-    ] = None,
+    max_memory: MaxMemoryOpt = None,
     reference: Annotated[
         str,
         typer.Option(
@@ -60,34 +68,33 @@ def gap(
             "finite`) where it fits --exact-up-to and --max-memory, else the coordinator value.",
         ),
     ] = "coordinator",
-    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    mu0: Mu0Opt = None,
+    nu0: Nu0Opt = None,
+    as_json: JsonFlag = False,
+    quiet: QuietFlag = False,
     csv_path: Annotated[
-        Path | None, typer.Option("--csv", help="Write the table as CSV to PATH.")
+        Path | None, typer.Option("--csv", help="Also write the table as CSV to PATH.")
     ] = None,
-    plot: Annotated[
-        Path | None,
-        typer.Option(
-            "--plot",
-            help="Write a figure (.png, .svg, .pdf): |gap| against N, log-log, N^-1/2 "
-            "reference; hollow markers: gap < 0.",
-        ),
-    ] = None,
+    plot: PlotOpt = None,
 ) -> None:
     """Suboptimality of the coordinator strategies in finite populations, against N.
 
     For each N the deployed team's worst value over its opponents (including the exact
     best response) is compared with the coordinator value; the log-log slope of the gap
-    against min(N1, N2) is fitted and shown next to the paper's rate -0.5.
+    against min(N1, N2) is fitted over the rows whose gap exceeds two standard errors and shown
+    next to the paper's rate -0.5, flagged unreliable when fewer than 3 rows qualify or its
+    standard error exceeds half its size. --plot draws |gap| against min(N1, N2), log-log.
     """
     import json
 
     from ..finite import gap as gapmod
+    from ..finite.rollouts import parse_distribution
     from ..plots.common import format_of
     from ..plots.gap import write_plot
     from ..runtime.outputs import check_writable, write_csv
     from ..runtime.results_file import read_solution
 
-    ns = gapmod.parse_ns(n)
+    ns = None if n is None else gapmod.parse_ns(n)
     if side not in gapmod.SIDE_CHOICES:
         fail(f"--side: must be blue, red or both, not {side!r}")
     if episodes < 2:
@@ -111,11 +118,13 @@ def gap(
         fail(f"--seed: must be a non-negative integer, not {seed}")
     limit = parse_bytes(max_memory, "--max-memory")
     solution, game = read_solution(result, load_policies=False)  # values suffice
-    if as_json:
+    start = [parse_distribution(text, team, opt) if text is not None else initial_of(team, opt)
+             for text, team, opt in ((mu0, game.blue, "--mu0"), (nu0, game.red, "--nu0"))]
+    kwargs = dict(max_memory=limit, reference=reference)
+    if as_json or quiet:
         report = gapmod.gap_study(
-            game, solution, ns, episodes, seed, side, exact_up_to, max_memory=limit,
-            reference=reference,
-        )  # fmt: skip
+            game, solution, ns, episodes, seed, side, exact_up_to, *start, **kwargs  # type: ignore[arg-type]
+        )
     else:
         from rich.progress import Progress
 
@@ -126,8 +135,8 @@ def gap(
                 bar.update(task, completed=done, total=total, description=label)
 
             report = gapmod.gap_study(
-                game, solution, ns, episodes, seed, side, exact_up_to, progress=progress,
-                max_memory=limit, reference=reference,
+                game, solution, ns, episodes, seed, side, exact_up_to, *start,
+                progress=progress, **kwargs,  # type: ignore[arg-type]
             )  # fmt: skip
     written = []
     if csv_path is not None:
@@ -136,9 +145,16 @@ def gap(
         written.append(write_plot(report, plot))
     if as_json:
         out.print_json(json.dumps(report.to_json()))
+    elif quiet:
+        for path in written:
+            out.print(str(path), highlight=False, markup=False)
+        return
     else:
+        chosen = report.options.get("n_chosen")
+        if chosen:
+            out.print(f"populations chosen: {chosen}", highlight=False, markup=False)
         for s in report.sides:
-            out.print(_gap_table(report, s))
+            print_table(out, _gap_table(report, s))
             skipped = [
                 f"  N={row.n}: {r.opponent} skipped: {r.skipped}"
                 for row in report.side_rows(s)
@@ -154,69 +170,73 @@ def gap(
             for line in skipped:
                 out.print(line, highlight=False, markup=False)
     for path in written:
-        err.print(f"wrote {path}", highlight=False)
+        err.print(f"wrote {path}", highlight=False, markup=False)
 
 
-def _gap_table(report: object, side: str) -> object:
-    from rich import box
-    from rich.table import Table
+def initial_of(team: Team, option: str) -> FloatArray:
+    """A team's initial mean field from the game, or a one-line error naming ``option``."""
+    import numpy as np
 
-    from ..finite.gap import DEPLOYED, OPPONENTS, PAPER_RATE, GapReport
+    if team.initial is None:
+        fail(f"{option}: the game has no {team.name}.initial; give {option} STATE=P,...")
+    return np.asarray(team.initial, dtype=np.float64)
 
-    assert isinstance(report, GapReport)
+
+def _gap_table(report: GapReport, side: str) -> TextTable:
+    from ..finite.gap import DEPLOYED, OPPONENTS, PAPER_RATE
+
     rows = report.side_rows(side)
     if side == "blue":
         ref_name, ref = "lower", report.lower_value
     else:
         ref_name, ref = "upper", report.upper_value
     worst = "worst" if side == "blue" else "best"
-    t = Table(
-        title=(
-            f"gap: {side} plays {DEPLOYED[side]} ({ref_name} value {ref:.6f} at the initial pair)"
-        ),
-        box=box.SIMPLE_HEAD,
-        pad_edge=False,
-    )
-    for col in ("N", "N1", "N2"):
-        t.add_column(col, justify="right")
-    for opp in OPPONENTS[side]:
-        t.add_column(opp.replace("-", "\n"), justify="right")
     finite = report.options.get("reference") == "finite"
+    cols: list[tuple[str, Literal["left", "right"]]] = [
+        ("N", "right"), ("N1", "right"), ("N2", "right"),
+        *((opp, "right") for opp in OPPONENTS[side]),
+    ]  # fmt: skip
     if finite:
-        t.add_column("reference", justify="right")
-    t.add_column(worst, justify="right")
-    t.add_column("gap", justify="right")
+        cols.append(("reference", "right"))
+    cols += [(worst, "right"), ("gap", "right"), ("exact", "left")]
+    t = TextTable(
+        cols,
+        title=f"gap: {side} plays {DEPLOYED[side]} ({ref_name} value {num(ref, '.6f')} at the "
+        "initial pair)",
+    )
 
-    def num(v: float, se: float, exact: bool) -> str:
-        return f"{v:.5f}" if exact else f"{v:.5f}\n±{se:.1g}"
+    def value(v: float, se: float, exact: bool) -> list[str]:
+        return [num(v, ".5f")] if exact else [num(v, ".5f"), f"±{se:.1g}"]
 
     for row in rows:
-        cells = [str(row.n), str(row.n1), str(row.n2)]
+        cells: list[str | list[str] | Cell] = [str(row.n), str(row.n1), str(row.n2)]
         for r in row.results:
-            cell = "skipped" if r.value is None else num(r.value, r.stderr, r.exact)
-            cells.append(f"[bold]{cell}[/bold]" if r.opponent == row.opponent else cell)
-        gap = f"{row.gap:.4g}" + (f"\n±{row.stderr:.1g}" if row.stderr > 0 else "")
+            parts = ["skipped"] if r.value is None else value(r.value, r.stderr, r.exact)
+            cells.append(Cell(parts, bold=r.opponent == row.opponent))
+        gap = [num(row.gap, ".4g")] + ([f"±{row.stderr:.1g}"] if row.stderr > 0 else [])
         if finite:
-            kind = "J^N* " if row.reference_kind == "finite" else "coord. "
-            cells.append(f"{kind}{row.reference:.5f}")
+            kind = "J^N*" if row.reference_kind == "finite" else "coord."
+            cells.append([kind, num(row.reference, ".5f")])
             if row.gap_bracket is not None and row.gap_bracket[0] != row.gap_bracket[1]:
-                gap += f"\n\\[{row.gap_bracket[0]:.4g}, {row.gap_bracket[1]:.4g}]"
-        cells += [f"{row.value:.5f}", gap]
+                lo, hi = row.gap_bracket
+                gap.append(f"[{num(lo, '.4g')}, {num(hi, '.4g')}]")
+        cells += [num(row.value, ".5f"), gap, "yes" if row.exact else "no"]
         t.add_row(*cells)
-    slope, se = report.slopes[side]
-    fit = "-" if slope is None else f"{slope:.3f}" + ("" if se is None else f" ± {se:.3f}")
+    rate = report.rate(side)
     if finite:
         ref_text = (
             "J^N*: the finite game's value (`mftg finite`; the gap is the upper end of the "
-            "bracket of J^N* - worst, shown below it when the ends differ), coord.: the "
+            "bracket of J^N* - worst, shown beside it when the ends differ), coord.: the "
             f"{ref_name} coordinator value at the N's initial counts"
         )
     else:
         ref_text = f"{ref_name} value at each N's initial counts"
-    t.caption = (
-        f"slope of log|gap| against log min(N1, N2): {fit} (paper: {PAPER_RATE}); "
+    t.caption = [
+        f"slope of log|gap| against log min(N1, N2), rows with |gap| > 2 standard errors: "
+        f"{rate.describe()} (paper: {PAPER_RATE})",
         f"gap = {'reference - worst' if side == 'blue' else 'best - reference'}, reference = "
-        f"{ref_text}; bold: the opponent attaining it; "
-        "± = Monte Carlo standard error (others exact)"
-    )
+        f"{ref_text}",
+        "bold (* when not on a terminal): the opponent attaining it; ± = Monte Carlo standard "
+        "error (others exact); exact: every value of the row exact, the best response included",
+    ]
     return t

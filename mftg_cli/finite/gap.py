@@ -42,11 +42,12 @@ from numpy.typing import NDArray
 
 from ..coordinator.solution import Solution
 from ..errors import ResourceError, UserError
+from ..fits import Rate, fit_rate
 from ..game.compiled import CompiledGame, Team
 from ..memory import memory_limit
 from . import rollouts
 from .best_response import DEFAULT_MAX_WORK, best_response, estimate_size
-from .counts import n_count_states, round_to_counts
+from .counts import round_to_counts
 from .strategies import StepCache, StepFn, Strategy, make_strategy
 from .value import FiniteValue, blue_suboptimality, finite_value, red_suboptimality
 
@@ -110,10 +111,29 @@ class GapRow:
     finite_values: dict[str, float] | None = None
     #: ``--reference finite`` asked but this row's finite game too large: why
     reference_skipped: str | None = None
+    #: the coordinator value at this N's initial counts and the gap against it, whatever
+    #: ``reference_kind`` (the figure draws both references as their own series)
+    coordinator_reference: float = math.nan
+    coordinator_gap: float = math.nan
 
     @property
     def values(self) -> dict[str, float]:
         return {r.opponent: r.value for r in self.results if r.value is not None}
+
+    @property
+    def exact(self) -> bool:
+        """Every opponent's value exact, the best response included (no Monte Carlo, none
+        skipped): the row's worst value is certified."""
+        return all(r.value is not None and r.exact for r in self.results)
+
+    @property
+    def reference_gap(self) -> float | None:
+        """``J_cor - J^{N*}`` (Blue; ``J^{N*} - J_cor`` for Red, so both are the coordinator
+        value's optimism) when the row has the finite game's value, else None."""
+        if self.reference_kind != "finite":
+            return None
+        d = self.coordinator_reference - self.reference
+        return d if self.side == "blue" else -d
 
     def to_json(self) -> dict[str, object]:
         return {
@@ -134,15 +154,51 @@ class GapRow:
             "gap_bracket": None if self.gap_bracket is None else list(self.gap_bracket),
             "finite_values": self.finite_values,
             "reference_skipped": self.reference_skipped,
+            "coordinator_reference": self.coordinator_reference,
+            "coordinator_gap": self.coordinator_gap,
+            "all_exact": self.exact,
             "best_response": next(
                 (r.info for r in self.results if r.opponent == "best-response"), {}
             ),
         }
 
 
+#: the fitted series of a side: the rows' own gap (against each row's reference), the gap
+#: against the coordinator value on every row, against ``J^{N*}`` on the rows that have it, and
+#: the difference of the two references there
+SERIES = ("gap", "coordinator", "finite", "coordinator_minus_finite")
+
+
+def series_points(rows: Sequence[GapRow], series: str) -> tuple[list[float], list[float],
+                                                                  list[float]]:  # fmt: skip
+    """``(x, y, stderr)`` of one :data:`SERIES` over ``rows``: ``x = min(N1, N2)`` (the paper's
+    rate variable, the axis of the fit and of the figure)."""
+    if series == "gap":
+        pts = [(r, r.gap, r.stderr) for r in rows]
+    elif series == "coordinator":
+        pts = [(r, r.coordinator_gap, r.stderr) for r in rows]
+    elif series == "finite":
+        pts = [(r, r.gap, r.stderr) for r in rows if r.reference_kind == "finite"]
+    elif series == "coordinator_minus_finite":
+        pts = [(r, r.reference_gap, 0.0) for r in rows if r.reference_gap is not None]
+    else:
+        raise ValueError(f"series must be one of {SERIES}, not {series!r}")
+    return ([float(min(r.n1, r.n2)) for r, _, _ in pts], [float(y) for _, y, _ in pts],
+            [float(e) for _, _, e in pts])  # fmt: skip
+
+
 @dataclass
 class GapReport:
-    """The whole study; ``slope``/``red_slope`` are fitted on the rows of each side."""
+    """The whole study.
+
+    ``lower_value``, ``upper_value``: the coordinator values at the initial mean fields;
+    ``rows``: one :class:`GapRow` per ``N`` and side (``side_rows(side)``); ``sides``: the
+    deployed teams; ``fits[side][series]``: a :class:`~mftg_cli.fits.Rate` per :data:`SERIES`
+    (``rate(side)`` is the rows' own gap), fitted on ``min(N1, N2)`` over the rows whose gap
+    exceeds two standard errors, with its reliability; ``slopes[side]``: ``(slope, stderr)`` of
+    ``rate(side)``; ``options``: what the study was run with (``n``, ``episodes``, ``seed``,
+    ``side``, ``exact_up_to``, ``reference``, ``n_chosen``); ``seconds``: its wall time.
+    """
 
     lower_value: float
     upper_value: float
@@ -151,22 +207,43 @@ class GapReport:
     slopes: dict[str, tuple[float | None, float | None]]
     options: dict[str, object] = field(default_factory=dict)
     seconds: float = 0.0
+    fits: dict[str, dict[str, Rate]] = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        ns = sorted({r.n for r in self.rows})
+        rates = ", ".join(f"{s} slope {self.rate(s).describe()}" for s in self.sides)
+        return f"<GapReport N={ns} sides={'/'.join(self.sides)}: {rates}>"
 
     def side_rows(self, side: str) -> list[GapRow]:
         return [r for r in self.rows if r.side == side]
 
+    def rate(self, side: str, series: str = "gap") -> Rate:
+        """The fitted rate of ``series`` on ``side`` (computed from the rows when not stored)."""
+        got = self.fits.get(side, {}).get(series)
+        if got is None:
+            x, y, se = series_points(self.side_rows(side), series)
+            got = fit_rate(x, y, se, what="rows")
+        return got
+
     def to_json(self) -> dict[str, object]:
         main = "blue" if "blue" in self.sides else "red"
-        slope, se = self.slopes[main]
         out: dict[str, object] = {
             "lower_value": self.lower_value,
             "upper_value": self.upper_value,
             "rows": [r.to_json() for r in self.rows],
-            "slope": slope,
-            "slope_stderr": se,
         }
-        if "red" in self.sides:
-            out["red_slope"], out["red_slope_stderr"] = self.slopes["red"]
+        for prefix, side in (("", main), ("red_", "red")):
+            if prefix and "red" not in self.sides:
+                continue
+            rate = self.rate(side)
+            out[f"{prefix}slope"] = rate.slope
+            out[f"{prefix}slope_stderr"] = rate.stderr
+            out[f"{prefix}slope_reliable"] = rate.reliable
+            out[f"{prefix}slope_reason"] = rate.reason
+            out[f"{prefix}slope_rows_used"] = rate.used
+        out["fits"] = {
+            s: {k: self.rate(s, k).to_json() for k in SERIES} for s in self.sides
+        }
         out["paper_rate"] = PAPER_RATE
         out["options"] = self.options
         out["seconds"] = self.seconds
@@ -175,24 +252,14 @@ class GapReport:
 
 # --------------------------------------------------------------------------- the study
 def fit_slope(x: Sequence[float], y: Sequence[float]) -> tuple[float | None, float | None]:
-    """Least-squares slope of ``log y`` on ``log x`` and its standard error.
+    """Least-squares slope of ``log|y|`` on ``log x`` and its standard error, every point exact
+    (:func:`mftg_cli.fits.fit_rate` gives the reliability too).
 
     Points with ``y`` zero or not finite are left out; None when fewer than two points remain
     (the standard error needs three).
     """
-    xs = np.asarray(x, dtype=np.float64)
-    ys = np.abs(np.asarray(y, dtype=np.float64))
-    ok = np.isfinite(ys) & (ys > 0) & (xs > 0)
-    lx, ly = np.log(xs[ok]), np.log(ys[ok])
-    if lx.size < 2 or np.ptp(lx) == 0:
-        return None, None
-    dx = lx - lx.mean()
-    sxx = float(dx @ dx)
-    slope = float(dx @ (ly - ly.mean()) / sxx)
-    if lx.size < 3:
-        return slope, None
-    resid = ly - ly.mean() - slope * dx
-    return slope, math.sqrt(float(resid @ resid) / (lx.size - 2) / sxx)
+    r = fit_rate(x, y)
+    return r.slope, r.stderr
 
 
 def _initial(team: Team, given: FloatArray | None) -> FloatArray:
@@ -203,10 +270,24 @@ def _initial(team: Team, given: FloatArray | None) -> FloatArray:
     return np.asarray(team.initial, dtype=np.float64)
 
 
+#: candidate N when the defaults' best response would not fit (a geometric ladder from 2)
+N_LADDER = (2, 3, 4, 6, 8, 12, 16, 24, 32, 40, 60, 80, 120, 160, 240, 320, 400, 600, 800)
+#: the automatic choice aims at this many rows (enough for a fit and a check of its residuals)
+AUTO_ROWS = len(DEFAULT_NS)
+#: gaps (and references' differences) at most this much relative to the reference are rounding
+#: and count as 0 (as in ``mftg finite``), so two exact values agreeing to the last bits do not
+#: make a 1e-16 "gap" that a fit would read as a rate
+ROUNDING = 1e-12
+
+
+def _snap(x: float, scale: float) -> float:
+    return 0.0 if abs(x) <= ROUNDING * (1.0 + abs(scale)) else x
+
+
 def gap_study(
     game: CompiledGame,
     solution: Solution,
-    ns: Sequence[int] = DEFAULT_NS,
+    ns: Sequence[int] | None = None,
     episodes: int = DEFAULT_EPISODES,
     seed: int = 0,
     side: str = "blue",
@@ -222,17 +303,22 @@ def gap_study(
 ) -> GapReport:
     """Run the study for total populations ``ns`` (see the module docstring).
 
+    ``ns=None`` chooses them: :data:`DEFAULT_NS` up to the first ``N`` whose exact best response
+    does not fit the limits, completed from :data:`N_LADDER` below it when fewer than
+    :data:`AUTO_ROWS` fit (``options["n_chosen"]`` says what was dropped and why).
     ``side``: ``"blue"``, ``"red"`` or ``"both"``. ``mu0: (X,)``, ``nu0: (Y,)``: initial mean
     fields (default: the game's). ``step_fn`` replaces ``solver.one_step`` (tests). Monte Carlo
     values use ``episodes`` episodes and ``seed`` for every evaluation. ``max_memory`` (bytes;
     default 80% of the free memory) bounds exact values and best responses by their memory
-    estimates: above it a value is Monte Carlo and a best response is skipped. ``reference``:
-    ``"coordinator"`` or ``"finite"`` (the finite game's value where it fits; module docstring).
+    estimates: above it a value is Monte Carlo and a best response is skipped.
+    ``exact_up_to = 0`` computes nothing exactly (every value by Monte Carlo, no best response).
+    ``reference``: ``"coordinator"`` or ``"finite"`` (the finite game's value where it fits;
+    module docstring).
     """
     start = time.perf_counter()
     if side not in SIDE_CHOICES:
         raise UserError(f"--side: must be blue, red or both, not {side!r}")
-    if not ns:
+    if ns is not None and not ns:
         raise UserError("--n: give at least one population size")
     if episodes < 2:
         raise UserError(f"--episodes: must be at least 2, not {episodes}")
@@ -248,49 +334,154 @@ def gap_study(
     cache = StepCache(game, solution, step_fn)
     lower = float(cache.get(0, "lower", p_mu, p_nu).value)
     upper = float(cache.get(0, "upper", p_mu, p_nu).value)
-    splits = [rollouts.split_population(game.rho, int(n)) for n in ns]
+    deployed = {s: make_strategy(DEPLOYED[s], s, game, solution, cache=cache) for s in sides}
+    limits = _Limits(exact_up_to, max_work, limit)
+    responses: dict[tuple[str, int], OpponentValue] = {}  # best responses already computed
+
+    def response(s: str, n: int) -> OpponentValue:
+        if (s, n) not in responses:
+            n1, n2 = rollouts.split_population(game.rho, n)
+            k0, l0 = round_to_counts(p_mu, n1), round_to_counts(p_nu, n2)
+            responses[(s, n)] = _best(game, deployed[s], s, n1, n2, k0, l0, limits)
+        return responses[(s, n)]
+
+    chosen = None
+    if ns is None:
+        ns, chosen = _choose_ns(sides, response)
+    ns = [int(n) for n in ns]
+    splits = [rollouts.split_population(game.rho, n) for n in ns]
     total = len(ns) * sum(len(OPPONENTS[s]) for s in sides)
     done = 0
     rows: list[GapRow] = []
     finite: dict[int, FiniteValue | str] = {}  # per N: the finite game, or why not
     for s in sides:
         other = "red" if s == "blue" else "blue"
-        deployed = make_strategy(DEPLOYED[s], s, game, solution, cache=cache)
         for n, (n1, n2) in zip(ns, splits, strict=True):
             k0, l0 = round_to_counts(p_mu, n1), round_to_counts(p_nu, n2)
             kind = "lower" if s == "blue" else "upper"
             ref = float(cache.get(0, kind, k0 / n1, l0 / n2).value)
             results = []
             for opp in OPPONENTS[s]:
-                results.append(
-                    _one(game, solution, cache, s, other, deployed, opp, n1, n2, k0, l0,
-                         episodes, seed, exact_up_to, max_work, limit)
-                )  # fmt: skip
+                if opp == "best-response":
+                    results.append(response(s, n))
+                else:
+                    results.append(
+                        _one(game, solution, cache, s, other, deployed[s], opp, n1, n2, k0, l0,
+                             episodes, seed, limits)
+                    )  # fmt: skip
                 done += 1
                 if progress is not None:
                     progress(done, total, f"{s} N={n} vs {opp}")
-            row = _row(s, int(n), n1, n2, ref, results)
+            row = _row(s, n, n1, n2, ref, results)
             if reference == "finite":
-                if int(n) not in finite:
-                    finite[int(n)] = _finite(game, n1, n2, k0, l0, exact_up_to, limit)
-                _against_finite(row, finite[int(n)])
+                if n not in finite:
+                    finite[n] = _finite(game, n1, n2, k0, l0, limits)
+                _against_finite(row, finite[n])
             rows.append(row)
-    slopes = {
-        s: fit_slope([min(r.n1, r.n2) for r in rows if r.side == s],
-                     [r.gap for r in rows if r.side == s])
+    fits = {
+        s: {k: fit_rate(*series_points([r for r in rows if r.side == s], k), what="rows")
+            for k in SERIES}
         for s in sides
     }  # fmt: skip
+    slopes = {s: (fits[s]["gap"].slope, fits[s]["gap"].stderr) for s in sides}
     options: dict[str, object] = {
-        "n": [int(n) for n in ns],
+        "n": ns,
         "episodes": episodes,
         "seed": seed,
         "side": side,
         "exact_up_to": exact_up_to,
         "reference": reference,
+        "n_chosen": chosen,
     }
     return GapReport(
-        lower, upper, rows, sides, slopes, options, seconds=time.perf_counter() - start
+        lower, upper, rows, sides, slopes, options, seconds=time.perf_counter() - start,
+        fits=fits,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Limits:
+    """What decides between exact and Monte Carlo values and whether a best response runs."""
+
+    exact_up_to: int
+    max_work: float
+    max_memory: int
+
+
+def _choose_ns(
+    sides: tuple[str, ...], response: Callable[[str, int], OpponentValue]
+) -> tuple[list[int], str | None]:
+    """The default populations: :data:`DEFAULT_NS` while every side's exact best response fits
+    (a larger N needs more states, so the first that does not fit ends the list), completed
+    from :data:`N_LADDER` below it, largest first, up to :data:`AUTO_ROWS` rows. Returns the
+    N values (ascending) and a note of what was changed (None when the defaults fit)."""
+
+    def fits(n: int) -> str | None:  # None, or why the best response does not fit
+        for s in sides:
+            r = response(s, n)
+            if r.skipped is not None:
+                return r.skipped
+        return None
+
+    kept: list[int] = []
+    why = None
+    first_bad = None
+    for n in DEFAULT_NS:
+        why = fits(n)
+        if why is not None:
+            first_bad = n
+            break
+        kept.append(n)
+    if first_bad is None:
+        return kept, None
+    for n in sorted((n for n in N_LADDER if n < first_bad and n not in kept), reverse=True):
+        if len(kept) >= AUTO_ROWS:
+            break
+        if fits(n) is None:
+            kept.append(n)
+    kept.sort()
+    dropped = [n for n in DEFAULT_NS if n >= first_bad]
+    note = (
+        f"N = {', '.join(map(str, kept))}: the defaults' N = {', '.join(map(str, dropped))} "
+        f"dropped, their exact best response does not fit (at N = {first_bad}: {why})"
     )
+    if not kept:
+        note = f"no N of {', '.join(map(str, N_LADDER))} fits the exact best response ({why})"
+        kept = list(DEFAULT_NS)  # nothing fits: the defaults, every value by Monte Carlo
+    return kept, note
+
+
+def _best(
+    game: CompiledGame,
+    deployed: Strategy,
+    side: str,
+    n1: int,
+    n2: int,
+    k0: IntArray,
+    l0: IntArray,
+    limits: _Limits,
+) -> OpponentValue:
+    """The exact best response to the deployed team of ``side``, or why it is skipped."""
+    t0 = time.perf_counter()
+    other = "red" if side == "blue" else "blue"
+    opp = "best-response"
+    est = estimate_size(game, other, n1, n2)
+    info: dict[str, object] = {"joint_states": est.joint_states, "allocations": est.allocations}
+    if limits.exact_up_to == 0:
+        why = "--exact-up-to 0: no exact values"
+        return OpponentValue(opp, None, 0.0, False, time.perf_counter() - t0, why, info)
+    try:
+        br = best_response(
+            game, deployed, other, n1, n2, k0, l0, limits.exact_up_to,
+            max_work=limits.max_work, max_memory=limits.max_memory,
+        )  # fmt: skip
+    except ResourceError as e:
+        why = str(e)
+        if why.endswith(f"exceed the limit {limits.exact_up_to:,}"):
+            why += " (--exact-up-to)"  # the option this study's states limit comes from
+        return OpponentValue(opp, None, 0.0, False, time.perf_counter() - t0, why, info)
+    info |= {"reachable": br.reachable, "evaluated": br.evaluated}
+    return OpponentValue(opp, br.value, 0.0, True, time.perf_counter() - t0, None, info)
 
 
 def _one(
@@ -307,33 +498,23 @@ def _one(
     l0: IntArray,
     episodes: int,
     seed: int,
-    exact_up_to: int,
-    max_work: float,
-    max_memory: int,
+    limits: _Limits,
 ) -> OpponentValue:
     t0 = time.perf_counter()
-    if opp == "best-response":
-        est = estimate_size(game, other, n1, n2)
-        info: dict[str, object] = {
-            "joint_states": est.joint_states,
-            "allocations": est.allocations,
-        }
-        try:
-            br = best_response(
-                game, deployed, other, n1, n2, k0, l0, exact_up_to, max_work=max_work,
-                max_memory=max_memory,
-            )  # fmt: skip
-        except ResourceError as e:
-            return OpponentValue(opp, None, 0.0, False, time.perf_counter() - t0, str(e), info)
-        info |= {"reachable": br.reachable, "evaluated": br.evaluated}
-        return OpponentValue(opp, br.value, 0.0, True, time.perf_counter() - t0, None, info)
     strat = make_strategy(opp, other, game, solution, cache=cache)
     blue, red = (deployed, strat) if side == "blue" else (strat, deployed)
-    states = n_count_states(n1, game.blue.n_states) * n_count_states(n2, game.red.n_states)
-    exact = states <= exact_up_to and rollouts.exact_memory(game, n1, n2) <= max_memory
+    # exact when every limit of the exact mode holds (states, work over the horizon, memory),
+    # else Monte Carlo: the study chooses, so no limit message of `evaluate --exact` applies
+    exact = False
+    if limits.exact_up_to > 0:
+        try:
+            rollouts.check_exact_size(game, n1, n2, limits.exact_up_to, limits.max_memory)
+            exact = True
+        except ResourceError:
+            exact = False
     res = rollouts.evaluate(
         game, solution, n1, n2, blue, red, episodes, seed, exact,
-        k0 / n1, l0 / n2, max_states=max(exact_up_to, 1), max_memory=max_memory,
+        k0 / n1, l0 / n2, max_states=max(limits.exact_up_to, 1), max_memory=limits.max_memory,
     )  # fmt: skip
     return OpponentValue(opp, res.mean, res.stderr, res.exact, time.perf_counter() - t0)
 
@@ -351,9 +532,9 @@ def _row(
         pick = min if side == "blue" else max
         worst = pick(have, key=lambda r: float(r.value))  # type: ignore[arg-type]
     assert worst.value is not None
-    gap = reference - worst.value if side == "blue" else worst.value - reference
+    gap = _snap(reference - worst.value if side == "blue" else worst.value - reference, reference)
     return GapRow(side, n, n1, n2, reference, worst.value, worst.stderr, gap, worst.opponent,
-                  results)  # fmt: skip
+                  results, coordinator_reference=reference, coordinator_gap=gap)  # fmt: skip
 
 
 def _finite(
@@ -362,15 +543,17 @@ def _finite(
     n2: int,
     k0: IntArray,
     l0: IntArray,
-    exact_up_to: int,
-    max_memory: int,
+    limits: _Limits,
 ) -> FiniteValue | str:
     """The finite game at these sizes, or the reason it is too large."""
+    if limits.exact_up_to == 0:
+        return "--exact-up-to 0: no exact values"
     try:
-        return finite_value(game, n1, n2, k0, l0, max_states=max(exact_up_to, 1),
-                            max_memory=max_memory)  # fmt: skip
+        return finite_value(game, n1, n2, k0, l0, max_states=limits.exact_up_to,
+                            max_memory=limits.max_memory)  # fmt: skip
     except ResourceError as e:
-        return str(e)
+        why = str(e)
+        return why + (" (--exact-up-to)" if f"the limit {limits.exact_up_to:,} " in why else "")
 
 
 def _against_finite(row: GapRow, fv: FiniteValue | str) -> None:
