@@ -25,16 +25,21 @@ from ._version import __version__
 
 if TYPE_CHECKING:
     from .api import (
+        ReachableSet,
         compile_game,
         evaluate,
         finite_value,
         gap_study,
         load_game,
         one_step,
+        plot,
+        plot_data,
+        reachable_set,
         read_solution,
         solve,
         sweep,
         trajectory,
+        value_at,
         write_solution,
     )
     from .coordinator.solution import Solution
@@ -45,6 +50,7 @@ if TYPE_CHECKING:
     from .finite.rollouts import EvalResult
     from .finite.value import FiniteValue
     from .game.compiled import CompiledGame, Team
+    from .plots.common import FigureData
 
 #: public name -> module that defines it
 _WHERE = {
@@ -59,6 +65,12 @@ _WHERE = {
     "evaluate": ".api",
     "finite_value": ".api",
     "gap_study": ".api",
+    "value_at": ".api",
+    "reachable_set": ".api",
+    "ReachableSet": ".api",
+    "plot": ".api",
+    "plot_data": ".api",
+    "FigureData": ".plots.common",
     "best_response": ".finite.best_response",
     "CompiledGame": ".game.compiled",
     "Team": ".game.compiled",
@@ -75,9 +87,11 @@ _WHERE = {
 __all__ = [
     "CompiledGame",
     "EvalResult",
+    "FigureData",
     "FiniteValue",
     "GameError",
     "GapReport",
+    "ReachableSet",
     "ResourceError",
     "Solution",
     "Step",
@@ -91,10 +105,14 @@ __all__ = [
     "gap_study",
     "load_game",
     "one_step",
+    "plot",
+    "plot_data",
+    "reachable_set",
     "read_solution",
     "solve",
     "sweep",
     "trajectory",
+    "value_at",
     "write_solution",
 ]
 

@@ -3,22 +3,33 @@
 ``import mftg_cli as mftg`` re-exports everything in :data:`__all__` (lazily, so the console
 script starts fast). Shapes, in the paper's symbols: ``X``/``Y`` Blue's/Red's states, ``U``/``V``
 their actions, ``T`` the horizon, ``G_mu``/``G_nu`` the grid points of each team's simplex grid.
-Wherever an array is expected a list is accepted too (``mu=[0.96, 0.04]``).
+Wherever an array is expected a list is accepted too (``mu=[0.96, 0.04]``), and wherever a mean
+field is expected a mapping ``{state: probability}`` too (unnamed states get 0).
 
-Errors: a problem with the input (a game file, an argument out of range, a damaged results
-file) raises :class:`~mftg_cli.errors.UserError` (the CLI's exit 2) whose ``problems`` are one
-line each; work that would not fit the memory limit raises
-:class:`~mftg_cli.errors.ResourceError`, a ``UserError`` too.
+Errors: a problem with the input (a game file, an argument out of range or of the wrong type, a
+solution paired with another game, a damaged results file) raises
+:class:`~mftg_cli.errors.UserError` (the CLI's exit 2) whose ``problems`` are one line each;
+work that would not fit the memory limit raises :class:`~mftg_cli.errors.ResourceError`, a
+``UserError`` too. Whole numbers (populations, episodes, resolutions, ``t``) must be whole:
+``n=2.5`` is refused, not truncated.
+
+Every function that takes a game and a solution checks that the solution was solved from that
+game (the sha256 of the game text the solution embeds, and the tables' shapes), so numbers are
+never computed from one game's tables and another game's kernels.
 """
 
 from __future__ import annotations
 
+import functools
+import math
+import numbers
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import UserError
 
@@ -29,22 +40,37 @@ if TYPE_CHECKING:
     from .finite.rollouts import EvalResult
     from .finite.strategies import Strategy
     from .finite.value import FiniteValue
-    from .game.compiled import CompiledGame
+    from .game.compiled import CompiledGame, Team
+    from .plots.common import FigureData
     from .runtime.sweep import SweepReport
 
+FloatArray = NDArray[np.float64]
+
 __all__ = [
+    "ReachableSet",
     "compile_game",
     "evaluate",
     "finite_value",
     "gap_study",
     "load_game",
     "one_step",
+    "plot",
+    "plot_data",
+    "reachable_set",
     "read_solution",
     "solve",
     "sweep",
     "trajectory",
+    "value_at",
     "write_solution",
 ]
+
+#: a mean field: a probability vector ``(S,)`` or ``{state: probability}``
+MeanField = ArrayLike | Mapping[str, float]
+#: a team strategy: a spec (``"maxmin"``, ``"policy:FILE"``, ...), a Strategy, a policy as a
+#: mapping (the policy file's content: ``{state: {action: p}}`` or per ``t``), or a callable
+#: ``(t, mu, nu) -> {state: {action: p}}`` (or an ``(S, A)`` array)
+StrategyLike = Any
 
 
 def load_game(path: str | Path) -> CompiledGame:
@@ -57,6 +83,8 @@ def load_game(path: str | Path) -> CompiledGame:
     """
     from .game.compile import load_game as _load
 
+    if not isinstance(path, str | Path):
+        raise UserError(f"path: expected the path of a game file (str or Path), not {_what(path)}")
     return _load(path)
 
 
@@ -64,6 +92,8 @@ def compile_game(text: str, path: str = "<string>") -> CompiledGame:
     """Compile the text of a game file (``path`` only names it in messages)."""
     from .game.compile import compile_game as _compile
 
+    if not isinstance(text, str):
+        raise UserError(f"text: expected the text of a game file (str), not {_what(text)}")
     return _compile(text, path)
 
 
@@ -95,8 +125,11 @@ def solve(
     from .runtime.jobs import resolve_resolution
 
     g = _game(game)
-    rb, rr = resolve_resolution(g, resolution, blue_resolution, red_resolution)
-    check_memory(g, rb, rr, max_memory)
+    res = [_int_or_none(v, name, 1) for v, name in (
+        (resolution, "resolution"), (blue_resolution, "blue_resolution"),
+        (red_resolution, "red_resolution"))]  # fmt: skip
+    rb, rr = resolve_resolution(g, *res)
+    check_memory(g, rb, rr, _bytes(max_memory))
     sol = _solve(g, rb, rr, progress=progress)
     sol.cache["game"] = g
     return sol
@@ -106,24 +139,29 @@ def write_solution(sol: Solution, path: str | Path, game: CompiledGame | None = 
     """Write ``sol`` to an HDF5 results file, atomically (the schema is in the README).
 
     ``game`` defaults to the game the solution was solved from (its text is embedded in
-    ``sol.game_yaml``). Returns the path written.
+    ``sol.game_yaml``); a ``game`` given must be that game. Returns the path written.
     """
     from .runtime.results_file import write_solution as _write
 
-    g = game if game is not None else _game_of(sol)
+    _solution(sol)
+    if game is None:
+        g = _game_of(sol)
+    else:
+        g = _game(game)
+        _check_pair(g, sol)
     options = {
         "resolution_blue": sol.resolution_blue,
         "resolution_red": sol.resolution_red,
         "game_path": g.source_path,
     }
-    return _write(sol, g, Path(path), options=options)
+    return _write(sol, g, Path(_path(path, "path")), options=options)
 
 
 def read_solution(path: str | Path) -> tuple[Solution, CompiledGame]:
     """``(solution, game)`` from a results file; the game is compiled from the embedded text."""
     from .runtime.results_file import read_solution as _read
 
-    sol, game = _read(Path(path))
+    sol, game = _read(Path(_path(path, "path")))
     sol.cache["game"] = game
     return sol, game
 
@@ -132,8 +170,8 @@ def one_step(
     game: CompiledGame,
     sol: Solution,
     t: int,
-    mu: ArrayLike,
-    nu: ArrayLike,
+    mu: MeanField,
+    nu: MeanField,
     kind: str = "lower",
 ) -> Step:
     """The one-step max-min (``kind="lower"``) or min-max (``"upper"``) at an exact pair.
@@ -147,20 +185,19 @@ def one_step(
     """
     from .coordinator.solver import one_step as _one_step
 
-    m = _distribution(mu, game.blue.n_states, "mu")
-    n = _distribution(nu, game.red.n_states, "nu")
-    if kind not in ("lower", "upper"):
-        raise UserError(f"kind: must be 'lower' or 'upper', not {kind!r}")
-    if not 0 <= int(t) < game.horizon:
-        raise UserError(f"t: must be in 0..{game.horizon - 1}, not {t}")
-    return _one_step(game, sol, int(t), m, n, kind)
+    g = _game(game)
+    _check_pair(g, sol)
+    m = _mean_field(mu, g.blue, "mu")
+    n = _mean_field(nu, g.red, "nu")
+    _kind(kind)
+    return _one_step(g, sol, _time(t, g.horizon, decision=True), m, n, kind)
 
 
 def trajectory(
     game: CompiledGame,
     sol: Solution,
-    mu0: ArrayLike | None = None,
-    nu0: ArrayLike | None = None,
+    mu0: MeanField | None = None,
+    nu0: MeanField | None = None,
     kind: str = "lower",
 ) -> list[dict[str, object]]:
     """The max-min (``kind="lower"``) or min-max (``"upper"``) trajectory from ``(mu0, nu0)``
@@ -168,11 +205,119 @@ def trajectory(
     red_local}`` for ``t = 0..T`` (the last step has no local policies)."""
     from .coordinator.solver import trajectory as _trajectory
 
-    if kind not in ("lower", "upper"):
-        raise UserError(f"kind: must be 'lower' or 'upper', not {kind!r}")
-    m = _initial(mu0, game.blue.initial, game.blue.n_states, "mu0")
-    n = _initial(nu0, game.red.initial, game.red.n_states, "nu0")
-    return _trajectory(game, sol, m, n, kind)
+    g = _game(game)
+    _check_pair(g, sol)
+    _kind(kind)
+    m = _initial(mu0, g.blue, "mu0")
+    n = _initial(nu0, g.red, "nu0")
+    return _trajectory(g, sol, m, n, kind)
+
+
+def value_at(
+    sol: Solution, t: int, mu: MeanField, nu: MeanField, kind: str = "lower"
+) -> float:
+    """The ``kind`` (``"lower"`` or ``"upper"``) value table at ``t in 0..T`` and any pair
+    ``mu: (X,)``, ``nu: (Y,)``, by the solver's own interpolation: the tensor product of each
+    team's barycentric interpolation on the Freudenthal/Kuhn triangulation of its grid (linear
+    between neighbouring grid points for two states, so bilinear on the pair; exact at grid
+    points). This is how the solver values ``J_{t+1}`` at off-grid candidates."""
+    from .coordinator.simplex import kuhn_weights
+
+    _solution(sol)
+    _kind(kind)
+    game = _game_of(sol)
+    m = _mean_field(mu, game.blue, "mu")
+    n = _mean_field(nu, game.red, "nu")
+    table = (sol.lower if kind == "lower" else sol.upper)[_time(t, sol.lower.shape[0] - 1)]
+    im, wm = kuhn_weights(m[None], sol.resolution_blue)  # (1, K) grid indices and weights
+    jn, wn = kuhn_weights(n[None], sol.resolution_red)
+    # Shape: table[im][:, jn] is (K_mu, K_nu); weights sum to 1 on each side
+    return float(wm[0] @ table[np.ix_(im[0], jn[0])] @ wn[0])
+
+
+@dataclass(frozen=True)
+class ReachableSet:
+    """A team's reachable set at ``(t, mu, nu)``, as the solver forms it (paper: "Reachable
+    Sets": the convex hull of the next mean fields ``mu F(pi)`` of the pure local policies).
+
+    ``team``: ``"blue"`` or ``"red"``; ``t``; ``vertices: (k, S)`` the set's extreme points (the
+    solver's order); ``grid_candidates: (K, S)`` the grid points within 1e-9 of the set, in grid
+    order, at ``resolution``; ``candidates: (K + k, S)`` both, the order of the tie rule.
+    :meth:`contains` tests points.
+    """
+
+    team: str
+    t: int
+    resolution: int
+    vertices: FloatArray
+    grid_candidates: FloatArray
+
+    @property
+    def candidates(self) -> FloatArray:
+        return np.vstack([self.grid_candidates, self.vertices])
+
+    def contains(self, points: ArrayLike, tol: float = 1e-9) -> NDArray[np.bool_]:
+        """Which of ``points: (B, S)`` (or one ``(S,)``: a bool) lie in the set: a convex
+        combination of the vertices within ``tol`` (Euclidean, entries summing to 1 included)."""
+        from scipy.optimize import nnls
+
+        p = np.asarray(points, dtype=np.float64)
+        one = p.ndim == 1
+        p = np.atleast_2d(p)
+        S = self.vertices.shape[1]
+        if p.shape[1] != S:
+            raise UserError(f"points: expected {S} coordinates per point, got shape {p.shape}")
+        # min ||[V^T; 1] lam - [p; 1]|| over lam >= 0: zero exactly for points of the hull
+        A = np.vstack([self.vertices.T, np.ones(self.vertices.shape[0])])
+        out = np.array([nnls(A, np.append(q, 1.0))[1] <= tol for q in p])
+        return out[0] if one else out
+
+    def __repr__(self) -> str:
+        k, c = self.vertices.shape[0], self.grid_candidates.shape[0]
+        return f"<ReachableSet {self.team} t={self.t}: {k} vertices, {c} grid candidates " \
+               f"at R={self.resolution}>"
+
+
+def reachable_set(
+    game: CompiledGame,
+    team: str,
+    t: int,
+    mu: MeanField,
+    nu: MeanField,
+    *,
+    resolution: int | None = None,
+    sol: Solution | None = None,
+) -> ReachableSet:
+    """``team``'s (``"blue"``/``"red"``) reachable set from ``(mu, nu)`` at ``t in 0..T-1``.
+
+    Grid candidates are on the grid of ``resolution`` (default: ``sol``'s resolution for that
+    team when a solution is given, else the game's default as in :func:`solve`). Example 1 from
+    ``mu0 = [0.96, 0.04]``, ``nu0 = [0.04, 0.96]``: Blue's set spans ``mu(x1)`` in
+    ``[0.4172, 0.776]`` (the paper's first max-min move and Blue's reply).
+    """
+    from .coordinator.reachable import candidate_mask, reachable_sets
+    from .coordinator.simplex import simplex_grid
+    from .runtime.jobs import resolve_resolution
+
+    g = _game(game)
+    if team not in ("blue", "red"):
+        raise UserError(f"team: must be 'blue' or 'red', not {team!r}")
+    tm = g.blue if team == "blue" else g.red
+    m = _mean_field(mu, g.blue, "mu")
+    n = _mean_field(nu, g.red, "nu")
+    tt = _time(t, g.horizon, decision=True)
+    if sol is not None:
+        _check_pair(g, sol)
+        R = sol.resolution_blue if team == "blue" else sol.resolution_red
+    else:
+        rb, rr = resolve_resolution(g, _int_or_none(resolution, "resolution", 1), None, None)
+        R = rb if team == "blue" else rr
+    P = g.kernel(tm, tt, m[None], n[None], check=True)  # (1, S, A, S')
+    sets = reachable_sets(P, (m if team == "blue" else n)[None], tm.available, R)
+    grid = simplex_grid(tm.n_states, R)
+    verts = np.array(sets.vertices[0, : int(sets.n_vertices[0])])
+    on_grid = grid[candidate_mask(sets, 0, grid.shape[0])]
+    return ReachableSet(team, tt, R, verts, on_grid)
 
 
 def evaluate(
@@ -182,13 +327,13 @@ def evaluate(
     n: int | None = None,
     n1: int | None = None,
     n2: int | None = None,
-    blue: str | Strategy = "maxmin",
-    red: str | Strategy = "minmax",
+    blue: StrategyLike = "maxmin",
+    red: StrategyLike = "minmax",
     episodes: int = 10_000,
     seed: int = 0,
     exact: bool = False,
-    mu0: ArrayLike | Mapping[str, float] | None = None,
-    nu0: ArrayLike | Mapping[str, float] | None = None,
+    mu0: MeanField | None = None,
+    nu0: MeanField | None = None,
     max_states: int = 20_000,
     max_memory: int | None = None,
     progress: Callable[[int, int], None] | None = None,
@@ -197,7 +342,10 @@ def evaluate(
 
     Population: ``n`` (``N1 = round(rho N)``, halves up, ``N2 = N - N1``) or both ``n1`` and
     ``n2``. Strategies (``blue``/``red``): ``maxmin``/``minmax`` (the coordinator's), ``reply``/
-    ``response``, ``uniform``, ``policy:FILE``, ``best-response``. Monte Carlo over counts with
+    ``response``, ``uniform``, ``policy:FILE``, ``best-response``; or a policy given as a plain
+    mapping, what a policy file holds (``{"x1": {"u1": 1.0}, "x2": "u2"}``, or per ``t``:
+    ``{0: {...}, "default": {...}}``); or a callable ``(t, mu, nu) -> {state: {action: p}}``
+    (or an ``(S, A)`` array) called at every empirical pair. Monte Carlo over counts with
     ``episodes`` and ``seed`` (same seed, same numbers), or exactly (``exact=True``) over joint
     count vectors, up to ``max_states`` of them. ``mu0: (X,)``/``nu0: (Y,)`` (or ``{state:
     probability}``) replace the game's initial mean fields, rounded to counts by largest
@@ -206,37 +354,38 @@ def evaluate(
     """
     from .finite import rollouts
 
-    n1, n2 = _population(game, n, n1, n2)
-    m = (
-        mu0
-        if mu0 is None or isinstance(mu0, Mapping)
-        else _distribution(mu0, game.blue.n_states, "mu0")
-    )
-    v = (
-        nu0
-        if nu0 is None or isinstance(nu0, Mapping)
-        else _distribution(nu0, game.red.n_states, "nu0")
-    )
+    g = _game(game)
+    if sol is not None:
+        _check_pair(g, sol)
+    n1, n2 = _population(g, n, n1, n2)
+    m = None if mu0 is None else _mean_field(mu0, g.blue, "mu0")
+    v = None if nu0 is None else _mean_field(nu0, g.red, "nu0")
+    bs = _strategy(blue, "blue", g)
+    rs = _strategy(red, "red", g)
     return rollouts.evaluate(
-        game, sol, n1, n2, blue, red, episodes, seed, exact, m, v, max_states, progress,
-        max_memory=max_memory,
+        g, sol, n1, n2, bs, rs, _int(episodes, "episodes", 1), _int(seed, "seed", 0),
+        _bool(exact, "exact"), m, v, _int(max_states, "max_states", 1), progress,
+        max_memory=_bytes(max_memory),
     )  # fmt: skip
 
 
 def finite_value(
-    game: CompiledGame,
+    game: CompiledGame | str | Path,
     *,
     n: int | None = None,
     n1: int | None = None,
     n2: int | None = None,
+    mu0: MeanField | None = None,
+    nu0: MeanField | None = None,
     max_states: int = 20_000,
     max_memory: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> FiniteValue:
     """What ``mftg finite`` runs: the finite game's own value at the initial counts.
 
-    Population as in :func:`evaluate` (``n``, or ``n1`` and ``n2``); the initial mean fields are
-    rounded to counts by largest remainder. By backward induction over the joint count states
+    ``game``: a compiled game or a game file's path. Population as in :func:`evaluate` (``n``,
+    or ``n1`` and ``n2``); the initial mean fields (the game's, or ``mu0``/``nu0``) are rounded
+    to counts by largest remainder. By backward induction over the joint count states
     reachable from there: ``pure_lower`` (max over Blue allocations of min over Red's),
     ``value`` (the matrix-game value over mixed allocations, one LP per state) and
     ``pure_upper``; ``pure_lower <= value <= pure_upper``. Returns a
@@ -244,43 +393,121 @@ def finite_value(
     the optimal first allocations, ``values`` the tables). Raises
     ResourceError with the estimate when it would not fit ``max_states`` or ``max_memory``.
     """
+    from .finite.counts import round_to_counts
     from .finite.value import finite_value as _finite
 
-    n1, n2 = _population(game, n, n1, n2)
-    return _finite(game, n1, n2, max_states=max_states, max_memory=max_memory, progress=progress)
+    g = _game(game)
+    n1, n2 = _population(g, n, n1, n2)
+    k0 = round_to_counts(_initial(mu0, g.blue, "mu0"), n1)
+    l0 = round_to_counts(_initial(nu0, g.red, "nu0"), n2)
+    return _finite(g, n1, n2, k0, l0, max_states=_int(max_states, "max_states", 1),
+                   max_memory=_bytes(max_memory), progress=progress)  # fmt: skip
 
 
 def gap_study(
     game: CompiledGame,
     sol: Solution,
-    ns: Sequence[int] = (8, 16, 40, 80, 160, 400, 800),
+    ns: Sequence[int] | None = None,
     *,
     side: str = "blue",
+    reference: str = "coordinator",
     episodes: int = 10_000,
     seed: int = 0,
     exact_up_to: int = 20_000,
-    mu0: ArrayLike | None = None,
-    nu0: ArrayLike | None = None,
+    mu0: MeanField | None = None,
+    nu0: MeanField | None = None,
     max_memory: int | None = None,
     progress: Callable[[int, int, str], None] | None = None,
 ) -> GapReport:
     """What ``mftg gap`` runs: the suboptimality of the coordinator strategies against ``N``.
 
-    For each total population in ``ns`` the deployed team (``side="blue"``: Blue's maxmin;
-    ``"red"``: Red's minmax; ``"both"``) meets its opponents, the exact best response included;
-    the worst value is compared with the coordinator value at that ``N``'s initial counts. Values
-    are exact up to ``exact_up_to`` joint count states, else Monte Carlo (``episodes``,
-    ``seed``). Returns a :class:`~mftg_cli.finite.gap.GapReport` (``rows``, ``slopes``;
-    ``to_json()`` is the CLI's JSON).
+    For each total population in ``ns`` (default: 8, 16, 40, 80, 160, 400, 800, or smaller N
+    where the exact best response would not fit) the deployed team (``side="blue"``: Blue's
+    maxmin; ``"red"``: Red's minmax; ``"both"``) meets its opponents, the exact best response
+    included; the worst value is compared with the ``reference``: ``"coordinator"`` (the
+    coordinator value at that ``N``'s initial counts) or ``"finite"`` (the finite game's own
+    value ``J^{N*}`` where it fits, as ``mftg gap --reference finite``). Values are exact up to
+    ``exact_up_to`` joint count states, else Monte Carlo (``episodes``, ``seed``). Returns a
+    :class:`~mftg_cli.finite.gap.GapReport` (``rows``, ``rate(side)``: the fitted slope and
+    whether it is reliable; ``to_json()`` is the CLI's JSON).
     """
+    from .finite.gap import REFERENCE_CHOICES
     from .finite.gap import gap_study as _gap
 
-    m = None if mu0 is None else _distribution(mu0, game.blue.n_states, "mu0")
-    v = None if nu0 is None else _distribution(nu0, game.red.n_states, "nu0")
+    g = _game(game)
+    _check_pair(g, sol)
+    if ns is not None:
+        if isinstance(ns, str | bytes) or not isinstance(ns, Sequence | np.ndarray):
+            raise UserError(f"ns: expected a list of whole numbers, e.g. [8, 16, 40], not "
+                            f"{_what(ns)}")  # fmt: skip
+        ns = [_int(x, "ns", 1) for x in ns]
+        if len(set(ns)) != len(ns):
+            raise UserError(f"ns: {ns} repeats a population size")
+    if reference not in REFERENCE_CHOICES:
+        raise UserError(f"reference: must be 'coordinator' or 'finite', not {reference!r}")
+    m = None if mu0 is None else _mean_field(mu0, g.blue, "mu0")
+    v = None if nu0 is None else _mean_field(nu0, g.red, "nu0")
     return _gap(
-        game, sol, [int(x) for x in ns], episodes, seed, side, exact_up_to, m, v,
-        progress=progress, max_memory=max_memory,
+        g, sol, ns, _int(episodes, "episodes", 2), _int(seed, "seed", 0), side,
+        _int(exact_up_to, "exact_up_to", 0), m, v, progress=progress,
+        max_memory=_bytes(max_memory), reference=reference,
     )  # fmt: skip
+
+
+def plot_data(
+    source: Solution | str | Path,
+    what: str,
+    *,
+    t: int | Sequence[int] | None = None,
+    mu: MeanField | None = None,
+    nu: MeanField | None = None,
+    slice: str | tuple[str, float] | None = None,
+    surface: bool = False,
+    n: Sequence[int] | None = None,
+) -> FigureData:
+    """The data behind figure ``what`` without drawing it (``mftg plot --json`` and
+    ``--data``): a :class:`~mftg_cli.plots.common.FigureData` whose ``panels[i].arrays`` are the
+    numbers drawn (``arrays()`` flattens them, ``write_npz(path)`` saves them). Arguments as
+    :func:`plot`."""
+    return _figure(source, what, t, mu, nu, slice, surface, n)[0]
+
+
+def plot(
+    source: Solution | str | Path,
+    what: str,
+    *,
+    t: int | Sequence[int] | None = None,
+    mu: MeanField | None = None,
+    nu: MeanField | None = None,
+    slice: str | tuple[str, float] | None = None,
+    surface: bool = False,
+    n: Sequence[int] | None = None,
+    output: str | Path | None = None,
+) -> Any:
+    """Figure ``what`` (``values``, ``reachable``, ``trajectory``, ``gap``) as ``mftg plot``
+    draws it, returned as a ``matplotlib.figure.Figure`` to show, restyle or save (made without
+    pyplot: a notebook displays it, no backend is switched, no global figure list grows).
+
+    ``source``: a :class:`~mftg_cli.coordinator.solution.Solution` or a results file's path.
+    Options as the CLI's: ``t`` (``values``: times, default all or at most 12 panels;
+    ``reachable``: one time, default 0), ``mu``/``nu`` (the pair of ``reachable`` and
+    ``trajectory``, default the initial one; ``values``: draw one team's value at the other's
+    point), ``slice`` (``"x1=0.7071"`` or ``("x1", 0.7071)``), ``surface`` (3-D surfaces), ``n``
+    (``gap``: the populations). ``output``: also save it there (atomically, format from the
+    extension). The data drawn is ``fig.mftg_data`` (:func:`plot_data`).
+    """
+    from .plots.common import save
+
+    data, render = _figure(source, what, t, mu, nu, slice, surface, n)
+    fig = render()
+    fig.mftg_data = data
+    if output is not None:
+        from .runtime.outputs import check_writable
+
+        out = Path(_path(output, "output"))
+        check_writable(out, "output")
+        data.file = save(fig, out, notes=data.notes)
+    return fig
 
 
 def sweep(
@@ -312,28 +539,144 @@ def sweep(
     from .runtime import cluster
     from .runtime.sweep import plan_sweep, run_sweep
 
-    def spec(v: Sequence[float] | str) -> str:
-        return v if isinstance(v, str) else ",".join(str(x) for x in v)
+    if values is not None and not isinstance(values, Mapping):
+        raise UserError(f"values: expected a mapping {{key: [numbers] or 'START:STOP:COUNT'}}, "
+                        f"e.g. {{'rho': [0.4, 0.6]}}, not {_what(values)}")  # fmt: skip
 
-    def res(v: Sequence[int] | None) -> str | None:
-        return None if v is None else ",".join(str(int(x)) for x in v)
+    def spec(key: str, v: Sequence[float] | str) -> str:
+        if isinstance(v, str):
+            return v
+        if not isinstance(v, Sequence | np.ndarray) or isinstance(v, bytes):
+            raise UserError(f"values[{key!r}]: expected a list of numbers or 'START:STOP:COUNT',"
+                            f" not {_what(v)}")  # fmt: skip
+        for x in v:
+            if isinstance(x, bool) or not isinstance(x, numbers.Real):
+                raise UserError(f"values[{key!r}]: {x!r} is not a number")
+        return ",".join(repr(float(x)) if not isinstance(x, numbers.Integral) else str(int(x))
+                        for x in v)  # fmt: skip
 
-    sets = [f"{k}={spec(v)}" for k, v in (values or {}).items()]
+    def res(v: Sequence[int] | None, name: str) -> str | None:
+        if v is None:
+            return None
+        if isinstance(v, str | bytes) or not isinstance(v, Sequence | np.ndarray):
+            raise UserError(f"{name}: expected a list of whole numbers, not {_what(v)}")
+        return ",".join(str(_int(x, name, 1)) for x in v)
+
+    sets = [f"{k}={spec(k, v)}" for k, v in (values or {}).items()]
     plan = plan_sweep(
-        Path(game_path), sets, res(resolution), res(blue_resolution), res(red_resolution),
-        zip_axes, None if output is None else Path(output), yes=True,
+        Path(_path(game_path, "game_path")), sets, res(resolution, "resolution"),
+        res(blue_resolution, "blue_resolution"), res(red_resolution, "red_resolution"),
+        _bool(zip_axes, "zip_axes"), None if output is None else Path(_path(output, "output")),
+        yes=True,
     )  # fmt: skip
+    n_jobs = _int(jobs, "jobs", 1)
     client = cluster.connect(scheduler) if scheduler is not None else None
     try:
-        return run_sweep(plan, jobs, client, force, max_memory)
+        return run_sweep(plan, n_jobs, client, _bool(force, "force"), _bytes(max_memory))
     finally:
         if client is not None:
             client.close()
 
 
 # --------------------------------------------------------------------------- helpers
-def _game(game: CompiledGame | str | Path) -> CompiledGame:
-    return load_game(game) if isinstance(game, str | Path) else game
+def _what(v: object) -> str:
+    """A short description of a wrong value for messages: its type and a clipped repr."""
+    text = repr(v)
+    return f"{type(v).__name__} {text if len(text) <= 40 else text[:37] + '...'}"
+
+
+def _int(v: object, name: str, minimum: int) -> int:
+    """A whole number >= ``minimum``: an int, a numpy integer or a float without fraction;
+    anything else (``2.5``, ``"8"``, ``True``) is a UserError, never truncated."""
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        raise UserError(f"{name}: expected a whole number, not {_what(v)}")
+    if not isinstance(v, numbers.Integral):
+        f = float(v)
+        if not (math.isfinite(f) and f.is_integer()):
+            raise UserError(f"{name}: expected a whole number, not {v!r}")
+    value = int(float(v)) if not isinstance(v, numbers.Integral) else int(v)
+    if value < minimum:
+        raise UserError(f"{name}: must be at least {minimum}, not {value}")
+    return value
+
+
+def _int_or_none(v: object, name: str, minimum: int) -> int | None:
+    return None if v is None else _int(v, name, minimum)
+
+
+def _bool(v: object, name: str) -> bool:
+    if not isinstance(v, bool | np.bool_):
+        raise UserError(f"{name}: expected True or False, not {_what(v)}")
+    return bool(v)
+
+
+def _bytes(v: object) -> int | None:
+    """``max_memory``: a number of bytes (``8 * 2**30``) or None (80% of the free memory)."""
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        raise UserError(f"max_memory: expected a number of bytes, e.g. 8 * 2**30, not {_what(v)}")
+    f = float(v)
+    if not math.isfinite(f) or f <= 0:
+        raise UserError(f"max_memory: must be a positive number of bytes, not {v!r}")
+    return int(f)
+
+
+def _path(v: object, name: str) -> str | Path:
+    if not isinstance(v, str | Path):
+        raise UserError(f"{name}: expected a path (str or Path), not {_what(v)}")
+    return v
+
+
+def _kind(kind: object) -> None:
+    if kind not in ("lower", "upper"):
+        raise UserError(f"kind: must be 'lower' or 'upper', not {kind!r}")
+
+
+def _time(t: object, horizon: int, *, decision: bool = False, name: str = "t") -> int:
+    """The one place a time argument is checked: a whole number in ``0..T`` (``0..T-1`` for a
+    ``decision`` time, where a step is taken), else a UserError naming ``name``."""
+    last = horizon - 1 if decision else horizon
+    if isinstance(t, bool) or not isinstance(t, numbers.Real):
+        raise UserError(f"{name}: expected a whole number, not {_what(t)}")
+    if not isinstance(t, numbers.Integral) and not float(t).is_integer():
+        raise UserError(f"{name}: expected a whole number in 0..{last}, not {t!r}")
+    value = int(t) if isinstance(t, numbers.Integral) else int(float(t))
+    if not 0 <= value <= last:
+        raise UserError(f"{name}: must be in 0..{last}, not {t}")
+    return value
+
+
+def _game(game: object) -> CompiledGame:
+    from .game.compiled import CompiledGame
+
+    if isinstance(game, CompiledGame):
+        return game
+    if isinstance(game, str | Path):
+        if _is_results_file(Path(game)):  # as `mftg finite RESULT.h5`: the game it embeds
+            from .runtime.results_file import read_solution as _read
+
+            return _read(Path(game), load_policies=False)[1]
+        return load_game(game)
+    raise UserError(f"game: expected a CompiledGame (from load_game or read_solution) or a game "
+                    f"file's path, not {_what(game)}")  # fmt: skip
+
+
+def _is_results_file(path: Path) -> bool:
+    try:
+        with path.open("rb") as f:
+            return f.read(8) == b"\x89HDF\r\n\x1a\n"  # the first bytes of every HDF5 file
+    except OSError:
+        return False  # load_game reports the problem with the path
+
+
+def _solution(sol: object) -> Solution:
+    from .coordinator.solution import Solution
+
+    if not isinstance(sol, Solution):
+        raise UserError(f"sol: expected a Solution (from solve or read_solution), not "
+                        f"{_what(sol)}")  # fmt: skip
+    return sol
 
 
 def _game_of(sol: Solution) -> CompiledGame:
@@ -344,12 +687,55 @@ def _game_of(sol: Solution) -> CompiledGame:
     return g  # type: ignore[return-value]
 
 
-def _distribution(p: ArrayLike, size: int, name: str) -> np.ndarray:
+def _check_pair(game: CompiledGame, sol: object) -> None:
+    """Refuse a solution that was not solved from ``game``: its embedded game text (compared
+    by sha256) must be ``game``'s and its tables of ``game``'s shapes (a game built in Python has
+    no text: then it must be the very game the solution was solved from)."""
+    from .runtime.results_file import sha256
+
+    s = _solution(sol)
+    if s.cache.get("game") is game:
+        return
+    mine, theirs = game.source_text, s.game_yaml
+    if mine or theirs:
+        same = bool(mine) and bool(theirs) and sha256(mine) == sha256(theirs)
+    else:  # two games built in Python: only their shapes can be compared
+        same = True
+    X, Y, T = game.blue.n_states, game.red.n_states, game.horizon
+    shapes = (s.grid_blue.shape[1], s.grid_red.shape[1], s.lower.shape[0] - 1)
+    if not same or shapes != (X, Y, T):
+        other = s.meta.get("game_name") or getattr(s.cache.get("game"), "name", None) or "?"
+        got = f"{shapes[0]} Blue and {shapes[1]} Red states, T = {shapes[2]}"
+        raise UserError(
+            f"sol: was not solved from game {game.name!r} (it embeds the game {other!r}: "
+            f"{'another game text' if not same else got}); pass the game it was solved from, "
+            "e.g. the one read_solution returns with it"
+        )
+
+
+def _mean_field(p: object, team: Team, name: str) -> FloatArray:
+    """A probability vector over ``team``'s states from an array, a list or ``{state: p}``."""
+    if isinstance(p, Mapping):
+        out = np.zeros(team.n_states)
+        for k, v in p.items():
+            if k not in team.states:
+                raise UserError(f"{name}: {k!r} is not a {team.name} state (states: "
+                                f"{', '.join(team.states)})")  # fmt: skip
+            if isinstance(v, bool) or not isinstance(v, numbers.Real):
+                raise UserError(f"{name}: {k}={v!r} is not a number")
+            out[team.index_of_state(k)] = float(v)
+        return _distribution(out, team.n_states, name)
+    return _distribution(p, team.n_states, name)
+
+
+def _distribution(p: object, size: int, name: str) -> FloatArray:
     """A probability vector of ``size`` entries, or a UserError naming ``name``."""
+    if isinstance(p, str | bytes):
+        raise UserError(f"{name}: expected {size} probabilities or {{state: p}}, not {_what(p)}")
     try:
         a = np.asarray(p, dtype=np.float64)
     except (TypeError, ValueError):
-        raise UserError(f"{name}: not a vector of numbers: {p!r}") from None
+        raise UserError(f"{name}: not a vector of numbers: {_what(p)}") from None
     if a.shape != (size,):
         raise UserError(f"{name}: expected {size} probabilities, got shape {a.shape}")
     if not np.all(np.isfinite(a)) or np.any(a < 0) or abs(float(a.sum()) - 1.0) > 1e-9:
@@ -357,25 +743,127 @@ def _distribution(p: ArrayLike, size: int, name: str) -> np.ndarray:
     return a
 
 
-def _initial(p: ArrayLike | None, default: np.ndarray | None, size: int, name: str) -> np.ndarray:
+def _initial(p: MeanField | None, team: Team, name: str) -> FloatArray:
     if p is not None:
-        return _distribution(p, size, name)
-    if default is None:
-        raise UserError(f"{name}: the game file has no initial mean field; give {name}")
-    return default
+        return _mean_field(p, team, name)
+    if team.initial is None:
+        raise UserError(f"{name}: the game file has no {team.name}.initial; give {name}")
+    return np.asarray(team.initial, dtype=np.float64)
 
 
 def _population(
-    game: CompiledGame, n: int | None, n1: int | None, n2: int | None
+    game: CompiledGame, n: object, n1: object, n2: object
 ) -> tuple[int, int]:
     from .finite.rollouts import split_population
 
     if n is not None and (n1 is not None or n2 is not None):
         raise UserError("n: give either n or both n1 and n2, not both")
     if n is not None:
-        if int(n) <= 0:
-            raise UserError(f"n: must be a positive number of agents, not {n}")
-        return split_population(game.rho, int(n))
+        return split_population(game.rho, _int(n, "n", 1))
     if n1 is None or n2 is None:
         raise UserError("n: give the population size: n=N, or n1=N1 and n2=N2")
-    return int(n1), int(n2)
+    return _int(n1, "n1", 1), _int(n2, "n2", 1)
+
+
+def _strategy(spec: StrategyLike, side: str, game: CompiledGame) -> str | Strategy:
+    """A strategy spec or Strategy as is; a policy mapping or a callable as a Strategy; else a
+    UserError naming ``blue``/``red``."""
+    from .finite.strategies import FixedStrategy, Strategy, parse_policy
+
+    if isinstance(spec, str | Strategy):
+        return spec
+    team = game.blue if side == "blue" else game.red
+    if isinstance(spec, Mapping):
+        pol = parse_policy(dict(spec), team, game.horizon, side)
+        return FixedStrategy(f"policy:{side}", side, pol)
+    if callable(spec):
+        strategy: Strategy = _callable_strategy_class()(spec, side, team)
+        return strategy
+    raise UserError(
+        f"{side}: expected a strategy name ('maxmin', 'uniform', 'policy:FILE', ...), a policy "
+        f"{{state: {{action: p}}}} or a callable (t, mu, nu) -> policy, not {_what(spec)}"
+    )
+
+
+@functools.cache
+def _callable_strategy_class() -> type:
+    """The Strategy subclass for Python callables (defined on first use: the strategies module
+    imports the solver, which ``import mftg_cli`` should not pay for)."""
+    from .finite.strategies import Strategy, parse_policy
+
+    class CallableStrategy(Strategy):
+        """A Python function ``(t, mu, nu) -> {state: {action: p}}`` (or an ``(S, A)`` array)
+        as an identical team strategy, checked like a policy file at every call."""
+
+        def __init__(self, fn: Callable[..., Any], side: str, team: Team) -> None:
+            self.fn, self.side, self.team = fn, side, team
+            self.name = f"callable:{getattr(fn, '__name__', 'policy')}"
+
+        def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
+            S, A = self.team.n_states, self.team.n_actions
+            out = np.empty((mu.shape[0], S, A))
+            for b in range(mu.shape[0]):
+                got = self.fn(t, mu[b].copy(), nu[b].copy())
+                where = f"{self.side} (t={t}, mu={np.round(mu[b], 6).tolist()})"
+                if isinstance(got, Mapping):
+                    out[b] = parse_policy(dict(got), self.team, 1, where, stationary=True)[0]
+                    continue
+                try:
+                    a = np.asarray(got, dtype=np.float64)
+                except (TypeError, ValueError):
+                    a = np.zeros(0)
+                ok = (a.shape == (S, A) and bool(np.all(np.isfinite(a))) and bool(np.all(a >= 0))
+                      and bool(np.all(a[~self.team.available] == 0))
+                      and bool(np.allclose(a.sum(axis=1), 1.0, rtol=0, atol=1e-9)))  # fmt: skip
+                if not ok:
+                    raise UserError(f"{where}: the callable returned {_what(got)}; expected "
+                                    f"{{state: {{action: p}}}} or an ({S}, {A}) array of local "
+                                    "policies on the available actions")  # fmt: skip
+                out[b] = a
+            return out
+
+    return CallableStrategy
+
+
+def _figure(
+    source: object,
+    what: str,
+    t: object,
+    mu: MeanField | None,
+    nu: MeanField | None,
+    slice_: object,
+    surface: object,
+    n: object,
+) -> tuple[FigureData, Callable[[], Any]]:
+    from .plots.figures import figure_for
+
+    if isinstance(source, str | Path):
+        sol, game = read_solution(source)
+    else:
+        sol = _solution(source)
+        game = _game_of(sol)
+    horizon = game.horizon
+    ts = None
+    if t is not None:
+        items = [t] if isinstance(t, numbers.Real) else t
+        if not isinstance(items, Sequence | np.ndarray) or isinstance(items, str):
+            raise UserError(f"t: expected a whole number or a list of them, not {_what(t)}")
+        ts = [_time(x, horizon) for x in items]
+    sl = None
+    if slice_ is not None:
+        if isinstance(slice_, tuple) and len(slice_) == 2:
+            sl = f"{slice_[0]}={slice_[1]!r}"
+        elif isinstance(slice_, str):
+            sl = slice_
+        else:
+            raise UserError(f"slice: expected 'STATE=LEVEL' or (state, level), not "
+                            f"{_what(slice_)}")  # fmt: skip
+    ns = None
+    if n is not None:
+        if isinstance(n, str | bytes) or not isinstance(n, Sequence | np.ndarray):
+            raise UserError(f"n: expected a list of whole numbers, not {_what(n)}")
+        ns = [_int(x, "n", 1) for x in n]
+    m = None if mu is None else _mean_field(mu, game.blue, "mu")
+    v = None if nu is None else _mean_field(nu, game.red, "nu")
+    return figure_for(game, sol, what, t=ts, mu=m, nu=v, slice_=sl,
+                      surface=_bool(surface, "surface"), ns=ns, cli=False)  # fmt: skip

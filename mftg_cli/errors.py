@@ -11,7 +11,10 @@ from collections.abc import Iterable
 
 
 class UserError(Exception):
-    """Invalid input: a game file, an option or a results file. Exit code 2."""
+    """Invalid input: a game file, an option or a results file. Exit code 2.
+
+    ``problems``: the one-line messages, each naming its place.
+    """
 
     exit_code = 2
 

@@ -85,7 +85,7 @@ def test_api_refuses_bad_arguments_with_user_errors() -> None:
         mftg.one_step(game, sol, t=0, mu=[1.0, 0.0], nu=[0.5, 0.5], kind="middle")
     with pytest.raises(mftg.UserError, match="give either n or both"):
         mftg.evaluate(game, sol, n=10, n1=3)
-    with pytest.raises(mftg.UserError, match="--resolution"):
+    with pytest.raises(mftg.UserError, match="resolution: must be at least 1"):
         mftg.solve(game, resolution=0)
 
 

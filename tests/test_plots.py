@@ -272,34 +272,64 @@ def test_trajectory_is_trajectory(ex1: tuple[CompiledGame, Solution]) -> None:
 
 
 # ----------------------------------------------------------------------------- gap
-def _row(side: str, n: int, gap: float, kind: str = "coordinator") -> GapRow:
+def _row(side: str, n: int, gap: float, kind: str = "coordinator", coord_gap: float = 0.0,
+         stderr: float = 0.0) -> GapRow:  # fmt: skip
     n1 = n // 2
-    return GapRow(side=side, n=n, n1=n1, n2=n - n1, reference=0.5, value=0.5 - gap, stderr=0.0,
-                  gap=gap, opponent="best-response", results=[], reference_kind=kind)  # fmt: skip
+    sign = 1.0 if side == "blue" else -1.0  # Blue: gap = reference - worst; Red: worst - reference
+    row = GapRow(side=side, n=n, n1=n1, n2=n - n1, reference=0.5, value=0.5 - sign * gap,
+                 stderr=stderr, gap=gap, opponent="best-response", results=[],
+                 reference_kind=kind)  # fmt: skip
+    if kind == "finite":  # measured against J^{N*} = 0.5; the coordinator value is elsewhere
+        row.coordinator_gap = coord_gap
+        row.coordinator_reference = row.value + sign * coord_gap
+    return row
 
 
-def test_gap_keeps_signs_and_reference_kinds(tmp_path: Path) -> None:
-    """A GapReport built by hand: negative gaps (Example 1's Blue side) stay negative in the
-    data and are hollow markers said in the legend; rows against the finite value J^{N*}
-    (issue 12) have their own marker and legend entry; a zero gap is listed, not drawn."""
+def test_gap_figure_series_signs_and_fits(tmp_path: Path) -> None:
+    """A GapReport built by hand. The axis is min(N1, N2), the fit's variable; negative gaps
+    (Example 1's Blue side) stay negative in the data and are hollow markers said in the legend;
+    against J^{N*} (issue 12) the coordinator gap, the J^{N*} gap and J_cor - J^{N*} are three
+    series, each with its own fit; a zero gap is listed, not drawn."""
     rows = [_row("blue", 8, -0.02), _row("blue", 16, 0.01), _row("blue", 40, 0.0),
-            _row("red", 8, 0.03, "finite"), _row("red", 16, -0.01, "finite")]  # fmt: skip
-    rep = GapReport(0.5, 0.6, rows, ("blue", "red"), {"blue": (-0.5, 0.1), "red": (None, None)})
+            _row("red", 8, 0.03, "finite", 0.05), _row("red", 16, -0.01, "finite", 0.02),
+            _row("red", 32, 0.004, "finite", 0.01)]  # fmt: skip
+    rep = GapReport(0.5, 0.6, rows, ("blue", "red"), {})
     data = pg.gap_data(rep)
-    blue, red = data.panels
+    assert [p.title for p in data.panels] == [
+        "blue coordinator", "red coordinator", "red finite", "red coordinator_minus_finite"
+    ]
+    blue, red_c, red_f, red_d = data.panels
     np.testing.assert_array_equal(blue.arrays["gap"], [-0.02, 0.01])
     np.testing.assert_array_equal(blue.arrays["n"], [8, 16])
-    np.testing.assert_array_equal(red.arrays["reference_kind"], [1, 1])
-    np.testing.assert_allclose(
-        blue.arrays["reference_line"], 0.02 * (np.array([8, 16]) / 8) ** -0.5
-    )
-    assert data.notes == ["blue N=40: gap 0.0 not drawn on log axes"]
+    np.testing.assert_array_equal(blue.arrays["x"], [4, 8])  # min(N1, N2), as the fit
+    np.testing.assert_allclose(blue.arrays["reference_line"], 0.02 * (np.array([4, 8]) / 4) ** -0.5)
+    np.testing.assert_array_equal(red_c.arrays["gap"], [0.05, 0.02, 0.01])
+    np.testing.assert_array_equal(red_f.arrays["gap"], [0.03, -0.01, 0.004])
+    # Red's J^{N*} - J_cor = worst - J_cor - (worst - J^{N*}) = coordinator gap - finite gap
+    np.testing.assert_allclose(red_d.arrays["gap"], [0.02, 0.03, 0.006], atol=1e-15)
+    # the fitted line is the fit the report gives: log|y| = a + slope log x through its points
+    slope = rep.rate("red", "coordinator").slope
+    assert slope is not None
+    fit = red_c.arrays["fit_line"]
+    np.testing.assert_allclose(np.diff(np.log(fit)) / np.diff(np.log(red_c.arrays["x"])), slope)
+    assert blue.arrays["fit_line"].size > 0 and not rep.rate("blue").reliable  # two points
+    assert data.notes == ["blue coordinator N=40: 0.0 not drawn on log axes"]
     out = pg.draw_gap(data, tmp_path / "g.png", rep)
     legend = "\n".join(out.legend)
-    assert "blue: gap < 0 (better than the reference), vs coordinator value" in legend
-    assert "blue: gap > 0, vs coordinator value" in legend
-    assert "red: gap < 0 (better than the reference), vs finite value $J^{N*}$" in legend
-    _check_image(tmp_path / "g.png", "png", (6.4, 4.5))
+    assert "blue: vs coordinator value" in legend and "(hollow: < 0)" in legend
+    assert "red: vs finite game's value $J^{N*}$" in legend
+    assert "unreliable: only 2 of 3 rows qualify (1 zero or not finite)" in legend  # Blue
+    assert not [n for n in out.notes if n.startswith("warning:")]
+    _check_image(tmp_path / "g.png", "png", (10.4, 5.2))
+
+
+def test_gap_figure_with_nothing_to_draw(tmp_path: Path) -> None:
+    """Every gap 0 (a game whose coordinator strategies are exactly optimal): a readable
+    figure saying so, and no matplotlib warning (an empty legend) on stderr or in the notes."""
+    rep = GapReport(0.5, 0.5, [_row("blue", 8, 0.0), _row("blue", 16, 0.0)], ("blue",), {})
+    out = pg.draw_gap(pg.gap_data(rep), tmp_path / "z.png", rep)
+    assert out.legend == [] and not [n for n in out.notes if n.startswith("warning:")]
+    assert (tmp_path / "z.png").read_bytes()[:4] == b"\x89PNG"
 
 
 # ----------------------------------------------------------------------------- files and CLI

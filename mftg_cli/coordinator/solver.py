@@ -500,7 +500,18 @@ class StepBatch:
 
 @dataclass
 class Step:
-    """One-step result at one pair: see docs/architecture.md."""
+    """One-step result at one pair ``(mu, nu)``: ``value`` (``r_t(mu, nu)`` plus the max-min for
+    ``kind="lower"``, the min-max for ``"upper"``), ``blue_target: (X,)`` and ``red_target: (Y,)``
+    (lower: Blue's max-min target and Red's reply; upper: Blue's reply and Red's min-max
+    target), ``blue_local: (X, U)`` and ``red_local: (Y, V)`` the local policies reaching them
+    from ``mu`` and ``nu``."""
+
+    def __repr__(self) -> str:
+        def vec(v: FloatArray) -> str:
+            return "[" + ", ".join(f"{x:.4f}" for x in v) + "]"
+
+        return (f"<Step value={self.value:.6f} blue_target={vec(self.blue_target)} "
+                f"red_target={vec(self.red_target)}>")  # fmt: skip
 
     value: float
     blue_target: FloatArray

@@ -116,6 +116,10 @@ class GapRow:
     coordinator_reference: float = math.nan
     coordinator_gap: float = math.nan
 
+    def __post_init__(self) -> None:
+        if math.isnan(self.coordinator_reference) and self.reference_kind == "coordinator":
+            self.coordinator_reference, self.coordinator_gap = self.reference, self.gap
+
     @property
     def values(self) -> dict[str, float]:
         return {r.opponent: r.value for r in self.results if r.value is not None}
@@ -133,7 +137,7 @@ class GapRow:
         if self.reference_kind != "finite":
             return None
         d = self.coordinator_reference - self.reference
-        return d if self.side == "blue" else -d
+        return _snap(d if self.side == "blue" else -d, self.reference)  # rounding-size: 0
 
     def to_json(self) -> dict[str, object]:
         return {

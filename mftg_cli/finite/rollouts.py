@@ -84,10 +84,20 @@ Progress = Callable[[int, int], None]
 class EvalResult:
     """What :func:`evaluate` measured. ``ci95 = (lo, hi)``; exact mode has ``stderr = 0``.
 
-    ``mu0, nu0`` are the initial empirical distributions used (``mu0_counts / n1``, ...);
-    ``lower_value, upper_value`` are the coordinator values ``one_step(t=0).value`` at them
-    (None without a solution).
+    ``n1``, ``n2``: agents; ``episodes`` (None in exact mode), ``seed``; ``blue``, ``red``: the
+    strategies' names; ``mean``, ``stderr``, ``ci95``, ``exact``; ``mu0: (X,)``, ``nu0: (Y,)``
+    are the initial empirical distributions used (``mu0_counts / n1``, ...; ``mu0_counts:
+    (X,)``, ``nu0_counts: (Y,)``); ``lower_value, upper_value`` are the coordinator values
+    ``one_step(t=0).value`` at them (None without a solution); ``blue_states``,
+    ``red_states``: the state names; ``seconds``; ``one_step_calls``; ``exact_support``: exact
+    mode's largest number of joint count vectors with positive probability at a ``t``;
+    ``extras``.
     """
+
+    def __repr__(self) -> str:
+        how = "exact" if self.exact else f"± {self.stderr:.2g} ({self.episodes} episodes)"
+        return f"<EvalResult {self.blue} vs {self.red}, N1={self.n1} N2={self.n2}: mean " \
+               f"{self.mean:.6f} {how}>"
 
     n1: int
     n2: int

@@ -356,15 +356,27 @@ def load_policy_file(path: str | Path, team: Team, horizon: int) -> FloatArray:
              if p.startswith(head)
              else p for p in e.problems]
         ) from None  # fmt: skip
+    return parse_policy(data, team, horizon, where)
+
+
+def parse_policy(
+    data: object, team: Team, horizon: int, where: str, *, stationary: bool = False
+) -> FloatArray:
+    """Local policies ``(T, S, A)`` from a policy file's content (:func:`load_policy_file`'s
+    format) already read: a mapping of states, or of time steps and ``default``; ``where``
+    starts every problem's line (the file, or the API argument). ``stationary=True`` accepts
+    states only. Raises :class:`UserError`, one line per problem."""
     if not isinstance(data, dict) or not data:
         raise UserError(f"{where}: expected a map of states (or of time steps) to local policies")
     problems: list[str] = [
         f"{where}:{line}: {'.'.join(map(str, (*loc, key)))}: duplicate key (first given at "
         f"line {first})"
         for loc, key, line, first in duplicates(data)
-    ]
+    ]  # (a mapping built in Python has no duplicates)
     keys = list(data)
     per_t = all(_is_time_key(k) for k in keys)
+    if stationary and per_t:
+        raise UserError(f"{where}: expected a map of states to local policies, not of time steps")
     out = np.zeros((horizon, team.n_states, team.n_actions))
     if not per_t:
         bad_t = [k for k in keys if _is_time_key(k)]

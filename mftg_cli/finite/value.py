@@ -328,6 +328,10 @@ def matrix_game(M: FloatArray) -> MatrixGame:
 class FiniteValue:
     """The finite game's three values at the initial counts, and the tables behind them.
 
+    ``n1``, ``n2``: agents; ``blue0: (X,)``, ``red0: (Y,)``: the initial counts; ``pure_lower
+    <= value <= pure_upper``: the three values; ``seconds``; ``estimate``: the sizes estimated
+    before the work.
+
     ``blue_first: (X, U)``: Blue's first allocation in the max-min (``pure_lower``) and
     ``red_first: (Y, V)`` Red's in the min-max (``pure_upper``); ``blue_mixed`` / ``red_mixed``:
     the optimal mixtures over first allocations in the matrix game (``value``), as
@@ -356,6 +360,10 @@ class FiniteValue:
     seconds: float
     estimate: FiniteSize
     values: FloatArray = field(repr=False)
+
+    def __repr__(self) -> str:
+        return (f"<FiniteValue N1={self.n1} N2={self.n2}: pure_lower {self.pure_lower:.6f}, "
+                f"value {self.value:.6f}, pure_upper {self.pure_upper:.6f}>")  # fmt: skip
 
     @property
     def states(self) -> int:

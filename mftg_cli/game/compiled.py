@@ -49,10 +49,15 @@ REWARD_BOUND = 1e300
 class Team:
     """One team: its states, actions, available actions, initial mean field and kernel.
 
+    ``name``: ``"blue"`` or ``"red"``; ``states: (S,)`` and ``actions: (A,)`` names;
     ``available: (S, A)`` bool; ``initial: (S,)`` or None; ``kernel`` as :data:`KernelFn`.
     ``uses_mu``/``uses_nu``/``uses_t`` say whether the kernel may depend on Blue's mean field, on
     Red's and on ``t`` (conservatively True when unknown); the solver exploits a False.
     """
+
+    def __repr__(self) -> str:
+        return f"<Team {self.name}: states {', '.join(self.states)}; actions " \
+               f"{', '.join(self.actions)}>"
 
     name: str
     states: tuple[str, ...]
@@ -94,7 +99,21 @@ class Team:
 
 @dataclass(frozen=True, eq=False)
 class CompiledGame:
-    """A ZS-MFTG ready for the solver and the rollouts (see the module docstring for shapes)."""
+    """A ZS-MFTG ready for the solver and the rollouts.
+
+    ``name``; ``horizon`` ``T``; ``rho = N1 / N``; ``blue``, ``red``: the :class:`Team` s
+    (``X``/``U`` Blue's states and actions, ``Y``/``V`` Red's); ``reward_fn`` as
+    :data:`RewardFn`, called through :meth:`reward` (``(B,)``); :meth:`blue_kernel`
+    ``(B, X, U, X')`` and :meth:`red_kernel` ``(B, Y, V, Y')`` for ``mu: (B, X)``,
+    ``nu: (B, Y)``; ``description``; ``source_text`` and ``source_path``: the game file's text
+    and path (empty text for a game built in Python); ``default_resolution``: the file's
+    ``solver.resolution`` as ``(R_blue, R_red)`` or None; ``extras``; ``line_of``.
+    """
+
+    def __repr__(self) -> str:
+        b, r = self.blue, self.red
+        return f"<CompiledGame {self.name} {b.n_states}x{b.n_actions} vs " \
+               f"{r.n_states}x{r.n_actions}, T={self.horizon}>"
 
     name: str
     horizon: int

@@ -1,5 +1,13 @@
-"""What every figure shares: the output format from the file name, matplotlib (Agg, imported
-only when a figure is drawn), the colour-blind-safe palette, and the atomic save.
+"""What every figure shares: the output format from the file name, matplotlib figures (imported
+only when a figure is drawn), the colour-blind-safe palette, the data behind a figure and the
+atomic save.
+
+Figures are ``matplotlib.figure.Figure`` objects made without pyplot: no backend is selected
+(a notebook keeps its own, a script needs no display), no global list of open figures grows, and
+the returned figure is the caller's to show, restyle or save. Saving renders with the canvas the
+file format needs. Warnings matplotlib raises while drawing (an empty legend, a log axis with
+nothing to draw) are recorded in the figure data's ``notes`` as one line each, never printed
+with package paths on stderr.
 
 The numerical layers never import this package; it imports matplotlib lazily so that
 ``import mftg_cli`` stays light.
@@ -7,6 +15,10 @@ The numerical layers never import this package; it imports matplotlib lazily so 
 
 from __future__ import annotations
 
+import json
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -50,33 +62,40 @@ def format_of(path: Path, option: str = "--output") -> str:
     return FORMATS[ext]
 
 
-def pyplot() -> Any:
-    """``matplotlib.pyplot`` on the Agg backend (no display needed)."""
-    import matplotlib
+def new_figure(**kwargs: Any) -> Any:
+    """A ``matplotlib.figure.Figure`` (``figsize``, ``layout``, ...), not registered with pyplot."""
+    from matplotlib.figure import Figure as MplFigure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return MplFigure(**kwargs)
 
 
-def save(fig: Any, path: Path, dpi: int = DPI) -> Path:
-    """Write ``fig`` to ``path`` atomically in the format of its extension, and close it."""
+@contextmanager
+def recorded_warnings(notes: list[str]) -> Iterator[None]:
+    """Run a drawing with matplotlib's warnings appended to ``notes`` as ``warning: MESSAGE``
+    lines (first line of the message, no file path) instead of printed on stderr."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        yield
+    for w in caught:
+        line = f"warning: {str(w.message).splitlines()[0] if str(w.message) else w.category}"
+        if line not in notes:
+            notes.append(line)
+
+
+def save(fig: Any, path: Path, dpi: int = DPI, notes: list[str] | None = None) -> Path:
+    """Write ``fig`` to ``path`` atomically in the format of its extension (warnings of the
+    rendering go to ``notes`` when given)."""
     fmt = format_of(path)
-    plt = pyplot()
 
     def write(tmp: Path) -> None:
         # svg and pdf keep their text as text: the metadata date would make files differ run to run
         meta: dict[str, Any] = {"Date": None} if fmt == "svg" else {}
         if fmt == "pdf":
             meta = {"CreationDate": None}
-        extra: dict[str, Any] = {}
-        fig.savefig(tmp, format=fmt, dpi=dpi, metadata=meta, **extra)
+        with recorded_warnings(notes if notes is not None else []):
+            fig.savefig(tmp, format=fmt, dpi=dpi, metadata=meta)
 
-    try:
-        return write_atomic(Path(path), write)
-    finally:
-        plt.close(fig)
+    return write_atomic(Path(path), write)
 
 
 @dataclass
@@ -116,7 +135,14 @@ class Panel:
 
 @dataclass
 class Figure:
-    """What a figure drew: its panels (with their arrays) and, once written, its file."""
+    """The data behind a figure (``mftg.plot_data``, ``mftg plot --json/--data``).
+
+    ``what``: ``values``, ``reachable``, ``trajectory``, ``gap`` or ``sweep``; ``title``;
+    ``panels``: one :class:`Panel` per drawn panel, each with ``title``, ``kind``, ``t``, its
+    ``arrays`` by name (the numbers drawn, e.g. ``z: (G_mu, G_nu)`` of a value heat map) and its
+    ``marks``; ``notes``: what the reader should know (which ``t`` were drawn, warnings);
+    ``legend``: the legend entries drawn; ``file``: the file written, if any.
+    """
 
     what: str
     title: str
@@ -133,6 +159,24 @@ class Figure:
                 return p
         raise KeyError(f"no {kind!r} panel" + ("" if t is None else f" at t={t}"))
 
+    def arrays(self) -> dict[str, FloatArray]:
+        """Every panel's arrays as one flat mapping ``"panel{i}/{name}"`` (``i`` in drawing
+        order), e.g. ``arrays()["panel0/z"]``; what the npz file of ``--data`` holds."""
+        return {f"panel{i}/{k}": np.asarray(v) for i, p in enumerate(self.panels)
+                for k, v in p.arrays.items()}  # fmt: skip
+
+    def write_npz(self, path: Path) -> Path:
+        """Write :meth:`arrays` and, as ``meta`` (a JSON string), :meth:`to_json`, to an
+        uncompressed ``.npz`` file atomically (``numpy.load(path)["panel0/z"]``)."""
+        arrays = self.arrays()
+        arrays["meta"] = np.array(json.dumps(self.to_json()))
+
+        def write(tmp: Path) -> None:
+            with open(tmp, "wb") as f:  # a file object: numpy adds no ".npz" to the name
+                np.savez(f, **arrays)  # type: ignore[arg-type]
+
+        return write_atomic(Path(path), write)
+
     def to_json(self) -> dict[str, object]:
         return {
             "file": None if self.file is None else str(self.file),
@@ -142,6 +186,26 @@ class Figure:
             "notes": self.notes,
             "legend": self.legend,
         }
+
+
+def lower_tex(t: int | str) -> str:
+    """The paper's lower coordinator value at ``t``, ``\\underline{J}_{cor,t}`` (mathtext; the
+    empty group keeps the subscript beside the J rather than under the underline)."""
+    return rf"\underline{{J}}{{}}_{{\mathrm{{cor}},{t}}}"
+
+
+def upper_tex(t: int | str) -> str:
+    """The paper's upper coordinator value at ``t``, ``\\overline{J}_{cor,t}``."""
+    return rf"\overline{{J}}{{}}_{{\mathrm{{cor}},{t}}}"
+
+
+def value_tex(t: int | str) -> str:
+    """The coordinator value at ``t`` where lower and upper agree, ``J_{cor,t}``."""
+    return rf"J_{{\mathrm{{cor}},{t}}}"
+
+
+#: the name the API exports the data class under (matplotlib's own class is ``Figure`` too)
+FigureData = Figure
 
 
 def fmt_mf(p: FloatArray | list[float] | None) -> str:

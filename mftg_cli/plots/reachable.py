@@ -43,10 +43,13 @@ from .common import (
     Panel,
     draw_triangle,
     fmt_mf,
-    pyplot,
+    lower_tex,
+    new_figure,
+    recorded_warnings,
     save,
     simplex_xy,
     state_tex,
+    value_tex,
 )
 
 
@@ -111,7 +114,8 @@ def reachable_data(
                 Mark("Red's reply (max-min)", None, lo.red_target.tolist(), lo.value, t + 1),
                 Mark("min-max target", None, up.red_target.tolist(), up.value, t + 1),
             ]
-        sym = r"\mathcal{R}_{\mu}" if side == "blue" else r"\mathcal{R}_{\nu}"
+        sym = (rf"\mathcal{{R}}_{{\mu,{t}}}" if side == "blue"
+               else rf"\mathcal{{R}}_{{\nu,{t}}}")  # fmt: skip
         title = f"{side.capitalize()}'s reachable set ${sym}$ from {fmt_mf(own)}"
         arrays = {"vertices": verts, "grid_candidates": on_grid, "current": own}
         panels.append(Panel(title, f"set_{side}", arrays, marks, t))
@@ -136,8 +140,8 @@ def reachable_data(
             Mark("min-max", up.blue_target.tolist(), up.red_target.tolist(), up.value - r, t + 1),
         ]
         same = bool(np.max(np.abs(sol.upper[t + 1] - sol.lower[t + 1])) <= 1e-9)
-        what = f"$J_{{{t + 1}}}$" if same else rf"$\underline{{J}}_{{{t + 1}}}$ (lower)"
-        title = f"{what} over " + r"$\mathcal{R}_\mu \times \mathcal{R}_\nu$"
+        what = f"${value_tex(t + 1)}$" if same else f"${lower_tex(t + 1)}$ (lower)"
+        title = f"{what} over " + rf"$\mathcal{{R}}_{{\mu,{t}}} \times \mathcal{{R}}_{{\nu,{t}}}$"
         panels.append(Panel(title, "box", arrays, marks, t + 1))
     fig = Figure(
         "reachable",
@@ -162,12 +166,21 @@ _MARK_STYLE = {
 
 def draw_reachable(fig_data: Figure, path: Any, game: CompiledGame) -> Figure:
     """Draw ``fig_data`` (from :func:`reachable_data`) to ``path``; returns it with ``file``."""
-    plt = pyplot()
+    fig = render_reachable(fig_data, game)
+    fig_data.file = save(fig, path, notes=fig_data.notes)
+    return fig_data
+
+
+def render_reachable(fig_data: Figure, game: CompiledGame) -> Any:
+    """The ``matplotlib.figure.Figure`` of ``fig_data`` (from :func:`reachable_data`)."""
+    with recorded_warnings(fig_data.notes):
+        return _render(fig_data, game)
+
+
+def _render(fig_data: Figure, game: CompiledGame) -> Any:
     box = [p for p in fig_data.panels if p.kind == "box"]
-    two = game.blue.n_states == 2
-    three_r = game.red.n_states == 3
     if box:
-        fig = plt.figure(figsize=(12.0, 5.6), layout="constrained")
+        fig = new_figure(figsize=(12.0, 5.6), layout="constrained")
         outer = fig.add_gridspec(1, 2, width_ratios=(1.0, 1.25))
         left = outer[0].subgridspec(2, 1)
         set_axes = [fig.add_subplot(left[0]), fig.add_subplot(left[1])]
@@ -177,21 +190,19 @@ def draw_reachable(fig_data: Figure, path: Any, game: CompiledGame) -> Figure:
         ax_right = fig.add_subplot(right[1, 1], sharey=ax_box)
         ax_cb = fig.add_subplot(right[1, 2])
     else:
-        fig, axs = plt.subplots(1, 2, figsize=(10.5, 5.6), layout="constrained")
+        fig = new_figure(figsize=(10.5, 5.6), layout="constrained")
         fig.get_layout_engine().set(rect=(0.0, 0.0, 1.0, 0.95))  # the title's own row
-        set_axes = list(axs)
+        set_axes = list(fig.subplots(1, 2))
     for ax, p in zip(set_axes, fig_data.panels[:2], strict=True):
         team = game.blue if p.kind == "set_blue" else game.red
         if team.n_states == 2:
             _draw_segment(ax, p, team, p.kind == "set_blue")
         else:
             _draw_polygon(ax, p, team, p.kind == "set_blue")
-    del two, three_r
     if box:
         _draw_box(fig, box[0], ax_box, ax_top, ax_right, ax_cb, game)
     fig.suptitle(fig_data.title, fontsize=11)
-    fig_data.file = save(fig, path)
-    return fig_data
+    return fig
 
 
 def _own(m: Mark, blue: bool) -> list[float]:

@@ -51,7 +51,8 @@ def _label(names: Sequence[str], key: tuple[Any, ...]) -> str:
 
 
 def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) -> Path:
-    """The figure (.png, .svg or .pdf) of a sweep's solved rows (``ok`` or ``skipped``), written atomically.
+    """The figure (.png, .svg or .pdf) of a sweep's solved rows (``ok`` or ``skipped``), written
+    atomically.
 
     With a swept resolution (two or more values): ``|value(R) - value(R_max)|`` against ``R``
     on log-log axes, lower and upper, one pair of lines per value of the other swept keys, each

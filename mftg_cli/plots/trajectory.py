@@ -26,9 +26,12 @@ from .common import (
     Mark,
     Panel,
     fmt_mf,
-    pyplot,
+    lower_tex,
+    new_figure,
+    recorded_warnings,
     save,
     state_tex,
+    upper_tex,
 )
 
 KINDS = (("maxmin", "lower"), ("minmax", "upper"))
@@ -76,42 +79,70 @@ def trajectory_data(game: CompiledGame, sol: Solution, mu0: FloatArray, nu0: Flo
     return Figure("trajectory", title, panels)
 
 
+#: up to this horizon every point is marked and labelled with its value (the paper's figure has
+#: T = 2); beyond it the curves are plain lines with integer ticks chosen by matplotlib, so a
+#: horizon of 2000 draws in a second instead of labelling 8000 points
+LABELLED_HORIZON = 12
+
+
 def draw_trajectory(fig_data: Figure, path: Any, game: CompiledGame) -> Figure:
     """Draw ``fig_data`` (from :func:`trajectory_data`) to ``path``; returns it with ``file``."""
-    plt = pyplot()
-    fig, axes = plt.subplots(1, 3, figsize=(13.0, 4.3), layout="constrained")
+    fig = render_trajectory(fig_data, game)
+    fig_data.file = save(fig, path, notes=fig_data.notes)
+    return fig_data
+
+
+def render_trajectory(fig_data: Figure, game: CompiledGame) -> Any:
+    """The ``matplotlib.figure.Figure`` of ``fig_data`` (from :func:`trajectory_data`)."""
+    with recorded_warnings(fig_data.notes):
+        return _render(fig_data, game)
+
+
+def _render(fig_data: Figure, game: CompiledGame) -> Any:
+    from matplotlib.ticker import MaxNLocator
+
+    fig = new_figure(figsize=(13.0, 4.3), layout="constrained")
+    axes = fig.subplots(1, 3)
     for ax, p in zip(axes, fig_data.panels, strict=True):
         t = p.arrays["t"]
+        short = len(t) <= LABELLED_HORIZON + 1
+        mk, mk2 = ("o-", "s--") if short else ("-", "--")
         if p.kind in ("blue", "red"):
             team = game.blue if p.kind == "blue" else game.red
             sym = r"\mu_t" if p.kind == "blue" else r"\nu_t"
             for s, state in enumerate(team.states):
                 c = STATE_COLOURS[s % len(STATE_COLOURS)]
                 lab = rf"${sym}({state_tex(state)})$"
-                ax.plot(t, p.arrays["maxmin"][:, s], "o-", color=c, lw=1.6, label=f"{lab} max-min")
-                ax.plot(t, p.arrays["minmax"][:, s], "s--", color=c, lw=1.2, mfc="white",
+                ax.plot(t, p.arrays["maxmin"][:, s], mk, color=c, lw=1.6, label=f"{lab} max-min")
+                ax.plot(t, p.arrays["minmax"][:, s], mk2, color=c, lw=1.2, mfc="white",
                         label=f"{lab} min-max")  # fmt: skip
-            if team.n_states == 2:  # the paper quotes state 1's moves: label them
+            if team.n_states == 2 and short:  # the paper quotes state 1's moves: label them
                 _label_pair(ax, t, p.arrays["maxmin"][:, 0], p.arrays["minmax"][:, 0],
                             (STATE_COLOURS[0], STATE_COLOURS[0]), first=1)  # fmt: skip
             ax.set_ylabel("mean field")
             ax.set_ylim(-0.05, 1.05)
         else:
-            ax.plot(t, p.arrays["maxmin"], "o-", color=GREEN, lw=1.6, label="max-min (lower)")
-            ax.plot(t, p.arrays["minmax"], "s--", color=ORANGE, lw=1.2, mfc="white",
-                    label="min-max (upper)")  # fmt: skip
-            _label_pair(ax, t, p.arrays["maxmin"], p.arrays["minmax"], (GREEN, ORANGE), first=0)
-            ax.set_ylabel("$J$")
+            ax.plot(t, p.arrays["maxmin"], mk, color=GREEN, lw=1.6,
+                    label=f"max-min, lower ${lower_tex('t')}$")  # fmt: skip
+            ax.plot(t, p.arrays["minmax"], mk2, color=ORANGE, lw=1.2, mfc="white",
+                    label=f"min-max, upper ${upper_tex('t')}$")  # fmt: skip
+            if short:
+                _label_pair(ax, t, p.arrays["maxmin"], p.arrays["minmax"], (GREEN, ORANGE),
+                            first=0)  # fmt: skip
+            ax.set_ylabel("value at $(\\mu_t, \\nu_t)$")
             ax.margins(y=0.15)
         ax.set_xlabel("$t$")
-        ax.set_xticks(t)
-        ax.set_xlim(t[0] - 0.15, t[-1] + 0.45)
+        if short:
+            ax.set_xticks(t)
+            ax.set_xlim(t[0] - 0.15, t[-1] + 0.45)
+        else:
+            ax.xaxis.set_major_locator(MaxNLocator(nbins=8, integer=True))
+            ax.set_xlim(t[0], t[-1])
         ax.grid(alpha=0.3)
         ax.set_title(p.title, fontsize=10)
         ax.legend(fontsize=7, loc="best")
     fig.suptitle(fig_data.title, fontsize=11)
-    fig_data.file = save(fig, path)
-    return fig_data
+    return fig
 
 
 def _label_pair(ax: Any, t: FloatArray, a: FloatArray, b: FloatArray, colours: tuple[str, str],

@@ -43,13 +43,23 @@ from .common import (
     Panel,
     draw_triangle,
     fmt_mf,
-    pyplot,
+    lower_tex,
+    new_figure,
+    recorded_warnings,
+    save,
     simplex_xy,
     state_tex,
+    upper_tex,
+    value_tex,
 )
 
 #: lower and upper tables differing by at most this everywhere are drawn as one table
 DIFF_TOL = 1e-9
+#: without --t at most this many panels are drawn (times picked evenly from 0 to T): a long
+#: horizon would otherwise make one panel per t (horizon 470: a 1584 x 67896 image in 151 s)
+DEFAULT_MAX_PANELS = 12
+#: --t may ask for at most this many panels
+MAX_PANELS = 36
 
 
 @dataclass
@@ -132,18 +142,72 @@ def values_data(
 ) -> Figure:
     """What :func:`draw_values` draws, without drawing it (see the module docstring).
 
-    ``ts``: the times (default ``0..T``); ``fix``: ``("red", nu)`` draws Blue's value at Red's
-    grid point nearest ``nu`` (``("blue", mu)`` the mirror)."""
-    T = game.horizon
-    ts = list(range(T + 1)) if ts is None else list(ts)
+    ``ts``: the times (default: every ``t`` when that makes at most :data:`DEFAULT_MAX_PANELS`
+    panels, else times spread evenly from 0 to ``T``, which a note names); at most
+    :data:`MAX_PANELS` panels in all. ``fix``: ``("red", nu)`` draws Blue's value at Red's grid
+    point nearest ``nu`` (``("blue", mu)`` the mirror)."""
     two = game.blue.n_states == 2 and game.red.n_states == 2
-    if two and fix is None:
-        if game.blue.n_states == 2 and game.red.n_states == 2:
-            return _heatmap_data(game, sol, ts, slice_)
-    if slice_ is not None:
+    heat = two and fix is None
+    if not heat and slice_ is not None:
         raise UserError("--slice: slices are drawn on the heat maps of two two-state teams "
                         "(without --mu or --nu)")  # fmt: skip
-    return _fixed_data(game, sol, ts, fix)
+    chosen, note = _times(game, sol, ts, heat, slice_ is not None, fix)
+    fig = _heatmap_data(game, sol, chosen, slice_) if heat else _fixed_data(game, sol, chosen, fix)
+    if note is not None:
+        fig.notes.append(note)
+    return fig
+
+
+def _times(
+    game: CompiledGame,
+    sol: Solution,
+    ts: list[int] | None,
+    heat: bool,
+    slice_: bool,
+    fix: tuple[str, FloatArray] | None,
+) -> tuple[list[int], str | None]:
+    """The times to draw and, when not every ``t``, a note saying which were drawn."""
+    T = game.horizon
+    seen: dict[int, int] = {}
+    drawn = game.blue if _drawn_is_blue(game, fix) else game.red
+
+    def panels(t: int) -> int:  # a table where lower and upper differ takes two or three
+        if t not in seen:
+            differ = _tables_differ(sol, t)
+            seen[t] = 1 if not differ else 3 if heat else 1 if drawn.n_states == 2 else 2
+        return seen[t]
+
+    extra = 1 if slice_ else 0
+    if ts is not None:
+        need = sum(panels(t) for t in ts) + extra
+        if need > MAX_PANELS:
+            raise UserError(
+                f"--t: {len(ts)} times make {need} panels, more than {MAX_PANELS}; choose fewer "
+                f"(e.g. --t 0,{T // 2},{T})"
+            )
+        return list(ts), None
+    every = list(range(T + 1))
+    if sum(panels(t) for t in every) + extra <= DEFAULT_MAX_PANELS:
+        return every, None
+    # evenly spread times, 0 and T included, as many as fit the default number of panels
+    best = [0]
+    for k in range(2, T + 2):
+        cand = sorted({round(i * T / (k - 1)) for i in range(k)})
+        if sum(panels(t) for t in cand) + extra > DEFAULT_MAX_PANELS:
+            break
+        best = cand
+    note = (
+        f"t drawn: {', '.join(map(str, best))} of 0..{T} (at most {DEFAULT_MAX_PANELS} panels "
+        "without --t; --t chooses the times)"
+    )
+    return best, note
+
+
+def _drawn_is_blue(game: CompiledGame, fix: tuple[str, FloatArray] | None) -> bool:
+    """Whether Blue's simplex is the one drawn over (the other team fixed)."""
+    if fix is not None:
+        return fix[0] == "red"
+    return game.blue.n_states in (2, 3) and game.red.n_states in (1, 2, 3)
 
 
 def _heatmap_data(game: CompiledGame, sol: Solution, ts: list[int], slice_: Slice | None) -> Figure:
@@ -163,13 +227,14 @@ def _heatmap_data(game: CompiledGame, sol: Solution, ts: list[int], slice_: Slic
         if _tables_differ(sol, t):
             d = sol.upper[t] - sol.lower[t]
             specs = [
-                ("lower", rf"lower value $\underline{{J}}_{t}$", sol.lower[t], marks[:1]),
-                ("upper", rf"upper value $\overline{{J}}_{t}$", sol.upper[t], marks[1:]),
-                ("difference", rf"$\overline{{J}}_{t} - \underline{{J}}_{t}$ (no saddle point)",
-                 d, diff_marks),
+                ("lower", f"lower coordinator value ${lower_tex(t)}$", sol.lower[t], marks[:1]),
+                ("upper", f"upper coordinator value ${upper_tex(t)}$", sol.upper[t], marks[1:]),
+                ("difference", f"${upper_tex(t)} - {lower_tex(t)}$ (no saddle point)", d,
+                 diff_marks),
             ]  # fmt: skip
         else:
-            specs = [("value", rf"$J_{t}$ (lower = upper)", sol.lower[t], marks)]
+            specs = [("value", f"coordinator value ${value_tex(t)}$ (lower = upper)",
+                      sol.lower[t], marks)]  # fmt: skip
         for kind, title, z, mk in specs:
             panels.append(Panel(title, kind, {"x": x, "y": y, "z": z}, list(mk), t))
     if slice_ is not None:
@@ -237,15 +302,16 @@ def _fixed_data(
             arrays = {"x": grid_d[:, 0], "lower": lo_t}
             if differ:
                 arrays["upper"] = up_t
-            title = rf"$\underline{{J}}_{t}, \overline{{J}}_{t}$" if differ else rf"$J_{t}$"
+            title = (f"lower ${lower_tex(t)}$ and upper ${upper_tex(t)}$" if differ
+                     else f"coordinator value ${value_tex(t)}$")  # fmt: skip
             panels.append(Panel(title, "line", arrays, marks, t))
         elif differ:
-            panels.append(Panel(rf"lower value $\underline{{J}}_{t}$", "lower",
+            panels.append(Panel(f"lower value ${lower_tex(t)}$", "lower",
                                 {"points": grid_d, "z": lo_t}, marks[:1], t))  # fmt: skip
-            panels.append(Panel(rf"upper value $\overline{{J}}_{t}$", "upper",
+            panels.append(Panel(f"upper value ${upper_tex(t)}$", "upper",
                                 {"points": grid_d, "z": up_t}, marks[1:], t))  # fmt: skip
         else:
-            panels.append(Panel(rf"$J_{t}$ (lower = upper)", "value",
+            panels.append(Panel(f"${value_tex(t)}$ (lower = upper)", "value",
                                 {"points": grid_d, "z": lo_t}, marks, t))  # fmt: skip
     near = f", nearest grid point to {fmt_mf(point)}"
     given = "" if np.allclose(snapped, point, atol=1e-12) else near
@@ -287,27 +353,45 @@ def _mark_text(ax: Any, x: float, y: float, text: str, colour: str) -> None:
                 zorder=6)  # fmt: skip
 
 
-def draw_values(fig_data: Figure, path: Any, game: CompiledGame, surface: bool = False) -> Figure:
-    """Draw ``fig_data`` (from :func:`values_data`) to ``path`` (format from the extension);
-    returns ``fig_data`` with ``file`` set, the arrays it drew unchanged."""
-    from .common import save
+def _layout(fig_data: Figure) -> str:
+    return next(n for n in fig_data.notes if n.startswith("layout:")).split(":", 1)[1]
 
-    layout = next(n for n in fig_data.notes if n.startswith("layout:")).split(":", 1)[1]
-    if surface and layout != "heatmap":
+
+def check_surface(fig_data: Figure) -> None:
+    """Refuse ``--surface`` for a figure that cannot be drawn as surfaces."""
+    if _layout(fig_data) != "heatmap":
         raise UserError("--surface: 3-D surfaces are drawn for two two-state teams (heat maps)")
-    if surface and any(p.kind == "slice" for p in fig_data.panels):
+    if any(p.kind == "slice" for p in fig_data.panels):
         raise UserError("--surface: not with --slice (the slice is drawn on the heat maps)")
-    plt = pyplot()
+
+
+def render_values(fig_data: Figure, game: CompiledGame, surface: bool = False) -> Any:
+    """The ``matplotlib.figure.Figure`` of ``fig_data`` (from :func:`values_data`); warnings
+    while drawing go to ``fig_data.notes``."""
+    layout = _layout(fig_data)
+    if surface:
+        check_surface(fig_data)
+    with recorded_warnings(fig_data.notes):
+        return _render(fig_data, game, surface, layout)
+
+
+def _render(fig_data: Figure, game: CompiledGame, surface: bool, layout: str) -> Any:
     panels = fig_data.panels
     n = len(panels)
     ncols = 2 if n == 4 else min(3, n)
     nrows = math.ceil(n / ncols)
     sub: dict[str, Any] = {"projection": "3d"} if surface else {}
-    # a fixed layout: matplotlib's constrained layout would double the drawing time
-    w, h = 4.4 * ncols, 3.6 * nrows + 0.6
-    fig, axes = plt.subplots(nrows, ncols, figsize=(w, h), squeeze=False, subplot_kw=sub)
-    fig.subplots_adjust(left=0.8 / w, right=1 - 1.0 / w, bottom=0.55 / h, top=1 - 0.75 / h,
-                        wspace=0.6, hspace=0.5)  # fmt: skip
+    # a fixed layout: matplotlib's constrained layout would double the drawing time. Surfaces
+    # have no colour bar (their z axis is the scale), so nothing sits beside their z ticks.
+    w, h = (4.6 if surface else 4.4) * ncols, (4.0 if surface else 3.6) * nrows + 0.6
+    fig = new_figure(figsize=(w, h))
+    axes = fig.subplots(nrows, ncols, squeeze=False, subplot_kw=sub)
+    if surface:
+        fig.subplots_adjust(left=0.2 / w, right=1 - 0.5 / w, bottom=0.2 / h,
+                            top=1 - 0.75 / h, wspace=0.25, hspace=0.25)  # fmt: skip
+    else:
+        fig.subplots_adjust(left=0.8 / w, right=1 - 1.0 / w, bottom=0.55 / h,
+                            top=1 - 0.75 / h, wspace=0.6, hspace=0.5)  # fmt: skip
     flat = list(axes.ravel())
     for ax in flat[n:]:
         fig.delaxes(ax)
@@ -334,11 +418,23 @@ def draw_values(fig_data: Figure, path: Any, game: CompiledGame, surface: bool =
         else:
             im = _draw_tri(ax, p, vmin, vmax, game, fig_data)
         ax.set_title(p.title, fontsize=10)
+        if surface:
+            continue
         # every panel its own colour bar; lower and upper at the same t share the scale
-        label = r"$\overline{J} - \underline{J}$" if p.kind == "difference" else f"$J_{t}$"
-        fig.colorbar(im, ax=ax, fraction=0.05, pad=0.04, label=label)
+        label = {
+            "lower": lower_tex(t), "upper": upper_tex(t),
+            "difference": f"{upper_tex(t)} - {lower_tex(t)}",
+        }.get(p.kind, value_tex(t))  # fmt: skip
+        fig.colorbar(im, ax=ax, fraction=0.05, pad=0.04, label=f"${label}$")
     fig.suptitle(fig_data.title, fontsize=11)
-    fig_data.file = save(fig, path)
+    return fig
+
+
+def draw_values(fig_data: Figure, path: Any, game: CompiledGame, surface: bool = False) -> Figure:
+    """Draw ``fig_data`` (from :func:`values_data`) to ``path`` (format from the extension);
+    returns ``fig_data`` with ``file`` set, the arrays it drew unchanged."""
+    fig = render_values(fig_data, game, surface)
+    fig_data.file = save(fig, path, notes=fig_data.notes)
     return fig_data
 
 
@@ -354,17 +450,28 @@ def _draw_heat(ax: Any, p: Panel, vmin: float, vmax: float, surface: bool, t: st
         X, Y = np.meshgrid(x[::sx], y[::sy], indexing="ij")
         im = ax.plot_surface(X, Y, z[::sx, ::sy], cmap=cmap, vmin=lo, vmax=hi, linewidth=0,
                              antialiased=False, rcount=X.shape[0], ccount=X.shape[1])  # fmt: skip
+        if not diff and hi - lo > 1e-12:
+            ax.set_zlim(lo, hi)  # lower and upper at one t on one z scale, as their colours
+        # the marked values as text in the panel's top left corner (a label beside the 3-D
+        # point would sit over the tick labels at some view angles)
+        lines = []
         for m in p.marks:
             assert m.mu is not None and m.nu is not None and m.value is not None
-            colour = GREEN if m.label == "lower" else ORANGE
+            colour = GREEN if m.label == "lower" else ORANGE if m.label == "upper" else "black"
             ax.scatter([m.mu[0]], [m.nu[0]], [m.value], color=colour, s=40, edgecolor="black",
                        depthshade=False, zorder=10)  # fmt: skip
-            ax.text(m.mu[0], m.nu[0], m.value, f"  {m.label} {m.value:.4f}", fontsize=8,
-                    bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": colour, "alpha": 0.9},
-                    zorder=11)  # fmt: skip
-        ax.set_xlabel(rf"$\mu_{t}({xs})$")
-        ax.set_ylabel(rf"$\nu_{t}({ys})$")
-        ax.set_zlabel("$J$" if not diff else "")
+            lines.append(f"{m.label} {m.value:.4f} at ({m.mu[0]:.2f}, {m.nu[0]:.2f})")
+        if lines:
+            ax.text2D(0.0, 1.0, "\n".join(lines), transform=ax.transAxes, fontsize=8, va="top",
+                      bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": GREY,
+                            "alpha": 0.9})  # fmt: skip
+        ax.set_xlabel(rf"$\mu_{t}({xs})$", fontsize=9, labelpad=2)
+        ax.set_ylabel(rf"$\nu_{t}({ys})$", fontsize=9, labelpad=2)
+        zsym = {"lower": lower_tex(t), "upper": upper_tex(t)}.get(
+            p.kind, f"{upper_tex(t)} - {lower_tex(t)}" if diff else value_tex(t))
+        ax.set_zlabel(f"${zsym}$", fontsize=9, labelpad=6)
+        ax.tick_params(labelsize=7, pad=0)
+        ax.view_init(elev=25, azim=-60)
         return im
     hx = 0.5 / max(len(x) - 1, 1)
     hy = 0.5 / max(len(y) - 1, 1)
@@ -374,8 +481,10 @@ def _draw_heat(ax: Any, p: Panel, vmin: float, vmax: float, surface: bool, t: st
         levels = np.linspace(lo, hi, 9)[1:-1]
         # contours of a thinned table (at most ~170 points a side): the same lines at this size
         sx, sy = max(1, len(x) // 170), max(1, len(y) // 170)
-        ax.contour(x[::sx], y[::sy], z[::sx, ::sy].T, levels=levels, colors="white",
-                   linewidths=0.6, alpha=0.8, negative_linestyles="solid")  # fmt: skip
+        zz = z[::sx, ::sy]
+        if np.ptp(zz) > 0:  # a constant table (or a flat one drawn thinned) has no contours
+            ax.contour(x[::sx], y[::sy], zz.T, levels=levels, colors="white",
+                       linewidths=0.6, alpha=0.8, negative_linestyles="solid")  # fmt: skip
     for m in p.marks:
         assert m.mu is not None and m.nu is not None and m.value is not None
         colour = {"lower": GREEN, "upper": ORANGE}.get(m.label, "white")
@@ -402,11 +511,11 @@ def _draw_slice(ax: Any, p: Panel, fig_data: Figure, game: CompiledGame) -> None
     for name, arr in ((k, v) for k, v in p.arrays.items() if k != "coord"):
         kind, t = name.split("_t")
         label = (
-            rf"$J_{t}$"
+            f"${value_tex(t)}$"
             if f"upper_t{t}" not in p.arrays
-            else rf"$\underline{{J}}_{t}$"
+            else f"${lower_tex(t)}$"
             if kind == "lower"
-            else rf"$\overline{{J}}_{t}$"
+            else f"${upper_tex(t)}$"
         )
         ax.plot(
             coord,
@@ -420,7 +529,7 @@ def _draw_slice(ax: Any, p: Panel, fig_data: Figure, game: CompiledGame) -> None
     other = game.red if team == "blue" else game.blue
     sym = r"\nu_t" if team == "blue" else r"\mu_t"
     ax.set_xlabel(rf"${sym}({state_tex(other.states[0])})$")
-    ax.set_ylabel("$J$")
+    ax.set_ylabel(f"${value_tex('t')}$")
     ax.set_title(p.title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
@@ -438,8 +547,8 @@ def _draw_line(ax: Any, p: Panel, game: CompiledGame, fig_data: Figure, t: str) 
     sym = r"\mu" if drawn is game.blue else r"\nu"
     x = p.arrays["x"]
     if "upper" in p.arrays:
-        ax.plot(x, p.arrays["lower"], "-", color=GREEN, label=r"lower $\underline{J}$")
-        ax.plot(x, p.arrays["upper"], "--", color=ORANGE, label=r"upper $\overline{J}$")
+        ax.plot(x, p.arrays["lower"], "-", color=GREEN, label=f"lower ${lower_tex(t)}$")
+        ax.plot(x, p.arrays["upper"], "--", color=ORANGE, label=f"upper ${upper_tex(t)}$")
         ax.legend(fontsize=8)
     else:
         ax.plot(x, p.arrays["lower"], "-", color="black", lw=1.4)
@@ -451,7 +560,7 @@ def _draw_line(ax: Any, p: Panel, game: CompiledGame, fig_data: Figure, t: str) 
         ax.annotate(f"{m.label} {m.value:.4f}", (own[0], m.value), xytext=(8, -12 if m.label ==
                     "upper" else 6), textcoords="offset points", fontsize=8)  # fmt: skip
     ax.set_xlabel(rf"${sym}_{t}({state_tex(drawn.states[0])})$")
-    ax.set_ylabel("$J$")
+    ax.set_ylabel(f"${value_tex(t)}$")
     ax.set_title(p.title, fontsize=10)
     ax.grid(alpha=0.3)
 
@@ -477,6 +586,11 @@ def _draw_tri(ax: Any, p: Panel, vmin: float, vmax: float, game: CompiledGame,
         text = "\n".join(f"{m.label} {m.value:.4f}" for m in marks)
         colour = GREEN if marks[0].label == "lower" else ORANGE
         ax.plot([xy[0]], [xy[1]], "o", ms=8, mfc=colour, mec="black", zorder=5)
-        ax.annotate(text, tuple(xy), xytext=(12, 8), textcoords="offset points", fontsize=8,
-                    bbox={"boxstyle": "round,pad=0.25", "fc": "white", "alpha": 0.9})  # fmt: skip
+        # the values below the triangle, where nothing else is drawn: next to the point they
+        # ran into the panel title or a corner's label (a start near the top corner)
+        text = ", ".join(f"{m.label} {m.value:.4f}" for m in marks)
+        ax.text(0.5, 0.0, f"at {fmt_mf(own)}:\n{text}", transform=ax.transAxes, fontsize=8,
+                va="top", ha="center",
+                bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": colour,
+                      "alpha": 0.9})  # fmt: skip
     return im

@@ -1,0 +1,114 @@
+"""One entry point for every figure kind: what ``mftg plot`` and ``mftg.plot`` both call.
+
+:func:`figure_for` checks the request (which options the figure uses, ``t`` in range, the pair),
+computes the figure's data (:class:`~mftg_cli.plots.common.Figure`: the arrays drawn) and returns
+it with a function that draws it as a ``matplotlib.figure.Figure``. The CLI saves that figure
+atomically; the API returns it to the caller.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..coordinator.solution import Solution
+from ..errors import UserError
+from ..game.compiled import CompiledGame
+from .common import Figure, FloatArray
+
+WHATS = ("values", "reachable", "trajectory", "gap")
+#: the figures each option is used by (any other figure refuses it)
+USED_BY = {
+    "slice": ("values",),
+    "surface": ("values",),
+    "t": ("values", "reachable"),
+    "mu": ("values", "reachable", "trajectory"),
+    "nu": ("values", "reachable", "trajectory"),
+    "n": ("gap",),
+}
+
+
+def figure_for(
+    game: CompiledGame,
+    sol: Solution,
+    what: str,
+    *,
+    t: Sequence[int] | None = None,
+    mu: FloatArray | None = None,
+    nu: FloatArray | None = None,
+    slice_: str | None = None,
+    surface: bool = False,
+    ns: Sequence[int] | None = None,
+    cli: bool = True,
+) -> tuple[Figure, Callable[[], Any]]:
+    """``(data, render)`` of figure ``what`` (module docstring). ``t`` a list of times
+    (``reachable``: one), ``mu: (X,)``/``nu: (Y,)`` probability vectors, ``slice_`` as
+    ``"x1=0.7071"``, ``ns`` total populations (default: the gap study's choice). Messages name
+    the options as the CLI does (``--t``), or as the API's arguments with ``cli=False``."""
+
+    def name(option: str) -> str:
+        return f"--{option}" if cli else option
+
+    if what not in WHATS:
+        raise UserError(f"{'WHAT' if cli else 'what'}: {what!r} is not a figure; choose one of "
+                        f"{', '.join(WHATS)}")  # fmt: skip
+    given = {"slice": slice_, "surface": surface or None, "t": t, "mu": mu, "nu": nu, "n": ns}
+    for opt, val in given.items():
+        if val is not None and what not in USED_BY[opt]:
+            fail_opt = name(opt)
+            raise UserError(f"{fail_opt}: not used by {what} (only by {', '.join(USED_BY[opt])})")
+    if t is not None:
+        last = game.horizon if what == "values" else game.horizon - 1
+        for v in t:
+            if not 0 <= v <= last:
+                why = "the horizon T" if what == "values" else "T-1 (no decision at T)"
+                raise UserError(f"{name('t')}: {v} is out of range: {what} is drawn at t in "
+                                f"0..{last} ({why} = {last})")  # fmt: skip
+
+    def pair() -> tuple[FloatArray, FloatArray]:
+        got = []
+        for p, team, opt in ((mu, game.blue, "mu"), (nu, game.red, "nu")):
+            if p is None:
+                if team.initial is None:
+                    raise UserError(f"{name(opt)}: the game has no {team.name}.initial; give "
+                                    f"{name(opt)}")  # fmt: skip
+                p = np.asarray(team.initial, dtype=np.float64)
+            got.append(np.asarray(p, dtype=np.float64))
+        return got[0], got[1]
+
+    if what == "values":
+        from . import values as pv
+
+        if mu is not None and nu is not None:
+            raise UserError(f"{name('mu')}, {name('nu')}: give one: values are drawn over one "
+                            "team's simplex at a fixed point of the other")  # fmt: skip
+        sl = None if slice_ is None else pv.parse_slice(slice_, game)
+        fix = ("blue", mu) if mu is not None else ("red", nu) if nu is not None else None
+        data = pv.values_data(game, sol, None if t is None else list(t), sl, fix)
+        if surface:  # refused before anything is drawn, as every bad request
+            pv.check_surface(data)
+        return data, lambda: pv.render_values(data, game, surface=surface)
+    if what == "reachable":
+        from . import reachable as pr
+
+        if t is not None and len(t) != 1:
+            raise UserError(f"{name('t')}: reachable sets are drawn at one t, not "
+                            f"{','.join(map(str, t))}")  # fmt: skip
+        data = pr.reachable_data(game, sol, 0 if t is None else t[0], *pair())
+        return data, lambda: pr.render_reachable(data, game)
+    if what == "trajectory":
+        from . import trajectory as ptr
+
+        data = ptr.trajectory_data(game, sol, *pair())
+        return data, lambda: ptr.render_trajectory(data, game)
+    from ..finite import gap as gapmod
+    from . import gap as pg
+
+    report = gapmod.gap_study(game, sol, None if ns is None else list(ns))
+    data = pg.gap_data(report)
+    chosen = report.options.get("n_chosen")
+    if chosen:
+        data.notes.append(f"populations chosen: {chosen}")
+    return data, lambda: pg.render_gap(data, report)
