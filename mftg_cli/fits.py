@@ -61,9 +61,10 @@ class Rate:
             "reason": self.reason,
         }
 
-    def describe(self, value: str = "slope", sign: float = 1.0) -> str:
-        """``-0.952 ± 0.031 (7 of 7 rows)`` and, when unreliable, ``; unreliable: reason``.
-        ``sign = -1`` shows ``-slope`` (an order ``p`` of ``R^-p``)."""
+    def describe(self, value: str = "slope", sign: float = 1.0, short: bool = False) -> str:
+        """``-0.952 ± 0.031 (7 of 7 rows)`` and, when unreliable, ``; unreliable: reason``
+        (``short``: the word only, for a legend). ``sign = -1`` shows ``-slope`` (an order ``p``
+        of ``R^-p``)."""
         if self.slope is None:
             text = f"no {value}"
         else:
@@ -72,7 +73,7 @@ class Rate:
                 text += f" ± {self.stderr:.3f}"
         text += f" ({self.used} of {self.total} {self.what})"
         if not self.reliable:
-            text += f"; unreliable: {self.reason}"
+            text += ", unreliable" if short else f"; unreliable: {self.reason}"
         return text
 
 

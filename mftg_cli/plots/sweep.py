@@ -1,27 +1,36 @@
 """The sweep figure (``mftg sweep --plot``): values against the swept parameter, or the
-discretization error against the resolution."""
+discretization error against the resolution with its fitted order (paper, "Numerical Example
+1", footnote: the discretized value converges to the optimal one; the order says how fast).
+
+The order ``p`` of ``|value(R) - value(R_max)| ~ C R^-p`` is a fitted rate like the gap study's
+(:mod:`mftg_cli.fits`): from fewer than three resolutions below ``R_max``, or with a standard
+error above half its size, it is labelled unreliable with the reason.
+"""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from ..fits import Rate, fit_rate
+from .common import STATE_COLOURS, lower_tex, new_figure, save, upper_tex
 
 _RES_AXES = ("resolution", "blue_resolution", "red_resolution")
 
 
+def fitted_rate(r: Sequence[float], err: Sequence[float]) -> Rate:
+    """The fit of ``log err`` on ``log R`` (points with ``err > 0``), with its reliability; the
+    order is ``-slope``."""
+    return fit_rate(r, err, what="resolutions")
+
+
 def fitted_order(r: Sequence[float], err: Sequence[float]) -> float | None:
     """``p`` of ``err ~ C R^-p``: minus the least-squares slope of ``log err`` on ``log R``
-    (points with ``err > 0``; None with fewer than two)."""
-    pts = [(x, e) for x, e in zip(r, err, strict=True) if e > 0 and math.isfinite(e)]
-    if len(pts) < 2:
-        return None
-    x = np.log([p[0] for p in pts])
-    y = np.log([p[1] for p in pts])
-    return float(-np.polyfit(x, y, 1)[0])
+    (points with ``err > 0``; None with fewer than two); :func:`fitted_rate` says whether it is
+    reliable."""
+    slope = fitted_rate(r, err).slope
+    return None if slope is None else -slope
 
 
 def _r_of(row: dict[str, Any], axes: Sequence[str]) -> int:
@@ -59,16 +68,12 @@ def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) 
     labelled with its fitted order (:func:`fitted_order`). Otherwise lower (solid) and upper
     (dashed) against the first swept key, one colour per value of the others.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     solved = [r for r in rows if r["lower_value"] is not None and r["upper_value"] is not None]
     res_axes = [a for a in axes if a in _RES_AXES]
     res_swept = any(len({_key(r, [a]) for r in solved}) > 1 for a in res_axes)
-    fig, ax = plt.subplots(figsize=(9.0, 4.8))
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    fig = new_figure(figsize=(10.5, 4.8), layout="constrained")
+    ax = fig.subplots()
+    colors = STATE_COLOURS
     if res_swept:
         r_axis = next(a for a in res_axes if len({_key(r, [a]) for r in solved}) > 1)
         others = [a for a in axes if a != r_axis]
@@ -83,9 +88,9 @@ def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) 
                 ref = rmax[f"{kind}_value"]
                 err = [abs(r[f"{kind}_value"] - ref) for r in rs[:-1]]
                 keep = [(x, e) for x, e in zip(res, err, strict=True) if e > 0]
-                p = fitted_order(res, err)
+                rate = fitted_rate(res, err)
                 label = f"{kind}{', ' + _label(others, key) if others else ''}"
-                label += f": order {p:.2f}" if p is not None else ": no fit"
+                label += f": order p = {rate.describe(sign=-1.0, short=True)}"
                 if keep:
                     ax.plot([k[0] for k in keep], [k[1] for k in keep], style,
                             color=colors[g % len(colors)], label=label,
@@ -98,10 +103,14 @@ def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) 
         if ticks:
             ax.set_xticks(ticks, [str(t) for t in ticks])
             ax.minorticks_off()
-        name = {"resolution": "R", "blue_resolution": "R1 (blue)", "red_resolution": "R2 (red)"}
+        name = {"resolution": "$R$", "blue_resolution": "$R_1$ (Blue)",
+                "red_resolution": "$R_2$ (Red)"}  # fmt: skip
         ax.set_xlabel(f"resolution {name[r_axis]}")
-        ax.set_ylabel("|value(R) - value(R_max)|")
-        ax.set_title("discretization error at (mu0, nu0): lower solid, upper dashed")
+        err_tex = r"$|J^{R}_{\mathrm{cor},0} - J^{R_{\max}}_{\mathrm{cor},0}|$"
+        ax.set_ylabel(err_tex + r" at $(\mu_0, \nu_0)$")
+        fig.suptitle(f"discretization error, lower ${lower_tex(0)}$ solid, upper "
+                     f"${upper_tex(0)}$ dashed: order $p$ of $R^{{-p}}$\n(unreliable: fewer than "
+                     "3 resolutions, or a standard error above half of p)", fontsize=10)  # fmt: skip
     else:
         x_axis = axes[0] if axes else None
         others = [a for a in axes if a != x_axis]
@@ -116,14 +125,11 @@ def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) 
             ax.plot(xs, [r["lower_value"] for r in rs], "o-", color=c, label=f"lower{suffix}")
             ax.plot(xs, [r["upper_value"] for r in rs], "s--", color=c, mfc="none",
                     label=f"upper{suffix}")  # fmt: skip
-        ax.set_xlabel(x_axis or "variant")
-        ax.set_ylabel("value at (mu0, nu0)")
-        ax.set_title("lower (max-min, solid) and upper (min-max, dashed) values")
+        ax.set_xlabel(r"$\rho = N_1 / N$" if x_axis == "rho" else x_axis or "variant")
+        ax.set_ylabel(r"value at $(\mu_0, \nu_0)$")
+        fig.suptitle(f"lower ${lower_tex(0)}$ (max-min, solid) and upper ${upper_tex(0)}$ "
+                     "(min-max, dashed)", fontsize=10)  # fmt: skip
     ax.grid(True, which="both", alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    fig.tight_layout()
-
-    from .common import save
-
     return save(fig, Path(path))
