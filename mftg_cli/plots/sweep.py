@@ -108,9 +108,11 @@ def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) 
         ax.set_xlabel(f"resolution {name[r_axis]}")
         err_tex = r"$|J^{R}_{\mathrm{cor},0} - J^{R_{\max}}_{\mathrm{cor},0}|$"
         ax.set_ylabel(err_tex + r" at $(\mu_0, \nu_0)$")
-        fig.suptitle(f"discretization error, lower ${lower_tex(0)}$ solid, upper "
-                     f"${upper_tex(0)}$ dashed: order $p$ of $R^{{-p}}$\n(unreliable: fewer than "
-                     "3 resolutions, or a standard error above half of p)", fontsize=10)  # fmt: skip
+        fig.suptitle(
+            f"discretization error, lower ${lower_tex(0)}$ solid, upper ${upper_tex(0)}$ dashed: "
+            "order $p$ of $R^{-p}$\n(unreliable: fewer than 3 resolutions, or a standard error "
+            "above half of p)", fontsize=10,
+        )  # fmt: skip
     else:
         x_axis = axes[0] if axes else None
         others = [a for a in axes if a != x_axis]
