@@ -87,7 +87,7 @@ class EvalResult:
     ``n1``, ``n2``: agents; ``episodes`` (None in exact mode), ``seed``; ``blue``, ``red``: the
     strategies' names; ``mean``, ``stderr``, ``ci95``, ``exact``; ``mu0: (X,)``, ``nu0: (Y,)``
     are the initial empirical distributions used (``mu0_counts / n1``, ...; ``mu0_counts:
-    (X,)``, ``nu0_counts: (Y,)``); ``lower_value, upper_value`` are the coordinator values
+    (X,)``, ``nu0_counts: (Y,)``); ``lower_value``, ``upper_value`` are the coordinator values
     ``one_step(t=0).value`` at them (None without a solution); ``blue_states``,
     ``red_states``: the state names; ``seconds``; ``one_step_calls``; ``exact_support``: exact
     mode's largest number of joint count vectors with positive probability at a ``t``;

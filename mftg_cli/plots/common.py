@@ -123,6 +123,10 @@ class Panel:
     marks: list[Mark] = field(default_factory=list)
     t: int | None = None
 
+    def __repr__(self) -> str:
+        shapes = ", ".join(f"{k} {np.shape(v)}" for k, v in self.arrays.items())
+        return f"<Panel {self.kind} t={self.t}: {shapes}>"
+
     def to_json(self) -> dict[str, object]:
         return {
             "title": self.title,
@@ -158,6 +162,11 @@ class Figure:
             if p.kind == kind and (t is None or p.t == t):
                 return p
         raise KeyError(f"no {kind!r} panel" + ("" if t is None else f" at t={t}"))
+
+    def __repr__(self) -> str:
+        kinds = ", ".join(p.kind if p.t is None else f"{p.kind}@t{p.t}" for p in self.panels[:6])
+        more = f", +{len(self.panels) - 6}" if len(self.panels) > 6 else ""
+        return f"<FigureData {self.what}: {len(self.panels)} panels ({kinds}{more})>"
 
     def arrays(self) -> dict[str, FloatArray]:
         """Every panel's arrays as one flat mapping ``"panel{i}/{name}"`` (``i`` in drawing
