@@ -463,3 +463,81 @@ def test_gap_plot_extension_checked_before_the_study(
     assert list(tmp_path.iterdir()) == []
     invoke_json("gap", files["ex1"], "--n", "8", "--plot", tmp_path / "g.svg")
     _check_image(tmp_path / "g.svg", "svg")
+
+
+# ----------------------------------------------------------------------------- issue 20, item 3
+LONG_GAME = """\
+name: long
+horizon: {T}
+rho: 0.5
+blue:
+  states: [x1, x2]
+  actions: [u1, u2]
+  initial: {{x1: 0.9, x2: 0.1}}
+  kernel:
+    x1: {{u1: {{x1: 1}}, u2: {{x1: 0.5, x2: 0.5}}}}
+    x2: {{u1: {{x2: 1}}, u2: {{x1: 0.5, x2: 0.5}}}}
+red:
+  states: [y1, y2]
+  actions: [v1]
+  initial: {{y1: 0.5, y2: 0.5}}
+  kernel:
+    y1: {{v1: {{y1: 1}}}}
+    y2: {{v1: {{y2: 1}}}}
+reward: "mu[x1] - nu[y1]"
+"""
+
+
+@pytest.fixture(scope="module")
+def long_game() -> tuple[CompiledGame, Solution]:
+    from mftg_cli.game.compile import compile_game
+
+    game = compile_game(LONG_GAME.format(T=14), "<long>")
+    return game, solve(game, 2, 2)
+
+
+def test_values_draw_at_most_a_dozen_panels_by_default(
+    long_game: tuple[CompiledGame, Solution], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Horizon 14: one panel per t would be 15 panels (horizon 470 made a 1584 x 67896 image in
+    151 s); by default at most 12, spread evenly from 0 to T and named in a note; --t chooses,
+    up to MAX_PANELS (36; 10 here, so that a small game can exceed it)."""
+    game, sol = long_game
+    fig = pv.values_data(game, sol)
+    ts = [p.t for p in fig.panels]
+    assert ts == [0, 1, 3, 4, 5, 6, 8, 9, 10, 11, 13, 14]  # round(i * 14 / 11), i = 0..11
+    assert any(n.startswith("t drawn: 0, ") and n.endswith("--t chooses the times)")
+               for n in fig.notes)  # fmt: skip
+    assert [p.t for p in pv.values_data(game, sol, ts=[5, 6]).panels] == [5, 6]
+    monkeypatch.setattr(pv, "MAX_PANELS", 10)
+    with pytest.raises(pv.UserError, match=r"^--t: 11 times make 11 panels, more than 10"):
+        pv.values_data(game, sol, ts=list(range(11)))
+    w, h = pv.render_values(fig, game).get_size_inches()
+    assert (w, h) == (4.4 * 3, 3.6 * 4 + 0.6)  # four rows of three panels
+
+
+def test_a_long_trajectory_is_drawn_without_a_label_per_point(
+    long_game: tuple[CompiledGame, Solution],
+) -> None:
+    """Every point labelled up to T = 12 (the paper's T = 2); beyond, plain lines with a few
+    integer ticks: horizon 2000 took over a minute to draw 8000 labels and 2001 ticks."""
+    game, sol = long_game
+    data = ptr.trajectory_data(game, sol, np.asarray(game.blue.initial), np.asarray(game.red.initial))
+    fig = ptr.render_trajectory(data, game)
+    for ax in fig.axes[:3]:
+        assert not ax.texts and len(ax.get_xticks()) <= 12
+    short = load_game(GAMES / "example1.yaml")
+    sol1 = solve(short, 10, 10)
+    data1 = ptr.trajectory_data(short, sol1, np.asarray(short.blue.initial),
+                                np.asarray(short.red.initial))  # fmt: skip
+    fig1 = ptr.render_trajectory(data1, short)
+    assert fig1.axes[2].texts and list(fig1.axes[2].get_xticks()) == [0, 1, 2]
+
+
+@pytest.mark.filterwarnings("error::UserWarning")
+def test_no_matplotlib_warning_escapes(files: dict[str, Path], tmp_path: Path) -> None:
+    """pairwise's gaps are all 0 (its coordinator strategies are exactly optimal at these N):
+    the empty log-log figure printed matplotlib's legend warning with its file path on stderr.
+    Any matplotlib warning (a UserWarning) escaping the drawing would fail this command here."""
+    code, _, err = invoke("gap", files["pairwise"], "--n", "4,8", "--plot", tmp_path / "g.png")
+    assert code == 0 and "Warning" not in err, err

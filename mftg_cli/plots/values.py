@@ -179,6 +179,9 @@ def _times(
 
     extra = 1 if slice_ else 0
     if ts is not None:
+        bad = [t for t in ts if not 0 <= t <= T]
+        if bad:
+            raise UserError(f"--t: {bad[0]} is out of range: values is drawn at t in 0..{T}")
         need = sum(panels(t) for t in ts) + extra
         if need > MAX_PANELS:
             raise UserError(
