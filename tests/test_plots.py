@@ -522,7 +522,8 @@ def test_a_long_trajectory_is_drawn_without_a_label_per_point(
     """Every point labelled up to T = 12 (the paper's T = 2); beyond, plain lines with a few
     integer ticks: horizon 2000 took over a minute to draw 8000 labels and 2001 ticks."""
     game, sol = long_game
-    data = ptr.trajectory_data(game, sol, np.asarray(game.blue.initial), np.asarray(game.red.initial))
+    start = np.asarray(game.blue.initial), np.asarray(game.red.initial)
+    data = ptr.trajectory_data(game, sol, *start)
     fig = ptr.render_trajectory(data, game)
     for ax in fig.axes[:3]:
         assert not ax.texts and len(ax.get_xticks()) <= 12
