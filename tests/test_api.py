@@ -19,11 +19,13 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _readme_example() -> str:
+    """Every python block of the README's "Python API" section, in order (later blocks use the
+    names of earlier ones)."""
     text = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = text[text.index("## Python API") :]
-    m = re.search(r"```python\n(.*?)```", section, re.S)
-    assert m is not None, "README: no python block under 'Python API'"
-    return m.group(1)
+    section = text[text.index("## Python API") : text.index("## Benchmarks")]
+    blocks = re.findall(r"```python\n(.*?)```", section, re.S)
+    assert len(blocks) >= 2, "README: the python blocks under 'Python API'"
+    return "\n".join(blocks)
 
 
 def test_readme_example_runs_as_written(tmp_path: Path) -> None:
@@ -38,9 +40,16 @@ def test_readme_example_runs_as_written(tmp_path: Path) -> None:
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     # the numbers the README's comments promise (paper, Numerical Example 1, R = 100)
-    assert "(3, 101, 101) (3, 101, 101)" in r.stdout
-    assert "0.529932 [0.4172 0.5828]" in r.stdout
+    out = r.stdout
+    assert "<CompiledGame example1 2x2 vs 2x2, T=2>" in out
+    assert "<Solution example1 R=100x100 T=2 lower/upper, policies full>" in out
+    assert "(3, 101, 101) (3, 101, 101)" in out
+    assert "0.529932 [0.4172 0.5828]" in out
+    assert "[0.4172 0.776 ]" in out and "[ True False]" in out  # Blue's reachable set
+    assert "<EvalResult callable:<lambda> vs minmax, N1=6 N2=4: mean " in out
     assert (tmp_path / "results" / "e1.h5").exists()
+    assert (tmp_path / "results" / "e1-reachable.png").read_bytes()[:4] == b"\x89PNG"
+    assert r.stderr == "", r.stderr  # no warning with package paths
 
 
 def test_package_face_exports_documented_names() -> None:

@@ -224,7 +224,9 @@ def test_example1_rows_equal_single_solves(tmp_path: Path) -> None:
         (r["lower_value"], r["status"]) for r in rows
     ]
     csv = (out / "sweep.csv").read_text().splitlines()
-    assert csv[0].startswith("rho,resolution_blue,resolution_red,lower_value,upper_value,gap,")
+    assert csv[0].startswith(
+        "rho,resolution_blue,resolution_red,lower_value,upper_value,upper_minus_lower,status,"
+    )
     assert len(csv) == 5 and csv[1].startswith("0.4,50,50,")
 
 

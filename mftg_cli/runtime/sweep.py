@@ -215,13 +215,15 @@ def _row(v: Variant, o: Outcome) -> dict[str, object]:
 
 
 def csv_rows(rows: Sequence[dict[str, object]], keys: Sequence[str]) -> list[dict[str, object]]:
-    """The table of ``sweep.csv``: one column per key, then resolutions, values, gap, status."""
+    """The table of ``sweep.csv``: one column per key, then resolutions, values, their
+    difference ``upper_minus_lower`` (not a "gap": that is the finite-population suboptimality
+    of ``mftg gap``), status."""
     out = []
     for r in rows:
         values: Any = r["values"]
         res: Any = r["resolution"]
         lo, up = r["lower_value"], r["upper_value"]
-        gap = up - lo if isinstance(lo, float) and isinstance(up, float) else None
+        diff = up - lo if isinstance(lo, float) and isinstance(up, float) else None
         out.append(
             {
                 **{k: values[k] for k in keys},
@@ -229,7 +231,7 @@ def csv_rows(rows: Sequence[dict[str, object]], keys: Sequence[str]) -> list[dic
                 "resolution_red": res["red"],
                 "lower_value": "" if lo is None else repr(lo),
                 "upper_value": "" if up is None else repr(up),
-                "gap": "" if gap is None else repr(gap),
+                "upper_minus_lower": "" if diff is None else repr(diff),
                 "status": r["status"],
                 "message": " | ".join(str(r["message"]).splitlines()),
                 "output": r["output"],
