@@ -598,7 +598,10 @@ def csv_rows(report: GapReport) -> list[dict[str, object]]:
 def parse_ns(text: str) -> list[int]:
     """``"8,16,40"`` -> ``[8, 16, 40]``; a :class:`UserError` naming ``--n`` otherwise."""
     out = []
-    for part in [p.strip() for p in text.split(",")]:
+    parts = [p.strip() for p in text.split(",")]
+    if any(not p for p in parts) and any(parts):  # "8,,16" or "8,16,": a typo, as sweep's -r
+        raise UserError(f"--n: {text!r} has an empty entry (expected e.g. 8,16,40)")
+    for part in parts:
         if not part:
             continue
         try:

@@ -221,11 +221,15 @@ def _draw_segment(ax: Any, p: Panel, team: Team, blue: bool) -> None:
     ax.plot(g, np.zeros_like(g), "|", color=colour, ms=10, mew=0.6,
             label=f"grid candidates ({g.size})")  # fmt: skip
     ax.plot(v, np.zeros_like(v), "s", mfc="white", mec="black", ms=7, label="vertices")
+    labelled: list[float] = []
     for k, m in enumerate(p.marks):
         marker, c, ms, z = _MARK_STYLE[m.label]
         x = _own(m, blue)[0]
         ax.plot([x], [0], marker, color=c, mec="black", ms=ms, zorder=z, label=m.label,
                 clip_on=False)  # fmt: skip
+        if any(abs(x - v) < 5e-5 for v in labelled):
+            continue  # coinciding marks (a reply equal to the target): one label, not two
+        labelled.append(x)
         dy = (0.55, -0.55, 0.9)[k % 3]
         text = f"{x:.4f}"
         ax.annotate(text, (x, 0), xytext=(x, dy), fontsize=8, ha="center",
