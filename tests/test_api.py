@@ -215,8 +215,9 @@ def test_plot_returns_a_figure_for_every_kind(
                 np.testing.assert_array_equal(p.arrays["z"], sol.lower[p.t])
     same = mftg.plot_data(sol, what, **options)
     assert [p.title for p in same.panels] == [p.title for p in data.panels]
-    out = mftg.plot(sol, what, output=tmp_path / f"{what}.svg", **options).mftg_data.file
-    assert out == tmp_path / f"{what}.svg" and b"<svg" in out.read_bytes()[:1000]
+    if what == "trajectory":  # output= saves it too (one format here; every format: test_plots)
+        out = mftg.plot(sol, what, output=tmp_path / f"{what}.svg", **options).mftg_data.file
+        assert out == tmp_path / f"{what}.svg" and b"<svg" in out.read_bytes()[:1000]
 
 
 def test_plot_takes_a_results_path_and_refuses_unused_options(

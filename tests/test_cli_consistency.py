@@ -76,22 +76,25 @@ def test_shared_options_have_one_name_and_one_help() -> None:
 
 def test_quiet_prints_only_the_files_written(e2: Path, tmp_path: Path) -> None:
     png, csv = tmp_path / "g.png", tmp_path / "g.csv"
-    code, out, err = invoke("gap", e2, "--n", "4,8", "--plot", png, "--csv", csv, "-q")
+    code, out, err = invoke("gap", e2, "--n", "4", "--plot", png, "--csv", csv, "-q")
     assert code == 0 and out.split() == [str(csv), str(png)] and err == "", (out, err)
     code, out, err = invoke("plot", e2, "trajectory", "-o", tmp_path / "t.pdf", "-q")
     assert code == 0 and out.split() == [str(tmp_path / "t.pdf")] and err == ""
 
 
-@pytest.mark.parametrize("suffix", [".png", ".svg", ".pdf"])
-def test_every_figure_option_takes_the_same_formats(e2: Path, tmp_path: Path, suffix: str) -> None:
-    for args in (("plot", e2, "values", "-o"), ("gap", e2, "--n", "4,8", "--plot")):
-        out = tmp_path / f"{args[0]}{suffix}"
-        code, _, err = invoke(*args, out, "-q")
-        assert code == 0 and out.stat().st_size > 1000, err
-    bad = tmp_path / "f.gif"
-    for args in (("plot", e2, "values", "-o"), ("gap", e2, "--n", "4", "--plot")):
-        code, _, err = invoke(*args, bad)
-        assert code == 2 and "the format follows the extension: .png, .svg or .pdf" in err
+def test_every_figure_option_takes_the_same_formats(e2: Path, tmp_path: Path) -> None:
+    """One check of the extension for plot -o, gap --plot and sweep --plot: each refuses .gif
+    with the same words before any work, and each writes the format its name says (sweep's
+    .svg in test_sweep.py)."""
+    for args in (("plot", e2, "values", "-o"), ("gap", e2, "--n", "4", "--plot"),
+                 ("sweep", GAMES / "example1.yaml", "-o", tmp_path / "sw", "--plot")):  # fmt: skip
+        code, _, err = invoke(*args, tmp_path / "f.gif")
+        assert code == 2 and "f.gif: the format follows the extension: .png, .svg or .pdf" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) in ([], ["sw"])
+    code, _, err = invoke("gap", e2, "--n", "4", "--plot", tmp_path / "g.svg", "-q")
+    assert code == 0 and b"<svg" in (tmp_path / "g.svg").read_bytes()[:1000], err
+    code, _, err = invoke("plot", e2, "trajectory", "-o", tmp_path / "t.pdf", "-q")
+    assert code == 0 and (tmp_path / "t.pdf").read_bytes()[:5] == b"%PDF-", err
 
 
 def _table_lines(out: str) -> list[str]:

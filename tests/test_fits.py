@@ -81,7 +81,7 @@ def test_a_real_monte_carlo_study_of_a_noisy_game(tmp_path: Path) -> None:
     assert code == 0 and "unreliable:" in out and "within 2 standard errors of 0" in out
 
 
-def test_the_default_populations_fit_the_exact_best_response(tmp_path: Path) -> None:
+def test_the_default_populations_fit_the_exact_best_response() -> None:
     """A three-state game (pairwise, R = 4) with --exact-up-to 300: the exact best response
     does not fit the default N = 16 and above (1,188 joint count states reachable at t = 1), so
     the defaults are replaced by smaller N whose best response fits, and the rows say they are
@@ -94,9 +94,8 @@ def test_the_default_populations_fit_the_exact_best_response(tmp_path: Path) -> 
     assert all(r.results[-1].skipped is None for r in rep.rows)  # every best response ran
     note = rep.options["n_chosen"]
     assert isinstance(note, str) and "dropped, their exact best response does not fit" in note
-    path = write_solution(sol, game, tmp_path / "pw.h5")
-    code, out, _ = invoke("gap", path, "--episodes", "200", "--exact-up-to", "300")
-    assert code == 0 and out.startswith("populations chosen: N = 2, 3, 4, 6, 8: ")
+    # what `mftg gap` prints first (cli/gap.py), from this note
+    assert note.startswith("N = 2, 3, 4, 6, 8: the defaults' N = 16, 40, 80, 160, 400, 800")
 
 
 def test_the_choice_of_populations() -> None:

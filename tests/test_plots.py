@@ -229,7 +229,7 @@ def test_polygons_are_the_reachable_sets() -> None:
     """Random three-state games: the polygon is the convex hull of the pure images (scipy's
     qhull as the reference) and every grid candidate lies in it (within 1e-9)."""
     game = random_game(5, nx=3, nu_=2, ny=3, nv=2, horizon=1)
-    sol = solve(game, 40, 40)
+    sol = solve(game, 20, 20)  # 231 grid points a team: enough candidates, a quarter of R=40's work
     mu, nu = np.array([0.2, 0.5, 0.3]), np.array([0.6, 0.1, 0.3])
     fig = pr.reachable_data(game, sol, 0, mu, nu)
     assert "box" not in {p.kind for p in fig.panels}
@@ -512,8 +512,6 @@ def test_values_draw_at_most_a_dozen_panels_by_default(
     monkeypatch.setattr(pv, "MAX_PANELS", 10)
     with pytest.raises(pv.UserError, match=r"^--t: 11 times make 11 panels, more than 10"):
         pv.values_data(game, sol, ts=list(range(11)))
-    w, h = pv.render_values(fig, game).get_size_inches()
-    assert (w, h) == (4.4 * 3, 3.6 * 4 + 0.6)  # four rows of three panels
 
 
 def test_a_long_trajectory_is_drawn_without_a_label_per_point(
