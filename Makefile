@@ -10,7 +10,7 @@ install:  ## create .venv, install mftg with its dev extras, compile its numba k
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[dev]'
 	$(BIN)/python -m compileall -q mftg_cli  # an editable install skips it; PYTHONDONTWRITEBYTECODE may forbid it at import
-	@echo "mftg: compiling the numba kernels once into numba's cache (about 2-3 minutes on 2 idle cores, up to 8 on a busy machine; later runs load them in seconds)..."
+	@echo "mftg: compiling the numba kernels once into numba's cache: several minutes (8 on 2 shared cores), silent until done, then the time it took; later runs load them in seconds..."
 	$(BIN)/python -m mftg_cli.runtime.warmup
 
 test:  ## run the test suite; the 15 slowest tests are listed at the end (keep it <= 3 minutes)
