@@ -224,7 +224,9 @@ def test_example1_rows_equal_single_solves(tmp_path: Path) -> None:
         (r["lower_value"], r["status"]) for r in rows
     ]
     csv = (out / "sweep.csv").read_text().splitlines()
-    assert csv[0].startswith("rho,resolution_blue,resolution_red,lower_value,upper_value,gap,")
+    assert csv[0].startswith(
+        "rho,resolution_blue,resolution_red,lower_value,upper_value,upper_minus_lower,status,"
+    )
     assert len(csv) == 5 and csv[1].startswith("0.4,50,50,")
 
 
@@ -344,7 +346,7 @@ def test_zip_pairs_and_product_crosses(write_game: Callable[..., Path], tmp_path
         (["--resolution", "0"], "--resolution: 0 is not a positive integer"),
         (["--resolution", "5", "--red-resolution", "4"], "--resolution: give either"),
         (["--set", "rho=0.1,0.2", "-r", "4,5,6", "--zip"], "--zip: every list needs"),
-        (["--plot", "x.pdf"], "--plot: x.pdf must end in .png"),
+        (["--plot", "x.gif"], "--plot: x.gif: the format follows the extension"),
         (["--scheduler", "127.0.0.1:1", "--jobs", "2"], "--jobs: local processes and"),
     ],
 )

@@ -9,14 +9,27 @@ import typer
 
 from ..game.compiled import Team
 from ..runtime import interrupts
-from .app import app, err, out, parse_bytes
+from .app import (
+    JsonFlag,
+    MaxIterationsOpt,
+    MaxMemoryOpt,
+    QuietFlag,
+    SchedulerOpt,
+    StepsOpt,
+    ToleranceOpt,
+    app,
+    err,
+    out,
+    parse_bytes,
+)
+from .tables import num
 
 if TYPE_CHECKING:
     from ..runtime.jobs import SolvePlan
 
 
 def _fmt_vec(v: object) -> str:
-    return "[" + ", ".join(f"{x:.4f}" for x in v) + "]"  # type: ignore[attr-defined]
+    return "[" + ", ".join(num(x, ".4f") for x in v) + "]"  # type: ignore[attr-defined]
 
 
 @app.command(
@@ -38,13 +51,7 @@ def solve(
         Path | None,
         typer.Option("--output", "-o", help="Results file (default: results/<name>-r<R>.h5)."),
     ] = None,
-    max_memory: Annotated[
-        str | None,
-        typer.Option(
-            "--max-memory",
-            help="Refuse a solve estimated to need more (e.g. 4G) (default: 80% of free memory).",
-        ),
-    ] = None,
+    max_memory: MaxMemoryOpt = None,
     policies: Annotated[
         str,
         typer.Option(
@@ -53,46 +60,12 @@ def solve(
             "mean fields only) or none (value tables only; enough for evaluate and gap).",
         ),
     ] = "full",
-    scheduler: Annotated[
-        str | None,
-        typer.Option(
-            "--scheduler",
-            help="Run the blocks on the dask.distributed scheduler at ADDRESS (e.g. "
-            "tcp://HEAD:8786) (default: $MFTG_SCHEDULER, else in-process on every core).",
-            metavar="ADDRESS",
-        ),
-    ] = None,
-    tolerance: Annotated[
-        float | None,
-        typer.Option(
-            "--tolerance",
-            help="Infinite horizon: stop when the certified bound on |J - J*| is at most EPS "
-            "(default: 1e-9).",
-            metavar="EPS",
-        ),
-    ] = None,
-    max_iterations: Annotated[
-        int | None,
-        typer.Option(
-            "--max-iterations",
-            help="Infinite horizon: most full sweeps (default: what plain value iteration needs "
-            "from the tolerance and gamma, twice over).",
-            metavar="N",
-        ),
-    ] = None,
-    steps: Annotated[
-        int | None,
-        typer.Option(
-            "--steps",
-            help="Infinite horizon: steps of the max-min and min-max trajectories printed "
-            "(default: 10).",
-            metavar="K",
-        ),
-    ] = None,
-    as_json: Annotated[
-        bool, typer.Option("--json", help="Print one JSON object, no progress.")
-    ] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    scheduler: SchedulerOpt = None,
+    tolerance: ToleranceOpt = None,
+    max_iterations: MaxIterationsOpt = None,
+    steps: StepsOpt = None,
+    as_json: JsonFlag = False,
+    quiet: QuietFlag = False,
 ) -> None:
     """Solve the coordinator game: lower and upper value tables, reachable sets and coordination
     policies on simplex grids, written to an HDF5 results file."""
@@ -163,10 +136,11 @@ def solve(
         out.print("(no initial mean fields in the game file: no values at a start point)")
         return
     assert g.blue.initial is not None and g.red.initial is not None
+    assert report.upper_value is not None
     out.print(
         f"at mu0 = {_fmt_vec(g.blue.initial)}, nu0 = {_fmt_vec(g.red.initial)}:  "
-        f"lower (max-min) = {report.lower_value:.6f}   upper (min-max) = "
-        f"{report.upper_value:.6f}",
+        f"lower (max-min) = {num(report.lower_value, '.6f')}   upper (min-max) = "
+        f"{num(report.upper_value, '.6f')}",
         highlight=False,
     )
     first = "" if g.horizon is not None else f" (the first {plan.steps} steps)"

@@ -34,10 +34,13 @@ POLICY_NAMES = ("blue_maxmin", "red_maxmin_reply", "red_minmax", "blue_minmax_re
 
 @dataclass
 class PolicyTable:
-    """A coordination policy on the grid: the target next mean field and the local policy.
+    """A coordination policy on the grid: ``target: (T, G_mu, G_nu, S)`` the target next mean
+    field and ``local: (T, G_mu, G_nu, S, A)`` the local policy reaching it (no ``T`` axis when
+    stationary; ``local`` is None when solved with ``--policies targets``)."""
 
-    ``target: (T, G_mu, G_nu, S)`` and ``local: (T, G_mu, G_nu, S, A)`` (no ``T`` axis when
-    stationary); ``local`` is None when solved with ``--policies targets``."""
+    def __repr__(self) -> str:
+        return f"<PolicyTable target {self.target.shape}, local " \
+               f"{None if self.local is None else self.local.shape}>"
 
     target: FloatArray
     local: FloatArray | None
@@ -56,10 +59,16 @@ class Convergence:
     ``iterations``: full max-min sweeps (the first computes the reachable sets);
     ``evaluations``: cheap sweeps with the selections held fixed between them;
     ``residual``: the sup-norm change ``delta`` of the last full sweep (lower and upper tables
-    together); ``error_bound``: ``gamma delta / (1 - gamma)`` plus the rounding allowance, a
-    bound on the distance of the stored tables to the fixed point ``J*`` of the grid operator;
-    ``history: (n, 3)``: per full sweep ``(sweep, residual, bound)`` (``sweep`` counts full and
-    evaluation sweeps)."""
+    together); ``error_bound``: ``(gamma delta + eps) / (1 - gamma)`` with ``eps`` the rounding
+    allowance, a bound on the distance of the stored tables to the fixed point ``J*`` of the grid
+    operator; ``tolerance``, ``max_iterations``: the stop asked for; ``history: (n, 4)``: per full
+    sweep ``(sweeps so far, residual, bound, seconds)`` (sweeps count full and evaluation ones);
+    ``seconds_first``, ``seconds_later``: the first full sweep's seconds (it computes the sets)
+    and the slowest later one's."""
+
+    def __repr__(self) -> str:
+        return (f"<Convergence {self.iterations} iterations, {self.evaluations} evaluations, "
+                f"error bound {self.error_bound:.2e}>")  # fmt: skip
 
     iterations: int
     evaluations: int
@@ -74,10 +83,32 @@ class Convergence:
 
 @dataclass
 class Solution:
-    """Everything ``mftg solve`` computes; see the module docstring for shapes.
+    """Everything ``mftg solve`` computes.
 
-    ``stationary``: value and policy tables without a ``t`` axis (``horizon: infinite``);
-    ``discount``: the game's ``gamma`` (1 undiscounted)."""
+    ``game_yaml``: the game file's text it was solved from; ``resolution_blue``,
+    ``resolution_red``: ``R1``, ``R2``; ``grid_blue: (G_mu, X)``, ``grid_red: (G_nu, Y)``: the
+    simplex grids (``k / R``, lexicographic); ``lower``, ``upper``: the lower (max-min) and upper
+    (min-max) values, ``(T+1, G_mu, G_nu)`` (``t`` axis first) or, when ``stationary``
+    (``horizon: infinite``), ``(G_mu, G_nu)``; ``policies[name]``: a :class:`PolicyTable` per
+    name of :data:`POLICY_NAMES` (empty when solved with ``--policies none``); ``solve_seconds``;
+    ``meta``: provenance (options, timings, versions); ``cache``: derived lookup tables;
+    ``stationary``; ``discount``: ``gamma`` (1 undiscounted); ``convergence``: the certified
+    stop of a stationary solve (:class:`Convergence`, None otherwise).
+    """
+
+    def __repr__(self) -> str:
+        import re
+
+        name = self.meta.get("game_name") or getattr(self.cache.get("game"), "name", None)
+        if name is None:  # the name from the embedded text (no YAML parse for a repr)
+            m = re.search(r"^name:\s*['\"]?([A-Za-z0-9_.-]+)", self.game_yaml, re.M)
+            name = m.group(1) if m else "?"
+        full = all(p.local is not None for p in self.policies.values())
+        kept = "none" if not self.policies else "full" if full else "targets"
+        kind = (f"stationary gamma={self.discount:g}" if self.stationary
+                else f"T={self.lower.shape[0] - 1}")  # fmt: skip
+        return (f"<Solution {name} R={self.resolution_blue}x{self.resolution_red} "
+                f"{kind} lower/upper, policies {kept}>")  # fmt: skip
 
     game_yaml: str
     resolution_blue: int
