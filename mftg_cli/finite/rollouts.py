@@ -111,7 +111,11 @@ class EvalResult:
     ``one_step(t=0).value`` at them (None without a solution); ``blue_states``,
     ``red_states``: the state names; ``seconds``; ``one_step_calls``; ``exact_support``: exact
     mode's largest number of joint count vectors with positive probability at a ``t``;
-    ``extras``.
+    ``extras``; ``horizon`` (``T``, None for an infinite horizon) and ``discount``; for an
+    infinite horizon by Monte Carlo, ``truncation`` (the steps an episode is cut at),
+    ``bias_bound`` (what the cut leaves out at most), ``reward_bound`` (``max|r|`` behind both)
+    and ``reward_bound_exact`` (over every joint count pair, or estimated over a grid); in exact
+    mode, the linear solve's ``iterations``, ``residual`` and ``error_bound``.
     """
 
     def __repr__(self) -> str:

@@ -235,7 +235,9 @@ class FiniteValue:
     ``max_work`` (:data:`DEFAULT_MAX_WORK`); ``lps``: stage matrices that needed an LP (over all
     iterations). Infinite horizon: ``iterations``, ``residual`` (the last sup-norm change) and
     ``error_bound`` (certified ``|J - J*|``), each the largest over the three tables and per table
-    in ``error_bounds``; None for a finite horizon.
+    in ``error_bounds``; None for a finite horizon. ``horizon`` (``T``, None for infinite) and
+    ``discount``; ``space``: the engine's joint count space
+    (:class:`~mftg_cli.finite.engine.CountSpace`).
     """
 
     n1: int
