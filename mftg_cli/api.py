@@ -490,12 +490,13 @@ def plot_data(
     slice: str | tuple[str, float] | None = None,
     surface: bool = False,
     n: Sequence[int] | None = None,
+    steps: int | None = None,
 ) -> FigureData:
     """The data behind figure ``what`` without drawing it (``mftg plot --json`` and
     ``--data``): a :class:`~mftg_cli.plots.common.FigureData` whose ``panels[i].arrays`` are the
     numbers drawn (``arrays()`` flattens them, ``write_npz(path)`` saves them). Arguments as
     :func:`plot`."""
-    return _figure(source, what, t, mu, nu, slice, surface, n)[0]
+    return _figure(source, what, t, mu, nu, slice, surface, n, steps)[0]
 
 
 def plot(
@@ -508,9 +509,11 @@ def plot(
     slice: str | tuple[str, float] | None = None,
     surface: bool = False,
     n: Sequence[int] | None = None,
+    steps: int | None = None,
     output: str | Path | None = None,
 ) -> Any:
-    """Figure ``what`` (``values``, ``reachable``, ``trajectory``, ``gap``) as ``mftg plot``
+    """Figure ``what`` (``values``, ``reachable``, ``trajectory``, ``gap``, ``convergence``) as
+    ``mftg plot``
     draws it, returned as a ``matplotlib.figure.Figure`` to show, restyle or save (made without
     pyplot: a notebook displays it, no backend is switched, no global figure list grows).
 
@@ -519,12 +522,14 @@ def plot(
     ``reachable``: one time, default 0), ``mu``/``nu`` (the pair of ``reachable`` and
     ``trajectory``, default the initial one; ``values``: draw one team's value at the other's
     point), ``slice`` (``"x1=0.7071"`` or ``("x1", 0.7071)``), ``surface`` (3-D surfaces), ``n``
-    (``gap``: the populations). ``output``: also save it there (atomically, format from the
-    extension). The data drawn is ``fig.mftg_data`` (:func:`plot_data`).
+    (``gap``: the populations), ``steps`` (``trajectory`` of a stationary solution: its first
+    steps, default 10; ``convergence`` draws a stationary solve's residual and certified bound
+    per iteration). ``output``: also save it there (atomically, format from the extension). The
+    data drawn is ``fig.mftg_data`` (:func:`plot_data`).
     """
     from .plots.common import save
 
-    data, render = _figure(source, what, t, mu, nu, slice, surface, n)
+    data, render = _figure(source, what, t, mu, nu, slice, surface, n, steps)
     fig = render()
     fig.mftg_data = data
     if output is not None:
@@ -875,6 +880,7 @@ def _figure(
     slice_: object,
     surface: object,
     n: object,
+    steps: object = None,
 ) -> tuple[FigureData, Callable[[], Any]]:
     from .plots.figures import figure_for
 
@@ -907,4 +913,5 @@ def _figure(
     m = None if mu is None else _mean_field(mu, game.blue, "mu")
     v = None if nu is None else _mean_field(nu, game.red, "nu")
     return figure_for(game, sol, what, t=ts, mu=m, nu=v, slice_=sl,
-                      surface=_bool(surface, "surface"), ns=ns, cli=False)  # fmt: skip
+                      surface=_bool(surface, "surface"), ns=ns,
+                      steps=_int_or_none(steps, "steps", 1), cli=False)  # fmt: skip

@@ -345,3 +345,42 @@ def test_finite_discount_one_is_no_discount() -> None:
     # only the terminal reward is non-zero: J_0 = gamma^2 times the undiscounted J_0 (its
     # choices are those of the undiscounted game, the scale does not change any comparison)
     np.testing.assert_allclose(c.lower[0], 0.25 * a.lower[0], rtol=1e-12)
+
+
+# --------------------------------------------------------------------------- figures
+@pytest.fixture(scope="module")
+def stationary_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    g = load_game(GAMES / "example1_discounted.yaml")
+    sol = solve(g, 16, 16)
+    return write_solution(sol, g, tmp_path_factory.mktemp("fig") / "d.h5")
+
+
+def test_figures_of_a_stationary_solution(stationary_file: Path, tmp_path: Path) -> None:
+    import mftg_cli as mftg
+
+    sol, game = read_solution(stationary_file)
+    for what in ("values", "reachable", "trajectory", "convergence"):
+        fig = mftg.plot(stationary_file, what, output=tmp_path / f"{what}.png")
+        assert (tmp_path / f"{what}.png").stat().st_size > 0
+        data = fig.mftg_data
+        assert data.what == what
+    # the data drawn: the one stationary table, K + 1 trajectory points, the history
+    values = mftg.plot_data(stationary_file, "values")
+    np.testing.assert_array_equal(values.panels[0].arrays["z"], sol.lower)
+    traj = mftg.plot_data(stationary_file, "trajectory", steps=4)
+    assert traj.panels[0].arrays["t"].tolist() == [0, 1, 2, 3, 4]
+    conv = mftg.plot_data(stationary_file, "convergence")
+    assert sol.convergence is not None
+    np.testing.assert_array_equal(conv.panels[0].arrays["bound"], sol.convergence.history[:, 2])
+    assert conv.panels[0].arrays["bound"][-1] <= 1e-9
+
+
+def test_figure_options_that_a_kind_does_not_have(stationary_file: Path, tmp_path: Path) -> None:
+    code, _, err = invoke("plot", stationary_file, "values", "--t", "0", "-o", tmp_path / "a.png")
+    assert code == 2 and "--t: a stationary solution" in err
+    fin = tmp_path / "f.h5"
+    invoke("solve", str(GAMES / "example1.yaml"), "-r", "10", "-o", fin, "-q")
+    code, _, err = invoke("plot", fin, "convergence", "-o", tmp_path / "b.png")
+    assert code == 2 and "convergence: example1 has a finite horizon" in err
+    code, _, err = invoke("plot", fin, "trajectory", "--steps", "3", "-o", tmp_path / "c.png")
+    assert code == 2 and "--steps: only for a stationary solution" in err

@@ -229,8 +229,8 @@ def _table(rep: dict[str, object]) -> TextTable:
                   "start)")  # fmt: skip
         eb, res = rep["error_bound"], rep["residual"]
         assert isinstance(eb, float) and isinstance(res, float)
-        t.add_row("iterations, certified error bound",
-                  f"{rep['iterations']:,}, {num(eb, '.3g')} (last change {num(res, '.3g')})")  # fmt: skip
+        its = f"{rep['iterations']:,}, {num(eb, '.3g')}"
+        t.add_row("iterations, certified error bound", f"{its} (last change {num(res, '.3g')})")
     else:
         t.add_row("joint count states", f"{rep['states']:,} (per t: {rep['reachable']})")
     t.add_row("LPs (stage games without a pure saddle)", f"{rep['lps']:,}")

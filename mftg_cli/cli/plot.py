@@ -7,11 +7,11 @@ from typing import Annotated
 
 import typer
 
-from .app import JsonFlag, NListOpt, QuietFlag, ResultArg, app, err, fail, out
+from .app import JsonFlag, NListOpt, QuietFlag, ResultArg, StepsOpt, app, err, fail, out
 from .tables import num
 
 #: notes of the figure data that are for the drawing code, not the reader
-_INTERNAL_NOTES = ("layout:", "drawn:", "fixed:", "slice:", "reward:")
+_INTERNAL_NOTES = ("layout:", "drawn:", "fixed:", "slice:", "reward:", "stationary")
 
 
 def _parse_ts(text: str) -> list[int]:
@@ -27,7 +27,8 @@ def _parse_ts(text: str) -> list[int]:
 
 
 @app.command(
-    short_help="Draw a figure from a results file: values, reachable sets, trajectories, gap.",
+    short_help="Draw a figure from a results file: values, reachable sets, trajectories, gap, "
+    "convergence.",
 )
 def plot(
     result: ResultArg,
@@ -35,7 +36,8 @@ def plot(
         str,
         typer.Argument(
             help="values (lower and upper tables), reachable (reachable sets at a pair), "
-            "trajectory (max-min and min-max trajectories), gap (suboptimality against N)."
+            "trajectory (max-min and min-max trajectories), gap (suboptimality against N), "
+            "convergence (a stationary solve's residual and certified bound per iteration)."
         ),
     ],
     output: Annotated[
@@ -70,6 +72,7 @@ def plot(
         bool, typer.Option("--surface", help="values: 3-D surfaces instead of heat maps.")
     ] = False,
     n: NListOpt = None,
+    steps: StepsOpt = None,
     data: Annotated[
         Path | None,
         typer.Option("--data", help="Also write the arrays drawn to PATH (.npz; numpy.load(PATH)"
@@ -121,8 +124,11 @@ def plot(
 
         mu_p = None if mu is None else parse_distribution(mu, game.blue, "--mu")
         nu_p = None if nu is None else parse_distribution(nu, game.red, "--nu")
+    if steps is not None and steps < 1:
+        fail(f"--steps: must be a positive integer, not {steps}")
     fig_data, render = figure_for(
-        game, sol, what, t=ts, mu=mu_p, nu=nu_p, slice_=slice_, surface=surface, ns=ns
+        game, sol, what, t=ts, mu=mu_p, nu=nu_p, slice_=slice_, surface=surface, ns=ns,
+        steps=steps,
     )
     fig_data.file = save(render(), output, notes=fig_data.notes)
     written = [fig_data.file]

@@ -141,7 +141,8 @@ class Panel:
 class Figure:
     """The data behind a figure (``mftg.plot_data``, ``mftg plot --json/--data``).
 
-    ``what``: ``values``, ``reachable``, ``trajectory``, ``gap`` or ``sweep``; ``title``;
+    ``what``: ``values``, ``reachable``, ``trajectory``, ``gap``, ``convergence`` or ``sweep``;
+    ``title``;
     ``panels``: one :class:`Panel` per drawn panel, each with ``title``, ``kind``, ``t``, its
     ``arrays`` by name (the numbers drawn, e.g. ``z: (G_mu, G_nu)`` of a value heat map) and its
     ``marks``; ``notes``: what the reader should know (which ``t`` were drawn, warnings);
@@ -197,20 +198,32 @@ class Figure:
         }
 
 
+def _cor(t: int | str) -> str:
+    """The subscript ``cor,t`` (``cor`` alone for ``t = ""``: a stationary table)."""
+    return r"\mathrm{cor}" if t == "" else rf"\mathrm{{cor}},{t}"
+
+
 def lower_tex(t: int | str) -> str:
     """The paper's lower coordinator value at ``t``, ``\\underline{J}_{cor,t}`` (mathtext; the
-    empty group keeps the subscript beside the J rather than under the underline)."""
-    return rf"\underline{{J}}{{}}_{{\mathrm{{cor}},{t}}}"
+    empty group keeps the subscript beside the J rather than under the underline); ``t = ""``
+    the stationary table ``\\underline{J}_{cor}``."""
+    return rf"\underline{{J}}{{}}_{{{_cor(t)}}}"
 
 
 def upper_tex(t: int | str) -> str:
     """The paper's upper coordinator value at ``t``, ``\\overline{J}_{cor,t}``."""
-    return rf"\overline{{J}}{{}}_{{\mathrm{{cor}},{t}}}"
+    return rf"\overline{{J}}{{}}_{{{_cor(t)}}}"
 
 
 def value_tex(t: int | str) -> str:
     """The coordinator value at ``t`` where lower and upper agree, ``J_{cor,t}``."""
-    return rf"J_{{\mathrm{{cor}},{t}}}"
+    return rf"J_{{{_cor(t)}}}"
+
+
+def time_label(sol: object, t: int) -> int | str:
+    """What the tex helpers take for the table at ``t``: ``t``, or ``""`` for a stationary
+    solution (one table, no ``t`` subscript)."""
+    return "" if getattr(sol, "stationary", False) else t
 
 
 #: the name the API exports the data class under (matplotlib's own class is ``Figure`` too)

@@ -18,7 +18,7 @@ from ..errors import UserError
 from ..game.compiled import CompiledGame
 from .common import Figure, FloatArray
 
-WHATS = ("values", "reachable", "trajectory", "gap")
+WHATS = ("values", "reachable", "trajectory", "gap", "convergence")
 #: the figures each option is used by (any other figure refuses it)
 USED_BY = {
     "slice": ("values",),
@@ -27,6 +27,7 @@ USED_BY = {
     "mu": ("values", "reachable", "trajectory"),
     "nu": ("values", "reachable", "trajectory"),
     "n": ("gap",),
+    "steps": ("trajectory",),
 }
 
 
@@ -41,12 +42,14 @@ def figure_for(
     slice_: str | None = None,
     surface: bool = False,
     ns: Sequence[int] | None = None,
+    steps: int | None = None,
     cli: bool = True,
 ) -> tuple[Figure, Callable[[], Any]]:
     """``(data, render)`` of figure ``what`` (module docstring). ``t`` a list of times
     (``reachable``: one), ``mu: (X,)``/``nu: (Y,)`` probability vectors, ``slice_`` as
-    ``"x1=0.7071"``, ``ns`` total populations (default: the gap study's choice). Messages name
-    the options as the CLI does (``--t``), or as the API's arguments with ``cli=False``."""
+    ``"x1=0.7071"``, ``ns`` total populations (default: the gap study's choice), ``steps`` the
+    trajectory's steps of a stationary solution (default 10). Messages name the options as the
+    CLI does (``--t``), or as the API's arguments with ``cli=False``."""
 
     def name(option: str) -> str:
         return f"--{option}" if cli else option
@@ -54,12 +57,20 @@ def figure_for(
     if what not in WHATS:
         raise UserError(f"{'WHAT' if cli else 'what'}: {what!r} is not a figure; choose one of "
                         f"{', '.join(WHATS)}")  # fmt: skip
-    given = {"slice": slice_, "surface": surface or None, "t": t, "mu": mu, "nu": nu, "n": ns}
+    given = {"slice": slice_, "surface": surface or None, "t": t, "mu": mu, "nu": nu, "n": ns,
+             "steps": steps}  # fmt: skip
     for opt, val in given.items():
         if val is not None and what not in USED_BY[opt]:
             fail_opt = name(opt)
             raise UserError(f"{fail_opt}: not used by {what} (only by {', '.join(USED_BY[opt])})")
+    if steps is not None and game.horizon is not None:
+        raise UserError(f"{name('steps')}: only for a stationary solution (horizon: infinite); "
+                        f"{game.name}'s trajectories take its T = {game.horizon}")  # fmt: skip
+    if t is not None and game.horizon is None:
+        raise UserError(f"{name('t')}: a stationary solution (horizon: infinite) is the same at "
+                        "every t; leave it out")  # fmt: skip
     if t is not None:
+        assert game.horizon is not None
         last = game.horizon if what == "values" else game.horizon - 1
         for v in t:
             if not 0 <= v <= last:
@@ -101,8 +112,13 @@ def figure_for(
     if what == "trajectory":
         from . import trajectory as ptr
 
-        data = ptr.trajectory_data(game, sol, *pair())
+        data = ptr.trajectory_data(game, sol, *pair(), steps)
         return data, lambda: ptr.render_trajectory(data, game)
+    if what == "convergence":
+        from . import convergence as pc
+
+        data = pc.convergence_data(game, sol)
+        return data, lambda: pc.render_convergence(data, game)
     from ..finite import gap as gapmod
     from . import gap as pg
 

@@ -80,10 +80,17 @@ def team_set(
 def reachable_data(
     game: CompiledGame, sol: Solution, t: int, mu: FloatArray, nu: FloatArray
 ) -> Figure:
-    """What :func:`draw_reachable` draws at ``(t, mu, nu)``, ``t in 0..T-1`` (module docstring)."""
+    """What :func:`draw_reachable` draws at ``(t, mu, nu)``, ``t in 0..T-1`` (module docstring);
+    a stationary solution's sets and table are the same at every ``t`` (drawn without one)."""
     T = game.horizon
-    if not 0 <= t < T:
+    if T is None:
+        if t != 0:
+            raise UserError("--t: a stationary solution (horizon: infinite) has the same "
+                            "reachable sets at every t; leave out --t")  # fmt: skip
+    elif not 0 <= t < T:
         raise UserError(f"--t: reachable sets are drawn at t in 0..{T - 1}, not {t}")
+    st = sol.stationary
+    tj: int | str = "" if st else t + 1  # of the table maximized over
     for team in (game.blue, game.red):
         if team.n_states not in (2, 3):
             raise UserError(
@@ -102,31 +109,34 @@ def reachable_data(
         verts, on_grid, cands = team_set(game, team, t, mu, nu, sol)
         sets[side] = cands
         own = mu if side == "blue" else nu
+        now, nxt = (None, None) if st else (t, t + 1)
         if side == "blue":
             marks = [
-                Mark("current", mu.tolist(), None, None, t),
-                Mark("max-min target", lo.blue_target.tolist(), None, lo.value, t + 1),
-                Mark("Blue's reply (min-max)", up.blue_target.tolist(), None, up.value, t + 1),
+                Mark("current", mu.tolist(), None, None, now),
+                Mark("max-min target", lo.blue_target.tolist(), None, lo.value, nxt),
+                Mark("Blue's reply (min-max)", up.blue_target.tolist(), None, up.value, nxt),
             ]
         else:
             marks = [
-                Mark("current", None, nu.tolist(), None, t),
-                Mark("Red's reply (max-min)", None, lo.red_target.tolist(), lo.value, t + 1),
-                Mark("min-max target", None, up.red_target.tolist(), up.value, t + 1),
+                Mark("current", None, nu.tolist(), None, now),
+                Mark("Red's reply (max-min)", None, lo.red_target.tolist(), lo.value, nxt),
+                Mark("min-max target", None, up.red_target.tolist(), up.value, nxt),
             ]
-        sym = (rf"\mathcal{{R}}_{{\mu,{t}}}" if side == "blue"
-               else rf"\mathcal{{R}}_{{\nu,{t}}}")  # fmt: skip
+        sub = "" if st else f",{t}"
+        sym = (rf"\mathcal{{R}}_{{\mu{sub}}}" if side == "blue"
+               else rf"\mathcal{{R}}_{{\nu{sub}}}")  # fmt: skip
         title = f"{side.capitalize()}'s reachable set ${sym}$ from {fmt_mf(own)}"
         arrays = {"vertices": verts, "grid_candidates": on_grid, "current": own}
-        panels.append(Panel(title, f"set_{side}", arrays, marks, t))
+        panels.append(Panel(title, f"set_{side}", arrays, marks, None if st else t))
     if game.blue.n_states == 2 and game.red.n_states == 2:
         cm, cn = sets["blue"], sets["red"]
         om, on = np.argsort(cm[:, 0], kind="stable"), np.argsort(cn[:, 0], kind="stable")
         cm, cn = cm[om], cn[on]
         Wm = interpolation_matrix(cm, sol.grid_blue.shape[0], sol.resolution_blue)
         Wn = interpolation_matrix(cn, sol.grid_red.shape[0], sol.resolution_red)
-        z_lo = Wm @ sol.lower[t + 1] @ Wn.T  # (C_mu, C_nu)
-        z_up = Wm @ sol.upper[t + 1] @ Wn.T
+        J_lo, J_up = sol.next_table("lower", t), sol.next_table("upper", t)
+        z_lo = Wm @ J_lo @ Wn.T  # (C_mu, C_nu)
+        z_up = Wm @ J_up @ Wn.T
         arrays = {
             "x": cm[:, 0],
             "y": cn[:, 0],
@@ -135,21 +145,29 @@ def reachable_data(
             "maxmin_marginal": z_lo.min(axis=1),  # m(mu'), (C_mu,)
             "minmax_marginal": z_up.max(axis=0),  # M(nu'), (C_nu,)
         }
+        nxt = None if st else t + 1
+        g = sol.discount  # a value is r + gamma J(next): the box's J at the chosen pair
         marks = [
-            Mark("max-min", lo.blue_target.tolist(), lo.red_target.tolist(), lo.value - r, t + 1),
-            Mark("min-max", up.blue_target.tolist(), up.red_target.tolist(), up.value - r, t + 1),
-        ]
-        same = bool(np.max(np.abs(sol.upper[t + 1] - sol.lower[t + 1])) <= 1e-9)
-        what = f"${value_tex(t + 1)}$" if same else f"${lower_tex(t + 1)}$ (lower)"
-        title = f"{what} over " + rf"$\mathcal{{R}}_{{\mu,{t}}} \times \mathcal{{R}}_{{\nu,{t}}}$"
-        panels.append(Panel(title, "box", arrays, marks, t + 1))
+            Mark("max-min", lo.blue_target.tolist(), lo.red_target.tolist(), (lo.value - r) / g,
+                 nxt),
+            Mark("min-max", up.blue_target.tolist(), up.red_target.tolist(), (up.value - r) / g,
+                 nxt),
+        ]  # fmt: skip
+        same = bool(np.max(np.abs(J_up - J_lo)) <= 1e-9)
+        what = f"${value_tex(tj)}$" if same else f"${lower_tex(tj)}$ (lower)"
+        sub = "" if st else f",{t}"
+        title = f"{what} over " + rf"$\mathcal{{R}}_{{\mu{sub}}} \times \mathcal{{R}}_{{\nu{sub}}}$"
+        panels.append(Panel(title, "box", arrays, marks, None if st else t + 1))
+    where = "" if st else f", t = {t}"
     fig = Figure(
         "reachable",
-        f"{game.name}, t = {t}: lower value {lo.value:.4f}, upper value {up.value:.4f} at "
-        f"$(\\mu_{t}, \\nu_{t})$",
+        f"{game.name}{where}: lower value {lo.value:.4f}, upper value {up.value:.4f} at "
+        + ("$(\\mu, \\nu)$" if st else f"$(\\mu_{t}, \\nu_{t})$"),
         panels,
     )
     fig.notes.append(f"reward:{r!r}")
+    if st:
+        fig.notes.append("stationary")
     return fig
 
 
@@ -196,7 +214,7 @@ def _render(fig_data: Figure, game: CompiledGame) -> Any:
     for ax, p in zip(set_axes, fig_data.panels[:2], strict=True):
         team = game.blue if p.kind == "set_blue" else game.red
         if team.n_states == 2:
-            _draw_segment(ax, p, team, p.kind == "set_blue")
+            _draw_segment(ax, p, team, p.kind == "set_blue", fig_data.notes)
         else:
             _draw_polygon(ax, p, team, p.kind == "set_blue")
     if box:
@@ -211,7 +229,7 @@ def _own(m: Mark, blue: bool) -> list[float]:
     return p
 
 
-def _draw_segment(ax: Any, p: Panel, team: Team, blue: bool) -> None:
+def _draw_segment(ax: Any, p: Panel, team: Team, blue: bool, fig_notes: list[str]) -> None:
     colour = BLUE if blue else RED
     v = p.arrays["vertices"][:, 0]
     g = p.arrays["grid_candidates"][:, 0]
@@ -236,9 +254,12 @@ def _draw_segment(ax: Any, p: Panel, team: Team, blue: bool) -> None:
                     va="bottom" if dy > 0 else "top",
                     arrowprops={"arrowstyle": "-", "color": c, "lw": 0.8})  # fmt: skip
     sym = r"\mu" if blue else r"\nu"
-    t = "t" if p.t is None else p.t
-    t1 = "t+1" if p.t is None else p.t + 1
-    ax.set_xlabel(rf"${sym}_{{{t1}}}({state_tex(team.states[0])})$ (from ${sym}_{{{t}}}$)")
+    if "stationary" in fig_notes:  # one kernel for every t: the next mean field and this one
+        ax.set_xlabel(rf"${sym}'({state_tex(team.states[0])})$ (from ${sym}$)")
+    else:
+        t = "t" if p.t is None else p.t
+        t1 = "t+1" if p.t is None else p.t + 1
+        ax.set_xlabel(rf"${sym}_{{{t1}}}({state_tex(team.states[0])})$ (from ${sym}_{{{t}}}$)")
     ax.set_xlim(-0.02, 1.02)
     ax.set_ylim(-1.4, 1.6)
     ax.set_yticks([])
@@ -291,9 +312,12 @@ def _draw_box(fig: Any, p: Panel, ax: Any, ax_top: Any, ax_right: Any, ax_cb: An
         )
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, -0.13), ncol=1, frameon=False)
     xs, ys = state_tex(game.blue.states[0]), state_tex(game.red.states[0])
-    t1 = p.t
-    ax.set_xlabel(rf"$\mu_{{{t1}}}({xs})$")
-    ax.set_ylabel(rf"$\nu_{{{t1}}}({ys})$")
+    if p.t is None:  # a stationary solution: the next pair
+        ax.set_xlabel(rf"$\mu'({xs})$")
+        ax.set_ylabel(rf"$\nu'({ys})$")
+    else:
+        ax.set_xlabel(rf"$\mu_{{{p.t}}}({xs})$")
+        ax.set_ylabel(rf"$\nu_{{{p.t}}}({ys})$")
     ax_top.plot(x, p.arrays["maxmin_marginal"], color=GREEN, lw=1.5)
     ax_top.plot([mm.mu[0]], [mm.value], "o", mfc=GREEN, mec="black", ms=7)  # type: ignore[index]
     ax_top.set_ylabel(r"$\min_{\nu'} J$", fontsize=9)

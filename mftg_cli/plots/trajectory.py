@@ -37,20 +37,23 @@ from .common import (
 KINDS = (("maxmin", "lower"), ("minmax", "upper"))
 
 
-def trajectory_data(game: CompiledGame, sol: Solution, mu0: FloatArray, nu0: FloatArray) -> Figure:
+def trajectory_data(
+    game: CompiledGame, sol: Solution, mu0: FloatArray, nu0: FloatArray, steps: int | None = None
+) -> Figure:
     """What :func:`draw_trajectory` draws: panels ``blue``, ``red`` (arrays ``t`` and, per
     trajectory, ``maxmin``/``minmax: (T+1, S)``) and ``value`` (``(T+1,)`` each), and a mark per
-    step of each trajectory."""
+    step of each trajectory. A stationary solution: the first ``steps`` (default 10) decisions
+    and where they lead (``steps + 1`` points), each valued by the one-step operator."""
     mu0 = np.asarray(mu0, dtype=np.float64)
     nu0 = np.asarray(nu0, dtype=np.float64)
-    ts = np.arange(game.horizon + 1, dtype=np.float64)
-    paths = {name: trajectory(game, sol, mu0, nu0, kind) for name, kind in KINDS}
+    paths = {name: trajectory(game, sol, mu0, nu0, kind, steps) for name, kind in KINDS}
+    ts = np.arange(len(paths["maxmin"]), dtype=np.float64)
     arr: dict[str, dict[str, FloatArray]] = {}
-    for name, steps in paths.items():
+    for name, path in paths.items():
         arr[name] = {
-            "mu": np.array([s["mu"] for s in steps], dtype=np.float64),
-            "nu": np.array([s["nu"] for s in steps], dtype=np.float64),
-            "value": np.array([s["value"] for s in steps], dtype=np.float64),
+            "mu": np.array([s["mu"] for s in path], dtype=np.float64),
+            "nu": np.array([s["nu"] for s in path], dtype=np.float64),
+            "value": np.array([s["value"] for s in path], dtype=np.float64),
         }
     marks = [
         Mark(
@@ -76,7 +79,11 @@ def trajectory_data(game: CompiledGame, sol: Solution, mu0: FloatArray, nu0: Flo
         f"{game.name}: max-min and min-max trajectories from $\\mu_0 = {fmt_mf(mu0)}$, "
         f"$\\nu_0 = {fmt_mf(nu0)}$"
     )
-    return Figure("trajectory", title, panels)
+    fig = Figure("trajectory", title, panels)
+    if sol.stationary:
+        fig.title += f" (stationary, $\\gamma = {sol.discount:g}$, first {len(ts) - 1} steps)"
+        fig.notes.append("stationary")
+    return fig
 
 
 #: up to this horizon every point is marked and labelled with its value (the paper's figure has
@@ -122,10 +129,11 @@ def _render(fig_data: Figure, game: CompiledGame) -> Any:
             ax.set_ylabel("mean field")
             ax.set_ylim(-0.05, 1.05)
         else:
+            tl = "" if "stationary" in fig_data.notes else "t"
             ax.plot(t, p.arrays["maxmin"], mk, color=GREEN, lw=1.6,
-                    label=f"max-min, lower ${lower_tex('t')}$")  # fmt: skip
+                    label=f"max-min, lower ${lower_tex(tl)}$")  # fmt: skip
             ax.plot(t, p.arrays["minmax"], mk2, color=ORANGE, lw=1.2, mfc="white",
-                    label=f"min-max, upper ${upper_tex('t')}$")  # fmt: skip
+                    label=f"min-max, upper ${upper_tex(tl)}$")  # fmt: skip
             if short:
                 _label_pair(ax, t, p.arrays["maxmin"], p.arrays["minmax"], (GREEN, ORANGE),
                             first=0)  # fmt: skip
@@ -148,12 +156,23 @@ def _render(fig_data: Figure, game: CompiledGame) -> Any:
 def _label_pair(ax: Any, t: FloatArray, a: FloatArray, b: FloatArray, colours: tuple[str, str],
                 first: int) -> None:  # fmt: skip
     """Label both curves' points from ``t[first]``: the higher of each pair above its point,
-    the lower below, so the two labels never sit on each other."""
+    the lower below, so the two labels never sit on each other; a label that would overlap one
+    already placed (the next step's, at about the same height: a trajectory that has settled)
+    is left out, so every label drawn is readable."""
+    lo = float(min(np.min(a), np.min(b)))
+    hi = float(max(np.max(a), np.max(b)))
+    span = max(hi - lo, 1e-12)
+    placed: list[tuple[float, float, bool]] = []  # (t, value, above)
     for k in range(first, len(t)):
         same = abs(a[k] - b[k]) < 5e-5  # one label for coinciding points
         pairs = [(a[k], b[k], colours[0])] + ([] if same else [(b[k], a[k], colours[1])])
         for v, other, c in pairs:
-            up = v >= other
+            up = bool(v >= other)
+            # a label is about one step wide and 6% of the value range high
+            if any(abs(t[k] - tp) < 1.2 and abs(v - vp) < 0.06 * span and up == upp
+                   for tp, vp, upp in placed):  # fmt: skip
+                continue
+            placed.append((float(t[k]), float(v), up))
             ax.annotate(
                 f"{v:.4f}",
                 (t[k], v),

@@ -49,6 +49,7 @@ from .common import (
     save,
     simplex_xy,
     state_tex,
+    time_label,
     upper_tex,
     value_tex,
 )
@@ -112,8 +113,9 @@ def _initial_pair(game: CompiledGame) -> tuple[FloatArray, FloatArray] | None:
 def _pair_values(
     game: CompiledGame, sol: Solution, t: int, mu: FloatArray, nu: FloatArray
 ) -> tuple[float, float]:
-    """Lower and upper values at the exact pair: ``one_step`` for ``t < T``, ``r_T`` at ``T``."""
-    if t == game.horizon:
+    """Lower and upper values at the exact pair: ``one_step`` for ``t < T``, ``r_T`` at ``T``
+    (a stationary solution: ``one_step``, every ``t`` the same)."""
+    if game.horizon is not None and t == game.horizon:
         r = float(game.reward(t, mu[None], nu[None])[0])
         return r, r
     lo = one_step(game, sol, t, mu, nu, "lower").value
@@ -122,7 +124,9 @@ def _pair_values(
 
 
 def _tables_differ(sol: Solution, t: int) -> bool:
-    return bool(np.max(np.abs(sol.upper[t] - sol.lower[t])) > DIFF_TOL)
+    return bool(
+        np.max(np.abs(sol.value_table("upper", t) - sol.value_table("lower", t))) > DIFF_TOL
+    )
 
 
 def _line_at(table: FloatArray, level: float, R: int, axis: int) -> FloatArray:
@@ -166,7 +170,13 @@ def _times(
     slice_: bool,
     fix: tuple[str, FloatArray] | None,
 ) -> tuple[list[int], str | None]:
-    """The times to draw and, when not every ``t``, a note saying which were drawn."""
+    """The times to draw and, when not every ``t``, a note saying which were drawn (a stationary
+    solution has one table: ``[0]``, and ``--t`` is refused)."""
+    if game.horizon is None:
+        if ts is not None:
+            raise UserError("--t: a stationary solution (horizon: infinite) has one value table, "
+                            "no t axis; leave out --t")  # fmt: skip
+        return [0], None
     T = game.horizon
     seen: dict[int, int] = {}
     drawn = game.blue if _drawn_is_blue(game, fix) else game.red
@@ -218,28 +228,33 @@ def _heatmap_data(game: CompiledGame, sol: Solution, ts: list[int], slice_: Slic
     y = sol.grid_red[:, 0]
     pair = _initial_pair(game)
     xs, ys = state_tex(game.blue.states[0]), state_tex(game.red.states[0])
+    sub = "" if sol.stationary else "_t"
     panels: list[Panel] = []
     for t in ts:
+        tl = time_label(sol, t)
+        lo_tab, up_tab = sol.value_table("lower", t), sol.value_table("upper", t)
         marks: list[Mark] = []
         diff_marks: list[Mark] = []
         if t == 0 and pair is not None:
             lo, up = _pair_values(game, sol, 0, *pair)
             mu, nu = pair[0].tolist(), pair[1].tolist()
-            marks = [Mark("lower", mu, nu, lo, 0), Mark("upper", mu, nu, up, 0)]
-            diff_marks = [Mark("upper − lower", mu, nu, up - lo, 0)]
+            mt = None if sol.stationary else 0
+            marks = [Mark("lower", mu, nu, lo, mt), Mark("upper", mu, nu, up, mt)]
+            diff_marks = [Mark("upper − lower", mu, nu, up - lo, mt)]
         if _tables_differ(sol, t):
-            d = sol.upper[t] - sol.lower[t]
+            d = up_tab - lo_tab
             specs = [
-                ("lower", f"lower coordinator value ${lower_tex(t)}$", sol.lower[t], marks[:1]),
-                ("upper", f"upper coordinator value ${upper_tex(t)}$", sol.upper[t], marks[1:]),
-                ("difference", f"${upper_tex(t)} - {lower_tex(t)}$ (no saddle point)", d,
+                ("lower", f"lower coordinator value ${lower_tex(tl)}$", lo_tab, marks[:1]),
+                ("upper", f"upper coordinator value ${upper_tex(tl)}$", up_tab, marks[1:]),
+                ("difference", f"${upper_tex(tl)} - {lower_tex(tl)}$ (no saddle point)", d,
                  diff_marks),
             ]  # fmt: skip
         else:
-            specs = [("value", f"coordinator value ${value_tex(t)}$ (lower = upper)",
-                      sol.lower[t], marks)]  # fmt: skip
+            specs = [("value", f"coordinator value ${value_tex(tl)}$ (lower = upper)",
+                      lo_tab, marks)]  # fmt: skip
         for kind, title, z, mk in specs:
-            panels.append(Panel(title, kind, {"x": x, "y": y, "z": z}, list(mk), t))
+            panels.append(Panel(title, kind, {"x": x, "y": y, "z": z}, list(mk),
+                                None if sol.stationary else t))  # fmt: skip
     if slice_ is not None:
         R_own = sol.resolution_blue if slice_.team == "blue" else sol.resolution_red
         level = slice_.level if slice_.state == 0 else 1.0 - slice_.level
@@ -247,16 +262,20 @@ def _heatmap_data(game: CompiledGame, sol: Solution, ts: list[int], slice_: Slic
         coord = y if slice_.team == "blue" else x
         arrays: dict[str, FloatArray] = {"coord": coord}
         for t in ts:
-            arrays[f"lower_t{t}"] = _line_at(sol.lower[t], level, R_own, axis)
+            arrays[f"lower_t{t}"] = _line_at(sol.value_table("lower", t), level, R_own, axis)
             if _tables_differ(sol, t):
-                arrays[f"upper_t{t}"] = _line_at(sol.upper[t], level, R_own, axis)
+                arrays[f"upper_t{t}"] = _line_at(sol.value_table("upper", t), level, R_own, axis)
         team = game.blue if slice_.team == "blue" else game.red
-        sym = r"\mu_t" if slice_.team == "blue" else r"\nu_t"
+        sym = (r"\mu" if slice_.team == "blue" else r"\nu") + sub
         title = rf"value along ${sym}({state_tex(team.states[slice_.state])}) = {slice_.level:.4g}$"
         panels.append(Panel(title, "slice", arrays, [], None))
-    title = f"{game.name}: coordinator values over $(\\mu_t({xs}), \\nu_t({ys}))$"
+    title = f"{game.name}: coordinator values over $(\\mu{sub}({xs}), \\nu{sub}({ys}))$"
+    if sol.stationary:  # shorter: one panel's figure is narrow (the axes name the pair)
+        title = f"{game.name}: stationary values, $\\gamma = {sol.discount:g}$"
     fig = Figure("values", title, panels)
     fig.notes.append("layout:heatmap")
+    if sol.stationary:
+        fig.notes.append("stationary")
     if slice_ is not None:
         fig.notes.append(f"slice:{slice_.team}:{slice_.state}:{slice_.level!r}")
     return fig
@@ -291,38 +310,45 @@ def _fixed_data(
     d_sym, f_sym = (r"\mu", r"\nu") if fixed == "red" else (r"\nu", r"\mu")
     panels: list[Panel] = []
     for t in ts:
-        lo_t = sol.lower[t][:, j] if fixed == "red" else sol.lower[t][j, :]
-        up_t = sol.upper[t][:, j] if fixed == "red" else sol.upper[t][j, :]
+        lo_full, up_full = sol.value_table("lower", t), sol.value_table("upper", t)
+        lo_t = lo_full[:, j] if fixed == "red" else lo_full[j, :]
+        up_t = up_full[:, j] if fixed == "red" else up_full[j, :]
+        tl = time_label(sol, t)
+        pt = None if sol.stationary else t
         marks: list[Mark] = []
         start = None if pair is None else (pair[0] if fixed == "red" else pair[1])
         if t == 0 and start is not None:
             mu, nu = (start, snapped) if fixed == "red" else (snapped, start)
             lo, up = _pair_values(game, sol, 0, mu, nu)
-            marks = [Mark("lower", mu.tolist(), nu.tolist(), lo, 0),
-                     Mark("upper", mu.tolist(), nu.tolist(), up, 0)]  # fmt: skip
+            mt = None if sol.stationary else 0
+            marks = [Mark("lower", mu.tolist(), nu.tolist(), lo, mt),
+                     Mark("upper", mu.tolist(), nu.tolist(), up, mt)]  # fmt: skip
         differ = bool(np.max(np.abs(up_t - lo_t)) > DIFF_TOL)
         if drawn.n_states == 2:
             arrays = {"x": grid_d[:, 0], "lower": lo_t}
             if differ:
                 arrays["upper"] = up_t
-            title = (f"lower ${lower_tex(t)}$ and upper ${upper_tex(t)}$" if differ
-                     else f"coordinator value ${value_tex(t)}$")  # fmt: skip
-            panels.append(Panel(title, "line", arrays, marks, t))
+            title = (f"lower ${lower_tex(tl)}$ and upper ${upper_tex(tl)}$" if differ
+                     else f"coordinator value ${value_tex(tl)}$")  # fmt: skip
+            panels.append(Panel(title, "line", arrays, marks, pt))
         elif differ:
-            panels.append(Panel(f"lower value ${lower_tex(t)}$", "lower",
-                                {"points": grid_d, "z": lo_t}, marks[:1], t))  # fmt: skip
-            panels.append(Panel(f"upper value ${upper_tex(t)}$", "upper",
-                                {"points": grid_d, "z": up_t}, marks[1:], t))  # fmt: skip
+            panels.append(Panel(f"lower value ${lower_tex(tl)}$", "lower",
+                                {"points": grid_d, "z": lo_t}, marks[:1], pt))  # fmt: skip
+            panels.append(Panel(f"upper value ${upper_tex(tl)}$", "upper",
+                                {"points": grid_d, "z": up_t}, marks[1:], pt))  # fmt: skip
         else:
-            panels.append(Panel(f"${value_tex(t)}$ (lower = upper)", "value",
-                                {"points": grid_d, "z": lo_t}, marks, t))  # fmt: skip
+            panels.append(Panel(f"${value_tex(tl)}$ (lower = upper)", "value",
+                                {"points": grid_d, "z": lo_t}, marks, pt))  # fmt: skip
     near = f", nearest grid point to {fmt_mf(point)}"
     given = "" if np.allclose(snapped, point, atol=1e-12) else near
+    sub = "" if sol.stationary else "_t"
     title = (
-        f"{game.name}: value over ${d_sym}_t$ ({drawn.name.capitalize()}) at "
-        f"${f_sym}_t = {fmt_mf(snapped)}$ ({other.name.capitalize()}{given})"
+        f"{game.name}: value over ${d_sym}{sub}$ ({drawn.name.capitalize()}) at "
+        f"${f_sym}{sub} = {fmt_mf(snapped)}$ ({other.name.capitalize()}{given})"
     )
     fig = Figure("values", title, panels)
+    if sol.stationary:
+        fig.notes.append("stationary")
     fig.notes += [f"layout:{'line' if drawn.n_states == 2 else 'triangle'}", f"drawn:{drawn.name}",
                   f"fixed:{fmt_mf(snapped)}"]  # fmt: skip
     return fig
@@ -407,8 +433,9 @@ def _render(fig_data: Figure, game: CompiledGame, surface: bool, layout: str) ->
             scale[p.t] = (min(lo, float(z.min())), max(hi, float(z.max())))
     scale = {k: (a, b) if b - a > 1e-12 else (a - 0.5, b + 0.5) for k, (a, b) in scale.items()}
     bs, rs = game.blue.states[0], game.red.states[0]
+    stationary = "stationary" in fig_data.notes
     for ax, p in zip(flat, panels, strict=False):
-        t = "t" if p.t is None else str(p.t)
+        t = "" if stationary else "t" if p.t is None else str(p.t)
         if p.kind == "slice":
             _draw_slice(ax, p, fig_data, game)
             continue
