@@ -358,7 +358,7 @@ def stationary_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_figures_of_a_stationary_solution(stationary_file: Path, tmp_path: Path) -> None:
     import mftg_cli as mftg
 
-    sol, game = read_solution(stationary_file)
+    sol, _ = read_solution(stationary_file)
     for what in ("values", "reachable", "trajectory", "convergence"):
         fig = mftg.plot(stationary_file, what, output=tmp_path / f"{what}.png")
         assert (tmp_path / f"{what}.png").stat().st_size > 0
