@@ -41,7 +41,7 @@ from ..game.compiled import REWARD_BOUND, CompiledGame
 from ..game.schema import MAX_RESOLUTION
 from ..game.yamlload import MAX_FILE_BYTES
 from ..memory import format_bytes, memory_limit
-from .outputs import atomic_path
+from .outputs import SafeFile, atomic_path
 
 FORMAT = "mftg-solution"
 FORMAT_VERSION = 1
@@ -61,39 +61,59 @@ def write_solution(
 ) -> Path:
     """Write ``sol`` atomically to ``path`` (HDF5, schema in the module docstring)."""
     path = Path(path)
-    comp = {"compression": "gzip", "compression_opts": _GZIP_LEVEL, "shuffle": True}
     options = dict(options or {})
     if policies_kept(sol) != "full":  # readers find the absent tables announced here
         options["policies"] = policies_kept(sol)
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-        a = f.attrs
-        a["format"] = FORMAT
-        a["format_version"] = FORMAT_VERSION
-        a["mftg_version"] = __version__
-        a["game_yaml"] = sol.game_yaml
-        a["game_sha256"] = sha256(sol.game_yaml)
-        a["game_name"] = game.name
-        a["resolution_blue"] = sol.resolution_blue
-        a["resolution_red"] = sol.resolution_red
-        a["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-        a["solve_seconds"] = float(sol.solve_seconds)
-        a["options"] = json.dumps(options or {}, sort_keys=True)
-        a["timings"] = json.dumps(timings or {}, sort_keys=True)
-        for side, grid in (("blue", sol.grid_blue), ("red", sol.grid_red)):
-            d = f.create_dataset(f"grid/{side}", data=grid)
-            d.attrs["states"] = list(getattr(game, side).states)
-        f.create_dataset("values/lower", data=sol.lower, **comp)
-        f.create_dataset("values/upper", data=sol.upper, **comp)
-        for name in POLICY_NAMES if sol.policies else ():
-            team = game.blue if name.startswith("blue") else game.red
-            g = f.create_group(f"policies/{name}")
-            g.attrs["states"] = list(team.states)
-            g.attrs["actions"] = list(team.actions)
-            g.create_dataset("target", data=sol.policies[name].target, **comp)
-            local = sol.policies[name].local
-            if local is not None:
-                g.create_dataset("local", data=local, **comp)
+    with atomic_path(path) as tmp:
+        # HDF5 writes through a SafeFile: a full disk or a file-size limit is never reported to
+        # it (h5py crashes after a failed write), so the file closes cleanly and the error is
+        # raised by sink.close(), which atomic_path turns into one line naming path and errno.
+        sink = SafeFile(tmp)
+        try:
+            with h5py.File(sink, "w") as f:
+                _write_tables(f, sink, sol, game, options, timings)
+        finally:
+            sink.close()
     return path
+
+
+def _write_tables(
+    f: h5py.File, sink: SafeFile, sol: Solution, game: CompiledGame,
+    options: dict[str, object], timings: dict[str, float] | None,
+) -> None:  # fmt: skip
+    """The attributes and tables of the schema into ``f``; stops adding tables once a write
+    has failed (``sink.error``): the file is discarded and what follows would only be kept in
+    memory."""
+    comp = {"compression": "gzip", "compression_opts": _GZIP_LEVEL, "shuffle": True}
+    a = f.attrs
+    a["format"] = FORMAT
+    a["format_version"] = FORMAT_VERSION
+    a["mftg_version"] = __version__
+    a["game_yaml"] = sol.game_yaml
+    a["game_sha256"] = sha256(sol.game_yaml)
+    a["game_name"] = game.name
+    a["resolution_blue"] = sol.resolution_blue
+    a["resolution_red"] = sol.resolution_red
+    a["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+    a["solve_seconds"] = float(sol.solve_seconds)
+    a["options"] = json.dumps(options or {}, sort_keys=True)
+    a["timings"] = json.dumps(timings or {}, sort_keys=True)
+    for side, grid in (("blue", sol.grid_blue), ("red", sol.grid_red)):
+        d = f.create_dataset(f"grid/{side}", data=grid)
+        d.attrs["states"] = list(getattr(game, side).states)
+    f.create_dataset("values/lower", data=sol.lower, **comp)
+    f.create_dataset("values/upper", data=sol.upper, **comp)
+    for name in POLICY_NAMES if sol.policies else ():
+        if sink.error is not None:
+            return
+        team = game.blue if name.startswith("blue") else game.red
+        g = f.create_group(f"policies/{name}")
+        g.attrs["states"] = list(team.states)
+        g.attrs["actions"] = list(team.actions)
+        g.create_dataset("target", data=sol.policies[name].target, **comp)
+        local = sol.policies[name].local
+        if local is not None and sink.error is None:
+            g.create_dataset("local", data=local, **comp)
 
 
 def policies_kept(sol: Solution) -> str:
