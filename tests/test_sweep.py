@@ -47,7 +47,7 @@ def sweep_json(*args: object) -> list[dict[str, Any]]:
     code, out, err = sweep(*args, "--json")
     assert code == 0, err
     rows: list[dict[str, Any]] = json.loads(out)["rows"]
-    return rows
+    return [r for r in rows if r["run"] == "current"]  # earlier runs' rows follow (issue 19)
 
 
 def tables(path: Path) -> dict[str, np.ndarray]:

@@ -143,11 +143,65 @@ def _root(
     ] = False,
 ) -> None:
     _STATE["debug"] = debug
+    check_numba_threads()
+
+
+def check_numba_threads() -> None:
+    """``NUMBA_NUM_THREADS``, when set, must be a whole number of threads from 1 to the cores:
+    numba reads it when first imported and fails deep inside a command otherwise (0 is a
+    ValueError in numba's import; a value it cannot parse is silently replaced)."""
+    import os
+
+    raw = os.environ.get("NUMBA_NUM_THREADS")
+    if raw is None:
+        return
+    cores = os.cpu_count() or 1
+    text = raw.strip()
+    if not (text.isdigit() and 1 <= int(text) <= cores):
+        fail(
+            f"NUMBA_NUM_THREADS: must be a whole number of threads from 1 to {cores} (the "
+            f"cores of this machine), not {raw!r}; unset it to use every core"
+        )
 
 
 def fail(problems: list[str] | str) -> None:
     """Raise a user error from CLI option checks."""
     raise UserError(problems)
+
+
+def parse_int_list(
+    text: str, option: str, minimum: int = 1, what: str = "whole number", example: str = "8,16,40"
+) -> list[int]:
+    """A comma list of integers, strictly: ``"8,16,40"`` -> ``[8, 16, 40]``.
+
+    The one list grammar of the command line (``gap --n``, and the items of ``sweep``'s
+    lists, which share :func:`mftg_cli.runtime.variants.split_items`): an empty item (``8,,16``,
+    a trailing comma), an item that is not an integer, one below ``minimum`` or a repeated one
+    is a :class:`UserError` naming ``option`` and the text typed.
+    """
+    from ..runtime.variants import split_items
+
+    out: list[int] = []
+    for item in split_items(text, option, example):
+        if not (item.isdigit() or (item[:1] in "+-" and item[1:].isdigit())):
+            fail(f"{option}: {item!r} is not a {what} (e.g. {option} {example})")
+        v = int(item)
+        if v < minimum:
+            fail(f"{option}: {item!r} is below {minimum}")
+        if v in out:
+            fail(f"{option}: {item!r} is repeated in {text!r}")
+        out.append(v)
+    return out
+
+
+def parse_timeout(seconds: float | None, option: str, default: float | None) -> float | None:
+    """``--task-timeout SECONDS``: None gives ``default``; 0 means no limit; else positive and
+    finite."""
+    if seconds is None:
+        return default
+    if not math.isfinite(seconds) or seconds < 0:
+        fail(f"{option}: must be a number of seconds (0 for no limit), not {seconds!r}")
+    return None if seconds == 0 else float(seconds)
 
 
 def parse_bytes(text: str | None, option: str) -> int | None:

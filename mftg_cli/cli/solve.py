@@ -9,7 +9,7 @@ import typer
 
 from ..game.compiled import Team
 from ..runtime import interrupts
-from .app import app, err, out, parse_bytes
+from .app import app, err, out, parse_bytes, parse_timeout
 
 
 def _fmt_vec(v: object) -> str:
@@ -59,6 +59,15 @@ def solve(
             metavar="ADDRESS",
         ),
     ] = None,
+    task_timeout: Annotated[
+        float | None,
+        typer.Option(
+            "--task-timeout",
+            help="With --scheduler: seconds to wait for the next block to finish before the "
+            "solve stops (default: 600; 0: no limit).",
+            metavar="SECONDS",
+        ),
+    ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print one JSON object, no progress.")
     ] = False,
@@ -70,12 +79,18 @@ def solve(
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from ..runtime import cluster
+    from ..runtime.engine import TASK_TIMEOUT
     from ..runtime.jobs import plan_solve, run_solve
 
     limit = parse_bytes(max_memory, "--max-memory")
+    timeout = parse_timeout(task_timeout, "--task-timeout", TASK_TIMEOUT)
+    if cluster.scheduler_address(scheduler) is not None:
+        cluster.quiet_logs()  # cluster failures are mftg's one line, not distributed's logs
     plan = plan_solve(
-        game, resolution, blue_resolution, red_resolution, output, limit, policies, scheduler
-    )
+        game, resolution, blue_resolution, red_resolution, output, limit, policies, scheduler,
+        task_timeout=timeout,
+    )  # fmt: skip
     show = not (as_json or quiet)
     if show:
         from ..memory import format_bytes

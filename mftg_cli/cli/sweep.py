@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
-from .app import app, err, fail, out, parse_bytes
+from .app import app, err, fail, out, parse_bytes, parse_timeout
 
 
 @app.command(
@@ -44,14 +43,29 @@ def sweep(
     ] = None,
     jobs: Annotated[
         int | None,
-        typer.Option("--jobs", "-j", help="Local processes (default: the cores).", min=1),
+        typer.Option(
+            "--jobs", "-j", help="Local processes (default: the cores, as many as the memory "
+            "holds; more than the cores only with --oversubscribe).", min=1,
+        ),
     ] = None,
+    oversubscribe: Annotated[
+        bool, typer.Option("--oversubscribe", help="Allow --jobs above the number of cores.")
+    ] = False,
     scheduler: Annotated[
         str | None,
         typer.Option(
             "--scheduler",
             help="Run the variants as tasks on this dask scheduler (host:port) "
             "(default: $MFTG_SCHEDULER, else local processes).",
+        ),
+    ] = None,
+    task_timeout: Annotated[
+        float | None,
+        typer.Option(
+            "--task-timeout",
+            help="With --scheduler: seconds to wait for the next variant to finish before the "
+            "rest are failed (default: 3600; 0: no limit).",
+            metavar="SECONDS",
         ),
     ] = None,
     force: Annotated[
@@ -82,12 +96,19 @@ def sweep(
     the initial mean fields in sweep.csv and sweep.json."""
     import json
 
-    from ..memory import memory_limit
     from ..runtime import cluster
     from ..runtime.outputs import check_writable
-    from ..runtime.sweep import plan_sweep, prepare_output, run_sweep
+    from ..runtime.sweep import (
+        SWEEP_TASK_TIMEOUT,
+        check_inputs_kept,
+        plan_jobs,
+        plan_sweep,
+        prepare_output,
+        run_sweep,
+    )
 
     limit = parse_bytes(max_memory, "--max-memory")
+    timeout = parse_timeout(task_timeout, "--task-timeout", SWEEP_TASK_TIMEOUT)
     plan = plan_sweep(
         game, sets or [], resolution, blue_resolution, red_resolution, zip_axes, output, yes
     )
@@ -95,15 +116,21 @@ def sweep(
         if plot.suffix.lower() != ".png":
             fail(f"--plot: {plot} must end in .png")
         check_writable(plot, "--plot")
-    address = cluster.scheduler_address(scheduler)
+    check_inputs_kept(plan, [("--plot", plot)] if plot is not None else [])
+    address, source = cluster.scheduler_source(scheduler)
     if address is not None and jobs is not None:
-        src = "--scheduler" if scheduler is not None else "$MFTG_SCHEDULER"
-        fail(f"--jobs: local processes and {src} ({address}) exclude each other")
-    n_jobs = jobs if jobs is not None else (os.cpu_count() or 1)
-    if limit is None and address is None:
-        limit = memory_limit(None) // max(1, min(n_jobs, len(plan.variants)))
-    prepare_output(plan)
-    client = cluster.connect(address) if address is not None else None
+        fail(f"--jobs: local processes and {source} ({address}) exclude each other")
+    n_jobs = 1
+    if address is None:
+        jp = plan_jobs(jobs, len(plan.variants), oversubscribe, limit)
+        n_jobs, limit = jp.jobs, jp.max_memory
+        if jp.note is not None and not as_json:
+            err.print(jp.note, highlight=False, markup=False)
+    prepare_output(plan)  # the folder locked, before any connection is made
+    client = None
+    if address is not None:
+        cluster.quiet_logs()
+        client = cluster.connect(address, option=source)
     show = not (as_json or quiet)
     try:
         if show:
@@ -133,12 +160,14 @@ def sweep(
                         task, advance=1, description=f"{failed[0]} failed" if failed[0] else ""
                     )
 
-                report = run_sweep(plan, n_jobs, client, force, limit, on_done)
+                report = run_sweep(plan, n_jobs, client, force, limit, on_done,
+                                   task_timeout=timeout, option=source)  # fmt: skip
         else:
-            report = run_sweep(plan, n_jobs, client, force, limit)
+            report = run_sweep(plan, n_jobs, client, force, limit, task_timeout=timeout,
+                               option=source)  # fmt: skip
     finally:
         if client is not None:
-            client.close()
+            cluster.close_quietly(client)
     if plot is not None:
         from ..plots.sweep import write_plot
 
@@ -149,9 +178,10 @@ def sweep(
         out.print(str(plan.output_dir / "sweep.csv"), highlight=False)
     else:
         _print_table(report.rows, plan.keys)
+        earlier = f" (and {len(report.earlier)} of earlier runs)" if report.earlier else ""
         out.print(
             f"wrote {len(report.rows)} variants, {plan.output_dir / 'sweep.csv'} and "
-            f"{plan.output_dir / 'sweep.json'}  ({report.seconds:.2f} s)"
+            f"{plan.output_dir / 'sweep.json'}{earlier}  ({report.seconds:.2f} s)"
             + (f"; plot {plot}" if plot is not None else ""),
             highlight=False,
         )

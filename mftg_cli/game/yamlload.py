@@ -18,7 +18,10 @@ because a repeated state or action must not quietly replace an earlier one.
 
 from __future__ import annotations
 
+import os
 import re
+import select
+import stat
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -185,21 +188,44 @@ def _match_key(node: dict[Any, Any], key: Any) -> Any:
 #: Largest game or policy file read (bytes). Real files are kilobytes; the limit keeps
 #: ``/dev/zero`` or a huge file from being read into memory before any check.
 MAX_FILE_BYTES = 16 * 1024**2
+#: Seconds a pipe or FIFO may go without delivering a byte (or its end) before it is refused:
+#: ``cat game.yaml | mftg solve /dev/stdin`` delivers at once; a FIFO that a writer holds open
+#: without writing must not hang the command.
+PIPE_IDLE_SECONDS = 10.0
 
 
 def read_text(path: str | Path, what: str) -> str:
     """The UTF-8 text of a game or policy file (``what`` names it in messages), at most
-    :data:`MAX_FILE_BYTES` read. Every problem is a :class:`GameError` naming the file."""
+    :data:`MAX_FILE_BYTES` read, and read once (so ``/dev/stdin`` works wherever a file does).
+    Every problem is a :class:`GameError` naming the file.
+
+    The file is opened without blocking: a FIFO nobody writes to is refused at once instead of
+    waiting for a writer for ever, and a pipe or FIFO is read with :data:`PIPE_IDLE_SECONDS`
+    as the longest wait for its next bytes. Devices are read like files, up to the limit
+    (``/dev/zero`` is refused by its size)."""
     p = Path(path)
     try:
-        with open(p, "rb") as f:
-            raw = f.read(MAX_FILE_BYTES + 1)
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
     except FileNotFoundError:
         raise GameError(f"{p}: no such file") from None
     except IsADirectoryError:
         raise GameError(f"{p}: is a directory, not a {what}") from None
     except OSError as e:
         raise GameError(f"{p}: cannot read: {e.strerror or e}") from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise GameError(f"{p}: is a directory, not a {what}")
+        if stat.S_ISFIFO(mode) or stat.S_ISSOCK(mode):
+            raw = _read_pipe(fd, p, what)
+        else:
+            os.set_blocking(fd, True)  # a terminal (or another device) is read as usual
+            with os.fdopen(fd, "rb", closefd=False) as f:
+                raw = f.read(MAX_FILE_BYTES + 1)
+    except OSError as e:
+        raise GameError(f"{p}: cannot read: {e.strerror or e}") from None
+    finally:
+        os.close(fd)
     if len(raw) > MAX_FILE_BYTES:
         raise GameError(f"{p}: larger than {MAX_FILE_BYTES // 1024**2} MiB, too large for a {what}")
     if b"\0" in raw:
@@ -210,6 +236,34 @@ def read_text(path: str | Path, what: str) -> str:
     except UnicodeDecodeError as e:
         line = raw[: e.start].count(b"\n") + 1
         raise GameError(f"{p}:{line}: not UTF-8 text (byte {e.start})") from None
+
+
+def _read_pipe(fd: int, p: Path, what: str) -> bytes:
+    """Everything a pipe or FIFO delivers until its end, at most ``MAX_FILE_BYTES + 1``
+    bytes; refused when nothing is written to it (no writer, or none for a while)."""
+    chunks: list[bytes] = []
+    size = 0
+    while size <= MAX_FILE_BYTES:
+        try:
+            chunk = os.read(fd, min(1 << 16, MAX_FILE_BYTES + 1 - size))
+        except BlockingIOError:  # a writer holds it open: wait for its next bytes
+            ready, _, _ = select.select([fd], [], [], PIPE_IDLE_SECONDS)
+            if not ready:
+                raise GameError(
+                    f"{p}: a pipe or FIFO that delivered nothing for {PIPE_IDLE_SECONDS:g} s; "
+                    f"give the {what} as a regular file"
+                ) from None
+            continue
+        if not chunk:
+            break
+        chunks.append(chunk)
+        size += len(chunk)
+    if not chunks:
+        raise GameError(
+            f"{p}: a FIFO (named pipe) or pipe with nothing written to it; give the {what} as "
+            "a regular file"
+        )
+    return b"".join(chunks)
 
 
 def load_yaml(text: str, path: str) -> Any:

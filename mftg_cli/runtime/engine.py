@@ -46,18 +46,23 @@ if TYPE_CHECKING:
 RETRIES = 2
 #: seconds a solve waits with no worker left before it gives up
 LOST_TIMEOUT = 60.0
+#: default seconds a solve on a cluster waits for the next task to finish (``--task-timeout``)
+TASK_TIMEOUT = 600.0
 
 
 def make_engine(
-    address: str | None, threads: int | None = None, option: str = "--scheduler"
-) -> Engine:
-    """A :class:`DaskEngine` connected to ``address`` (UserError naming it when nobody answers),
-    or, without an address, the in-process :class:`LocalEngine`."""
+    address: str | None, threads: int | None = None, option: str = "--scheduler",
+    task_timeout: float | None = TASK_TIMEOUT,
+) -> Engine:  # fmt: skip
+    """A :class:`DaskEngine` connected to ``address`` (UserError naming ``option`` when nobody
+    answers, or not a dask scheduler, or a worker of another mftg), or, without an address,
+    the in-process :class:`LocalEngine`. ``task_timeout``: seconds without any task finishing
+    before a cluster solve gives up (None: no limit)."""
     if address is None:
         return LocalEngine(threads)
     from .cluster import connect
 
-    return DaskEngine(connect(address, option=option), address, option)
+    return DaskEngine(connect(address, option=option), address, option, task_timeout)
 
 
 # ----------------------------------------------------------------------------- worker side
@@ -89,48 +94,83 @@ def _tables(token: str, J_lower: np.ndarray, J_upper_T: np.ndarray) -> tuple[Tab
         return _TABLES[token]
 
 
+def _here() -> str:
+    """This worker's address (for the engine record: which workers finished tasks)."""
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().address)
+    except Exception:
+        return "?"
+
+
 def _remote_prep(
-    text: str, Rb: int, Rr: int, t: int, J_lower: np.ndarray, J_upper_T: np.ndarray
-) -> object:
+    build: str | None, text: str, Rb: int, Rr: int, t: int, J_lower: np.ndarray,
+    J_upper_T: np.ndarray,
+) -> object:  # fmt: skip
+    from .cluster import check_build
     from .warmup import ensure_compiled
 
+    check_build(build)  # before any number is computed by another mftg
     ensure_compiled()
     return independent_step(_game(text), Rb, Rr, t, J_lower, J_upper_T)
 
 
 def _remote_block(
-    text: str, Rb: int, Rr: int, t: int, token: str, J_lower: np.ndarray, J_upper_T: np.ndarray,
-    prep: object, k0: int, k1: int, policies: str,
-) -> BlockResult:  # fmt: skip
+    build: str | None, text: str, Rb: int, Rr: int, t: int, token: str, J_lower: np.ndarray,
+    J_upper_T: np.ndarray, prep: object, k0: int, k1: int, policies: str,
+) -> tuple[str, BlockResult]:  # fmt: skip
+    from .cluster import check_build
     from .warmup import ensure_compiled
 
+    check_build(build)  # a worker that joined after connect() may run another mftg
     ensure_compiled()  # a worker that joined after connect() loads the kernels under the lock
     game = _game(text)
     step = StepInput(t, J_lower, J_upper_T, prep)  # type: ignore[arg-type]
     tables = None if prep is not None else _tables(token, J_lower, J_upper_T)
-    return solve_block(game, Rb, Rr, step, k0, k1, tables, policies)
+    return _here(), solve_block(game, Rb, Rr, step, k0, k1, tables, policies)
 
 
 # ----------------------------------------------------------------------------- client side
 class DaskEngine:
-    """Blocks as tasks on an existing dask.distributed cluster (see the module docstring)."""
+    """Blocks as tasks on an existing dask.distributed cluster (see the module docstring).
 
-    def __init__(self, client: Client, address: str, option: str = "--scheduler") -> None:
+    Every piece of data sent to the cluster has a key of its own (the solve, ``t`` and its
+    role): dask's default key for scattered data is a hash of its content, so two steps with
+    identical tables (a constant terminal reward broadcasts the same ``J`` twice) shared one
+    key, and the release of the first step's data raced the second step's scatter of it: the
+    scheduler forgot data that the second step's tasks needed ("lost dependencies", or a hang).
+    """
+
+    def __init__(
+        self, client: Client, address: str, option: str = "--scheduler",
+        task_timeout: float | None = TASK_TIMEOUT,
+    ) -> None:  # fmt: skip
+        from .cluster import package_build, worker_addresses
+
         self.client = client
         self.address = address
         self.option = option
+        self.task_timeout = task_timeout
         self.tasks = 0
         self.solve_id = uuid.uuid4().hex[:12]
+        self.build = package_build()
         self._text: tuple[str, object] | None = None
+        self.workers_at_start = worker_addresses(client)
+        self.workers_finished: set[str] = set()
 
     def describe(self) -> dict[str, object]:
-        from .cluster import n_workers
-
-        return {"kind": "dask", "address": self.address, "workers": n_workers(self.client),
+        """``workers``: the workers present when the solve started together with every worker
+        that finished one of its tasks (one that joined later counts; one lost counts if it
+        was there at the start)."""
+        workers = self.workers_at_start | self.workers_finished
+        return {"kind": "dask", "address": self.address, "workers": len(workers),
                 "tasks": self.tasks}  # fmt: skip
 
     def close(self) -> None:
-        self.client.close()
+        from .cluster import close_quietly
+
+        close_quietly(self.client)
 
     def _fail(self, e: BaseException) -> UserError:
         why = " ".join(str(e).split()) or type(e).__name__
@@ -141,25 +181,41 @@ class DaskEngine:
 
     def _gather(self, pending: Sequence[object]) -> Iterator[BlockResult]:
         """Results as they complete; a cluster without workers for :data:`LOST_TIMEOUT`
-        seconds is a failure (dask would wait for new workers forever)."""
+        seconds, a client that lost its scheduler, or no task finishing for
+        ``task_timeout`` seconds is a failure (dask would wait for ever)."""
         from .cluster import n_workers
 
         left = list(pending)
         alone_since: float | None = None
-        checked = time.monotonic()
+        checked = last_done = time.monotonic()
         while left:
             done = [f for f in left if f.done()]  # type: ignore[attr-defined]
             for fut in done:
                 left.remove(fut)
-                yield fut.result()  # type: ignore[attr-defined]
+                where, result = fut.result()  # type: ignore[attr-defined]
+                self.workers_finished.add(where)
+                yield result
             if done:
                 alone_since = None
+                last_done = time.monotonic()
                 continue
             time.sleep(0.02)
-            if time.monotonic() - checked < 1.0:
+            now = time.monotonic()
+            if self.task_timeout is not None and now - last_done > self.task_timeout:
+                raise UserError(
+                    f"{self.option}: no task of the solve finished within "
+                    f"{self.task_timeout:g} s on the dask cluster at {self.address!r} "
+                    "(--task-timeout); no results file was written"
+                )
+            if now - checked < 1.0:
                 continue
-            checked = time.monotonic()
-            if n_workers(self.client) == 0:
+            checked = now
+            if self.client.status not in ("running", "connecting"):
+                raise UserError(
+                    f"{self.option}: lost the dask scheduler at {self.address!r} (client "
+                    f"{self.client.status}); no results file was written"
+                )
+            if self.client.status == "running" and n_workers(self.client) == 0:
                 alone_since = alone_since or checked
                 if checked - alone_since > LOST_TIMEOUT:
                     raise UserError(
@@ -175,20 +231,26 @@ class DaskEngine:
     ) -> Iterator[BlockResult]:  # fmt: skip
         c = self.client
         futures: list[object] = []
+        tag = f"{self.solve_id}-t{t}"
         try:
             if self._text is None or self._text[0] != game.source_text:
-                self._text = (game.source_text, c.scatter(game.source_text, broadcast=True))
+                digest = hashlib.sha256(game.source_text.encode("utf-8")).hexdigest()[:16]
+                key = f"mftg-text-{self.solve_id}-{digest}"
+                text_futures = c.scatter({key: game.source_text}, broadcast=True)
+                self._text = (game.source_text, text_futures[key])
             text_f = self._text[1]
-            Jl, Ju = c.scatter([J_lower, J_upper_T], broadcast=True)
+            data = c.scatter({f"mftg-J-lower-{tag}": J_lower, f"mftg-J-upper-{tag}": J_upper_T},
+                             broadcast=True)  # fmt: skip
+            Jl, Ju = data[f"mftg-J-lower-{tag}"], data[f"mftg-J-upper-{tag}"]
             prep: object = None
-            tag = f"{self.solve_id}-t{t}"
             if not (game.blue.uses_nu or game.red.uses_mu):
-                prep = c.submit(_remote_prep, text_f, Rb, Rr, t, Jl, Ju, key=f"mftg-prep-{tag}",
-                                retries=RETRIES, pure=False)  # fmt: skip
+                prep = c.submit(_remote_prep, self.build, text_f, Rb, Rr, t, Jl, Ju,
+                                key=f"mftg-prep-{tag}", retries=RETRIES, pure=False)  # fmt: skip
                 futures.append(prep)
             blocks_f = [
                 c.submit(
                     _remote_block,
+                    self.build,
                     text_f,
                     Rb,
                     Rr,
@@ -210,11 +272,21 @@ class DaskEngine:
             self.tasks += len(futures)
             yield from self._gather(blocks_f)
         except GeneratorExit:
-            c.cancel(futures)
+            self._cancel(futures)
             raise
         except UserError:
-            c.cancel(futures)
+            self._cancel(futures)
             raise
         except Exception as e:  # KilledWorker, lost scattered data, a closed scheduler
-            c.cancel(futures)
+            self._cancel(futures)
+            from .cluster import WrongBuild
+
+            if isinstance(e, WrongBuild):
+                raise UserError(f"{self.option}: {e}; no results file was written") from None
             raise self._fail(e) from None
+
+    def _cancel(self, futures: list[object]) -> None:
+        try:
+            self.client.cancel(futures)
+        except Exception:
+            pass  # the scheduler is gone: nothing to cancel

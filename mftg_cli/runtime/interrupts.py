@@ -35,6 +35,12 @@ def _raise(signum: int) -> None:
 
 
 def _handler(signum: int, frame: FrameType | None) -> None:
+    handle(signum)
+
+
+def handle(signum: int) -> None:
+    """What the handlers do, for handlers of their own (a sweep's pool processes): record the
+    signal and raise it as :class:`KeyboardInterrupt` or :class:`Terminated`."""
     _pending.append(signum)
     _raise(signum)
 

@@ -24,9 +24,10 @@ from ..coordinator.solver import (
     trajectory,
 )
 from ..errors import ResourceError, UserError
-from ..game.compile import load_game
+from ..game.compile import compile_game, load_game
 from ..game.compiled import CompiledGame
 from ..game.schema import MAX_RESOLUTION
+from .engine import TASK_TIMEOUT
 from .outputs import check_writable
 from .results_file import write_solution
 
@@ -96,13 +97,20 @@ def plan_solve(
     max_memory: int | None = None,
     policies: str = "full",
     scheduler: str | None = None,
+    text: str | None = None,
+    task_timeout: float | None = TASK_TIMEOUT,
 ) -> SolvePlan:
     """Everything checked before the solve: the game, resolutions, output, memory (for the
     policy tables ``policies`` keeps) and, with ``scheduler`` (``--scheduler``, else
-    ``$MFTG_SCHEDULER``), a connection to the cluster (UserError naming the address)."""
+    ``$MFTG_SCHEDULER``), a connection to the cluster (UserError naming the address and which
+    of the two gave it).
+
+    ``text``: the game file's text, already read (a sweep solves the text it planned, never
+    what the file holds by the time the solve starts); ``game_path`` then only names it.
+    ``task_timeout``: seconds a cluster solve waits for the next task (None: no limit)."""
     if policies not in POLICY_MODES:
         raise UserError(f"--policies: must be one of {', '.join(POLICY_MODES)}, not {policies!r}")
-    game = load_game(game_path)
+    game = load_game(game_path) if text is None else compile_game(text, str(game_path))
     rb, rr = resolve_resolution(game, resolution, blue_resolution, red_resolution)
     out = Path(output) if output is not None else default_output(game, rb, rr)
     if output is None:
@@ -117,10 +125,11 @@ def plan_solve(
     if out.exists() and Path(game_path).exists() and out.samefile(game_path):
         raise UserError(f"--output: {out} is the game file itself (it would be overwritten)")
     need = check_memory(game, rb, rr, max_memory, policies)
-    from .cluster import scheduler_address
+    from .cluster import scheduler_source
     from .engine import make_engine
 
-    engine = make_engine(scheduler_address(scheduler))
+    address, source = scheduler_source(scheduler)
+    engine = make_engine(address, option=source, task_timeout=task_timeout)
     return SolvePlan(
         game, rb, rr, grid_size(game.blue.n_states, rb), grid_size(game.red.n_states, rr), need,
         out, policies, engine,

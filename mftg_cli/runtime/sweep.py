@@ -3,26 +3,41 @@
 A *variant* (:mod:`mftg_cli.runtime.variants`) is the game file's text with some numbers
 replaced, solved at some resolution exactly as ``mftg solve`` would solve the edited file: its
 text is written beside its results file (``DIR/<stem>.yaml``) and solved by
-:func:`mftg_cli.runtime.jobs.plan_solve` / :func:`~mftg_cli.runtime.jobs.run_solve` on that file,
-so ``mftg solve DIR/<stem>.yaml -o X.h5`` reproduces ``DIR/<stem>.h5`` bit for bit (only the
-creation time and the timings differ).
+:func:`mftg_cli.runtime.jobs.plan_solve` / :func:`~mftg_cli.runtime.jobs.run_solve` from the
+text in memory (never from what the file holds when the solve starts), so ``mftg solve
+DIR/<stem>.yaml -o X.h5`` reproduces ``DIR/<stem>.h5`` bit for bit (only the creation time and
+the timings differ).
+
+One sweep at a time per output folder: the folder is locked (``DIR/.sweep.lock``, an
+advisory ``flock`` that the system releases when the process ends, however it ends) from
+before the variant files are written until ``sweep.csv`` is; a second sweep on the folder
+exits 2 naming the holder. No output of a sweep may be a file the user passed in (the game
+file). ``sweep.csv`` and ``sweep.json`` list this run's variants, then those of earlier runs
+that are still in the folder (``run``: ``current`` or ``earlier``).
 
 Where work runs: in-process (``jobs = 1``), in a pool of local processes (``forkserver``; each
 loads the numba kernels under the node-wide lock of
-:func:`~mftg_cli.runtime.warmup.ensure_compiled` before its first task), or as tasks on a dask
-cluster. On a cluster each task reads its variant file and writes its results file itself, so
-the output folder must be on a file system the workers share with the client (the client checks
-that every file it was told about is there). Variants whose results file is current are read
-back in this process before any pool starts (resume).
+:func:`~mftg_cli.runtime.warmup.ensure_compiled` before its first task, and exits when the
+sweep's process does, even after ``kill -9``), or as tasks on a dask cluster. On a cluster each
+task writes its results file itself, so the output folder must be on a file system the workers
+share with the client (the client checks that every file it was told about is there).
+Variants whose results file is current are read back in this process before any pool starts
+(resume).
 
 No printing here: :func:`run_sweep` reports each finished variant through a callback.
 """
 
 from __future__ import annotations
 
+import datetime as _dt
+import fcntl
 import json
 import multiprocessing
 import os
+import select
+import signal
+import socket
+import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -37,7 +52,20 @@ from .variants import SweepPlan, Variant, plan_sweep
 if TYPE_CHECKING:
     from distributed import Client
 
-__all__ = ["SweepReport", "plan_sweep", "prepare_output", "run_sweep", "run_task"]
+__all__ = [
+    "SweepReport", "plan_jobs", "plan_sweep", "prepare_output", "run_sweep", "run_task",
+]  # fmt: skip
+
+#: The folder's lock file (``flock``; it stays, empty of meaning, once the sweep ends).
+LOCK_NAME = ".sweep.lock"
+#: Resident memory of one pool process before it solves anything (interpreter, numpy, numba
+#: and the loaded kernels: about 250 MB measured), counted against the memory limit.
+PROCESS_BYTES = 300 * 1024**2
+#: Default seconds a sweep on a cluster waits for the next variant to finish (each is a solve).
+SWEEP_TASK_TIMEOUT = 3600.0
+#: Seconds a pool process whose sweep died gets to stop its solve (and remove its temporary
+#: file) before it exits anyway.
+ORPHAN_GRACE = 5.0
 
 # ---------------------------------------------------------------------------------------------
 # running one variant (in-process, in a pool process or on a dask worker)
@@ -56,6 +84,7 @@ class Task:
     red_resolution: int | None
     max_memory: int | None
     force: bool
+    build: str | None = None  # the client's package build, checked on a dask worker
 
 
 @dataclass
@@ -103,8 +132,10 @@ def run_task(task: Task) -> Outcome:
     with the message; a bug propagates.
     """
     from . import interrupts
+    from .cluster import check_build
     from .jobs import initial_values, plan_solve, run_solve
 
+    check_build(task.build)  # on a dask worker: never numbers from another mftg
     t0 = time.perf_counter()
     if not task.force:
         done = _up_to_date(task)
@@ -129,6 +160,7 @@ def run_task(task: Task) -> Outcome:
             task.red_resolution,
             Path(task.output),
             task.max_memory,
+            text=task.text,  # what was planned, whatever DIR/<stem>.yaml holds by now
         )
         report = run_solve(plan, lambda stage, done, total: interrupts.check())
     except UserError as e:
@@ -147,18 +179,78 @@ def run_task(task: Task) -> Outcome:
     )
 
 
-def _init_worker(threads: int) -> None:
-    """Pool process start: numba threads shared out, kernels loaded under the node lock, and
-    Ctrl-C/SIGTERM turned into exceptions, so a stopped solve removes its temporary file."""
+_BUSY = threading.Event()  # a pool process is running a task
+
+
+def _init_worker(threads: int, parent: int) -> None:
+    """Pool process start: numba threads shared out, kernels loaded under the node lock,
+    Ctrl-C/SIGTERM turned into exceptions during a task (so a stopped solve removes its
+    temporary file) and into a quiet exit between tasks, and a watch on the sweep's process,
+    so that this one exits when it does (``kill -9`` included)."""
     import numba
 
     from . import interrupts
     from .warmup import ensure_compiled
 
     interrupts.install()
-
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _worker_signal)
+    threading.Thread(target=_watch_parent, args=(parent,), name="mftg-parent", daemon=True).start()
     numba.set_num_threads(max(1, min(threads, int(numba.config.NUMBA_NUM_THREADS))))  # type: ignore[attr-defined]
     ensure_compiled()
+
+
+def _worker_signal(signum: int, frame: object) -> None:
+    from . import interrupts
+
+    if not _BUSY.is_set():  # waiting for a task: nothing to clean up, no traceback to print
+        _exit_now(143 if signum == signal.SIGTERM else 130)
+    interrupts.handle(signum)
+
+
+def _exit_now(code: int) -> None:
+    """Leave the pool process at once, after multiprocessing's own exit steps: they unlink the
+    named semaphores this process created (numba's thread-pool lock), which the resource
+    tracker would otherwise report as "leaked semaphore objects" (issue 20)."""
+    try:
+        from multiprocessing import util
+
+        util._exit_function()  # type: ignore[attr-defined]
+    except Exception:
+        pass
+    os._exit(code)
+
+
+def _wait_exit(pid: int) -> None:
+    """Return when process ``pid`` has exited (a pidfd where the system has them)."""
+    try:
+        fd = os.pidfd_open(pid)
+    except ProcessLookupError:
+        return
+    except (AttributeError, OSError):  # no pidfd (old kernel, not Linux): poll
+        while True:
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                return
+            except PermissionError:
+                pass
+            time.sleep(0.5)
+    try:
+        select.select([fd], [], [])
+    finally:
+        os.close(fd)
+
+
+def _watch_parent(parent: int) -> None:
+    """Exit when the sweep's process is gone. The pool's forkserver stays alive while its
+    children live, and the children hold the resource tracker's pipe open, so without this a
+    ``kill -9`` of the sweep left all of them running (about 250 MB each)."""
+    _wait_exit(parent)
+    if _BUSY.is_set():
+        os.kill(os.getpid(), signal.SIGTERM)  # the running solve stops and removes its file
+        time.sleep(ORPHAN_GRACE)  # compiled code may hold the signal back a while
+    _exit_now(143)
 
 
 def _pool_task(task: Task) -> Outcome:
@@ -166,10 +258,68 @@ def _pool_task(task: Task) -> Outcome:
     went on would take the next variant)."""
     from . import interrupts
 
+    _BUSY.set()
     try:
         return run_task(task)
     except KeyboardInterrupt as e:
-        os._exit(143 if isinstance(e, interrupts.Terminated) else 130)
+        _exit_now(143 if isinstance(e, interrupts.Terminated) else 130)
+        raise  # unreachable: _exit_now does not return
+    finally:
+        _BUSY.clear()
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity), not all the machine's."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+@dataclass(frozen=True)
+class JobsPlan:
+    """How many local processes a sweep runs and the memory each variant may plan to use."""
+
+    jobs: int
+    max_memory: int
+    note: str | None = None  # said on stderr: --jobs was capped
+
+
+def plan_jobs(
+    requested: int | None, variants: int, oversubscribe: bool = False,
+    max_memory: int | None = None,
+) -> JobsPlan:  # fmt: skip
+    """Local processes for ``variants`` variants: ``requested`` (``--jobs``) or the usable
+    cores, capped at the cores unless ``oversubscribe``, at the variants, and at what the
+    memory limit holds (:data:`PROCESS_BYTES` a process before any solve): a default is
+    lowered silently, an explicit ``--jobs`` that does not fit is refused (exit 2).
+    ``max_memory`` per variant defaults to the limit left after the processes, shared out."""
+    from ..memory import format_bytes, memory_limit
+
+    if requested is not None and (isinstance(requested, bool) or requested < 1):
+        raise UserError(f"--jobs: must be at least 1, not {requested!r}")
+    cores = usable_cores()
+    limit = memory_limit(None)
+    n = cores if requested is None else int(requested)
+    note = None
+    if requested is not None and n > cores and not oversubscribe:
+        note = (f"--jobs: {n} is more than the {cores} cores; running {cores} processes "
+                f"(--oversubscribe runs {n})")  # fmt: skip
+        n = cores
+    n = max(1, min(n, variants))
+    if n > 1:
+        fit = max(1, limit // PROCESS_BYTES)
+        if n > fit and requested is not None:
+            raise UserError(
+                f"--jobs: {n} processes need about {format_bytes(n * PROCESS_BYTES)} before "
+                f"any solve ({format_bytes(PROCESS_BYTES)} each), over the memory limit of "
+                f"{format_bytes(limit)}; give --jobs {fit} or fewer"
+            )
+        n = min(n, fit)
+    if max_memory is None:
+        spare = limit - (n * PROCESS_BYTES if n > 1 else 0)
+        max_memory = max(1, spare // n)
+    return JobsPlan(n, max_memory, note)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -178,9 +328,14 @@ def _pool_task(task: Task) -> Outcome:
 
 @dataclass
 class SweepReport:
+    """This run's rows (``rows``, in variant order) and the rows of earlier runs whose
+    variants are still in the output folder (``earlier``); ``sweep.csv``/``sweep.json`` and
+    ``--json`` hold both, this run's first."""
+
     plan: SweepPlan
     rows: list[dict[str, object]] = field(default_factory=list)
     seconds: float = 0.0
+    earlier: list[dict[str, object]] = field(default_factory=list)
 
     @property
     def failed(self) -> int:
@@ -191,7 +346,8 @@ class SweepReport:
         return sum(bool(r.get("internal")) for r in self.rows)
 
     def to_json(self) -> dict[str, object]:
-        return {"rows": [{k: v for k, v in r.items() if k != "internal"} for r in self.rows]}
+        rows = [*self.rows, *self.earlier]
+        return {"rows": [{k: v for k, v in r.items() if k != "internal"} for r in rows]}
 
 
 def _row(v: Variant, o: Outcome) -> dict[str, object]:
@@ -210,12 +366,14 @@ def _row(v: Variant, o: Outcome) -> dict[str, object]:
         "output": str(v.output),
         "game": str(v.game_file),
         "seconds": round(o.seconds, 4),
+        "run": "current",
         "internal": o.internal,
     }
 
 
 def csv_rows(rows: Sequence[dict[str, object]], keys: Sequence[str]) -> list[dict[str, object]]:
-    """The table of ``sweep.csv``: one column per key, then resolutions, values, gap, status."""
+    """The table of ``sweep.csv``: one column per key (empty where a row's run did not set
+    it), then resolutions, values, gap, status, and which run solved it."""
     out = []
     for r in rows:
         values: Any = r["values"]
@@ -224,7 +382,7 @@ def csv_rows(rows: Sequence[dict[str, object]], keys: Sequence[str]) -> list[dic
         gap = up - lo if isinstance(lo, float) and isinstance(up, float) else None
         out.append(
             {
-                **{k: values[k] for k in keys},
+                **{k: values.get(k, "") for k in keys},
                 "resolution_blue": res["blue"],
                 "resolution_red": res["red"],
                 "lower_value": "" if lo is None else repr(lo),
@@ -234,6 +392,7 @@ def csv_rows(rows: Sequence[dict[str, object]], keys: Sequence[str]) -> list[dic
                 "message": " | ".join(str(r["message"]).splitlines()),
                 "output": r["output"],
                 "seconds": r["seconds"],
+                "run": r.get("run", "current"),
             }
         )
     return out
@@ -252,17 +411,102 @@ def _prepare_dir(plan: SweepPlan) -> None:
         raise UserError(f"--output: folder {d} is not writable")
 
 
+# --------------------------------------------------------------------------- the folder lock
+class FolderLock:
+    """An exclusive ``flock`` on ``DIR/.sweep.lock``, released by :meth:`release` or when the
+    process ends (the system drops it, so a killed sweep never leaves the folder locked)."""
+
+    def __init__(self, fd: int, path: Path) -> None:
+        self.fd = fd
+        self.path = path
+
+    def release(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+
+
+def lock_folder(d: Path) -> FolderLock:
+    """Lock the output folder for this sweep, or exit 2 naming the sweep that holds it."""
+    path = d / LOCK_NAME
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as e:
+        raise UserError(f"--output: cannot lock the folder {d} ({e.strerror or e})") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = _holder(fd)
+        os.close(fd)
+        raise UserError(
+            f"--output: {d} is in use by another sweep ({holder}); wait for it to finish or "
+            "give another --output"
+        ) from None
+    except OSError as e:  # a file system without locks: refuse rather than risk a mix-up
+        os.close(fd)
+        raise UserError(f"--output: cannot lock the folder {d} ({e.strerror or e})") from None
+    info = {"pid": os.getpid(), "host": socket.gethostname(),
+            "started": _dt.datetime.now().isoformat(timespec="seconds")}  # fmt: skip
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, (json.dumps(info) + "\n").encode(), 0)
+    except OSError:
+        pass  # who holds it is only for the message of a second sweep
+    return FolderLock(fd, path)
+
+
+def _holder(fd: int) -> str:
+    try:
+        info = json.loads(os.pread(fd, 4096, 0) or b"{}")
+        return f"pid {int(info['pid'])} on {info['host']}, started {info['started']}"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "a process that is starting"
+
+
+def release(plan: SweepPlan) -> None:
+    """Release the folder's lock (a no-op when this plan does not hold it)."""
+    lock = plan.lock
+    if isinstance(lock, FolderLock):
+        lock.release()
+    plan.lock = None
+
+
+# --------------------------------------------------------------------------- output files
 def _write_text(path: Path, text: str) -> None:
     path.write_text(text, encoding="utf-8")
+
+
+def output_paths(plan: SweepPlan) -> list[Path]:
+    """Every file a sweep writes into its folder."""
+    d = plan.output_dir
+    return [
+        *(p for v in plan.variants for p in (v.game_file, v.output)),
+        d / "sweep.csv", d / "sweep.json", d / LOCK_NAME,
+    ]  # fmt: skip
+
+
+def check_inputs_kept(plan: SweepPlan, more: Sequence[tuple[str, Path]] = ()) -> None:
+    """Refuse (exit 2) a sweep that would write over a file the user passed in: the game file
+    as a variant file, a results file, ``sweep.csv``, ``sweep.json`` or the lock; ``more``:
+    other outputs, ``(option, path)``, such as ``--plot``."""
+    game = plan.game_path
+    try:
+        if not game.exists() or not game.is_file():
+            return  # /dev/stdin and the like: nothing the sweep writes can be them
+    except OSError:
+        return
+    for option, out in [*(("--output", p) for p in output_paths(plan)), *more]:
+        try:
+            same = out.exists() and out.samefile(game)
+        except OSError:
+            same = False
+        if same:
+            raise UserError(f"{option}: {out} is the game file itself (it would be overwritten)")
 
 
 def _write_variant_files(plan: SweepPlan) -> None:
     """Each variant's game text as ``<stem>.yaml`` (left alone when already identical)."""
     for v in plan.variants:
-        if v.game_file.exists() and v.game_file.samefile(plan.game_path):
-            raise UserError(
-                f"--output: {v.game_file} is the game file itself (it would be overwritten)"
-            )
         try:
             if v.game_file.read_text(encoding="utf-8") == v.text:
                 continue
@@ -272,13 +516,80 @@ def _write_variant_files(plan: SweepPlan) -> None:
 
 
 def prepare_output(plan: SweepPlan) -> None:
-    """Create the output folder and write the variant files (once; a UserError names
-    ``--output`` when the folder cannot be used)."""
+    """Create the output folder, lock it for this sweep and write the variant files (once; a
+    UserError names ``--output`` when the folder cannot be used, is in use by another sweep, or
+    a file the sweep would write is the game file)."""
     if plan.prepared:
         return
+    check_inputs_kept(plan)
     _prepare_dir(plan)
-    _write_variant_files(plan)
+    if plan.lock is None:
+        plan.lock = lock_folder(plan.output_dir)
+    try:
+        _write_variant_files(plan)
+    except BaseException:
+        release(plan)
+        raise
     plan.prepared = True
+
+
+#: Largest sweep.json of an earlier run read back (a real one is kilobytes a variant).
+_MAX_EARLIER_BYTES = 64 * 1024**2
+
+
+def earlier_rows(plan: SweepPlan) -> list[dict[str, object]]:
+    """The rows of the folder's previous ``sweep.json`` whose variants are not part of this
+    run and are still in the folder: the variant file is there and, for a solved one, its
+    results file too, embedding that very text (a row is never carried with numbers its files
+    no longer back). Paths are re-rooted in the folder; ``run`` becomes ``earlier``."""
+    d = plan.output_dir
+    path = d / "sweep.json"
+    try:
+        if path.stat().st_size > _MAX_EARLIER_BYTES:
+            return []
+        old = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return []
+    rows = old.get("rows") if isinstance(old, dict) else None
+    if not isinstance(rows, list):
+        return []
+    mine = {v.output.name for v in plan.variants}
+    out: list[dict[str, object]] = []
+    seen: set[str] = set()
+    for r in rows:
+        try:
+            out_name, game_name = Path(str(r["output"])).name, Path(str(r["game"])).name
+            status = r["status"]
+            if not isinstance(r["values"], dict) or not isinstance(r["resolution"], dict):
+                continue
+        except (KeyError, TypeError):
+            continue
+        if out_name in mine or out_name in seen or status not in ("ok", "skipped", "failed"):
+            continue
+        game_file, result = d / game_name, d / out_name
+        try:
+            text = game_file.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError):
+            continue
+        if status != "failed" and _embedded_text(result) != text:
+            continue
+        seen.add(out_name)
+        out.append({**r, "output": str(result), "game": str(game_file), "run": "earlier"})
+    return out
+
+
+def _embedded_text(path: Path) -> str | None:
+    """The game text a results file embeds (one attribute read), None when unreadable."""
+    try:
+        import h5py
+
+        with h5py.File(path, "r") as f:
+            v = f.attrs.get("game_yaml")
+    except Exception:
+        return None
+    if isinstance(v, bytes):
+        v = v.decode("utf-8", "replace")
+    return v if isinstance(v, str) else None
 
 
 def run_sweep(
@@ -288,12 +599,35 @@ def run_sweep(
     force: bool = False,
     max_memory: int | None = None,
     on_done: Callable[[dict[str, object]], None] | None = None,
+    *,
+    task_timeout: float | None = SWEEP_TASK_TIMEOUT,
+    option: str = "--scheduler",
 ) -> SweepReport:
     """Solve every variant (``jobs`` local processes, or tasks on ``client``), then write
     ``sweep.csv`` and ``sweep.json`` into the output folder. Rows are in variant order
-    whatever order they finish in; ``on_done(row)`` is called as each finishes."""
+    whatever order they finish in; ``on_done(row)`` is called as each finishes. The folder is
+    locked for the whole run (:func:`prepare_output`). On a cluster, ``task_timeout``: seconds
+    without a variant finishing before the rest are failed (None: no limit); ``option`` names
+    where the address came from in messages."""
     t0 = time.perf_counter()
     prepare_output(plan)
+    try:
+        report = _run_locked(plan, jobs, client, force, max_memory, on_done, task_timeout, option)
+    finally:
+        release(plan)
+    report.seconds = time.perf_counter() - t0
+    return report
+
+
+def _run_locked(
+    plan: SweepPlan, jobs: int, client: Client | None, force: bool, max_memory: int | None,
+    on_done: Callable[[dict[str, object]], None] | None, task_timeout: float | None, option: str,
+) -> SweepReport:  # fmt: skip
+    build = None
+    if client is not None:
+        from .cluster import package_build
+
+        build = package_build()
     absolute = client is not None  # workers may run in another folder
     tasks = [
         Task(
@@ -306,6 +640,7 @@ def run_sweep(
             v.red_resolution,
             max_memory,
             force,
+            build,
         )
         for v in plan.variants
     ]
@@ -335,7 +670,7 @@ def run_sweep(
     todo = []
     for t in tasks:
         local = replace(t, game_file=str(plan.variants[t.index].game_file),
-                        output=str(plan.variants[t.index].output))  # fmt: skip
+                        output=str(plan.variants[t.index].output), build=None)  # fmt: skip
         if not force and _up_to_date(local) is not None:
             interrupts.check()
             try:
@@ -345,7 +680,7 @@ def run_sweep(
         else:
             todo.append(t)
     if client is not None and todo:
-        _run_dask(client, todo, done, crashed)
+        _run_dask(client, todo, done, crashed, task_timeout, option)
     elif jobs <= 1 or len(todo) <= 1:
         for t in todo:
             interrupts.check()
@@ -357,8 +692,12 @@ def run_sweep(
     else:
         _run_pool(min(jobs, len(todo)), todo, done, crashed)
     report = SweepReport(plan, [_row(v, outcomes[v.index]) for v in plan.variants])
-    report.seconds = time.perf_counter() - t0
-    write_csv(csv_rows(report.rows, plan.keys), plan.output_dir / "sweep.csv")
+    report.earlier = earlier_rows(plan)
+    keys = list(plan.keys)
+    for r in report.earlier:
+        values: Any = r["values"]
+        keys += [k for k in values if k not in keys]
+    write_csv(csv_rows([*report.rows, *report.earlier], keys), plan.output_dir / "sweep.csv")
     body = json.dumps(report.to_json(), indent=2) + "\n"
     write_atomic(plan.output_dir / "sweep.json", lambda tmp: _write_text(tmp, body))
     return report
@@ -372,9 +711,10 @@ def _run_pool(
 ) -> None:
     from . import interrupts
 
-    threads = max(1, (os.cpu_count() or 1) // workers)
+    threads = max(1, usable_cores() // workers)
     ctx = multiprocessing.get_context("forkserver")
-    ex = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(threads,))
+    ex = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
+                             initargs=(threads, os.getpid()))  # fmt: skip
     try:
         futures: dict[Future[Outcome], int] = {ex.submit(_pool_task, t): t.index for t in tasks}
         for f in as_completed(futures):
@@ -386,7 +726,7 @@ def _run_pool(
             done(o)
     except BaseException:
         # Our own pool's processes: SIGTERM makes a running solve raise (its temporary file is
-        # removed, nothing is renamed) and the process exit (_pool_task).
+        # removed, nothing is renamed) and the process exit (_pool_task); an idle one exits.
         procs = list((getattr(ex, "_processes", None) or {}).values())
         for p in procs:
             p.terminate()
@@ -397,28 +737,80 @@ def _run_pool(
     ex.shutdown(wait=True)
 
 
+def _cluster_failure(e: BaseException) -> bool:
+    """A failure of the cluster (a worker lost, data gone, the scheduler closed), not a bug."""
+    names = {c.__name__ for c in type(e).__mro__}
+    return bool(names & {"KilledWorker", "CancelledError", "FutureCancelledError",
+                         "CommClosedError", "TimeoutError", "OSError"})  # fmt: skip
+
+
 def _run_dask(
     client: Client,
     tasks: list[Task],
     done: Callable[[Outcome], None],
     crashed: Callable[[int, BaseException], Outcome],
+    task_timeout: float | None = SWEEP_TASK_TIMEOUT,
+    option: str = "--scheduler",
 ) -> None:
-    """Each variant one task (``pure=False``: a rerun solves again); solved on its worker."""
-    from distributed import as_completed as dask_completed
+    """Each variant one task (``pure=False``: a rerun solves again); solved on its worker.
 
+    A task that fails by the cluster (its worker lost for good, a worker of another mftg) is
+    a failed variant with one line; when no variant finishes for ``task_timeout`` seconds, or
+    the client loses its scheduler, every variant still running is failed with that reason,
+    and the sweep goes on to write its tables."""
     from . import interrupts
+    from .cluster import WrongBuild
 
+    address = getattr(getattr(client, "scheduler", None), "address", "?")
     futures = [client.submit(run_task, t, pure=False, key=f"mftg-sweep-{t.index}-{os.getpid()}-"
                              f"{time.time_ns()}") for t in tasks]  # fmt: skip
     index = {f.key: t.index for f, t in zip(futures, tasks, strict=True)}
+    left = list(futures)
+    last = checked = time.monotonic()
     try:
-        for f in dask_completed(futures, loop=client.loop):
+        while left:
+            ready = [f for f in left if f.done()]
+            for f in ready:
+                left.remove(f)
+                try:
+                    o = f.result()
+                except WrongBuild as e:
+                    o = Outcome(index[f.key], "failed", message=f"{option}: {e}")
+                except Exception as e:
+                    if not _cluster_failure(e):
+                        o = crashed(index[f.key], e)
+                    else:
+                        why = " ".join(str(e).split())[:300] or type(e).__name__
+                        msg = (f"{option}: the dask cluster at {address} could not run it "
+                               f"({type(e).__name__}: {why})")  # fmt: skip
+                        o = Outcome(index[f.key], "failed", message=msg)
+                done(o)
+            now = time.monotonic()
+            if ready:
+                last = now
+                continue
             interrupts.check()
-            try:
-                o = f.result()
-            except Exception as e:
-                o = crashed(index[f.key], e)
-            done(o)
+            time.sleep(0.05)
+            reason = None
+            if task_timeout is not None and now - last > task_timeout:
+                reason = (f"no variant finished within {task_timeout:g} s on the dask cluster "
+                          f"at {address} (--task-timeout)")  # fmt: skip
+            elif now - checked >= 1.0:
+                checked = now
+                if client.status not in ("running", "connecting"):
+                    reason = f"lost the dask scheduler at {address} (client {client.status})"
+            if reason is not None:
+                _cancel(client, left)
+                for f in left:
+                    done(Outcome(index[f.key], "failed", message=f"{option}: {reason}"))
+                return
     except BaseException:
-        client.cancel(futures)
+        _cancel(client, futures)
         raise
+
+
+def _cancel(client: Client, futures: Sequence[object]) -> None:
+    try:
+        client.cancel(list(futures))
+    except Exception:
+        pass  # the scheduler is gone: nothing to cancel

@@ -23,7 +23,7 @@ from typing import Any
 import yaml
 
 from ..errors import UserError
-from ..game.yamlload import _Loader
+from ..game.yamlload import _Loader, read_text
 
 Number = int | float
 
@@ -45,12 +45,34 @@ _STR_TAG = "tag:yaml.org,2002:str"
 # parsing the options
 
 
+def split_items(text: str, where: str, example: str = "0.2,0.4") -> list[str]:
+    """The items of a comma list, stripped; no list (only blanks) or an empty item (``5,,10``,
+    a trailing comma) is a UserError naming ``where`` and the text typed. The one splitting
+    rule of every list option (``--set``, ``--resolution``, ``gap --n`` through
+    :func:`mftg_cli.cli.app.parse_int_list`)."""
+    t = text.strip()
+    if not t:
+        raise UserError(f"{where}: no values (give a comma list like {example})")
+    items = [s.strip() for s in t.split(",")]
+    if any(not s for s in items):
+        raise UserError(f"{where}: an empty item in {t!r}")
+    return items
+
+
 def parse_number(text: str, where: str) -> Number:
-    """``3`` -> int, ``0.4`` / ``1e-3`` -> float; anything else a UserError naming ``where``."""
+    """``3`` -> int, ``0.4`` / ``1e-3`` -> float; anything else a UserError naming ``where``
+    and the text typed (``1e400`` is not a finite number, though float() would make it inf)."""
     t = text.strip()
     if not _NUMBER.match(t):
         raise UserError(f"{where}: {t!r} is not a number")
-    return int(t) if _INTEGER.match(t) else float(t)
+    if _INTEGER.match(t):
+        if len(t.lstrip("+-")) > 300:  # beyond any float: math and YAML would overflow on it
+            raise UserError(f"{where}: {t[:20]}... ({len(t)} characters) is too large a number")
+        return int(t)
+    v = float(t)
+    if not math.isfinite(v):
+        raise UserError(f"{where}: {t!r} is not a finite number (too large for a float)")
+    return v
 
 
 def parse_values(text: str, where: str) -> list[Number]:
@@ -85,10 +107,7 @@ def parse_values(text: str, where: str) -> list[Number]:
                 float(f"{a + i * (b - a) / (count - 1):.{RANGE_DIGITS}g}") for i in range(count - 1)
             ] + [b]
     else:
-        items = t.split(",")
-        if any(not s.strip() for s in items):
-            raise UserError(f"{where}: an empty item in {t!r}")
-        values = [parse_number(s, where) for s in items]
+        values = [parse_number(s, where) for s in split_items(t, where)]
     seen: set[float] = set()
     for v in values:
         if not math.isfinite(v):
@@ -248,6 +267,7 @@ class SweepPlan:
     variants: list[Variant]
     output_dir: Path
     prepared: bool = False  # the folder and the variant files exist (prepare_output)
+    lock: object | None = None  # the folder's lock while this sweep holds it (runtime.sweep)
 
 
 def parse_sets(sets: Iterable[str]) -> list[tuple[str, list[Number]]]:
@@ -303,16 +323,9 @@ def plan_sweep(
 ) -> SweepPlan:
     """Parse the options and build every variant's text (nothing is solved or written)."""
     game_path = Path(game_path)
-    try:
-        text = game_path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise UserError(f"{game_path}: no such file") from None
-    except IsADirectoryError:
-        raise UserError(f"{game_path}: is a directory, not a game file") from None
-    except OSError as e:
-        raise UserError(f"{game_path}: cannot read: {e.strerror}") from None
-    except UnicodeDecodeError as e:
-        raise UserError(f"{game_path}: not UTF-8 text (byte {e.start})") from None
+    # Read once, through the game format's reader (size limit, FIFOs refused, /dev/stdin
+    # works): every variant is built from, and solved from, this text.
+    text = read_text(game_path, "game file")
     if resolution is not None and (blue_resolution is not None or red_resolution is not None):
         raise UserError("--resolution: give either --resolution or --blue-/--red-resolution")
     pairs = parse_sets(sets)
