@@ -18,6 +18,8 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from types import FrameType
 from typing import Any
 
@@ -28,6 +30,7 @@ class Terminated(KeyboardInterrupt):
 
 _pending: list[int] = []
 _installed = {"done": False}
+_deferring = [0]  # depth of deferred() sections in the main thread
 
 
 def _raise(signum: int) -> None:
@@ -40,9 +43,40 @@ def _handler(signum: int, frame: FrameType | None) -> None:
 
 def handle(signum: int) -> None:
     """What the handlers do, for handlers of their own (a sweep's pool processes): record the
-    signal and raise it as :class:`KeyboardInterrupt` or :class:`Terminated`."""
+    signal and raise it as :class:`KeyboardInterrupt` or :class:`Terminated` (at the end of a
+    :func:`deferred` section when inside one)."""
     _pending.append(signum)
-    _raise(signum)
+    if not _deferring[0]:
+        _raise(signum)
+
+
+@contextmanager
+def deferred() -> Iterator[None]:
+    """A section in which an interrupt is recorded, not raised, and raised when it ends.
+
+    For code that a library calls back from C (h5py's file-object driver writes a results
+    file through :class:`~mftg_cli.runtime.outputs.SafeFile`): an exception raised in such a
+    callback becomes an HDF5 error, and h5py crashes after one. Without :func:`install`
+    (library use) Ctrl-C is still deferred, with a handler of this section's own, and raised
+    as KeyboardInterrupt at its end without being recorded for later checks.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signal handlers run in the main thread: nothing is raised in this one
+        return
+    local: list[int] = []
+    previous = None
+    if not _installed["done"] and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        previous = signal.signal(signal.SIGINT, lambda signum, frame: local.append(signum))
+    _deferring[0] += 1
+    try:
+        yield
+    finally:
+        _deferring[0] -= 1
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    if local:
+        raise KeyboardInterrupt()
+    check()
 
 
 def _unraisable(previous: Any) -> Any:

@@ -41,6 +41,7 @@ from ..game.compiled import REWARD_BOUND, CompiledGame
 from ..game.schema import MAX_RESOLUTION
 from ..game.yamlload import MAX_FILE_BYTES
 from ..memory import format_bytes, memory_limit
+from . import interrupts
 from .outputs import SafeFile, atomic_path
 
 FORMAT = "mftg-solution"
@@ -68,9 +69,11 @@ def write_solution(
         # HDF5 writes through a SafeFile: a full disk or a file-size limit is never reported to
         # it (h5py crashes after a failed write), so the file closes cleanly and the error is
         # raised by sink.close(), which atomic_path turns into one line naming path and errno.
+        # Ctrl-C/SIGTERM are deferred to the end of the write: raised inside the driver's
+        # callbacks they would be HDF5 errors too (the temporary file is removed either way).
         sink = SafeFile(tmp)
         try:
-            with h5py.File(sink, "w") as f:
+            with interrupts.deferred(), h5py.File(sink, "w") as f:
                 _write_tables(f, sink, sol, game, options, timings)
         finally:
             sink.close()
@@ -465,6 +468,9 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
             X, game.blue.n_actions, Y, game.red.n_actions, T, grid_size(X, Rb), grid_size(Y, Rr),
             head.policies,
         )  # fmt: skip
+        undeclared = _undeclared_tables(f, head.policies, path)
+        if undeclared:
+            raise UserError(undeclared)
         # Every table the mode declares must be there with its dtype and shape (metadata only);
         # without load_policies the policy tables are not read (nor their contents checked).
         reads = [load_policies or not s.name.startswith("policies/") for s in specs]
@@ -527,6 +533,31 @@ DATASETS = (
     "values/upper",
     *(f"policies/{name}/{part}" for name in POLICY_NAMES for part in ("target", "local")),
 )
+
+
+def _undeclared_tables(f: h5py.File, mode: str, path: Path) -> list[str]:
+    """A file whose ``policies`` mode says tables are absent must not hold them: unchecked
+    tables (a NaN target) would be read by nobody and listed by ``inspect`` as present and
+    absent at once, so such a file is refused (our writer never makes one)."""
+    if mode == "full":
+        return []
+    found: list[str] = []
+    try:
+        group = f.get("policies")
+        if isinstance(group, h5py.Group):
+            group.visititems(lambda n, o: found.append(f"policies/{n}")
+                             if isinstance(o, h5py.Dataset) else None)  # fmt: skip
+    except (OSError, KeyError, TypeError, ValueError) as e:
+        return [f"{path}: /policies cannot be listed (damaged?): {_one_line(e)}"]
+    extra = [n for n in found if mode == "none" or n.endswith("/local")]
+    if not extra:
+        return []
+    shown = ", ".join(f"/{n}" for n in sorted(extra)[:3]) + (", ..." if len(extra) > 3 else "")
+    kind = "policy tables" if mode == "none" else "local policies"
+    return [
+        f"{path}: its policies option is {mode!r} (no {kind}), but it holds {shown}: edited "
+        "or damaged (solve it again)"
+    ]
 
 
 def _expected_datasets(mode: str) -> tuple[str, ...]:
@@ -627,6 +658,7 @@ def describe(path: Path) -> dict[str, object]:
                 f"{path}: the tables cannot be listed (damaged?): {_one_line(e)}"
             ) from None
         n_header = len(problems)
+        problems += _undeclared_tables(f, head.policies, path)
         expected = _expected_datasets(head.policies)
         missing = [name for name in expected if name not in shapes]
         problems += [f"{path}: dataset /{name} is missing" for name in missing]
