@@ -103,21 +103,23 @@ def check_build(expected: str | None) -> None:
 
 
 # --------------------------------------------------------------------------- connecting
-def connect(address: str, timeout: float = CONNECT_TIMEOUT, option: str = "--scheduler") -> Client:
+def connect(address: str, timeout: float | None = None, option: str = "--scheduler") -> Client:
     """A client of the scheduler at ``address`` (``tcp://host:8786`` or ``host:8786``) whose
     workers all run this mftg.
 
     Nobody listening, an unroutable or malformed address, a server that is not a dask
     scheduler, a worker of another mftg version or build, or a worker that cannot load mftg:
     :class:`UserError` (exit 2) naming ``option`` and the address, within about
-    ``timeout`` seconds (:data:`IDENTIFY_TIMEOUT` for the workers' reports).
+    ``timeout`` seconds (default :data:`CONNECT_TIMEOUT`; :data:`IDENTIFY_TIMEOUT` for the
+    workers' reports).
     """
+    timeout = CONNECT_TIMEOUT if timeout is None else timeout
     where = f"{option}: cannot reach a dask scheduler at {address!r}"
     _probe(address, timeout, where, f"{option}: {address!r} is not a dask scheduler")
-    client = _bounded(lambda: _new_client(address, timeout), 2 * timeout + 5, where)
+    client = bounded(lambda: _new_client(address, timeout), 2 * timeout + 5, where)
     try:
         _check_workers(client, address, option)
-        _bounded(lambda: client.run(_warm_worker), None, f"{option}: the workers at {address!r}")
+        bounded(lambda: client.run(_warm_worker), None, f"{option}: the workers at {address!r}")
     except BaseException as e:
         close_quietly(client)
         if isinstance(e, UserError | KeyboardInterrupt):
@@ -211,7 +213,7 @@ def _new_client(address: str, timeout: float) -> Client:
     return _Client(address, timeout=timeout, set_as_default=False)
 
 
-def _bounded(fn: Callable[[], T], seconds: float | None, where: str) -> T:
+def bounded(fn: Callable[[], T], seconds: float | None, where: str) -> T:
     """``fn()`` with a deadline: run in a thread, so a peer that stops answering part way
     cannot hang the command; every exception is one line naming ``where``."""
     box: dict[str, object] = {}
@@ -241,7 +243,7 @@ def _check_workers(client: Client, address: str, option: str) -> None:
     """Every worker's mftg version and build equal this process's, else exit 2 naming each
     worker that differs (before any task runs)."""
     mine = identity()
-    got = _bounded(lambda: client.run(identity, on_error="return"), None,
+    got = bounded(lambda: client.run(identity, on_error="return"), None,
                    f"{option}: the workers at {address!r}")  # fmt: skip
     problems = []
     for worker, ident in sorted(got.items()):

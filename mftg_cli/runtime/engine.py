@@ -236,11 +236,11 @@ class DaskEngine:
             if self._text is None or self._text[0] != game.source_text:
                 digest = hashlib.sha256(game.source_text.encode("utf-8")).hexdigest()[:16]
                 key = f"mftg-text-{self.solve_id}-{digest}"
-                text_futures = c.scatter({key: game.source_text}, broadcast=True)
+                text_futures = self._scatter({key: game.source_text}, t)
                 self._text = (game.source_text, text_futures[key])
             text_f = self._text[1]
-            data = c.scatter({f"mftg-J-lower-{tag}": J_lower, f"mftg-J-upper-{tag}": J_upper_T},
-                             broadcast=True)  # fmt: skip
+            data = self._scatter({f"mftg-J-lower-{tag}": J_lower,
+                                  f"mftg-J-upper-{tag}": J_upper_T}, t)  # fmt: skip
             Jl, Ju = data[f"mftg-J-lower-{tag}"], data[f"mftg-J-upper-{tag}"]
             prep: object = None
             if not (game.blue.uses_nu or game.red.uses_mu):
@@ -284,6 +284,21 @@ class DaskEngine:
             if isinstance(e, WrongBuild):
                 raise UserError(f"{self.option}: {e}; no results file was written") from None
             raise self._fail(e) from None
+
+    def _scatter(self, data: dict[str, object], t: int) -> dict[str, object]:
+        """``data`` broadcast to every worker under its own keys, within the task timeout or
+        :data:`LOST_TIMEOUT`, whichever is longer: dask's own ``timeout`` does not bound a
+        broadcast that waits on the scheduler, which is how the hashed keys hung."""
+        from .cluster import bounded
+
+        limit = max(self.task_timeout or 0.0, LOST_TIMEOUT)
+        where = (f"{self.option}: the dask cluster at {self.address!r} did not take the tables "
+                 f"of t = {t}")  # fmt: skip
+        try:
+            out = bounded(lambda: self.client.scatter(data, broadcast=True), limit, where)
+        except UserError as e:
+            raise UserError(f"{e.problems[0]}; no results file was written") from None
+        return dict(out)
 
     def _cancel(self, futures: list[object]) -> None:
         try:
