@@ -432,6 +432,7 @@ def test_ctrl_c_stops_the_pool_and_a_rerun_resumes(tmp_path: Path) -> None:
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert b"interrupted" in err
+    assert b"leaked semaphore" not in err  # issue 20: pool processes unlink numba's lock
     assert not [p for p in out.iterdir() if ".tmp-" in p.name]
     finished = {p.name for p in out.glob("*.h5")}
     assert 1 <= len(finished) < 4
