@@ -222,3 +222,52 @@ def test_a_worker_of_another_version_is_refused_naming_it(
         worker.kill()
         worker.wait(timeout=10)
     _wait_workers(shared.address, 2)
+
+
+class _StuckFuture:
+    def __init__(self, key: str) -> None:
+        self.key = key
+
+    def done(self) -> bool:
+        return False
+
+
+class _StuckClient:
+    """A client whose tasks never finish (a hung cluster), or that lost its scheduler."""
+
+    def __init__(self, status: str = "running") -> None:
+        self.status = status
+        self.cancelled: list[object] = []
+
+    def submit(self, fn: object, task: object, key: str, pure: bool) -> _StuckFuture:
+        return _StuckFuture(key)
+
+    def cancel(self, futures: list[object]) -> None:
+        self.cancelled += futures
+
+
+@pytest.mark.parametrize(
+    ("status", "timeout", "reason"),
+    [("running", 0.3, "no variant finished within 0.3 s on the dask cluster at ? "
+                      "(--task-timeout)"),
+     ("closed", None, "lost the dask scheduler at ? (client closed)")],
+)  # fmt: skip
+def test_a_sweep_on_a_hung_or_lost_cluster_fails_its_variants_and_goes_on(
+    tmp_path: Path, status: str, timeout: float | None, reason: str
+) -> None:
+    """Every variant still running is failed with one line (the timeout or the lost
+    scheduler), within bounded time, and the sweep still writes sweep.csv."""
+    from mftg_cli.runtime import sweep as sw
+
+    game = tmp_path / "g.yaml"
+    game.write_text(BASE_GAME)
+    plan = sw.plan_sweep(game, ["rho=0.4,0.6"], "3", output=tmp_path / "s")
+    client = _StuckClient(status)
+    t0 = time.monotonic()
+    report = sw.run_sweep(plan, client=client, task_timeout=timeout,  # type: ignore[arg-type]
+                          option="MFTG_SCHEDULER")  # fmt: skip
+    assert time.monotonic() - t0 < 5
+    assert [(r["status"], r["message"]) for r in report.rows] == [
+        ("failed", f"MFTG_SCHEDULER: {reason}")
+    ] * 2
+    assert len(client.cancelled) == 2 and (tmp_path / "s" / "sweep.csv").exists()

@@ -39,6 +39,9 @@ ENV = "MFTG_SCHEDULER"
 CONNECT_TIMEOUT = 5.0
 #: seconds the workers get to report their version and build (they may be busy importing)
 IDENTIFY_TIMEOUT = 30.0
+#: seconds the workers get to load the numba kernels (a node whose cache is cold compiles
+#: them first: a few minutes; warm caches load in seconds)
+WARM_TIMEOUT = 900.0
 #: Largest first frame header a dask scheduler sends (its handshake is a few dozen bytes).
 _MAX_HANDSHAKE = 1 << 20
 
@@ -119,7 +122,8 @@ def connect(address: str, timeout: float | None = None, option: str = "--schedul
     client = bounded(lambda: _new_client(address, timeout), 2 * timeout + 5, where)
     try:
         _check_workers(client, address, option)
-        bounded(lambda: client.run(_warm_worker), None, f"{option}: the workers at {address!r}")
+        bounded(lambda: client.run(_warm_worker), WARM_TIMEOUT,
+                f"{option}: the workers at {address!r} could not load the kernels")  # fmt: skip
     except BaseException as e:
         close_quietly(client)
         if isinstance(e, UserError | KeyboardInterrupt):
@@ -244,7 +248,7 @@ def _check_workers(client: Client, address: str, option: str) -> None:
     worker that differs (before any task runs)."""
     mine = identity()
     got = bounded(lambda: client.run(identity, on_error="return"), None,
-                   f"{option}: the workers at {address!r}")  # fmt: skip
+                  f"{option}: the workers at {address!r} did not report their mftg")  # fmt: skip
     problems = []
     for worker, ident in sorted(got.items()):
         if isinstance(ident, BaseException):
@@ -285,6 +289,8 @@ def close_quietly(client: Client, timeout: float = 5.0) -> None:
 def quiet_logs() -> None:
     """distributed's client-side log lines (ERROR tracebacks when a scheduler goes away) are
     not for the user: mftg reports each cluster failure as one line of its own."""
+    import distributed  # noqa: F401  (its import configures its loggers: set them after)
+
     for name in ("distributed", "distributed.client", "distributed.core", "distributed.comm",
                  "distributed.batched", "distributed.utils"):  # fmt: skip
         logging.getLogger(name).setLevel(logging.CRITICAL)
