@@ -11,7 +11,6 @@ from __future__ import annotations
 import errno
 import json
 import os
-import resource
 import signal
 import subprocess
 import sys
@@ -186,19 +185,31 @@ def test_safe_file_reads_back_what_was_written_after_a_failure(tmp_path: Path,
         f.close()
 
 
-def _limited(fsize: int) -> Callable[[], None]:
-    def limit() -> None:
-        resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize))
+#: Runs mftg commands in one fresh process, each under its own RLIMIT_FSIZE (the soft limit,
+#: lowered and raised again): a crash of one (h5py segfaulted) kills the process and fails the
+#: test. Output is captured in memory, so only the commands' own files meet the limit.
+_LIMITED = r"""
+import json, resource, sys
+from typer.testing import CliRunner
+from mftg_cli.cli import app
+hard = resource.getrlimit(resource.RLIMIT_FSIZE)[1]
+out = []
+for limit, args in json.loads(sys.argv[1]):
+    resource.setrlimit(resource.RLIMIT_FSIZE, (limit, hard))
+    r = CliRunner().invoke(app, args)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (hard, hard))
+    out.append([r.exit_code, r.stdout, r.stderr])
+print(json.dumps(out))
+"""
 
-    return limit
 
-
-def _run_limited(args: list[object], fsize: int, cwd: Path) -> subprocess.CompletedProcess[str]:
+def _run_limited(runs: list[tuple[int, list[object]]], cwd: Path) -> list[tuple[int, str, str]]:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run(
-        [sys.executable, "-c", MAIN, *map(str, args)], env=env, cwd=cwd, capture_output=True,
-        text=True, timeout=180, preexec_fn=_limited(fsize),
-    )  # fmt: skip
+    spec = json.dumps([[limit, [str(a) for a in args]] for limit, args in runs])
+    r = subprocess.run([sys.executable, "-c", _LIMITED, spec], env=env, cwd=cwd,
+                       capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
+    return [tuple(x) for x in json.loads(r.stdout)]  # type: ignore[misc]
 
 
 def _one_line(err: str) -> str:
@@ -220,36 +231,40 @@ def test_solve_sweep_and_plot_under_a_file_size_limit(tmp_path: Path, small_resu
     large variant, keeps the small one and still writes sweep.csv (it segfaulted); `plot -o
     x.pdf` exits 2 likewise (it exited 1)."""
     limit = 100 * 1024
-    r = _run_limited(["solve", EXAMPLE1, "-r", "60", "-o", "x.h5", "-q"], limit, tmp_path)
-    assert r.returncode == 2, (r.returncode, r.stderr)
-    assert _one_line(r.stderr) == "x.h5: cannot write: File too large (EFBIG)"
-    assert not (tmp_path / "x.h5").exists() and not _tmp_files(tmp_path)
+    (solve, _, solve_err), (sweep, sweep_out, sweep_err), (plot, _, plot_err) = (
+        _run_limited([
+            (limit, ["solve", EXAMPLE1, "-r", "60", "-o", "x.h5", "-q"]),
+            (limit, ["sweep", EXAMPLE1, "--set", "rho=0.4", "-r", "4,60", "-o", "s", "-j", "1",
+                     "--json"]),
+            (16 * 1024, ["plot", small_results, "values", "-o", "x.pdf"]),
+        ], tmp_path)
+    )  # fmt: skip
+    assert solve == 2, solve_err
+    assert _one_line(solve_err) == "x.h5: cannot write: File too large (EFBIG)"
+    assert not (tmp_path / "x.h5").exists()
 
-    r = _run_limited(["sweep", EXAMPLE1, "--set", "rho=0.4", "-r", "4,60", "-o", "s", "-j", "1",
-                      "--json"], limit, tmp_path)  # fmt: skip
-    assert r.returncode == 2, (r.returncode, r.stderr)
-    rows = json.loads(r.stdout)["rows"]
+    assert sweep == 2, sweep_err
+    rows = json.loads(sweep_out)["rows"]
     assert [row["status"] for row in rows] == ["ok", "failed"]
     assert rows[1]["message"] == f"{Path('s') / 'rho=0.4_r60.h5'}: cannot write: File too " \
                                  "large (EFBIG)"  # fmt: skip
-    assert _one_line(r.stderr).endswith("cannot write: File too large (EFBIG)")
+    assert _one_line(sweep_err).endswith("cannot write: File too large (EFBIG)")
     assert (tmp_path / "s" / "rho=0.4_r4.h5").exists() and (tmp_path / "s" / "sweep.csv").exists()
-    assert not (tmp_path / "s" / "rho=0.4_r60.h5").exists() and not _tmp_files(tmp_path)
+    assert not (tmp_path / "s" / "rho=0.4_r60.h5").exists()
 
-    r = _run_limited(["plot", small_results, "values", "-o", "x.pdf"], 16 * 1024, tmp_path)
-    assert r.returncode == 2, (r.returncode, r.stderr)
-    assert _one_line(r.stderr) == "x.pdf: cannot write: File too large (EFBIG)"
+    assert plot == 2, plot_err
+    assert _one_line(plot_err) == "x.pdf: cannot write: File too large (EFBIG)"
     assert not (tmp_path / "x.pdf").exists() and not _tmp_files(tmp_path)
 
 
 @pytest.fixture
 def small_tmpfs(tmp_path: Path) -> Iterator[Path]:
-    """A 256 KiB tmpfs (root only; skipped where mounting is not allowed)."""
+    """A 128 KiB tmpfs (root only; skipped where mounting is not allowed)."""
     mnt = tmp_path / "mnt"
     mnt.mkdir()
     if os.geteuid() != 0:
         pytest.skip("mounting a tmpfs needs root")
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)],
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=128k", "tmpfs", str(mnt)],
                        capture_output=True, text=True)  # fmt: skip
     if r.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here ({r.stderr.strip()})")
@@ -263,15 +278,15 @@ def test_writes_on_a_full_tmpfs(small_tmpfs: Path, small_results: Path) -> None:
     """ENOSPC on a real file system: solve, plot and the sweep's results files fail with one
     line naming path and errno; the sweep's small files (variants, sweep.csv) are written."""
     x = small_tmpfs / "x.h5"
-    code, _, se = invoke("solve", EXAMPLE1, "-r", "60", "-o", x, "-q")
+    code, _, se = invoke("solve", EXAMPLE1, "-r", "30", "-o", x, "-q")  # 150 KB
     assert code == 2 and _one_line(se) == f"{x}: cannot write: No space left on device (ENOSPC)"
     pdf = small_tmpfs / "x.pdf"
-    (small_tmpfs / "fill").write_bytes(b"\0" * (240 * 1024))
+    (small_tmpfs / "fill").write_bytes(b"\0" * (112 * 1024))
     code, _, se = invoke("plot", small_results, "values", "-o", pdf)
     assert code == 2 and _one_line(se) == f"{pdf}: cannot write: No space left on device (ENOSPC)"
     (small_tmpfs / "fill").unlink()
     s = small_tmpfs / "s"
-    code, _, se = invoke("sweep", EXAMPLE1, "--set", "rho=0.4", "-r", "60", "-o", s, "-j", "1")
+    code, _, se = invoke("sweep", EXAMPLE1, "--set", "rho=0.4", "-r", "30", "-o", s, "-j", "1")
     assert code == 2 and "No space left on device (ENOSPC)" in se
     assert (s / "sweep.csv").exists() and not _tmp_files(small_tmpfs)
 

@@ -190,16 +190,18 @@ class DaskEngine:
         checked = last_done = time.monotonic()
         while left:
             done = [f for f in left if f.done()]  # type: ignore[attr-defined]
-            for fut in done:
-                left.remove(fut)
-                where, result = fut.result()  # type: ignore[attr-defined]
-                self.workers_finished.add(where)
-                yield result
             if done:
+                # one round trip for every finished block, not one per block (a block's
+                # result() alone costs a round trip to the scheduler)
+                for fut in done:
+                    left.remove(fut)
+                for where, result in self.client.gather(done):
+                    self.workers_finished.add(where)
+                    yield result
                 alone_since = None
                 last_done = time.monotonic()
                 continue
-            time.sleep(0.02)
+            self._wait_one(left, 0.5)
             now = time.monotonic()
             if self.task_timeout is not None and now - last_done > self.task_timeout:
                 raise UserError(
@@ -284,6 +286,19 @@ class DaskEngine:
             if isinstance(e, WrongBuild):
                 raise UserError(f"{self.option}: {e}; no results file was written") from None
             raise self._fail(e) from None
+
+    def _wait_one(self, futures: list[object], seconds: float) -> None:
+        """Return when one of ``futures`` finishes, or after ``seconds``. distributed.wait()
+        needs a default client (ours is not one), so its coroutine is run on our client;
+        where that private name is missing, a short sleep does."""
+        try:
+            from distributed.client import _wait
+
+            self.client.sync(_wait, futures, timeout=seconds, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            pass
+        except ImportError:
+            time.sleep(0.02)
 
     def _scatter(self, data: dict[str, object], t: int) -> dict[str, object]:
         """``data`` broadcast to every worker under its own keys, within the task timeout or
