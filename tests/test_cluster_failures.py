@@ -71,6 +71,8 @@ def test_constant_terminal_reward_ten_times_in_a_row(shared: Cluster) -> None:
             _same(local, remote)
             info = engine.describe()
             assert info["workers"] == 2 and info["tasks"] == 2 * 4
+            # the record counts the workers that finished tasks, with those at the start
+            assert engine.workers_finished and engine.workers_finished <= engine.workers_at_start
     finally:
         cluster_mod.close_quietly(client)
 
