@@ -9,7 +9,17 @@ import typer
 
 from ..game.compiled import Team
 from ..runtime import interrupts
-from .app import JsonFlag, MaxMemoryOpt, QuietFlag, SchedulerOpt, app, err, out, parse_bytes
+from .app import (
+    JsonFlag,
+    MaxMemoryOpt,
+    QuietFlag,
+    SchedulerOpt,
+    app,
+    err,
+    out,
+    parse_bytes,
+    parse_timeout,
+)
 from .tables import num
 
 
@@ -46,6 +56,15 @@ def solve(
         ),
     ] = "full",
     scheduler: SchedulerOpt = None,
+    task_timeout: Annotated[
+        float | None,
+        typer.Option(
+            "--task-timeout",
+            help="With --scheduler: seconds to wait for the next block to finish before the "
+            "solve stops (default: 600; 0: no limit).",
+            metavar="SECONDS",
+        ),
+    ] = None,
     as_json: JsonFlag = False,
     quiet: QuietFlag = False,
 ) -> None:
@@ -55,12 +74,18 @@ def solve(
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from ..runtime import cluster
+    from ..runtime.engine import TASK_TIMEOUT
     from ..runtime.jobs import plan_solve, run_solve
 
     limit = parse_bytes(max_memory, "--max-memory")
+    timeout = parse_timeout(task_timeout, "--task-timeout", TASK_TIMEOUT)
+    if cluster.scheduler_address(scheduler) is not None:
+        cluster.quiet_logs()  # cluster failures are mftg's one line, not distributed's logs
     plan = plan_solve(
-        game, resolution, blue_resolution, red_resolution, output, limit, policies, scheduler
-    )
+        game, resolution, blue_resolution, red_resolution, output, limit, policies, scheduler,
+        task_timeout=timeout,
+    )  # fmt: skip
     show = not (as_json or quiet)
     if show:
         from ..memory import format_bytes
