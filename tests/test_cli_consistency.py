@@ -31,6 +31,7 @@ DIFFERENT_ON_PURPOSE = {
     "--resolution": "one R (solve), a list of R (sweep)",
     "--blue-resolution": "one R (solve), a list of R (sweep)",
     "--red-resolution": "one R (solve), a list of R (sweep)",
+    "--task-timeout": "a block's wait, default 600 s (solve); a variant's, default 3600 s (sweep)",
 }
 
 
