@@ -49,7 +49,8 @@ from ..game.compiled import REWARD_BOUND, CompiledGame
 from ..game.schema import MAX_RESOLUTION
 from ..game.yamlload import MAX_FILE_BYTES
 from ..memory import format_bytes, memory_limit
-from .outputs import atomic_path
+from . import interrupts
+from .outputs import SafeFile, atomic_path
 
 FORMAT = "mftg-solution"
 FORMAT_VERSION = 1
@@ -69,52 +70,74 @@ def write_solution(
 ) -> Path:
     """Write ``sol`` atomically to ``path`` (HDF5, schema in the module docstring)."""
     path = Path(path)
-    comp = {"compression": "gzip", "compression_opts": _GZIP_LEVEL, "shuffle": True}
     options = dict(options or {})
     if policies_kept(sol) != "full":  # readers find the absent tables announced here
         options["policies"] = policies_kept(sol)
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-        a = f.attrs
-        a["format"] = FORMAT
-        a["format_version"] = FORMAT_VERSION
-        a["mftg_version"] = __version__
-        a["game_yaml"] = sol.game_yaml
-        a["game_sha256"] = sha256(sol.game_yaml)
-        a["game_name"] = game.name
-        a["resolution_blue"] = sol.resolution_blue
-        a["resolution_red"] = sol.resolution_red
-        a["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-        a["solve_seconds"] = float(sol.solve_seconds)
-        a["options"] = json.dumps(options or {}, sort_keys=True)
-        a["timings"] = json.dumps(timings or {}, sort_keys=True)
-        a["horizon"] = "infinite" if sol.stationary else int(sol.lower.shape[0]) - 1
-        a["discount"] = float(sol.discount)
-        conv = sol.convergence
-        if sol.stationary:
-            if conv is None:
-                raise ValueError("a stationary solution needs its convergence record")
-            a["iterations"] = int(conv.iterations)
-            a["evaluations"] = int(conv.evaluations)
-            a["residual"] = float(conv.residual)
-            a["error_bound"] = float(conv.error_bound)
-            a["tolerance"] = float(conv.tolerance)
-            a["max_iterations"] = int(conv.max_iterations)
-            f.create_dataset("convergence/history", data=conv.history)
-        for side, grid in (("blue", sol.grid_blue), ("red", sol.grid_red)):
-            d = f.create_dataset(f"grid/{side}", data=grid)
-            d.attrs["states"] = list(getattr(game, side).states)
-        f.create_dataset("values/lower", data=sol.lower, **comp)
-        f.create_dataset("values/upper", data=sol.upper, **comp)
-        for name in POLICY_NAMES if sol.policies else ():
-            team = game.blue if name.startswith("blue") else game.red
-            g = f.create_group(f"policies/{name}")
-            g.attrs["states"] = list(team.states)
-            g.attrs["actions"] = list(team.actions)
-            g.create_dataset("target", data=sol.policies[name].target, **comp)
-            local = sol.policies[name].local
-            if local is not None:
-                g.create_dataset("local", data=local, **comp)
+    with atomic_path(path) as tmp:
+        # HDF5 writes through a SafeFile: a full disk or a file-size limit is never reported to
+        # it (h5py crashes after a failed write), so the file closes cleanly and the error is
+        # raised by sink.close(), which atomic_path turns into one line naming path and errno.
+        # Ctrl-C/SIGTERM are deferred to the end of the write: raised inside the driver's
+        # callbacks they would be HDF5 errors too (the temporary file is removed either way).
+        sink = SafeFile(tmp)
+        try:
+            with interrupts.deferred(), h5py.File(sink, "w") as f:
+                _write_tables(f, sink, sol, game, options, timings)
+        finally:
+            sink.close()
     return path
+
+
+def _write_tables(
+    f: h5py.File, sink: SafeFile, sol: Solution, game: CompiledGame,
+    options: dict[str, object], timings: dict[str, float] | None,
+) -> None:  # fmt: skip
+    """The attributes and tables of the schema into ``f``; stops adding tables once a write
+    has failed (``sink.error``): the file is discarded and what follows would only be kept in
+    memory."""
+    comp = {"compression": "gzip", "compression_opts": _GZIP_LEVEL, "shuffle": True}
+    a = f.attrs
+    a["format"] = FORMAT
+    a["format_version"] = FORMAT_VERSION
+    a["mftg_version"] = __version__
+    a["game_yaml"] = sol.game_yaml
+    a["game_sha256"] = sha256(sol.game_yaml)
+    a["game_name"] = game.name
+    a["resolution_blue"] = sol.resolution_blue
+    a["resolution_red"] = sol.resolution_red
+    a["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+    a["solve_seconds"] = float(sol.solve_seconds)
+    a["options"] = json.dumps(options or {}, sort_keys=True)
+    a["timings"] = json.dumps(timings or {}, sort_keys=True)
+    a["horizon"] = "infinite" if sol.stationary else int(sol.lower.shape[0]) - 1
+    a["discount"] = float(sol.discount)
+    conv = sol.convergence
+    if sol.stationary:
+        if conv is None:
+            raise ValueError("a stationary solution needs its convergence record")
+        a["iterations"] = int(conv.iterations)
+        a["evaluations"] = int(conv.evaluations)
+        a["residual"] = float(conv.residual)
+        a["error_bound"] = float(conv.error_bound)
+        a["tolerance"] = float(conv.tolerance)
+        a["max_iterations"] = int(conv.max_iterations)
+        f.create_dataset("convergence/history", data=conv.history)
+    for side, grid in (("blue", sol.grid_blue), ("red", sol.grid_red)):
+        d = f.create_dataset(f"grid/{side}", data=grid)
+        d.attrs["states"] = list(getattr(game, side).states)
+    f.create_dataset("values/lower", data=sol.lower, **comp)
+    f.create_dataset("values/upper", data=sol.upper, **comp)
+    for name in POLICY_NAMES if sol.policies else ():
+        if sink.error is not None:
+            return
+        team = game.blue if name.startswith("blue") else game.red
+        g = f.create_group(f"policies/{name}")
+        g.attrs["states"] = list(team.states)
+        g.attrs["actions"] = list(team.actions)
+        g.create_dataset("target", data=sol.policies[name].target, **comp)
+        local = sol.policies[name].local
+        if local is not None and sink.error is None:
+            g.create_dataset("local", data=local, **comp)
 
 
 def policies_kept(sol: Solution) -> str:
@@ -512,6 +535,9 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
             X, game.blue.n_actions, Y, game.red.n_actions, T, grid_size(X, Rb), grid_size(Y, Rr),
             head.policies, n_hist,
         )  # fmt: skip
+        undeclared = _undeclared_tables(f, head.policies, path)
+        if undeclared:
+            raise UserError(undeclared)
         # Every table the mode declares must be there with its dtype and shape (metadata only);
         # without load_policies the policy tables are not read (nor their contents checked).
         reads = [load_policies or not s.name.startswith("policies/") for s in specs]
@@ -615,6 +641,31 @@ DATASETS = (
     "values/upper",
     *(f"policies/{name}/{part}" for name in POLICY_NAMES for part in ("target", "local")),
 )
+
+
+def _undeclared_tables(f: h5py.File, mode: str, path: Path) -> list[str]:
+    """A file whose ``policies`` mode says tables are absent must not hold them: unchecked
+    tables (a NaN target) would be read by nobody and listed by ``inspect`` as present and
+    absent at once, so such a file is refused (our writer never makes one)."""
+    if mode == "full":
+        return []
+    found: list[str] = []
+    try:
+        group = f.get("policies")
+        if isinstance(group, h5py.Group):
+            group.visititems(lambda n, o: found.append(f"policies/{n}")
+                             if isinstance(o, h5py.Dataset) else None)  # fmt: skip
+    except (OSError, KeyError, TypeError, ValueError) as e:
+        return [f"{path}: /policies cannot be listed (damaged?): {_one_line(e)}"]
+    extra = [n for n in found if mode == "none" or n.endswith("/local")]
+    if not extra:
+        return []
+    shown = ", ".join(f"/{n}" for n in sorted(extra)[:3]) + (", ..." if len(extra) > 3 else "")
+    kind = "policy tables" if mode == "none" else "local policies"
+    return [
+        f"{path}: its policies option is {mode!r} (no {kind}), but it holds {shown}: edited "
+        "or damaged (solve it again)"
+    ]
 
 
 def _expected_datasets(mode: str, stationary: bool = False) -> tuple[str, ...]:
@@ -734,6 +785,7 @@ def describe(path: Path) -> dict[str, object]:
         stationary = head.attrs.get("horizon") == "infinite"
         iterations = head.attrs.get("iterations", 0) if stationary else 0
         iterations = iterations if isinstance(iterations, int) else 0
+        problems += _undeclared_tables(f, head.policies, path)
         expected = _expected_datasets(head.policies, stationary)
         missing = [name for name in expected if name not in shapes]
         problems += [f"{path}: dataset /{name} is missing" for name in missing]
