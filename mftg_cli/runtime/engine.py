@@ -23,7 +23,7 @@ import time
 import uuid
 from collections import OrderedDict
 from collections.abc import Iterator, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -251,7 +251,7 @@ class DaskEngine:
                 # result() alone costs a round trip to the scheduler)
                 for fut in done:
                     left.remove(fut)
-                for where, result in self.client.gather(done):
+                for where, result in self._results(done):
                     self.workers_finished.add(where)
                     yield result
                 alone_since = None
@@ -403,6 +403,18 @@ class DaskEngine:
             if isinstance(e, WrongBuild):
                 raise UserError(f"{self.option}: {e}; no results file was written") from None
             raise self._fail(e) from None
+
+    def _results(self, done: list[object]) -> list[tuple[str, Any]]:
+        """The results of finished tasks in one round trip; when a worker holding one is lost
+        between the task finishing and the gather (the key is then "forgotten" while the
+        scheduler computes it again), each is asked for on its own, which waits for the
+        recomputation: a lost worker loses nothing."""
+        from concurrent.futures import CancelledError
+
+        try:
+            return list(self.client.gather(done))
+        except CancelledError:
+            return [fut.result() for fut in done]  # type: ignore[attr-defined]
 
     def _wait_one(self, futures: list[object], seconds: float) -> None:
         """Return when one of ``futures`` finishes, or after ``seconds``. distributed.wait()
