@@ -39,8 +39,10 @@ results/example2-r100.h5: games/example2.yaml
 	$(BIN)/mftg solve $< -o $@ -q
 results/pairwise-r20.h5: games/pairwise.yaml
 	$(BIN)/mftg solve $< -o $@ -q
+results/example1_discounted-r200.h5: games/example1_discounted.yaml
+	$(BIN)/mftg solve $< -o $@ -q
 
-figures: results/example1-r500.h5 results/example2-r100.h5 results/pairwise-r20.h5  ## the paper's figures into results/figures/
+figures: results/example1-r500.h5 results/example2-r100.h5 results/pairwise-r20.h5 results/example1_discounted-r200.h5  ## the paper's figures into results/figures/
 	@mkdir -p $(FIG)
 	$(BIN)/mftg plot results/example1-r500.h5 values -o $(FIG)/example1-values.png
 	$(BIN)/mftg plot results/example1-r500.h5 reachable -o $(FIG)/example1-reachable.png
@@ -49,6 +51,8 @@ figures: results/example1-r500.h5 results/example2-r100.h5 results/pairwise-r20.
 	$(BIN)/mftg gap results/example2-r100.h5 $(GAP_REFERENCE_OPT) --plot $(FIG)/example2-gap.png
 	$(BIN)/mftg plot results/pairwise-r20.h5 values -o $(FIG)/pairwise-values.png
 	$(BIN)/mftg plot results/pairwise-r20.h5 reachable -o $(FIG)/pairwise-reachable.png
+	$(BIN)/mftg plot results/example1_discounted-r200.h5 trajectory -o $(FIG)/example1_discounted-trajectory.png
+	$(BIN)/mftg plot results/example1_discounted-r200.h5 convergence -o $(FIG)/example1_discounted-convergence.png
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache results/*.h5

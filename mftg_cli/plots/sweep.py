@@ -127,7 +127,8 @@ def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) 
             ax.plot(xs, [r["lower_value"] for r in rs], "o-", color=c, label=f"lower{suffix}")
             ax.plot(xs, [r["upper_value"] for r in rs], "s--", color=c, mfc="none",
                     label=f"upper{suffix}")  # fmt: skip
-        ax.set_xlabel(r"$\rho = N_1 / N$" if x_axis == "rho" else x_axis or "variant")
+        symbols = {"rho": r"$\rho = N_1 / N$", "discount": r"discount $\gamma$"}
+        ax.set_xlabel(symbols.get(x_axis, x_axis or "variant"))
         ax.set_ylabel(r"value at $(\mu_0, \nu_0)$")
         fig.suptitle(f"lower ${lower_tex(0)}$ (max-min, solid) and upper ${upper_tex(0)}$ "
                      "(min-max, dashed)", fontsize=10)  # fmt: skip
