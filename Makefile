@@ -10,10 +10,11 @@ install:  ## create .venv, install mftg with its dev extras, compile its numba k
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[dev]'
 	$(BIN)/python -m compileall -q mftg_cli  # an editable install skips it; PYTHONDONTWRITEBYTECODE may forbid it at import
+	@echo "mftg: compiling the numba kernels once into numba's cache: several minutes (8 on 2 shared cores), silent until done, then the time it took; later runs load them in seconds..."
 	$(BIN)/python -m mftg_cli.runtime.warmup
 
-test:  ## run the test suite
-	$(BIN)/pytest
+test:  ## run the test suite; the 15 slowest tests are listed at the end (keep it <= 3 minutes)
+	$(BIN)/pytest --durations=15 --durations-min=1.0
 
 lint:  ## ruff and mypy
 	$(BIN)/ruff check mftg_cli tests bench
@@ -38,8 +39,10 @@ results/example2-r100.h5: games/example2.yaml
 	$(BIN)/mftg solve $< -o $@ -q
 results/pairwise-r20.h5: games/pairwise.yaml
 	$(BIN)/mftg solve $< -o $@ -q
+results/example1_discounted-r200.h5: games/example1_discounted.yaml
+	$(BIN)/mftg solve $< -o $@ -q
 
-figures: results/example1-r500.h5 results/example2-r100.h5 results/pairwise-r20.h5  ## the paper's figures into results/figures/
+figures: results/example1-r500.h5 results/example2-r100.h5 results/pairwise-r20.h5 results/example1_discounted-r200.h5  ## the paper's figures into results/figures/
 	@mkdir -p $(FIG)
 	$(BIN)/mftg plot results/example1-r500.h5 values -o $(FIG)/example1-values.png
 	$(BIN)/mftg plot results/example1-r500.h5 reachable -o $(FIG)/example1-reachable.png
@@ -48,6 +51,8 @@ figures: results/example1-r500.h5 results/example2-r100.h5 results/pairwise-r20.
 	$(BIN)/mftg gap results/example2-r100.h5 $(GAP_REFERENCE_OPT) --plot $(FIG)/example2-gap.png
 	$(BIN)/mftg plot results/pairwise-r20.h5 values -o $(FIG)/pairwise-values.png
 	$(BIN)/mftg plot results/pairwise-r20.h5 reachable -o $(FIG)/pairwise-reachable.png
+	$(BIN)/mftg plot results/example1_discounted-r200.h5 trajectory -o $(FIG)/example1_discounted-trajectory.png
+	$(BIN)/mftg plot results/example1_discounted-r200.h5 convergence -o $(FIG)/example1_discounted-convergence.png
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache results/*.h5

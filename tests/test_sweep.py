@@ -47,7 +47,7 @@ def sweep_json(*args: object) -> list[dict[str, Any]]:
     code, out, err = sweep(*args, "--json")
     assert code == 0, err
     rows: list[dict[str, Any]] = json.loads(out)["rows"]
-    return rows
+    return [r for r in rows if r["run"] == "current"]  # earlier runs' rows follow (issue 19)
 
 
 def tables(path: Path) -> dict[str, np.ndarray]:
@@ -224,7 +224,9 @@ def test_example1_rows_equal_single_solves(tmp_path: Path) -> None:
         (r["lower_value"], r["status"]) for r in rows
     ]
     csv = (out / "sweep.csv").read_text().splitlines()
-    assert csv[0].startswith("rho,resolution_blue,resolution_red,lower_value,upper_value,gap,")
+    assert csv[0].startswith(
+        "rho,resolution_blue,resolution_red,lower_value,upper_value,upper_minus_lower,status,"
+    )
     assert len(csv) == 5 and csv[1].startswith("0.4,50,50,")
 
 
@@ -344,7 +346,7 @@ def test_zip_pairs_and_product_crosses(write_game: Callable[..., Path], tmp_path
         (["--resolution", "0"], "--resolution: 0 is not a positive integer"),
         (["--resolution", "5", "--red-resolution", "4"], "--resolution: give either"),
         (["--set", "rho=0.1,0.2", "-r", "4,5,6", "--zip"], "--zip: every list needs"),
-        (["--plot", "x.pdf"], "--plot: x.pdf must end in .png"),
+        (["--plot", "x.gif"], "--plot: x.gif: the format follows the extension"),
         (["--scheduler", "127.0.0.1:1", "--jobs", "2"], "--jobs: local processes and"),
     ],
 )
@@ -432,6 +434,7 @@ def test_ctrl_c_stops_the_pool_and_a_rerun_resumes(tmp_path: Path) -> None:
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert b"interrupted" in err
+    assert b"leaked semaphore" not in err  # issue 20: pool processes unlink numba's lock
     assert not [p for p in out.iterdir() if ".tmp-" in p.name]
     finished = {p.name for p in out.glob("*.h5")}
     assert 1 <= len(finished) < 4

@@ -11,6 +11,7 @@ from __future__ import annotations
 import errno
 import math
 import traceback
+from pathlib import Path
 from typing import Annotated, Any
 
 import typer
@@ -136,18 +137,192 @@ out = Console(soft_wrap=True)
 err = Console(stderr=True, soft_wrap=True)
 
 
+def _show_version(value: bool) -> None:
+    if value:
+        from .._version import __version__
+
+        typer.echo(f"mftg {__version__}")
+        raise typer.Exit()
+
+
 @app.callback()
 def _root(
     debug: Annotated[
         bool, typer.Option("--debug", help="Show tracebacks for errors (for bug reports).")
     ] = False,
-) -> None:
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", help="Print the version and exit.", is_eager=True,
+            callback=_show_version,
+        ),
+    ] = False,
+) -> None:  # fmt: skip
     _STATE["debug"] = debug
+    check_numba_threads()
+
+
+def check_numba_threads() -> None:
+    """``NUMBA_NUM_THREADS``, when set, must be a whole number of threads from 1 to the cores:
+    numba reads it when first imported and fails deep inside a command otherwise (0 is a
+    ValueError in numba's import; a value it cannot parse is silently replaced)."""
+    import os
+
+    raw = os.environ.get("NUMBA_NUM_THREADS")
+    if raw is None:
+        return
+    cores = os.cpu_count() or 1
+    text = raw.strip()
+    if not (text.isdigit() and 1 <= int(text) <= cores):
+        fail(
+            f"NUMBA_NUM_THREADS: must be a whole number of threads from 1 to {cores} (the "
+            f"cores of this machine), not {raw!r}; unset it to use every core"
+        )
+
+
+# ----------------------------------------------------------------------------- shared options
+# One declaration per option that several commands take, so that its name, short form and help
+# text are the same wherever it appears (tests/test_cli_help.py checks every command against
+# every other). A command-specific effect belongs in the command's own help text.
+JsonFlag = Annotated[
+    bool, typer.Option("--json", help="Print one JSON object on stdout (no progress bar).")
+]
+QuietFlag = Annotated[
+    bool,
+    typer.Option(
+        "--quiet", "-q", help="Print only the paths of the files written (no progress bar)."
+    ),
+]
+MaxMemoryOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--max-memory",
+        help="Memory limit, e.g. 512M or 8G (default: 80% of the free memory). Work estimated "
+        "above it is refused before it starts (gap: done by Monte Carlo or skipped instead; "
+        "sweep: per variant).",
+    ),
+]
+SeedOpt = Annotated[
+    int, typer.Option("--seed", help="Random seed of Monte Carlo values (same seed, same numbers).")
+]
+EpisodesOpt = Annotated[int, typer.Option("--episodes", help="Monte Carlo episodes per value.")]
+NTotalOpt = Annotated[
+    int | None, typer.Option("--n", help="Total agents N; N1 = round(rho N), N2 = N - N1.")
+]
+NListOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--n",
+        help="Total populations N, comma-separated; N1 = round(rho N), N2 = N - N1 (default: "
+        "8,16,40,80,160,400,800, or smaller N where the exact best response would not fit).",
+    ),
+]
+N1Opt = Annotated[int | None, typer.Option("--n1", help="Blue agents N1 (with --n2).")]
+N2Opt = Annotated[int | None, typer.Option("--n2", help="Red agents N2 (with --n1).")]
+Mu0Opt = Annotated[
+    str | None,
+    typer.Option(
+        "--mu0",
+        help="Blue's initial mean field, e.g. x1=0.5,x2=0.5 (unnamed states get 0; default: "
+        "the game's blue.initial), rounded to counts by largest remainder.",
+    ),
+]
+Nu0Opt = Annotated[
+    str | None,
+    typer.Option(
+        "--nu0",
+        help="Red's initial mean field, e.g. y1=1 (default: the game's red.initial), rounded "
+        "to counts by largest remainder.",
+    ),
+]
+MaxStatesOpt = Annotated[
+    int,
+    typer.Option(
+        "--max-states",
+        help="Largest number of joint count states an exact computation may visit (evaluate "
+        "--exact: every count vector; finite: those reachable at a decision time).",
+    ),
+]
+ToleranceOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--tolerance",
+        help="Infinite horizon: stop when the certified bound on |J - J*| is at most EPS "
+        "(default: 1e-9).",
+        metavar="EPS",
+    ),
+]
+MaxIterationsOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--max-iterations",
+        help="Infinite horizon: most full iterations (default: what plain value iteration needs "
+        "from the tolerance and gamma, twice over).",
+        metavar="N",
+    ),
+]
+StepsOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--steps",
+        help="Infinite horizon: steps of the max-min and min-max trajectories (default: 10).",
+        metavar="K",
+    ),
+]
+SchedulerOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler",
+        help="Run on the dask.distributed scheduler at ADDRESS, e.g. tcp://HEAD:8786 "
+        "(default: $MFTG_SCHEDULER, else in-process or local processes).",
+        metavar="ADDRESS",
+    ),
+]
+ResultArg = Annotated[Path, typer.Argument(help="Results file written by `mftg solve`.")]
+PlotOpt = Annotated[
+    Path | None,
+    typer.Option("--plot", help="Also write the figure to PATH (.png, .svg or .pdf)."),
+]
 
 
 def fail(problems: list[str] | str) -> None:
     """Raise a user error from CLI option checks."""
     raise UserError(problems)
+
+
+def parse_int_list(
+    text: str, option: str, minimum: int = 1, what: str = "whole number", example: str = "8,16,40"
+) -> list[int]:
+    """A comma list of integers, strictly: ``"8,16,40"`` -> ``[8, 16, 40]``.
+
+    The one list grammar of the command line (``gap --n``, and the items of ``sweep``'s
+    lists, which share :func:`mftg_cli.runtime.variants.split_items`): an empty item (``8,,16``,
+    a trailing comma), an item that is not an integer, one below ``minimum`` or a repeated one
+    is a :class:`UserError` naming ``option`` and the text typed.
+    """
+    from ..runtime.variants import split_items
+
+    out: list[int] = []
+    for item in split_items(text, option, example):
+        if not (item.isdigit() or (item[:1] in "+-" and item[1:].isdigit())):
+            fail(f"{option}: {item!r} is not a {what} (e.g. {option} {example})")
+        v = int(item)
+        if v < minimum:
+            fail(f"{option}: {item!r} is below {minimum}")
+        if v in out:
+            fail(f"{option}: {item!r} is repeated in {text!r}")
+        out.append(v)
+    return out
+
+
+def parse_timeout(seconds: float | None, option: str, default: float | None) -> float | None:
+    """``--task-timeout SECONDS``: None gives ``default``; 0 means no limit; else positive and
+    finite."""
+    if seconds is None:
+        return default
+    if not math.isfinite(seconds) or seconds < 0:
+        fail(f"{option}: must be a number of seconds (0 for no limit), not {seconds!r}")
+    return None if seconds == 0 else float(seconds)
 
 
 def parse_bytes(text: str | None, option: str) -> int | None:

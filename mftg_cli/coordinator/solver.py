@@ -708,15 +708,22 @@ def stencil(side: AnySide, ids: IntArray, codes: IntArray, G: int) -> tuple[IntA
     n = codes.shape[0]
     idx = np.zeros((n, S), dtype=np.int64)
     w = np.zeros((n, S))
-    on_grid = codes < G
-    idx[on_grid, 0] = codes[on_grid]
-    w[on_grid, 0] = 1.0
-    vert = ~on_grid
-    if vert.any():
-        slot = codes[vert] - G
-        idx[vert] = side.vidx[ids[vert], slot]
-        w[vert] = side.vw[ids[vert], slot]
+    _stencil_kernel(side.vidx, side.vw, np.ascontiguousarray(ids, dtype=np.int64),
+                    np.ascontiguousarray(codes, dtype=np.int64), G, idx, w)  # fmt: skip
     return idx, w
+
+
+@njit(cache=True, nogil=True)
+def _stencil_kernel(vidx, vw, ids, codes, G, idx, w):  # type: ignore[no-untyped-def]
+    for k in range(codes.shape[0]):
+        c = codes[k]
+        if c < G:
+            idx[k, 0] = c
+            w[k, 0] = 1.0
+        else:
+            for q in range(vidx.shape[2]):
+                idx[k, q] = vidx[ids[k], c - G, q]
+                w[k, q] = vw[ids[k], c - G, q]
 
 
 class Engine(Protocol):
@@ -1015,7 +1022,18 @@ class StepBatch:
 
 @dataclass
 class Step:
-    """One-step result at one pair: see docs/architecture.md."""
+    """One-step result at one pair ``(mu, nu)``: ``value`` (``r_t(mu, nu)`` plus the max-min for
+    ``kind="lower"``, the min-max for ``"upper"``), ``blue_target: (X,)`` and ``red_target: (Y,)``
+    (lower: Blue's max-min target and Red's reply; upper: Blue's reply and Red's min-max
+    target), ``blue_local: (X, U)`` and ``red_local: (Y, V)`` the local policies reaching them
+    from ``mu`` and ``nu``."""
+
+    def __repr__(self) -> str:
+        def vec(v: FloatArray) -> str:
+            return "[" + ", ".join(f"{x:.4f}" for x in v) + "]"
+
+        return (f"<Step value={self.value:.6f} blue_target={vec(self.blue_target)} "
+                f"red_target={vec(self.red_target)}>")  # fmt: skip
 
     value: float
     blue_target: FloatArray
