@@ -80,7 +80,6 @@ from .laws import (
     classes,
     expectations,
     lattice,
-    lattice_bytes,
     lattice_size,
     merge_actions,
     n_allocations,
@@ -89,6 +88,7 @@ from .laws import (
 )
 from .operators import ResponseOperator, response_work
 from .strategies import Strategy, StrategyContext, make_strategy, register_strategy
+from .teamspace import Agents, TeamSpace
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -168,33 +168,46 @@ def _steps(game: CompiledGame, t0: int = 0) -> int:
     return max(game.horizon - t0, 0)
 
 
-def estimate_size(game: CompiledGame, side: str, n1: int, n2: int) -> SizeEstimate:
-    """Count states and allocations of the best response of ``side`` with ``n1``/``n2`` agents."""
-    own, opp = _team(game, side), _team(game, _other(side))
-    n_own, n_opp = (n1, n2) if side == "blue" else (n2, n1)
-    c_own = comb(n_own + own.n_states - 1, own.n_states - 1)
-    c_opp = comb(n_opp + opp.n_states - 1, opp.n_states - 1)
-    k = int(own.available.sum())
-    allocs = comb(n_own + k - 1, k - 1)
-    per_state = [int(a) for a in own.available.sum(axis=1)]
-    # the most allocations at one count vector: agents spread to maximize prod C(c_s + A_s - 1, ..)
+def _allocations(available: BoolArray, n: int) -> tuple[int, int]:
+    """One sub-population of ``n`` agents with ``available: (S, A)``: allocations summed over
+    its count vectors, ``C(n + K - 1, K - 1)`` for ``K`` available (state, action) pairs, and
+    the most at one count vector (agents spread to maximize ``prod_s C(c_s + A_s - 1, A_s -
+    1)``; the sum when there are too many count vectors to scan)."""
+    S = available.shape[0]
+    k = int(available.sum())
+    allocs = comb(n + k - 1, k - 1)
+    per_state = [int(a) for a in available.sum(axis=1)]
     best = 0
-    if own.n_states <= 3 and n_own <= 400:
-        for c in grid_counts(own.n_states, n_own):
+    if S <= 3 and n <= 400:
+        for c in grid_counts(S, n):
             p = 1
             for s, cs in enumerate(c):
                 p *= comb(int(cs) + per_state[s] - 1, per_state[s] - 1)
             best = max(best, p)
     else:
         best = allocs
-    m_own = _lattice_size(n_own, own.n_states)
-    m_opp = _lattice_size(n_opp, opp.n_states)
+    return allocs, best
+
+
+def estimate_size(game: CompiledGame, side: str, n1: Agents, n2: Agents) -> SizeEstimate:
+    """Count states and allocations of the best response of ``side`` with ``n1``/``n2`` agents
+    (split by the shares, or sizes per sub-population). A team of sub-populations allocates
+    each on its own: its allocations are the products of theirs."""
+    own = _team(game, side)
+    space = CountSpace.of(game, n1, n2)
+    s_own, s_opp = space.team(side), space.team(_other(side))
+    c_own, c_opp = s_own.size, s_opp.size
+    allocs = best = 1
+    for k, n in enumerate(s_own.sizes):
+        a, b = _allocations(own.population_available(k), n)
+        allocs, best = allocs * a, best * b
+    m_own, m_opp = s_own.lattice_size, s_opp.lattice_size
     work = float(_steps(game)) * c_opp * m_own * (allocs + c_own * m_opp)
     return SizeEstimate(c_own, c_opp, c_own * c_opp, allocs, best, work)
 
 
 def memory_estimate(
-    game: CompiledGame, side: str, n1: int, n2: int, t0: int = 0,
+    game: CompiledGame, side: str, n1: Agents, n2: Agents, t0: int = 0,
     max_states: int = DEFAULT_MAX_STATES,
 ) -> int:  # fmt: skip
     """Bytes a best response holds at its peak, before knowing which states are reachable: at
@@ -202,17 +215,17 @@ def memory_estimate(
     infinite horizon), each with its value, allocation ``(S, A)``, kernel, and supports and law
     on both teams' count vectors; the responding team's lattice and a spectrum per state; one
     block of temporaries."""
-    own, opp = _team(game, side), _team(game, _other(side))
-    n_own, n_opp = (n1, n2) if side == "blue" else (n2, n1)
-    c_own = comb(n_own + own.n_states - 1, own.n_states - 1)
-    c_opp = comb(n_opp + opp.n_states - 1, opp.n_states - 1)
+    own = _team(game, side)
+    space = CountSpace.of(game, n1, n2)
+    s_own, s_opp = space.team(side), space.team(_other(side))
+    c_own, c_opp = s_own.size, s_opp.size
     states = min(c_own * c_opp, max_states)
     steps = 1 if game.horizon is None else max(game.horizon - t0, 0)
     S, A = own.n_states, own.n_actions
     per_state = 8 * (2 + S * A * (1 + S) + 2 * (c_own + c_opp))
-    m_own = _lattice_size(n_own, own.n_states)
+    m_own = s_own.lattice_size
     block = min(_BLOCK, 4 * states * m_own)
-    return int(states * per_state * (steps + 1) + lattice_bytes(n_own, own.n_states)
+    return int(states * per_state * (steps + 1) + s_own.lattice_bytes
                + 16 * states * m_own + 3 * 16 * block)  # fmt: skip
 
 
@@ -334,8 +347,8 @@ def best_response(
     game: CompiledGame,
     opponent: Solution | Strategy | LocalPolicyFn,
     side: str,
-    n1: int,
-    n2: int,
+    n1: Agents,
+    n2: Agents,
     blue0: IntArray | None = None,
     red0: IntArray | None = None,
     max_states: int = DEFAULT_MAX_STATES,
@@ -351,8 +364,11 @@ def best_response(
 
     ``opponent``: the other team's identical strategy (anything with ``batch(t, mu, nu)``), or a
     :class:`Solution` (then Blue deploys ``maxmin`` against a Red response, Red ``minmax``).
-    ``n1, n2``: Blue and Red agents. ``blue0: (X,)``, ``red0: (Y,)``: counts at ``t0`` (default:
-    the teams' initial mean fields rounded by largest remainder). Raises :class:`ResourceError`
+    ``n1, n2``: Blue and Red agents (split by the shares, or sizes per sub-population: a team
+    of several allocates each sub-population's agents, and its count space is the product of
+    theirs, :mod:`mftg_cli.finite.teamspace`). ``blue0: (X,)``, ``red0: (Y,)``: counts at
+    ``t0`` (default: the teams' initial mean fields rounded by largest remainder, within each
+    sub-population's block). Raises :class:`ResourceError`
     when more than ``max_states`` joint count states are reachable at some decision time
     ``t < T`` (in the closed set of an infinite horizon), when the estimated work exceeds
     ``max_work`` complex multiply-adds, when the responding team's count lattice exceeds
@@ -365,8 +381,9 @@ def best_response(
     t_start = time.perf_counter()
     if side not in SIDES:
         raise ValueError(f"side must be blue or red, not {side!r}")
-    if n1 < 1 or n2 < 1:
+    if isinstance(n1, int) and isinstance(n2, int) and (n1 < 1 or n2 < 1):
         raise UserError(f"best response: both teams need agents (N1={n1}, N2={n2})")
+    space = CountSpace.of(game, n1, n2)
     if isinstance(opponent, Solution):
         opponent = _deployed(opponent, game, side)
     if getattr(opponent, "allocation", False):
@@ -377,18 +394,18 @@ def best_response(
     if not isinstance(opponent, Strategy):
         opponent = _Policy(opponent)
     own = _team(game, side)
-    blue_c = _initial_counts(game.blue, n1, blue0)
-    red_c = _initial_counts(game.red, n2, red0)
-    n_own = n1 if side == "blue" else n2
-    est = estimate_size(game, side, n1, n2)
-    label = f"best response ({side}, N1={n1}, N2={n2})"
-    m_own = _lattice_size(n_own, own.n_states)
+    sizes = space.teams[0].sizes, space.teams[1].sizes
+    blue_c = _initial_counts(game.blue, space.teams[0], blue0)
+    red_c = _initial_counts(game.red, space.teams[1], red0)
+    est = estimate_size(game, side, *sizes)
+    label = f"best response ({side}, {space.label()})"
+    m_own = space.team(side).lattice_size
     if m_own > MAX_LATTICE:
         raise ResourceError(
             f"{label}: the {own.name} count lattice has {m_own:,} points, above "
             f"{MAX_LATTICE:,} (memory)"
         )
-    need = memory_estimate(game, side, n1, n2, t0, max_states)
+    need = memory_estimate(game, side, *sizes, t0, max_states)
     limit = memory_limit(max_memory)
     if need > limit:
         raise ResourceError(
@@ -396,7 +413,6 @@ def best_response(
             f"({est.joint_states:,} joint count states), over the limit of {format_bytes(limit)} "
             "(--max-memory)"
         )
-    space = CountSpace.of(game, n1, n2)
     op = ResponseOperator(game, side, opponent, label, block=_BLOCK)
     limits = Limits(max_states, max_work, limit)
     start = space.key(blue_c, red_c)
@@ -415,8 +431,8 @@ def best_response(
     return BestResponseResult(
         value=value,
         side=side,
-        n1=n1,
-        n2=n2,
+        n1=space.n1,
+        n2=space.n2,
         blue0=blue_c,
         red0=red_c,
         t0=t0,
@@ -435,20 +451,24 @@ def best_response(
     )
 
 
-def _initial_counts(team: Team, n: int, given: IntArray | None) -> IntArray:
+def _initial_counts(team: Team, n: Agents | TeamSpace, given: IntArray | None) -> IntArray:
+    """``(S,)`` counts of ``team`` at the start: ``given`` (checked: non-negative, summing to
+    each sub-population's size), or its initial mean field rounded within each block."""
+    ts = n if isinstance(n, TeamSpace) else TeamSpace.of(team, n)
     if given is not None:
         c = np.asarray(given, dtype=np.int64).reshape(-1)
-        if c.shape[0] != team.n_states or np.any(c < 0) or int(c.sum()) != n:
+        if not ts.contains(c):
+            what = (f"summing to {ts.n}" if not ts.is_product else "summing to "
+                    + ", ".join(f"{k}={v}" for k, v in zip(ts.names, ts.sizes, strict=True))
+                    + " on the sub-populations' states")  # fmt: skip
             raise UserError(
                 f"best response: initial {team.name} counts {c.tolist()} must be "
-                f"{team.n_states} non-negative integers summing to {n}"
+                f"{team.n_states} non-negative integers {what}"
             )
         return c
     if team.initial is None:
         raise UserError(f"best response: the game has no initial {team.name} mean field")
-    from .counts import round_to_counts
-
-    return np.asarray(round_to_counts(team.initial, n), dtype=np.int64)
+    return np.asarray(ts.round(team.initial), dtype=np.int64)
 
 
 def _allocation_matrix(
@@ -478,13 +498,14 @@ class BestResponseStrategy(Strategy):
         game: CompiledGame,
         opponent: Strategy | LocalPolicyFn,
         side: str,
-        n1: int,
-        n2: int,
+        n1: Agents,
+        n2: Agents,
         max_states: int = DEFAULT_MAX_STATES,
         max_work: float = DEFAULT_MAX_WORK,
     ) -> None:
         self.game, self.opponent, self.side = game, opponent, side
         self.n1, self.n2 = n1, n2
+        self.space = CountSpace.of(game, n1, n2)
         self.max_states, self.max_work = max_states, max_work
         self.results: list[BestResponseResult] = []
 
@@ -521,8 +542,9 @@ class BestResponseStrategy(Strategy):
         )
 
     def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
-        blue = np.rint(np.asarray(mu) * self.n1).astype(np.int64)
-        red = np.rint(np.asarray(nu) * self.n2).astype(np.int64)
+        # counts from the block mean fields: m^p = N_p mu^p on each sub-population's block
+        blue = np.rint(np.asarray(mu) * self.space.teams[0].divisor).astype(np.int64)
+        red = np.rint(np.asarray(nu) * self.space.teams[1].divisor).astype(np.int64)
         k = self.allocate_batch(t, blue, red).astype(np.float64)
         team = _team(self.game, self.side)
         c = k.sum(axis=-1, keepdims=True)

@@ -36,9 +36,10 @@ strategies at a batch of states and says where each team's agents can land (the 
 the next states from it), ``prepare`` builds the stage data against the next state set, and
 ``backup`` applies the operator to a continuation table.
 
-Shapes: ``C1, C2`` count vectors of each team (:func:`~mftg_cli.coordinator.simplex.grid_counts`
-order), keys ``ib * C2 + ir``; a state set of ``n`` states; ``K`` value tables iterated together
-(3 for the finite game); ``B`` a batch of states.
+Shapes: ``C1, C2`` count vectors of each team (:class:`~mftg_cli.finite.teamspace.TeamSpace`
+order: :func:`~mftg_cli.coordinator.simplex.grid_counts` for a plain team, the product of its
+sub-populations' for a team of several), keys ``ib * C2 + ir``; a state set of ``n`` states;
+``K`` value tables iterated together (3 for the finite game); ``B`` a batch of states.
 """
 
 from __future__ import annotations
@@ -46,17 +47,15 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
-from math import comb
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..coordinator.simplex import grid_counts, grid_index
 from ..errors import ResourceError, UserError
 from ..game.compiled import CompiledGame
 from ..game.kind import DEFAULT_TOLERANCE
+from .teamspace import Agents, TeamSpace
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -79,57 +78,82 @@ Progress = Callable[[int, int], None]
 # --------------------------------------------------------------------------- the space
 @dataclass(frozen=True, eq=False)
 class CountSpace:
-    """The joint count states of ``n1`` Blue agents over ``X`` states and ``n2`` Red agents over
-    ``Y`` states: ``C1 * C2`` of them, keyed ``ib * C2 + ir``."""
+    """The joint count states of a finite game: Blue's count vectors times Red's, ``C1 * C2`` of
+    them, keyed ``ib * C2 + ir``. Each team's count vectors are its
+    :class:`~mftg_cli.finite.teamspace.TeamSpace` (``teams``): the product of its
+    sub-populations' count spaces, one factor for a plain team; that is how sub-populations
+    enter the engine, in this one place."""
 
-    n1: int
-    n2: int
-    X: int
-    Y: int
+    teams: tuple[TeamSpace, TeamSpace]
 
     @classmethod
-    def of(cls, game: CompiledGame, n1: int, n2: int) -> CountSpace:
-        return cls(n1, n2, game.blue.n_states, game.red.n_states)
+    def of(cls, game: CompiledGame, n1: Agents, n2: Agents) -> CountSpace:
+        """``n1``, ``n2``: each team's agents (split by its shares) or sizes per sub-population
+        (:func:`~mftg_cli.finite.teamspace.team_sizes`)."""
+        return cls((TeamSpace.of(game.blue, n1, "--n1"), TeamSpace.of(game.red, n2, "--n2")))
+
+    def team(self, side: str) -> TeamSpace:
+        return self.teams[0] if side == "blue" else self.teams[1]
+
+    @property
+    def n1(self) -> int:
+        return self.teams[0].n
+
+    @property
+    def n2(self) -> int:
+        return self.teams[1].n
+
+    @property
+    def X(self) -> int:
+        return self.teams[0].X
+
+    @property
+    def Y(self) -> int:
+        return self.teams[1].X
 
     @property
     def C1(self) -> int:
-        return comb(self.n1 + self.X - 1, self.X - 1)
+        return self.teams[0].size
 
     @property
     def C2(self) -> int:
-        return comb(self.n2 + self.Y - 1, self.Y - 1)
+        return self.teams[1].size
 
     @property
     def joint(self) -> int:
         return self.C1 * self.C2
 
-    @cached_property
+    @property
     def blue(self) -> IntArray:
         """``(C1, X)`` Blue count vectors (callers check :data:`MAX_COUNT_VECTORS` first)."""
-        return grid_counts(self.X, self.n1)
+        return self.teams[0].counts
 
-    @cached_property
+    @property
     def red(self) -> IntArray:
         """``(C2, Y)`` Red count vectors."""
-        return grid_counts(self.Y, self.n2)
+        return self.teams[1].counts
 
     def key(self, blue_counts: IntArray, red_counts: IntArray) -> int:
         """The key of one joint count state ``(m: (X,), n: (Y,))``."""
-        ib = int(grid_index(np.asarray(blue_counts, dtype=np.int64), self.n1))
-        ir = int(grid_index(np.asarray(red_counts, dtype=np.int64), self.n2))
+        ib = int(self.teams[0].index(np.asarray(blue_counts, dtype=np.int64)))
+        ir = int(self.teams[1].index(np.asarray(red_counts, dtype=np.int64)))
         return ib * self.C2 + ir
 
     def pairs(self, ib: IntArray, ir: IntArray) -> tuple[FloatArray, FloatArray]:
-        """The empirical distributions ``(m / N1, n / N2)``: ``(B, X)``, ``(B, Y)``."""
-        return self.blue[ib] / float(self.n1), self.red[ir] / float(self.n2)
+        """The empirical mean fields (block vectors ``m^p / N_p``; ``m / N1`` for a plain
+        team): ``(B, X)``, ``(B, Y)``."""
+        return self.teams[0].mean_field(self.blue[ib]), self.teams[1].mean_field(self.red[ir])
+
+    def label(self) -> str:
+        """``N1=3, N2=5`` (with the sizes per sub-population of a team written with them)."""
+        return f"N1={self.teams[0].describe()}, N2={self.teams[1].describe()}"
 
     def check(self, label: str) -> None:
         """Refuse a team whose count vectors are too many to list (:class:`ResourceError`)."""
-        for name, c, n, s in (("Blue", self.C1, self.n1, self.X), ("Red", self.C2, self.n2,
-                                                                    self.Y)):  # fmt: skip
-            if c > MAX_COUNT_VECTORS:
+        for name, ts in (("Blue", self.teams[0]), ("Red", self.teams[1])):
+            if ts.size > MAX_COUNT_VECTORS:
                 raise ResourceError(
-                    f"{label}: {name} has {c:,} count vectors ({n:,} agents over {s} states), "
+                    f"{label}: {name} has {ts.size:,} count vectors ({ts.states_text()}), "
                     f"above {MAX_COUNT_VECTORS:,}; use fewer agents"
                 )
 

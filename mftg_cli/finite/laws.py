@@ -75,6 +75,12 @@ class Lattice:
     def size(self) -> int:
         return int(self.phase.shape[0])
 
+    @property
+    def ndim(self) -> int:
+        """The lattice's axes: ``S - 1``, or ``sum_p (S_p - 1)`` for a product lattice (0: one
+        point, the law is its generating function itself)."""
+        return len(self.shape)
+
 
 def lattice(n: int, n_states: int) -> Lattice:
     """The lattice of ``n`` agents over ``n_states`` states (``(M, S)`` phases: callers check
@@ -95,6 +101,58 @@ def lattice(n: int, n_states: int) -> Lattice:
         self_conj = (last[half] == 0) | (2 * last[half] == n + 1)
         weight = np.where(self_conj, 1.0, 2.0)
     return Lattice(n, n_states, counts, shape, index, phase, half, weight)
+
+
+def product_lattice(sizes: tuple[int, ...], blocks: tuple[int, ...], counts: IntArray) -> Lattice:
+    """The count lattice of a team of sub-populations: ``prod_p {0..N_p}^(S_p - 1)``, one axis
+    per state but the last of each sub-population's block (``sizes[p] = N_p`` agents over
+    ``blocks[p] = S_p`` states; ``counts: (C, X)`` the team's count vectors in
+    :class:`~mftg_cli.finite.teamspace.TeamSpace` order).
+
+    The generating function of the team's next counts at ``z_s = exp(2 pi i l_s / (N_p + 1))``
+    (``s`` in ``p``'s block; 1 at the block's last state, whose count is ``N_p`` minus the
+    others') is the multi-dimensional DFT of the law over the free counts, each below
+    ``N_p + 1``: no aliasing, and one ``fftn`` over the axes recovers it, as for one population.
+    The half spectrum is taken along the last axis, as in :func:`lattice`."""
+    free: list[int] = []  # the state of each axis
+    radix: list[int] = []
+    s0 = 0
+    for n, S in zip(sizes, blocks, strict=True):
+        free += range(s0, s0 + S - 1)
+        radix += [n + 1] * (S - 1)
+        s0 += S
+    X = s0
+    shape = tuple(radix)
+    if not shape:  # every sub-population has one state: one count vector, one lattice point
+        return Lattice(sum(sizes), X, counts, shape, np.zeros(counts.shape[0], dtype=np.int64),
+                       np.ones((1, X), dtype=np.complex128), np.zeros(1, dtype=np.int64),
+                       np.ones(1))  # fmt: skip
+    index = np.ravel_multi_index(tuple(counts[:, free].T), shape).astype(np.int64)
+    ls = np.indices(shape).reshape(len(shape), -1).T  # (M, axes)
+    phase = np.ones((ls.shape[0], X), dtype=np.complex128)
+    for j, (s, r) in enumerate(zip(free, radix, strict=True)):
+        phase[:, s] = np.exp(2j * np.pi * ls[:, j] / r)
+    last, top = ls[:, -1], shape[-1]
+    half = np.flatnonzero(2 * last <= top)
+    self_conj = (last[half] == 0) | (2 * last[half] == top)
+    weight = np.where(self_conj, 1.0, 2.0)
+    return Lattice(sum(sizes), X, counts, shape, index, phase, half, weight)
+
+
+def product_lattice_size(sizes: tuple[int, ...], blocks: tuple[int, ...]) -> int:
+    """``M = prod_p (N_p + 1)^(S_p - 1)`` (an exact integer)."""
+    m = 1
+    for n, S in zip(sizes, blocks, strict=True):
+        m *= lattice_size(n, S)
+    return m
+
+
+def product_lattice_bytes(sizes: tuple[int, ...], blocks: tuple[int, ...]) -> int:
+    """Bytes :func:`product_lattice` allocates: phases ``(M, X)`` complex and the ``(M,
+    axes)`` integer coordinates."""
+    m = product_lattice_size(sizes, blocks)
+    X, axes = sum(blocks), sum(S - 1 for S in blocks)
+    return m * (16 * X + 8 * max(axes, 1))
 
 
 def lattice_bytes(n: int, n_states: int) -> int:
@@ -122,10 +180,10 @@ def pgf_laws(q: FloatArray, counts: IntArray, lat: Lattice) -> FloatArray:
     z = np.einsum("bsk,mk->bsm", q.astype(np.complex128), lat.phase)  # (B, S, M)
     k = counts[:, :, None]
     pgf = np.prod(np.power(np.abs(z), k) * np.exp(1j * k * np.angle(z)), axis=1)  # (B, M)
-    if lat.n_states == 1:
+    if lat.ndim == 0:
         law = pgf.real.copy()
     else:
-        axes = tuple(range(1, lat.n_states))
+        axes = tuple(range(1, lat.ndim + 1))
         spec = np.fft.fftn(pgf.reshape(-1, *lat.shape), axes=axes).reshape(-1, lat.size)
         law = spec.real[:, lat.index] / lat.size
     out: FloatArray = np.clip(law, 0.0, None)
@@ -261,10 +319,10 @@ def allocation_laws(
             a_s *= pw[j, comps[s][:, j], :]
         pgf = (pgf[:, None, :] * a_s[None, :, :]).reshape(-1, m_lat)
     # PGF(l) = sum_c P(c) w^(l.c) with w = exp(2 pi i / (N + 1)), so P = FFT(PGF) / M.
-    if lat.n_states == 1:
+    if lat.ndim == 0:
         law = pgf.real.copy()
     else:
-        axes = tuple(range(1, lat.n_states))
+        axes = tuple(range(1, lat.ndim + 1))
         spec = np.fft.fftn(pgf.reshape(-1, *lat.shape), axes=axes).reshape(-1, m_lat)
         law = spec.real[:, lat.index] / m_lat
     if support is not None:

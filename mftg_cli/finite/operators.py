@@ -54,16 +54,13 @@ from .laws import (
     allocation_matrix,
     classes,
     expectations,
-    grouped_pmf,
-    lattice,
-    lattice_size,
     merge_actions,
     n_allocations,
     n_allocations_batch,
     pgf_laws,
-    support,
 )
 from .matrixgame import SADDLE_TOL, CertifiedGame, MatrixGame, certified_game, matrix_game
+from .teamspace import TeamSpace
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -78,19 +75,20 @@ LATTICE_FACTOR = 16
 
 # --------------------------------------------------------------------------- fixed teams
 def strategy_moves(
-    strategy: Any, t: int, K: IntArray, L: IntArray, own: IntArray, P: FloatArray
-) -> tuple[IntArray, FloatArray]:
-    """How a team playing ``strategy`` moves at count pairs ``K: (B, X)``, ``L: (B, Y)`` (its own
-    counts ``own``, its kernel ``P: (B, S, A, S')``): ``(sizes: (B, M), probs: (B, M, S'))``, the
-    next counts being ``sum_m Multinomial(sizes[:, m], probs[:, m])``. An identical local policy
-    ``pi`` gives the states as terms (``sizes = own``, ``probs = pi . P``), an allocation
-    strategy the (state, action) pairs (``sizes = k[s, a]``, ``probs = P[s, a]``)."""
+    strategy: Any, t: int, K: IntArray, L: IntArray, own: IntArray, P: FloatArray,
+    mu: FloatArray, nu: FloatArray,
+) -> tuple[IntArray, FloatArray]:  # fmt: skip
+    """How a team playing ``strategy`` moves at count pairs ``K: (B, X)``, ``L: (B, Y)`` (their
+    empirical mean fields ``mu: (B, X)``, ``nu: (B, Y)``; its own counts ``own``, its kernel
+    ``P: (B, S, A, S')``): ``(sizes: (B, M), probs: (B, M, S'))``, the next counts being
+    ``sum_m Multinomial(sizes[:, m], probs[:, m])``. An identical local policy ``pi`` gives the
+    states as terms (``sizes = own``, ``probs = pi . P``), an allocation strategy the (state,
+    action) pairs in C order (``sizes = k[s, a]``, ``probs = P[s, a]``)."""
     nb, ns, na, nz = P.shape
     if getattr(strategy, "allocation", False):
         alloc = np.asarray(strategy.allocate_batch(t, K, L), dtype=np.int64)  # (B, S, A)
         return alloc.reshape(nb, ns * na), P.reshape(nb, ns * na, nz)
-    n1, n2 = int(K[0].sum()), int(L[0].sum())
-    pi = strategy.batch(t, K / n1, L / n2)  # (B, S, A)
+    pi = strategy.batch(t, mu, nu)  # (B, S, A)
     return own, next_state_probs(pi, P)
 
 
@@ -117,11 +115,11 @@ def _fixed_laws(
         sl = slice(lo, lo + chunk)
         K, L = space.blue[states.ib[sl]], space.red[states.ir[sl]]
         if which[0]:
-            sb, pb = strategy_moves(blue, t, K, L, K, F[sl])
-            out_b.append(_law_on_support(grouped_pmf(sb, pb)))
+            sb, pb = strategy_moves(blue, t, K, L, K, F[sl], mu[sl], nu[sl])
+            out_b.append(_law_on_support(space.teams[0].law(sb, pb)))
         if which[1]:
-            sr, pr = strategy_moves(red, t, K, L, L, G[sl])
-            out_r.append(_law_on_support(grouped_pmf(sr, pr)))
+            sr, pr = strategy_moves(red, t, K, L, L, G[sl], mu[sl], nu[sl])
+            out_r.append(_law_on_support(space.teams[1].law(sr, pr)))
     return out_b, out_r, F, G
 
 
@@ -298,10 +296,8 @@ class ResponseOperator:
     def lattices(self, space: CountSpace) -> Lattice:
         """The responding team's count lattice (callers check its size first)."""
         if self._lat is None or self.space is not space:
-            n_own = space.n1 if self.side == "blue" else space.n2
-            self._lat = lattice(n_own, self.own.n_states)
-            n_opp = space.n2 if self.side == "blue" else space.n1
-            self.m_opp = (n_opp + 1) ** (self.opp.n_states - 1)
+            self._lat = space.team(self.side).lattice
+            self.m_opp = space.team(_other(self.side)).lattice_size
         self.space = space
         return self._lat
 
@@ -309,14 +305,14 @@ class ResponseOperator:
         return space.blue[states.ib] if self.side == "blue" else space.red[states.ir]
 
     def expand(self, t: int, space: CountSpace, states: StateSet) -> Expansion:
-        lat = self.lattices(space)
+        self.lattices(space)  # before the work estimate, which reads the lattice
         mu, nu = space.pairs(states.ib, states.ir)
         own = self.own
         K_own = self.game.kernel(own, t, mu, nu)  # (B, S, A, S)
         rep = merge_actions(K_own, own.available)
         counts = self._own_counts(space, states)
         e_own = np.any((K_own > 0) & own.available[None, :, :, None], axis=2)
-        own_idx = padded_indices(support(counts, e_own, lat.counts))
+        own_idx = padded_indices(space.team(self.side).support(counts, e_own))
         opp_idx, opp_law = self._opponent_law(t, space, states, mu, nu)
         data = {"K": K_own, "rep": rep, "own": states.ib if self.side == "blue" else states.ir}
         if self.side == "blue":
@@ -332,21 +328,19 @@ class ResponseOperator:
         agents may land under ``q = pi . f``), from its generating function on its lattice (the
         states' counts differ, so one FFT each beats convolving multinomials)."""
         opp = self.opp
-        n_opp = space.n2 if self.side == "blue" else space.n1
+        ts = space.team(_other(self.side))
         counts = space.red[states.ir] if self.side == "blue" else space.blue[states.ib]
         P = self.game.kernel(opp, t, mu, nu)  # (B, S_opp, A_opp, S_opp)
         pi = np.asarray(self.opponent.batch(t, mu, nu), dtype=np.float64)
         q = next_state_probs(pi, P)  # (B, S_opp, S_opp)
-        c_opp = counts_size = space.C2 if self.side == "blue" else space.C1
-        if lattice_size(n_opp, opp.n_states) > LATTICE_FACTOR * counts_size:
+        c_opp = counts_size = ts.size
+        if ts.lattice_size > LATTICE_FACTOR * counts_size:
             # many states and few agents: the lattice dwarfs the count vectors, convolve instead
-            law_full = np.concatenate([grouped_pmf(counts[lo : lo + 2048], q[lo : lo + 2048])
+            law_full = np.concatenate([ts.law(counts[lo : lo + 2048], q[lo : lo + 2048])
                                        for lo in range(0, states.size, 2048)])  # fmt: skip
             return _law_on_support(law_full)
-        if self._opp_lat is None or self._opp_lat.n != n_opp:
-            self._opp_lat = lattice(n_opp, opp.n_states)
-        L = self._opp_lat
-        idx = padded_indices(support(counts, q > 0, L.counts))
+        L = ts.lattice
+        idx = padded_indices(ts.support(counts, q > 0))
         law = np.zeros(idx.shape)
         step = max(1, BLOCK // max(1, opp.n_states * L.size + c_opp))
         for lo in range(0, states.size, step):
@@ -487,10 +481,10 @@ class ResponseOperator:
             arr = np.zeros((w.shape[0], lat.size + 1))
             np.put_along_axis(arr, np.where(place >= 0, place, lat.size), w, axis=1)
             arr = arr[:, : lat.size]
-            if lat.n_states == 1:
+            if lat.ndim == 0:
                 what[sl] = arr
             else:
-                axes = tuple(range(1, lat.n_states))
+                axes = tuple(range(1, lat.ndim + 1))
                 spec = np.fft.fftn(arr.reshape(-1, *lat.shape), axes=axes)
                 what[sl] = spec.reshape(-1, lat.size)[:, lat.half]
         return what
@@ -541,8 +535,8 @@ def stage_matrices(
     if sup is None:
         e_a = np.any((F > 0) & game.blue.available[:, :, None], axis=1)
         e_b = np.any((G > 0) & game.red.available[:, :, None], axis=1)
-        sup = (support(m[None], e_a[None], L1.counts)[0],
-               support(n[None], e_b[None], L2.counts)[0])  # fmt: skip
+        sup = (TeamSpace.of_counts(game.blue, m).support(m[None], e_a[None])[0],
+               TeamSpace.of_counts(game.red, n).support(n[None], e_b[None])[0])  # fmt: skip
     sup_a, sup_b = sup
     alloc_a, P_A = allocation_laws(F, m, rep_a, L1, sup_a)
     alloc_b, P_B = allocation_laws(G, n, rep_b, L2, sup_b)
@@ -639,7 +633,7 @@ class GameOperator:
 
     def lattices(self, space: CountSpace) -> tuple[Lattice, Lattice]:
         if self.lats is None or self.space is not space:
-            self.lats = (lattice(space.n1, space.X), lattice(space.n2, space.Y))
+            self.lats = (space.teams[0].lattice, space.teams[1].lattice)
         self.space = space
         return self.lats
 
@@ -652,8 +646,8 @@ class GameOperator:
         n_b = n_allocations_batch(L2.counts[states.ir], merge_actions(G, self.game.red.available))
         e_a = np.any((F > 0) & self.game.blue.available[None, :, :, None], axis=2)
         e_b = np.any((G > 0) & self.game.red.available[None, :, :, None], axis=2)
-        sup_a = support(L1.counts[states.ib], e_a, L1.counts)
-        sup_b = support(L2.counts[states.ir], e_b, L2.counts)
+        sup_a = space.teams[0].support(L1.counts[states.ib], e_a)
+        sup_b = space.teams[1].support(L2.counts[states.ir], e_b)
         data = {"F": F, "G": G, "n_a": n_a, "n_b": n_b, "ib": states.ib, "ir": states.ir}
         exp = Expansion(padded_indices(sup_a), padded_indices(sup_b), None, None, data)
         self.pairs += float(np.sum(n_a * n_b))

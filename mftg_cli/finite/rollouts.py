@@ -50,15 +50,13 @@ from ..game.compiled import CompiledGame, Team
 from ..game.kind import DEFAULT_TOLERANCE
 from ..memory import format_bytes, memory_limit
 from .counts import (
-    enumerate_counts,
-    n_count_states,
-    round_to_counts,
     sample_sum_multinomials,
 )
 from .engine import CountSpace, Limits, closed_set, propagate, rewards, solve_linear
 from .laws import grouped_pmf
 from .operators import EvaluationOperator, strategy_moves
 from .strategies import StepCache, StepFn, Strategy, make_strategy
+from .teamspace import Agents, TeamSpace, block_sums_problem, empirical, populations_json
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -104,7 +102,9 @@ Progress = Callable[[int, int], None]
 class EvalResult:
     """What :func:`evaluate` measured. ``ci95 = (lo, hi)``; exact mode has ``stderr = 0``.
 
-    ``n1``, ``n2``: agents; ``episodes`` (None in exact mode), ``seed``; ``blue``, ``red``: the
+    ``n1``, ``n2``: agents (each team's total); ``populations``: for the teams written with
+    sub-populations, their sizes (``{team: [{name, share, states, agents}]}``, empty
+    otherwise); ``episodes`` (None in exact mode), ``seed``; ``blue``, ``red``: the
     strategies' names; ``mean``, ``stderr``, ``ci95``, ``exact``; ``mu0: (X,)``, ``nu0: (Y,)``
     are the initial empirical distributions used (``mu0_counts / n1``, ...; ``mu0_counts:
     (X,)``, ``nu0_counts: (Y,)``); ``lower_value``, ``upper_value`` are the coordinator values
@@ -161,6 +161,9 @@ class EvalResult:
     iterations: int | None = None
     residual: float | None = None
     error_bound: float | None = None
+    #: the sizes of the teams written with sub-populations: ``{team: [{name, share, states,
+    #: agents}]}`` (empty for plain teams)
+    populations: dict[str, list[dict[str, object]]] = field(default_factory=dict)
 
     @property
     def gap(self) -> float | None:
@@ -168,9 +171,11 @@ class EvalResult:
         return None if self.lower_value is None else self.mean - self.lower_value
 
     def to_json(self) -> dict[str, object]:
+        sizes: dict[str, object] = {"populations": self.populations} if self.populations else {}
         return {
             "n1": self.n1,
             "n2": self.n2,
+            **sizes,
             "episodes": self.episodes,
             "seed": self.seed,
             "blue": self.blue,
@@ -246,8 +251,9 @@ def parse_distribution(text: str, team: Team, option: str) -> FloatArray:
         if not math.isfinite(v) or v < 0:
             raise UserError(f"{option}: {name}={val.strip()} must be a number >= 0")
         p[team.index_of_state(name)] = v
-    if abs(p.sum() - 1.0) > 1e-9:
-        raise UserError(f"{option}: probabilities sum to {p.sum():.12g}, not 1")
+    problem = block_sums_problem(team, p)
+    if problem is not None:
+        raise UserError(f"{option}: {problem}")
     return p
 
 
@@ -260,14 +266,18 @@ def _initial(team: Team, given: FloatArray | Mapping[str, float] | None, opt: st
         text = ",".join(f"{k}={v}" for k, v in given.items())
         return parse_distribution(text, team, opt)
     p = np.asarray(given, dtype=np.float64)
-    if p.shape != (team.n_states,) or np.any(p < 0) or abs(p.sum() - 1) > 1e-9:
-        raise UserError(f"{opt}: not a probability vector over {team.n_states} states: {p}")
+    if p.shape != (team.n_states,) or np.any(p < 0) or block_sums_problem(team, p) is not None:
+        what = "probability vector" if not team.is_product else "block mean field (each " \
+            "sub-population's block sums to 1)"
+        raise UserError(f"{opt}: not a {what} over {team.n_states} states: {p}")
     return p
 
 
-def initial_counts(team: Team, p: FloatArray, n_agents: int) -> IntArray:
-    """``(S,)`` counts: largest-remainder rounding of ``p: (S,)`` (``counts.round_to_counts``)."""
-    return round_to_counts(p, n_agents)
+def initial_counts(team: Team, p: FloatArray, n_agents: Agents) -> IntArray:
+    """``(S,)`` counts: largest-remainder rounding of ``p: (S,)`` (``counts.round_to_counts``),
+    within each sub-population's block for a team of several (``n_agents``: the team's agents,
+    split by the shares, or its sizes per sub-population)."""
+    return TeamSpace.of(team, n_agents).round(p)
 
 
 # --------------------------------------------------------------------------- Monte Carlo
@@ -288,10 +298,10 @@ def _movers(
     (state, action) pairs (``M = X U``, ``sizes = k[s, a]``, ``probs = F[s, a]``)
     (:func:`~mftg_cli.finite.operators.strategy_moves`).
     """
-    n1, n2 = int(K[0].sum()), int(L[0].sum())
-    mu, nu = K / n1, L / n2
-    sb, pb = strategy_moves(blue, t, K, L, K, game.blue_kernel(t, mu, nu))  # F: (P, X, U, X')
-    sr, pr = strategy_moves(red, t, K, L, L, game.red_kernel(t, mu, nu))  # G: (P, Y, V, Y')
+    mu, nu = empirical(game.blue, K), empirical(game.red, L)  # block mean fields
+    F, G = game.blue_kernel(t, mu, nu), game.red_kernel(t, mu, nu)  # (P, X, U, X'), (P, Y, V, Y')
+    sb, pb = strategy_moves(blue, t, K, L, K, F, mu, nu)
+    sr, pr = strategy_moves(red, t, K, L, L, G, mu, nu)
     return sb, pb, sr, pr
 
 
@@ -331,8 +341,9 @@ def simulate_blocks(
     do not depend on which other pairs are evaluated with it): the numbers do not depend on how
     blocks are grouped. Returns ``sum_t gamma^t r_t`` over ``t = 0..T`` (finite horizon) or
     ``t = 0..steps-1`` (an infinite horizon cut at ``steps``; kernels, rewards and strategies are
-    then stationary and evaluated at ``t = 0``)."""
-    n1, n2 = int(k0.sum()), int(l0.sum())
+    then stationary and evaluated at ``t = 0``). Agents stay in their sub-population: the
+    multinomials of a sub-population's terms land in its own states, so the draws need nothing
+    of their own; the mean fields are the block vectors."""
     nx = k0.shape[0]
     cuts = np.cumsum([0, *sizes])
     episodes = int(cuts[-1])
@@ -345,7 +356,7 @@ def simulate_blocks(
         n_moves = steps - 1  # rewards at t = 0..steps-1
     else:
         n_moves = game.finite_horizon("simulate")
-    total = game.reward(0, K / n1, L / n2)
+    total = game.reward(0, empirical(game.blue, K), empirical(game.red, L))
     for t in range(n_moves):
         tk = 0 if stationary else t
         uniq, inv = _distinct_pairs(K, L)  # (P, X + Y), episode -> distinct pair
@@ -357,7 +368,9 @@ def simulate_blocks(
             K[sl] = sample_sum_multinomials(rng, sb[rows], pb[rows])
             L[sl] = sample_sum_multinomials(rng, sr[rows], pr[rows])
         # gamma = 1: 1.0 * r is r, so undiscounted returns are unchanged bit for bit
-        total = total + gamma ** (t + 1) * game.reward(0 if stationary else t + 1, K / n1, L / n2)
+        total = total + gamma ** (t + 1) * game.reward(0 if stationary else t + 1,
+                                                       empirical(game.blue, K),
+                                                       empirical(game.red, L))  # fmt: skip
     return total
 
 
@@ -396,24 +409,34 @@ def simulate(
 
 
 # --------------------------------------------------------------------------- exact
-def exact_cost(game: CompiledGame, n1: int, n2: int) -> tuple[int, int]:
+def _sizes(game: CompiledGame, n1: Agents, n2: Agents) -> tuple[int, int]:
+    """``(C_blue, C_red)``: each team's count vectors (the product of its sub-populations')."""
+    return TeamSpace.of(game.blue, n1, "--n1").size, TeamSpace.of(game.red, n2, "--n2").size
+
+
+def _label(game: CompiledGame, n1: Agents, n2: Agents) -> str:
+    """``N1=4, N2=3`` (sizes per sub-population for a team written with them)."""
+    return CountSpace.of(game, n1, n2).label()
+
+
+def exact_cost(game: CompiledGame, n1: Agents, n2: Agents) -> tuple[int, int]:
     """``(states, work)``: joint count vectors ``C_blue * C_red`` and an estimate of the
     multiply-adds of one exact step at full support (``states * (C_blue + C_red) +
-    states * C_blue * C_red``)."""
-    cb = n_count_states(n1, game.blue.n_states)
-    cr = n_count_states(n2, game.red.n_states)
+    states * C_blue * C_red``). ``n1``, ``n2``: agents, split by the shares, or sizes per
+    sub-population: a team's count vectors are the product of its sub-populations'."""
+    cb, cr = _sizes(game, n1, n2)
     states = cb * cr
     return states, states * (cb + cr) + states * cb * cr
 
 
-def exact_memory(game: CompiledGame, n1: int, n2: int) -> int:
+def exact_memory(game: CompiledGame, n1: Agents, n2: Agents) -> int:
     """Bytes exact mode holds at its peak. A finite horizon: the dense next-step law ``(C_blue,
     C_red)``, the support's indices, counts and reward temporaries, one step's laws on their
     supports and the enumerated count vectors. An infinite horizon: the sparse transition matrix
     over the closed set (at most ``states^2`` entries, 16 bytes each) and, up to
     :data:`~mftg_cli.finite.engine.DENSE_SOLVE` states, its dense LU."""
     X, Y = game.blue.n_states, game.red.n_states
-    cb, cr = n_count_states(n1, X), n_count_states(n2, Y)
+    cb, cr = _sizes(game, n1, n2)
     states = cb * cr
     chunk = min(states, _EXACT_CHUNK)
     base = states * (40 + 32 * (X + Y)) + 24 * chunk * (cb + cr) + 8 * (cb * X + cr * Y)
@@ -425,7 +448,7 @@ def exact_memory(game: CompiledGame, n1: int, n2: int) -> int:
     return base + 16 * states * states + 2 * dense
 
 
-def _exact_work(game: CompiledGame, n1: int, n2: int) -> float:
+def _exact_work(game: CompiledGame, n1: Agents, n2: Agents) -> float:
     """Multiply-adds of an exact run: per step :func:`exact_cost`'s work plus
     :data:`EXACT_STEP_COST`, over ``T`` steps; an infinite horizon: the closed set's steps of
     the search plus the linear solve (``n^3 / 3`` dense, about ``60 nnz`` per GMRES restart
@@ -440,17 +463,17 @@ def _exact_work(game: CompiledGame, n1: int, n2: int) -> float:
 
 
 def check_exact_size(
-    game: CompiledGame, n1: int, n2: int, max_states: int, max_memory: int | None = None
+    game: CompiledGame, n1: Agents, n2: Agents, max_states: int, max_memory: int | None = None
 ) -> int:
     """Raise :class:`ResourceError` when exact mode would exceed ``max_states`` joint count
     vectors or its memory estimate the limit (``max_memory`` bytes; default 80% of the free
     memory); else return the number of joint count vectors."""
     states, work = exact_cost(game, n1, n2)
-    cb = n_count_states(n1, game.blue.n_states)
-    cr = n_count_states(n2, game.red.n_states)
+    cb, cr = _sizes(game, n1, n2)
+    sizes = _label(game, n1, n2)
     if states > max_states:
         raise ResourceError(
-            f"--exact: N1={n1}, N2={n2} give {states:,} joint count vectors ({cb:,} Blue x "
+            f"--exact: {sizes} give {states:,} joint count vectors ({cb:,} Blue x "
             f"{cr:,} Red; about {float(work):.2g} operations per step), above --max-states "
             f"{max_states:,}; use Monte Carlo (drop --exact) or raise --max-states"
         )
@@ -458,14 +481,14 @@ def check_exact_size(
     if total > MAX_EXACT_WORK:  # long horizons: each step costs `work`
         over = "the linear system" if game.horizon is None else f"{game.horizon:,} steps"
         raise ResourceError(
-            f"--exact: N1={n1}, N2={n2} over {over} need about {total:.2g} operations, above "
+            f"--exact: {sizes} over {over} need about {total:.2g} operations, above "
             f"the limit of {float(MAX_EXACT_WORK):.0e}; use Monte Carlo (drop --exact)"
         )
     need = exact_memory(game, n1, n2)
     limit = memory_limit(max_memory)
     if need > limit:
         raise ResourceError(
-            f"--exact: N1={n1}, N2={n2} ({states:,} joint count vectors) need about "
+            f"--exact: {sizes} ({states:,} joint count vectors) need about "
             f"{format_bytes(need)} of memory, over the limit of {format_bytes(limit)} "
             "(--max-memory); use Monte Carlo (drop --exact) or raise --max-memory"
         )
@@ -505,23 +528,27 @@ def check_episodes(
         )
 
 
-def reward_bound(game: CompiledGame, n1: int, n2: int, k0: IntArray, l0: IntArray
+def reward_bound(game: CompiledGame, n1: Agents, n2: Agents, k0: IntArray, l0: IntArray
                  ) -> tuple[float, bool]:  # fmt: skip
     """``(R, exact)``: ``max |r(m / N1, n / N2)|`` over every joint count pair ``(m, n)``, which
     are all the pairs the finite game can visit (``exact``, an honest bound), when there are at
     most :data:`REWARD_PAIRS` of them; beyond, the largest ``|r|`` over the start and the pairs
     of the coarser count grids ``(R1, R2)`` with at most that many pairs (an estimate: exact for
-    rewards whose extremes are on those grids, e.g. linear ones). Stationary games: ``t = 0``."""
-    X, Y = game.blue.n_states, game.red.n_states
-    r1, r2 = n1, n2
-    exact = n_count_states(r1, X) * n_count_states(r2, Y) <= REWARD_PAIRS
-    while n_count_states(r1, X) * n_count_states(r2, Y) > REWARD_PAIRS:
-        if r1 >= r2 and r1 > 1:
-            r1 = max(1, r1 * 3 // 4)
+    rewards whose extremes are on those grids, e.g. linear ones). Stationary games: ``t = 0``.
+    A team of sub-populations: its count vectors are the product of theirs, mean fields block
+    vectors, and a coarser grid has three quarters of the agents in each sub-population."""
+    sb, sr = TeamSpace.of(game.blue, n1), TeamSpace.of(game.red, n2)
+    exact = sb.size * sr.size <= REWARD_PAIRS
+    while sb.size * sr.size > REWARD_PAIRS:
+        if sb.n >= sr.n and max(sb.sizes) > 1:
+            sb = sb.coarser()
+        elif max(sr.sizes) > 1:
+            sr = sr.coarser()
         else:
-            r2 = max(1, r2 * 3 // 4)
-    mu, nu = enumerate_counts(r1, X) / float(r1), enumerate_counts(r2, Y) / float(r2)
-    best = float(np.max(np.abs(game.reward(0, (k0 / n1)[None], (l0 / n2)[None]))))
+            break
+    mu, nu = sb.mean_field(sb.counts), sr.mean_field(sr.counts)
+    best = float(np.max(np.abs(game.reward(0, empirical(game.blue, k0[None]),
+                                           empirical(game.red, l0[None])))))  # fmt: skip
     step = max(1, REWARD_PAIRS // 16 // max(1, nu.shape[0]))
     for lo in range(0, mu.shape[0], step):
         m = mu[lo : lo + step]
@@ -568,8 +595,7 @@ def exact_evaluation(
     horizon solves ``(I - gamma P) J = r`` on the closed set of joint states reachable from the
     start (strategies evaluated once per state, at ``t = 0``).
     """
-    n1, n2 = int(k0.sum()), int(l0.sum())
-    space = CountSpace.of(game, n1, n2)
+    space = CountSpace((TeamSpace.of_counts(game.blue, k0), TeamSpace.of_counts(game.red, l0)))
     op = EvaluationOperator(game, blue, red, chunk=_EXACT_CHUNK)
     start = space.key(k0, l0)
     if game.horizon is None:
@@ -627,8 +653,8 @@ def _strategies(
     blue: str | Strategy,
     red: str | Strategy,
     cache: StepCache | None,
-    n1: int,
-    n2: int,
+    n1: Agents,
+    n2: Agents,
 ) -> tuple[Strategy, Strategy]:
     """Build both teams' strategies; a team's opponent is built first when the team responds
     to it (``best-response``), so the factory can be handed the opponent."""
@@ -650,8 +676,8 @@ def _strategies(
 def evaluate(
     game: CompiledGame,
     solution: Solution | None,
-    n1: int,
-    n2: int,
+    n1: Agents,
+    n2: Agents,
     blue: str | Strategy = "maxmin",
     red: str | Strategy = "minmax",
     episodes: int = DEFAULT_EPISODES,
@@ -666,38 +692,45 @@ def evaluate(
 ) -> EvalResult:
     """Expected return ``J^{N, blue, red}`` of the finite game with ``n1`` Blue, ``n2`` Red agents.
 
+    ``n1``, ``n2``: a team's agents, split into its sub-populations by the largest remainder of
+    ``share * N`` (ties to the first written), or its sizes per sub-population (a sequence in
+    the order written or ``{name: agents}``); each sub-population needs an agent.
     ``blue``/``red`` are strategy specs (see :mod:`mftg_cli.finite.strategies`) or Strategy objects.
     Initial counts: largest-remainder rounding of ``mu0``/``nu0`` (default: the game's initial
-    mean fields) to ``n1``/``n2`` agents, ties to the state listed first. ``step_fn`` replaces
+    mean fields) to ``n1``/``n2`` agents, ties to the state listed first (within each
+    sub-population's block for a team of several). ``step_fn`` replaces
     ``solver.one_step`` (tests). Raises :class:`UserError` for bad inputs and
     :class:`ResourceError` when ``exact`` would exceed ``max_states`` joint count vectors or
     its memory estimate ``max_memory`` bytes (default: 80% of the free memory).
     """
     start = time.perf_counter()
-    if n1 < 1 or n2 < 1:
+    if isinstance(n1, int) and isinstance(n2, int) and (n1 < 1 or n2 < 1):
         raise UserError(f"--n1/--n2: both teams need at least one agent (got N1={n1}, N2={n2})")
+    sb, sr = TeamSpace.of(game.blue, n1, "--n1"), TeamSpace.of(game.red, n2, "--n2")
+    n1, n2 = sb.n, sr.n
     if n1 > MAX_AGENTS or n2 > MAX_AGENTS:
         raise UserError(f"--n1/--n2: at most {MAX_AGENTS:,} agents per team (got N1={n1}, N2={n2})")
+    a1, a2 = (sb.sizes if sb.is_product else n1), (sr.sizes if sr.is_product else n2)
     if not exact and episodes < 2:
         raise UserError(f"--episodes: must be at least 2 (got {episodes})")
     if seed < 0:
         raise UserError(f"--seed: must be a non-negative integer, not {seed}")
     if exact:
-        check_exact_size(game, n1, n2, max_states, max_memory)
-    k0 = initial_counts(game.blue, _initial(game.blue, mu0, "--mu0"), n1)
-    l0 = initial_counts(game.red, _initial(game.red, nu0, "--nu0"), n2)
+        check_exact_size(game, a1, a2, max_states, max_memory)
+    k0 = sb.round(_initial(game.blue, mu0, "--mu0"))
+    l0 = sr.round(_initial(game.red, nu0, "--nu0"))
     kind = game.kind
     steps = bias = bound = None
     bound_exact: bool | None = None
     if not exact:  # Monte Carlo is the fallback of exact values under --max-memory: the free memory
         if kind.infinite:
-            bound, bound_exact = reward_bound(game, n1, n2, k0, l0)
+            bound, bound_exact = reward_bound(game, a1, a2, k0, l0)
             steps = kind.truncation(bound)
             bias = kind.tail_bound(bound, steps)
         check_episodes(game, episodes, steps=steps)
     cache = StepCache(game, solution, step_fn) if solution is not None else None
-    bs, rs = _strategies(game, solution, blue, red, cache, n1, n2)
-    mu_e, nu_e = k0 / n1, l0 / n2
+    bs, rs = _strategies(game, solution, blue, red, cache, a1, a2)
+    mu_e, nu_e = sb.mean_field(k0), sr.mean_field(l0)
     lower = upper = None
     if cache is not None:
         lower = float(cache.get(0, "lower", mu_e, nu_e).value)
@@ -746,4 +779,5 @@ def evaluate(
         iterations=None if ev is None else ev.iterations,
         residual=None if ev is None else ev.residual,
         error_bound=None if ev is None else ev.error_bound,
+        populations=populations_json([(game.blue, sb), (game.red, sr)]),
     )

@@ -93,9 +93,6 @@ from .laws import (
     Lattice,
     allocation_laws,
     distinct_rows,
-    lattice,
-    lattice_bytes,
-    lattice_size,
     n_allocations_batch,
 )
 from .matrixgame import SADDLE_TOL, MatrixGame, matrix_game
@@ -108,6 +105,7 @@ from .operators import (
     stage_matrices,
     stage_memory,
 )
+from .teamspace import Agents, TeamSpace
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -170,9 +168,12 @@ class FiniteSize:
 
 
 def estimate(
-    game: CompiledGame, n1: int, n2: int, max_states: int = DEFAULT_MAX_STATES
+    game: CompiledGame, n1: Agents, n2: Agents, max_states: int = DEFAULT_MAX_STATES
 ) -> FiniteSize:
-    """Sizes of the finite game with ``n1`` Blue and ``n2`` Red agents (nothing allocated)."""
+    """Sizes of the finite game with ``n1`` Blue and ``n2`` Red agents (split by the shares, or
+    sizes per sub-population; nothing allocated). A team of sub-populations has the product of
+    their count vectors, allocations and lattices."""
+    space = CountSpace.of(game, n1, n2)
     blue = estimate_size(game, "blue", n1, n2)
     red = estimate_size(game, "red", n1, n2)
     c1, c2 = blue.own_states, blue.opp_states
@@ -183,8 +184,9 @@ def estimate(
         steps = tables = game.horizon
     reach = min(c1 * c2, max_states)
     memory = 8 * 3 * (tables + 1) * reach
-    memory += lattice_bytes(n1, game.blue.n_states) + lattice_bytes(n2, game.red.n_states)
-    return FiniteSize(n1, n2, c1 * c2, a, b, float(steps) * c1 * c2 * a * b, memory, steps)
+    memory += space.teams[0].lattice_bytes + space.teams[1].lattice_bytes
+    return FiniteSize(space.n1, space.n2, c1 * c2, a, b, float(steps) * c1 * c2 * a * b, memory,
+                      steps)  # fmt: skip
 
 
 # --------------------------------------------------------------------------- one stage
@@ -203,9 +205,9 @@ def stage_game(
     """
     m = np.asarray(blue_counts, dtype=np.int64)
     n = np.asarray(red_counts, dtype=np.int64)
-    n1, n2 = int(m.sum()), int(n.sum())
-    L1, L2 = lattices if lattices is not None else (lattice(n1, m.size), lattice(n2, n.size))
-    mu, nu = (m / n1)[None], (n / n2)[None]
+    sb, sr = TeamSpace.of_counts(game.blue, m), TeamSpace.of_counts(game.red, n)
+    L1, L2 = lattices if lattices is not None else (sb.lattice, sr.lattice)
+    mu, nu = sb.mean_field(m)[None], sr.mean_field(n)[None]
     F = game.kernel(game.blue, t, mu, nu)
     G = game.kernel(game.red, t, mu, nu)
     r = float(game.reward(t, mu, nu)[0])
@@ -299,23 +301,25 @@ class FiniteValue:
         return float("nan") if pos < 0 else float(self.tables.values[i][KINDS.index(kind), pos])
 
 
-def _check_sizes(game: CompiledGame, n1: int, n2: int, limit: int, max_states: int) -> FiniteSize:
+def _check_sizes(game: CompiledGame, n1: Agents, n2: Agents, limit: int,
+                 max_states: int) -> FiniteSize:  # fmt: skip
     """Refuse, before anything is allocated, a game whose count lattices or tables are too
     large (:class:`ResourceError` with the estimate)."""
-    if n1 < 1 or n2 < 1:
+    if isinstance(n1, int) and isinstance(n2, int) and (n1 < 1 or n2 < 1):
         raise UserError(f"finite game: both teams need agents (N1={n1}, N2={n2})")
-    label = f"finite game (N1={n1}, N2={n2})"
-    for team, n in ((game.blue, n1), (game.red, n2)):
-        m = lattice_size(n, team.n_states)
+    space = CountSpace.of(game, n1, n2)
+    label = f"finite game ({space.label()})"
+    for team, ts in zip((game.blue, game.red), space.teams, strict=True):
+        m = ts.lattice_size
         if m > MAX_LATTICE:
             raise ResourceError(
-                f"{label}: the {team.name} count lattice {{0..{n}}}^{team.n_states - 1} has "
-                f"{m:,} points (about {format_bytes(lattice_bytes(n, team.n_states))}), above "
+                f"{label}: the {team.name} count lattice {ts.lattice_text()} has "
+                f"{m:,} points (about {format_bytes(ts.lattice_bytes)}), above "
                 f"{MAX_LATTICE:,}: every allocation's law is computed on it; use fewer agents "
                 "or states"
             )
-    CountSpace.of(game, n1, n2).check(label)
-    est = estimate(game, n1, n2, max_states)
+    space.check(label)
+    est = estimate(game, *(ts.sizes for ts in space.teams), max_states)
     if est.memory > limit:
         raise ResourceError(
             f"{label}: its value tables need about {format_bytes(est.memory)} "
@@ -326,8 +330,8 @@ def _check_sizes(game: CompiledGame, n1: int, n2: int, limit: int, max_states: i
 
 def finite_value(
     game: CompiledGame,
-    n1: int,
-    n2: int,
+    n1: Agents,
+    n2: Agents,
     blue0: IntArray | None = None,
     red0: IntArray | None = None,
     *,
@@ -340,8 +344,13 @@ def finite_value(
 ) -> FiniteValue:
     """The finite game's ``pure_lower``, ``value`` and ``pure_upper`` (see the module docstring).
 
-    ``blue0: (X,)``, ``red0: (Y,)``: initial counts (default: the game's initial mean fields
-    rounded by largest remainder, as in ``mftg evaluate``). Raises :class:`ResourceError`, with
+    ``n1``, ``n2``: each team's agents, split into its sub-populations by the largest remainder
+    of ``share * N`` (ties to the first written), or its sizes per sub-population (a sequence
+    in the order written or ``{name: agents}``): a team of several is one team over the union
+    of their states whose count space is the product of theirs
+    (:mod:`mftg_cli.finite.teamspace`). ``blue0: (X,)``, ``red0: (Y,)``: initial counts
+    (default: the game's initial mean fields rounded by largest remainder, within each
+    sub-population's block, as in ``mftg evaluate``). Raises :class:`ResourceError`, with
     the estimate, when a count lattice exceeds :data:`MAX_LATTICE` points or the value tables
     (:func:`estimate`) or the largest stage (:func:`stage_memory`) would exceed ``max_memory``
     bytes (default 80% of the free memory), when more than ``max_states`` joint count states are
@@ -355,10 +364,10 @@ def finite_value(
     start_time = time.perf_counter()
     limit = memory_limit(max_memory)
     est = _check_sizes(game, n1, n2, limit, max_states)
-    blue_c = _initial_counts(game.blue, n1, blue0)
-    red_c = _initial_counts(game.red, n2, red0)
     space = CountSpace.of(game, n1, n2)
-    op = GameOperator(game, f"finite game (N1={n1}, N2={n2})", est.describe())
+    blue_c = _initial_counts(game.blue, space.teams[0], blue0)
+    red_c = _initial_counts(game.red, space.teams[1], red0)
+    op = GameOperator(game, f"finite game ({space.label()})", est.describe())
     limits = Limits(max_states, max_work, limit)
     start = space.key(blue_c, red_c)
     iterations = residual = bound = bounds = None
@@ -395,8 +404,8 @@ def finite_value(
         blue_mixed = [(float(p), st.blue_alloc[k]) for k, p in enumerate(mg.x) if p > 1e-9]
         red_mixed = [(float(p), st.red_alloc[k]) for k, p in enumerate(mg.y) if p > 1e-9]
     return FiniteValue(
-        n1=n1,
-        n2=n2,
+        n1=space.n1,
+        n2=space.n2,
         blue0=blue_c,
         red0=red_c,
         pure_lower=float(vals[0]),
@@ -459,7 +468,7 @@ def coordinator_worst(
     allocations: a certified worst case). Raises :class:`ResourceError` when a best response is
     too large.
     """
-    args = (fv.n1, fv.n2, fv.blue0, fv.red0, max_states)
+    args = (fv.space.teams[0].sizes, fv.space.teams[1].sizes, fv.blue0, fv.red0, max_states)
     blue_worst = best_response(game, solution, "red", *args, max_memory=max_memory).value
     red_worst = best_response(game, solution, "blue", *args, max_memory=max_memory).value
     return blue_worst, red_worst
