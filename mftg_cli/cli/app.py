@@ -207,7 +207,12 @@ SeedOpt = Annotated[
 ]
 EpisodesOpt = Annotated[int, typer.Option("--episodes", help="Monte Carlo episodes per value.")]
 NTotalOpt = Annotated[
-    int | None, typer.Option("--n", help="Total agents N; N1 = round(rho N), N2 = N - N1.")
+    str | None,
+    typer.Option(
+        "--n",
+        help="Total agents N; N1 = round(rho N), N2 = N - N1 (a team of sub-populations split "
+        "by their shares); or every team's agents, e.g. blue.fast=3,blue.slow=7,red=6.",
+    ),
 ]
 NListOpt = Annotated[
     str | None,
@@ -217,8 +222,18 @@ NListOpt = Annotated[
         "8,16,40,80,160,400,800, or smaller N where the exact best response would not fit).",
     ),
 ]
-N1Opt = Annotated[int | None, typer.Option("--n1", help="Blue agents N1 (with --n2).")]
-N2Opt = Annotated[int | None, typer.Option("--n2", help="Red agents N2 (with --n1).")]
+N1Opt = Annotated[
+    str | None,
+    typer.Option(
+        "--n1",
+        help="Blue agents N1 (with --n2); a team of sub-populations: N1 split by the largest "
+        "remainder of share * N1 (ties to the first written), or the sizes, e.g. fast=3,slow=7.",
+    ),
+]
+N2Opt = Annotated[
+    str | None,
+    typer.Option("--n2", help="Red agents N2 (with --n1); sub-populations as for --n1."),
+]
 Mu0Opt = Annotated[
     str | None,
     typer.Option(
@@ -312,6 +327,74 @@ def parse_int_list(
         if v in out:
             fail(f"{option}: {item!r} is repeated in {text!r}")
         out.append(v)
+    return out
+
+
+def parse_agents(text: str | None, option: str) -> int | dict[str, int] | None:
+    """``--n1 10`` -> 10; ``--n1 fast=3,slow=7`` -> ``{"fast": 3, "slow": 7}`` (the sizes of a
+    team's sub-populations, checked against the team later); each number at least 1."""
+    if text is None:
+        return None
+    t = text.strip()
+    if t.lstrip("+-").isdigit():
+        v = int(t)
+        if v <= 0:
+            fail(f"{option}: must be at least 1 (each team needs an agent), not {v}")
+        return v
+    out: dict[str, int] = {}
+    for item in t.split(","):
+        name, eq, value = (x.strip() for x in item.strip().partition("="))
+        if not eq or not name or not value:
+            fail(f"{option}: invalid value: {item.strip()!r} is not a number of agents or "
+                 "SUBPOPULATION=K (e.g. 10, or fast=3,slow=7)")  # fmt: skip
+        if not value.lstrip("+-").isdigit():
+            fail(f"{option}: invalid value: {value!r} is not a whole number of agents in "
+                 f"{item.strip()!r}")  # fmt: skip
+        if int(value) < 1:
+            fail(f"{option}: {name}={value}: every sub-population needs at least one agent")
+        if name in out:
+            fail(f"{option}: {name} is given twice")
+        out[name] = int(value)
+    return out
+
+
+def parse_total(text: str | None, option: str = "--n") -> int | dict[str, Any] | None:
+    """``--n 20`` -> 20; ``--n blue.fast=3,blue.slow=7,red=6`` -> ``{"blue": {"fast": 3,
+    "slow": 7}, "red": 6}`` (items ``TEAM=N`` or ``TEAM.SUBPOPULATION=K``, as
+    ``--resolution``)."""
+    if text is None:
+        return None
+    t = text.strip()
+    if t.lstrip("+-").isdigit():
+        v = int(t)
+        if v <= 0:
+            fail(f"{option}: must be a positive number of agents, not {v}")
+        return v
+    out: dict[str, Any] = {}
+    for item in t.split(","):
+        key, eq, value = (x.strip() for x in item.strip().partition("="))
+        team, dot, pop = key.partition(".")
+        if not eq or not key or not value or (dot and not pop):
+            fail(f"{option}: invalid value: {item.strip()!r} is not N or TEAM[.SUBPOPULATION]=K "
+                 "(e.g. 20, or blue.fast=3,blue.slow=7,red=6)")  # fmt: skip
+        if team not in ("blue", "red"):
+            fail(f"{option}: {team!r} is not a team (blue or red) in {item.strip()!r}")
+        if not value.lstrip("+-").isdigit():
+            fail(f"{option}: invalid value: {value!r} is not a whole number of agents in "
+                 f"{item.strip()!r}")  # fmt: skip
+        if int(value) < 1:
+            fail(f"{option}: {key}={value}: needs at least one agent")
+        if dot:
+            per = out.setdefault(team, {})
+            if not isinstance(per, dict):
+                fail(f"{option}: {team} is given its agents twice")
+            if pop in per:
+                fail(f"{option}: {key} is given twice")
+            per[pop] = int(value)
+        else:
+            if team in out:
+                fail(f"{option}: {team} is given its agents twice")
+            out[team] = int(value)
     return out
 
 

@@ -23,9 +23,17 @@ from .app import (
     err,
     fail,
     out,
+    parse_agents,
     parse_bytes,
+    parse_total,
 )
 from .tables import TextTable, num, print_table
+
+
+def sizes_text(populations: dict[str, list[dict[str, object]]]) -> str:
+    """``blue: fast 3, slow 7`` for the teams written with sub-populations."""
+    return "; ".join(f"{team}: " + ", ".join(f"{p['name']} {p['agents']}" for p in pops)
+                     for team, pops in populations.items())  # fmt: skip
 
 _BLUE_HELP = (
     "Blue team strategy: maxmin (the coordinator's max-min policy, default), reply (Blue's reply "
@@ -73,16 +81,13 @@ def evaluate(
     import json
 
     from ..finite import rollouts
+    from ..finite.teamspace import resolve_population
 
     if n is not None and (n1 is not None or n2 is not None):
         fail("--n: give either --n or both --n1 and --n2, not both")
     if n is None and (n1 is None or n2 is None):
         fail("--n: give the population size: --n N, or --n1 N1 --n2 N2")
-    if n is not None and n <= 0:
-        fail(f"--n: must be a positive number of agents, not {n}")
-    for opt, v in (("--n1", n1), ("--n2", n2)):
-        if v is not None and v <= 0:
-            fail(f"{opt}: must be at least 1 (each team needs an agent), not {v}")
+    total, a1, a2 = parse_total(n), parse_agents(n1, "--n1"), parse_agents(n2, "--n2")
     if not exact and episodes < 2:
         fail(f"--episodes: must be at least 2, not {episodes}")
     if max_states <= 0:
@@ -95,15 +100,13 @@ def evaluate(
     from ..game.compiled import CompiledGame
 
     assert isinstance(game, CompiledGame) and isinstance(solution, Solution)
-    if n is not None:
-        n1, n2 = rollouts.split_population(game.rho, n)
-    assert n1 is not None and n2 is not None
+    agents1, agents2 = resolve_population(game, total, a1, a2)
     mu = rollouts.parse_distribution(mu0, game.blue, "--mu0") if mu0 is not None else None
     nu = rollouts.parse_distribution(nu0, game.red, "--nu0") if nu0 is not None else None
     if as_json:
         res = rollouts.evaluate(
-            game, solution, n1, n2, blue, red, episodes, seed, exact, mu, nu, max_states,
-            max_memory=limit,
+            game, solution, agents1, agents2, blue, red, episodes, seed, exact, mu, nu,
+            max_states, max_memory=limit,
         )  # fmt: skip
         out.print_json(json.dumps(res.to_json()))
         return
@@ -116,8 +119,8 @@ def evaluate(
             bar.update(task, completed=done, total=total)
 
         res = rollouts.evaluate(
-            game, solution, n1, n2, blue, red, episodes, seed, exact, mu, nu, max_states, progress,
-            max_memory=limit,
+            game, solution, agents1, agents2, blue, red, episodes, seed, exact, mu, nu,
+            max_states, progress, max_memory=limit,
         )  # fmt: skip
     print_table(out, _evaluate_table(res))
 
@@ -136,6 +139,8 @@ def _evaluate_table(res: object) -> TextTable:
     t = TextTable([("quantity", "left"), ("value", "left")], show_header=False,
                   title=f"evaluate: blue {res.blue} vs red {res.red}")  # fmt: skip
     t.add_row("N1, N2", f"{res.n1}, {res.n2}")
+    if res.populations:
+        t.add_row("agents per sub-population", sizes_text(res.populations))
     if res.horizon is None or res.discount != 1.0:
         kind = "infinite" if res.horizon is None else f"T = {res.horizon}"
         t.add_row("horizon, discount", f"{kind}, gamma = {res.discount:g}")

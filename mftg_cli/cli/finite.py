@@ -9,6 +9,7 @@ import typer
 
 if TYPE_CHECKING:
     from ..coordinator.solution import Solution
+    from ..finite.teamspace import Agents
     from ..finite.value import FloatArray, IntArray
     from ..game.compiled import CompiledGame, Team
 
@@ -26,7 +27,9 @@ from .app import (
     app,
     fail,
     out,
+    parse_agents,
     parse_bytes,
+    parse_total,
 )
 from .tables import TextTable, num, print_table
 
@@ -67,16 +70,13 @@ def finite(
     import json
 
     from ..finite import rollouts
+    from ..finite.teamspace import resolve_population
 
     if n is not None and (n1 is not None or n2 is not None):
         fail("--n: give either --n or both --n1 and --n2, not both")
     if n is None and (n1 is None or n2 is None):
         fail("--n: give the population size: --n N, or --n1 N1 --n2 N2")
-    if n is not None and n <= 0:
-        fail(f"--n: must be a positive number of agents, not {n}")
-    for opt, v in (("--n1", n1), ("--n2", n2)):
-        if v is not None and v <= 0:
-            fail(f"{opt}: must be at least 1 (each team needs an agent), not {v}")
+    total, a1, a2 = parse_total(n), parse_agents(n1, "--n1"), parse_agents(n2, "--n2")
     if max_states <= 0:
         fail(f"--max-states: must be positive, not {max_states}")
     if tolerance is not None and not tolerance > 0:  # nan too
@@ -93,9 +93,7 @@ def finite(
         from ..game.compile import load_game
 
         game = load_game(source)
-    if n is not None:
-        n1, n2 = rollouts.split_population(game.rho, n)
-    assert n1 is not None and n2 is not None
+    agents1, agents2 = resolve_population(game, total, a1, a2)
     from .gap import initial_of
 
     mu = (rollouts.parse_distribution(mu0, game.blue, "--mu0") if mu0 is not None
@@ -105,7 +103,7 @@ def finite(
     if (tolerance is not None or max_iterations is not None) and game.horizon is not None:
         fail(f"--tolerance/--max-iterations: only for an infinite horizon ({game.name} has "
              f"T = {game.horizon})")  # fmt: skip
-    report = finite_report(game, solution, n1, n2, max_states, limit, mu, nu,
+    report = finite_report(game, solution, agents1, agents2, max_states, limit, mu, nu,
                            1e-9 if tolerance is None else tolerance, max_iterations)  # fmt: skip
     if as_json:
         out.print_json(json.dumps(report))
@@ -116,8 +114,8 @@ def finite(
 def finite_report(
     game: CompiledGame,
     solution: Solution | None,
-    n1: int,
-    n2: int,
+    n1: Agents,
+    n2: Agents,
     max_states: int,
     max_memory: int | None,
     mu0: FloatArray | None = None,
@@ -125,12 +123,13 @@ def finite_report(
     tolerance: float = 1e-9,
     max_iterations: int | None = None,
 ) -> dict[str, object]:
-    """The plain dictionary behind the command's output (the README's JSON keys). ``mu0: (X,)``,
-    ``nu0: (Y,)``: the initial mean fields (default: the game's), rounded to counts by largest
-    remainder."""
+    """The plain dictionary behind the command's output (the README's JSON keys). ``n1``,
+    ``n2``: each team's agents (split by the shares) or sizes per sub-population. ``mu0:
+    (X,)``, ``nu0: (Y,)``: the initial mean fields (default: the game's), rounded to counts by
+    largest remainder (within each sub-population's block)."""
     import time
 
-    from ..finite.counts import round_to_counts
+    from ..finite.teamspace import TeamSpace, populations_json
     from ..finite.value import (
         blue_suboptimality,
         coordinator_worst,
@@ -139,13 +138,17 @@ def finite_report(
     )
 
     start = time.perf_counter()
-    k0 = None if mu0 is None else round_to_counts(mu0, n1)
-    l0 = None if nu0 is None else round_to_counts(nu0, n2)
-    fv = finite_value(game, n1, n2, k0, l0, max_states=max_states, max_memory=max_memory,
-                      tolerance=tolerance, max_iterations=max_iterations)  # fmt: skip
+    sb, sr = TeamSpace.of(game.blue, n1, "--n1"), TeamSpace.of(game.red, n2, "--n2")
+    k0 = None if mu0 is None else sb.round(mu0)
+    l0 = None if nu0 is None else sr.round(nu0)
+    fv = finite_value(game, sb.sizes, sr.sizes, k0, l0, max_states=max_states,
+                      max_memory=max_memory, tolerance=tolerance,
+                      max_iterations=max_iterations)  # fmt: skip
+    pops = populations_json([(game.blue, sb), (game.red, sr)])
     rep: dict[str, object] = {
-        "n1": n1,
-        "n2": n2,
+        "n1": sb.n,
+        "n2": sr.n,
+        **({"populations": pops} if pops else {}),
         "blue_counts": fv.blue0.tolist(),
         "red_counts": fv.red0.tolist(),
         "pure_lower": fv.pure_lower,
@@ -192,6 +195,12 @@ def _table(rep: dict[str, object]) -> TextTable:
 
     t = TextTable([("quantity", "left"), ("value", "left")], show_header=False,
                   title=f"finite game: N1={rep['n1']} Blue, N2={rep['n2']} Red agents")  # fmt: skip
+    if "populations" in rep:
+        from .evaluate import sizes_text
+
+        pops = rep["populations"]
+        assert isinstance(pops, dict)
+        t.add_row("agents per sub-population", sizes_text(pops))
     infinite = rep.get("horizon") == "infinite"
     if infinite or rep.get("discount", 1.0) != 1.0:
         kind = "infinite" if infinite else f"T = {rep['horizon']}"

@@ -192,8 +192,10 @@ def _gap_table(report: GapReport, side: str) -> TextTable:
         ref_name, ref = "upper", report.upper_value
     worst = "worst" if side == "blue" else "best"
     finite = report.options.get("reference") == "finite"
+    product = any(r.populations for r in rows)
     cols: list[tuple[str, Literal["left", "right"]]] = [
         ("N", "right"), ("N1", "right"), ("N2", "right"),
+        *((("sub-populations", "left"), ("min N_p", "right")) if product else ()),
         *((opp, "right") for opp in OPPONENTS[side]),
     ]  # fmt: skip
     if finite:
@@ -210,6 +212,11 @@ def _gap_table(report: GapReport, side: str) -> TextTable:
 
     for row in rows:
         cells: list[str | list[str] | Cell] = [str(row.n), str(row.n1), str(row.n2)]
+        if product:
+            from .evaluate import sizes_text
+
+            cells += [sizes_text(row.populations).replace(": ", " ").replace(",", ""),
+                      str(row.n_min)]  # fmt: skip
         for r in row.results:
             parts = ["skipped"] if r.value is None else value(r.value, r.stderr, r.exact)
             cells.append(Cell(parts, bold=r.opponent == row.opponent))
@@ -231,8 +238,9 @@ def _gap_table(report: GapReport, side: str) -> TextTable:
         )
     else:
         ref_text = f"{ref_name} value at each N's initial counts"
+    var = "min N_p (the smallest sub-population of both teams)" if product else "min(N1, N2)"
     t.caption = [
-        f"slope of log|gap| against log min(N1, N2), rows with |gap| > 2 standard errors: "
+        f"slope of log|gap| against log {var}, rows with |gap| > 2 standard errors: "
         f"{rate.describe()} (paper: {PAPER_RATE})",
         f"gap = {'reference - worst' if side == 'blue' else 'best - reference'}, reference = "
         f"{ref_text}",

@@ -96,7 +96,9 @@ class Solution:
     name of :data:`POLICY_NAMES` (empty when solved with ``--policies none``); ``solve_seconds``;
     ``meta``: provenance (options, timings, versions); ``cache``: derived lookup tables;
     ``stationary``; ``discount``: ``gamma`` (1 undiscounted); ``convergence``: the certified
-    stop of a stationary solve (:class:`Convergence`, None otherwise).
+    stop of a stationary solve (:class:`Convergence`, None otherwise); ``resolutions_blue``,
+    ``resolutions_red``: a team of sub-populations' resolution per sub-population (None: the
+    team's one resolution for every sub-population).
     """
 
     def __repr__(self) -> str:

@@ -19,6 +19,14 @@ response's DP) when the joint count states are at most ``exact_up_to``; else the
 Monte Carlo and the best response is skipped (the row says why). The rate is the least-squares
 slope of ``log|gap|`` against ``log min(N1, N2)``, with its standard error.
 
+Teams of several sub-populations (issue 18): each team's ``N1`` (``N2``) agents are split into
+its sub-populations by the largest remainder of ``share * N1`` (ties to the first written), and
+the rate is fitted against the smallest sub-population size over both teams, ``min_p N_p``
+(``min(N1, N2)`` for plain teams): the paper's bound comes from the binomial fluctuation of each
+empirical distribution, ``O(1/sqrt(N_p))`` for a sub-population of ``N_p`` agents, so the
+smallest one sets the rate. An ``N`` that leaves a sub-population without an agent is dropped
+from the default populations (and refused when given).
+
 ``reference="finite"`` (issue 12) measures against the finite game's own value instead
 (:mod:`mftg_cli.finite.value`): where the finite game at ``N`` fits ``exact_up_to`` reachable
 joint count states and the memory limit, the row's ``reference`` is its matrix-game ``value``, and
@@ -47,8 +55,8 @@ from ..game.compiled import CompiledGame, Team
 from ..memory import memory_limit
 from . import rollouts
 from .best_response import DEFAULT_MAX_WORK, best_response, estimate_size
-from .counts import round_to_counts
 from .strategies import StepCache, StepFn, Strategy, make_strategy
+from .teamspace import TeamSpace, empirical, populations_json
 from .value import FiniteValue, blue_suboptimality, finite_value, red_suboptimality
 
 FloatArray = NDArray[np.float64]
@@ -115,10 +123,25 @@ class GapRow:
     #: ``reference_kind`` (the figure draws both references as their own series)
     coordinator_reference: float = math.nan
     coordinator_gap: float = math.nan
+    #: each team's sizes per sub-population (``(n1,)``, ``(n2,)`` for plain teams) and, for
+    #: the teams written with sub-populations, their names (``{team: [{name, ..., agents}]}``)
+    blue_sizes: tuple[int, ...] = ()
+    red_sizes: tuple[int, ...] = ()
+    populations: dict[str, list[dict[str, object]]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if math.isnan(self.coordinator_reference) and self.reference_kind == "coordinator":
             self.coordinator_reference, self.coordinator_gap = self.reference, self.gap
+        if not self.blue_sizes:
+            self.blue_sizes = (self.n1,)
+        if not self.red_sizes:
+            self.red_sizes = (self.n2,)
+
+    @property
+    def n_min(self) -> int:
+        """The smallest sub-population over both teams, the rate's variable (``min(N1, N2)``
+        for plain teams)."""
+        return min(*self.blue_sizes, *self.red_sizes)
 
     @property
     def values(self) -> dict[str, float]:
@@ -140,11 +163,15 @@ class GapRow:
         return _snap(d if self.side == "blue" else -d, self.reference)  # rounding-size: 0
 
     def to_json(self) -> dict[str, object]:
+        sizes: dict[str, object] = {}
+        if self.populations:
+            sizes = {"populations": self.populations, "n_min": self.n_min}
         return {
             "side": self.side,
             "n": self.n,
             "n1": self.n1,
             "n2": self.n2,
+            **sizes,
             "value": self.value,
             "stderr": self.stderr,
             "gap": self.gap,
@@ -176,7 +203,8 @@ SERIES = ("gap", "coordinator", "finite", "coordinator_minus_finite")
 def series_points(rows: Sequence[GapRow], series: str) -> tuple[list[float], list[float],
                                                                   list[float]]:  # fmt: skip
     """``(x, y, stderr)`` of one :data:`SERIES` over ``rows``: ``x = min(N1, N2)`` (the paper's
-    rate variable, the axis of the fit and of the figure)."""
+    rate variable, the axis of the fit and of the figure), the smallest sub-population size
+    ``min_p N_p`` over both teams for teams of sub-populations (:attr:`GapRow.n_min`)."""
     if series == "gap":
         pts = [(r, r.gap, r.stderr) for r in rows]
     elif series == "coordinator":
@@ -187,7 +215,7 @@ def series_points(rows: Sequence[GapRow], series: str) -> tuple[list[float], lis
         pts = [(r, r.reference_gap, 0.0) for r in rows if r.reference_gap is not None]
     else:
         raise ValueError(f"series must be one of {SERIES}, not {series!r}")
-    return ([float(min(r.n1, r.n2)) for r, _, _ in pts], [float(y) for _, y, _ in pts],
+    return ([float(r.n_min) for r, _, _ in pts], [float(y) for _, y, _ in pts],
             [float(e) for _, _, e in pts])  # fmt: skip
 
 
@@ -342,28 +370,43 @@ def gap_study(
     limits = _Limits(exact_up_to, max_work, limit)
     responses: dict[tuple[str, int], OpponentValue] = {}  # best responses already computed
 
+    def split(n: int) -> tuple[int, int, TeamSpace, TeamSpace]:
+        """``N1``, ``N2`` and each team's sizes per sub-population (a UserError naming
+        ``--n`` when a sub-population has no agent)."""
+        n1, n2 = rollouts.split_population(game.rho, n)
+        opt = f"--n {n} (N1 = {n1}, N2 = {n2})"
+        return (n1, n2, TeamSpace.of(game.blue, n1, opt, hint=False),
+                TeamSpace.of(game.red, n2, opt, hint=False))  # fmt: skip
+
+    def populated(n: int) -> bool:
+        try:
+            split(n)
+        except UserError:
+            return False
+        return True
+
     def response(s: str, n: int) -> OpponentValue:
         if (s, n) not in responses:
-            n1, n2 = rollouts.split_population(game.rho, n)
-            k0, l0 = round_to_counts(p_mu, n1), round_to_counts(p_nu, n2)
+            n1, n2, sb, sr = split(n)
+            k0, l0 = sb.round(p_mu), sr.round(p_nu)
             responses[(s, n)] = _best(game, deployed[s], s, n1, n2, k0, l0, limits)
         return responses[(s, n)]
 
     chosen = None
     if ns is None:
-        ns, chosen = _choose_ns(sides, response)
+        ns, chosen = _choose_ns(sides, response, populated)
     ns = [int(n) for n in ns]
-    splits = [rollouts.split_population(game.rho, n) for n in ns]
+    splits = [split(n) for n in ns]
     total = len(ns) * sum(len(OPPONENTS[s]) for s in sides)
     done = 0
     rows: list[GapRow] = []
     finite: dict[int, FiniteValue | str] = {}  # per N: the finite game, or why not
     for s in sides:
         other = "red" if s == "blue" else "blue"
-        for n, (n1, n2) in zip(ns, splits, strict=True):
-            k0, l0 = round_to_counts(p_mu, n1), round_to_counts(p_nu, n2)
+        for n, (n1, n2, sb, sr) in zip(ns, splits, strict=True):
+            k0, l0 = sb.round(p_mu), sr.round(p_nu)
             kind = "lower" if s == "blue" else "upper"
-            ref = float(cache.get(0, kind, k0 / n1, l0 / n2).value)
+            ref = float(cache.get(0, kind, sb.mean_field(k0), sr.mean_field(l0)).value)
             results = []
             for opp in OPPONENTS[s]:
                 if opp == "best-response":
@@ -377,6 +420,8 @@ def gap_study(
                 if progress is not None:
                     progress(done, total, f"{s} N={n} vs {opp}")
             row = _row(s, n, n1, n2, ref, results)
+            row.blue_sizes, row.red_sizes = sb.sizes, sr.sizes
+            row.populations = populations_json([(game.blue, sb), (game.red, sr)])
             if reference == "finite":
                 if n not in finite:
                     finite[n] = _finite(game, n1, n2, k0, l0, limits)
@@ -413,12 +458,15 @@ class _Limits:
 
 
 def _choose_ns(
-    sides: tuple[str, ...], response: Callable[[str, int], OpponentValue]
-) -> tuple[list[int], str | None]:
+    sides: tuple[str, ...], response: Callable[[str, int], OpponentValue],
+    populated: Callable[[int], bool] = lambda n: True,
+) -> tuple[list[int], str | None]:  # fmt: skip
     """The default populations: :data:`DEFAULT_NS` while every side's exact best response fits
     (a larger N needs more states, so the first that does not fit ends the list), completed
     from :data:`N_LADDER` below it, largest first, up to :data:`AUTO_ROWS` rows. Returns the
-    N values (ascending) and a note of what was changed (None when the defaults fit)."""
+    N values (ascending) and a note of what was changed (None when the defaults fit). An N
+    that leaves a sub-population without an agent (``populated`` False) is left out of both
+    lists."""
 
     def fits(n: int) -> str | None:  # None, or why the best response does not fit
         for s in sides:
@@ -430,15 +478,21 @@ def _choose_ns(
     kept: list[int] = []
     why = None
     first_bad = None
-    for n in DEFAULT_NS:
+    empty = [n for n in DEFAULT_NS if not populated(n)]
+    for n in (n for n in DEFAULT_NS if populated(n)):
         why = fits(n)
         if why is not None:
             first_bad = n
             break
         kept.append(n)
     if first_bad is None:
+        if empty:
+            return kept, (f"N = {', '.join(map(str, kept))}: the defaults' N = "
+                          f"{', '.join(map(str, empty))} dropped, a sub-population would have "
+                          "no agent")  # fmt: skip
         return kept, None
-    for n in sorted((n for n in N_LADDER if n < first_bad and n not in kept), reverse=True):
+    for n in sorted((n for n in N_LADDER if n < first_bad and n not in kept and populated(n)),
+                    reverse=True):  # fmt: skip
         if len(kept) >= AUTO_ROWS:
             break
         if fits(n) is None:
@@ -449,9 +503,12 @@ def _choose_ns(
         f"N = {', '.join(map(str, kept))}: the defaults' N = {', '.join(map(str, dropped))} "
         f"dropped, their exact best response does not fit (at N = {first_bad}: {why})"
     )
+    if empty:
+        note += f"; N = {', '.join(map(str, empty))} dropped, a sub-population would have no agent"
     if not kept:
         note = f"no N of {', '.join(map(str, N_LADDER))} fits the exact best response ({why})"
-        kept = list(DEFAULT_NS)  # nothing fits: the defaults, every value by Monte Carlo
+        # nothing fits: the defaults (each sub-population populated), every value by Monte Carlo
+        kept = [n for n in DEFAULT_NS if populated(n)]
     return kept, note
 
 
@@ -518,7 +575,8 @@ def _one(
             exact = False
     res = rollouts.evaluate(
         game, solution, n1, n2, blue, red, episodes, seed, exact,
-        k0 / n1, l0 / n2, max_states=max(limits.exact_up_to, 1), max_memory=limits.max_memory,
+        empirical(game.blue, k0[None])[0], empirical(game.red, l0[None])[0],
+        max_states=max(limits.exact_up_to, 1), max_memory=limits.max_memory,
     )  # fmt: skip
     return OpponentValue(opp, res.mean, res.stderr, res.exact, time.perf_counter() - t0)
 

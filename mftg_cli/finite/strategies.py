@@ -46,6 +46,7 @@ from ..coordinator.solver import Step, StepBatch, one_step_batch
 from ..errors import GameError, UserError
 from ..game.compiled import CompiledGame, Team
 from ..game.yamlload import duplicates, load_yaml, read_text
+from .teamspace import Agents
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -208,14 +209,15 @@ class CoordinatorStrategy(Strategy):
 @dataclass
 class StrategyContext:
     """What a strategy factory may use. ``n1, n2`` and ``opponent`` are set by callers that know
-    them (the rollouts set ``n1, n2``; a best response needs the opponent)."""
+    them (the rollouts set ``n1, n2``: each team's agents, or its sizes per sub-population; a
+    best response needs the opponent)."""
 
     game: CompiledGame
     solution: Solution | None
     side: str
     cache: StepCache | None = None
-    n1: int | None = None
-    n2: int | None = None
+    n1: Agents | None = None
+    n2: Agents | None = None
     opponent: Strategy | None = None
     extras: dict[str, object] = field(default_factory=dict)
 
@@ -281,8 +283,8 @@ def make_strategy(
     solution: Solution | None,
     *,
     cache: StepCache | None = None,
-    n1: int | None = None,
-    n2: int | None = None,
+    n1: Agents | None = None,
+    n2: Agents | None = None,
     opponent: Strategy | None = None,
 ) -> Strategy:
     """Build the strategy named by ``spec`` (``maxmin``, ``policy:FILE``, ...) for ``side``.

@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 
 from ..coordinator.simplex import grid_counts, grid_index
 from ..errors import UserError
-from ..game.compiled import Team
+from ..game.compiled import CompiledGame, Team
 from .counts import n_count_states, round_to_counts
 from .laws import (
     Lattice,
@@ -74,10 +74,10 @@ class TeamSpace:
     written: bool = False
 
     @classmethod
-    def of(cls, team: Team, n: Agents, option: str = "") -> TeamSpace:
+    def of(cls, team: Team, n: Agents, option: str = "", hint: bool = True) -> TeamSpace:
         """``team``'s space for ``n`` agents split by the shares, or sizes per sub-population
         (:func:`team_sizes`, which refuses a sub-population without agents)."""
-        return cls(team_sizes(team, n, option), tuple(p.n_states for p in team.populations),
+        return cls(team_sizes(team, n, option, hint), tuple(p.n_states for p in team.populations),
                    tuple(p.name for p in team.populations), team.written_populations)  # fmt: skip
 
     @classmethod
@@ -283,11 +283,12 @@ def empirical(team: Team, counts: IntArray) -> FloatArray:
     return c / TeamSpace.of_counts(team, c[0]).divisor
 
 
-def team_sizes(team: Team, n: Agents, option: str = "") -> tuple[int, ...]:
+def team_sizes(team: Team, n: Agents, option: str = "", hint: bool = True) -> tuple[int, ...]:
     """One size per sub-population of ``team``: ``n`` agents split by the shares
     (:meth:`~mftg_cli.game.compiled.Team.split`), or the sizes given (a sequence in the order
     written or a mapping by name, every sub-population named). Refuses (:class:`UserError`
-    naming ``option``, e.g. ``--n1``) a sub-population without an agent."""
+    naming ``option``, e.g. ``--n1``; ``hint``: say how to give the sizes instead) a
+    sub-population without an agent."""
     lead = f"{option}: " if option else ""
     pops = team.populations
     if isinstance(n, Mapping):
@@ -310,14 +311,18 @@ def team_sizes(team: Team, n: Agents, option: str = "") -> tuple[int, ...]:
     else:
         total = _whole(n, f"{lead}{team.name}")
         if len(pops) == 1:
+            if total < 1:
+                raise UserError(f"{lead}{team.name} needs at least one agent, not {total}")
             return (total,)
         sizes = team.split(total)
         if min(sizes) < 1:
             parts = ", ".join(f"{p.name}={k}" for p, k in zip(pops, sizes, strict=True))
+            how = (f" (give more agents, or the sizes: {','.join(f'{p.name}=K' for p in pops)})"
+                   if hint else "")  # fmt: skip
             raise UserError(
-                f"{lead}{total} {team.name} agents split by the shares give {parts}; every "
-                f"sub-population needs at least one agent (give more agents, or the sizes: "
-                f"{','.join(f'{p.name}=K' for p in pops)})"
+                f"{lead}{total} {team.name} agent{'' if total == 1 else 's'} split by the shares "
+                f"give {parts}; every "
+                f"sub-population needs at least one agent{how}"
             )
         return sizes
     for p, k in zip(pops, sizes, strict=True):
@@ -364,3 +369,44 @@ def block_sums_problem(team: Team, p: FloatArray, tol: float = 1e-9) -> str | No
     name, total = bad[0]
     return (f"sub-population {name}'s probabilities sum to {total:.12g}, not 1 (each "
             "sub-population's distribution sums to 1)")  # fmt: skip
+
+
+def resolve_population(
+    game: CompiledGame, n: int | Mapping[str, Agents] | None, n1: Agents | None,
+    n2: Agents | None, names: tuple[str, str, str] = ("--n", "--n1", "--n2"),
+) -> tuple[Agents, Agents]:  # fmt: skip
+    """Each team's agents from a command's population options (``names``: how they are
+    called in messages): ``n`` total agents (``N1 = round(rho N)``, halves up, ``N2 = N - N1``;
+    each team then split by its shares), or ``n`` as ``{"blue": ..., "red": ...}`` (both teams;
+    a team of sub-populations by ``{name: agents}`` or its total), or ``n1`` and ``n2`` (each an
+    int, or ``{name: agents}`` for a team written with sub-populations). Every sub-population is
+    checked to get an agent here, so a refusal names the option given."""
+    from .rollouts import split_population
+
+    on, o1, o2 = names
+    if n is not None and (n1 is not None or n2 is not None):
+        raise UserError(f"{on}: give either {on} or both {o1} and {o2}, not both")
+    if n is None and (n1 is None or n2 is None):
+        raise UserError(f"{on}: give the population size: {on} N, or {o1} N1 {o2} N2")
+    if isinstance(n, Mapping):
+        bad = [k for k in n if k not in ("blue", "red")]
+        if bad:
+            raise UserError(f"{on}: {bad[0]!r} is not a team (blue or red)")
+        missing = [k for k in ("blue", "red") if k not in n]
+        if missing:
+            raise UserError(f"{on}: give both teams' agents ({' and '.join(missing)} missing), "
+                            "e.g. blue.A=3,blue.B=7,red=6")  # fmt: skip
+        got: list[Agents] = [n["blue"], n["red"]]
+        opts = (on, on)
+    elif n is not None:
+        got = list(split_population(game.rho, n))
+        opts = (f"{on} {n} (N1 = {got[0]}, N2 = {got[1]})",) * 2
+    else:
+        assert n1 is not None and n2 is not None
+        got, opts = [n1, n2], (o1, o2)
+    for team, v, opt in ((game.blue, got[0], opts[0]), (game.red, got[1], opts[1])):
+        if isinstance(v, Mapping) and not team.written_populations:
+            raise UserError(f"{opt}: {team.name} has no sub-populations (give its number of "
+                            "agents)")  # fmt: skip
+        team_sizes(team, v, opt)
+    return got[0], got[1]

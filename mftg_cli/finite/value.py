@@ -319,7 +319,7 @@ def _check_sizes(game: CompiledGame, n1: Agents, n2: Agents, limit: int,
                 "or states"
             )
     space.check(label)
-    est = estimate(game, *(ts.sizes for ts in space.teams), max_states)
+    est = estimate(game, space.teams[0].sizes, space.teams[1].sizes, max_states)
     if est.memory > limit:
         raise ResourceError(
             f"{label}: its value tables need about {format_bytes(est.memory)} "

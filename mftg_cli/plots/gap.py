@@ -71,7 +71,8 @@ def _series_label(side: str, series: str) -> str:
 
 def gap_data(report: GapReport) -> Figure:
     """A panel per side and series with points (kind ``gap``, title ``"{side} {series}"``):
-    arrays ``x = min(N1, N2)``, ``n`` (total N), ``gap`` (signed), ``stderr`` (``(K,)`` over the
+    arrays ``x = min(N1, N2)`` (``min_p N_p``, the smallest sub-population over both teams, for
+    teams of sub-populations), ``n`` (total N), ``gap`` (signed), ``stderr`` (``(K,)`` over the
     rows with a finite, non-zero value), ``fit_line`` (the fitted power law at ``x``, empty when
     no fit) and ``reference_line`` (``|gap_0| (x / x_0)^-1/2``); a mark per point."""
     panels: list[Panel] = []
@@ -158,7 +159,7 @@ def _render(fig_data: Figure, report: GapReport) -> Any:
                     label=f"  fit: slope {rate.describe()}")  # fmt: skip
         if side not in referenced:  # the paper's rate once per side, through its first series
             referenced.add(side)
-            rate_tex = f"${{\\min(N_1, N_2)}}^{{{PAPER_RATE}}}$"
+            rate_tex = f"${{{_rate_var(report)}}}^{{{PAPER_RATE}}}$"
             ax.plot(x, p.arrays["reference_line"], ":", color="black", alpha=0.6, lw=1.0,
                     label=f"{side}: paper's rate {rate_tex}")  # fmt: skip
     ax.set_xscale("log")
@@ -169,7 +170,10 @@ def _render(fig_data: Figure, report: GapReport) -> Any:
 
         ax.set_xticks(xs, [f"{v:g}" for v in xs])
         ax.xaxis.set_minor_locator(NullLocator())
-    ax.set_xlabel(r"$\min(N_1, N_2)$ (Blue $N_1$, Red $N_2$ agents)")
+    if _product(report):
+        ax.set_xlabel(r"$\mathrm{min}_p\,N_p$ (the smallest sub-population, over both teams)")
+    else:
+        ax.set_xlabel(r"$\min(N_1, N_2)$ (Blue $N_1$, Red $N_2$ agents)")
     what: dict[tuple[str, ...], str] = {
         ("blue",): "gap = reference - worst value", ("red",): "gap = best value - reference"
     }  # fmt: skip
@@ -186,6 +190,15 @@ def _render(fig_data: Figure, report: GapReport) -> Any:
         ax.text(0.5, 0.5, "no non-zero gap to draw\n(every gap is 0 or not finite)",
                 transform=ax.transAxes, ha="center", va="center", fontsize=10)  # fmt: skip
     return fig
+
+
+def _product(report: GapReport) -> bool:
+    """A team of the study has sub-populations: the axis is the smallest one's size."""
+    return any(r.populations for r in report.rows)
+
+
+def _rate_var(report: GapReport) -> str:
+    return r"(\mathrm{min}_p\,N_p)" if _product(report) else r"\min(N_1, N_2)"
 
 
 def draw_gap(fig_data: Figure, path: Path, report: GapReport) -> Figure:
