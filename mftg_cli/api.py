@@ -65,8 +65,16 @@ __all__ = [
     "write_solution",
 ]
 
-#: a mean field: a probability vector ``(S,)`` or ``{state: probability}``
-MeanField = ArrayLike | Mapping[str, float]
+#: a mean field: a probability vector ``(S,)`` or ``{state: probability}``; for a team of
+#: sub-populations a block vector (each sub-population's block sums to 1), ``{state: p}`` over
+#: all its states, or ``{subpopulation: {state: p}}``
+MeanField = ArrayLike | Mapping[str, float] | Mapping[str, Mapping[str, float]]
+#: a team's agents: ``N``, or for a team of sub-populations ``{name: agents}`` (or a list in
+#: the order written)
+Agents = int | Mapping[str, int] | Sequence[int]
+#: both teams' agents: ``N`` (``N1 = round(rho N)``, ``N2 = N - N1``) or ``{"blue": Agents,
+#: "red": Agents}``
+Population = int | Mapping[str, Agents]
 #: a team strategy: a spec (``"maxmin"``, ``"policy:FILE"``, ...), a Strategy, a policy as a
 #: mapping (the policy file's content: ``{state: {action: p}}`` or per ``t``), or a callable
 #: ``(t, mu, nu) -> {state: {action: p}}`` (or an ``(S, A)`` array)
@@ -245,7 +253,7 @@ def value_at(
     team's barycentric interpolation on the Freudenthal/Kuhn triangulation of its grid (linear
     between neighbouring grid points for two states, so bilinear on the pair; exact at grid
     points). This is how the solver values ``J_{t+1}`` at off-grid candidates."""
-    from .coordinator.simplex import kuhn_weights
+    from .coordinator.product import product_kuhn
 
     _solution(sol)
     _kind(kind)
@@ -253,8 +261,9 @@ def value_at(
     m = _mean_field(mu, game.blue, "mu")
     n = _mean_field(nu, game.red, "nu")
     table = sol.value_table(kind, _time(t, sol.horizon))
-    im, wm = kuhn_weights(m[None], sol.resolution_blue)  # (1, K) grid indices and weights
-    jn, wn = kuhn_weights(n[None], sol.resolution_red)
+    # (1, K) grid indices and weights; a team of sub-populations: the tensor product of theirs
+    im, wm = product_kuhn(m[None], game.blue, sol.team_resolution("blue"))
+    jn, wn = product_kuhn(n[None], game.red, sol.team_resolution("red"))
     # Shape: table[im][:, jn] is (K_mu, K_nu); weights sum to 1 on each side
     return float(wm[0] @ table[np.ix_(im[0], jn[0])] @ wn[0])
 
@@ -267,7 +276,14 @@ class ReachableSet:
     ``team``: ``"blue"`` or ``"red"``; ``t``; ``vertices: (k, S)`` the set's extreme points (the
     solver's order); ``grid_candidates: (K, S)`` the grid points within 1e-9 of the set, in grid
     order, at ``resolution``; ``candidates: (K + k, S)`` both, the order of the tie rule.
-    :meth:`contains` tests points.
+    :meth:`contains` tests points. A team of sub-populations: an agent stays in its
+    sub-population, so the set is the product of theirs (``factors``: one ReachableSet per
+    sub-population, in its own states, ``population`` its name, ``resolution`` its own);
+    ``vertices`` and ``grid_candidates`` are then the tuples (block vectors, the first
+    sub-population slowest), ``candidates`` every tuple of one candidate each in the solver's
+    tie-rule order (grid tuples first, by product-grid index; then the others in lexicographic
+    order of their positions, the product taken two factors at a time) and ``resolution`` the
+    team's largest.
     """
 
     team: str
@@ -275,14 +291,28 @@ class ReachableSet:
     resolution: int
     vertices: FloatArray
     grid_candidates: FloatArray
+    population: str | None = None
+    factors: tuple[ReachableSet, ...] = ()
 
     @property
     def candidates(self) -> FloatArray:
-        return np.vstack([self.grid_candidates, self.vertices])
+        if not self.factors:
+            return np.vstack([self.grid_candidates, self.vertices])
+        # (points, is_grid) of the product so far, in the tie rule's order
+        pts, grid = _candidates_of(self.factors[0])
+        for f in self.factors[1:]:
+            q, qg = _candidates_of(f)
+            i, j = np.indices((pts.shape[0], q.shape[0])).reshape(2, -1)
+            both = grid[i] & qg[j]
+            order = np.concatenate([np.flatnonzero(both), np.flatnonzero(~both)])
+            pts = np.concatenate([pts[i[order]], q[j[order]]], axis=1)
+            grid = both[order]
+        return pts
 
     def contains(self, points: ArrayLike, tol: float = 1e-9) -> NDArray[np.bool_]:
         """Which of ``points: (B, S)`` (or one ``(S,)``: a bool) lie in the set: a convex
-        combination of the vertices within ``tol`` (Euclidean, entries summing to 1 included)."""
+        combination of the vertices within ``tol`` (Euclidean, entries summing to 1 included;
+        a team of sub-populations: each block in its sub-population's set)."""
         from scipy.optimize import nnls
 
         p = np.asarray(points, dtype=np.float64)
@@ -291,6 +321,14 @@ class ReachableSet:
         S = self.vertices.shape[1]
         if p.shape[1] != S:
             raise UserError(f"points: expected {S} coordinates per point, got shape {p.shape}")
+        if self.factors:
+            out = np.ones(p.shape[0], dtype=bool)
+            s0 = 0
+            for f in self.factors:
+                k = f.vertices.shape[1]
+                out &= np.atleast_1d(f.contains(p[:, s0 : s0 + k], tol))
+                s0 += k
+            return out[0] if one else out
         # min ||[V^T; 1] lam - [p; 1]|| over lam >= 0: zero exactly for points of the hull
         A = np.vstack([self.vertices.T, np.ones(self.vertices.shape[0])])
         out = np.array([nnls(A, np.append(q, 1.0))[1] <= tol for q in p])
@@ -298,8 +336,25 @@ class ReachableSet:
 
     def __repr__(self) -> str:
         k, c = self.vertices.shape[0], self.grid_candidates.shape[0]
-        return f"<ReachableSet {self.team} t={self.t}: {k} vertices, {c} grid candidates " \
-               f"at R={self.resolution}>"
+        who = self.team if self.population is None else f"{self.team}.{self.population}"
+        parts = f" ({len(self.factors)} sub-populations)" if self.factors else ""
+        return f"<ReachableSet {who} t={self.t}: {k} vertices, {c} grid candidates " \
+               f"at R={self.resolution}{parts}>"
+
+
+def _candidates_of(r: ReachableSet) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """A factor's candidates in its order (grid points, then vertices) and which are grid."""
+    g, v = r.grid_candidates.shape[0], r.vertices.shape[0]
+    return r.candidates, np.arange(g + v) < g
+
+
+def _tuples(parts: Sequence[FloatArray]) -> FloatArray:
+    """Every tuple of one row per array, the first slowest, as block vectors."""
+    out = parts[0]
+    for q in parts[1:]:
+        i, j = np.indices((out.shape[0], q.shape[0])).reshape(2, -1)
+        out = np.concatenate([out[i], q[j]], axis=1)
+    return out
 
 
 def reachable_set(
@@ -309,19 +364,23 @@ def reachable_set(
     mu: MeanField,
     nu: MeanField,
     *,
-    resolution: int | None = None,
+    resolution: int | Mapping[str, int] | None = None,
     sol: Solution | None = None,
 ) -> ReachableSet:
     """``team``'s (``"blue"``/``"red"``) reachable set from ``(mu, nu)`` at ``t in 0..T-1``.
 
     Grid candidates are on the grid of ``resolution`` (default: ``sol``'s resolution for that
-    team when a solution is given, else the game's default as in :func:`solve`). Example 1 from
+    team when a solution is given, else the game's default as in :func:`solve`; a team of
+    sub-populations takes one per sub-population by name, ``{"fast": 40, "slow": 20}``). A team
+    of sub-populations: ``mu``/``nu`` block vectors (each sub-population's block sums to 1) and
+    the set the product of theirs (:class:`ReachableSet`'s ``factors``). Example 1 from
     ``mu0 = [0.96, 0.04]``, ``nu0 = [0.04, 0.96]``: Blue's set spans ``mu(x1)`` in
     ``[0.4172, 0.776]`` (the paper's first max-min move and Blue's reply).
     """
+    from .coordinator import product
     from .coordinator.reachable import candidate_mask, reachable_sets
     from .coordinator.simplex import simplex_grid
-    from .runtime.jobs import resolve_resolution
+    from .runtime.jobs import resolve_team_resolutions
 
     g = _game(game)
     if team not in ("blue", "red"):
@@ -332,25 +391,38 @@ def reachable_set(
     tt = _time(t, g.horizon, decision=True)
     if sol is not None:
         _check_pair(g, sol)
-        R = sol.resolution_blue if team == "blue" else sol.resolution_red
+        Rt = sol.team_resolution(team)
     else:
-        rb, rr = resolve_resolution(g, _int_or_none(resolution, "resolution", 1), None, None)
-        R = rb if team == "blue" else rr
-    P = g.kernel(tm, tt, m[None], n[None], check=True)  # (1, S, A, S')
-    sets = reachable_sets(P, (m if team == "blue" else n)[None], tm.available, R)
-    grid = simplex_grid(tm.n_states, R)
-    verts = np.array(sets.vertices[0, : int(sets.n_vertices[0])])
-    on_grid = grid[candidate_mask(sets, 0, grid.shape[0])]
-    return ReachableSet(team, tt, R, verts, on_grid)
+        arg = _resolution_arg(resolution, "resolution")
+        rb, rr = resolve_team_resolutions(g, None if arg is None else {team: arg}, None, None)
+        Rt = rb if team == "blue" else rr
+    own = m if team == "blue" else n
+    parts = []
+    for k, (pop, R) in enumerate(zip(tm.populations, product.resolutions(tm, Rt), strict=True)):
+        if tm.is_product:  # each sub-population's own kernel, at everyone's mean fields
+            P = g.block_kernel(tm, k, tt, m[None], n[None], check=True)  # (1, S_p, A_p, S_p)
+        else:
+            P = g.kernel(tm, tt, m[None], n[None], check=True)  # (1, S, A, S')
+        sets = reachable_sets(P, own[pop.states][None], tm.population_available(k), R)
+        grid = simplex_grid(pop.n_states, R)
+        verts = np.array(sets.vertices[0, : int(sets.n_vertices[0])])
+        on_grid = grid[candidate_mask(sets, 0, grid.shape[0])]
+        parts.append(ReachableSet(team, tt, R, verts, on_grid,
+                                  pop.name if tm.written_populations else None))  # fmt: skip
+    if len(parts) == 1 and not tm.written_populations:
+        return parts[0]
+    verts, cands = _tuples([f.vertices for f in parts]), _tuples([f.grid_candidates for f in parts])
+    return ReachableSet(team, tt, product.team_resolution(tm, Rt), verts, cands, None,
+                        tuple(parts))  # fmt: skip
 
 
 def evaluate(
     game: CompiledGame,
     sol: Solution | None,
     *,
-    n: int | None = None,
-    n1: int | None = None,
-    n2: int | None = None,
+    n: Population | None = None,
+    n1: Agents | None = None,
+    n2: Agents | None = None,
     blue: StrategyLike = "maxmin",
     red: StrategyLike = "minmax",
     episodes: int = 10_000,
@@ -365,16 +437,20 @@ def evaluate(
     """What ``mftg evaluate`` runs: the expected return of the finite game.
 
     Population: ``n`` (``N1 = round(rho N)``, halves up, ``N2 = N - N1``) or both ``n1`` and
-    ``n2``. Strategies (``blue``/``red``): ``maxmin``/``minmax`` (the coordinator's), ``reply``/
-    ``response``, ``uniform``, ``policy:FILE``, ``best-response``; or a policy given as a plain
-    mapping, what a policy file holds (``{"x1": {"u1": 1.0}, "x2": "u2"}``, or per ``t``:
-    ``{0: {...}, "default": {...}}``); or a callable ``(t, mu, nu) -> {state: {action: p}}``
-    (or an ``(S, A)`` array) called at every empirical pair. Monte Carlo over counts with
-    ``episodes`` and ``seed`` (same seed, same numbers), or exactly (``exact=True``) over joint
-    count vectors, up to ``max_states`` of them. ``mu0: (X,)``/``nu0: (Y,)`` (or ``{state:
-    probability}``) replace the game's initial mean fields, rounded to counts by largest
-    remainder. Returns an :class:`~mftg_cli.finite.rollouts.EvalResult` (``mean``, ``stderr``,
-    ``ci95``, ``lower_value``, ``upper_value``, ...; ``to_json()`` is the CLI's JSON).
+    ``n2``. A team of sub-populations splits its agents by the largest remainder of ``share *
+    N1`` (ties to the first written), or takes its sizes as a mapping, ``n1={"fast": 3, "slow":
+    7}`` (or ``n={"blue": {"fast": 3, "slow": 7}, "red": 6}``); each sub-population needs an
+    agent, and the result's ``populations`` names the sizes. Strategies (``blue``/``red``):
+    ``maxmin``/``minmax`` (the coordinator's), ``reply``/``response``, ``uniform``,
+    ``policy:FILE``, ``best-response``; or a policy given as a plain mapping, what a policy file
+    holds (``{"x1": {"u1": 1.0}, "x2": "u2"}``, or per ``t``: ``{0: {...}, "default": {...}}``);
+    or a callable ``(t, mu, nu) -> {state: {action: p}}`` (or an ``(S, A)`` array) called at
+    every empirical pair. Monte Carlo over counts with ``episodes`` and ``seed`` (same seed,
+    same numbers), or exactly (``exact=True``) over joint count vectors, up to ``max_states`` of
+    them. ``mu0: (X,)``/``nu0: (Y,)`` (or ``{state: probability}``) replace the game's initial
+    mean fields, rounded to counts by largest remainder. Returns an
+    :class:`~mftg_cli.finite.rollouts.EvalResult` (``mean``, ``stderr``, ``ci95``,
+    ``lower_value``, ``upper_value``, ...; ``to_json()`` is the CLI's JSON).
     """
     from .finite import rollouts
 
@@ -396,9 +472,9 @@ def evaluate(
 def finite_value(
     game: CompiledGame | str | Path,
     *,
-    n: int | None = None,
-    n1: int | None = None,
-    n2: int | None = None,
+    n: Population | None = None,
+    n1: Agents | None = None,
+    n2: Agents | None = None,
     mu0: MeanField | None = None,
     nu0: MeanField | None = None,
     max_states: int = 20_000,
@@ -410,8 +486,10 @@ def finite_value(
     """What ``mftg finite`` runs: the finite game's own value at the initial counts.
 
     ``game``: a compiled game or a game file's path. Population as in :func:`evaluate` (``n``,
-    or ``n1`` and ``n2``); the initial mean fields (the game's, or ``mu0``/``nu0``) are rounded
-    to counts by largest remainder. By backward induction over the joint count states
+    or ``n1`` and ``n2``; sizes per sub-population as a mapping, ``n1={"fast": 3, "slow": 7}``:
+    the result's ``space.teams[0].sizes``); the initial mean fields (the game's, or
+    ``mu0``/``nu0``) are rounded to counts by largest remainder (within each sub-population's
+    block). By backward induction over the joint count states
     reachable from there: ``pure_lower`` (max over Blue allocations of min over Red's),
     ``value`` (the matrix-game value over mixed allocations, one LP per state) and
     ``pure_upper``; ``pure_lower <= value <= pure_upper``. Returns a
@@ -421,14 +499,14 @@ def finite_value(
     An infinite horizon (discounted) iterates Shapley's operator to a certified ``tolerance``
     (default 1e-9) within ``max_iterations`` (``error_bound``, ``iterations`` on the result).
     """
-    from .finite.counts import round_to_counts
+    from .finite.teamspace import TeamSpace
     from .finite.value import finite_value as _finite
     from .game.kind import DEFAULT_TOLERANCE
 
     g = _game(game)
     n1, n2 = _population(g, n, n1, n2)
-    k0 = round_to_counts(_initial(mu0, g.blue, "mu0"), n1)
-    l0 = round_to_counts(_initial(nu0, g.red, "nu0"), n2)
+    k0 = TeamSpace.of(g.blue, n1).round(_initial(mu0, g.blue, "mu0"))
+    l0 = TeamSpace.of(g.red, n2).round(_initial(nu0, g.red, "nu0"))
     tol = DEFAULT_TOLERANCE if tolerance is None else _float(tolerance, "tolerance")
     return _finite(g, n1, n2, k0, l0, max_states=_int(max_states, "max_states", 1),
                    max_memory=_bytes(max_memory), progress=progress, tolerance=tol,
@@ -773,22 +851,44 @@ def _check_pair(game: CompiledGame, sol: object) -> None:
 
 
 def _mean_field(p: object, team: Team, name: str) -> FloatArray:
-    """A probability vector over ``team``'s states from an array, a list or ``{state: p}``."""
+    """A mean field of ``team`` from an array, a list or ``{state: p}`` (a team of
+    sub-populations: a block vector, each sub-population's block summing to 1, or also
+    ``{subpopulation: {state: p}}``)."""
     if isinstance(p, Mapping):
         out = np.zeros(team.n_states)
+        pops = {q.name: q for q in team.populations} if team.written_populations else {}
         for k, v in p.items():
+            if k in pops and isinstance(v, Mapping):  # {subpopulation: {state: p}}
+                q = pops[k]
+                for st, x in v.items():
+                    own = team.states[q.states]
+                    if st not in own:
+                        raise UserError(f"{name}: {k}.{st}: not a state of sub-population {k} "
+                                        f"(states: {', '.join(own)})")  # fmt: skip
+                    out[team.index_of_state(st)] = _number(x, f"{name}: {k}.{st}")
+                continue
             if k not in team.states:
                 raise UserError(f"{name}: {k!r} is not a {team.name} state (states: "
                                 f"{', '.join(team.states)})")  # fmt: skip
             if isinstance(v, bool) or not isinstance(v, numbers.Real):
                 raise UserError(f"{name}: {k}={v!r} is not a number")
             out[team.index_of_state(k)] = float(v)
-        return _distribution(out, team.n_states, name)
-    return _distribution(p, team.n_states, name)
+        return _distribution(out, team, name)
+    return _distribution(p, team, name)
 
 
-def _distribution(p: object, size: int, name: str) -> FloatArray:
-    """A probability vector of ``size`` entries, or a UserError naming ``name``."""
+def _number(v: object, where: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        raise UserError(f"{where}={v!r} is not a number")
+    return float(v)
+
+
+def _distribution(p: object, team: Team, name: str) -> FloatArray:
+    """A mean field of ``team``: ``X`` entries >= 0 summing to 1 (a team of sub-populations: on
+    each sub-population's block), or a UserError naming ``name``."""
+    from .finite.teamspace import block_sums_problem
+
+    size = team.n_states
     if isinstance(p, str | bytes):
         raise UserError(f"{name}: expected {size} probabilities or {{state: p}}, not {_what(p)}")
     try:
@@ -797,8 +897,15 @@ def _distribution(p: object, size: int, name: str) -> FloatArray:
         raise UserError(f"{name}: not a vector of numbers: {_what(p)}") from None
     if a.shape != (size,):
         raise UserError(f"{name}: expected {size} probabilities, got shape {a.shape}")
-    if not np.all(np.isfinite(a)) or np.any(a < 0) or abs(float(a.sum()) - 1.0) > 1e-9:
-        raise UserError(f"{name}: must be >= 0 and sum to 1, not {a.tolist()}")
+    if not team.is_product:
+        if not np.all(np.isfinite(a)) or np.any(a < 0) or abs(float(a.sum()) - 1.0) > 1e-9:
+            raise UserError(f"{name}: must be >= 0 and sum to 1, not {a.tolist()}")
+        return a
+    if not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise UserError(f"{name}: must be >= 0, not {a.tolist()}")
+    problem = block_sums_problem(team, a)
+    if problem is not None:
+        raise UserError(f"{name}: {problem}: {a.tolist()}")
     return a
 
 
@@ -812,16 +919,33 @@ def _initial(p: MeanField | None, team: Team, name: str) -> FloatArray:
 
 def _population(
     game: CompiledGame, n: object, n1: object, n2: object
-) -> tuple[int, int]:
+) -> tuple[Any, Any]:
+    """Each team's agents: ``n`` (an int, or ``{"blue": ..., "red": ...}``), or ``n1`` and
+    ``n2``, each an int or, for a team of sub-populations, ``{name: agents}`` (or a list in
+    the order written); whole numbers checked, then every sub-population's size
+    (:func:`~mftg_cli.finite.teamspace.resolve_population`)."""
     from .finite.rollouts import split_population
+    from .finite.teamspace import resolve_population
 
     if n is not None and (n1 is not None or n2 is not None):
         raise UserError("n: give either n or both n1 and n2, not both")
-    if n is not None:
-        return split_population(game.rho, _int(n, "n", 1))
-    if n1 is None or n2 is None:
+    if n is not None and not isinstance(n, Mapping):
+        a1, a2 = split_population(game.rho, _int(n, "n", 1))
+        return resolve_population(game, None, a1, a2, ("n", "n", "n"))
+    if n is None and (n1 is None or n2 is None):
         raise UserError("n: give the population size: n=N, or n1=N1 and n2=N2")
-    return _int(n1, "n1", 1), _int(n2, "n2", 1)
+
+    def agents(v: object, name: str) -> Any:
+        if isinstance(v, Mapping):
+            return {str(k): _int(x, f"{name}.{k}", 1) for k, x in v.items()}
+        if isinstance(v, Sequence | np.ndarray) and not isinstance(v, str | bytes):
+            return tuple(_int(x, f"{name}[{i}]", 1) for i, x in enumerate(v))
+        return _int(v, name, 1)
+
+    if isinstance(n, Mapping):
+        total = {str(k): agents(v, f"n.{k}") for k, v in n.items()}
+        return resolve_population(game, total, None, None, ("n", "n1", "n2"))
+    return resolve_population(game, None, agents(n1, "n1"), agents(n2, "n2"), ("n", "n1", "n2"))
 
 
 def _strategy(spec: StrategyLike, side: str, game: CompiledGame) -> str | Strategy:
