@@ -574,12 +574,13 @@ def plot_data(
     surface: bool = False,
     n: Sequence[int] | None = None,
     steps: int | None = None,
+    over: str | Sequence[str] | None = None,
 ) -> FigureData:
     """The data behind figure ``what`` without drawing it (``mftg plot --json`` and
     ``--data``): a :class:`~mftg_cli.plots.common.FigureData` whose ``panels[i].arrays`` are the
     numbers drawn (``arrays()`` flattens them, ``write_npz(path)`` saves them). Arguments as
     :func:`plot`."""
-    return _figure(source, what, t, mu, nu, slice, surface, n, steps)[0]
+    return _figure(source, what, t, mu, nu, slice, surface, n, steps, over)[0]
 
 
 def plot(
@@ -593,6 +594,7 @@ def plot(
     surface: bool = False,
     n: Sequence[int] | None = None,
     steps: int | None = None,
+    over: str | Sequence[str] | None = None,
     output: str | Path | None = None,
 ) -> Any:
     """Figure ``what`` (``values``, ``reachable``, ``trajectory``, ``gap``, ``convergence``) as
@@ -607,12 +609,16 @@ def plot(
     point), ``slice`` (``"x1=0.7071"`` or ``("x1", 0.7071)``), ``surface`` (3-D surfaces), ``n``
     (``gap``: the populations), ``steps`` (``trajectory`` of a stationary solution: its first
     steps, default 10; ``convergence`` draws a stationary solve's residual and certified bound
-    per iteration). ``output``: also save it there (atomically, format from the extension). The
-    data drawn is ``fig.mftg_data`` (:func:`plot_data`).
+    per iteration), ``over`` (``values`` on a slice: one or two states of two-state
+    sub-populations or teams, ``"f1,y1"`` or ``["f1", "y1"]``, the rest fixed at ``mu``/``nu``,
+    default the initial pair; a game with a team of sub-populations draws one by default, its
+    reachable sets and trajectories per sub-population). ``output``: also save it there
+    (atomically, format from the extension). The data drawn is ``fig.mftg_data``
+    (:func:`plot_data`).
     """
     from .plots.common import save
 
-    data, render = _figure(source, what, t, mu, nu, slice, surface, n, steps)
+    data, render = _figure(source, what, t, mu, nu, slice, surface, n, steps, over)
     fig = render()
     fig.mftg_data = data
     if output is not None:
@@ -1018,6 +1024,7 @@ def _figure(
     surface: object,
     n: object,
     steps: object = None,
+    over: object = None,
 ) -> tuple[FigureData, Callable[[], Any]]:
     from .plots.figures import figure_for
 
@@ -1049,6 +1056,15 @@ def _figure(
         ns = [_int(x, "n", 1) for x in n]
     m = None if mu is None else _mean_field(mu, game.blue, "mu")
     v = None if nu is None else _mean_field(nu, game.red, "nu")
+    ov = None
+    if over is not None:
+        if isinstance(over, str):
+            ov = over
+        elif isinstance(over, Sequence) and all(isinstance(x, str) for x in over):
+            ov = ",".join(over)
+        else:
+            raise UserError(f"over: expected state names ('f1,y1' or ['f1', 'y1']), not "
+                            f"{_what(over)}")  # fmt: skip
     return figure_for(game, sol, what, t=ts, mu=m, nu=v, slice_=sl,
                       surface=_bool(surface, "surface"), ns=ns,
-                      steps=_int_or_none(steps, "steps", 1), cli=False)  # fmt: skip
+                      steps=_int_or_none(steps, "steps", 1), cli=False, over=ov)  # fmt: skip

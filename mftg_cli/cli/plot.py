@@ -11,7 +11,7 @@ from .app import JsonFlag, NListOpt, QuietFlag, ResultArg, StepsOpt, app, err, f
 from .tables import num
 
 #: notes of the figure data that are for the drawing code, not the reader
-_INTERNAL_NOTES = ("layout:", "drawn:", "fixed:", "slice:", "reward:", "stationary")
+_INTERNAL_NOTES = ("layout:", "drawn:", "fixed:", "slice:", "reward:", "stationary", "over:")
 
 
 def _parse_ts(text: str) -> list[int]:
@@ -71,6 +71,13 @@ def plot(
     surface: Annotated[
         bool, typer.Option("--surface", help="values: 3-D surfaces instead of heat maps.")
     ] = False,
+    over: Annotated[
+        str | None,
+        typer.Option("--over", help="values on a slice: one or two states of two-state "
+                     "sub-populations (or teams), e.g. f1,y1 (a heat map) or f1 (a line), the "
+                     "rest fixed at --mu/--nu (default: initial); a game of sub-populations "
+                     "draws one by default."),
+    ] = None,
     n: NListOpt = None,
     steps: StepsOpt = None,
     data: Annotated[
@@ -128,7 +135,7 @@ def plot(
         fail(f"--steps: must be a positive integer, not {steps}")
     fig_data, render = figure_for(
         game, sol, what, t=ts, mu=mu_p, nu=nu_p, slice_=slice_, surface=surface, ns=ns,
-        steps=steps,
+        steps=steps, over=over,
     )
     fig_data.file = save(render(), output, notes=fig_data.notes)
     written = [fig_data.file]

@@ -28,6 +28,7 @@ USED_BY = {
     "nu": ("values", "reachable", "trajectory"),
     "n": ("gap",),
     "steps": ("trajectory",),
+    "over": ("values",),
 }
 
 
@@ -44,12 +45,15 @@ def figure_for(
     ns: Sequence[int] | None = None,
     steps: int | None = None,
     cli: bool = True,
+    over: str | None = None,
 ) -> tuple[Figure, Callable[[], Any]]:
     """``(data, render)`` of figure ``what`` (module docstring). ``t`` a list of times
     (``reachable``: one), ``mu: (X,)``/``nu: (Y,)`` probability vectors, ``slice_`` as
     ``"x1=0.7071"``, ``ns`` total populations (default: the gap study's choice), ``steps`` the
-    trajectory's steps of a stationary solution (default 10). Messages name the options as the
-    CLI does (``--t``), or as the API's arguments with ``cli=False``."""
+    trajectory's steps of a stationary solution (default 10), ``over`` the coordinates of a
+    values slice (``"f1,y1"``: :mod:`mftg_cli.plots.slices`, what a game with a team of
+    sub-populations draws by default). Messages name the options as the CLI does (``--t``), or
+    as the API's arguments with ``cli=False``."""
 
     def name(option: str) -> str:
         return f"--{option}" if cli else option
@@ -58,7 +62,7 @@ def figure_for(
         raise UserError(f"{'WHAT' if cli else 'what'}: {what!r} is not a figure; choose one of "
                         f"{', '.join(WHATS)}")  # fmt: skip
     given = {"slice": slice_, "surface": surface or None, "t": t, "mu": mu, "nu": nu, "n": ns,
-             "steps": steps}  # fmt: skip
+             "steps": steps, "over": over}  # fmt: skip
     for opt, val in given.items():
         if val is not None and what not in USED_BY[opt]:
             fail_opt = name(opt)
@@ -89,6 +93,18 @@ def figure_for(
             got.append(np.asarray(p, dtype=np.float64))
         return got[0], got[1]
 
+    product = game.blue.written_populations or game.red.written_populations
+    if what == "values" and (product or over is not None):
+        from . import slices as ps
+
+        for opt, val in (("slice", slice_), ("surface", surface or None)):
+            if val is not None:
+                raise UserError(f"{name(opt)}: not for a slice of the values (a game of "
+                                f"sub-populations, or {name('over')}): {name('over')} chooses "
+                                f"the coordinates drawn, {name('mu')}/{name('nu')} fix the "
+                                "others")  # fmt: skip
+        data = ps.slice_data(game, sol, None if t is None else list(t), over, mu, nu)
+        return data, lambda: ps.render_slice(data, game)
     if what == "values":
         from . import values as pv
 

@@ -16,10 +16,18 @@ For two two-state teams a second panel shows ``J_{t+1}`` over the product of the
 so that ``max m = lower_t(mu, nu) - r_t`` and ``min M = upper_t(mu, nu) - r_t``. Off-grid
 candidates (the vertices) are valued by the solver's interpolation (linear for two states).
 Shapes: ``C_mu``/``C_nu`` candidates per team, ``V`` vertices, ``S`` states.
+
+A team of sub-populations (issue 18): an agent stays in its sub-population, so the team's set
+is the product of its sub-populations' sets (each from its own kernel at everyone's mean
+fields and its own distribution, on its own grid), and each is drawn in a panel of its own
+(kind ``set_blue.NAME``; a segment or a polygon), with that sub-population's block of the
+current mean field and of the targets. The box of ``J_{t+1}`` needs one coordinate per team
+and is not drawn then (a note says so); a sub-population of four or more states is refused.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -91,6 +99,8 @@ def reachable_data(
         raise UserError(f"--t: reachable sets are drawn at t in 0..{T - 1}, not {t}")
     st = sol.stationary
     tj: int | str = "" if st else t + 1  # of the table maximized over
+    if game.blue.written_populations or game.red.written_populations:
+        return _product_data(game, sol, t, np.asarray(mu, float), np.asarray(nu, float))
     for team in (game.blue, game.red):
         if team.n_states not in (2, 3):
             raise UserError(
@@ -171,6 +181,97 @@ def reachable_data(
     return fig
 
 
+def _product_data(game: CompiledGame, sol: Solution, t: int, mu: FloatArray,
+                  nu: FloatArray) -> Figure:  # fmt: skip
+    """:func:`reachable_data` of a game with a team of sub-populations: a panel per
+    sub-population (module docstring)."""
+    from ..coordinator.product import resolutions
+    from ..coordinator.simplex import simplex_grid
+
+    for team in (game.blue, game.red):
+        for q in team.populations:
+            if q.n_states not in (2, 3):
+                who = f"{team.name}.{q.name}" if team.written_populations else team.name
+                raise UserError(
+                    f"reachable: {who} has {q.n_states} state{'' if q.n_states == 1 else 's'}; "
+                    "reachable sets are drawn for sub-populations (and teams) of 2 or 3 states "
+                    "(a segment or a polygon); 'trajectory' draws any game"
+                )
+    st = sol.stationary
+    lo = one_step(game, sol, t, mu, nu, "lower")
+    up = one_step(game, sol, t, mu, nu, "upper")
+    r = float(game.reward(t, mu[None], nu[None])[0])
+    panels: list[Panel] = []
+    now, nxt = (None, None) if st else (t, t + 1)
+    for side, team in (("blue", game.blue), ("red", game.red)):
+        own = mu if side == "blue" else nu
+        Rs = resolutions(team, sol.team_resolution(side))
+        for k, (q, R) in enumerate(zip(team.populations, Rs, strict=True)):
+            if team.is_product:
+                P = game.block_kernel(team, k, t, mu[None], nu[None], check=True)
+            else:
+                P = game.kernel(team, t, mu[None], nu[None], check=True)
+            sets = reachable_sets(P, own[q.states][None], team.population_available(k), R)
+            grid = simplex_grid(q.n_states, R)
+            verts = np.array(sets.vertices[0, : int(sets.n_vertices[0])])
+            on_grid = grid[candidate_mask(sets, 0, grid.shape[0])]
+            b = q.states
+            if side == "blue":
+                marks = [
+                    Mark("current", own[b].tolist(), None, None, now),
+                    Mark("max-min target", lo.blue_target[b].tolist(), None, lo.value, nxt),
+                    Mark("Blue's reply (min-max)", up.blue_target[b].tolist(), None, up.value,
+                         nxt),
+                ]  # fmt: skip
+            else:
+                marks = [
+                    Mark("current", None, own[b].tolist(), None, now),
+                    Mark("Red's reply (max-min)", None, lo.red_target[b].tolist(), lo.value, nxt),
+                    Mark("min-max target", None, up.red_target[b].tolist(), up.value, nxt),
+                ]
+            sub = "" if st else f",{t}"
+            sym = r"\mu" if side == "blue" else r"\nu"
+            name = q.name if team.written_populations else None
+            who = f"{side.capitalize()}'s {name}" if name else side.capitalize() + "'s"
+            sup = rf"^{{\mathrm{{{name}}}}}" if name else ""
+            title = (rf"{who} reachable set $\mathcal{{R}}_{{{sym}{sub}}}{sup}$ from "
+                     f"{fmt_mf(own[b])}")  # fmt: skip
+            kind = f"set_{side}" + (f".{name}" if name else "")
+            arrays = {"vertices": verts, "grid_candidates": on_grid, "current": own[b]}
+            panels.append(Panel(title, kind, arrays, marks, None if st else t))
+    where = "" if st else f", t = {t}"
+    fig = Figure(
+        "reachable",
+        f"{game.name}{where}: lower value {lo.value:.4f}, upper value {up.value:.4f} at "
+        + ("$(\\mu, \\nu)$" if st else f"$(\\mu_{t}, \\nu_{t})$")
+        + " (each sub-population's set; the team's set is their product)",
+        panels,
+    )
+    fig.notes.append(f"reward:{r!r}")
+    fig.notes.append("the box of J over the product of the sets is drawn for two two-state "
+                     "teams only")  # fmt: skip
+    if st:
+        fig.notes.append("stationary")
+    return fig
+
+
+@dataclass(frozen=True)
+class _Block:
+    """The states a panel's set lives on (a team's, or a sub-population's)."""
+
+    states: tuple[str, ...]
+    n_states: int
+
+
+def _block_of(game: CompiledGame, kind: str) -> tuple[_Block, bool]:
+    """The states of panel ``kind`` (``set_blue``, ``set_red.NAME``) and whether it is Blue's."""
+    side, _, name = kind.removeprefix("set_").partition(".")
+    team = game.blue if side == "blue" else game.red
+    q = next((p for p in team.populations if p.name == name), team.populations[0])
+    states = team.states[q.states]
+    return _Block(tuple(states), len(states)), side == "blue"
+
+
 # ----------------------------------------------------------------------------- drawing
 #: marker, colour, size, z-order: green stars over orange diamonds, so coinciding targets show both
 _MARK_STYLE = {
@@ -196,6 +297,8 @@ def render_reachable(fig_data: Figure, game: CompiledGame) -> Any:
 
 
 def _render(fig_data: Figure, game: CompiledGame) -> Any:
+    if game.blue.written_populations or game.red.written_populations:
+        return _render_product(fig_data, game)
     box = [p for p in fig_data.panels if p.kind == "box"]
     if box:
         fig = new_figure(figsize=(12.0, 5.6), layout="constrained")
@@ -223,13 +326,37 @@ def _render(fig_data: Figure, game: CompiledGame) -> Any:
     return fig
 
 
+def _render_product(fig_data: Figure, game: CompiledGame) -> Any:
+    """A row per team, a panel per sub-population."""
+    rows = [[p for p in fig_data.panels if p.kind.startswith(f"set_{side}")]
+            for side in ("blue", "red")]  # fmt: skip
+    ncols = max(len(r) for r in rows)
+    fig = new_figure(figsize=(5.6 * ncols, 8.0), layout="constrained")
+    axes = fig.subplots(2, ncols, squeeze=False)
+    for i, row in enumerate(rows):
+        for j in range(ncols):
+            ax = axes[i][j]
+            if j >= len(row):
+                fig.delaxes(ax)
+                continue
+            p = row[j]
+            block, blue = _block_of(game, p.kind)
+            if block.n_states == 2:
+                _draw_segment(ax, p, block, blue, fig_data.notes)
+            else:
+                _draw_polygon(ax, p, block, blue)
+    fig.suptitle(fig_data.title, fontsize=11)
+    return fig
+
+
 def _own(m: Mark, blue: bool) -> list[float]:
     p = m.mu if blue else m.nu
     assert p is not None
     return p
 
 
-def _draw_segment(ax: Any, p: Panel, team: Team, blue: bool, fig_notes: list[str]) -> None:
+def _draw_segment(ax: Any, p: Panel, team: Team | _Block, blue: bool,
+                  fig_notes: list[str]) -> None:  # fmt: skip
     colour = BLUE if blue else RED
     v = p.arrays["vertices"][:, 0]
     g = p.arrays["grid_candidates"][:, 0]
@@ -269,7 +396,7 @@ def _draw_segment(ax: Any, p: Panel, team: Team, blue: bool, fig_notes: list[str
     ax.legend(fontsize=7, loc="upper left", ncol=3, frameon=False)
 
 
-def _draw_polygon(ax: Any, p: Panel, team: Team, blue: bool) -> None:
+def _draw_polygon(ax: Any, p: Panel, team: Team | _Block, blue: bool) -> None:
     colour = BLUE if blue else RED
     draw_triangle(ax, team.states)
     v = simplex_xy(p.arrays["vertices"])

@@ -6,10 +6,14 @@ From ``(mu0, nu0)`` the trajectories of :func:`mftg_cli.coordinator.solver.traje
 target, Red's reply) or min-max (``"upper"``: Red's min-max target, Blue's reply) moves the pair,
 and ``value`` is the lower (upper) value ``J_t`` there (``r_T`` at ``T``). Arrays per trajectory:
 ``mu: (T+1, X)``, ``nu: (T+1, Y)``, ``value: (T+1,)``.
+
+A team of sub-populations (issue 18) gets a panel per sub-population (kind ``blue.NAME``),
+each with its own distribution ``mu^p_t: (T+1, S_p)`` (its block of ``mu_t``, summing to 1).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -66,15 +70,23 @@ def trajectory_data(
         for name in arr
         for k in range(len(ts))
     ]
-    panels = [
-        Panel("Blue's mean field $\\mu_t$", "blue",
-              {"t": ts, "maxmin": arr["maxmin"]["mu"], "minmax": arr["minmax"]["mu"]}),
-        Panel("Red's mean field $\\nu_t$", "red",
-              {"t": ts, "maxmin": arr["maxmin"]["nu"], "minmax": arr["minmax"]["nu"]}),
-        Panel("value along the trajectories", "value",
-              {"t": ts, "maxmin": arr["maxmin"]["value"], "minmax": arr["minmax"]["value"]},
-              marks),
-    ]  # fmt: skip
+    panels = []
+    for side, team, key, sym in (("blue", game.blue, "mu", r"\mu"), ("red", game.red, "nu",
+                                                                      r"\nu")):  # fmt: skip
+        if not team.written_populations:
+            panels.append(Panel(f"{side.capitalize()}'s mean field ${sym}_t$", side,
+                                {"t": ts, "maxmin": arr["maxmin"][key],
+                                 "minmax": arr["minmax"][key]}))  # fmt: skip
+            continue
+        for q in team.populations:  # each sub-population's own distribution (its block)
+            b = q.states
+            title = f"{side.capitalize()}'s {q.name}: ${sym}^{{\\mathrm{{{q.name}}}}}_t$"
+            panels.append(Panel(title, f"{side}.{q.name}",
+                                {"t": ts, "maxmin": arr["maxmin"][key][:, b],
+                                 "minmax": arr["minmax"][key][:, b]}))  # fmt: skip
+    panels.append(Panel("value along the trajectories", "value",
+                        {"t": ts, "maxmin": arr["maxmin"]["value"],
+                         "minmax": arr["minmax"]["value"]}, marks))  # fmt: skip
     title = (
         f"{game.name}: max-min and min-max trajectories from $\\mu_0 = {fmt_mf(mu0)}$, "
         f"$\\nu_0 = {fmt_mf(nu0)}$"
@@ -108,22 +120,30 @@ def render_trajectory(fig_data: Figure, game: CompiledGame) -> Any:
 def _render(fig_data: Figure, game: CompiledGame) -> Any:
     from matplotlib.ticker import MaxNLocator
 
-    fig = new_figure(figsize=(13.0, 4.3), layout="constrained")
-    axes = fig.subplots(1, 3)
-    for ax, p in zip(axes, fig_data.panels, strict=True):
+    n = len(fig_data.panels)
+    ncols = n if n <= 4 else math.ceil(n / 2)
+    nrows = math.ceil(n / ncols)
+    fig = new_figure(figsize=(13.0 * max(1.0, ncols / 3), 4.3 * nrows), layout="constrained")
+    axes = list(fig.subplots(nrows, ncols, squeeze=False).ravel())
+    for ax in axes[n:]:
+        fig.delaxes(ax)
+    for ax, p in zip(axes, fig_data.panels, strict=False):
         t = p.arrays["t"]
         short = len(t) <= LABELLED_HORIZON + 1
         mk, mk2 = ("o-", "s--") if short else ("-", "--")
-        if p.kind in ("blue", "red"):
-            team = game.blue if p.kind == "blue" else game.red
-            sym = r"\mu_t" if p.kind == "blue" else r"\nu_t"
-            for s, state in enumerate(team.states):
+        if p.kind != "value":
+            side, _, name = p.kind.partition(".")
+            team = game.blue if side == "blue" else game.red
+            q = next((x for x in team.populations if x.name == name), team.populations[0])
+            states = team.states[q.states]
+            sym = r"\mu_t" if side == "blue" else r"\nu_t"
+            for s, state in enumerate(states):
                 c = STATE_COLOURS[s % len(STATE_COLOURS)]
                 lab = rf"${sym}({state_tex(state)})$"
                 ax.plot(t, p.arrays["maxmin"][:, s], mk, color=c, lw=1.6, label=f"{lab} max-min")
                 ax.plot(t, p.arrays["minmax"][:, s], mk2, color=c, lw=1.2, mfc="white",
                         label=f"{lab} min-max")  # fmt: skip
-            if team.n_states == 2 and short:  # the paper quotes state 1's moves: label them
+            if len(states) == 2 and short:  # the paper quotes state 1's moves: label them
                 _label_pair(ax, t, p.arrays["maxmin"][:, 0], p.arrays["minmax"][:, 0],
                             (STATE_COLOURS[0], STATE_COLOURS[0]), first=1)  # fmt: skip
             ax.set_ylabel("mean field")
