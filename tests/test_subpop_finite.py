@@ -479,20 +479,19 @@ def two_kinds_result(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_monte_carlo_is_within_its_ci_of_exact(two_kinds_result: Path) -> None:
     args = ("evaluate", two_kinds_result, "--n1", "fast=2,slow=3", "--n2", "3")
-    ex = invoke_json(*args, "--exact", "--json")
-    mc = invoke_json(*args, "--episodes", "4000", "--seed", "3", "--json")
+    ex = invoke_json(*args, "--exact")
+    mc = invoke_json(*args, "--episodes", "4000", "--seed", "3")
     lo, hi = mc["ci95"]
     assert lo <= ex["mean"] <= hi and mc["stderr"] > 0
     for res in (ex, mc):
         assert [p["agents"] for p in res["populations"]["blue"]] == [2, 3]
         assert res["n1"] == 5 and res["mu0_counts"] == {"f1": 2, "f2": 0, "s1": 3, "s2": 0}
     # the same game by the split of N1 = 5 (shares 0.3, 0.7: 1.5 and 3.5, the tie to fast)
-    split = invoke_json("evaluate", two_kinds_result, "--n1", "5", "--n2", "3", "--exact",
-                        "--json")  # fmt: skip
+    split = invoke_json("evaluate", two_kinds_result, "--n1", "5", "--n2", "3", "--exact")
     assert split["mean"] == ex["mean"]
     # and by --n with every team's sizes
     total = invoke_json("evaluate", two_kinds_result, "--n", "blue.fast=2,blue.slow=3,red=3",
-                        "--exact", "--json")  # fmt: skip
+                        "--exact")  # fmt: skip
     assert total["mean"] == ex["mean"]
 
 
