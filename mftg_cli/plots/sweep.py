@@ -128,7 +128,7 @@ def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) 
             ax.plot(xs, [r["upper_value"] for r in rs], "s--", color=c, mfc="none",
                     label=f"upper{suffix}")  # fmt: skip
         symbols = {"rho": r"$\rho = N_1 / N$", "discount": r"discount $\gamma$"}
-        ax.set_xlabel(symbols.get(x_axis, x_axis or "variant"))
+        ax.set_xlabel(symbols.get(x_axis or "", x_axis or "variant"))
         ax.set_ylabel(r"value at $(\mu_0, \nu_0)$")
         fig.suptitle(f"lower ${lower_tex(0)}$ (max-min, solid) and upper ${upper_tex(0)}$ "
                      "(min-max, dashed)", fontsize=10)  # fmt: skip
