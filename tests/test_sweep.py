@@ -399,9 +399,10 @@ def test_dask_cluster_gives_the_local_files(
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:
-        code, so, _ = sweep(*args, "-o", tmp_path / "dask", "--scheduler",
+        code, so, se = sweep(*args, "-o", tmp_path / "dask", "--scheduler",
                              cluster.scheduler_address, "--json")  # fmt: skip
     assert local[0] == code == 2  # rho = 1.5 fails in both
+    assert local[1] and so, (local[2], se)  # the JSON of both (else why not, from stderr)
     a, b = json.loads(local[1])["rows"], json.loads(so)["rows"]
     assert [r["status"] for r in b] == ["ok", "ok", "failed"]
     for ra, rb in zip(a[:2], b[:2], strict=True):
