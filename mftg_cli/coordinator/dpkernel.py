@@ -406,6 +406,8 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
                             ub = _seg_bound(smax, s0, s1, wit[wi], G_B, sb, B_vidx, B_vw)
                             if ub <= thr:
                                 pruned = True
+                                if wi > 0:  # the witness that pruned is tried first next time
+                                    wit[0], wit[wi] = wit[wi], wit[0]
                                 break
                         if pruned:
                             continue
@@ -430,6 +432,8 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
                             )
                             if pv < m:
                                 m = pv
+                                if m <= thr:
+                                    break  # pruned: the other witnesses need not be probed
                         if m <= thr:
                             continue
                         m, mq = _inner(
@@ -455,6 +459,8 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
                     pv = _probe(JT, g, wit[wi], G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
                     if pv < m:
                         m = pv
+                        if m <= thr:
+                            break  # pruned: the other witnesses need not be probed
                 if m <= thr:
                     continue
                 m, mq = _inner(

@@ -378,19 +378,20 @@ class Choices:
     cbl: IntArray
 
     def codes(self) -> IntArray:
-        """``(4, n)``: the four choices, to compare or warm-start an iteration."""
-        return np.stack([self.ca, self.cb, self.cr, self.cbl])
+        """``(2, n)``: both passes' targets (``ca``, ``cr``): what warm-starts the next sweep
+        and says whether the choices have settled."""
+        return np.stack([self.ca, self.cr])
 
 
 def block_maxmin(
     bs: BlockSets, J_lower: FloatArray, J_upper_T: FloatArray, tables: tuple[Tables, Tables],
     init: IntArray | None = None,
 ) -> Choices:  # fmt: skip
-    """Both passes of the one-step max-min at the block's points; ``init: (4, n)`` optional warm
+    """Both passes of the one-step max-min at the block's points; ``init: (2, n)`` optional warm
     starts (a previous iteration's :meth:`Choices.codes`; only the work depends on them)."""
     sb, sr = bs.sb.packed(), bs.sr.packed()
     ia = None if init is None else init[0]
-    ir = None if init is None else init[2]
+    ir = None if init is None else init[1]
     v, ca, cb = maxmin(J_lower, bs.bid, bs.rid, sb, sr, tables[0], ia)
     w, cr, cbl = maxmin(J_upper_T, bs.rid, bs.bid, sr, sb, tables[1], ir)
     return Choices(v, ca, cb, w, cr, cbl)

@@ -232,7 +232,7 @@ def solve_stationary(
         bound = (gamma * delta + rounding(game, scale)) / (1.0 - gamma)
         changed = (
             1.0 if sel is None
-            else sum(int(np.count_nonzero(new_sel[k] != sel[k])) for k in new_sel) / (4 * npts)
+            else sum(int(np.count_nonzero(new_sel[k] != sel[k])) for k in new_sel) / (2 * npts)
         )  # fmt: skip
         L, U, sel = Ln, Un, new_sel
         seconds = time.perf_counter() - t_sweep
@@ -302,27 +302,31 @@ def _more(bound: float, tolerance: float, gamma: float) -> int:
 
 
 class _Stencils:
-    """The stencils of one full sweep's choices over all joint points (both passes)."""
+    """The stencils of one full sweep's choices over all joint points (both passes), kept as
+    the blocks returned them and joined into whole-grid arrays only when an evaluation round
+    asks for them (most full sweeps are followed by none)."""
 
     def __init__(self, npts: int) -> None:
         self.npts = npts
-        self.lower: list[np.ndarray] | None = None
-        self.upper: list[np.ndarray] | None = None
+        self.parts: list[tuple[int, int, tuple[np.ndarray, ...], tuple[np.ndarray, ...]]] = []
+        self.joined: dict[str, list[np.ndarray]] = {}
 
     def put(self, k0: int, k1: int, lower: tuple[np.ndarray, ...],
             upper: tuple[np.ndarray, ...]) -> None:  # fmt: skip
-        if self.lower is None or self.upper is None:
-            self.lower = [np.empty((self.npts, *a.shape[1:]), a.dtype) for a in lower]
-            self.upper = [np.empty((self.npts, *a.shape[1:]), a.dtype) for a in upper]
-        for dst, src in zip(self.lower, lower, strict=True):
-            dst[k0:k1] = src
-        for dst, src in zip(self.upper, upper, strict=True):
-            dst[k0:k1] = src
+        self.parts.append((k0, k1, lower, upper))
 
     def of(self, which: str) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
-        arrs = self.lower if which == "lower" else self.upper
-        assert arrs is not None
-        return arrs[0], arrs[1], arrs[2], arrs[3]
+        if which not in self.joined:
+            pick = 2 if which == "lower" else 3
+            first = self.parts[0][pick]
+            arrs = [np.empty((self.npts, *a.shape[1:]), a.dtype) for a in first]
+            for part in self.parts:
+                k0, k1 = part[0], part[1]
+                for dst, src in zip(arrs, part[pick], strict=True):
+                    dst[k0:k1] = src
+            self.joined[which] = arrs
+        a = self.joined[which]
+        return a[0], a[1], a[2], a[3]
 
 
 def _evaluation_round(
