@@ -317,12 +317,11 @@ class _Stencils:
 
     def of(self, which: str) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
         if which not in self.joined:
-            pick = 2 if which == "lower" else 3
-            first = self.parts[0][pick]
+            lower = which == "lower"
+            first = self.parts[0][2] if lower else self.parts[0][3]
             arrs = [np.empty((self.npts, *a.shape[1:]), a.dtype) for a in first]
-            for part in self.parts:
-                k0, k1 = part[0], part[1]
-                for dst, src in zip(arrs, part[pick], strict=True):
+            for k0, k1, low, up in self.parts:
+                for dst, src in zip(arrs, low if lower else up, strict=True):
                     dst[k0:k1] = src
             self.joined[which] = arrs
         a = self.joined[which]
