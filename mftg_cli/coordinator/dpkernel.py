@@ -38,6 +38,10 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
+#: tables of fewer entries are built serially (the same numbers)
+SMALL_TABLE = 1 << 15
+
+
 def sparse_table_min(J: FloatArray) -> tuple[FloatArray, NDArray[np.int32]]:
     """Range-minimum tables of ``J: (G_A, G_B)`` along its B axis, stored B-major so that
     consecutive A indices are contiguous: ``val[k, b, a] = min J[a, b : b + 2**k]`` and
@@ -48,35 +52,50 @@ def sparse_table_min(J: FloatArray) -> tuple[FloatArray, NDArray[np.int32]]:
     K = max(1, int(np.floor(np.log2(max(G_B, 1)))) + 1)
     val = np.empty((K, G_B, G_A))
     arg = np.empty((K, G_B, G_A), dtype=np.int32)
-    _sparse_min_kernel(JT, val, arg)
+    # a small table (a one-step max-min's rows) is built faster than a parallel region starts
+    (_sparse_min_kernel if JT.size >= SMALL_TABLE else _sparse_min_serial)(JT, val, arg)
     return val, arg
+
+
+@njit(inline="always")
+def _min_entry(JT, val, arg, k, b):  # type: ignore[no-untyped-def]
+    """Level ``k`` of the range-minimum table at B index ``b`` (every A), from level ``k - 1``."""
+    _, G_B, G_A = val.shape
+    if k == 0:
+        for a in range(G_A):
+            val[0, b, a] = JT[b, a]
+            arg[0, b, a] = b
+    elif b < G_B - (1 << k) + 1:
+        h = 1 << (k - 1)
+        for a in range(G_A):
+            left = val[k - 1, b, a]
+            right = val[k - 1, b + h, a]
+            if right < left:
+                val[k, b, a] = right
+                arg[k, b, a] = arg[k - 1, b + h, a]
+            else:
+                val[k, b, a] = left
+                arg[k, b, a] = arg[k - 1, b, a]
+    else:
+        for a in range(G_A):
+            val[k, b, a] = np.inf
+            arg[k, b, a] = -1
 
 
 @njit(cache=True, parallel=True, nogil=True)
 def _sparse_min_kernel(JT, val, arg):  # type: ignore[no-untyped-def]
-    K, G_B, G_A = val.shape
-    for b in prange(G_B):
-        for a in range(G_A):
-            val[0, b, a] = JT[b, a]
-            arg[0, b, a] = b
-    for k in range(1, K):
-        h = 1 << (k - 1)
-        w = G_B - (1 << k) + 1
+    K, G_B, _ = val.shape
+    for k in range(K):
         for b in prange(G_B):
-            if b < w:
-                for a in range(G_A):
-                    left = val[k - 1, b, a]
-                    right = val[k - 1, b + h, a]
-                    if right < left:
-                        val[k, b, a] = right
-                        arg[k, b, a] = arg[k - 1, b + h, a]
-                    else:
-                        val[k, b, a] = left
-                        arg[k, b, a] = arg[k - 1, b, a]
-            else:
-                for a in range(G_A):
-                    val[k, b, a] = np.inf
-                    arg[k, b, a] = -1
+            _min_entry(JT, val, arg, k, b)
+
+
+@njit(cache=True, nogil=True)
+def _sparse_min_serial(JT, val, arg):  # type: ignore[no-untyped-def]
+    K, G_B, _ = val.shape
+    for k in range(K):
+        for b in range(G_B):
+            _min_entry(JT, val, arg, k, b)
 
 
 def sparse_table_max_a(J: FloatArray) -> FloatArray:
@@ -88,24 +107,36 @@ def sparse_table_max_a(J: FloatArray) -> FloatArray:
     G_B, G_A = JT.shape
     K = max(1, int(np.floor(np.log2(max(G_A, 1)))) + 1)
     val = np.empty((K, G_B, G_A))
-    _sparse_max_kernel(JT, val)
+    (_sparse_max_kernel if JT.size >= SMALL_TABLE else _sparse_max_serial)(JT, val)
     return val
+
+
+@njit(inline="always")
+def _max_column(JT, val, b):  # type: ignore[no-untyped-def]
+    """Every level of the range-maximum table along A at B index ``b``."""
+    K, _, G_A = val.shape
+    for a in range(G_A):
+        val[0, b, a] = JT[b, a]
+    for k in range(1, K):
+        h = 1 << (k - 1)
+        w = G_A - (1 << k) + 1
+        for a in range(G_A):
+            if a < w:
+                val[k, b, a] = max(val[k - 1, b, a], val[k - 1, b, a + h])
+            else:
+                val[k, b, a] = -np.inf
 
 
 @njit(cache=True, parallel=True, nogil=True)
 def _sparse_max_kernel(JT, val):  # type: ignore[no-untyped-def]
-    K, G_B, G_A = val.shape
-    for b in prange(G_B):
-        for a in range(G_A):
-            val[0, b, a] = JT[b, a]
-        for k in range(1, K):
-            h = 1 << (k - 1)
-            w = G_A - (1 << k) + 1
-            for a in range(G_A):
-                if a < w:
-                    val[k, b, a] = max(val[k - 1, b, a], val[k - 1, b, a + h])
-                else:
-                    val[k, b, a] = -np.inf
+    for b in prange(val.shape[1]):
+        _max_column(JT, val, b)
+
+
+@njit(cache=True, nogil=True)
+def _sparse_max_serial(JT, val):  # type: ignore[no-untyped-def]
+    for b in range(val.shape[1]):
+        _max_column(JT, val, b)
 
 
 #: ``(J.T, range-min values, range-min indices, range-max values along A)`` for one table ``J``.
