@@ -123,7 +123,7 @@ def test_values_slice_through_grid_points_is_the_table(solved) -> None:  # type:
 
 
 def test_values_line_and_off_grid_points_are_the_solvers_interpolation(solved) -> None:  # type: ignore[no-untyped-def]
-    _, sol, game = solved
+    _, sol, _ = solved
     mu = np.array([0.5, 0.5, 0.3, 0.7])
     nu = np.array([0.3, 0.7])  # off Red's grid (R = 8)
     data = mftg.plot_data(sol, "values", over=["s1"], mu=mu, nu=nu)
@@ -169,7 +169,7 @@ def test_values_of_a_game_of_sub_populations_default_to_a_slice_and_render(solve
 def test_values_slice_refusals_are_one_line(solved, tmp_path: Path, args: list[str],  # type: ignore[no-untyped-def]
                                             message: str) -> None:  # fmt: skip
     path, _, _ = solved
-    code, out, err = invoke("plot", path, "values", "-o", tmp_path / "x.png", *args)
+    code, _, err = invoke("plot", path, "values", "-o", tmp_path / "x.png", *args)
     assert code == 2 and len(err.strip().splitlines()) == 1 and message in err, err
 
 
@@ -178,7 +178,7 @@ def test_a_three_state_sub_population_is_refused_as_a_coordinate_and_drawn_as_a_
 ) -> None:  # fmt: skip
     g = random_product_game(2, [(3, 2), (2, 2)], [(2, 2)], horizon=1)
     sol = solve(g, (2, 3), 3)
-    with pytest.raises(UserError, match="--over: b1 is a state of blue.P0, which has 3 states"):
+    with pytest.raises(UserError, match=r"--over: b1 is a state of blue\.P0, which has 3 states"):
         figure_for(g, sol, "values", over="b1")
     data, render = figure_for(g, sol, "values")  # default: P1's first state and Red's
     assert data.notes[1] == "over:b4,r1"
@@ -187,7 +187,7 @@ def test_a_three_state_sub_population_is_refused_as_a_coordinate_and_drawn_as_a_
     fig = render()
     fig.savefig(tmp_path / "r.png")
     g4 = random_product_game(2, [(4, 1), (2, 2)], [(2, 2)], horizon=1)
-    with pytest.raises(UserError, match="reachable: blue.P0 has 4 states"):
+    with pytest.raises(UserError, match=r"reachable: blue\.P0 has 4 states"):
         figure_for(g4, solve(g4, (1, 2), 2), "reachable")
 
 
@@ -243,7 +243,7 @@ def test_api_checks_block_mean_fields_everywhere(solved) -> None:  # type: ignor
         "plot_data": lambda: mftg.plot_data(sol, "trajectory", mu=bad),
     }
     for name, call in calls.items():
-        with pytest.raises(UserError, match="sub-population slow's probabilities sum to 0.9"):
+        with pytest.raises(UserError, match=r"sub-population slow's probabilities sum to 0\.9"):
             call()
         assert name
     # the flat vector, {state: p} and {sub-population: {state: p}} are the same mean field
