@@ -15,6 +15,23 @@ with stationary kernels and reward, where ``t`` is ignored) is ``game.kind``
 Rows of actions that are not available in a state are all zero; local policies put no mass there.
 A *pure local policy* picks one available action per state; ``Team.pure_policies()`` lists them.
 
+**Sub-populations** (issue 18; paper, Conclusion: heterogeneous sub-populations as future work).
+A team is one object over the union of its sub-populations' states, in the order written, and
+its action *slots* (each sub-population's actions, one after another: the same name may be a
+slot of several sub-populations). ``Team.populations`` describes them (:class:`Population`: name,
+share, its slice of the states and of the action slots, its initial distribution); every layer
+asks it. A team written without ``populations:`` has one population covering everything.
+
+- A mean field ``mu: (B, X)`` is a *block vector*: sub-population ``p``'s block
+  ``mu[:, p.states]`` is the distribution of that sub-population's agents (it sums to 1), so the
+  whole vector sums to the number of sub-populations.
+- The kernel is block-diagonal: an agent of ``p`` in state ``x`` (in ``p.states``) may use only
+  ``p``'s action slots and moves to states of ``p`` (``F[:, p.states, p.actions, p.states]`` is
+  ``p``'s own kernel; every other entry of its rows is 0). Kernels and rewards may depend on
+  every block of both teams.
+- A local policy ``(X, U)`` is the block local policy: row ``x`` of ``p`` has its mass on
+  ``p``'s slots only.
+
 A game is usually built from a game file (:func:`mftg_cli.game.compile.load_game`), but any Python
 callables with these shapes make a valid game (the tests build random games that way).
 """
@@ -41,6 +58,10 @@ KernelFn = Callable[[int, FloatArray, FloatArray], FloatArray]
 #: ``(t, mu: (B, X), nu: (B, Y)) -> (B,)``.
 RewardFn = Callable[[int, FloatArray, FloatArray], FloatArray]
 
+#: A team's grid resolution: one ``R`` for every sub-population, or one per sub-population in
+#: the order written (``solver.resolution: {blue: {A: R1, B: R2}}``)
+TeamResolution = int | tuple[int, ...]
+
 #: Tolerance of the stochasticity check (format page: entries >= 0, rows sum to 1, within 1e-9).
 ROW_TOL = 1e-9
 #: Largest reward magnitude: ``|r_t(mu, nu)| <= REWARD_BOUND`` wherever a reward is computed
@@ -48,6 +69,50 @@ ROW_TOL = 1e-9
 #: ``schema.MAX_HORIZON = 10^6`` every return, value table entry and sum over ``t`` stays below
 #: ``1.000001e306``, below float overflow (1.8e308), so no result is ever inf or nan.
 REWARD_BOUND = 1e300
+
+
+def pure_policies_of(available: BoolArray) -> IntArray:
+    """``(K, S)``: every choice of one available action per state of ``available: (S, A)``.
+
+    Order: lexicographic in the action indices, state 0 varying slowest."""
+    S = available.shape[0]
+    choices = [np.flatnonzero(available[s]) for s in range(S)]
+    return np.array(list(itertools.product(*choices)), dtype=np.int64).reshape(-1, S)
+
+
+@dataclass(frozen=True, eq=False)
+class Population:
+    """One sub-population of a team (see the module docstring).
+
+    ``states``/``actions``: its contiguous slices of ``Team.states`` and of the action slots
+    ``Team.actions``; ``share``: its fraction of the team's agents, in (0, 1] (the shares of a
+    team sum to 1); ``initial: (S_p,)``, its own initial distribution, or None."""
+
+    name: str
+    share: float
+    states: slice
+    actions: slice
+    initial: FloatArray | None = None
+
+    @property
+    def n_states(self) -> int:
+        return int(self.states.stop - self.states.start)
+
+    @property
+    def n_actions(self) -> int:
+        return int(self.actions.stop - self.actions.start)
+
+
+@dataclass(frozen=True, eq=False)
+class BlockKernel:
+    """One sub-population's own kernel: ``fn(t, mu, nu) -> (B, S_p, A_p, S_p)`` (its block of
+    the team's kernel, in its own indices) and the mean-field coordinates it reads (``mu_cols``
+    of Blue's, ``nu_cols`` of Red's, through defines too), so the solver evaluates it once per
+    distinct value of those coordinates."""
+
+    fn: KernelFn
+    mu_cols: tuple[int, ...]
+    nu_cols: tuple[int, ...]
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,6 +123,10 @@ class Team:
     ``available: (S, A)`` bool; ``initial: (S,)`` or None; ``kernel`` as :data:`KernelFn`.
     ``uses_mu``/``uses_nu``/``uses_t`` say whether the kernel may depend on Blue's mean field, on
     Red's and on ``t`` (conservatively True when unknown); the solver exploits a False.
+    ``populations``: its sub-populations (default: one, named after the team, covering every
+    state and action); ``written_populations``: the game file gave them (``populations:``);
+    ``block_kernels``: each sub-population's own kernel (:class:`BlockKernel`; optional, else
+    its block is cut out of ``kernel``).
     """
 
     def __repr__(self) -> str:
@@ -73,6 +142,82 @@ class Team:
     uses_mu: bool = True
     uses_nu: bool = True
     uses_t: bool = True
+    populations: tuple[Population, ...] = ()
+    written_populations: bool = False
+    block_kernels: tuple[BlockKernel, ...] = ()
+
+    def __post_init__(self) -> None:
+        S, A = len(self.states), len(self.actions)
+        # the one population of a team written without populations: is rebuilt from the team's
+        # own fields, so dataclasses.replace(team, initial=...) cannot leave a stale copy
+        if not self.populations or (not self.written_populations and len(self.populations) == 1):
+            one = Population(self.name, 1.0, slice(0, S), slice(0, A), self.initial)
+            object.__setattr__(self, "populations", (one,))
+            return
+        s0 = a0 = 0
+        for p in self.populations:
+            if p.states.start != s0 or p.actions.start != a0 or p.n_states < 1:
+                raise ValueError(f"{self.name}: sub-populations must tile the states in order")
+            outside = np.ones(A, dtype=bool)
+            outside[p.actions] = False
+            if self.available[p.states][:, outside].any():
+                raise ValueError(f"{self.name}.{p.name}: an action slot of another sub-population")
+            s0, a0 = p.states.stop, p.actions.stop
+        if (s0, a0) != (S, A):
+            raise ValueError(f"{self.name}: sub-populations must cover every state and action")
+
+    @property
+    def is_product(self) -> bool:
+        """Several sub-populations: the coordinator's grid is a product of simplex grids."""
+        return len(self.populations) > 1
+
+    def population_of(self, state: int) -> int:
+        """The index of the sub-population that state index ``state`` belongs to."""
+        for k, p in enumerate(self.populations):
+            if p.states.start <= state < p.states.stop:
+                return k
+        raise IndexError(state)
+
+    def population_available(self, k: int) -> BoolArray:
+        """``(S_p, A_p)``: sub-population ``k``'s available actions."""
+        p = self.populations[k]
+        return self.available[p.states, p.actions]
+
+    @cached_property
+    def population_pure_policies(self) -> tuple[IntArray, ...]:
+        """Per sub-population, ``(K_p, S_p)``: its pure local policies in its own indices (the
+        order of :func:`pure_policies_of`)."""
+        return tuple(pure_policies_of(self.population_available(k))
+                     for k in range(len(self.populations)))  # fmt: skip
+
+    def kernel_key(self, state: int, action: int) -> str:
+        """The key path of kernel row ``(state, action)``: ``blue.kernel.x1.u2``, or
+        ``blue.populations.A.kernel.a1.u2`` for a team written with sub-populations."""
+        if not self.written_populations:
+            return f"{self.name}.kernel.{self.states[state]}.{self.actions[action]}"
+        p = self.populations[self.population_of(state)]
+        row = f"{self.states[state]}.{self.actions[action]}"
+        return f"{self.name}.populations.{p.name}.kernel.{row}"
+
+    def block_sums(self, mu: FloatArray) -> FloatArray:
+        """``(..., P)``: the sum of each sub-population's block of ``mu: (..., X)``."""
+        m = np.asarray(mu, dtype=np.float64)
+        return np.stack([m[..., p.states].sum(axis=-1) for p in self.populations], axis=-1)
+
+    def split(self, n: int) -> tuple[int, ...]:
+        """Sizes of the sub-populations of ``n`` agents: the largest remainder of
+        ``share * n`` (each gets ``floor(share n)``, the rest go to the largest remainders,
+        ties to the sub-population written first)."""
+        shares = np.array([p.share for p in self.populations])
+        exact = shares * n
+        base = np.floor(exact + 1e-12).astype(np.int64)
+        left = int(n - base.sum())
+        # remainders compared to 1e-9, so rounding noise in share * n cannot break a tie
+        rem = np.round(exact - base, 9)
+        order = sorted(range(len(shares)), key=lambda k: (-float(rem[k]), k))
+        for k in order[: max(0, left)]:
+            base[k] += 1
+        return tuple(int(b) for b in base)
 
     @property
     def n_states(self) -> int:
@@ -88,10 +233,7 @@ class Team:
 
         Order: lexicographic in the action indices, state 0 varying slowest.
         """
-        choices = [np.flatnonzero(self.available[s]) for s in range(self.n_states)]
-        return np.array(list(itertools.product(*choices)), dtype=np.int64).reshape(
-            -1, self.n_states
-        )
+        return pure_policies_of(self.available)
 
     def uniform_local(self) -> FloatArray:
         """``(S, A)``: uniform over the available actions of each state."""
@@ -132,8 +274,9 @@ class CompiledGame:
     description: str = ""
     source_text: str = ""
     source_path: str = "<memory>"
-    #: ``(R_blue, R_red)`` from the file's ``solver.resolution``, or None.
-    default_resolution: tuple[int, int] | None = None
+    #: ``(R_blue, R_red)`` from the file's ``solver.resolution``, or None (a team of several
+    #: sub-populations may have a tuple, one resolution per sub-population).
+    default_resolution: tuple[TeamResolution, TeamResolution] | None = None
     extras: dict[str, object] = field(default_factory=dict)
     #: ``line_of("blue.kernel.x1.u2")`` -> the line of that key in the source, when known
     line_of: Callable[[str], int | None] | None = None
@@ -189,6 +332,35 @@ class CompiledGame:
     ) -> FloatArray:
         return self._kernel(team, t, mu, nu, check)
 
+    def block_kernel(
+        self, team: Team, k: int, t: int, mu: FloatArray, nu: FloatArray, check: bool = True
+    ) -> FloatArray:
+        """Sub-population ``k``'s own kernel ``(B, S_p, A_p, S_p)`` at the pairs ``(mu, nu)``
+        (its block of :meth:`kernel`), checked to be row-stochastic unless ``check=False``."""
+        mu, nu = _batch(mu, nu)
+        p = team.populations[k]
+        avail = team.population_available(k)
+        if team.block_kernels:
+            P = np.asarray(team.block_kernels[k].fn(t, mu, nu), dtype=np.float64)
+            P = np.broadcast_to(P, (mu.shape[0], p.n_states, p.n_actions, p.n_states))
+        else:
+            X, U = team.n_states, team.n_actions
+            full = np.broadcast_to(np.asarray(team.kernel(t, mu, nu), dtype=np.float64),
+                                   (mu.shape[0], X, U, X))  # fmt: skip
+            P = full[:, p.states, p.actions, p.states]
+        P = np.where(avail[None, :, :, None], P, 0.0)
+        if check:
+            check_stochastic(self, team, t, mu, nu, P, k)
+        return P
+
+    def block_inputs(self, team: Team, k: int) -> tuple[tuple[int, ...], tuple[int, ...]] | None:
+        """The Blue and Red coordinates sub-population ``k``'s kernel reads, or None when not
+        known (a team built from a kernel function alone)."""
+        if not team.block_kernels:
+            return None
+        b = team.block_kernels[k]
+        return b.mu_cols, b.nu_cols
+
     def _kernel(
         self, team: Team, t: int, mu: FloatArray, nu: FloatArray, check: bool
     ) -> FloatArray:
@@ -203,14 +375,22 @@ class CompiledGame:
 
 
 def check_stochastic(
-    game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, P: FloatArray
-) -> None:
+    game: CompiledGame, team: Team, t: int, mu: FloatArray, nu: FloatArray, P: FloatArray,
+    population: int | None = None,
+) -> None:  # fmt: skip
     """Raise :class:`KernelError` naming team, state, action, t and the mean fields of each bad row.
 
-    ``P: (B, S, A, S')``. Only available (state, action) rows are checked. At most one line per
-    (state, action) is reported, at the first offending mean-field pair.
+    ``P: (B, S, A, S')``, or with ``population`` that sub-population's block
+    ``(B, S_p, A_p, S_p)``. Only available (state, action) rows are checked. At most one line
+    per (state, action) is reported, at the first offending mean-field pair.
     """
-    avail = team.available[None, :, :]
+    s0 = a0 = 0
+    available = team.available
+    if population is not None:
+        pop = team.populations[population]
+        s0, a0 = pop.states.start, pop.actions.start
+        available = team.population_available(population)
+    avail = available[None, :, :]
     finite = np.all(np.isfinite(P), axis=-1)
     neg = np.any(P < -ROW_TOL, axis=-1)
     sums = P.sum(axis=-1)
@@ -226,10 +406,10 @@ def check_stochastic(
             why = "is not finite"
         elif neg[b, s, a]:
             k = int(np.argmin(row))
-            why = f"has a negative entry {team.states[k]}={row[k]:.12g}"
+            why = f"has a negative entry {team.states[s0 + k]}={row[k]:.12g}"
         else:
             why = f"sums to {sums[b, s, a]:.12g}, not 1"
-        key = f"{team.name}.kernel.{team.states[s]}.{team.actions[a]}"
+        key = team.kernel_key(s0 + int(s), a0 + int(a))
         problems.append(
             f"{game.where(key)}: row {why} at t={t}, mu={_fmt(mu[b])}, nu={_fmt(nu[b])}"
         )

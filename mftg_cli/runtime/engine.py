@@ -43,7 +43,7 @@ from ..coordinator.solver import (
     sweep_block,
 )
 from ..errors import UserError
-from ..game.compiled import CompiledGame
+from ..game.compiled import CompiledGame, TeamResolution
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -115,7 +115,8 @@ def _sweep_cache(solve_id: str) -> dict[int, BlockSets]:
 
 
 def _remote_sweep_prep(
-    build: str | None, text: str, Rb: int, Rr: int, J_lower: np.ndarray, J_upper_T: np.ndarray
+    build: str | None, text: str, Rb: TeamResolution, Rr: TeamResolution, J_lower: np.ndarray,
+    J_upper_T: np.ndarray,
 ) -> SweepTables:
     from .cluster import check_build
     from .warmup import ensure_compiled
@@ -127,7 +128,8 @@ def _remote_sweep_prep(
 
 
 def _remote_sweep_block(
-    build: str | None, text: str, Rb: int, Rr: int, solve_id: str, token: str,
+    build: str | None, text: str, Rb: TeamResolution, Rr: TeamResolution, solve_id: str,
+    token: str,
     J_lower: np.ndarray, J_upper_T: np.ndarray, shared: SweepTables | None, k0: int, k1: int,
     init: np.ndarray | None, policies: str | None,
 ) -> tuple[str, SweepBlock]:  # fmt: skip
@@ -158,7 +160,8 @@ def _here() -> str:
 
 
 def _remote_prep(
-    build: str | None, text: str, Rb: int, Rr: int, t: int, J_lower: np.ndarray,
+    build: str | None, text: str, Rb: TeamResolution, Rr: TeamResolution, t: int,
+    J_lower: np.ndarray,
     J_upper_T: np.ndarray,
 ) -> object:  # fmt: skip
     from .cluster import check_build
@@ -170,7 +173,8 @@ def _remote_prep(
 
 
 def _remote_block(
-    build: str | None, text: str, Rb: int, Rr: int, t: int, token: str, J_lower: np.ndarray,
+    build: str | None, text: str, Rb: TeamResolution, Rr: TeamResolution, t: int, token: str,
+    J_lower: np.ndarray,
     J_upper_T: np.ndarray, prep: object, k0: int, k1: int, policies: str,
 ) -> tuple[str, BlockResult]:  # fmt: skip
     from .cluster import check_build
@@ -284,7 +288,8 @@ class DaskEngine:
                 alone_since = None
 
     def run_sweep(
-        self, game: CompiledGame, Rb: int, Rr: int, J_lower: np.ndarray, J_upper_T: np.ndarray,
+        self, game: CompiledGame, Rb: TeamResolution, Rr: TeamResolution, J_lower: np.ndarray,
+        J_upper_T: np.ndarray,
         blocks: list[tuple[int, int]], init: dict[int, np.ndarray] | None,
         policies: str | None,
     ) -> Iterator[SweepBlock]:  # fmt: skip
@@ -345,7 +350,8 @@ class DaskEngine:
             raise self._fail(e) from None
 
     def run_step(
-        self, game: CompiledGame, Rb: int, Rr: int, t: int, J_lower: np.ndarray,
+        self, game: CompiledGame, Rb: TeamResolution, Rr: TeamResolution, t: int,
+        J_lower: np.ndarray,
         J_upper_T: np.ndarray, blocks: list[tuple[int, int]], policies: str,
     ) -> Iterator[BlockResult]:  # fmt: skip
         c = self.client
