@@ -150,6 +150,7 @@ def _same(a: object, b: object) -> None:
         np.testing.assert_array_equal(pa[name].local, pb[name].local)
 
 
+@pytest.mark.slow
 def test_cluster_solve_equals_local_and_survives_a_killed_worker(cluster: Cluster) -> None:
     """Coupled and independent games on two workers give the in-process tables exactly (same
     blocks, each computed by the same function); then one worker is SIGKILLed as soon as the
@@ -189,6 +190,7 @@ def test_cluster_solve_equals_local_and_survives_a_killed_worker(cluster: Cluste
     _same(local, remote)
 
 
+@pytest.mark.slow
 def test_cli_on_cluster_records_engine_and_writes_the_local_file(
     cluster: Cluster, tmp_path: Path
 ) -> None:
@@ -216,6 +218,7 @@ def test_cli_on_cluster_records_engine_and_writes_the_local_file(
         assert json.loads(fb.attrs["options"])["engine"]["kind"] == "dask"
 
 
+@pytest.mark.slow
 def test_cluster_that_loses_every_worker_fails_cleanly(cluster: Cluster, tmp_path: Path) -> None:
     """Both workers killed mid-solve: one line naming the scheduler, exit 2, no results file."""
     from mftg_cli.errors import UserError
@@ -257,3 +260,53 @@ def test_nobody_listening_exits_2_within_seconds(tmp_path: Path) -> None:
     assert address in r.output and "--scheduler" in r.output
     assert len(r.output.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_a_result_the_scheduler_forgot_is_computed_again_under_a_new_key() -> None:
+    """The race behind the rare "cancelled for reason: already forgotten" failure after a worker
+    was killed: a finished task's result is lost before the gather. The gather submits the
+    same block again (``again``), and every block comes back exactly once; a result forgotten
+    with no way to resubmit is still an error."""
+    from distributed.client import FutureCancelledError
+
+    from mftg_cli.runtime.engine import DaskEngine
+
+    class Fut:
+        def __init__(self, key: str, value: object, forgotten: bool = False) -> None:
+            self.key, self.value, self.forgotten = key, value, forgotten
+
+        def done(self) -> bool:
+            return True
+
+        def result(self) -> object:
+            if self.forgotten:
+                raise FutureCancelledError(self.key, reason="already forgotten")
+            return ("w1", self.value)
+
+    class Client:
+        status = "running"
+
+        def gather(self, done: list[Fut]) -> list[object]:
+            return [f.result() for f in done]
+
+    eng = object.__new__(DaskEngine)
+    eng.client, eng.task_timeout, eng.workers_finished = Client(), None, set()  # type: ignore[assignment]
+    resubmitted: list[str] = []
+
+    def again(fut: object) -> object:
+        key = fut.key  # type: ignore[attr-defined]
+        resubmitted.append(key)
+        return Fut(key + "-again", int(key[1:]))
+
+    pending = [Fut("b0", 0), Fut("b1", 1, forgotten=True), Fut("b2", 2, forgotten=True)]
+    got = list(eng._gather(pending, again))  # type: ignore[arg-type]
+    assert sorted(got) == [0, 1, 2] and resubmitted == ["b1", "b2"]
+    assert eng.workers_finished == {"w1"}
+    with pytest.raises(FutureCancelledError, match="already forgotten"):
+        list(eng._gather([Fut("b0", 0, forgotten=True)]))  # type: ignore[arg-type]
+
+    def never(fut: object) -> object:  # lost again every time: bounded, then the error
+        return Fut(fut.key, 0, forgotten=True)  # type: ignore[attr-defined]
+
+    with pytest.raises(FutureCancelledError):
+        list(eng._gather([Fut("b0", 0, forgotten=True)], never))  # type: ignore[arg-type]

@@ -22,7 +22,7 @@ import threading
 import time
 import uuid
 from collections import OrderedDict
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -239,13 +239,19 @@ class DaskEngine:
             f"({type(e).__name__}: {why[:300]}); no results file was written"
         )
 
-    def _gather(self, pending: Sequence[object]) -> Iterator[BlockResult]:
+    def _gather(
+        self, pending: Sequence[object], again: Callable[[object], object] | None = None
+    ) -> Iterator[BlockResult]:
         """Results as they complete; a cluster without workers for :data:`LOST_TIMEOUT`
         seconds, a client that lost its scheduler, or no task finishing for
-        ``task_timeout`` seconds is a failure (dask would wait for ever)."""
+        ``task_timeout`` seconds is a failure (dask would wait for ever). A task whose result
+        the scheduler forgot (its worker lost between the task finishing and the gather) is
+        submitted again by ``again`` (the same pure function of the same data, under a new
+        key: the same bits), at most :data:`RETRIES` times in a row."""
         from .cluster import n_workers
 
         left = list(pending)
+        resubmitted = 0
         alone_since: float | None = None
         checked = last_done = time.monotonic()
         while left:
@@ -255,9 +261,15 @@ class DaskEngine:
                 # result() alone costs a round trip to the scheduler)
                 for fut in done:
                     left.remove(fut)
-                for where, result in self._results(done):
+                results, forgotten = self._results(done)
+                for where, result in results:
                     self.workers_finished.add(where)
                     yield result
+                if forgotten:
+                    if again is None or resubmitted >= RETRIES * len(pending):
+                        raise forgotten[0][1]
+                    resubmitted += len(forgotten)
+                    left += [again(fut) for fut, _ in forgotten]
                 alone_since = None
                 last_done = time.monotonic()
                 continue
@@ -323,18 +335,32 @@ class DaskEngine:
                     key=f"mftg-sweep-prep-{tag}", retries=RETRIES, pure=False,
                 )  # fmt: skip
                 futures.append(shared)
-            tasks = [
-                c.submit(
+            pins = self._pins
+
+            def submit(k0: int, k1: int, attempt: int = 0) -> object:
+                key = f"mftg-sweep-{tag}-{k0}" + (f"-again{attempt}" if attempt else "")
+                fut = c.submit(
                     _remote_sweep_block, self.build, text_f, Rb, Rr, self.solve_id, tag, Jl,
                     Ju, shared, k0, k1, None if init is None else init.get(k0), policies,
-                    key=f"mftg-sweep-{tag}-{k0}", retries=RETRIES, pure=False,
-                    workers=[self._pins[k0]], allow_other_workers=True,
-                )
-                for k0, k1 in blocks
-            ]
+                    key=key, retries=RETRIES, pure=False,
+                    workers=[pins[k0]], allow_other_workers=True,
+                )  # fmt: skip
+                where[key] = (k0, k1, attempt)
+                return fut
+
+            where: dict[str, tuple[int, int, int]] = {}
+            tasks = [submit(k0, k1) for k0, k1 in blocks]
             futures += tasks
+
+            def again(fut: object) -> object:
+                k0, k1, attempt = where[fut.key]  # type: ignore[attr-defined]
+                new = submit(k0, k1, attempt + 1)
+                futures.append(new)
+                self.tasks += 1
+                return new
+
             self.tasks += len(futures)
-            yield from self._gather(tasks)  # type: ignore[misc]
+            yield from self._gather(tasks, again)  # type: ignore[misc]
         except GeneratorExit:
             self._cancel(futures)
             raise
@@ -372,30 +398,27 @@ class DaskEngine:
                 prep = c.submit(_remote_prep, self.build, text_f, Rb, Rr, t, Jl, Ju,
                                 key=f"mftg-prep-{tag}", retries=RETRIES, pure=False)  # fmt: skip
                 futures.append(prep)
-            blocks_f = [
-                c.submit(
-                    _remote_block,
-                    self.build,
-                    text_f,
-                    Rb,
-                    Rr,
-                    t,
-                    tag,
-                    Jl,
-                    Ju,
-                    prep,
-                    k0,
-                    k1,
-                    policies,
-                    key=f"mftg-block-{tag}-{k0}",
-                    retries=RETRIES,
-                    pure=False,
-                )
-                for k0, k1 in blocks
-            ]
+
+            def submit(k0: int, k1: int, attempt: int = 0) -> object:
+                key = f"mftg-block-{tag}-{k0}" + (f"-again{attempt}" if attempt else "")
+                fut = c.submit(_remote_block, self.build, text_f, Rb, Rr, t, tag, Jl, Ju, prep,
+                               k0, k1, policies, key=key, retries=RETRIES, pure=False)  # fmt: skip
+                where[key] = (k0, k1, attempt)
+                return fut
+
+            where: dict[str, tuple[int, int, int]] = {}
+            blocks_f = [submit(k0, k1) for k0, k1 in blocks]
             futures += blocks_f
+
+            def again(fut: object) -> object:
+                k0, k1, attempt = where[fut.key]  # type: ignore[attr-defined]
+                new = submit(k0, k1, attempt + 1)
+                futures.append(new)
+                self.tasks += 1
+                return new
+
             self.tasks += len(futures)
-            yield from self._gather(blocks_f)
+            yield from self._gather(blocks_f, again)
         except GeneratorExit:
             self._cancel(futures)
             raise
@@ -410,17 +433,28 @@ class DaskEngine:
                 raise UserError(f"{self.option}: {e}; no results file was written") from None
             raise self._fail(e) from None
 
-    def _results(self, done: list[object]) -> list[tuple[str, Any]]:
-        """The results of finished tasks in one round trip; when a worker holding one is lost
-        between the task finishing and the gather (the key is then "forgotten" while the
-        scheduler computes it again), each is asked for on its own, which waits for the
-        recomputation: a lost worker loses nothing."""
+    def _results(
+        self, done: list[object]
+    ) -> tuple[list[tuple[str, Any]], list[tuple[object, BaseException]]]:
+        """The results of finished tasks in one round trip, and the tasks whose result is
+        lost. When a worker holding one is lost between the task finishing and the gather
+        (the key is then "forgotten", or computed again by the scheduler), each is asked for
+        on its own, which waits for a recomputation; one the scheduler cancelled as "already
+        forgotten" is returned with its error, for the caller to submit again."""
         from concurrent.futures import CancelledError
 
         try:
-            return list(self.client.gather(done))
+            return list(self.client.gather(done)), []
         except CancelledError:
-            return [fut.result() for fut in done]  # type: ignore[attr-defined]
+            pass
+        results: list[tuple[str, Any]] = []
+        lost: list[tuple[object, BaseException]] = []
+        for fut in done:
+            try:
+                results.append(fut.result())  # type: ignore[attr-defined]
+            except CancelledError as e:
+                lost.append((fut, e))
+        return results, lost
 
     def _wait_one(self, futures: list[object], seconds: float) -> None:
         """Return when one of ``futures`` finishes, or after ``seconds``. distributed.wait()
