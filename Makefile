@@ -3,7 +3,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: install test lint bench examples figures clean
+.PHONY: install test test-slow test-all lint bench examples figures clean
 
 install:  ## create .venv, install mftg with its dev extras, compile its numba kernels once
 	$(PY) -m venv $(VENV)
@@ -13,8 +13,20 @@ install:  ## create .venv, install mftg with its dev extras, compile its numba k
 	@echo "mftg: compiling the numba kernels once into numba's cache: several minutes (8 on 2 shared cores), silent until done, then the time it took; later runs load them in seconds..."
 	$(BIN)/python -m mftg_cli.runtime.warmup
 
-test:  ## run the test suite; the 15 slowest tests are listed at the end (keep it <= 3 minutes)
-	$(BIN)/pytest --durations=15 --durations-min=1.0
+# Tests run on every core (pytest-xdist; TEST_JOBS=1 runs them in one process). `make test` is the
+# quick suite (<= 3 minutes here), `make test-slow` the long-running checks (marker `slow`), and
+# `make test-all` both: CI runs both.
+TEST_JOBS ?= auto
+PYTEST = $(BIN)/pytest -n $(TEST_JOBS) --dist worksteal --durations=15 --durations-min=1.0
+
+test:  ## the quick suite (all but the `slow` marker); the 15 slowest tests are listed at the end
+	$(PYTEST) -m "not slow"
+
+test-slow:  ## the long-running checks: reference solves of 3-state games, clusters, kills, limits
+	$(PYTEST) -m slow
+
+test-all:  ## every test
+	$(PYTEST)
 
 lint:  ## ruff and mypy
 	$(BIN)/ruff check mftg_cli tests bench

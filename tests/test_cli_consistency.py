@@ -211,8 +211,15 @@ def test_plot_data_npz_holds_the_arrays_drawn(e2: Path, tmp_path: Path) -> None:
 
 
 def test_make_test_reports_its_slowest_tests_and_install_says_what_it_does() -> None:
+    import shutil
+    import subprocess
+
     text = (ROOT / "Makefile").read_text()
-    test_rule = text[text.index("\ntest:") :].split("\n\n")[0]
-    assert "--durations" in test_rule
+    if shutil.which("make"):  # the command `make test` runs, variables expanded
+        dry = subprocess.run(["make", "-n", "test"], cwd=ROOT, capture_output=True, text=True)
+        assert dry.returncode == 0, dry.stderr
+        assert "--durations=15" in dry.stdout and '-m "not slow"' in dry.stdout, dry.stdout
+    else:
+        assert "--durations" in text[text.index("\nPYTEST =") :].split("\n")[1]
     install = text[text.index("\ninstall:") :].split("\n\n")[0]
     assert "numba" in install and "echo" in install

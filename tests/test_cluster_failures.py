@@ -53,6 +53,7 @@ def _same(a: object, b: object) -> None:
         np.testing.assert_array_equal(pa[k].local, pb[k].local)
 
 
+@pytest.mark.slow
 def test_constant_terminal_reward_ten_times_in_a_row(shared: Cluster) -> None:
     """Ten solves on one client, each the in-process tables bit for bit, none hanging: every
     scattered table has a key of its own (solve, t, role), not a hash of its content."""
@@ -77,6 +78,7 @@ def test_constant_terminal_reward_ten_times_in_a_row(shared: Cluster) -> None:
         cluster_mod.close_quietly(client)
 
 
+@pytest.mark.slow
 def test_no_task_finishing_within_the_task_timeout_stops_the_solve(shared: Cluster) -> None:
     from mftg_cli.runtime.engine import DaskEngine
 
@@ -149,6 +151,7 @@ def _one_clean_line(err: str) -> str:
     return lines[0]
 
 
+@pytest.mark.slow
 def test_a_non_dask_server_as_scheduler_exits_2_within_the_connect_timeout(
     http_server: str, chatty_server: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

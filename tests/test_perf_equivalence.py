@@ -38,7 +38,9 @@ def test_solve_matches_pinned_tables(name: str, fixture: dict[str, np.ndarray]) 
         assert diff.size == 0, f"{name} {key}: {diff.size} entries differ, first at {diff[0]}"
 
 
-@pytest.mark.parametrize("name", ["bench3_r12", "ties3_s7_r8", "rand32_s4_r8x20"])
+@pytest.mark.parametrize(
+    "name", [pytest.param("bench3_r12", marks=pytest.mark.slow), "ties3_s7_r8", "rand32_s4_r8x20"]
+)
 def test_kernel_matches_numpy_reference(name: str, fixture: dict[str, np.ndarray]) -> None:
     """Both passes of t = T-1 at every joint point against :func:`maxmin_numpy`."""
     spec, rb, rr = CASES[name]

@@ -225,6 +225,7 @@ def test_example1_reachable_sets_and_moves(ex1: tuple[CompiledGame, Solution]) -
     assert fig.panel("set_blue").arrays["vertices"][:, 0].min() == pytest.approx(0.4172, abs=TOL)
 
 
+@pytest.mark.slow
 def test_polygons_are_the_reachable_sets() -> None:
     """Random three-state games: the polygon is the convex hull of the pure images (scipy's
     qhull as the reference) and every grid candidate lies in it (within 1e-9)."""

@@ -544,6 +544,7 @@ def old_output(tmp_path: Path) -> Iterator[Callable[[str], Path]]:
     yield make
 
 
+@pytest.mark.slow
 def test_interrupted_and_killed_solves_leave_no_partial_output(
     tmp_path: Path, old_output: Callable[[str], Path]
 ) -> None:

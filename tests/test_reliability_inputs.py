@@ -265,6 +265,7 @@ def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_grown_inputs_exit_2_within_seconds_under_a_4gb_cap(tmp_path: Path, results: Path) -> None:
     """Each of these grew to many GB before (killed by the OOM killer, or exit 1 under a cap).
     Seconds are wall time on a shared 2-core machine (process start-up and imports included)."""

@@ -225,6 +225,7 @@ def small_results(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_solve_sweep_and_plot_under_a_file_size_limit(tmp_path: Path, small_results: Path) -> None:
     """RLIMIT_FSIZE at 100 KiB (EFBIG): `solve` (a 0.4 MB file) exits 2 with one line naming the
     path and the errno and leaves no temporary file (it segfaulted); `sweep -j 1` fails the
@@ -340,6 +341,7 @@ def _until(cond: Callable[[], bool], timeout: float) -> bool:
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+@pytest.mark.slow
 def test_kill_9_of_a_parallel_sweep_leaves_no_process(tmp_path: Path) -> None:
     """`sweep -j 2` SIGKILLed while its pool solves: the forkserver, the resource tracker and
     both pool processes (about 250 MB each) are gone within seconds. They used to run on: the

@@ -147,6 +147,7 @@ reward: "mu[x1]"
     assert f"{game}:10: blue.kernel.x1.u1:" in line  # the line of x1's u1 row
 
 
+@pytest.mark.slow
 def test_long_horizon_with_time_independent_kernels_loads(tmp_path: Path) -> None:
     """Kernels that ignore t are checked at one step, so a long horizon loads at once (it used
     to evaluate every row at each of the 10^5 steps); a t-dependent row is still checked at

@@ -128,11 +128,12 @@ def test_single_team_linear_reward_is_per_state_dp(S: int, A: int, R: int) -> No
     [
         (1, (2, 2, 2, 2), (5, 4)),
         (2, (2, 3, 2, 2), (6, 3)),
-        (3, (3, 2, 2, 2), (3, 4)),
-        (4, (2, 2, 3, 3), (4, 3)),
-        (5, (3, 3, 3, 2), (3, 2)),
-        (6, (3, 3, 3, 3), (3, 3)),
-        (7, (2, 3, 3, 2), (5, 3)),
+        # the 3-state cases take 10-40 s each against the slow reference: `make test-slow`
+        pytest.param(3, (3, 2, 2, 2), (3, 4), marks=pytest.mark.slow),
+        pytest.param(4, (2, 2, 3, 3), (4, 3), marks=pytest.mark.slow),
+        pytest.param(5, (3, 3, 3, 2), (3, 2), marks=pytest.mark.slow),
+        pytest.param(6, (3, 3, 3, 3), (3, 3), marks=pytest.mark.slow),
+        pytest.param(7, (2, 3, 3, 2), (5, 3), marks=pytest.mark.slow),
     ],
 )
 def test_fast_solver_matches_reference(

@@ -366,7 +366,8 @@ def test_independent_sub_populations_against_a_team_that_cannot_act_sum_up() -> 
         (5, [(3, 2), (2, 2)], [(2, 2)], (2, 1), (2,), 1, True),
         (6, [(2, 2), (2, 2), (2, 2)], [(2, 2)], (1, 2, 1), (2,), 1, True),
         # kernels that ignore the opponent: the shared whole-grid max-min on product sets
-        (7, [(2, 2), (3, 2)], [(2, 2), (2, 2)], (2, 1), (2, 1), 1, False),
+        pytest.param(7, [(2, 2), (3, 2)], [(2, 2), (2, 2)], (2, 1), (2, 1), 1, False,
+                     marks=pytest.mark.slow),
     ],
 )  # fmt: skip
 def test_product_solver_matches_the_slow_reference(

@@ -230,6 +230,7 @@ def test_example1_rows_equal_single_solves(tmp_path: Path) -> None:
     assert len(csv) == 5 and csv[1].startswith("0.4,50,50,")
 
 
+@pytest.mark.slow
 def test_two_processes_give_the_files_of_one(tmp_path: Path) -> None:
     """`--jobs 2` (a forkserver pool) writes the same files as in-process `--jobs 1`; the
     saddle point at rho = 0.8 (issue: 0.6263 both at R = 100) shows in both."""
@@ -387,6 +388,7 @@ def test_fitted_order() -> None:
     assert math.isclose(fitted_order([1, 2], [1.0, 0.5]) or 0, 1.0)
 
 
+@pytest.mark.slow
 def test_dask_cluster_gives_the_local_files(
     write_game: Callable[..., Path], tmp_path: Path
 ) -> None:
