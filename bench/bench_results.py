@@ -49,11 +49,13 @@ def bench() -> dict[str, float]:
               "values/lower": back.lower, "values/upper": back.upper}  # fmt: skip
     for name, pol in back.policies.items():
         tables[f"policies/{name}/target"], tables[f"policies/{name}/local"] = pol.target, pol.local
-    res = {"blue": 500, "red": 500}
+    grids: dict[str, rf.Factors] = {"blue": [(X, 500)], "red": [(Y, 500)]}
+    bound = rf.value_bound(T, game.discount)
 
     def checks() -> None:
         for spec in specs:
-            assert rf._check_contents(spec, np.asarray(tables[spec.name]), res, T, path) is None
+            data = np.asarray(tables[spec.name])
+            assert rf._check_contents(spec, data, grids, bound, path) is None
 
     return {
         "read_example1_r500_s": read,
