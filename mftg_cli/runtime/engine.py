@@ -336,31 +336,17 @@ class DaskEngine:
                 )  # fmt: skip
                 futures.append(shared)
             pins = self._pins
+            self.tasks += len(futures)
 
-            def submit(k0: int, k1: int, attempt: int = 0) -> object:
-                key = f"mftg-sweep-{tag}-{k0}" + (f"-again{attempt}" if attempt else "")
-                fut = c.submit(
+            def sweep_task(k0: int, k1: int, key: str) -> object:
+                return c.submit(
                     _remote_sweep_block, self.build, text_f, Rb, Rr, self.solve_id, tag, Jl,
                     Ju, shared, k0, k1, None if init is None else init.get(k0), policies,
                     key=key, retries=RETRIES, pure=False,
                     workers=[pins[k0]], allow_other_workers=True,
                 )  # fmt: skip
-                where[key] = (k0, k1, attempt)
-                return fut
 
-            where: dict[str, tuple[int, int, int]] = {}
-            tasks = [submit(k0, k1) for k0, k1 in blocks]
-            futures += tasks
-
-            def again(fut: object) -> object:
-                k0, k1, attempt = where[fut.key]  # type: ignore[attr-defined]
-                new = submit(k0, k1, attempt + 1)
-                futures.append(new)
-                self.tasks += 1
-                return new
-
-            self.tasks += len(futures)
-            yield from self._gather(tasks, again)  # type: ignore[misc]
+            yield from self._run_blocks(f"mftg-sweep-{tag}", blocks, futures, sweep_task)
         except GeneratorExit:
             self._cancel(futures)
             raise
@@ -399,26 +385,13 @@ class DaskEngine:
                                 key=f"mftg-prep-{tag}", retries=RETRIES, pure=False)  # fmt: skip
                 futures.append(prep)
 
-            def submit(k0: int, k1: int, attempt: int = 0) -> object:
-                key = f"mftg-block-{tag}-{k0}" + (f"-again{attempt}" if attempt else "")
-                fut = c.submit(_remote_block, self.build, text_f, Rb, Rr, t, tag, Jl, Ju, prep,
-                               k0, k1, policies, key=key, retries=RETRIES, pure=False)  # fmt: skip
-                where[key] = (k0, k1, attempt)
-                return fut
-
-            where: dict[str, tuple[int, int, int]] = {}
-            blocks_f = [submit(k0, k1) for k0, k1 in blocks]
-            futures += blocks_f
-
-            def again(fut: object) -> object:
-                k0, k1, attempt = where[fut.key]  # type: ignore[attr-defined]
-                new = submit(k0, k1, attempt + 1)
-                futures.append(new)
-                self.tasks += 1
-                return new
-
             self.tasks += len(futures)
-            yield from self._gather(blocks_f, again)
+
+            def block_task(k0: int, k1: int, key: str) -> object:
+                return c.submit(_remote_block, self.build, text_f, Rb, Rr, t, tag, Jl, Ju, prep,
+                                k0, k1, policies, key=key, retries=RETRIES, pure=False)  # fmt: skip
+
+            yield from self._run_blocks(f"mftg-block-{tag}", blocks, futures, block_task)
         except GeneratorExit:
             self._cancel(futures)
             raise
@@ -432,6 +405,29 @@ class DaskEngine:
             if isinstance(e, WrongBuild):
                 raise UserError(f"{self.option}: {e}; no results file was written") from None
             raise self._fail(e) from None
+
+    def _run_blocks(
+        self, prefix: str, blocks: list[tuple[int, int]], futures: list[object],
+        submit: Callable[[int, int, str], object],
+    ) -> Iterator[Any]:  # fmt: skip
+        """Submit ``submit(k0, k1, key)`` for every block (key ``PREFIX-k0``, appended to
+        ``futures`` for cancelling) and yield the results as they complete; a block whose
+        result the scheduler forgot is submitted again under ``PREFIX-k0-againN``."""
+        where: dict[str, tuple[int, int, int]] = {}
+
+        def start(k0: int, k1: int, attempt: int) -> object:
+            key = f"{prefix}-{k0}" + (f"-again{attempt}" if attempt else "")
+            where[key] = (k0, k1, attempt)
+            fut = submit(k0, k1, key)
+            futures.append(fut)
+            self.tasks += 1
+            return fut
+
+        def again(fut: object) -> object:
+            k0, k1, attempt = where[fut.key]  # type: ignore[attr-defined]
+            return start(k0, k1, attempt + 1)
+
+        yield from self._gather([start(k0, k1, 0) for k0, k1 in blocks], again)
 
     def _results(
         self, done: list[object]
