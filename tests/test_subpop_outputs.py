@@ -273,3 +273,16 @@ def test_api_takes_sizes_per_sub_population(solved) -> None:  # type: ignore[no-
     ):
         with pytest.raises(UserError, match=message):
             mftg.finite_value(game, **kwargs)  # type: ignore[arg-type]
+
+
+def test_a_stationary_slice_names_what_it_fixes_on_a_line_of_its_own() -> None:
+    # a one-panel figure is narrow: the fixed coordinates go on the title's second line
+    text = TWO_KINDS.read_text().replace("horizon: 2", "horizon: infinite\ndiscount: 0.8")
+    text = text.replace('reward:\n  default: 0\n  2: "m2"\n', 'reward: "m2"\n')
+    game = mftg.compile_game(text)
+    assert game.kind.stationary
+    sol = solve(game, (2, 2), 4)
+    data, _ = figure_for(game, sol, "values", over="f1,y1")
+    first, second = data.title.split("\n")
+    assert first == r"two_kinds: stationary values ($\gamma = 0.8$) over $\mu(f^{1})$, $\nu(y^{1})$"
+    assert second == "the rest at blue.slow [0.9600, 0.0400]"

@@ -244,9 +244,11 @@ def slice_data(
         panels.append(Panel(f"value along ${coords[0].tex(sub[1:])}$", "line", arrays, marks))
     fixed = _fixed_text(game, base, coords)
     over_tex = ", ".join(f"${c.tex('' if st else 't')}$" for c in coords)
-    title = f"{game.name}: coordinator values over {over_tex}; {fixed}"
+    # the fixed coordinates on a line of their own: a one-panel figure is narrow
+    title = f"{game.name}: coordinator values over {over_tex}\n{fixed}"
     if st:
-        title = f"{game.name}: stationary values ($\\gamma = {sol.discount:g}$) over {over_tex}"
+        title = (f"{game.name}: stationary values ($\\gamma = {sol.discount:g}$) over "
+                 f"{over_tex}\n{fixed}")  # fmt: skip
     fig = Figure("values", title, panels)
     fig.notes.append(f"layout:slice{len(coords)}")
     fig.notes.append("over:" + ",".join(c.name for c in coords))
