@@ -28,6 +28,7 @@ def _readme_example() -> str:
     return "\n".join(blocks)
 
 
+@pytest.mark.slow
 def test_readme_example_runs_as_written(tmp_path: Path) -> None:
     # in a copy of the project root's layout: games/ beside a results/ folder
     shutil.copytree(ROOT / "games", tmp_path / "games")

@@ -197,6 +197,7 @@ def _wait_workers(address: str, n: int, timeout: float = 40) -> None:
             time.sleep(0.2)
 
 
+@pytest.mark.slow
 def test_a_worker_of_another_version_is_refused_naming_it(
     shared: Cluster, tmp_path: Path, capfd: pytest.CaptureFixture[str]
 ) -> None:

@@ -41,7 +41,12 @@ def _random(S: int, A: int, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, 
 
 @pytest.mark.parametrize(
     ("S", "A", "R"),
-    [(4, 2, 9), (4, 3, 7), (5, 2, 6), pytest.param(5, 3, 4, marks=pytest.mark.slow)],
+    [
+        (4, 2, 9),
+        (4, 3, 7),
+        pytest.param(5, 2, 6, marks=pytest.mark.slow),
+        pytest.param(5, 3, 4, marks=pytest.mark.slow),
+    ],
 )
 def test_nd_sets_match_qhull(S: int, A: int, R: int) -> None:
     """Same vertices (to 1e-12), in the same (lexicographic) order with the same pure policies,

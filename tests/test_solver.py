@@ -127,8 +127,8 @@ def test_single_team_linear_reward_is_per_state_dp(S: int, A: int, R: int) -> No
     ("seed", "dims", "R"),
     [
         (1, (2, 2, 2, 2), (5, 4)),
-        (2, (2, 3, 2, 2), (6, 3)),
-        # the 3-state cases take 10-40 s each against the slow reference: `make test-slow`
+        # the other cases take 5-40 s each against the slow reference: `make test-slow`
+        pytest.param(2, (2, 3, 2, 2), (6, 3), marks=pytest.mark.slow),
         pytest.param(3, (3, 2, 2, 2), (3, 4), marks=pytest.mark.slow),
         pytest.param(4, (2, 2, 3, 3), (4, 3), marks=pytest.mark.slow),
         pytest.param(5, (3, 3, 3, 2), (3, 2), marks=pytest.mark.slow),

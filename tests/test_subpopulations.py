@@ -362,7 +362,8 @@ def test_independent_sub_populations_against_a_team_that_cannot_act_sum_up() -> 
     ("seed", "blue", "red", "Rb", "Rr", "T", "coupled"),
     [
         (3, [(2, 2), (2, 2)], [(2, 2)], (2, 2), (1,), 2, True),
-        (4, [(2, 2), (2, 1)], [(2, 1), (2, 2)], (2, 2), (2, 1), 1, True),
+        pytest.param(4, [(2, 2), (2, 1)], [(2, 1), (2, 2)], (2, 2), (2, 1), 1, True,
+                     marks=pytest.mark.slow),
         (5, [(3, 2), (2, 2)], [(2, 2)], (2, 1), (2,), 1, True),
         (6, [(2, 2), (2, 2), (2, 2)], [(2, 2)], (1, 2, 1), (2,), 1, True),
         # kernels that ignore the opponent: the shared whole-grid max-min on product sets
