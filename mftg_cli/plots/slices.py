@@ -56,7 +56,7 @@ from .common import (
     upper_tex,
     value_tex,
 )
-from .values import DIFF_TOL, _mark_text, _pair_values, _times
+from .values import DIFF_TOL, _mark_text, _pair_values, _times, mark_labels
 
 
 @dataclass(frozen=True)
@@ -374,15 +374,7 @@ def _draw_heat(ax: Any, p: Panel, coords: list[Coordinate], vmin: float, vmax: f
     if hi - lo > 1e-12 and np.ptp(z) > 0:
         ax.contour(x, y, z.T, levels=np.linspace(lo, hi, 9)[1:-1], colors="white",
                    linewidths=0.6, alpha=0.8, negative_linestyles="solid")  # fmt: skip
-    for m in p.marks:
-        assert m.value is not None
-        if p.kind == "value" and len(p.marks) == 2:
-            if m.label == "upper":
-                continue
-            text = f"lower {m.value:.4f}\nupper {p.marks[1].value:.4f}"
-        else:
-            text = f"{m.label} {m.value:.4f}"
-        colour = {"lower": GREEN, "upper": ORANGE}.get(m.label, "white")
+    for m, text, colour in mark_labels(p):
         _mark_text(ax, _position(m, coords[0]), _position(m, coords[1]), text, colour)
     ax.set_xlabel(f"${coords[0].tex(t)}$")
     ax.set_ylabel(f"${coords[1].tex(t)}$")

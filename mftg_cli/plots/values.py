@@ -371,6 +371,23 @@ def _too_many(game: CompiledGame, team: Team | None = None) -> UserError:
 
 
 # ----------------------------------------------------------------------------- drawing
+def mark_labels(p: Panel) -> list[tuple[Mark, str, str]]:
+    """Each mark of a heat-map panel with its annotation and colour: a panel where lower =
+    upper carries both values in one box (at the lower mark), others one box a mark."""
+    out: list[tuple[Mark, str, str]] = []
+    for m in p.marks:
+        assert m.value is not None
+        colour = {"lower": GREEN, "upper": ORANGE}.get(m.label, "white")
+        if p.kind == "value" and len(p.marks) == 2:
+            if m.label == "upper":
+                continue
+            text = f"lower {m.value:.4f}\nupper {p.marks[1].value:.4f}"
+        else:
+            text = f"{m.label} {m.value:.4f}"
+        out.append((m, text, colour))
+    return out
+
+
 def _mark_text(ax: Any, x: float, y: float, text: str, colour: str) -> None:
     """A marker at ``(x, y)`` (axes in [0, 1]) with its text placed toward the middle."""
     ax.plot([x], [y], "o", ms=8, mfc=colour, mec="black", mew=1.0, zorder=5, clip_on=False)
@@ -515,16 +532,8 @@ def _draw_heat(ax: Any, p: Panel, vmin: float, vmax: float, surface: bool, t: st
         if np.ptp(zz) > 0:  # a constant table (or a flat one drawn thinned) has no contours
             ax.contour(x[::sx], y[::sy], zz.T, levels=levels, colors="white",
                        linewidths=0.6, alpha=0.8, negative_linestyles="solid")  # fmt: skip
-    for m in p.marks:
-        assert m.mu is not None and m.nu is not None and m.value is not None
-        colour = {"lower": GREEN, "upper": ORANGE}.get(m.label, "white")
-        if p.kind == "value" and len(p.marks) == 2:
-            if m.label == "upper":
-                continue
-            up = p.marks[1].value
-            text = f"lower {m.value:.4f}\nupper {up:.4f}"
-        else:
-            text = f"{m.label} {m.value:.4f}"
+    for m, text, colour in mark_labels(p):
+        assert m.mu is not None and m.nu is not None
         _mark_text(ax, m.mu[0], m.nu[0], text, colour)
     ax.set_xlabel(rf"$\mu_{t}({xs})$")
     ax.set_ylabel(rf"$\nu_{t}({ys})$")
