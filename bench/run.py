@@ -190,7 +190,8 @@ def main() -> None:
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     lines = [
         f"Measured by `make bench` on {time.strftime('%Y-%m-%d')} ({machine}); best of 2 runs "
-        "(of 5 for `mftg plot`) after a warm-up that compiles the numba kernels. The paper's "
+        "(of 3 for the stationary solves, each sweep's seconds included; of 5 for `mftg plot`) "
+        "after a warm-up that compiles the numba kernels. The paper's "
         "published code takes about 450 s for Example 1's tables at R = 500 on this machine "
         "(issue 3). Machine speed while measuring: a fixed pure-Python loop took "
         f"{speed_before:.2f} s before and {speed_after:.2f} s after (0.65 to 0.8 s on an idle "

@@ -210,6 +210,70 @@ def test_kernel_matches_numpy_reference_with_ties() -> None:
         np.testing.assert_array_equal(b1, b2)
 
 
+def test_kernel_matches_numpy_reference_on_long_runs() -> None:
+    """The branch and bound over long grid runs (an A vertex's inner minimum, runs longer than
+    ``SEGMENT``) equals the plain full-matrix max-min, chosen candidates included, cold and
+    warm-started. Three kinds of ``J``: smooth (the bounds prune most segments), smooth rounded
+    to 0.05 (a bound equal to the running minimum, the tie case of the skip rule) and three
+    values only (ties everywhere)."""
+    from mftg_cli.coordinator.dpkernel import SEGMENT
+
+    rng = np.random.default_rng(11)
+    for (SA, RA), (SB, RB) in [((2, 60), (2, 50)), ((3, 14), (2, 40)), ((2, 30), (3, 36))]:
+        n = 30
+        sides = []
+        for S, R in ((SA, RA), (SB, RB)):
+            P = rng.dirichlet(np.ones(S) * 0.7, size=(n, S, 3))
+            m = rng.dirichlet(np.ones(S), size=n)
+            rs = reachable_sets(P, m, np.ones((S, 3), bool), R)
+            vi, vw = kuhn_weights(rs.vertices, R)
+            sides.append((rs.runs, rs.n_vertices, vi, vw))
+        runs_b = sides[1][0]
+        assert (runs_b[:, :, 1] - runs_b[:, :, 0] + 1).max() > 2 * SEGMENT  # the path is run
+        assert sides[0][1].max() > 0  # A has vertices
+        ga, gb = simplex_grid(SA, RA), simplex_grid(SB, RB)
+        c = rng.normal(size=(SA, SB))
+        smooth = np.sin(3.0 * ga @ c @ gb.T) + (ga[:, :1] - gb[:, 0]) ** 2
+        for J in (smooth, np.round(smooth / 0.05) * 0.05,
+                  rng.integers(0, 3, size=smooth.shape).astype(float)):  # fmt: skip
+            a, b = rng.integers(0, n, 120), rng.integers(0, n, 120)
+            v2, a2, b2 = _maxmin_in_kernel_order(J, a, b, sides[0], sides[1])
+            v3 = maxmin_numpy(J, a, b, sides[0], sides[1])[0]
+            np.testing.assert_allclose(v2, v3, rtol=0, atol=1e-14)  # the reference's reference
+            for init in (None, a2, rng.integers(-1, J.shape[0], a.size)):
+                v1, a1, b1 = maxmin(J, a, b, sides[0], sides[1], init=init)
+                np.testing.assert_array_equal(v1, v2)
+                np.testing.assert_array_equal(a1, a2)
+                np.testing.assert_array_equal(b1, b2)
+
+
+def _maxmin_in_kernel_order(J, a_set, b_set, A, B):  # type: ignore[no-untyped-def]
+    """The full value matrix at every point, each entry summed exactly as the kernel sums it
+    (``sum_i [wa_i != 0] wa_i * sum_j [wb_j != 0] wb_j * J[ia_i, ib_j]``, left to right, from
+    +0.0; IEEE arithmetic element by element gives the same bits), then the tie rule: the first
+    A candidate with the largest row minimum, the first B candidate attaining it. With weight 1
+    at a grid candidate this is ``J`` itself and the kernel's one-sided sums, so the kernel must
+    match it bit for bit, ties included."""
+    from mftg_cli.coordinator.dpkernel import _candidates
+
+    G_A, G_B = J.shape
+    out = np.empty(a_set.size), np.empty(a_set.size, np.int64), np.empty(a_set.size, np.int64)
+    for k in range(a_set.size):
+        ca, ia, wa = _candidates(*A, int(a_set[k]), G_A)
+        cb, ib, wb = _candidates(*B, int(b_set[k]), G_B)
+        M = np.zeros((ca.size, cb.size))
+        for i in range(ia.shape[1]):
+            row = np.zeros_like(M)
+            for j in range(ib.shape[1]):
+                wj = wb[None, :, j]
+                row = row + np.where(wj != 0, wj * J[np.ix_(ia[:, i], ib[:, j])], 0.0)
+            M = M + np.where(wa[:, i, None] != 0, wa[:, i, None] * row, 0.0)
+        i_best = int(np.argmax(M.min(axis=1)))  # argmax/argmin: the first on ties
+        j_best = int(np.argmin(M[i_best]))
+        out[0][k], out[1][k], out[2][k] = M[i_best, j_best], ca[i_best], cb[j_best]
+    return out
+
+
 def test_independent_path_matches_per_point_kernel() -> None:
     """The shared-inner path (sets indexed by own grid point) equals the per-point kernel at every
     pair, including the chosen candidates under ties (J rounded to one decimal)."""

@@ -28,7 +28,10 @@ The numba kernel prunes: a candidate ``a`` cannot beat the current best if
 ``Jhat(a, b*) <= best`` for the reply ``b*`` to the current best, and an inner minimum stops as
 soon as it drops to ``best``; a segment of a grid run is pruned at once when the range maximum of
 its values at ``b*`` fails the same test (halving segments that do not). Grid-grid minima over
-runs come from a sparse table in O(1).
+runs come from a sparse table in O(1); a vertex's minimum over a long grid run is a branch and
+bound on lower bounds from the same table (:func:`_row_bound`), started from the vertex's
+values at nearby replies. Every bound is exact in floating point, so the results are the plain
+scan's bit for bit.
 :func:`maxmin_numpy` is the plain reference the kernel is tested against.
 """
 
@@ -46,16 +49,34 @@ IntArray = NDArray[np.int64]
 SMALL_TABLE = 1 << 15
 
 
-def sparse_table_min(J: FloatArray) -> tuple[FloatArray, NDArray[np.int32]]:
+def _levels(n: int) -> int:
+    """Levels of a range table over ``n`` entries: ``floor(log2 n) + 1`` (at least 1)."""
+    return max(1, int(np.floor(np.log2(max(n, 1)))) + 1)
+
+
+def _reuse(out: np.ndarray | None, shape: tuple[int, ...], dtype: type) -> np.ndarray:
+    """``out`` when it has this shape and dtype (a buffer filled again in place), else a new
+    array; a buffer of another shape is a caller's error."""
+    if out is None:
+        return np.empty(shape, dtype=dtype)
+    if out.shape != shape or out.dtype != dtype or not out.flags.c_contiguous:
+        raise ValueError(f"table buffer {out.shape} {out.dtype} does not fit {shape} {dtype}")
+    return out
+
+
+def sparse_table_min(
+    J: FloatArray, out: tuple[FloatArray, NDArray[np.int32]] | None = None
+) -> tuple[FloatArray, NDArray[np.int32]]:
     """Range-minimum tables of ``J: (G_A, G_B)`` along its B axis, stored B-major so that
     consecutive A indices are contiguous: ``val[k, b, a] = min J[a, b : b + 2**k]`` and
     ``arg[k, b, a]`` the first ``b'`` attaining it (the left one on ties). Shapes
-    ``(K, G_B, G_A)``, ``K = floor(log2 G_B) + 1``; entries past the end are ``inf`` and -1."""
+    ``(K, G_B, G_A)``, ``K = floor(log2 G_B) + 1``; entries past the end are ``inf`` and -1.
+    ``out``: the two arrays of an earlier call on a ``J`` of this shape, filled in place."""
     JT = np.ascontiguousarray(J.T, dtype=np.float64)
     G_B, G_A = JT.shape
-    K = max(1, int(np.floor(np.log2(max(G_B, 1)))) + 1)
-    val = np.empty((K, G_B, G_A))
-    arg = np.empty((K, G_B, G_A), dtype=np.int32)
+    K = _levels(G_B)
+    val = _reuse(None if out is None else out[0], (K, G_B, G_A), np.float64)
+    arg = _reuse(None if out is None else out[1], (K, G_B, G_A), np.int32)
     # a small table (a one-step max-min's rows) is built faster than a parallel region starts
     (_sparse_min_kernel if JT.size >= SMALL_TABLE else _sparse_min_serial)(JT, val, arg)
     return val, arg
@@ -102,15 +123,16 @@ def _sparse_min_serial(JT, val, arg):  # type: ignore[no-untyped-def]
             _min_entry(JT, val, arg, k, b)
 
 
-def sparse_table_max_a(J: FloatArray) -> FloatArray:
+def sparse_table_max_a(J: FloatArray, out: FloatArray | None = None) -> FloatArray:
     """Range-maximum tables of ``J: (G_A, G_B)`` along its A axis, B-major:
     ``val[k, b, a] = max J[a : a + 2**k, b]``, shape ``(K, G_B, G_A)``,
     ``K = floor(log2 G_A) + 1`` (entries past the end are ``-inf``). They bound a whole run of A
-    grid candidates at one reply in O(1) (the kernel's segment pruning)."""
+    grid candidates at one reply in O(1) (the kernel's segment pruning). ``out``: as for
+    :func:`sparse_table_min`."""
     JT = np.ascontiguousarray(J.T, dtype=np.float64)
     G_B, G_A = JT.shape
-    K = max(1, int(np.floor(np.log2(max(G_A, 1)))) + 1)
-    val = np.empty((K, G_B, G_A))
+    K = _levels(G_A)
+    val = _reuse(out, (K, G_B, G_A), np.float64)
     (_sparse_max_kernel if JT.size >= SMALL_TABLE else _sparse_max_serial)(JT, val)
     return val
 
@@ -147,11 +169,18 @@ def _sparse_max_serial(JT, val):  # type: ignore[no-untyped-def]
 Tables = tuple[FloatArray, FloatArray, NDArray[np.int32], FloatArray]
 
 
-def prepare(J: FloatArray) -> Tables:
+def prepare(J: FloatArray, out: Tables | None = None) -> Tables:
     """The lookup tables of :func:`maxmin` for ``J``: its transpose, the range-minimum sparse
-    table along B and the range-maximum table along A."""
-    spv, spi = sparse_table_min(J)
-    return np.ascontiguousarray(J.T), spv, spi, sparse_table_max_a(J)
+    table along B and the range-maximum table along A. ``out``: the tables of an earlier call
+    on a ``J`` of the same shape, filled in place and returned (a stationary solve reuses one
+    set across its sweeps: fresh pages cost more than the filling)."""
+    if out is None:
+        spv, spi = sparse_table_min(J)
+        return np.ascontiguousarray(J.T), spv, spi, sparse_table_max_a(J)
+    JT = _reuse(out[0], (J.shape[1], J.shape[0]), np.float64)
+    np.copyto(JT, J.T)
+    spv, spi = sparse_table_min(J, (out[1], out[2]))
+    return JT, spv, spi, sparse_table_max_a(J, out[3])
 
 
 @njit(cache=True, inline="always")
@@ -218,14 +247,40 @@ def _probe(JT, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw):  # type: i
 
 
 @njit(cache=True, inline="always")
+def _row_bound(spv, s0, s1, s, sa, A_vidx, A_vw):  # type: ignore[no-untyped-def]
+    """A lower bound of ``Jhat(a, q)`` over the B grid indices ``q = s0..s1`` for vertex slot
+    ``s`` of A set ``sa``: the same weighted sum as :func:`_value` of its stencil rows' range
+    minima. IEEE rounding is monotone and the sum is taken in the same order (zero weights
+    skipped alike), so the bound is <= every value as computed (ties stay exact)."""
+    k = _log2(s1 - s0 + 1)
+    h2 = s1 - (1 << k) + 1
+    acc = 0.0
+    for li in range(A_vidx.shape[2]):
+        w = A_vw[sa, s, li]
+        if w != 0.0:
+            row = A_vidx[sa, s, li]
+            acc += w * min(spv[k, s0, row], spv[k, h2, row])
+    return acc
+
+
+@njit(cache=True, inline="always")
 def _inner(  # type: ignore[no-untyped-def]
     J, JT, spv, spi, ca, m, thr, G_A, G_B, sa, sb, B_runs, r_lo, r_hi, B_nv, A_vidx, A_vw,
-    B_vidx, B_vw,
+    B_vidx, B_vw, st_lo, st_hi, qh,
 ):  # fmt: skip
     """Inner minimum over B candidates for A candidate ``ca``, starting from the upper bound
     ``m`` (a probe value, or +inf); stops early once the minimum is ``<= thr``. Only the rows
     ``r_lo..r_hi`` of B's runs can be non-empty. Without an early stop the result is the exact
-    minimum and the first B candidate attaining it (canonical order)."""
+    minimum and the first B candidate attaining it (canonical order). ``qh``: a B grid index
+    where the minimum may be (the reply that gave ``m``), or -1.
+
+    For a grid ``ca`` a run's minimum is two lookups in the range-minimum table. For a vertex
+    ``ca`` a run is searched by branch and bound: segments in canonical order (``st_lo``,
+    ``st_hi``: a scratch stack), one skipped when the lower bound of :func:`_row_bound` shows
+    that none of its values would replace the current minimum under the rule of the plain scan
+    (``v < m``, or ``v == m`` while no candidate is held), halved down to ``SEGMENT`` and then
+    scanned. The skipped values are exactly those the plain scan would pass over, so the
+    result (early stop included) is the plain scan's."""
     mq = -1
     for r in range(r_lo, r_hi + 1):
         lo = B_runs[sb, r, 0]
@@ -247,13 +302,46 @@ def _inner(  # type: ignore[no-untyped-def]
                 if m <= thr:
                     return m, mq
         else:
-            for q in range(lo, hi + 1):
-                v = _value(J, ca, q, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
-                if v < m or (v == m and mq < 0):
-                    m = v
-                    mq = q
-                    if m <= thr:
-                        return m, mq
+            top = 0
+            if lo <= qh <= hi:  # the hint on a segment of its own, searched second
+                if qh < hi:
+                    st_lo[top] = qh + 1
+                    st_hi[top] = hi
+                    top += 1
+                st_lo[top] = qh
+                st_hi[top] = qh
+                top += 1
+                if lo < qh:
+                    st_lo[top] = lo
+                    st_hi[top] = qh - 1
+                    top += 1
+            else:
+                st_lo[0] = lo
+                st_hi[0] = hi
+                top = 1
+            while top > 0:
+                top -= 1
+                s0 = st_lo[top]
+                s1 = st_hi[top]
+                if s1 - s0 + 1 > SEGMENT:
+                    lb = _row_bound(spv, s0, s1, ca - G_A, sa, A_vidx, A_vw)
+                    if lb > m or (lb == m and mq >= 0):
+                        continue
+                    mid = (s0 + s1) // 2
+                    st_lo[top] = mid + 1
+                    st_hi[top] = s1
+                    top += 1
+                    st_lo[top] = s0
+                    st_hi[top] = mid
+                    top += 1
+                    continue
+                for q in range(s0, s1 + 1):
+                    v = _value(J, ca, q, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+                    if v < m or (v == m and mq < 0):
+                        m = v
+                        mq = q
+                        if m <= thr:
+                            return m, mq
     for s in range(B_nv[sb]):
         cb = G_B + s
         v = _probe(JT, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
@@ -370,6 +458,8 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
         prev = -1
         st_lo = np.empty(_STACK, dtype=np.int64)
         st_hi = np.empty(_STACK, dtype=np.int64)
+        in_lo = np.empty(_STACK, dtype=np.int64)  # the inner searches' stack
+        in_hi = np.empty(_STACK, dtype=np.int64)
         wit = np.empty(WITNESSES, dtype=np.int64)
         pwit = np.empty(WITNESSES, dtype=np.int64)
         npw = 0
@@ -404,9 +494,31 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
                     start = cand
             nw = 0
             if inc < total:
+                # with a B run long enough for the branch and bound, the incumbent's inner
+                # minimum starts from an upper bound: its values at the previous point's grid
+                # witnesses that are candidates here (the smallest is the search's hint) and at
+                # this point's B vertices (short runs are scanned whole: nothing to gain)
+                m0 = np.inf
+                qh = -1
+                long_run = False
+                for r in range(b_lo, b_hi + 1):
+                    if B_runs[sb, r, 1] - B_runs[sb, r, 0] + 1 > SEGMENT:
+                        long_run = True
+                        break
+                for wi in range(npw if long_run else 0):
+                    q = pwit[wi]
+                    if q < G_B and _in_runs(B_runs, sb, b_lo, b_hi, q) >= 0:
+                        pv = _probe(JT, start, q, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+                        if pv < m0:
+                            m0 = pv
+                            qh = q
+                for vs in range(B_nv[sb] if long_run else 0):
+                    pv = _probe(JT, start, G_B + vs, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx,
+                                B_vw)  # fmt: skip
+                    m0 = min(m0, pv)
                 best, bb = _inner(
-                    J, JT, spv, spi, start, np.inf, -np.inf, G_A, G_B, sa, sb, B_runs, b_lo,
-                    b_hi, B_nv, A_vidx, A_vw, B_vidx, B_vw,
+                    J, JT, spv, spi, start, m0, -np.inf, G_A, G_B, sa, sb, B_runs, b_lo,
+                    b_hi, B_nv, A_vidx, A_vw, B_vidx, B_vw, in_lo, in_hi, qh,
                 )  # fmt: skip
                 ba = start
                 wit[0] = bb
@@ -487,7 +599,7 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
                             continue
                         m, mq = _inner(
                             J, JT, spv, spi, g, m, thr, G_A, G_B, sa, sb, B_runs, b_lo, b_hi,
-                            B_nv, A_vidx, A_vw, B_vidx, B_vw,
+                            B_nv, A_vidx, A_vw, B_vidx, B_vw, in_lo, in_hi, -1,
                         )  # fmt: skip
                         nw = _witness(wit, nw, mq)
                         if m > thr:
@@ -514,7 +626,7 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
                     continue
                 m, mq = _inner(
                     J, JT, spv, spi, g, m, thr, G_A, G_B, sa, sb, B_runs, b_lo, b_hi, B_nv,
-                    A_vidx, A_vw, B_vidx, B_vw,
+                    A_vidx, A_vw, B_vidx, B_vw, in_lo, in_hi, -1,
                 )  # fmt: skip
                 nw = _witness(wit, nw, mq)
                 if m > thr:

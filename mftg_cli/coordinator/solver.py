@@ -707,8 +707,8 @@ def stencil(side: AnySide, ids: IntArray, codes: IntArray, G: int) -> tuple[IntA
     ``ids``: a grid point is itself (weight 1, the other slots 0), a vertex its Kuhn weights."""
     S = side.vidx.shape[2]
     n = codes.shape[0]
-    idx = np.zeros((n, S), dtype=np.int64)
-    w = np.zeros((n, S))
+    idx = np.empty((n, S), dtype=np.int64)
+    w = np.empty((n, S))
     _stencil_kernel(side.vidx, side.vw, np.ascontiguousarray(ids, dtype=np.int64),
                     np.ascontiguousarray(codes, dtype=np.int64), G, idx, w)  # fmt: skip
     return idx, w
@@ -721,6 +721,9 @@ def _stencil_kernel(vidx, vw, ids, codes, G, idx, w):  # type: ignore[no-untyped
         if c < G:
             idx[k, 0] = c
             w[k, 0] = 1.0
+            for q in range(1, vidx.shape[2]):
+                idx[k, q] = 0
+                w[k, q] = 0.0
         else:
             for q in range(vidx.shape[2]):
                 idx[k, q] = vidx[ids[k], c - G, q]
@@ -758,6 +761,8 @@ class LocalEngine:
         self._sets: dict[int, BlockSets] = {}
         self._sets_of: tuple[int, Res, Res] | None = None
         self._sides: tuple[AnySide, AnySide] | None = None
+        #: the last sweep's lookup tables, filled again in place by the next sweep
+        self._tables: tuple[Tables, Tables] | None = None
 
     def describe(self) -> dict[str, object]:
         return {"kind": "local", "threads": self.threads}
@@ -805,7 +810,7 @@ class LocalEngine:
     ) -> Iterator[SweepBlock]:  # fmt: skip
         key = (id(game), Rb, Rr)
         if self._sets_of != key:
-            self._sets, self._sets_of, self._sides = {}, key, None
+            self._sets, self._sets_of, self._sides, self._tables = {}, key, None, None
         shared = self._sweep_tables(game, Rb, Rr, J_lower, J_upper_T)
 
         def one(k0: int, k1: int) -> SweepBlock:
@@ -821,14 +826,19 @@ class LocalEngine:
         """What every block of one sweep shares: the lookup tables of both ``J`` (coupled
         kernels), or the whole-grid sides and max-min (kernels that ignore the opponent)."""
         if game.blue.uses_nu or game.red.uses_mu:
-            return SweepTables((prepare(J_lower), prepare(J_upper_T)), None)
+            # the previous sweep is over (its blocks have all been returned): its tables are
+            # free to be filled again
+            old = self._tables
+            self._tables = (prepare(J_lower, None if old is None else old[0]),
+                            prepare(J_upper_T, None if old is None else old[1]))  # fmt: skip
+            return SweepTables(self._tables, None)
         if self._sides is None:
             self._sides = independent_sides(game, Rb, Rr, 0)
         return SweepTables(None, independent_maxmin(self._sides, J_lower, J_upper_T))
 
     def release(self) -> None:
-        """Drop the stationary solve's cached sets."""
-        self._sets, self._sets_of, self._sides = {}, None, None
+        """Drop the stationary solve's cached sets and tables."""
+        self._sets, self._sets_of, self._sides, self._tables = {}, None, None, None
 
 
 @dataclass
