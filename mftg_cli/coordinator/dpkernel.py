@@ -191,42 +191,66 @@ def _log2(n: int) -> int:
     return k
 
 
+#: stencils of at most this many entries are summed without testing for zero weights (their
+#: zeros are rare, and a loop without branches is faster); longer ones (a product team's,
+#: many zeros) skip them. The bits are the same either way (see :func:`_value`).
+DENSE = 3
+
+
+@njit(cache=True, inline="always")
+def _wrow(M, i, vidx, vw, st, slot):  # type: ignore[no-untyped-def]
+    """``sum_l vw[st, slot, l] * M[i, vidx[st, slot, l]]`` in order from +0.0."""
+    S = vidx.shape[2]
+    acc = 0.0
+    if S <= DENSE:
+        for li in range(S):
+            acc += vw[st, slot, li] * M[i, vidx[st, slot, li]]
+    else:
+        for li in range(S):
+            w = vw[st, slot, li]
+            if w != 0.0:
+                acc += w * M[i, vidx[st, slot, li]]
+    return acc
+
+
+@njit(cache=True, inline="always")
+def _wcol(M, j, vidx, vw, st, slot):  # type: ignore[no-untyped-def]
+    """``sum_l vw[st, slot, l] * M[vidx[st, slot, l], j]``: :func:`_wrow` down a column."""
+    S = vidx.shape[2]
+    acc = 0.0
+    if S <= DENSE:
+        for li in range(S):
+            acc += vw[st, slot, li] * M[vidx[st, slot, li], j]
+    else:
+        for li in range(S):
+            w = vw[st, slot, li]
+            if w != 0.0:
+                acc += w * M[vidx[st, slot, li], j]
+    return acc
+
+
 @njit(cache=True, inline="always")
 def _value(J, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw):  # type: ignore[no-untyped-def]
-    """Jhat at candidate pair (ca, cb). Stencil entries of weight 0 are skipped: ``J`` is
-    finite, so such a term adds a zero to a sum that is never -0.0 (it starts at +0.0), which
-    leaves it unchanged; the values are the full sums' bit for bit (a product team's stencils
-    have many such entries, :mod:`mftg_cli.coordinator.product`)."""
+    """Jhat at candidate pair (ca, cb); for a vertex pair, the sum over A's stencil of its
+    weights times the rows' sums over B's stencil (:func:`_wrow`). Terms of weight 0 may be
+    skipped or not (:data:`DENSE`): ``J`` is finite, so such a term adds a zero to a sum that
+    is never -0.0 (it starts at +0.0), which leaves it unchanged; the values are the full
+    sums' bit for bit either way (a product team's stencils have many such entries,
+    :mod:`mftg_cli.coordinator.product`)."""
     if ca < G_A:
         if cb < G_B:
             return J[ca, cb]
-        s = cb - G_B
-        acc = 0.0
-        for li in range(B_vidx.shape[2]):
-            w = B_vw[sb, s, li]
-            if w != 0.0:
-                acc += w * J[ca, B_vidx[sb, s, li]]
-        return acc
+        return _wrow(J, ca, B_vidx, B_vw, sb, cb - G_B)
     s = ca - G_A
     if cb < G_B:
-        acc = 0.0
-        for li in range(A_vidx.shape[2]):
-            w = A_vw[sa, s, li]
-            if w != 0.0:
-                acc += w * J[A_vidx[sa, s, li], cb]
-        return acc
+        return _wcol(J, cb, A_vidx, A_vw, sa, s)
     s2 = cb - G_B
+    S = A_vidx.shape[2]
     acc = 0.0
-    for li in range(A_vidx.shape[2]):
+    for li in range(S):
         wa = A_vw[sa, s, li]
-        if wa == 0.0:
-            continue
-        row = 0.0
-        for lj in range(B_vidx.shape[2]):
-            w = B_vw[sb, s2, lj]
-            if w != 0.0:
-                row += w * J[A_vidx[sa, s, li], B_vidx[sb, s2, lj]]
-        acc += wa * row
+        if S <= DENSE or wa != 0.0:
+            acc += wa * _wrow(J, A_vidx[sa, s, li], B_vidx, B_vw, sb, s2)
     return acc
 
 
@@ -236,13 +260,7 @@ def _probe(JT, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw):  # type: i
     if ca < G_A:
         if cb < G_B:
             return JT[cb, ca]
-        s = cb - G_B
-        acc = 0.0
-        for li in range(B_vidx.shape[2]):
-            w = B_vw[sb, s, li]
-            if w != 0.0:
-                acc += w * JT[B_vidx[sb, s, li], ca]
-        return acc
+        return _wcol(JT, ca, B_vidx, B_vw, sb, cb - G_B)
     return _value(JT.T, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
 
 
