@@ -216,17 +216,7 @@ def _wrow(M, i, vidx, vw, st, slot):  # type: ignore[no-untyped-def]
 @njit(cache=True, inline="always")
 def _wcol(M, j, vidx, vw, st, slot):  # type: ignore[no-untyped-def]
     """``sum_l vw[st, slot, l] * M[vidx[st, slot, l], j]``: :func:`_wrow` down a column."""
-    S = vidx.shape[2]
-    acc = 0.0
-    if S <= DENSE:
-        for li in range(S):
-            acc += vw[st, slot, li] * M[vidx[st, slot, li], j]
-    else:
-        for li in range(S):
-            w = vw[st, slot, li]
-            if w != 0.0:
-                acc += w * M[vidx[st, slot, li], j]
-    return acc
+    return _wrow(M.T, j, vidx, vw, st, slot)
 
 
 @njit(cache=True, inline="always")
