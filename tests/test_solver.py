@@ -183,6 +183,21 @@ def test_lower_le_upper_and_policies_reproduce_targets(seed: int) -> None:
             assert err.max() <= 1e-9
 
 
+def _random_sides(
+    rng: np.random.Generator, n: int, *specs: tuple[int, int]
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """Kernel inputs ``(runs, nv, vidx, vw)`` of ``n`` random reachable sets (3 actions, random
+    kernels and mean fields) for each ``(S, R)`` of ``specs``, drawn in that order."""
+    sides = []
+    for S, R in specs:
+        P = rng.dirichlet(np.ones(S) * 0.7, size=(n, S, 3))
+        m = rng.dirichlet(np.ones(S), size=n)
+        rs = reachable_sets(P, m, np.ones((S, 3), bool), R)
+        vi, vw = kuhn_weights(rs.vertices, R)
+        sides.append((rs.runs, rs.n_vertices, vi, vw))
+    return sides
+
+
 def test_kernel_matches_numpy_reference_with_ties() -> None:
     """The pruned numba max-min equals the plain full-matrix one, including which candidates it
     picks when values tie (J rounded to one decimal makes ties common)."""
@@ -194,13 +209,7 @@ def test_kernel_matches_numpy_reference_with_ties() -> None:
         ((1, 1), (3, 5)),
     ]:
         n = 60
-        sides = []
-        for S, R in ((SA, RA), (SB, RB)):
-            P = rng.dirichlet(np.ones(S) * 0.7, size=(n, S, 3))
-            m = rng.dirichlet(np.ones(S), size=n)
-            rs = reachable_sets(P, m, np.ones((S, 3), bool), R)
-            vi, vw = kuhn_weights(rs.vertices, R)
-            sides.append((rs.runs, rs.n_vertices, vi, vw))
+        sides = _random_sides(rng, n, (SA, RA), (SB, RB))
         J = np.round(rng.normal(size=(grid_size(SA, RA), grid_size(SB, RB))), 1)
         a, b = rng.integers(0, n, 200), rng.integers(0, n, 200)
         v1, a1, b1 = maxmin(J, a, b, sides[0], sides[1])
@@ -221,13 +230,7 @@ def test_kernel_matches_numpy_reference_on_long_runs() -> None:
     rng = np.random.default_rng(11)
     for (SA, RA), (SB, RB) in [((2, 60), (2, 50)), ((3, 14), (2, 40)), ((2, 30), (3, 36))]:
         n = 30
-        sides = []
-        for S, R in ((SA, RA), (SB, RB)):
-            P = rng.dirichlet(np.ones(S) * 0.7, size=(n, S, 3))
-            m = rng.dirichlet(np.ones(S), size=n)
-            rs = reachable_sets(P, m, np.ones((S, 3), bool), R)
-            vi, vw = kuhn_weights(rs.vertices, R)
-            sides.append((rs.runs, rs.n_vertices, vi, vw))
+        sides = _random_sides(rng, n, (SA, RA), (SB, RB))
         runs_b = sides[1][0]
         assert (runs_b[:, :, 1] - runs_b[:, :, 0] + 1).max() > 2 * SEGMENT  # the path is run
         assert sides[0][1].max() > 0  # A has vertices
