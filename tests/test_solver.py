@@ -250,6 +250,34 @@ def test_kernel_matches_numpy_reference_on_long_runs() -> None:
                 np.testing.assert_array_equal(b1, b2)
 
 
+def test_kernel_constant_width_compilation_is_the_generic_one(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The kernel compiled with the stencil width as a constant (both teams of 2, or of 3,
+    states: :data:`~mftg_cli.coordinator.dpkernel.CONSTANT_WIDTHS`) returns the bits of the
+    generic compilation, which reads the width from the arrays: the same sums in the same
+    order, only unrolled. Smooth and tie-heavy ``J``, short and long runs, cold and warm."""
+    from mftg_cli.coordinator import dpkernel
+
+    rng = np.random.default_rng(5)
+    for S, RA, RB in ((2, 40, 30), (3, 6, 5), (3, 14, 12)):
+        n = 40
+        sides = _random_sides(rng, n, (S, RA), (S, RB))
+        assert dpkernel._widths(sides[0][2], sides[1][2])[0] == (0,) * S
+        ga, gb = simplex_grid(S, RA), simplex_grid(S, RB)
+        smooth = np.sin(3.0 * ga @ rng.normal(size=(S, S)) @ gb.T)
+        for J in (smooth, np.round(smooth, 1)):
+            a, b = rng.integers(0, n, 150), rng.integers(0, n, 150)
+            const = maxmin(J, a, b, sides[0], sides[1])
+            warm = maxmin(J, a, b, sides[0], sides[1], init=const[1])
+            with monkeypatch.context() as m:
+                m.setattr(dpkernel, "_widths", lambda A, B: ((), ()))
+                generic = maxmin(J, a, b, sides[0], sides[1])
+            for x, y, z in zip(const, generic, warm, strict=True):
+                np.testing.assert_array_equal(x, y)
+                np.testing.assert_array_equal(x, z)
+
+
 def _maxmin_in_kernel_order(J, a_set, b_set, A, B):  # type: ignore[no-untyped-def]
     """The full value matrix at every point, each entry summed exactly as the kernel sums it
     (``sum_i [wa_i != 0] wa_i * sum_j [wb_j != 0] wb_j * J[ia_i, ib_j]``, left to right, from

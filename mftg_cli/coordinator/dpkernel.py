@@ -33,9 +33,16 @@ bound on lower bounds from the same table (:func:`_row_bound`), started from the
 values at nearby replies. Every bound is exact in floating point, so the results are the plain
 scan's bit for bit.
 :func:`maxmin_numpy` is the plain reference the kernel is tested against.
+
+Compilation: the per-point search (:func:`_maxmin_chunks`) is one serial function without
+numba's reference counting, run on chunks of points by a small parallel loop; it is compiled
+once per stencil width in :data:`CONSTANT_WIDTHS` (the width a constant, the stencil sums
+unrolled) and once for every other width. The results are the same bits in every compilation.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 from numba import njit, prange
@@ -195,67 +202,81 @@ def _log2(n: int) -> int:
 #: zeros are rare, and a loop without branches is faster); longer ones (a product team's,
 #: many zeros) skip them. The bits are the same either way (see :func:`_value`).
 DENSE = 3
+#: stencil widths for which :func:`maxmin` compiles the kernel with the width as a constant
+#: (both teams' stencils this wide: one population of 2 or 3 states each), so that the
+#: compiler unrolls the stencil sums (20-30% faster); other widths share one generic
+#: compilation. Each compiled width costs a numba compile of a few minutes, once per machine.
+CONSTANT_WIDTHS = (2, 3)
 
 
 @njit(cache=True, inline="always")
-def _wrow(M, i, vidx, vw, st, slot):  # type: ignore[no-untyped-def]
-    """``sum_l vw[st, slot, l] * M[i, vidx[st, slot, l]]`` in order from +0.0."""
-    S = vidx.shape[2]
+def _at(M, i, j, tr):  # type: ignore[no-untyped-def]
+    """``M[i, j]``, or ``M[j, i]`` when ``tr`` (a constant at every call site: no view)."""
+    return M[j, i] if tr else M[i, j]
+
+
+@njit(cache=True, inline="always")
+def _width(St, vidx):  # type: ignore[no-untyped-def]
+    """The stencil width of ``vidx``: ``len(St)``, a constant of the compiled kernel, when the
+    tuple ``St`` is not empty (:func:`_widths`), else read from the array."""
+    return len(St) if len(St) > 0 else vidx.shape[2]
+
+
+@njit(cache=True, inline="always")
+def _wrow(M, i, vidx, vw, st, slot, tr, St):  # type: ignore[no-untyped-def]
+    """``sum_l vw[st, slot, l] * M[i, vidx[st, slot, l]]`` in order from +0.0 (``M`` read
+    transposed when ``tr``: a column sum)."""
+    S = _width(St, vidx)
     acc = 0.0
     if S <= DENSE:
         for li in range(S):
-            acc += vw[st, slot, li] * M[i, vidx[st, slot, li]]
+            acc += vw[st, slot, li] * _at(M, i, vidx[st, slot, li], tr)
     else:
         for li in range(S):
             w = vw[st, slot, li]
             if w != 0.0:
-                acc += w * M[i, vidx[st, slot, li]]
+                acc += w * _at(M, i, vidx[st, slot, li], tr)
     return acc
 
 
 @njit(cache=True, inline="always")
-def _wcol(M, j, vidx, vw, st, slot):  # type: ignore[no-untyped-def]
-    """``sum_l vw[st, slot, l] * M[vidx[st, slot, l], j]``: :func:`_wrow` down a column."""
-    return _wrow(M.T, j, vidx, vw, st, slot)
-
-
-@njit(cache=True, inline="always")
-def _value(J, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw):  # type: ignore[no-untyped-def]
-    """Jhat at candidate pair (ca, cb); for a vertex pair, the sum over A's stencil of its
-    weights times the rows' sums over B's stencil (:func:`_wrow`). Terms of weight 0 may be
-    skipped or not (:data:`DENSE`): ``J`` is finite, so such a term adds a zero to a sum that
-    is never -0.0 (it starts at +0.0), which leaves it unchanged; the values are the full
-    sums' bit for bit either way (a product team's stencils have many such entries,
-    :mod:`mftg_cli.coordinator.product`)."""
+def _value(  # type: ignore[no-untyped-def]
+    J, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw, tr, SAt, SBt
+):  # fmt: skip
+    """Jhat at candidate pair (ca, cb) from ``J`` (from ``J.T`` when ``tr``); for a vertex
+    pair, the sum over A's stencil of its weights times the rows' sums over B's stencil
+    (:func:`_wrow`). Terms of weight 0 may be skipped or not (:data:`DENSE`): ``J`` is finite,
+    so such a term adds a zero to a sum that is never -0.0 (it starts at +0.0), which leaves it
+    unchanged; the values are the full sums' bit for bit either way (a product team's stencils
+    have many such entries, :mod:`mftg_cli.coordinator.product`)."""
     if ca < G_A:
         if cb < G_B:
-            return J[ca, cb]
-        return _wrow(J, ca, B_vidx, B_vw, sb, cb - G_B)
+            return _at(J, ca, cb, tr)
+        return _wrow(J, ca, B_vidx, B_vw, sb, cb - G_B, tr, SBt)
     s = ca - G_A
     if cb < G_B:
-        return _wcol(J, cb, A_vidx, A_vw, sa, s)
+        return _wrow(J, cb, A_vidx, A_vw, sa, s, not tr, SAt)
     s2 = cb - G_B
-    S = A_vidx.shape[2]
+    S = _width(SAt, A_vidx)
     acc = 0.0
     for li in range(S):
         wa = A_vw[sa, s, li]
         if S <= DENSE or wa != 0.0:
-            acc += wa * _wrow(J, A_vidx[sa, s, li], B_vidx, B_vw, sb, s2)
+            acc += wa * _wrow(J, A_vidx[sa, s, li], B_vidx, B_vw, sb, s2, tr, SBt)
     return acc
 
 
 @njit(cache=True, inline="always")
-def _probe(JT, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw):  # type: ignore[no-untyped-def]
-    """Jhat(ca, cb) read from ``JT = J.T`` for grid ``ca``: consecutive ``ca`` are contiguous."""
-    if ca < G_A:
-        if cb < G_B:
-            return JT[cb, ca]
-        return _wcol(JT, ca, B_vidx, B_vw, sb, cb - G_B)
-    return _value(JT.T, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+def _probe(  # type: ignore[no-untyped-def]
+    JT, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw, SAt, SBt
+):  # fmt: skip
+    """Jhat(ca, cb) read from ``JT = J.T`` (for grid ``ca``, consecutive ``ca`` are
+    contiguous)."""
+    return _value(JT, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw, True, SAt, SBt)
 
 
 @njit(cache=True, inline="always")
-def _row_bound(spv, s0, s1, s, sa, A_vidx, A_vw):  # type: ignore[no-untyped-def]
+def _row_bound(spv, s0, s1, s, sa, A_vidx, A_vw, SAt):  # type: ignore[no-untyped-def]
     """A lower bound of ``Jhat(a, q)`` over the B grid indices ``q = s0..s1`` for vertex slot
     ``s`` of A set ``sa``: the same weighted sum as :func:`_value` of its stencil rows' range
     minima. IEEE rounding is monotone and the sum is taken in the same order (zero weights
@@ -263,7 +284,7 @@ def _row_bound(spv, s0, s1, s, sa, A_vidx, A_vw):  # type: ignore[no-untyped-def
     k = _log2(s1 - s0 + 1)
     h2 = s1 - (1 << k) + 1
     acc = 0.0
-    for li in range(A_vidx.shape[2]):
+    for li in range(_width(SAt, A_vidx)):
         w = A_vw[sa, s, li]
         if w != 0.0:
             row = A_vidx[sa, s, li]
@@ -274,7 +295,7 @@ def _row_bound(spv, s0, s1, s, sa, A_vidx, A_vw):  # type: ignore[no-untyped-def
 @njit(cache=True, inline="always")
 def _inner(  # type: ignore[no-untyped-def]
     J, JT, spv, spi, ca, m, thr, G_A, G_B, sa, sb, B_runs, r_lo, r_hi, B_nv, A_vidx, A_vw,
-    B_vidx, B_vw, st_lo, st_hi, qh,
+    B_vidx, B_vw, st_lo, st_hi, qh, SAt, SBt,
 ):  # fmt: skip
     """Inner minimum over B candidates for A candidate ``ca``, starting from the upper bound
     ``m`` (a probe value, or +inf); stops early once the minimum is ``<= thr``. Only the rows
@@ -332,7 +353,7 @@ def _inner(  # type: ignore[no-untyped-def]
                 s0 = st_lo[top]
                 s1 = st_hi[top]
                 if s1 - s0 + 1 > SEGMENT:
-                    lb = _row_bound(spv, s0, s1, ca - G_A, sa, A_vidx, A_vw)
+                    lb = _row_bound(spv, s0, s1, ca - G_A, sa, A_vidx, A_vw, SAt)
                     if lb > m or (lb == m and mq >= 0):
                         continue
                     mid = (s0 + s1) // 2
@@ -344,7 +365,8 @@ def _inner(  # type: ignore[no-untyped-def]
                     top += 1
                     continue
                 for q in range(s0, s1 + 1):
-                    v = _value(J, ca, q, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+                    v = _value(J, ca, q, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw, False,
+                               SAt, SBt)  # fmt: skip
                     if v < m or (v == m and mq < 0):
                         m = v
                         mq = q
@@ -352,7 +374,7 @@ def _inner(  # type: ignore[no-untyped-def]
                             return m, mq
     for s in range(B_nv[sb]):
         cb = G_B + s
-        v = _probe(JT, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+        v = _probe(JT, ca, cb, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw, SAt, SBt)
         if v < m or (v == m and mq < 0):
             m = v
             mq = cb
@@ -393,7 +415,7 @@ def _in_runs(runs, s, r_lo, r_hi, g):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
-def _seg_bound(smax, s0, s1, cb, G_B, sb, B_vidx, B_vw):  # type: ignore[no-untyped-def]
+def _seg_bound(smax, s0, s1, cb, G_B, sb, B_vidx, B_vw, SBt):  # type: ignore[no-untyped-def]
     """An upper bound of ``Jhat(a, cb)`` over the A grid indices ``a = s0..s1``: the range
     maximum of column ``cb`` (a grid reply), or for a vertex reply the same weighted sum as
     :func:`_probe` of its columns' range maxima. IEEE rounding is monotone and the sum is taken
@@ -404,7 +426,7 @@ def _seg_bound(smax, s0, s1, cb, G_B, sb, B_vidx, B_vw):  # type: ignore[no-unty
         return max(smax[k, cb, s0], smax[k, cb, h2])
     s = cb - G_B
     acc = 0.0
-    for li in range(B_vidx.shape[2]):
+    for li in range(_width(SBt, B_vidx)):
         col = B_vidx[sb, s, li]
         acc += B_vw[sb, s, li] * max(smax[k, col, s0], smax[k, col, h2])
     return acc
@@ -439,16 +461,25 @@ _STACK = 130
 #: replies kept per point as witnesses: every candidate's inner minimum is at most its value at
 #: each of them, so the smallest such value (or range maximum, for a segment) bounds it
 WITNESSES = 4
+#: numba's option for a function compiled without its runtime's reference counting (below)
+_NO_REFCOUNT: dict[str, Any] = {"_nrt": False}
+#: int64 scratch entries of one chunk: four split stacks and two witness lists
+SCRATCH = 4 * _STACK + 2 * WITNESSES
 
 
-@njit(cache=True, parallel=True, nogil=True)
-def maxmin_kernel(  # type: ignore[no-untyped-def]
+# Compiled without numba's reference counting (``_nrt=False``): serially compiled, the arrays
+# handed to the inlined helpers are counted in and out at every call, which made this loop 5x
+# slower than the same code in a parallel region; the scratch stacks come from the caller.
+@njit(cache=True, nogil=True, **_NO_REFCOUNT)
+def _maxmin_chunks(  # type: ignore[no-untyped-def]
     J, JT, spv, spi, smax, a_set, b_set,
     A_runs, A_nv, A_vidx, A_vw,
     B_runs, B_nv, B_vidx, B_vw,
-    init, out_val, out_a, out_b,
+    init, out_val, out_a, out_b, c0, c1, scratch, SAt, SBt,
 ):  # fmt: skip
-    """The max-min at every point (see the module docstring for the tie rule).
+    """The max-min at the points of chunks ``c0..c1-1`` (:data:`CHUNK` points each; see the
+    module docstring for the tie rule). ``scratch``: :data:`SCRATCH` int64 entries (the split
+    stacks and the witnesses); ``SAt, SBt``: the stencil widths as tuples (:func:`_widths`).
 
     Each point starts from an incumbent: ``init[k]`` when it is a candidate of this point's A set
     (a warm start, e.g. the previous iteration's winner), else the previous point's winner (of
@@ -461,15 +492,14 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
     incumbent (only the work does)."""
     G_A, G_B = J.shape
     n = a_set.shape[0]
-    n_chunks = (n + CHUNK - 1) // CHUNK
-    for c in prange(n_chunks):
+    for c in range(c0, c1):
         prev = -1
-        st_lo = np.empty(_STACK, dtype=np.int64)
-        st_hi = np.empty(_STACK, dtype=np.int64)
-        in_lo = np.empty(_STACK, dtype=np.int64)  # the inner searches' stack
-        in_hi = np.empty(_STACK, dtype=np.int64)
-        wit = np.empty(WITNESSES, dtype=np.int64)
-        pwit = np.empty(WITNESSES, dtype=np.int64)
+        st_lo = scratch[0:_STACK]
+        st_hi = scratch[_STACK : 2 * _STACK]
+        in_lo = scratch[2 * _STACK : 3 * _STACK]  # the inner searches' stack
+        in_hi = scratch[3 * _STACK : 4 * _STACK]
+        wit = scratch[4 * _STACK : 4 * _STACK + WITNESSES]
+        pwit = scratch[4 * _STACK + WITNESSES : SCRATCH]
         npw = 0
         for k in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
             sa = a_set[k]
@@ -516,17 +546,18 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
                 for wi in range(npw if long_run else 0):
                     q = pwit[wi]
                     if q < G_B and _in_runs(B_runs, sb, b_lo, b_hi, q) >= 0:
-                        pv = _probe(JT, start, q, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+                        pv = _probe(JT, start, q, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw,
+                                    SAt, SBt)  # fmt: skip
                         if pv < m0:
                             m0 = pv
                             qh = q
                 for vs in range(B_nv[sb] if long_run else 0):
                     pv = _probe(JT, start, G_B + vs, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx,
-                                B_vw)  # fmt: skip
+                                B_vw, SAt, SBt)  # fmt: skip
                     m0 = min(m0, pv)
                 best, bb = _inner(
                     J, JT, spv, spi, start, m0, -np.inf, G_A, G_B, sa, sb, B_runs, b_lo,
-                    b_hi, B_nv, A_vidx, A_vw, B_vidx, B_vw, in_lo, in_hi, qh,
+                    b_hi, B_nv, A_vidx, A_vw, B_vidx, B_vw, in_lo, in_hi, qh, SAt, SBt,
                 )  # fmt: skip
                 ba = start
                 wit[0] = bb
@@ -572,7 +603,7 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
                     if nw > 0 and s1 > s0:
                         pruned = False
                         for wi in range(nw):
-                            ub = _seg_bound(smax, s0, s1, wit[wi], G_B, sb, B_vidx, B_vw)
+                            ub = _seg_bound(smax, s0, s1, wit[wi], G_B, sb, B_vidx, B_vw, SBt)
                             if ub <= thr:
                                 pruned = True
                                 if wi > 0:  # the witness that pruned is tried first next time
@@ -597,8 +628,9 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
                         m = np.inf
                         for wi in range(nw):
                             pv = _probe(
-                                JT, g, wit[wi], G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw
-                            )
+                                JT, g, wit[wi], G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw,
+                                SAt, SBt,
+                            )  # fmt: skip
                             if pv < m:
                                 m = pv
                                 if m <= thr:
@@ -607,7 +639,7 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
                             continue
                         m, mq = _inner(
                             J, JT, spv, spi, g, m, thr, G_A, G_B, sa, sb, B_runs, b_lo, b_hi,
-                            B_nv, A_vidx, A_vw, B_vidx, B_vw, in_lo, in_hi, -1,
+                            B_nv, A_vidx, A_vw, B_vidx, B_vw, in_lo, in_hi, -1, SAt, SBt,
                         )  # fmt: skip
                         nw = _witness(wit, nw, mq)
                         if m > thr:
@@ -625,7 +657,8 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
                 thr = thr_lo if idx < inc else best
                 m = np.inf
                 for wi in range(nw):
-                    pv = _probe(JT, g, wit[wi], G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw)
+                    pv = _probe(JT, g, wit[wi], G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw,
+                                SAt, SBt)  # fmt: skip
                     if pv < m:
                         m = pv
                         if m <= thr:
@@ -634,7 +667,7 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
                     continue
                 m, mq = _inner(
                     J, JT, spv, spi, g, m, thr, G_A, G_B, sa, sb, B_runs, b_lo, b_hi, B_nv,
-                    A_vidx, A_vw, B_vidx, B_vw, in_lo, in_hi, -1,
+                    A_vidx, A_vw, B_vidx, B_vw, in_lo, in_hi, -1, SAt, SBt,
                 )  # fmt: skip
                 nw = _witness(wit, nw, mq)
                 if m > thr:
@@ -650,6 +683,35 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
             for wi in range(nw):
                 pwit[wi] = wit[wi]
             npw = nw
+
+
+@njit(cache=True, parallel=True, nogil=True)
+def maxmin_kernel(  # type: ignore[no-untyped-def]
+    J, JT, spv, spi, smax, a_set, b_set,
+    A_runs, A_nv, A_vidx, A_vw,
+    B_runs, B_nv, B_vidx, B_vw,
+    init, out_val, out_a, out_b, SAt, SBt,
+):  # fmt: skip
+    """:func:`_maxmin_chunks` on every chunk, in parallel: each chunk on one thread with its
+    own scratch (the results do not depend on how chunks are shared out)."""
+    n = a_set.shape[0]
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    for c in prange(n_chunks):
+        scratch = np.empty(SCRATCH, dtype=np.int64)
+        c0 = np.int64(c)  # one signature (a prange index may be typed unsigned)
+        _maxmin_chunks(J, JT, spv, spi, smax, a_set, b_set, A_runs, A_nv, A_vidx, A_vw,
+                       B_runs, B_nv, B_vidx, B_vw, init, out_val, out_a, out_b, c0, c0 + 1,
+                       scratch, SAt, SBt)  # fmt: skip
+
+
+def _widths(A_vidx: IntArray, B_vidx: IntArray) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """The stencil widths as the kernel's types: tuples of that many zeros when both teams'
+    widths are one of :data:`CONSTANT_WIDTHS` and equal (the kernel is compiled for that
+    width), else empty tuples (the generic compilation reads the widths from the arrays)."""
+    SA, SB = int(A_vidx.shape[2]), int(B_vidx.shape[2])
+    if SA == SB and SA in CONSTANT_WIDTHS:
+        return (0,) * SA, (0,) * SB
+    return (), ()
 
 
 def maxmin(
@@ -676,7 +738,7 @@ def maxmin(
         np.ascontiguousarray(J), JT, spv, spi, smax,
         np.ascontiguousarray(a_set, dtype=np.int64), np.ascontiguousarray(b_set, dtype=np.int64),
         A[0], A[1], A[2], A[3], B[0], B[1], B[2], B[3],
-        np.ascontiguousarray(init, dtype=np.int64), val, arg_a, arg_b,
+        np.ascontiguousarray(init, dtype=np.int64), val, arg_a, arg_b, *_widths(A[2], B[2]),
     )  # fmt: skip
     return val, arg_a, arg_b
 
