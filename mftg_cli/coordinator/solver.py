@@ -970,10 +970,11 @@ def solve(
     for t in range(T - 1, -1, -1):
         J_lower = np.ascontiguousarray(lower[t + 1])
         J_upper_T = np.ascontiguousarray(-upper[t + 1].T)
+        low_t, up_t = lower[t].reshape(-1), upper[t].reshape(-1)  # views: C arrays' rows
         for res in engine.run_step(game, Rb, Rr, t, J_lower, J_upper_T, blocks, policies):
             k0, k1 = res.k0, res.k1
-            lower[t].flat[k0:k1] = res.lower
-            upper[t].flat[k0:k1] = res.upper
+            low_t[k0:k1] = res.lower
+            up_t[k0:k1] = res.upper
             for name, tg in res.targets.items():
                 pol[name].target[t].reshape(npts, -1)[k0:k1] = tg
             for name, loc in res.locals.items():

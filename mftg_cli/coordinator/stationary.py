@@ -217,14 +217,16 @@ def solve_stationary(
     while True:
         t_sweep = time.perf_counter()
         Ln, Un = np.empty_like(L), np.empty_like(U)
+        # flat views (fresh C arrays: a reshape is a view); ``.flat[k0:k1]`` costs 10x more
+        Lf, Uf, rf = Ln.reshape(-1), Un.reshape(-1), r.reshape(-1)
         new_sel: dict[int, IntArray] = {}
         stencils = _Stencils(npts)
         done = 0
         for sb in engine.run_sweep(game, Rb, Rr, L, np.ascontiguousarray(-U.T), blocks, sel,
                                    None):  # fmt: skip
             k0, k1, ch = sb.k0, sb.k1, sb.choices
-            Ln.flat[k0:k1] = discounted(r.flat[k0:k1], gamma, ch.v)
-            Un.flat[k0:k1] = discounted(r.flat[k0:k1], gamma, ch.w, -1.0)
+            Lf[k0:k1] = discounted(rf[k0:k1], gamma, ch.v)
+            Uf[k0:k1] = discounted(rf[k0:k1], gamma, ch.w, -1.0)
             new_sel[k0] = ch.codes()
             stencils.put(k0, k1, sb.lower, sb.upper)
             done += k1 - k0
