@@ -690,16 +690,30 @@ class SweepBlock:
     (:func:`mftg_cli.coordinator.stationary.evaluate_sweep`): ``lower = (ia, wa, ib, wb)`` with
     ``Jhat(ca, cb) = sum_i wa[:, i] sum_j wb[:, j] J[ia[:, i], ib[:, j]]`` on the lower table, and
     ``upper`` likewise for ``Uhat(cbl, cr)`` on the upper table (Blue's reply first); and, on the
-    final sweep, the policy tables."""
+    final sweep, the policy tables. A local sweep leaves the stencils out (None) and keeps
+    ``later``, which computes them from the block's sets when :meth:`stencils` asks (most full
+    sweeps are followed by no evaluation sweep)."""
 
     k0: int
     k1: int
     r: FloatArray
     choices: Choices
-    lower: tuple[IntArray, FloatArray, IntArray, FloatArray]
-    upper: tuple[IntArray, FloatArray, IntArray, FloatArray]
+    lower: Stencils | None
+    upper: Stencils | None
     targets: dict[str, FloatArray]
     locals: dict[str, FloatArray]
+    later: Callable[[], tuple[Stencils, Stencils]] | None = None
+
+    def stencils(self) -> tuple[Stencils, Stencils]:
+        """``(lower, upper)``, computed now if they were left out."""
+        if self.lower is None or self.upper is None:
+            assert self.later is not None
+            self.lower, self.upper = self.later()
+        return self.lower, self.upper
+
+
+#: the stencils of one pass's chosen pairs, ``(ia, wa, ib, wb)`` (:class:`SweepBlock`)
+Stencils = tuple[IntArray, FloatArray, IntArray, FloatArray]
 
 
 def stencil(side: AnySide, ids: IntArray, codes: IntArray, G: int) -> tuple[IntArray, FloatArray]:
@@ -815,7 +829,8 @@ class LocalEngine:
 
         def one(k0: int, k1: int) -> SweepBlock:
             return sweep_block(
-                game, Rb, Rr, J_lower, J_upper_T, k0, k1, self._sets, init, policies, shared
+                game, Rb, Rr, J_lower, J_upper_T, k0, k1, self._sets, init, policies, shared,
+                stencils=False,  # computed here when an evaluation round asks for them
             )
 
         yield from self._map(one, blocks)
@@ -852,11 +867,12 @@ class SweepTables:
 def sweep_block(
     game: CompiledGame, Rb: Res, Rr: Res, J_lower: FloatArray, J_upper_T: FloatArray,
     k0: int, k1: int, cache: dict[int, BlockSets], init: dict[int, IntArray] | None,
-    policies: str | None, shared: SweepTables,
+    policies: str | None, shared: SweepTables, stencils: bool = True,
 ) -> SweepBlock:  # fmt: skip
     """One block of a stationary sweep: its sets from ``cache`` (computed and stored on the
     first sweep), both passes of the max-min warm-started from ``init[k0]``, the stencils of
-    the choices and, with ``policies``, the policy tables. A pure function of its inputs."""
+    the choices (``stencils=False``: left to :meth:`SweepBlock.stencils`) and, with
+    ``policies``, the policy tables. A pure function of its inputs."""
     prep = shared.prep
     bs = cache.get(k0)
     if bs is None:  # (dict insertion from pool threads is atomic under the GIL)
@@ -870,15 +886,22 @@ def sweep_block(
         ch = block_maxmin(bs, J_lower, J_upper_T, shared.tables,
                           None if init is None else init.get(k0))  # fmt: skip
     Gm, Gn = J_lower.shape
-    ia, wa = stencil(bs.sb, bs.bid, ch.ca, Gm)
-    ib, wb = stencil(bs.sr, bs.rid, ch.cb, Gn)
-    ua, uwa = stencil(bs.sb, bs.bid, ch.cbl, Gm)
-    ub, uwb = stencil(bs.sr, bs.rid, ch.cr, Gn)
     targets: dict[str, FloatArray] = {}
     locs: dict[str, FloatArray] = {}
     if policies is not None:
         targets, locs = block_policies(game, Rb, Rr, bs, ch, policies)
-    return SweepBlock(k0, k1, bs.r, ch, (ia, wa, ib, wb), (ua, uwa, ub, uwb), targets, locs)
+
+    def later() -> tuple[Stencils, Stencils]:
+        ia, wa = stencil(bs.sb, bs.bid, ch.ca, Gm)
+        ib, wb = stencil(bs.sr, bs.rid, ch.cb, Gn)
+        ua, uwa = stencil(bs.sb, bs.bid, ch.cbl, Gm)
+        ub, uwb = stencil(bs.sr, bs.rid, ch.cr, Gn)
+        return (ia, wa, ib, wb), (ua, uwa, ub, uwb)
+
+    if not stencils:
+        return SweepBlock(k0, k1, bs.r, ch, None, None, targets, locs, later)
+    low, up = later()
+    return SweepBlock(k0, k1, bs.r, ch, low, up, targets, locs)
 
 
 def solver_resolutions(

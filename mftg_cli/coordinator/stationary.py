@@ -58,6 +58,7 @@ from .solver import (
     Engine,
     LocalEngine,
     ProgressFn,
+    SweepBlock,
     _grids,
     block_bounds,
     discounted,
@@ -228,7 +229,7 @@ def solve_stationary(
             Lf[k0:k1] = discounted(rf[k0:k1], gamma, ch.v)
             Uf[k0:k1] = discounted(rf[k0:k1], gamma, ch.w, -1.0)
             new_sel[k0] = ch.codes()
-            stencils.put(k0, k1, sb.lower, sb.upper)
+            stencils.put(sb)
             done += k1 - k0
             if full == 0:
                 release_freed_memory()
@@ -310,26 +311,28 @@ def _more(bound: float, tolerance: float, gamma: float) -> int:
 
 class _Stencils:
     """The stencils of one full sweep's choices over all joint points (both passes), kept as
-    the blocks returned them and joined into whole-grid arrays only when an evaluation round
-    asks for them (most full sweeps are followed by none)."""
+    the blocks returned them (a local sweep's blocks compute theirs only now) and joined into
+    whole-grid arrays only when an evaluation round asks for them (most full sweeps are
+    followed by none)."""
 
     def __init__(self, npts: int) -> None:
         self.npts = npts
-        self.parts: list[tuple[int, int, tuple[np.ndarray, ...], tuple[np.ndarray, ...]]] = []
+        self.parts: list[SweepBlock] = []
         self.joined: dict[str, list[np.ndarray]] = {}
 
-    def put(self, k0: int, k1: int, lower: tuple[np.ndarray, ...],
-            upper: tuple[np.ndarray, ...]) -> None:  # fmt: skip
-        self.parts.append((k0, k1, lower, upper))
+    def put(self, sb: SweepBlock) -> None:
+        self.parts.append(sb)
 
     def of(self, which: str) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
         if which not in self.joined:
-            lower = which == "lower"
-            first = self.parts[0][2] if lower else self.parts[0][3]
-            arrs = [np.empty((self.npts, *a.shape[1:]), a.dtype) for a in first]
-            for k0, k1, low, up in self.parts:
-                for dst, src in zip(arrs, low if lower else up, strict=True):
-                    dst[k0:k1] = src
+            side = 0 if which == "lower" else 1
+            arrs: list[np.ndarray] = []
+            for sb in self.parts:
+                src = sb.stencils()[side]
+                if not arrs:
+                    arrs = [np.empty((self.npts, *x.shape[1:]), x.dtype) for x in src]
+                for dst, x in zip(arrs, src, strict=True):
+                    dst[sb.k0 : sb.k1] = x
             self.joined[which] = arrs
         a = self.joined[which]
         return a[0], a[1], a[2], a[3]
