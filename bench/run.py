@@ -1,7 +1,8 @@
 """`make bench`: every speed target of the issues, measured on this machine.
 
-Prints a Markdown table (benchmark, target, measured, ok) and writes it into README.md between
-the markers ``<!-- bench:start -->`` and ``<!-- bench:end -->``. Numba kernels are compiled (and
+Prints a Markdown table (benchmark, target, measured, ok) and writes it into docs/benchmarks.md
+between the markers ``<!-- bench:start -->`` and ``<!-- bench:end -->`` (README.md quotes its
+headline rows by hand). Numba kernels are compiled (and
 cached) by a warm-up before anything is timed; the command-line timing is wall time of a fresh
 process, imports included.
 
@@ -204,14 +205,14 @@ def main() -> None:
     table = "\n".join(lines)
     print(table)
     if "--no-readme" not in sys.argv:
-        readme = ROOT / "README.md"
+        readme = ROOT / "docs" / "benchmarks.md"  # the full table; README.md has its headline
         text = readme.read_text()
         start, end = "<!-- bench:start -->", "<!-- bench:end -->"
         if start in text and end in text:
             head, rest = text.split(start, 1)
             _, tail = rest.split(end, 1)
             readme.write_text(f"{head}{start}\n{table}\n{end}{tail}")
-            print("README.md updated", file=sys.stderr)
+            print("docs/benchmarks.md updated", file=sys.stderr)
 
 
 if __name__ == "__main__":

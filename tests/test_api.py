@@ -1,5 +1,5 @@
-"""The Python API (issue 9): the README's example runs as written, and the package face exports
-what it documents."""
+"""The Python API (issue 9): the example of docs/python-api.md runs as written, and the package
+face exports what it documents."""
 
 from __future__ import annotations
 
@@ -19,12 +19,12 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _readme_example() -> str:
-    """Every python block of the README's "Python API" section, in order (later blocks use the
-    names of earlier ones)."""
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = text[text.index("## Python API") : text.index("## Benchmarks")]
+    """Every python block of the Python API page (docs/python-api.md, linked from the README),
+    in order (later blocks use the names of earlier ones)."""
+    text = (ROOT / "docs" / "python-api.md").read_text(encoding="utf-8")
+    section = text[text.index("# Python API") :]
     blocks = re.findall(r"```python\n(.*?)```", section, re.S)
-    assert len(blocks) >= 2, "README: the python blocks under 'Python API'"
+    assert len(blocks) >= 2, "docs/python-api.md: the python blocks of 'Python API'"
     return "\n".join(blocks)
 
 
