@@ -11,11 +11,13 @@ description: |
   m1 = 0.3 mu[f1] + 0.7 mu[s1] and m2 = 0.3 mu[f2] + 0.7 mu[s2] (each kind's mu sums to 1 on its
   own states), in the places where Example 1 has mu[x1] and mu[x2]; the reward is m2 at t = 2,
   Example 1's mu(x2) for the whole team. The kinds start at Example 1's mu0 = [0.96, 0.04].
+  The defines read the shares by their names, share_blue_fast and share_blue_slow, so a sweep
+  of the shares (--set blue.populations.fast.share=... with slow's) changes the dynamics too.
 horizon: 2
 rho: 0.6
 define:
-  m1: "0.3*mu[f1] + 0.7*mu[s1]"
-  m2: "0.3*mu[f2] + 0.7*mu[s2]"
+  m1: "share_blue_fast*mu[f1] + share_blue_slow*mu[s1]"
+  m2: "share_blue_fast*mu[f2] + share_blue_slow*mu[s2]"
   adv1: "rho*m1 - (1-rho)*nu[y1]"
   adv2: "rho*m2 - (1-rho)*nu[y2]"
 blue:

@@ -57,7 +57,8 @@ def test_all_problems_are_reported_in_file_order(base_game: str) -> None:
     assert got == [
         "g.yaml:1: horizon: required key is missing",
         "g.yaml:2: rho: should be less than 1 (got 1.5)",
-        "g.yaml:8: blue.colour: unknown key (allowed here: states, actions, initial, kernel)",
+        "g.yaml:8: blue.colour: unknown key (allowed here: populations, states, actions, "
+        "initial, kernel)",
     ]
 
 

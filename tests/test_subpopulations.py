@@ -175,7 +175,7 @@ def test_plain_teams_keep_their_messages() -> None:
     plain = "blue:\n  states: [x]\n  colour: 1\n"
     text = SUB[: SUB.index("blue:")] + plain + SUB[SUB.index("red:") :]
     got = problems(text)
-    allowed = "states, actions, initial, kernel"
+    allowed = "populations, states, actions, initial, kernel"
     assert f"{PATH}:6: blue.colour: unknown key (allowed here: {allowed})" in got
     assert f"{PATH}:4: blue.actions: required key is missing" in got
 

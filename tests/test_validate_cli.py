@@ -96,7 +96,7 @@ CASES = [
         "  actions: [u1, u2]\n",
         "  actions: [u1, u2]\n  colour: blue\n",
         "colour",
-        "blue.colour: unknown key (allowed here: states, actions, initial, kernel)",
+        "blue.colour: unknown key (allowed here: populations, states, actions, initial, kernel)",
     ),
     ("missing key", "horizon: 2\n", "", None, "horizon: required key is missing"),
     ("rho high", "rho: 0.5", "rho: 1.5", "rho:", "rho: should be less than 1 (got 1.5)"),

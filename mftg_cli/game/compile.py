@@ -73,9 +73,23 @@ def compile_game(text: str, path: str = "<string>") -> CompiledGame:
     return game
 
 
+def constants_read(text: str, path: str = "<string>") -> frozenset[str]:
+    """The named constants (``share_<team>_<sub-population>``) that some kernel entry or reward
+    expression reads, directly or through its defines (a define no kernel or reward uses does
+    not count: it changes no number). Only the expressions are compiled, not checked; a file
+    that does not compile raises :class:`GameError` as :func:`compile_game` would."""
+    src = load_source(text, path)
+    c = _compile_expressions(src, parse(src))
+    entries = [e for team in c.kernels.values() for *_, e in team] + list(c.reward.values())
+    return frozenset().union(*(e.expr.constants for e in entries))
+
+
 def _stationary_problems(src: Source, spec: GameSpec, c: _Compiled) -> list[str]:
-    """An infinite-horizon game is stationary: every expression that mentions ``t`` itself
-    (not through a define, which is reported where it is written) is refused at its place."""
+    """An infinite-horizon game is stationary: every expression that writes ``t`` in its own
+    text is refused at its place, one line each (defines included). An expression that reads
+    ``t`` only through a define is not reported again: the define's line is the one to fix. An
+    expression that writes ``t`` *and* uses a define that does is still reported: its own
+    ``t`` would remain after the define is fixed."""
     if not spec.infinite:
         return []
     entries: list[Entry] = [
@@ -85,8 +99,7 @@ def _stationary_problems(src: Source, spec: GameSpec, c: _Compiled) -> list[str]
     entries += list(c.reward.values())
     out = []
     for e in entries:
-        via_define = any("t" in c.scope.defines[d].uses for d in e.expr.defines)
-        if "t" in e.expr.uses and not via_define:
+        if "t" in e.expr.written:
             out.append(
                 src.problem(
                     e.loc,
@@ -98,7 +111,9 @@ def _stationary_problems(src: Source, spec: GameSpec, c: _Compiled) -> list[str]
 
 
 def _compile_expressions(src: Source, spec: GameSpec) -> _Compiled:
-    scope = Scope(spec.team_states("blue"), spec.team_states("red"))
+    # each sub-population's share, under its name ``share_<team>_<sub-population>``
+    shares = {k: share for k, (_, _, share) in spec.share_constants().items()}
+    scope = Scope(spec.team_states("blue"), spec.team_states("red"), shares)
     defines = spec.define or {}
     scope.declare(defines)
     problems: list[str] = []

@@ -8,7 +8,9 @@ the expression and says what is not allowed.
 The language (see docs/game-format.md, "Expressions"):
 
 - numbers (``0.5``, ``1e-3``; a bare YAML number is a constant), constants ``pi``, ``e``;
-- names ``rho``, ``t`` and the defines made before; ``mu[x1]`` / ``nu[y1]`` take a *bare* state
+- names ``rho``, ``t``, the game's named constants (each sub-population's share,
+  ``share_<team>_<sub-population>``: :class:`Scope`'s ``constants``) and the defines made before;
+  ``mu[x1]`` / ``nu[y1]`` take a *bare* state
   name (``mu[x2]`` as on the format page; ``mu["x2"]`` or ``mu[0]`` are refused);
 - ``+ - * / **``, unary ``-`` (and ``+``), parentheses;
 - comparisons ``< <= > >= == !=`` give 1.0 where true and 0.0 where false, so they can be
@@ -22,7 +24,10 @@ Evaluation: ``mu: (B, X)``, ``nu: (B, Y)``, integer ``t``, float ``rho`` -> ``(B
 arithmetic is float64 with numpy's IEEE semantics (``1/0 = inf``, ``log(-1) = nan``) and its
 warnings silenced; callers decide whether a non-finite value is an error (loading checks a sample
 of mean fields). :attr:`Expression.uses` says which of ``mu``, ``nu``, ``t`` the expression may
-depend on, transitively through defines, so the compiled game can flag constant kernels.
+depend on, transitively through defines, so the compiled game can flag constant kernels;
+:attr:`Expression.constants` which named constants it reads (transitively) and
+:attr:`Expression.written` the bare names written in its own text (so a check can name the
+place where ``t`` is written, not only the places that inherit it from a define).
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ from __future__ import annotations
 import ast
 import functools
 import operator
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -106,6 +111,11 @@ class Expression:
     uses: frozenset[str]
     defines: frozenset[str]  # the defines it needs, transitively
     reads: frozenset[tuple[str, int]] = frozenset()
+    #: the named constants (``share_blue_fast``, ...) it reads, through its defines too
+    constants: frozenset[str] = frozenset()
+    #: the bare names written in its own text (``t``, ``rho``, defines, constants), not its
+    #: defines' names
+    written: frozenset[str] = frozenset()
 
     @property
     def is_constant(self) -> bool:
@@ -127,11 +137,19 @@ class Expression:
 
 
 class Scope:
-    """The names an expression may use: both teams' states and the ordered defines."""
+    """The names an expression may use: both teams' states, the named ``constants`` (each a
+    number, e.g. a sub-population's share ``share_blue_fast``; the caller keeps them apart from
+    the defines and the reserved names) and the ordered defines."""
 
-    def __init__(self, blue_states: Sequence[str], red_states: Sequence[str]) -> None:
+    def __init__(
+        self, blue_states: Sequence[str], red_states: Sequence[str],
+        constants: Mapping[str, float] | None = None,
+    ) -> None:  # fmt: skip
         self.blue_states = tuple(blue_states)
         self.red_states = tuple(red_states)
+        self.constants: dict[str, np.float64] = {
+            k: np.float64(v) for k, v in (constants or {}).items()
+        }
         self.defines: dict[str, Expression] = {}
         self._later: set[str] = set()
 
@@ -143,6 +161,8 @@ class Scope:
         """Compile ``name: source``; it may use the defines made before it."""
         if name in RESERVED:
             raise ExpressionError(f"'{name}' is a reserved name and cannot be defined")
+        if name in self.constants:
+            raise ExpressionError(f"'{name}' is a named constant and cannot be defined")
         expr = self.compile(source, _defining=name)
         self.defines[name] = expr
         self._later.discard(name)
@@ -167,7 +187,10 @@ class Scope:
             node, uses, needs = builder.build(tree.body)
         except RecursionError:
             raise ExpressionError(f"expression {quote(source)}: nested too deeply") from None
-        return Expression(source, node, uses, needs, frozenset(builder.reads))
+        return Expression(
+            source, node, uses, needs, frozenset(builder.reads), frozenset(builder.constants),
+            frozenset(builder.written),
+        )  # fmt: skip
 
     def evaluate(
         self, expr: Expression, mu: FloatArray, nu: FloatArray, t: int, rho: float
@@ -196,6 +219,8 @@ class _Builder:
         self.uses: set[str] = set()
         self.needs: set[str] = set()
         self.reads: set[tuple[str, int]] = set()
+        self.constants: set[str] = set()
+        self.written: set[str] = set()
 
     def build(self, tree: ast.expr) -> tuple[Node, frozenset[str], frozenset[str]]:
         node = self.visit(tree)
@@ -245,15 +270,24 @@ class _Builder:
             c = CONSTANTS[name]
             return lambda mu, nu, t, rho, d: c
         if name == "rho":
+            self.written.add(name)
             return lambda mu, nu, t, rho, d: np.float64(rho)
         if name == "t":
             self.uses.add("t")
+            self.written.add(name)
             return lambda mu, nu, t, rho, d: np.float64(t)
+        if name in self.scope.constants:
+            k = self.scope.constants[name]
+            self.constants.add(name)
+            self.written.add(name)
+            return lambda mu, nu, t, rho, d: k
         if name in self.scope.defines:
             dep = self.scope.defines[name]
             self.uses |= dep.uses
             self.needs |= {name, *dep.defines}
             self.reads |= dep.reads
+            self.constants |= dep.constants
+            self.written.add(name)
             return lambda mu, nu, t, rho, d: d[name]
         if name in ("mu", "nu"):
             eg = f"{name}[{self._eg(name)}]"
@@ -264,7 +298,7 @@ class _Builder:
             raise self.fail(f"'{name}' is defined later; a define may only use earlier ones")
         if name in FUNCTIONS:
             raise self.fail(f"'{name}' is a function; call it: {name}(...)")
-        known = ", ".join(["rho", "t", "pi", "e", *self.scope.defines])
+        known = ", ".join(["rho", "t", "pi", "e", *self.scope.constants, *self.scope.defines])
         raise self.fail(f"unknown name '{name}' (names: {known}; mean fields: mu[...], nu[...])")
 
     def _eg(self, team: str) -> str:

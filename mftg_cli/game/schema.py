@@ -11,6 +11,7 @@ Expressions are only type-checked here; :mod:`mftg_cli.game.compile` compiles th
 
 from __future__ import annotations
 
+import difflib
 import keyword
 import math
 import re
@@ -215,6 +216,7 @@ AnyTeamSpec = Annotated[
 #: The tags pydantic puts in error locations of the tagged unions (removed from messages)
 _TAGS = ("team:plain", "team:populations", "tag:one", "tag:per-population")
 
+
 def _resolution_kind(v: object) -> str:
     return "tag:per-population" if isinstance(v, Mapping) else "tag:one"
 
@@ -275,9 +277,25 @@ class GameSpec(_Model):
             return states
         return [s for _, ps in pops for s in ps.states]
 
+    def share_constants(self) -> dict[str, tuple[str, str, float]]:
+        """``{share_<team>_<sub-population>: (team, sub-population, share)}``: the names under
+        which expressions read the shares of the teams written with ``populations:``."""
+        out: dict[str, tuple[str, str, float]] = {}
+        for team in ("blue", "red"):
+            for name, ps in self.populations(team) or []:
+                out[share_name(team, name)] = (team, name, ps.share)
+        return out
+
     def reward_steps(self) -> dict[int | str, str | float]:
         """``{t: expr}`` for the named steps and ``"default"``; keys validated by cross_checks."""
         return {_time_key(k): v for k, v in self.reward.items()}
+
+
+def share_name(team: str, population: str) -> str:
+    """The name of a sub-population's share in expressions: ``share_blue_fast``. The team's
+    name comes first, so the names of the two teams never meet, and a state name is never a
+    bare name (only ``mu[...]``/``nu[...]``), so only a define can collide (refused)."""
+    return f"share_{team}_{population}"
 
 
 _MODELS: dict[tuple[str, ...], type[BaseModel]] = {
@@ -305,7 +323,8 @@ def parse(src: Source) -> GameSpec:
     try:
         spec = GameSpec.model_validate(src.data)
     except ValidationError as e:
-        problems += [_translate(src, err) for err in e.errors(include_url=False)]
+        errors, hints = _fold_typos(e.errors(include_url=False))
+        problems += [_translate(src, err, hints.get(i)) for i, err in errors]
         raise GameError(by_line(src, problems)) from None
     problems += [src.problem(loc, msg) for loc, msg in cross_checks(spec)]
     if problems:
@@ -333,9 +352,17 @@ def cross_checks(spec: GameSpec) -> list[tuple[KeyPath, str]]:
         else:
             out += _check_populations(team, pops)
     out += _check_resolution(spec)
+    shares = spec.share_constants()
     for name in spec.define or {}:
         if name in RESERVED:
             out.append((("define", name), f"'{name}' is a built-in name of expressions"))
+        elif name in shares:
+            team, pop, _ = shares[name]
+            out.append(
+                (("define", name), f"'{name}' is already the name of the share of "
+                 f"sub-population {team}.{pop} ({team}.populations.{pop}.share); give the "
+                 "define another name")
+            )  # fmt: skip
     out += _check_horizon(spec)
     out += _check_reward(spec)
     return out
@@ -397,11 +424,15 @@ def _check_resolution(spec: GameSpec) -> list[tuple[KeyPath, str]]:
             out.append((loc, f"{team} has no sub-populations: give one resolution R"))
             continue
         names = [n for n, _ in pops]
+        missing = [n for n in names if n not in r]
         for k in r:
             if k not in names:
-                out.append(((*loc, k), f"'{k}' is not a sub-population of {team} "
+                guess = _did_you_mean(k, missing)
+                mean = f"; did you mean {guess}?" if guess is not None else ""
+                out.append(((*loc, k), f"'{k}' is not a sub-population of {team}{mean} "
                             f"({', '.join(names)})"))  # fmt: skip
-        missing = [n for n in names if n not in r]
+                if guess is not None:  # a misspelt name is one problem, not two
+                    missing.remove(guess)
         if missing:
             out.append((loc, f"no resolution for {', '.join(missing)} (give every "
                         "sub-population, or one R for the team)"))  # fmt: skip
@@ -476,7 +507,10 @@ def _check_reward(spec: GameSpec) -> list[tuple[KeyPath, str]]:
             )  # fmt: skip
             continue
         if not isinstance(t, int):
-            out.append((("reward", k), f"not a time step (keys: 0..{T} or default)"))
+            mean = ""
+            if isinstance(k, str) and _did_you_mean(k, ["default"]) is not None:
+                mean = "; did you mean default?"
+            out.append((("reward", k), f"not a time step{mean} (keys: 0..{T} or default)"))
         elif not 0 <= t <= T:
             out.append((("reward", k), f"time step {t} is outside 0..{T}"))
         elif t in seen:
@@ -502,14 +536,72 @@ def _time_key(k: object) -> int | str:
     return repr(k)
 
 
-def _translate(src: Source, err: Any) -> str:
+def _where(err: Any) -> tuple[tuple[Any, ...], bool, bool]:
+    """An error's key path in the file (the unions' tags removed), whether its team is written
+    with ``populations:``, and whether the error is about a mapping's key."""
     loc = tuple(err["loc"])
-    typ, msg = err["type"], err["msg"]
     populations = len(loc) > 1 and loc[1] == "team:populations"
     loc = tuple(k for k in loc if k not in _TAGS)  # the unions' tags are no keys of the file
     is_key = bool(loc) and loc[-1] == "[key]"
-    if is_key:
-        loc = loc[:-1]
+    return (loc[:-1] if is_key else loc), populations, is_key
+
+
+def _allowed(parent: tuple[Any, ...], populations: bool) -> list[str]:
+    """The keys allowed at ``parent``; a plain team's include ``populations`` (the other way to
+    write a team)."""
+    model = _model_at(tuple(str(k) for k in parent), populations)
+    keys = list(model.model_fields) if model else []
+    if len(parent) == 1 and parent[0] in ("blue", "red") and not populations:
+        keys = ["populations", *keys]
+    return keys
+
+
+def _did_you_mean(key: str, allowed: list[str]) -> str | None:
+    """The allowed key that ``key`` most likely misspells (case ignored), if any is close."""
+    lower = {a.lower(): a for a in allowed}
+    close = difflib.get_close_matches(key.lower(), list(lower), n=1, cutoff=0.75)
+    return lower[close[0]] if close else None
+
+
+def _fold_typos(errors: list[Any]) -> tuple[list[tuple[int, Any]], dict[int, str]]:
+    """``[(index, error)]`` without the "missing key" errors that a misspelt key causes, and
+    ``{index: suggested key}`` for the unknown keys that misspell an allowed one.
+
+    ``horizn:`` is one problem, not two: the unknown key, with its did-you-mean, and no
+    "horizon: required key is missing". ``population:`` in a team (for ``populations:``) makes
+    pydantic read the team as one written with ``states``/``actions``/``kernel`` and miss all
+    three; those lines are dropped too, since the team meant the other form."""
+    hints: dict[int, str] = {}
+    drop: set[int] = set()
+    missing: dict[tuple[Any, ...], list[tuple[int, str]]] = {}
+    for i, err in enumerate(errors):
+        if err["type"] == "missing":
+            loc, _, _ = _where(err)
+            if loc:
+                missing.setdefault(loc[:-1], []).append((i, str(loc[-1])))
+    for i, err in enumerate(errors):
+        if err["type"] != "extra_forbidden":
+            continue
+        loc, populations, _ = _where(err)
+        if not loc:
+            continue
+        parent, key = loc[:-1], str(loc[-1])
+        if populations and len(parent) == 1 and key in TeamSpec.model_fields:
+            continue  # a plain key in a populations team: its own message
+        guess = _did_you_mean(key, _allowed(parent, populations))
+        if guess is None:
+            continue
+        hints[i] = guess
+        team_form = guess == "populations" and len(parent) == 1 and not populations
+        for j, name in missing.get(parent, []):
+            if name == guess or team_form:
+                drop.add(j)
+    return [(i, err) for i, err in enumerate(errors) if i not in drop], hints
+
+
+def _translate(src: Source, err: Any, guess: str | None = None) -> str:
+    typ, msg = err["type"], err["msg"]
+    loc, populations, is_key = _where(err)
     if typ == "missing":
         return src.problem(loc, "required key is missing")
     if typ == "extra_forbidden":
@@ -518,9 +610,10 @@ def _translate(src: Source, err: Any) -> str:
                 loc, f"a team written with populations: has no {loc[1]} of its own (give it "
                 "under each sub-population)",
             )  # fmt: skip
-        model = _model_at(tuple(str(k) for k in loc[:-1]), populations)
-        allowed = f" (allowed here: {', '.join(model.model_fields)})" if model else ""
-        return src.problem(loc, f"unknown key{allowed}")
+        keys = _allowed(loc[:-1], populations)
+        allowed = f" (allowed here: {', '.join(keys)})" if keys else ""
+        mean = f"; did you mean {guess}?" if guess is not None else ""
+        return src.problem(loc, f"unknown key{mean}{allowed}")
     if typ in ("dict_type", "model_type"):
         msg = "should be a mapping"
     elif typ == "list_type":

@@ -7,6 +7,7 @@ import math
 from ..coordinator import product
 from ..coordinator.simplex import grid_size
 from ..game.compiled import CompiledGame, FloatArray, Team, TeamResolution
+from ..game.schema import share_name
 
 
 def game_summary(game: CompiledGame) -> str:
@@ -15,7 +16,8 @@ def game_summary(game: CompiledGame) -> str:
     The resolution is the file's ``solver.resolution`` when set, else
     :func:`mftg_cli.coordinator.product.default_team_resolution` (for a team of one population,
     :func:`mftg_cli.coordinator.simplex.default_resolution` of its number of states). A team of
-    several sub-populations lists each (share, states, actions, grid) and its product grid.
+    several sub-populations lists each (share, states, actions, grid), the names under which
+    expressions read the shares (``share_blue_fast``) and its product grid.
     """
     res: tuple[TeamResolution, TeamResolution]
     if game.default_resolution is not None:
@@ -89,6 +91,8 @@ def _population_lines(team: Team, symbol: str, resolution: TeamResolution) -> li
     shares = ", ".join(f"{p.name} {p.share:g}" for p in pops)
     out = [f"{team.name}: {len(pops)} sub-population{_s(len(pops))} (shares {shares}), "
            f"{team.n_states} states in all"]  # fmt: skip
+    named = ", ".join(f"{share_name(team.name, p.name)} = {p.share:g}" for p in pops)
+    out.append(f"  shares in expressions: {named}")
     sizes = []
     for k, (p, r) in enumerate(zip(pops, Rs, strict=True)):
         avail = team.population_available(k)

@@ -7,6 +7,10 @@ variant's text is the file with each swept value replaced at the character posit
 records for its scalar, so comments, layout and every other byte stay as written (tested
 against a plain dict update of the loaded data on every shipped game). Nothing is solved or
 written here: :func:`plan_sweep` returns the variants, :mod:`mftg_cli.runtime.sweep` runs them.
+
+A swept sub-population share (``blue.populations.fast.share``) changes the dynamics only where an
+expression reads it by its name (``share_blue_fast``, docs/game-format.md); the plan's ``notes``
+say so for each swept share that no kernel or reward expression reads.
 """
 
 from __future__ import annotations
@@ -16,13 +20,15 @@ import itertools
 import math
 import re
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from ..errors import UserError
+from ..errors import GameError, UserError
+from ..game.compile import constants_read
+from ..game.schema import share_name
 from ..game.yamlload import _Loader, read_text
 
 Number = int | float
@@ -39,6 +45,8 @@ _NUMBER = re.compile(r"^[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?$")
 _INTEGER = re.compile(r"^[-+]?[0-9]+$")
 _NUMERIC_TAGS = ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float")
 _STR_TAG = "tag:yaml.org,2002:str"
+#: A ``--set`` key of a sub-population's share: team, sub-population
+_SHARE_KEY = re.compile(r"^(blue|red)\.populations\.([^.]+)\.share$")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -183,8 +191,12 @@ def locate(root: yaml.Node, key: str, path: str, option: str = "--set") -> Place
         found = [v for k, v in node.value if isinstance(k, yaml.ScalarNode) and k.value == part]
         if not found:
             have = ", ".join(k.value for k, _ in node.value if isinstance(k, yaml.ScalarNode))
+            hint = ""
+            if i == 1 and _has_population(node, part):  # blue.fast.share for a sub-population
+                hint = f"; write {'.'.join([parts[0], 'populations', *parts[1:]])}"
             raise UserError(
                 f"{option} {key}: unknown key: {here} of {path} has no {part!r} (it has {have})"
+                + hint
             )
         node = found[0]
     if not isinstance(node, yaml.ScalarNode):
@@ -204,6 +216,16 @@ def locate(root: yaml.Node, key: str, path: str, option: str = "--set") -> Place
             "value out to sweep it"
         )
     return Place(key, node.start_mark.index, node.end_mark.index, node.tag == _STR_TAG)
+
+
+def _has_population(team: yaml.MappingNode, name: str) -> bool:
+    """Whether a team's node has ``populations:`` with a sub-population ``name``."""
+    pops = [v for k, v in team.value if isinstance(k, yaml.ScalarNode) and k.value == "populations"]
+    return (
+        bool(pops)
+        and isinstance(pops[0], yaml.MappingNode)
+        and any(isinstance(k, yaml.ScalarNode) and k.value == name for k, _ in pops[0].value)
+    )
 
 
 def format_value(v: Number) -> str:
@@ -268,6 +290,8 @@ class SweepPlan:
     output_dir: Path
     prepared: bool = False  # the folder and the variant files exist (prepare_output)
     lock: object | None = None  # the folder's lock while this sweep holds it (runtime.sweep)
+    #: said before the sweep runs (on stderr by the CLI): swept shares no expression reads
+    notes: list[str] = field(default_factory=list)
 
 
 def parse_sets(sets: Iterable[str]) -> list[tuple[str, list[Number]]]:
@@ -376,4 +400,31 @@ def plan_sweep(
         stem = _stem(name, index, values, rb, rr)
         game_file, result = out_dir / f"{stem}.yaml", out_dir / f"{stem}.h5"
         variants.append(Variant(index, values, r, b, rd, vtext, game_file, result))
-    return SweepPlan(game_path, name, axes, [k for k, _ in pairs], variants, out_dir)
+    notes = share_notes(text, str(game_path), [k for k, _ in pairs])
+    return SweepPlan(game_path, name, axes, [k for k, _ in pairs], variants, out_dir,
+                     notes=notes)  # fmt: skip
+
+
+def share_notes(text: str, path: str, keys: Sequence[str]) -> list[str]:
+    """One note per swept share (``blue.populations.fast.share``) that no kernel or reward
+    expression of the game reads (as ``share_blue_fast``): its variants then solve to the same
+    values, and only the sizes finite populations are split into differ. A game that does not
+    compile gives no notes (each variant reports its problems when it runs)."""
+    swept = [(k, m) for k in keys if (m := _SHARE_KEY.match(k)) is not None]
+    if not swept:
+        return []
+    try:
+        read = constants_read(text, path)
+    except GameError:
+        return []
+    notes = []
+    for key, m in swept:
+        name = share_name(m.group(1), m.group(2))
+        if name not in read:
+            notes.append(
+                f"--set {key}: no kernel or reward expression reads {name}, so every value "
+                "gives the same dynamics and the same solved values; only the sizes a finite "
+                f"population is split into change (write {name} where the game uses the "
+                "share)"
+            )
+    return notes
