@@ -60,7 +60,8 @@ def test_a_noise_dominated_study_is_flagged_in_the_json() -> None:
     js = GapReport(0.5, 0.5, rows, ("blue",), {}).to_json()
     assert js["slope_reliable"] is False and js["slope"] is None
     assert js["slope_reason"] == (
-        "0 of 5 rows qualify (5 within 2 standard errors of 0); a fit needs 3"
+        "no rate can be fitted: 0 of 5 rows qualify (5 within 2 standard errors of 0); a fit "
+        "needs 3"
     )
     assert js["slope_rows_used"] == 0
     assert js["fits"]["blue"]["gap"]["reliable"] is False  # type: ignore[index]
@@ -78,7 +79,7 @@ def test_a_real_monte_carlo_study_of_a_noisy_game(tmp_path: Path) -> None:
     # every row is noise: its gap within two of its standard errors
     assert all(abs(r["gap"]) <= 2 * r["stderr"] for r in data["rows"])  # type: ignore[union-attr]
     code, out, _ = invoke("gap", *args)
-    assert code == 0 and "unreliable:" in out and "within 2 standard errors of 0" in out
+    assert code == 0 and "no rate can be fitted" in out and "within 2 standard errors of 0" in out
 
 
 def test_the_default_populations_fit_the_exact_best_response() -> None:

@@ -67,7 +67,9 @@ def test_table_csv_plot(result: Path, tmp_path: Path) -> None:
     csv_path, png = tmp_path / "g.csv", tmp_path / "g.png"
     code, out, err = run(result, "--n", "8,16", "--csv", csv_path, "--plot", png)
     assert code == 0, err
-    assert "best" in out and "response" in out and "paper: -0.5" in out
+    assert "best" in out and "response" in out
+    # two rows: no rate (issue 27), and so no number beside the paper's
+    assert "no rate can be fitted: 2 of 2 rows qualify; a fit needs 3" in out
     assert csv_path.read_text().startswith("side,n,n1,n2,")
     assert png.read_bytes()[:4] == b"\x89PNG"
     assert f"wrote {csv_path}" in err and f"wrote {png}" in err

@@ -287,49 +287,62 @@ def _row(side: str, n: int, gap: float, kind: str = "coordinator", coord_gap: fl
 
 
 def test_gap_figure_series_signs_and_fits(tmp_path: Path) -> None:
-    """A GapReport built by hand. The axis is min(N1, N2), the fit's variable; negative gaps
-    (Example 1's Blue side) stay negative in the data and are hollow markers said in the legend;
-    against J^{N*} (issue 12) the coordinator gap, the J^{N*} gap and J_cor - J^{N*} are three
-    series, each with its own fit; a zero gap is listed, not drawn."""
+    """A GapReport built by hand. The figure shows the table's gap column per side (issue 27):
+    the axis is min(N1, N2), the fit's variable; a negative gap (Example 1's Blue side) stays
+    negative in the data but is not drawn (a log axis; |gap| would read as a shortfall), and the
+    legend lists it; against J^{N*} (issue 12) the rows' own gaps, the same as the table's; a
+    zero gap is at the reference, listed, not drawn."""
     rows = [_row("blue", 8, -0.02), _row("blue", 16, 0.01), _row("blue", 40, 0.0),
-            _row("red", 8, 0.03, "finite", 0.05), _row("red", 16, -0.01, "finite", 0.02),
+            _row("red", 8, 0.03, "finite", 0.05), _row("red", 16, 0.01, "finite", 0.02),
             _row("red", 32, 0.004, "finite", 0.01)]  # fmt: skip
-    rep = GapReport(0.5, 0.6, rows, ("blue", "red"), {})
+    rep = GapReport(0.5, 0.6, rows, ("blue", "red"), {}, {"reference": "finite"})
     data = pg.gap_data(rep)
-    assert [p.title for p in data.panels] == [
-        "blue coordinator", "red coordinator", "red finite", "red coordinator_minus_finite"
+    assert [p.title for p in data.panels] == ["blue gap", "red gap"]
+    blue, red = data.panels
+    np.testing.assert_array_equal(blue.arrays["gap"], [-0.02, 0.01, 0.0])
+    np.testing.assert_array_equal(blue.arrays["n"], [8, 16, 40])
+    np.testing.assert_array_equal(blue.arrays["x"], [4, 8, 20])  # min(N1, N2), as the fit
+    np.testing.assert_array_equal(blue.arrays["drawn"], [0, 1, 0])
+    # the paper's rate through the first drawn point (none is fitted: one positive gap)
+    np.testing.assert_allclose(blue.arrays["reference_line"],
+                               0.01 * (np.array([4, 8, 20]) / 8) ** -0.5)  # fmt: skip
+    np.testing.assert_array_equal(red.arrays["gap"], [0.03, 0.01, 0.004])
+    np.testing.assert_array_equal(red.arrays["finite"], [1, 1, 1])
+    # the fitted line is the fit the report gives, drawn by Rate.line
+    rate = rep.rate("red")
+    assert rate.slope is not None and rate.used == 3
+    fit = red.arrays["fit_line"]
+    np.testing.assert_allclose(np.diff(np.log(fit)) / np.diff(np.log(red.arrays["x"])),
+                               rate.slope)  # fmt: skip
+    assert blue.arrays["fit_line"].size == 0 and rep.rate("blue").slope is None
+    assert data.notes == [
+        "blue N=8: gap -0.02 at or below the reference, not drawn (a log axis shows positive "
+        "gaps only)",
+        "blue N=40: gap 0 at or below the reference, not drawn (a log axis shows positive gaps "
+        "only)",
     ]
-    blue, red_c, red_f, red_d = data.panels
-    np.testing.assert_array_equal(blue.arrays["gap"], [-0.02, 0.01])
-    np.testing.assert_array_equal(blue.arrays["n"], [8, 16])
-    np.testing.assert_array_equal(blue.arrays["x"], [4, 8])  # min(N1, N2), as the fit
-    np.testing.assert_allclose(blue.arrays["reference_line"], 0.02 * (np.array([4, 8]) / 4) ** -0.5)
-    np.testing.assert_array_equal(red_c.arrays["gap"], [0.05, 0.02, 0.01])
-    np.testing.assert_array_equal(red_f.arrays["gap"], [0.03, -0.01, 0.004])
-    # Red's J^{N*} - J_cor = worst - J_cor - (worst - J^{N*}) = coordinator gap - finite gap
-    np.testing.assert_allclose(red_d.arrays["gap"], [0.02, 0.03, 0.006], atol=1e-15)
-    # the fitted line is the fit the report gives: log|y| = a + slope log x through its points
-    slope = rep.rate("red", "coordinator").slope
-    assert slope is not None
-    fit = red_c.arrays["fit_line"]
-    np.testing.assert_allclose(np.diff(np.log(fit)) / np.diff(np.log(red_c.arrays["x"])), slope)
-    assert blue.arrays["fit_line"].size > 0 and not rep.rate("blue").reliable  # two points
-    assert data.notes == ["blue coordinator N=40: 0.0 not drawn on log axes"]
     out = pg.draw_gap(data, tmp_path / "g.png", rep)
-    legend = "\n".join(out.legend)
-    assert "blue: vs coordinator value" in legend and "(hollow: < 0)" in legend
-    assert "red: vs finite game's value $J^{N*}$" in legend
-    assert "unreliable: only 2 of 3 rows qualify (1 zero or not finite)" in legend  # Blue
+    legend = " ".join(" ".join(out.legend).split())
+    assert "Blue: gap against $\\underline{J}_{\\mathrm{cor}}$ (too few to fit a rate)" in legend
+    assert "Red: gap against $J^{N*}$ (fitted)" in legend
+    assert "Blue: no rate can be fitted: 1 of 3 rows qualify (2 at or below the reference)" in (
+        legend
+    )
+    assert "Blue, not drawn (at or below the reference): N=8 (-0.02), N=40 (0)" in legend
     assert not [n for n in out.notes if n.startswith("warning:")]
     _check_image(tmp_path / "g.png", "png", (10.4, 5.2))
 
 
 def test_gap_figure_with_nothing_to_draw(tmp_path: Path) -> None:
     """Every gap 0 (a game whose coordinator strategies are exactly optimal): a readable
-    figure saying so, and no matplotlib warning (an empty legend) on stderr or in the notes."""
+    figure saying so, and no matplotlib warning (an empty legend, a log axis without data) on
+    stderr or in the notes."""
     rep = GapReport(0.5, 0.5, [_row("blue", 8, 0.0), _row("blue", 16, 0.0)], ("blue",), {})
     out = pg.draw_gap(pg.gap_data(rep), tmp_path / "z.png", rep)
-    assert out.legend == [] and not [n for n in out.notes if n.startswith("warning:")]
+    assert [" ".join(e.split()) for e in out.legend] == [
+        "Blue: no rate can be fitted: 0 of 2 rows qualify (2 at or below the reference); a fit "
+        "needs 3", "Blue, not drawn (at or below the reference): N=8 (0), N=16 (0)"]  # fmt: skip
+    assert not [n for n in out.notes if n.startswith("warning:")]
     assert (tmp_path / "z.png").read_bytes()[:4] == b"\x89PNG"
 
 

@@ -81,9 +81,11 @@ def gap(
 
     For each N the deployed team's worst value over its opponents (including the exact
     best response) is compared with the coordinator value; the log-log slope of the gap
-    against min(N1, N2) is fitted over the rows whose gap exceeds two standard errors and shown
-    next to the paper's rate -0.5, flagged unreliable when fewer than 3 rows qualify or its
-    standard error exceeds half its size. --plot draws |gap| against min(N1, N2), log-log.
+    against min(N1, N2) is fitted over the rows whose gap is positive and exceeds two standard
+    errors (column "fit"; a gap at or below the reference, or within noise, is no evidence of a
+    rate) and shown next to the paper's rate -0.5: no rate when fewer than 3 rows qualify,
+    flagged unreliable when its standard error exceeds half its size. --plot draws the table's
+    gaps against min(N1, N2), log-log, with the same fit.
     """
     import json
 
@@ -200,7 +202,7 @@ def _gap_table(report: GapReport, side: str) -> TextTable:
     ]  # fmt: skip
     if finite:
         cols.append(("reference", "right"))
-    cols += [(worst, "right"), ("gap", "right"), ("exact", "left")]
+    cols += [(worst, "right"), ("gap", "right"), ("fit", "left"), ("exact", "left")]
     t = TextTable(
         cols,
         title=f"gap: {side} plays {DEPLOYED[side]} ({ref_name} value {num(ref, '.6f')} at the "
@@ -227,7 +229,7 @@ def _gap_table(report: GapReport, side: str) -> TextTable:
             if row.gap_bracket is not None and row.gap_bracket[0] != row.gap_bracket[1]:
                 lo, hi = row.gap_bracket
                 gap.append(f"[{num(lo, '.4g')}, {num(hi, '.4g')}]")
-        cells += [num(row.value, ".5f"), gap, "yes" if row.exact else "no"]
+        cells += [num(row.value, ".5f"), gap, report.row_status(row), "yes" if row.exact else "no"]
         t.add_row(*cells)
     rate = report.rate(side)
     if finite:
@@ -239,9 +241,13 @@ def _gap_table(report: GapReport, side: str) -> TextTable:
     else:
         ref_text = f"{ref_name} value at each N's initial counts"
     var = "min N_p (the smallest sub-population of both teams)" if product else "min(N1, N2)"
+    if rate.slope is None:
+        fitted = rate.reason or "no rate can be fitted"  # the reason starts with those words
+    else:
+        fitted = f"{rate.describe()} (paper: {PAPER_RATE})"
     t.caption = [
-        f"slope of log|gap| against log {var}, rows with |gap| > 2 standard errors: "
-        f"{rate.describe()} (paper: {PAPER_RATE})",
+        f"slope of log gap against log {var} over the rows fitted (gap > 0 and above 2 "
+        f"standard errors): {fitted}",
         f"gap = {'reference - worst' if side == 'blue' else 'best - reference'}, reference = "
         f"{ref_text}",
         "bold (* when not on a terminal): the opponent attaining it; ± = Monte Carlo standard "

@@ -17,7 +17,10 @@ equals the study's ``lower_value`` / ``upper_value`` (at the game's initial mean
 those are on the ``1/N1``, ``1/N2`` grids. Values are exact (rollouts' exact mode, and the best
 response's DP) when the joint count states are at most ``exact_up_to``; else the rollouts use
 Monte Carlo and the best response is skipped (the row says why). The rate is the least-squares
-slope of ``log|gap|`` against ``log min(N1, N2)``, with its standard error.
+slope of ``log gap`` against ``log min(N1, N2)``, with its standard error, over the rows whose
+gap is positive and above noise (:func:`mftg_cli.fits.fit_gap_rate`): a gap at or below zero
+(the team did at least as well as the reference) or within two standard errors of zero is no
+evidence of a rate, and each row's status (``fit`` in the table and ``--json``) says which.
 
 Teams of several sub-populations (issue 18): each team's ``N1`` (``N2``) agents are split into
 its sub-populations by the largest remainder of ``share * N1`` (ties to the first written), and
@@ -50,14 +53,21 @@ from numpy.typing import NDArray
 
 from ..coordinator.solution import Solution
 from ..errors import ResourceError, UserError
-from ..fits import Rate, fit_rate
+from ..fits import Rate, fit_gap_rate, fit_rate
 from ..game.compiled import CompiledGame, Team
-from ..memory import memory_limit
+from ..lists import parse_int_list
+from ..memory import format_bytes, memory_limit
 from . import rollouts
 from .best_response import DEFAULT_MAX_WORK, best_response, estimate_size
 from .strategies import StepCache, StepFn, Strategy, make_strategy
 from .teamspace import TeamSpace, empirical, populations_json
-from .value import FiniteValue, blue_suboptimality, finite_value, red_suboptimality
+from .value import (
+    FiniteValue,
+    blue_suboptimality,
+    estimate,
+    finite_value,
+    red_suboptimality,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -219,6 +229,22 @@ def series_points(rows: Sequence[GapRow], series: str) -> tuple[list[float], lis
             [float(e) for _, _, e in pts])  # fmt: skip
 
 
+#: the series whose sign matters: a shortfall, fitted over its positive values above noise
+#: only (:func:`mftg_cli.fits.fit_gap_rate`). ``coordinator_minus_finite`` is the coordinator
+#: value's error against J^{N*}, whose size the paper bounds in both directions, so it is fitted
+#: by its size (:func:`mftg_cli.fits.fit_rate`).
+SIGNED_SERIES = ("gap", "coordinator", "finite")
+
+
+def fit_series(rows: Sequence[GapRow], series: str) -> Rate:
+    """The fitted rate of one :data:`SERIES` over ``rows`` (one side's): the one function the
+    table, ``--json`` and the figure take their slope, line and point statuses from."""
+    x, y, se = series_points(rows, series)
+    if series in SIGNED_SERIES:
+        return fit_gap_rate(x, y, se, what="rows")
+    return fit_rate(x, y, se, what="rows")
+
+
 @dataclass
 class GapReport:
     """The whole study.
@@ -227,9 +253,10 @@ class GapReport:
     ``rows``: one :class:`GapRow` per ``N`` and side (``side_rows(side)``); ``sides``: the
     deployed teams; ``fits[side][series]``: a :class:`~mftg_cli.fits.Rate` per :data:`SERIES`
     (``rate(side)`` is the rows' own gap), fitted on ``min(N1, N2)`` over the rows whose gap
-    exceeds two standard errors, with its reliability; ``slopes[side]``: ``(slope, stderr)`` of
-    ``rate(side)``; ``options``: what the study was run with (``n``, ``episodes``, ``seed``,
-    ``side``, ``exact_up_to``, ``reference``, ``n_chosen``); ``seconds``: its wall time.
+    is positive and exceeds two standard errors (:func:`fit_series`), with its reliability;
+    ``slopes[side]``: ``(slope, stderr)`` of ``rate(side)``; ``options``: what the study was
+    run with (``n``, ``episodes``, ``seed``, ``side``, ``exact_up_to``, ``reference``,
+    ``n_chosen``); ``seconds``: its wall time.
     """
 
     lower_value: float
@@ -249,12 +276,19 @@ class GapReport:
     def side_rows(self, side: str) -> list[GapRow]:
         return [r for r in self.rows if r.side == side]
 
+    def row_status(self, row: GapRow) -> str:
+        """``row``'s status in its side's fitted rate (:func:`mftg_cli.fits.point_status`):
+        ``fitted``, ``too few to fit``, ``within noise``, ``at or below the reference`` or
+        ``not finite``."""
+        rows = self.side_rows(row.side)
+        i = next(i for i, r in enumerate(rows) if r is row)
+        return self.rate(row.side).status[i]
+
     def rate(self, side: str, series: str = "gap") -> Rate:
         """The fitted rate of ``series`` on ``side`` (computed from the rows when not stored)."""
         got = self.fits.get(side, {}).get(series)
         if got is None:
-            x, y, se = series_points(self.side_rows(side), series)
-            got = fit_rate(x, y, se, what="rows")
+            got = fit_series(self.side_rows(side), series)
         return got
 
     def to_json(self) -> dict[str, object]:
@@ -262,7 +296,7 @@ class GapReport:
         out: dict[str, object] = {
             "lower_value": self.lower_value,
             "upper_value": self.upper_value,
-            "rows": [r.to_json() for r in self.rows],
+            "rows": [r.to_json() | {"fit": self.row_status(r)} for r in self.rows],
         }
         for prefix, side in (("", main), ("red_", "red")):
             if prefix and "red" not in self.sides:
@@ -395,7 +429,17 @@ def gap_study(
     chosen = None
     if ns is None:
         ns, chosen = _choose_ns(sides, response, populated)
+        if not ns:
+            raise UserError(_no_population(split, populated))
     ns = [int(n) for n in ns]
+    problems = []
+    for n in ns:
+        try:
+            split(n)
+        except UserError as e:
+            problems += e.problems
+    if problems:
+        raise UserError(problems)
     splits = [split(n) for n in ns]
     total = len(ns) * sum(len(OPPONENTS[s]) for s in sides)
     done = 0
@@ -427,11 +471,8 @@ def gap_study(
                     finite[n] = _finite(game, n1, n2, k0, l0, limits)
                 _against_finite(row, finite[n])
             rows.append(row)
-    fits = {
-        s: {k: fit_rate(*series_points([r for r in rows if r.side == s], k), what="rows")
-            for k in SERIES}
-        for s in sides
-    }  # fmt: skip
+    fits = {s: {k: fit_series([r for r in rows if r.side == s], k) for k in SERIES}
+            for s in sides}  # fmt: skip
     slopes = {s: (fits[s]["gap"].slope, fits[s]["gap"].stderr) for s in sides}
     options: dict[str, object] = {
         "n": ns,
@@ -446,6 +487,29 @@ def gap_study(
         lower, upper, rows, sides, slopes, options, seconds=time.perf_counter() - start,
         fits=fits,
     )  # fmt: skip
+
+
+def _no_population(split: Callable[[int], object], populated: Callable[[int], bool]) -> list[str]:
+    """Why no default ``N`` could be used (each one left a sub-population without an agent,
+    the only way :func:`_choose_ns` drops every one) and what to do: a line per ``N``."""
+    lines = [f"--n: none of the default population sizes {', '.join(map(str, DEFAULT_NS))} "
+             "can be used, each leaves a sub-population without an agent:"]  # fmt: skip
+    for n in DEFAULT_NS:
+        try:
+            split(n)
+        except UserError as e:
+            lines += e.problems
+    # the smallest power-of-two multiple of the largest default that populates every one
+    n = 2 * DEFAULT_NS[-1]
+    while n < 2**62 and not populated(n):
+        n *= 2
+    if n < 2**62:
+        lines.append(f"--n: give larger populations, e.g. --n {n} (from about there every "
+                     "sub-population has an agent; values that large are Monte Carlo)")
+    else:
+        lines.append("--n: no population size gives every sub-population an agent; raise the "
+                     "smallest share")
+    return lines
 
 
 @dataclass(frozen=True)
@@ -541,6 +605,10 @@ def _best(
         if why.endswith(f"exceed the limit {limits.exact_up_to:,}"):
             why += " (--exact-up-to)"  # the option this study's states limit comes from
         return OpponentValue(opp, None, 0.0, False, time.perf_counter() - t0, why, info)
+    except MemoryError as e:  # a last resort, as for the finite reference (:func:`_finite`)
+        why = (f"best response ({other}, N1={n1}, N2={n2}): ran out of memory"
+               f"{f' ({e})' if str(e) else ''}; use fewer agents or a lower --exact-up-to")
+        return OpponentValue(opp, None, 0.0, False, time.perf_counter() - t0, why, info)
     info |= {"reachable": br.reachable, "evaluated": br.evaluated}
     return OpponentValue(opp, br.value, 0.0, True, time.perf_counter() - t0, None, info)
 
@@ -607,15 +675,32 @@ def _finite(
     l0: IntArray,
     limits: _Limits,
 ) -> FiniteValue | str:
-    """The finite game at these sizes, or the reason it is too large."""
+    """The finite game at these sizes, or the reason it is too large (the row then keeps the
+    coordinator reference).
+
+    Its size is estimated before any work (:func:`mftg_cli.finite.value.estimate`, the value
+    tables against ``--max-memory``); :func:`finite_value` refuses the rest before it allocates.
+    A ``MemoryError`` (an allocation no estimate foresaw) is caught as a last resort and is a
+    reason like any other: a study never fails for its optional reference.
+    """
     if limits.exact_up_to == 0:
         return "--exact-up-to 0: no exact values"
     try:
+        est = estimate(game, n1, n2, limits.exact_up_to)
+        if est.memory > limits.max_memory:
+            return (f"its value tables need about {format_bytes(est.memory)} "
+                    f"({est.describe()}), over the limit of "
+                    f"{format_bytes(limits.max_memory)} (--max-memory)")  # fmt: skip
         return finite_value(game, n1, n2, k0, l0, max_states=limits.exact_up_to,
                             max_memory=limits.max_memory)  # fmt: skip
     except ResourceError as e:
         why = str(e)
         return why + (" (--exact-up-to)" if f"the limit {limits.exact_up_to:,} " in why else "")
+    except MemoryError as e:
+        # the estimates should have refused it (a bug to report): the study goes on without
+        detail = f" ({e})" if str(e) else ""
+        return (f"finite game (N1={n1}, N2={n2}): ran out of memory{detail}; use fewer agents "
+                "or --reference coordinator")  # fmt: skip
 
 
 def _against_finite(row: GapRow, fv: FiniteValue | str) -> None:
@@ -645,6 +730,7 @@ def csv_rows(report: GapReport) -> list[dict[str, object]]:
             "reference_kind": r.reference_kind,
             "gap_lo": "" if r.gap_bracket is None else r.gap_bracket[0],
             "gap_hi": "" if r.gap_bracket is None else r.gap_bracket[1],
+            "fit": report.row_status(r),
         }  # fmt: skip
         for o in r.results:
             row[o.opponent] = "" if o.value is None else o.value
@@ -654,25 +740,6 @@ def csv_rows(report: GapReport) -> list[dict[str, object]]:
 
 
 def parse_ns(text: str) -> list[int]:
-    """``"8,16,40"`` -> ``[8, 16, 40]``; a :class:`UserError` naming ``--n`` otherwise."""
-    out = []
-    parts = [p.strip() for p in text.split(",")]
-    if any(not p for p in parts) and any(parts):  # "8,,16" or "8,16,": a typo, as sweep's -r
-        raise UserError(f"--n: {text!r} has an empty entry (expected e.g. 8,16,40)")
-    for part in parts:
-        if not part:
-            continue
-        try:
-            v = int(part)
-        except ValueError:
-            raise UserError(
-                f"--n: {part!r} is not a whole number (expected e.g. 8,16,40)"
-            ) from None
-        if v <= 0:
-            raise UserError(f"--n: {v} must be a positive number of agents")
-        out.append(v)
-    if not out:
-        raise UserError("--n: give at least one population size, e.g. 8,16,40")
-    if len(set(out)) != len(out):
-        raise UserError(f"--n: {text!r} repeats a population size")
-    return out
+    """``"8,16,40"`` -> ``[8, 16, 40]``; a :class:`UserError` naming ``--n`` otherwise (the one
+    list grammar, :func:`mftg_cli.lists.parse_int_list`, that ``mftg`` options share)."""
+    return parse_int_list(text, "--n")
