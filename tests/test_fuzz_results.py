@@ -300,6 +300,7 @@ def test_a_dataset_far_larger_than_the_file_is_refused_before_reading(
 
     def huge(f: h5py.File) -> None:
         f.attrs["resolution_blue"] = f.attrs["resolution_red"] = R
+        f.attrs["options"] = f'{{"resolution_blue": {R}}}'  # as a solve at R would write it
         f.attrs["policies"] = "none"  # so that every table present agrees with R
         del f["policies"]
         for name in ("grid/blue", "grid/red"):

@@ -109,6 +109,8 @@ def test_inconsistent_tables_are_refused(solved: Path, tmp_path: Path) -> None:
         del f["policies/blue_maxmin/target"]
         f.create_dataset("policies/blue_maxmin/target", data=data[:1])
         f.attrs["resolution_red"] = 8
+        options = json.loads(f.attrs["options"])
+        f.attrs["options"] = json.dumps({**options, "resolution_red": 8})  # edited to match
     code, _, err = run(bad)
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 2, err

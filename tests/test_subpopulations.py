@@ -523,42 +523,41 @@ def _set_pops(f: h5py.File, edit: object) -> None:
 
 
 @pytest.mark.parametrize(
-    ("change", "message", "without_game"),
+    ("change", "message"),
     [
         (lambda f: f.attrs.__delitem__("populations"),
-         "attribute 'populations' is missing or lacks blue", True),
+         "attribute 'populations' is missing or lacks blue"),
         (lambda f: _set_pops(f, lambda p: p["blue"][1].__setitem__("resolution", 2)),
          "/grid/blue has shape (20, 4), but its sub-populations (attribute 'populations') give "
-         "(15, 4)", True),
+         "(15, 4)"),
         (lambda f: _set_pops(f, lambda p: p["blue"][0].__setitem__("resolution", 5)),
-         "blue's largest resolution is 5, but resolution_blue is 4", True),
+         "blue's largest resolution is 5, but resolution_blue is 4"),
         (lambda f: _set_pops(f, lambda p: p["blue"][0].__setitem__("name", "Z")),
-         "attribute 'populations' does not match its game's sub-populations of blue (A 0.4, B 0.6)",
-         False),
+         "attribute 'populations' does not match its game's sub-populations of blue (A 0.4, "
+         "B 0.6)"),
         (lambda f: _set_pops(f, lambda p: p["blue"][0].__setitem__("resolution", True)),
-         "attribute 'populations': blue[0] is not {name, share in (0, 1], states, resolution",
-         True),
+         "attribute 'populations': blue[0] is not {name, share in (0, 1], states, resolution"),
         (lambda f: _set_pops(f, lambda p: p.__setitem__("red", p["blue"])),
-         "red's largest resolution is 4, but resolution_red is 5", True),
+         "red's largest resolution is 4, but resolution_red is 5"),
         (lambda f: f.attrs.__setitem__("populations", "[1, 2]"),
-         "attribute 'populations' is not a JSON object", True),
+         "attribute 'populations' is not a JSON object"),
         (lambda f: f.attrs.__setitem__("populations", 7),
-         "attribute 'populations' is 7, not text", True),
+         "attribute 'populations' is 7, not text"),
         (lambda f: f["grid/blue"].__setitem__((3, 0), 0.123),
-         "/grid/blue is not the product of the sub-populations' grids of resolutions 4, 3", True),
+         "/grid/blue is not the product of the sub-populations' grids of resolutions 4, 3"),
     ],
 )  # fmt: skip
 def test_a_damaged_populations_record_is_refused(
-    sub_result: Path, tmp_path: Path, change: object, message: str, without_game: bool
+    sub_result: Path, tmp_path: Path, change: object, message: str
 ) -> None:
-    """Every damage is refused by the full read (exit 2, one line each); the checks that need
-    no game (``mftg inspect``) see all but the comparison with the embedded game."""
+    """Every damage is refused by the full read and by ``mftg inspect`` (exit 2, one line
+    each): inspect, too, compares the record with the embedded game (issue 27)."""
     bad = _tampered(sub_result, tmp_path / "bad.h5", change)
     with pytest.raises(UserError) as e:
         read_solution(bad)
     seen = list(e.value.problems)
     code, _, err = invoke("inspect", bad)
-    assert "Traceback" not in err and code == (2 if without_game else 0), err
+    assert "Traceback" not in err and code == 2, err
     seen += err.splitlines()
     assert any(message in p for p in seen), seen
 

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import NoReturn
 
 import numpy as np
 from numba import njit
@@ -91,17 +92,30 @@ def rounding(game: CompiledGame, scale: float) -> float:
     return float(2 * ops * 2.0**-52 * max(1.0, scale))
 
 
+def least_tolerance(game: CompiledGame, reward_scale: float) -> float:
+    """The smallest tolerance a solve accepts: twice the bound's floor ``eps / (1 - gamma)``
+    at the largest magnitude a value may have, ``reward_scale / (1 - gamma)``."""
+    g = game.discount
+    return 2 * rounding(game, reward_scale / (1.0 - g)) / (1.0 - g)
+
+
 def check_tolerance(game: CompiledGame, tolerance: float, reward_scale: float) -> None:
     """Refuse a tolerance the rounding of float64 cannot reach (or that is not a number > 0)."""
     if not (isinstance(tolerance, float | int) and math.isfinite(tolerance) and tolerance > 0):
-        raise UserError(f"--tolerance: must be a number > 0, not {tolerance!r}")
+        raise UserError(f"--tolerance: must be a number > 0, not {_echo(tolerance)}")
     g = game.discount
-    floor = rounding(game, reward_scale / (1.0 - g)) / (1.0 - g)
-    if tolerance < 2 * floor:
+    least = least_tolerance(game, reward_scale)
+    if tolerance < least:
         raise UserError(
-            f"--tolerance: {tolerance:g} is below what float64 rounding certifies for this game "
-            f"(about {floor:.1g} at gamma = {g:g}); use at least {2 * floor:.1g}"
+            f"--tolerance: {_echo(tolerance)} is below what float64 rounding certifies for this "
+            f"game (about {least / 2:.1g} at gamma = {g:g}); use at least {_round_up(least)}"
         )
+
+
+def _echo(v: object) -> str:
+    """A number as the user wrote it, near enough (``0`` for ``0.0``, ``1e-30``)."""
+    text = repr(v)
+    return text[:-2] if isinstance(v, float) and text.endswith(".0") else text
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -256,12 +270,8 @@ def solve_stationary(
         if bound <= tolerance:
             break
         if full >= limit:
-            more = _more(bound, tolerance, gamma)
-            raise UserError(
-                f"solve: not converged after {full} iterations ({evals} evaluation sweeps): "
-                f"error bound {bound:.3g} > --tolerance {tolerance:g}; raise --max-iterations "
-                f"(about {full + more} would do) or --tolerance"
-            )
+            _not_converged(history, full, evals, delta, rounding(game, scale), tolerance, gamma,
+                           least_tolerance(game, r_scale))  # fmt: skip
         if use_eval and delta > prev_delta:
             use_eval = False  # the last evaluation round did not help: plain value iteration
         prev_delta = delta
@@ -300,6 +310,57 @@ def solve_stationary(
         discount=gamma,
         convergence=conv,
     )
+
+
+def _stalled(
+    history: list[tuple[float, float, float, float]], delta: float, eps: float, gamma: float
+) -> bool:
+    """The bound has stalled at the float64 floor: the last full sweep's residual is at
+    rounding level and its bound no smaller than an earlier one. Each sweep errs by at most
+    ``eps / 2`` (:func:`rounding` counts every rounding twice), so consecutive changes satisfy
+    only ``delta' <= gamma delta + eps``, whose fixed point is ``eps / (1 - gamma)``: at or
+    below it the iteration can no longer be relied on to decrease the residual, and when the
+    bound has indeed stopped decreasing, more iterations will not help."""
+    if delta > eps / (1.0 - gamma) or len(history) < 2:
+        return False
+    return history[-1][2] >= min(h[2] for h in history[:-1])
+
+
+def _not_converged(
+    history: list[tuple[float, float, float, float]], full: int, evals: int, delta: float,
+    eps: float, tolerance: float, gamma: float, least: float,
+) -> NoReturn:  # fmt: skip
+    """Raise the UserError of a solve that stops at ``--max-iterations`` without meeting the
+    tolerance: stalled at the float64 floor (:func:`_stalled`: more iterations cannot help;
+    a tolerance at least the smallest bound reached, and at least ``least``
+    (:func:`least_tolerance`), can be certified), or still converging (more would do)."""
+    bound = history[-1][2]
+    done = f"after {full} iterations ({evals} evaluation sweeps)"
+    if _stalled(history, delta, eps, gamma):
+        best = min(h[2] for h in history)
+        raise UserError(
+            f"solve: not converged {done}: the error bound has stalled at the float64 floor "
+            f"({best:.3g} at best, > --tolerance {_echo(tolerance)}): the residual "
+            f"{delta:.3g} is at rounding level, where the iterations can no longer decrease "
+            f"it, so more of them will not help; use --tolerance {_round_up(max(best, least))} "
+            "or larger (the smallest this solve can certify)"
+        )
+    more = _more(bound, tolerance, gamma)
+    raise UserError(
+        f"solve: not converged {done}: error bound {bound:.3g} > --tolerance "
+        f"{_echo(tolerance)}; raise --max-iterations (about {full + more} would do) or "
+        "--tolerance"
+    )
+
+
+def _round_up(x: float) -> str:
+    """``x > 0`` rounded up to two significant digits, as text (``3.41e-12`` -> ``3.5e-12``):
+    a tolerance that is at least ``x``."""
+    e = math.floor(math.log10(x)) - 1
+    m = math.ceil(x / 10.0**e)
+    while float(f"{m}e{e}") < x:  # the division rounded down past an integer
+        m += 1
+    return f"{float(f'{m}e{e}'):.2g}"
 
 
 def _more(bound: float, tolerance: float, gamma: float) -> int:

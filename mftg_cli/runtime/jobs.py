@@ -299,17 +299,52 @@ def stationary_options(
         return DEFAULT_TOLERANCE, None, DEFAULT_STEPS
     tol = DEFAULT_TOLERANCE if tolerance is None else tolerance
     if isinstance(tol, bool) or not isinstance(tol, int | float) or not (0 < tol < math.inf):
-        raise UserError(f"--tolerance: must be a number > 0, not {tolerance!r}")
-    for opt, v in (("--max-iterations", max_iterations), ("--steps", steps)):
-        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
-            raise UserError(f"{opt}: must be a positive integer, not {v!r}")
+        raise UserError(f"--tolerance: must be a number > 0, not {echo_number(tolerance)}")
+    limit = check_max_iterations(max_iterations)
+    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps < 1):
+        raise UserError(f"--steps: must be a positive integer, not {echo_number(steps)}")
     if steps is not None and steps > MAX_STEPS:
         raise UserError(f"--steps: at most {MAX_STEPS:,} (got {steps:,})")
-    return float(tol), max_iterations, DEFAULT_STEPS if steps is None else steps
+    return float(tol), limit, DEFAULT_STEPS if steps is None else steps
 
 
 #: Most trajectory steps a stationary summary computes (each is a one-step max-min)
 MAX_STEPS = 10_000
+#: Most full iterations a fixed-point iteration may be allowed (``--max-iterations``): the
+#: largest 64-bit signed integer, the type the results file stores it as (attribute
+#: ``max_iterations``) and the compiled kernels count in. Only a cap: a solve stops when its
+#: bound meets the tolerance, and the default (:meth:`GameKind.default_max_iterations`) is far
+#: below it for any discount a game may have.
+MAX_ITERATIONS = 2**63 - 1
+
+
+def check_max_iterations(v: object, option: str = "--max-iterations") -> int | None:
+    """``--max-iterations`` (or the API's ``max_iterations``) checked before any work: None
+    (the default from the tolerance and the discount), or an integer in
+    ``1..MAX_ITERATIONS``; a UserError naming ``option`` and echoing the value as given
+    otherwise. Shared by every command that takes the option (``solve``, ``finite``)."""
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        raise UserError(f"{option}: must be a positive integer, not {echo_number(v)}")
+    if v > MAX_ITERATIONS:
+        raise UserError(
+            f"{option}: {v} is too large (at most {MAX_ITERATIONS:,}, a 64-bit integer: the "
+            "results file stores it as one)"
+        )
+    return v
+
+
+def echo_number(v: object) -> str:
+    """A number as the user wrote it, near enough: the shortest text that reads back as it,
+    without a float's ``.0`` (``0`` for ``0.0``, ``1e-30``, ``0.1234567``, ``nan``, ``10``);
+    ``repr`` for what is not a number."""
+    if isinstance(v, int) and not isinstance(v, bool):
+        return str(v)
+    if isinstance(v, float):
+        text = repr(v)
+        return text[:-2] if text.endswith(".0") else text
+    return repr(v)
 
 
 @dataclass

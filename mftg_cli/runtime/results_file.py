@@ -22,8 +22,11 @@ solution (``horizon = "infinite"``) has no ``t`` axis: ``/values/lower, upper: (
 ``/policies/*/target: (G_mu, G_nu, S)``, ``local: (G_mu, G_nu, S, A)``; and the certified stop:
 attributes ``iterations``, ``evaluations``, ``residual``, ``error_bound``, ``tolerance``,
 ``max_iterations`` and ``/convergence/history: (n, 4)`` (per full sweep: the sweep count,
-residual, bound and seconds). Reading checks everything as
-untrusted input (see "reading, checked" below; a missing ``game_sha256`` is an error).
+residual, bound and seconds). Reading checks everything as untrusted input (see "reading,
+checked" below; a missing ``game_sha256`` is an error), the record of the solve against itself
+and against the embedded game included ("the record, checked": a bound above the tolerance, a
+history that disagrees with the attributes, a bound that is not the solver's function of its
+residual are refused).
 
 Teams of several sub-populations (issue 18): a root attribute ``populations`` (a JSON object,
 present when a team of the game is written with ``populations:``) lists, per such team, its
@@ -55,7 +58,7 @@ from ..coordinator import product
 from ..coordinator.simplex import grid_size
 from ..coordinator.solution import POLICY_NAMES, Convergence, PolicyTable, Solution
 from ..errors import ResourceError, UserError
-from ..game.compiled import REWARD_BOUND, CompiledGame
+from ..game.compiled import REWARD_BOUND, CompiledGame, Team
 from ..game.schema import MAX_RESOLUTION
 from ..game.yamlload import MAX_FILE_BYTES
 from ..memory import format_bytes, memory_limit
@@ -219,7 +222,10 @@ def _one_line(e: BaseException) -> str:
 #    they need against the memory limit, before any is read; then each present, a float64
 #    dataset of exactly its shape;
 # 4. their contents: the grids equal ``simplex_grid(states, resolution)``; values finite and
-#    within ``(T + 1) * REWARD_BOUND``; targets and local policies finite, in ``[0, 1]``.
+#    within ``(T + 1) * REWARD_BOUND``; targets and local policies finite, in ``[0, 1]``;
+# 5. the record (between 2 and 3, and after 4 for what needs the tables): every attribute
+#    against the others and against the embedded game, compiled (the section "the record,
+#    checked" at the end of this module, the one place every reader goes through).
 
 #: Required root attributes and their types.
 REQUIRED_ATTRS: dict[str, type] = {
@@ -656,8 +662,9 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
         Rb, Rr = head.resolution_blue, head.resolution_red
         X, Y = game.blue.n_states, game.red.n_states
         T = game.horizon
-        _check_kind(head, game, path)
-        _check_populations(head, game, path)
+        problems = record_problems(f, head, game, path)
+        if problems:
+            raise UserError(problems)
         grids = {"blue": head.factors("blue", X), "red": head.factors("red", Y)}
         n_hist = int(head.attrs["iterations"]) if T is None else 0  # type: ignore[call-overload]
         specs = table_specs(
@@ -670,11 +677,11 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
         # Every table the mode declares must be there with its dtype and shape (metadata only);
         # without load_policies the policy tables are not read (nor their contents checked).
         reads = [load_policies or not s.name.startswith("policies/") for s in specs]
-        _check_memory([s for s, read in zip(specs, reads, strict=True) if read], path)
-        found = [_layout(f, spec, path) for spec in specs]
+        found = [_layout(f, spec, path) for spec in specs]  # metadata only: nothing read yet
         problems = [p for p in found if isinstance(p, str)]
         if problems:
             raise UserError(problems)
+        _check_memory([s for s, read in zip(specs, reads, strict=True) if read], path)
         data: dict[str, np.ndarray] = {}
         for spec, d, read in zip(specs, found, reads, strict=True):
             assert isinstance(d, h5py.Dataset)
@@ -686,6 +693,11 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
             )
             if bad is not None:
                 problems.append(bad)
+        if not problems and T is None:
+            problems = history_problems(
+                head, game, path, data["convergence/history"],
+                _values_scale(data["values/lower"], data["values/upper"]),
+            )  # fmt: skip
         if problems:
             raise UserError(problems)
         meta = {k: v for k, v in head.attrs.items() if k not in ("game_yaml",)}
@@ -720,39 +732,14 @@ def read_solution(path: Path, load_policies: bool = True) -> tuple[Solution, Com
     return sol, game
 
 
+def _values_scale(*tables: np.ndarray) -> float:
+    """The largest magnitude in the value tables (0 for empty ones): the scale of the
+    stationary bound's rounding allowance."""
+    return max((float(np.abs(t).max()) for t in tables if t.size), default=0.0)
+
+
 def _grid_points(factors: Factors) -> int:
     return math.prod(grid_size(n, r) for n, r in factors)
-
-
-def _check_populations(head: _Header, game: CompiledGame, path: Path) -> None:
-    """The ``populations`` attribute names exactly the sub-populations of the embedded game
-    (names, shares, states, in order), for the teams written with them and no other."""
-    problems = []
-    for side in ("blue", "red"):
-        team = getattr(game, side)
-        got = head.populations.get(side)
-        if not team.written_populations:
-            if got is not None or side in _raw_populations(head):
-                problems.append(
-                    f"{path}: attribute 'populations' names sub-populations of {side}, but its "
-                    "game's team has none"
-                )
-            continue
-        if got is None:
-            problems.append(
-                f"{path}: attribute 'populations' is missing or lacks {side} (its game's team "
-                "has sub-populations)"
-            )
-            continue
-        want = [(p.name, p.share, tuple(team.states[p.states])) for p in team.populations]
-        have = [(p.name, p.share, p.states) for p in got]
-        if have != want:
-            problems.append(
-                f"{path}: attribute 'populations' does not match its game's sub-populations of "
-                f"{side} ({', '.join(f'{n} {s:g}' for n, s, _ in want)})"
-            )
-    if problems:
-        raise UserError(problems)
 
 
 def _raw_populations(head: _Header) -> dict[str, object]:
@@ -766,38 +753,27 @@ def _raw_populations(head: _Header) -> dict[str, object]:
     return v if isinstance(v, dict) else {}
 
 
-def _check_kind(head: _Header, game: CompiledGame, path: Path) -> None:
-    """The file's ``horizon``/``discount`` attributes (when present) are its game's."""
-    hz = head.attrs.get("horizon")
-    kind = game.kind
-    want: object = "infinite" if kind.horizon is None else kind.horizon
-    problems = []
-    if hz is None and kind.horizon is None:
-        problems.append(f"{path}: attribute 'horizon' is missing (the game's is infinite)")
-    elif hz is not None and hz != want:
-        problems.append(f"{path}: attribute 'horizon' is {_show(hz)}, but its game's is {want!r}")
-    g = head.attrs.get("discount")
-    if g is not None and g != kind.discount:
-        problems.append(
-            f"{path}: attribute 'discount' is {g!r}, but its game's is {kind.discount!r}"
-        )
-    if problems:
-        raise UserError(problems)
-
-
 def _convergence(attrs: dict[str, object], history: np.ndarray) -> Convergence:
+    """The checked record as a :class:`Convergence` (counts kept exact: a float holds no
+    integer above 2**53, and ``max_iterations`` may be up to 2**63 - 1)."""
+
     def num(key: str) -> float:
         v = attrs[key]
         assert isinstance(v, int | float)
         return float(v)
 
+    def count(key: str) -> int:
+        v = attrs[key]
+        assert isinstance(v, int)
+        return v
+
     return Convergence(
-        iterations=int(num("iterations")),
-        evaluations=int(num("evaluations")),
+        iterations=count("iterations"),
+        evaluations=count("evaluations"),
         residual=num("residual"),
         error_bound=num("error_bound"),
         tolerance=num("tolerance"),
-        max_iterations=int(num("max_iterations")),
+        max_iterations=count("max_iterations"),
         history=history,
     )
 
@@ -880,11 +856,13 @@ def _dataset_info(name: str, d: h5py.Dataset) -> dict[str, object]:
 
 def _check_shapes(
     shapes: dict[str, tuple[int, ...]], rb: int, rr: int, path: Path, mode: str = "full",
-    stationary: bool = False, iterations: int = 0,
+    stationary: bool = False, horizon: int | None = None,
     populations: dict[str, list[PopulationRecord]] | None = None,
 ) -> list[str]:  # fmt: skip
-    """Consistency of the tables with each other and with the resolutions (no game needed);
-    ``populations``: the checked attribute, whose teams' grids are products."""
+    """Consistency of the tables with each other and with the resolutions; ``populations``:
+    the checked attribute, whose teams' grids are products; ``horizon``: the game's ``T`` of a
+    finite-horizon file, when known (the history's rows are checked against ``iterations`` by
+    :func:`record_problems`)."""
     out: list[str] = []
     gb, gr = shapes["grid/blue"], shapes["grid/red"]
     if len(gb) != 2 or len(gr) != 2:
@@ -913,9 +891,9 @@ def _check_shapes(
                 out.append(f"{path}: /{name} has shape {shapes[name]}, expected ({gm}, {gn}) "
                            "(a stationary solution)")  # fmt: skip
         hist = shapes.get("convergence/history")
-        if hist is not None and hist != (iterations, 4):
+        if hist is not None and (len(hist) != 2 or hist[1] != 4):
             out.append(f"{path}: /convergence/history has shape {hist}, expected "
-                       f"({iterations}, 4) (one row per iteration)")  # fmt: skip
+                       "(iterations, 4) (one row per iteration)")  # fmt: skip
         head: tuple[int, ...] = (gm, gn)
     else:
         for name in ("values/lower", "values/upper"):
@@ -924,6 +902,9 @@ def _check_shapes(
                     f"{path}: /{name} has shape {shapes[name]}, expected (T+1, {gm}, {gn}) "
                     "like /values/lower"
                 )
+        if horizon is not None and lower[:1] != (horizon + 1,):
+            out.append(f"{path}: /values/lower has shape {lower}, expected ({horizon + 1}, {gm}, "
+                       f"{gn}) (its game's horizon T = {horizon})")  # fmt: skip
         T = lower[0] - 1 if lower else 0
         head = (T, gm, gn)
     if mode == "none":
@@ -944,7 +925,8 @@ def _check_shapes(
 
 
 def describe(path: Path) -> dict[str, object]:
-    """Provenance and table layout of a results file, read with h5py alone (nothing compiled).
+    """Provenance and table layout of a results file (its embedded game compiled to check the
+    record against it, no solver kernels run).
 
     Returns ``path, file_bytes, format, format_version, mftg_version, game_name, game_sha256,
     created, resolution {blue, red}, grid_points {blue, red}, populations (per team written
@@ -953,14 +935,24 @@ def describe(path: Path) -> dict[str, object]:
     timings, game_yaml`` and ``datasets``: one ``{path, shape, dtype, compression,
     compression_opts, shuffle, chunks, stored_bytes}`` (plus ``states``/``actions`` where
     stored) per dataset, in file order. A file that is not a complete, consistent results file
-    (the checks of :func:`read_solution` that need no game: attributes, ``game_sha256``, table
-    presence, types and shapes, grids, finite tables in range) is a :class:`UserError` listing
-    every problem. Tables are read one at a time, each checked against the memory limit first.
+    (the checks of :func:`read_solution`: attributes, ``game_sha256``, the record against its
+    game (:func:`record_problems`, :func:`history_problems`), table presence, types and shapes,
+    grids, finite tables in range) is a :class:`UserError` listing every problem. Tables are
+    read one at a time, each checked against the memory limit first.
     """
+    from ..game.compile import compile_game
+
     path = Path(path)
     problems: list[str] = []
     with _open(path) as f:
         head = _header(f, path, problems)
+        # The record is checked against the embedded game, as read_solution does, and the
+        # tables against the game's kind (so a wrong or missing attribute is named, not blamed
+        # on a table); a game text that does not match its hash is not trusted for that (its
+        # problem is listed, and the tables are checked against the attributes alone).
+        game = None if problems else compile_game(head.text, f"{path}:game_yaml")
+        if game is not None:
+            problems += record_problems(f, head, game, path)
         datasets: list[dict[str, object]] = []
         shapes: dict[str, tuple[int, ...]] = {}
         dtypes: dict[str, str] = {}
@@ -978,9 +970,10 @@ def describe(path: Path) -> dict[str, object]:
                 f"{path}: the tables cannot be listed (damaged?): {_one_line(e)}"
             ) from None
         n_header = len(problems)
-        stationary = head.attrs.get("horizon") == "infinite"
-        iterations = head.attrs.get("iterations", 0) if stationary else 0
-        iterations = iterations if isinstance(iterations, int) else 0
+        if game is not None:
+            stationary, horizon = game.kind.infinite, game.horizon
+        else:
+            stationary, horizon = head.attrs.get("horizon") == "infinite", None
         problems += _undeclared_tables(f, head.policies, path)
         expected = _expected_datasets(head.policies, stationary)
         missing = [name for name in expected if name not in shapes]
@@ -991,11 +984,11 @@ def describe(path: Path) -> dict[str, object]:
         rb, rr = head.resolution_blue, head.resolution_red
         if not missing:
             problems += _check_shapes(
-                shapes, rb, rr, path, head.policies, stationary, iterations, head.populations
+                shapes, rb, rr, path, head.policies, stationary, horizon, head.populations
             )
         if len(problems) == n_header:  # the layout is sound: check the contents
             lower = shapes["values/lower"]
-            g = head.attrs.get("discount", 1.0)
+            g = head.attrs.get("discount", 1.0) if game is None else game.discount
             gamma = float(g) if isinstance(g, int | float) and 0 < g < 1 else 1.0
             vbound = value_bound(None if stationary else lower[0] - 1, gamma)
             kinds = {"grid/blue": "grid:blue", "grid/red": "grid:red",
@@ -1009,14 +1002,21 @@ def describe(path: Path) -> dict[str, object]:
                 for n in expected
             ]
             _check_memory(specs, path, largest_only=True)
+            scale, history = 0.0, None
             for spec in specs:
                 data = _read(f[spec.name], spec.name, path)
                 grids = {"blue": head.factors("blue", shapes["grid/blue"][1]),
                          "red": head.factors("red", shapes["grid/red"][1])}  # fmt: skip
                 bad = _check_contents(spec, data, grids, vbound, path)
+                if spec.kind == "values":
+                    scale = max(scale, _values_scale(data))
+                elif spec.kind == "history":
+                    history = data
                 del data
                 if bad is not None:
                     problems.append(bad)
+            if not problems and game is not None and history is not None:
+                problems += history_problems(head, game, path, history, scale)
     if problems:
         raise UserError(problems)
     lower = shapes["values/lower"]
@@ -1052,3 +1052,302 @@ def describe(path: Path) -> dict[str, object]:
         "game_yaml": head.text,
         "datasets": datasets,
     }
+
+
+# --------------------------------------------------------------------------- the record, checked
+#
+# What a results file claims about its solve, checked against itself and against its embedded
+# game, in one place that every reader goes through (read_solution, and describe, so `mftg
+# inspect`, `evaluate`, `gap`, `plot` and the API alike): :func:`record_problems` before any
+# table is read (the attributes), :func:`history_problems` once the values and the convergence
+# history are read (what the attributes say against what the tables hold). Each problem is one
+# line naming the file and the attribute.
+#
+# - ``horizon`` and ``discount`` are the game's (``horizon`` may be absent only from a
+#   finite-horizon file, ``discount`` only when the game's is 1: files older than issue 17);
+#   ``populations`` names the game's sub-populations; ``game_name`` is the game's name; the
+#   ``states``/``actions`` attributes of the tables are the game's; ``options`` repeats the
+#   resolutions and policies mode the attributes give; ``timings`` are durations; ``created``
+#   a time;
+# - a stationary solution's record (``iterations`` .. ``max_iterations``, and
+#   ``/convergence/history``): ``1 <= iterations <= max_iterations``, one history row per
+#   iteration, ``error_bound <= tolerance`` (only a converged solve is written), the history's
+#   sweep counts ``1, ...`` strictly increasing to ``iterations + evaluations``, its last row
+#   the attributes' ``residual`` and ``error_bound``, no earlier row's bound at most the
+#   tolerance (the solve stops at the first one), and every bound the function of its residual
+#   that :mod:`mftg_cli.coordinator.stationary` computes: ``(gamma delta + eps) / (1 - gamma)``
+#   with ``eps = rounding(game, scale)`` (exactly recomputable for the last row, whose tables
+#   are the stored ones; between its values at scales 1 and ``value_bound`` for earlier rows);
+# - a finite-horizon file holds none of that record (a backward induction has no iterations).
+
+#: Relative slack of a bound recomputed from its residual: the writer's three float64
+#: operations ``(gamma * delta + eps) / (1 - gamma)`` give the same bits when recomputed on
+#: IEEE 754 hardware; 1e-12 (about 4,500 ulps) leaves room for a writer that orders or fuses
+#: them differently (a few roundings of 2**-53 each), and any edit of the residual, the bound or
+#: the values' scale in its first 12 significant digits is caught.
+BOUND_RTOL = 1e-12
+
+
+def _int_attr(attrs: dict[str, object], key: str) -> int | None:
+    v = attrs.get(key)
+    return v if isinstance(v, int) and not isinstance(v, bool) else None
+
+
+def _num_attr(attrs: dict[str, object], key: str) -> float | None:
+    v = attrs.get(key)
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        return None
+    return float(v)
+
+
+def _dataset_shape(f: h5py.File, name: str) -> tuple[int, ...] | None:
+    """The shape of dataset ``name`` from its metadata (None: absent, or not a dataset)."""
+    try:
+        obj = f.get(name)
+        return tuple(obj.shape) if isinstance(obj, h5py.Dataset) else None
+    except (OSError, KeyError, TypeError, ValueError):
+        return None  # reported by the table checks
+
+
+def record_problems(
+    f: h5py.File, head: _Header, game: CompiledGame, path: Path
+) -> list[str]:
+    """The attributes of a results file against each other and against its compiled embedded
+    game (the section above), before any table is read: one line per problem."""
+    return [
+        *_kind_problems(head, game, path),
+        *_populations_problems(head, game, path),
+        *_provenance_problems(f, head, game, path),
+        *_convergence_attr_problems(f, head, game, path),
+    ]
+
+
+def _kind_problems(head: _Header, game: CompiledGame, path: Path) -> list[str]:
+    """``horizon``/``discount`` are the game's; absent only where older files lack them."""
+    hz = head.attrs.get("horizon")
+    kind = game.kind
+    want: object = "infinite" if kind.horizon is None else kind.horizon
+    problems = []
+    if hz is None and kind.horizon is None:
+        problems.append(f"{path}: attribute 'horizon' is missing (its game's is infinite)")
+    elif hz is not None and hz != want:
+        problems.append(f"{path}: attribute 'horizon' is {_show(hz)}, but its game's is {want!r}")
+    g = head.attrs.get("discount")
+    if g is None and (kind.horizon is None or kind.discount != 1.0):
+        problems.append(
+            f"{path}: attribute 'discount' is missing (its game's is {kind.discount:g})"
+        )
+    elif g is not None and g != kind.discount:
+        problems.append(
+            f"{path}: attribute 'discount' is {_show(g)}, but its game's is {kind.discount!r}"
+        )
+    return problems
+
+
+def _populations_problems(head: _Header, game: CompiledGame, path: Path) -> list[str]:
+    """The ``populations`` attribute names exactly the sub-populations of the embedded game
+    (names, shares, states, in order), for the teams written with them and no other."""
+    problems = []
+    for side in ("blue", "red"):
+        team = getattr(game, side)
+        got = head.populations.get(side)
+        if not team.written_populations:
+            if got is not None or side in _raw_populations(head):
+                problems.append(
+                    f"{path}: attribute 'populations' names sub-populations of {side}, but its "
+                    "game's team has none"
+                )
+            continue
+        if got is None:
+            problems.append(
+                f"{path}: attribute 'populations' is missing or lacks {side} (its game's team "
+                "has sub-populations)"
+            )
+            continue
+        want = [(p.name, p.share, tuple(team.states[p.states])) for p in team.populations]
+        have = [(p.name, p.share, p.states) for p in got]
+        if have != want:
+            problems.append(
+                f"{path}: attribute 'populations' does not match its game's sub-populations of "
+                f"{side} ({', '.join(f'{n} {s:g}' for n, s, _ in want)})"
+            )
+    return problems
+
+
+def _provenance_problems(
+    f: h5py.File, head: _Header, game: CompiledGame, path: Path
+) -> list[str]:
+    """``game_name``, ``created``, ``options``, ``timings`` and the tables' ``states`` and
+    ``actions`` attributes (shown by ``inspect``) against the game and the other attributes."""
+    a = head.attrs
+    problems = []
+    name = a.get("game_name")
+    if isinstance(name, str) and name != game.name:
+        problems.append(
+            f"{path}: attribute 'game_name' is {_show(name)}, but its game's name is "
+            f"{game.name!r}"
+        )
+    created = a.get("created")
+    if isinstance(created, str):
+        try:
+            _dt.datetime.fromisoformat(created)
+        except ValueError:
+            problems.append(f"{path}: attribute 'created' is {_show(created)}, not an ISO 8601 "
+                            "time")  # fmt: skip
+    if isinstance(head.options, dict):
+        said = {"resolution_blue": head.resolution_blue, "resolution_red": head.resolution_red,
+                "policies": head.policies}  # fmt: skip
+        for key, want in said.items():
+            if key in head.options and head.options[key] != want:
+                problems.append(
+                    f"{path}: attribute 'options' gives {key} {_show(head.options[key])}, but "
+                    f"the file's is {want!r}"
+                )
+    if isinstance(head.timings, dict):
+        for key, v in head.timings.items():
+            ok = isinstance(v, int | float) and not isinstance(v, bool) and 0 <= v < math.inf
+            if not ok:
+                problems.append(f"{path}: attribute 'timings' gives {_show(key)} "
+                                f"{_show(v)}, not a duration in seconds")  # fmt: skip
+    holders: list[tuple[str, Team, tuple[str, ...]]] = [
+        (f"grid/{side}", getattr(game, side), ("states",)) for side in ("blue", "red")
+    ]
+    holders += [(f"policies/{n}", game.blue if n.startswith("blue") else game.red,
+                 ("states", "actions")) for n in POLICY_NAMES]  # fmt: skip
+    for where, team, keys in holders:
+        try:
+            obj = f.get(where)
+            if obj is None:
+                continue  # absent: the table checks report it (or it is absent by design)
+            stored = {k: _plain(obj.attrs[k]) for k in keys if k in obj.attrs}
+        except (OSError, KeyError, TypeError, ValueError) as e:
+            problems.append(f"{path}: the attributes of /{where} cannot be read (damaged?): "
+                            f"{_one_line(e)}")  # fmt: skip
+            continue
+        for key, v in stored.items():
+            want_names = [str(s) for s in getattr(team, key)]
+            if v != want_names:
+                problems.append(
+                    f"{path}: /{where} attribute {key!r} is {_show(v)}, but its game's "
+                    f"{team.name} {key} are {', '.join(want_names)}"
+                )
+    return problems
+
+
+def _convergence_attr_problems(
+    f: h5py.File, head: _Header, game: CompiledGame, path: Path
+) -> list[str]:
+    """A stationary solution's record attributes against each other and the history's rows;
+    a finite-horizon file must have none of them."""
+    a = head.attrs
+    problems = []
+    rows = _dataset_shape(f, "convergence/history")
+    if game.horizon is not None:
+        why = f"its game has T = {game.horizon}: a backward induction, no iterations"
+        problems += [f"{path}: attribute {key!r} is for an infinite horizon ({why})"
+                     for key in STATIONARY_ATTRS if key in a]  # fmt: skip
+        if rows is not None:
+            problems.append(f"{path}: dataset /convergence/history is for an infinite horizon "
+                            f"({why})")  # fmt: skip
+        return problems
+    it, mx = _int_attr(a, "iterations"), _int_attr(a, "max_iterations")
+    bound, tol = _num_attr(a, "error_bound"), _num_attr(a, "tolerance")
+    if it is not None and it < 1:
+        problems.append(f"{path}: attribute 'iterations' is {it}, not at least 1 (a stationary "
+                        "solve makes at least one full sweep)")  # fmt: skip
+    if it is not None and mx is not None and mx < it:
+        problems.append(
+            f"{path}: attribute 'max_iterations' is {mx}, below attribute 'iterations' {it} (a "
+            "solve stops at its limit)"
+        )
+    if tol is not None and tol <= 0:
+        problems.append(f"{path}: attribute 'tolerance' is {tol:g}, not a number > 0")
+    elif bound is not None and tol is not None and bound > tol:
+        problems.append(
+            f"{path}: attributes 'error_bound' {bound:g} and 'tolerance' {tol:g} disagree: the "
+            "bound is above the tolerance, but only a converged solve is written (it stops once "
+            "the bound is at most the tolerance)"
+        )
+    if it is not None and it >= 1 and rows is not None and len(rows) == 2 and rows[0] != it:
+        problems.append(
+            f"{path}: attribute 'iterations' is {it}, but /convergence/history has {rows[0]} "
+            "rows (one per full sweep)"
+        )
+    return problems
+
+
+def history_problems(
+    head: _Header, game: CompiledGame, path: Path, history: np.ndarray, scale: float
+) -> list[str]:
+    """A stationary solution's ``/convergence/history: (iterations, 4)`` (checked finite and
+    >= 0) against the record's attributes and the bound's formula (the section above);
+    ``scale``: the largest magnitude in the stored value tables (the last sweep's output).
+    Call after :func:`record_problems` found nothing."""
+    from ..coordinator.stationary import rounding  # the solver's own allowance, not a copy
+
+    a = head.attrs
+    it, ev = _int_attr(a, "iterations"), _int_attr(a, "evaluations")
+    res, bound, tol = (_num_attr(a, k) for k in ("residual", "error_bound", "tolerance"))
+    if None in (it, ev, res, bound, tol) or history.ndim != 2 or history.shape[0] < 1:
+        return []  # reported by the attribute and shape checks
+    assert it is not None and ev is not None and res is not None and bound is not None
+    assert tol is not None
+    where = f"{path}: /convergence/history"
+    g = game.discount
+    problems = []
+    sweeps, deltas, bounds = history[:, 0], history[:, 1], history[:, 2]
+    steps = np.diff(sweeps)
+    if not (np.all(sweeps == np.floor(sweeps)) and sweeps[0] == 1 and np.all(steps >= 1)):
+        problems.append(
+            f"{where} column 0 is not the sweeps so far (1 at the first full sweep, then up by "
+            "at least 1 per full sweep)"
+        )
+    elif sweeps[-1] != it + ev:
+        problems.append(
+            f"{path}: attribute 'evaluations' is {ev}, but /convergence/history counts "
+            f"{int(sweeps[-1]) - it} evaluation sweeps ({int(sweeps[-1])} sweeps in all, {it} of "
+            "them full)"
+        )
+    if deltas[-1] != res:
+        problems.append(f"{path}: attribute 'residual' is {res!r}, but the last row of "
+                        f"/convergence/history has {float(deltas[-1])!r}")  # fmt: skip
+    if bounds[-1] != bound:
+        problems.append(f"{path}: attribute 'error_bound' is {bound!r}, but the last row of "
+                        f"/convergence/history has {float(bounds[-1])!r}")  # fmt: skip
+    early = np.flatnonzero(bounds[:-1] <= tol)
+    if early.size:
+        k = int(early[0])
+        problems.append(
+            f"{where}[{k}]: bound {float(bounds[k]):.3g} is already at most attribute "
+            f"'tolerance' {tol:g}, but the solve went on (it stops at the first such sweep)"
+        )
+    total = float(history[:, 3].sum())
+    took = _num_attr(a, "solve_seconds")
+    # each sweep is timed inside the solve's own clock (1e-9 relative: the float sum's rounding)
+    if took is not None and total > took * (1.0 + 1e-9):
+        problems.append(
+            f"{path}: attribute 'solve_seconds' is {took!r}, less than the {total:.6g} seconds "
+            "of the sweeps /convergence/history times"
+        )
+    eps = rounding(game, scale)
+    want = (g * res + eps) / (1.0 - g)
+    if not abs(bound - want) <= BOUND_RTOL * want:
+        problems.append(
+            f"{path}: attributes 'residual' {res!r} and 'error_bound' {bound!r} disagree: the "
+            f"bound of that residual at gamma = {g:g} is (gamma residual + eps) / (1 - gamma) "
+            f"= {want!r} (eps = {eps:.3g}, the rounding allowance at the tables' scale "
+            f"{scale:.6g})"
+        )
+    # earlier rows: eps between its values at scale 1 (max(1, scale) in rounding) and at the
+    # largest magnitude a value table may hold
+    lo = (g * deltas + rounding(game, 0.0)) / (1.0 - g) * (1.0 - BOUND_RTOL)
+    hi = (g * deltas + rounding(game, value_bound(None, g))) / (1.0 - g) * (1.0 + BOUND_RTOL)
+    off = np.flatnonzero(~((bounds >= lo) & (bounds <= hi))[:-1])
+    if off.size:
+        k = int(off[0])
+        problems.append(
+            f"{where}[{k}]: bound {float(bounds[k])!r} is not (gamma residual + eps) / (1 - "
+            f"gamma) of its residual {float(deltas[k])!r} at gamma = {g:g} (between "
+            f"{float(lo[k]):.6g} and {float(hi[k]):.6g})"
+        )
+    return problems
