@@ -28,6 +28,7 @@ from .reachable import (
     _support,
     face_frame,
     hull_of_points,
+    kept_actions,
     pure_index_table,
 )
 
@@ -36,6 +37,13 @@ IntArray = NDArray[np.int64]
 
 #: A local policy must reproduce its target to this L1 distance.
 REPRODUCE_TOL = 1e-9
+#: A policy missing its target by more than this (L1) is refused (``solver._policy``): exact
+#: targets are met to rounding, and a grid point admitted within the candidate tolerance just
+#: outside a set is within a few of it (two states: ``2 * TOL``; three: ``4 * TOL``, ``tol`` in
+#: each of two coordinates; four or more: ``TOL`` per facet, more only next to a sharp corner
+#: of a thin set). :func:`local_policies_checked` repairs a decomposition missing by more than
+#: this by LP.
+ACCEPT_TOL = 10 * REPRODUCE_TOL
 
 
 def target_points(
@@ -262,7 +270,8 @@ def local_policies_checked(
 ) -> tuple[FloatArray, FloatArray]:
     """Local policies ``(N, S, A)`` from convex weights over pure policies ``pure: (K, S)``, and
     each one's L1 distance from its target: ``| m F(pi) - target |_1`` with the set ``ids[n]``'s
-    kernel ``P: (n_sets, S, A, S')`` and mean field ``m: (n_sets, S)``."""
+    kernel ``P: (n_sets, S, A, S')`` and mean field ``m: (n_sets, S)``. A target missed by more
+    than :data:`ACCEPT_TOL` gets :func:`lp_local_policy` instead when that does better."""
     N, S = pol.shape[0], pure.shape[1]
     local = np.empty((N, S, n_actions))
     err = np.empty(N)
@@ -271,7 +280,63 @@ def local_policies_checked(
         np.ascontiguousarray(P), np.ascontiguousarray(m), np.ascontiguousarray(ids),
         np.ascontiguousarray(target), local, err,
     )  # fmt: skip
+    # the degenerate fallback: a target the decomposition misses by more than ACCEPT_TOL (a grid
+    # point admitted just outside a thin set, where barycentric weights clipped to the set or a
+    # ray's exit point are far from it) gets the policy of least L1 error by LP, kept when it
+    # does better; the decomposition meets the others to rounding or to their distance from the
+    # set, so the hot path stays compiled
+    miss = np.flatnonzero(err > ACCEPT_TOL)
+    if miss.size:
+        available = np.zeros((S, n_actions), dtype=bool)
+        for s in range(S):
+            available[s, pure[:, s]] = True
+        for n in miss:
+            k = int(ids[n])
+            loc, e = lp_local_policy(P[k], m[k], available, target[n])
+            if e < err[n]:
+                local[n], err[n] = loc, e
     return local, err
+
+
+def lp_local_policy(
+    P: FloatArray, m: FloatArray, available: NDArray[np.bool_], target: FloatArray
+) -> tuple[FloatArray, float]:
+    """The local policy ``(S, A)`` whose image ``sum_x m(x) sum_u pi(u|x) P[x, u]`` is nearest
+    ``target: (S',)`` in L1, and that distance (recomputed from the returned policy, so it is an
+    upper bound whatever the LP's tolerances), for one kernel ``P: (S, A, S')`` and mean field
+    ``m: (S,)``: min ``sum_y (s+_y + s-_y)`` subject to ``image - target = s+ - s-``,
+    ``sum_u pi(u|x) = 1``, all variables ``>= 0`` (HiGHS, feasibility tolerances 1e-10).
+    A state without mass gets its first available action."""
+    from scipy.optimize import linprog  # only for the rare targets the decomposition misses
+
+    S, A, Y = P.shape
+    xs, us = np.nonzero(available & (m[:, None] > 0.0))
+    local = np.zeros((S, A))
+    local[np.arange(S), np.argmax(available, axis=1)] = 1.0
+    live = np.unique(xs)
+    local[live] = 0.0
+    k = xs.size
+    c = np.concatenate([np.zeros(k), np.ones(2 * Y)])
+    A_eq = np.zeros((Y + live.size, k + 2 * Y))
+    A_eq[:Y, :k] = (m[xs, None] * P[xs, us]).T
+    A_eq[:Y, k : k + Y] = -np.eye(Y)
+    A_eq[:Y, k + Y :] = np.eye(Y)
+    A_eq[Y + np.searchsorted(live, xs), np.arange(k)] = 1.0
+    b_eq = np.concatenate([target, np.ones(live.size)])
+    res = linprog(
+        c, A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs",
+        options={"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10},
+    )  # fmt: skip
+    if res.x is None:  # not reached: the LP is feasible and bounded by construction
+        return local, float("inf")
+    pi = np.clip(res.x[:k], 0.0, None)
+    local[xs, us] = pi
+    tot = local[live].sum(axis=1, keepdims=True)
+    local[live] = np.where(tot > 0, local[live] / np.where(tot > 0, tot, 1.0), 0.0)
+    bad = live[tot[:, 0] <= 0]
+    local[bad, np.argmax(available[bad], axis=1)] = 1.0
+    image = np.einsum("x,xu,xuy->y", m, local, P)
+    return local, float(np.abs(image - target).sum())
 
 
 def reproduce(P: FloatArray, m: FloatArray, local: FloatArray) -> FloatArray:
@@ -287,7 +352,9 @@ def _ray_kernel(P, m, avail, pos, stride, sid, x, out_pol, out_wt):  # type: ign
     for n in prange(N):
         Pb = P[sid[n]]
         mb = m[sid[n]]
-        mask = avail.copy()
+        # the actions the set was computed on (reachable.kept_actions): the faces walked below
+        # are faces of that polytope, so every exit point found lies in it
+        mask = kept_actions(Pb, mb, avail)
         cur = x[n].copy()
         omega = 1.0
         cnt = 0

@@ -9,8 +9,21 @@ From mean field ``m: (S,)`` under kernel ``P: (S, A, S')`` a team reaches
   (a row fixes all counts but the last two, so it is a line on which a convex set is an interval).
 
 A grid point counts as inside when it is within ``tol = 1e-9`` of the set, measured along the
-grid's coordinate directions (``mu(x1)`` for two states; within a row, and across rows by the
-set's extent, for three; facet distance for four or more).
+grid's coordinate directions (``mu(x1)`` for two states; within ``tol`` of the polygon in both
+``mu(x1)`` and ``mu(x2)`` for three; within ``tol`` of every facet's half-space, and of the affine
+hull for a flat set, for four or more). An admitted point is then within a few ``tol`` (L1) of
+the set, except next to a sharp corner of a thin set, where a point within ``tol`` of each
+facet can be further: the policy reconstruction (:mod:`.policies`) falls back on an LP there
+and the solver refuses a policy missing its target by more than ``10 * REPRODUCE_TOL``.
+
+Degenerate mean fields (4 or more states, :func:`kept_actions`): a set is computed on the
+actions whose scaled images ``m(x) P[x, u]`` are more than ``EDGE_TOL = 1e-12`` apart, per state
+(one action for a state without mass or of negligible mass, one per repeated image): the
+polytope found is inside the true set and within ``S * EDGE_TOL`` of it (Euclidean), so every
+candidate is reached by a policy on those actions and no point of the true set is missed (the
+loss is far below ``tol``). Flat sets (dimension below ``S - 1``) are handled in their affine
+hull (its dimension from the independent scaled edges; qhull, in the reference, on the
+projection onto it).
 
 Shapes (``n`` sets, ``V`` padded vertex slots, ``S`` states, ``L`` rows):
 ``vertices: (n, V, S)``, ``n_vertices: (n,)``, ``vertex_policy: (n, V)`` (index into
@@ -218,27 +231,23 @@ def _runs_2d(verts: FloatArray, counts: IntArray, R: int, tol: float) -> IntArra
     """Grid runs of convex polygons (vertices in cyclic order, padded by repeating vertex 0)."""
     n, V, _ = verts.shape
     x, y = verts[..., 0], verts[..., 1]
-    xmin, xmax = x.min(axis=1), x.max(axis=1)
-    c = np.arange(R + 1) / R  # (L,) row coordinate p0 = k0 / R
-    in_rows = (c[None, :] >= xmin[:, None] - tol) & (c[None, :] <= xmax[:, None] + tol)
-    cc = np.clip(c[None, :], xmin[:, None], xmax[:, None])[..., None]  # (n, L, 1)
+    c = (np.arange(R + 1) / R)[None, :, None]  # (1, L, 1) row coordinate p0 = k0 / R
     nxt = (np.arange(V)[None, :] + 1) % counts[:, None]  # cyclic successor among real vertices
     ax, ay = x[:, None, :], y[:, None, :]
     bx = np.take_along_axis(x, nxt, axis=1)[:, None, :]
     by = np.take_along_axis(y, nxt, axis=1)[:, None, :]
-    spans = (np.minimum(ax, bx) <= cc) & (cc <= np.maximum(ax, bx))
+    # each edge clipped to the row's slab |p0 - c| <= tol (as the compiled kernel)
+    x1 = np.maximum(np.minimum(ax, bx), c - tol)
+    x2 = np.minimum(np.maximum(ax, bx), c + tol)
+    spans = x1 <= x2
     dx = bx - ax
+    slanted = np.abs(dx) > 0
     with np.errstate(divide="ignore", invalid="ignore"):
-        yc = np.where(np.abs(dx) > 0, ay + (cc - ax) * (by - ay) / dx, np.nan)
-    vert_edge = spans & ~(np.abs(dx) > 0)
-    ylo = np.minimum(
-        np.where(spans & (np.abs(dx) > 0), yc, np.inf).min(axis=2),
-        np.where(vert_edge, np.minimum(ay, by), np.inf).min(axis=2),
-    )
-    yhi = np.maximum(
-        np.where(spans & (np.abs(dx) > 0), yc, -np.inf).max(axis=2),
-        np.where(vert_edge, np.maximum(ay, by), -np.inf).max(axis=2),
-    )
+        y1 = np.where(slanted, ay + (x1 - ax) * (by - ay) / dx, np.minimum(ay, by))
+        y2 = np.where(slanted, ay + (x2 - ax) * (by - ay) / dx, np.maximum(ay, by))
+    ylo = np.where(spans, np.minimum(y1, y2), np.inf).min(axis=2)
+    yhi = np.where(spans, np.maximum(y1, y2), -np.inf).max(axis=2)
+    in_rows = np.isfinite(ylo)
     k0 = np.arange(R + 1)
     lo = np.maximum(np.ceil(R * (ylo - tol)), 0)
     hi = np.minimum(np.floor(R * (yhi + tol)), (R - k0)[None, :])
@@ -462,14 +471,11 @@ def _one_set_2d(  # type: ignore[no-untyped-def]
         for y in range(S):
             out_v[b, k, y] = out_v[b, 0, y]
         out_pol[b, k] = out_pol[b, 0]
-    # grid runs, one per row k0 (p0 = k0 / R): per row, the extent in p1 over the edges whose
-    # p0-range holds the row's (clamped) abscissa. Each edge visits only the rows its p0-range
-    # can reach (a superset: one row of slack each side, which also covers the tol clamp), so the
-    # minima and maxima are over the same edges as a scan of every edge at every row.
-    xmin, xmax = np.inf, -np.inf
-    for k in range(nv):
-        xmin = min(xmin, out_v[b, k, 0])
-        xmax = max(xmax, out_v[b, k, 0])
+    # grid runs, one per row k0 (p0 = k0 / R): per row, the extent in p1 of the polygon's part
+    # in the slab |p0 - k0 / R| <= tol, over the edges, each clipped to the slab (a nearly
+    # vertical edge, e.g. from a state of tiny mass, then counts in full: a row within tol of
+    # it sees its whole height). Each edge visits only the rows its p0-range reaches (with one
+    # row of slack each side), so the extremes are over the same edges as a scan of all.
     for k0 in range(R + 1):
         out_runs[b, k0, 0] = 0
         out_runs[b, k0, 1] = -1
@@ -480,22 +486,23 @@ def _one_set_2d(  # type: ignore[no-untyped-def]
         ax, ay = out_v[b, e, 0], out_v[b, e, 1]
         bx, by = out_v[b, f, 0], out_v[b, f, 1]
         ex_lo, ex_hi = min(ax, bx), max(ax, bx)
-        k_first = max(0, int(np.floor(ex_lo * R)) - 1)
-        k_last = min(R, int(np.ceil(ex_hi * R)) + 1)
+        k_first = max(0, int(np.floor((ex_lo - tol) * R)) - 1)
+        k_last = min(R, int(np.ceil((ex_hi + tol) * R)) + 1)
         for k0 in range(k_first, k_last + 1):
             c = k0 / R
-            if c < xmin - tol or c > xmax + tol:
+            x1 = max(ex_lo, c - tol)
+            x2 = min(ex_hi, c + tol)
+            if x1 > x2:
                 continue
-            cc = min(max(c, xmin), xmax)
-            if ex_lo <= cc <= ex_hi:
-                dx = bx - ax
-                if abs(dx) > 0:
-                    yc = ay + (cc - ax) * (by - ay) / dx
-                    ylo_r[k0] = min(ylo_r[k0], yc)
-                    yhi_r[k0] = max(yhi_r[k0], yc)
-                else:
-                    ylo_r[k0] = min(ylo_r[k0], min(ay, by))
-                    yhi_r[k0] = max(yhi_r[k0], max(ay, by))
+            dx = bx - ax
+            if abs(dx) > 0:
+                y1 = ay + (x1 - ax) * (by - ay) / dx
+                y2 = ay + (x2 - ax) * (by - ay) / dx
+                ylo_r[k0] = min(ylo_r[k0], min(y1, y2))
+                yhi_r[k0] = max(yhi_r[k0], max(y1, y2))
+            else:
+                ylo_r[k0] = min(ylo_r[k0], min(ay, by))
+                yhi_r[k0] = max(yhi_r[k0], max(ay, by))
     for k0 in range(R + 1):
         ylo, yhi = ylo_r[k0], yhi_r[k0]
         if not np.isfinite(ylo):
@@ -572,6 +579,41 @@ def _det(M, a):  # type: ignore[no-untyped-def]
             for j in range(c, n):
                 a[r, j] -= f * a[c, j]
     return d
+
+
+@njit(cache=True)
+def kept_actions(P, m, avail):  # type: ignore[no-untyped-def]
+    """``(S, A)`` the actions a set is computed on: ``P: (S, A, S')``, ``m: (S,)``.
+
+    Per state, in action order, an available action is kept unless its scaled image
+    ``m(x) P[x, u]`` is within :data:`EDGE_TOL` (Euclidean) of a kept one; a state without mass
+    keeps its first available action. So a state of negligible mass (``m(x) |P[x, u] - P[x, v]|
+    <= EDGE_TOL`` for all its actions) keeps one action and contributes a point, and repeated
+    images are one action. The polytope ``Q`` of the kept actions is inside the true set (fewer
+    actions), and every dropped scaled image is within ``EDGE_TOL`` of a kept one, so the true
+    set is within Hausdorff distance ``sum_x EDGE_TOL <= S * EDGE_TOL`` (Euclidean) of ``Q``: a
+    point of ``Q`` is reached exactly by a policy on kept actions, and a point inside the true
+    set by a margin above ``S * EDGE_TOL`` is inside ``Q``."""
+    S, A, Y = P.shape
+    keep = np.zeros((S, A), dtype=np.bool_)
+    for x in range(S):
+        for u in range(A):
+            if not avail[x, u]:
+                continue
+            ok = True
+            for v in range(u):
+                if keep[x, v]:
+                    if m[x] <= 0.0:
+                        ok = False
+                        break
+                    nrm = 0.0
+                    for y in range(Y):
+                        nrm += (P[x, u, y] - P[x, v, y]) ** 2
+                    if m[x] * np.sqrt(nrm) <= EDGE_TOL:
+                        ok = False
+                        break
+            keep[x, u] = ok
+    return keep
 
 
 @njit(cache=True)
@@ -747,14 +789,18 @@ def _one_set_nd(  # type: ignore[no-untyped-def]
     L = row_start.shape[0]
     Pb = P[b]
     mb = m[b]
-    k, Q, W = face_frame(Pb, mb, avail)
+    # the set is computed on the actions kept_actions keeps (one per negligible state, one per
+    # repeated image): the face, the support values and the tight bits below all see the same
+    # mask, so every vertex and facet found is one of the same polytope Q (inside the true set)
+    keep = kept_actions(Pb, mb, avail)
+    k, Q, W = face_frame(Pb, mb, keep)
     nw = W.shape[0]
     D = np.empty((S, A, nw))  # D[x, u, i] = w_i . P[x, u]
     Mx = np.full((S, nw), -np.inf)
     h = np.zeros(nw)
     for x in range(S):
         for u in range(A):
-            if avail[x, u]:
+            if keep[x, u]:
                 for i in range(nw):
                     d = 0.0
                     for y in range(S):
@@ -765,26 +811,6 @@ def _one_set_nd(  # type: ignore[no-untyped-def]
         if mb[x] > 0.0:
             for i in range(nw):
                 h[i] += mb[x] * Mx[x, i]
-    # actions kept per state: first available for a massless state; otherwise every
-    # available action whose point differs from all earlier ones (repeated images)
-    keep = np.zeros((S, A), dtype=np.bool_)
-    for x in range(S):
-        for u in range(A):
-            if not avail[x, u]:
-                continue
-            ok = True
-            for v in range(u):
-                if avail[x, v]:
-                    if mb[x] <= 0.0:
-                        ok = False
-                        break
-                    nrm = 0.0
-                    for y in range(S):
-                        nrm += (Pb[x, u, y] - Pb[x, v, y]) ** 2
-                    if mb[x] * np.sqrt(nrm) <= EDGE_TOL:
-                        ok = False
-                        break
-            keep[x, u] = ok
     # tight[x, u]: bitset of the normals w_i for which action u attains max w_i.P[x, .]
     nwd = (nw + 63) // 64
     tight = np.zeros((S, A, max(nwd, 1)), dtype=np.uint64)
@@ -962,7 +988,9 @@ def _sets_nd(
     P: FloatArray, m: FloatArray, available: BoolArray, R: int, tol: float
 ) -> ReachableSets:
     """Compiled exact sets for 4 or more states (the same vertices, order, policies and runs as
-    :func:`_sets_general` on all pure images, without qhull)."""
+    :func:`_sets_general` on all pure images, without qhull, whenever no two distinct scaled
+    images ``m(x) P[x, u]`` of a state are within ``EDGE_TOL``: otherwise the set of the actions
+    :func:`kept_actions` keeps, within ``S * EDGE_TOL`` of it)."""
     n, S = P.shape[:2]
     pos, stride = pure_index_table(available)
     n_pure = int(np.prod(available.sum(axis=1)))
