@@ -180,7 +180,7 @@ def test_gap_limit_messages_name_gaps_own_options(
     (["values", "--n", "8"], "--n: not used by values (only by gap)"),
     (["trajectory", "--t", "0"], "--t: not used by trajectory"),
     (["gap", "--n", "8,16x"], "--n: '16x' is not a whole number"),
-    (["gap", "--n", "8,,16"], "--n: '8,,16' has an empty entry"),
+    (["gap", "--n", "8,,16"], "--n: an empty item in '8,,16'"),
     (["values", "--data", "d.csv"], "--data: d.csv: the arrays are written as .npz"),
 ])  # fmt: skip
 def test_plot_refuses_what_it_does_not_use(

@@ -1,15 +1,21 @@
 """The ``mftg`` application: the typer app, exit-code mapping, consoles and shared option parsing.
 
 Exit codes: 0 success, 2 invalid input (game files, options, results files), 1 internal error,
-130 interrupted (Ctrl-C), 143 terminated (SIGTERM). A user mistake never shows a traceback unless
-``--debug`` is given; each problem is one line on stderr, usage errors included.
-Every command's work is done by a plain function elsewhere; here we parse options and render.
+130 interrupted (Ctrl-C), 143 terminated (SIGTERM), 141 stdout closed before the output was all
+written (``mftg ... | head``: 128 + SIGPIPE, what a shell reports for a tool that a closed pipe
+stops; files the command writes are complete, only the printed text is cut). A user mistake never
+shows a traceback unless ``--debug`` is given; each problem is one line on stderr, usage errors
+included. Every command's work is done by a plain function elsewhere; here we parse options and
+render.
 """
 
 from __future__ import annotations
 
 import errno
 import math
+import os
+import signal
+import sys
 import traceback
 from pathlib import Path
 from typing import Annotated, Any
@@ -29,6 +35,32 @@ from ..errors import UserError
 from ..runtime import interrupts
 
 _STATE = {"debug": False}
+
+#: Exit code when stdout is closed under a command (``mftg ... | head``): 128 + SIGPIPE (141),
+#: what a shell reports for ``yes | head``; not 1, which means an internal error.
+EXIT_CLOSED_STDOUT = 128 + int(signal.SIGPIPE)
+
+
+def _silence_closed_streams() -> None:
+    """After a write to a closed pipe: point stdout (and stderr, when it is closed too) at
+    /dev/null, so that the interpreter's flush at exit neither fails nor prints "Exception
+    ignored" (the recipe of the Python documentation, ``signal``: "Note on SIGPIPE")."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            fd = stream.fileno()
+        except (AttributeError, OSError, ValueError):
+            continue  # a test runner's in-memory stream: nothing to flush at exit
+        if stream is sys.stderr:
+            try:
+                stream.flush()
+                continue  # stderr still works: keep it
+            except OSError:
+                pass
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, fd)
+        finally:
+            os.close(devnull)
 
 
 def _usage_line(e: UsageError, ctx: typer.Context) -> str:
@@ -56,6 +88,18 @@ class _FlagsTakeNoValue:
                 p.metavar = ""
         return params
 
+    def format_help(self, ctx: Context, formatter: Any) -> None:
+        """typer prints help through a rich console of its own, whose reaction to a closed
+        stdout (``mftg solve -h | head -1``) is ``SystemExit(1)``: help raises nothing else, so
+        that exit is the closed pipe's, 141."""
+        try:
+            super().format_help(ctx, formatter)  # type: ignore[misc]
+        except SystemExit as e:
+            if e.code != 1:
+                raise
+            _silence_closed_streams()
+            raise SystemExit(EXIT_CLOSED_STDOUT) from None
+
 
 class _Command(_FlagsTakeNoValue, TyperCommand):
     """Every mftg command (help rendering only; parsing is typer's)."""
@@ -69,6 +113,9 @@ class _Group(_FlagsTakeNoValue, TyperGroup):
             return super().parse_args(ctx, args)
         except NoArgsIsHelpError:
             raise
+        except BrokenPipeError:  # `mftg -h | head -1`: help is printed while parsing
+            _silence_closed_streams()
+            ctx.exit(EXIT_CLOSED_STDOUT)
         except UsageError as e:
             typer.echo(_usage_line(e, ctx), err=True)
             ctx.exit(2)
@@ -78,6 +125,7 @@ class _Group(_FlagsTakeNoValue, TyperGroup):
         try:
             rv = super().invoke(ctx)
             interrupts.check()  # an interrupt swallowed by compiled code still exits 130
+            sys.stdout.flush()  # a closed pipe shows here, not at the interpreter's exit
             return rv
         except NoArgsIsHelpError:
             raise
@@ -98,8 +146,9 @@ class _Group(_FlagsTakeNoValue, TyperGroup):
         except KeyboardInterrupt:
             typer.echo("interrupted", err=True)
             ctx.exit(130)
-        except BrokenPipeError:
-            raise  # typer exits quietly when stdout is closed (mftg ... | head)
+        except BrokenPipeError:  # stdout closed under us (mftg ... | head): quietly, 141
+            _silence_closed_streams()
+            ctx.exit(EXIT_CLOSED_STDOUT)
         except Exception as e:
             if _STATE["debug"]:
                 traceback.print_exc()
@@ -133,8 +182,18 @@ app = _App(
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 
-out = Console(soft_wrap=True)
-err = Console(stderr=True, soft_wrap=True)
+
+class _Console(Console):
+    """A rich console whose write to a closed pipe raises :class:`BrokenPipeError` (mapped to
+    :data:`EXIT_CLOSED_STDOUT` by the app) instead of rich's own ``SystemExit(1)``."""
+
+    def on_broken_pipe(self) -> None:
+        self.quiet = True  # nothing more is written to the closed stream
+        raise BrokenPipeError(errno.EPIPE, os.strerror(errno.EPIPE))
+
+
+out = _Console(soft_wrap=True)
+err = _Console(stderr=True, soft_wrap=True)
 
 
 def _show_version(value: bool) -> None:
@@ -267,6 +326,18 @@ ToleranceOpt = Annotated[
         metavar="EPS",
     ),
 ]
+
+
+def _max_iterations(value: int | None) -> int | None:
+    """``--max-iterations`` bounded as it is parsed, for every command that takes it (a
+    positive 64-bit integer: :func:`mftg_cli.runtime.jobs.check_max_iterations`)."""
+    if value is None:
+        return None
+    from ..runtime.jobs import check_max_iterations
+
+    return check_max_iterations(value)
+
+
 MaxIterationsOpt = Annotated[
     int | None,
     typer.Option(
@@ -274,6 +345,7 @@ MaxIterationsOpt = Annotated[
         help="Infinite horizon: most full iterations (default: what plain value iteration needs "
         "from the tolerance and gamma, twice over).",
         metavar="N",
+        callback=_max_iterations,
     ),
 ]
 StepsOpt = Annotated[
@@ -291,6 +363,14 @@ SchedulerOpt = Annotated[
         help="Run on the dask.distributed scheduler at ADDRESS, e.g. tcp://HEAD:8786 "
         "(default: $MFTG_SCHEDULER, else in-process or local processes).",
         metavar="ADDRESS",
+    ),
+]
+PoliciesOpt = Annotated[
+    str,
+    typer.Option(
+        "--policies",
+        help="Policy tables to keep: full (targets and local policies), targets (target "
+        "mean fields only) or none (value tables only; enough for evaluate and gap).",
     ),
 ]
 ResultArg = Annotated[Path, typer.Argument(help="Results file written by `mftg solve`.")]
@@ -311,23 +391,13 @@ def parse_int_list(
     """A comma list of integers, strictly: ``"8,16,40"`` -> ``[8, 16, 40]``.
 
     The one list grammar of the command line (``gap --n``, and the items of ``sweep``'s
-    lists, which share :func:`mftg_cli.runtime.variants.split_items`): an empty item (``8,,16``,
-    a trailing comma), an item that is not an integer, one below ``minimum`` or a repeated one
-    is a :class:`UserError` naming ``option`` and the text typed.
+    lists): :func:`mftg_cli.lists.parse_int_list`, which the core's ``gap`` shares. An empty
+    item (``8,,16``, a trailing comma), an item that is not an integer, one below ``minimum``
+    or a repeated one is a :class:`UserError` naming ``option`` and the text typed.
     """
-    from ..runtime.variants import split_items
+    from ..lists import parse_int_list as parse
 
-    out: list[int] = []
-    for item in split_items(text, option, example):
-        if not (item.isdigit() or (item[:1] in "+-" and item[1:].isdigit())):
-            fail(f"{option}: {item!r} is not a {what} (e.g. {option} {example})")
-        v = int(item)
-        if v < minimum:
-            fail(f"{option}: {item!r} is below {minimum}")
-        if v in out:
-            fail(f"{option}: {item!r} is repeated in {text!r}")
-        out.append(v)
-    return out
+    return parse(text, option, minimum, what, example)
 
 
 def parse_agents(text: str | None, option: str) -> int | dict[str, int] | None:

@@ -5,14 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
+import numpy as np
 import typer
 
-from ..game.compiled import Team
+from ..game.compiled import CompiledGame, Team
 from ..runtime import interrupts
 from .app import (
     JsonFlag,
     MaxIterationsOpt,
     MaxMemoryOpt,
+    PoliciesOpt,
     QuietFlag,
     SchedulerOpt,
     StepsOpt,
@@ -23,7 +25,7 @@ from .app import (
     parse_bytes,
     parse_timeout,
 )
-from .tables import num
+from .tables import mean_field_text, num
 
 if TYPE_CHECKING:
     from ..runtime.jobs import SolvePlan
@@ -44,8 +46,29 @@ def _resolution_option(text: str) -> str:
     return t
 
 
-def _fmt_vec(v: object) -> str:
-    return "[" + ", ".join(num(x, ".4f") for x in v) + "]"  # type: ignore[attr-defined]
+def _fmt_vec(v: object, team: Team) -> str:
+    """``[0.9600, 0.0400]``; a team of sub-populations block by block, each named:
+    ``{fast: [0.9600, 0.0400], slow: [0.9600, 0.0400]}`` (each block sums to 1 on its own)."""
+    return mean_field_text(v, team, lambda x: num(x, ".4f"))  # type: ignore[arg-type]
+
+
+def attained_value(game: CompiledGame, steps: list[dict[str, object]]) -> float:
+    """What a trajectory of :func:`mftg_cli.coordinator.solver.trajectory` attains: the
+    rewards along it, discounted, ``sum_t gamma^t r_t(mu_t, nu_t)`` for ``t = 0..T`` (the
+    last step's value is the terminal reward). A stationary solution's trajectory stops after
+    its ``K`` steps: the rewards of those, plus ``gamma^K`` times the table's value where it
+    stops (the one-step value of its last step). The grid value at ``t = 0`` differs from it
+    by the interpolation error of the coarse grid the targets were chosen on."""
+    g = game.discount
+    total = 0.0
+    for step in steps[:-1]:
+        t = int(step["t"])  # type: ignore[call-overload]
+        mu = np.asarray(step["mu"], dtype=np.float64)[None]
+        nu = np.asarray(step["nu"], dtype=np.float64)[None]
+        # a stationary game's reward does not depend on t: read at 0, as the solve does
+        total += g**t * float(game.reward(t if game.horizon is not None else 0, mu, nu)[0])
+    last = steps[-1]
+    return total + g ** int(last["t"]) * float(last["value"])  # type: ignore[call-overload,arg-type]
 
 
 @app.command(
@@ -76,14 +99,7 @@ def solve(
         typer.Option("--output", "-o", help="Results file (default: results/<name>-r<R>.h5)."),
     ] = None,
     max_memory: MaxMemoryOpt = None,
-    policies: Annotated[
-        str,
-        typer.Option(
-            "--policies",
-            help="Policy tables to keep: full (targets and local policies), targets (target "
-            "mean fields only) or none (value tables only; enough for evaluate and gap).",
-        ),
-    ] = "full",
+    policies: PoliciesOpt = "full",
     scheduler: SchedulerOpt = None,
     task_timeout: Annotated[
         float | None,
@@ -154,7 +170,11 @@ def solve(
     else:
         report = run_solve(plan, lambda stage, done, total: interrupts.check())
     if as_json:
-        out.print_json(json.dumps(report.to_json()))
+        body = report.to_json()
+        if report.trajectories:  # what the text prints beside the values
+            body["attained"] = {k: attained_value(plan.game, v)
+                                for k, v in report.trajectories.items()}  # fmt: skip
+        out.print_json(json.dumps(body))
         return
     if quiet:
         out.print(str(plan.output), highlight=False)
@@ -176,9 +196,19 @@ def solve(
     assert g.blue.initial is not None and g.red.initial is not None
     assert report.upper_value is not None
     out.print(
-        f"at mu0 = {_fmt_vec(g.blue.initial)}, nu0 = {_fmt_vec(g.red.initial)}:  "
+        f"at mu0 = {_fmt_vec(g.blue.initial, g.blue)}, nu0 = {_fmt_vec(g.red.initial, g.red)}:  "
         f"lower (max-min) = {num(report.lower_value, '.6f')}   upper (min-max) = "
         f"{num(report.upper_value, '.6f')}",
+        highlight=False,
+    )
+    attained = {k: attained_value(g, report.trajectories[k]) for k in ("maxmin", "minmax")}
+    tail = "" if g.horizon is not None else (
+        f" (their {plan.steps} steps, then the table's value where they stop)"
+    )  # fmt: skip
+    out.print(
+        f"  attained by the trajectories below: max-min {num(attained['maxmin'], '.6f')}   "
+        f"min-max {num(attained['minmax'], '.6f')}{tail}; the values above are interpolated on "
+        "the grid, and differ by the interpolation error (smaller at a larger -r)",
         highlight=False,
     )
     first = "" if g.horizon is not None else f" (the first {plan.steps} steps)"
@@ -186,7 +216,8 @@ def solve(
         out.print(f"{label} trajectory{first}:", highlight=False)
         for step in report.trajectories[kind]:
             out.print(
-                f"  t={step['t']}: mu = {_fmt_vec(step['mu'])}  nu = {_fmt_vec(step['nu'])}",
+                f"  t={step['t']}: mu = {_fmt_vec(step['mu'], g.blue)}  "
+                f"nu = {_fmt_vec(step['nu'], g.red)}",
                 highlight=False,
             )
             if "blue_local" in step:

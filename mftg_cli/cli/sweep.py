@@ -9,10 +9,13 @@ import typer
 
 from .app import (
     JsonFlag,
+    MaxIterationsOpt,
     MaxMemoryOpt,
     PlotOpt,
+    PoliciesOpt,
     QuietFlag,
     SchedulerOpt,
+    ToleranceOpt,
     app,
     err,
     fail,
@@ -48,7 +51,11 @@ def sweep(
         str | None, typer.Option("--red-resolution", help="Red's resolutions (a list).")
     ] = None,
     zip_axes: Annotated[
-        bool, typer.Option("--zip", help="Pair the lists element by element (no product).")
+        bool,
+        typer.Option(
+            "--zip", help="Pair the lists element by element (no product): a list may repeat a "
+            "value, and a list of one value goes with every pair.",
+        ),
     ] = False,
     output: Annotated[
         Path | None,
@@ -81,13 +88,17 @@ def sweep(
         bool, typer.Option("--yes", "-y", help="Allow more than 10,000 variants.")
     ] = False,
     max_memory: MaxMemoryOpt = None,
+    policies: PoliciesOpt = "full",
+    tolerance: ToleranceOpt = None,
+    max_iterations: MaxIterationsOpt = None,
     plot: PlotOpt = None,
     as_json: JsonFlag = False,
     quiet: QuietFlag = False,
 ) -> None:
     """Solve variants of GAME (values substituted with --set, resolutions with --resolution)
     like `mftg solve`, each into its own results file, and gather the lower and upper values at
-    the initial mean fields in sweep.csv and sweep.json."""
+    the initial mean fields in sweep.csv and sweep.json. --policies, --tolerance and
+    --max-iterations apply to every variant, as in `mftg solve`."""
     import json
 
     from ..runtime import cluster
@@ -95,6 +106,7 @@ def sweep(
     from ..runtime.sweep import (
         SWEEP_TASK_TIMEOUT,
         check_inputs_kept,
+        check_solve_options,
         plan_jobs,
         plan_sweep,
         prepare_output,
@@ -106,12 +118,15 @@ def sweep(
     plan = plan_sweep(
         game, sets or [], resolution, blue_resolution, red_resolution, zip_axes, output, yes
     )
+    for note in plan.notes:  # swept shares that no expression reads (stderr: stdout stays data)
+        err.print(note, highlight=False, markup=False)
     if plot is not None:
         from ..plots.common import format_of
 
         format_of(plot, "--plot")  # .png, .svg or .pdf, as every figure
         check_writable(plot, "--plot")
     check_inputs_kept(plan, [("--plot", plot)] if plot is not None else [])
+    check_solve_options(plan, tolerance, max_iterations, policies)
     address, source = cluster.scheduler_source(scheduler)
     if address is not None and jobs is not None:
         fail(f"--jobs: local processes and {source} ({address}) exclude each other")
@@ -156,10 +171,12 @@ def sweep(
                     )
 
                 report = run_sweep(plan, n_jobs, client, force, limit, on_done,
-                                   task_timeout=timeout, option=source)  # fmt: skip
+                                   task_timeout=timeout, option=source, tolerance=tolerance,
+                                   max_iterations=max_iterations, policies=policies)  # fmt: skip
         else:
             report = run_sweep(plan, n_jobs, client, force, limit, task_timeout=timeout,
-                               option=source)  # fmt: skip
+                               option=source, tolerance=tolerance,
+                               max_iterations=max_iterations, policies=policies)  # fmt: skip
     finally:
         if client is not None:
             cluster.close_quietly(client)

@@ -12,10 +12,14 @@ command's ``--json`` (and ``gap --csv``).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from rich.console import Console
+
+if TYPE_CHECKING:
+    from ..game.compiled import Team
 
 
 def num(value: float, spec: str) -> str:
@@ -24,6 +28,34 @@ def num(value: float, spec: str) -> str:
     if text.startswith("-") and float(text) == 0.0:
         return text[1:]
     return text
+
+
+def by_population(
+    items: Sequence[str], populations: Sequence[dict[str, object]] | None, sep: str = ", "
+) -> str:
+    """One text per state joined by ``sep``; for a team of sub-populations (``populations``:
+    ``[{name, states, ...}]`` in the order written, as the ``--json`` of every command lists
+    them) grouped by sub-population and named, ``fast: a, b; slow: c, d``, so that a block mean
+    field (each block sums to 1) is never read as one distribution."""
+    if not populations:
+        return sep.join(items)
+    parts, k = [], 0
+    for p in populations:
+        states = p["states"]
+        assert isinstance(states, list)
+        parts.append(f"{p['name']}: {sep.join(items[k : k + len(states)])}")
+        k += len(states)
+    return "; ".join(parts)
+
+
+def mean_field_text(values: Sequence[float], team: Team, fmt: Callable[[float], str]) -> str:
+    """``[0.96, 0.04]`` (each number through ``fmt``); a team of sub-populations block by
+    block, each named: ``{fast: [0.96, 0.04], slow: [0.96, 0.04]}``."""
+    xs = [fmt(float(x)) for x in values]
+    if not team.written_populations:
+        return "[" + ", ".join(xs) + "]"
+    blocks = (f"{p.name}: [{', '.join(xs[p.states])}]" for p in team.populations)
+    return "{" + ", ".join(blocks) + "}"
 
 
 @dataclass

@@ -15,10 +15,14 @@ exits 2 naming the holder. No output of a sweep may be a file the user passed in
 file). ``sweep.csv`` and ``sweep.json`` list this run's variants, then those of earlier runs
 that are still in the folder (``run``: ``current`` or ``earlier``).
 
-Where work runs: in-process (``jobs = 1``), in a pool of local processes (``forkserver``; each
-loads the numba kernels under the node-wide lock of
-:func:`~mftg_cli.runtime.warmup.ensure_compiled` before its first task, and exits when the
-sweep's process does, even after ``kill -9``), or as tasks on a dask cluster. On a cluster each
+Where work runs: in-process (``jobs = 1``), in a pool of local processes, or as tasks on a
+dask cluster. The pool's processes (``forkserver``) fork from one server that has imported
+numpy, numba and the solver once, wait while the sweep's own process loads (or, the first time,
+compiles) every numba kernel under the node-wide lock of :mod:`mftg_cli.runtime.warmup`, then
+load the kernels they need from numba's cache at the same time, and exit when the sweep's
+process does, even after ``kill -9``. (They used to import everything and load every kernel
+one after another under the lock: eight processes took over a minute before the last one
+started.) On a cluster each
 task writes its results file itself, so the output folder must be on a file system the workers
 share with the client (the client checks that every file it was told about is there).
 Variants whose results file is current are read back in this process before any pool starts
@@ -85,6 +89,12 @@ class Task:
     max_memory: int | None
     force: bool
     build: str | None = None  # the client's package build, checked on a dask worker
+    #: an infinite horizon's certified stop, as ``mftg solve --tolerance/--max-iterations``
+    #: (None: solve's defaults)
+    tolerance: float | None = None
+    max_iterations: int | None = None
+    #: the policy tables each results file keeps (``mftg solve --policies``)
+    policies: str = "full"
 
 
 @dataclass
@@ -107,6 +117,7 @@ def _up_to_date(task: Task) -> tuple[int, int] | None:
     The text must equal the variant's; each resolution given on the command line must match
     (one not given follows from the text, which is the same).
     """
+    from ..game.kind import DEFAULT_TOLERANCE
     from .results_file import describe
 
     out = Path(task.output)
@@ -122,7 +133,19 @@ def _up_to_date(task: Task) -> tuple[int, int] | None:
     want_r = task.resolution if task.resolution is not None else task.red_resolution
     if info["game_yaml"] != task.text or want_b not in (None, rb) or want_r not in (None, rr):
         return None
+    if _KEPT.index(str(info["policies"])) < _KEPT.index(task.policies):
+        return None  # the file keeps fewer policy tables than asked
+    conv: Any = info.get("convergence")
+    if conv is not None:  # an infinite horizon: current if it certifies the tolerance asked
+        want = DEFAULT_TOLERANCE if task.tolerance is None else task.tolerance
+        bound = conv.get("error_bound")
+        if not isinstance(bound, int | float) or not bound <= want:
+            return None
     return rb, rr
+
+
+#: ``--policies`` from the fewest tables kept to the most
+_KEPT = ("none", "targets", "full")
 
 
 def run_task(task: Task) -> Outcome:
@@ -160,6 +183,9 @@ def run_task(task: Task) -> Outcome:
             task.red_resolution,
             Path(task.output),
             task.max_memory,
+            policies=task.policies,
+            tolerance=task.tolerance,
+            max_iterations=task.max_iterations,
             text=task.text,  # what was planned, whatever DIR/<stem>.yaml holds by now
         )
         report = run_solve(plan, lambda stage, done, total: interrupts.check())
@@ -183,21 +209,36 @@ _BUSY = threading.Event()  # a pool process is running a task
 
 
 def _init_worker(threads: int, parent: int) -> None:
-    """Pool process start: numba threads shared out, kernels loaded under the node lock,
-    Ctrl-C/SIGTERM turned into exceptions during a task (so a stopped solve removes its
-    temporary file) and into a quiet exit between tasks, and a watch on the sweep's process,
-    so that this one exits when it does (``kill -9`` included)."""
+    """Pool process start: numba threads shared out, Ctrl-C/SIGTERM turned into exceptions
+    during a task (so a stopped solve removes its temporary file) and into a quiet exit between
+    tasks, a watch on the sweep's process, so that this one exits when it does (``kill -9``
+    included), and a wait until no process compiles into numba's cache (the sweep's process
+    holds the lock while it loads every kernel: :func:`_run_pool`)."""
     import numba
 
     from . import interrupts
-    from .warmup import ensure_compiled
 
     interrupts.install()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _worker_signal)
     threading.Thread(target=_watch_parent, args=(parent,), name="mftg-parent", daemon=True).start()
     numba.set_num_threads(max(1, min(threads, int(numba.config.NUMBA_NUM_THREADS))))  # type: ignore[attr-defined]
-    ensure_compiled()
+    _wait_for_compilers()
+
+
+def _wait_for_compilers() -> None:
+    """Return once no process of this user on this node compiles into numba's cache (a shared
+    hold of the lock an exclusive compile takes: several processes may load at once)."""
+    from .warmup import lock_path
+
+    with open(lock_path(), "a") as f:
+        fcntl.flock(f, fcntl.LOCK_SH)
+        fcntl.flock(f, fcntl.LOCK_UN)
+
+
+#: what the pool's server imports once, before it forks the processes (each would otherwise
+#: import numpy, numba and the solver itself; a missing one is skipped by multiprocessing)
+_POOL_PRELOAD = ["__main__", "mftg_cli.runtime.jobs", "mftg_cli.runtime.results_file"]
 
 
 def _worker_signal(signum: int, frame: object) -> None:
@@ -397,6 +438,31 @@ def csv_rows(rows: Sequence[dict[str, object]], keys: Sequence[str]) -> list[dic
             }
         )
     return out
+
+
+def check_solve_options(
+    plan: SweepPlan, tolerance: float | None, max_iterations: int | None, policies: str = "full"
+) -> None:
+    """Refuse, before any work, ``--policies`` that is not a mode, and ``--tolerance`` or
+    ``--max-iterations`` out of range or given for a game with a finite horizon (the checks of
+    ``mftg solve``, on the first variant: a sweep changes numbers, never whether the horizon
+    is infinite). A first variant that does not compile is left to fail as a variant does,
+    with its own message."""
+    from ..coordinator.solver import POLICY_MODES
+
+    if policies not in POLICY_MODES:
+        raise UserError(f"--policies: must be one of {', '.join(POLICY_MODES)}, not {policies!r}")
+    if tolerance is None and max_iterations is None:
+        return
+    from ..game.compile import compile_game
+    from .jobs import stationary_options
+
+    first = plan.variants[0]
+    try:
+        game = compile_game(first.text, str(plan.game_path))
+    except UserError:
+        return
+    stationary_options(game, tolerance, max_iterations, None)
 
 
 def _prepare_dir(plan: SweepPlan) -> None:
@@ -603,17 +669,25 @@ def run_sweep(
     *,
     task_timeout: float | None = SWEEP_TASK_TIMEOUT,
     option: str = "--scheduler",
+    tolerance: float | None = None,
+    max_iterations: int | None = None,
+    policies: str = "full",
 ) -> SweepReport:
     """Solve every variant (``jobs`` local processes, or tasks on ``client``), then write
     ``sweep.csv`` and ``sweep.json`` into the output folder. Rows are in variant order
     whatever order they finish in; ``on_done(row)`` is called as each finishes. The folder is
     locked for the whole run (:func:`prepare_output`). On a cluster, ``task_timeout``: seconds
     without a variant finishing before the rest are failed (None: no limit); ``option`` names
-    where the address came from in messages."""
+    where the address came from in messages. ``policies``, ``tolerance``, ``max_iterations``:
+    as ``mftg solve``'s options, for every variant (check them first with
+    :func:`check_solve_options`); a results file is current only if it keeps the policy
+    tables asked for and its bound meets the tolerance."""
     t0 = time.perf_counter()
     prepare_output(plan)
+    stop = (tolerance, max_iterations, policies)
     try:
-        report = _run_locked(plan, jobs, client, force, max_memory, on_done, task_timeout, option)
+        report = _run_locked(plan, jobs, client, force, max_memory, on_done, task_timeout, option,
+                             stop)  # fmt: skip
     finally:
         release(plan)
     report.seconds = time.perf_counter() - t0
@@ -623,6 +697,7 @@ def run_sweep(
 def _run_locked(
     plan: SweepPlan, jobs: int, client: Client | None, force: bool, max_memory: int | None,
     on_done: Callable[[dict[str, object]], None] | None, task_timeout: float | None, option: str,
+    stop: tuple[float | None, int | None, str] = (None, None, "full"),
 ) -> SweepReport:  # fmt: skip
     build = None
     if client is not None:
@@ -642,6 +717,7 @@ def _run_locked(
             max_memory,
             force,
             build,
+            *stop,
         )
         for v in plan.variants
     ]
@@ -711,13 +787,26 @@ def _run_pool(
     crashed: Callable[[int, BaseException], Outcome],
 ) -> None:
     from . import interrupts
+    from .warmup import compile_all, lock_path
 
     threads = max(1, usable_cores() // workers)
     ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(_POOL_PRELOAD)  # (only before this process's server starts)
     ex = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
                              initargs=(threads, os.getpid()))  # fmt: skip
     try:
-        futures: dict[Future[Outcome], int] = {ex.submit(_pool_task, t): t.index for t in tasks}
+        # This process loads (or compiles once) every kernel under the exclusive lock while the
+        # pool starts: the processes wait for it (_wait_for_compilers), then load what they
+        # need from the cache together, never into a cache being written.
+        with open(lock_path(), "a") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            try:
+                futures: dict[Future[Outcome], int] = {
+                    ex.submit(_pool_task, t): t.index for t in tasks
+                }
+                compile_all()
+            finally:
+                fcntl.flock(lock, fcntl.LOCK_UN)
         for f in as_completed(futures):
             interrupts.check()
             try:

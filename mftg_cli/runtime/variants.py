@@ -83,11 +83,12 @@ def parse_number(text: str, where: str) -> Number:
     return v
 
 
-def parse_values(text: str, where: str) -> list[Number]:
+def parse_values(text: str, where: str, unique: bool = True) -> list[Number]:
     """A comma list ``0.2,0.4`` or an inclusive range ``START:STOP:COUNT`` (evenly spaced).
 
     Range values are integers when START and STOP are integers and the step is one too; else
-    floats rounded to :data:`RANGE_DIGITS` significant digits. Repeated values are refused.
+    floats rounded to :data:`RANGE_DIGITS` significant digits. Repeated values are refused
+    unless not ``unique`` (``--zip``: a list paired element by element may repeat a value).
     """
     t = text.strip()
     if not t:
@@ -120,17 +121,18 @@ def parse_values(text: str, where: str) -> list[Number]:
     for v in values:
         if not math.isfinite(v):
             raise UserError(f"{where}: {v!r} is not a finite number")
-        if v in seen:
+        if unique and v in seen:
             raise UserError(f"{where}: the value {v!r} is repeated")
         seen.add(v)
     return values
 
 
-def parse_resolutions(text: str | None, option: str) -> list[int] | None:
-    """``25,50,100`` or ``START:STOP:COUNT``: positive integers."""
+def parse_resolutions(text: str | None, option: str, unique: bool = True) -> list[int] | None:
+    """``25,50,100`` or ``START:STOP:COUNT``: positive integers (repeats: as
+    :func:`parse_values`)."""
     if text is None:
         return None
-    values = parse_values(text, option)
+    values = parse_values(text, option, unique)
     for v in values:
         if not isinstance(v, int) or v < 1:
             raise UserError(f"{option}: {v!r} is not a positive integer")
@@ -294,8 +296,9 @@ class SweepPlan:
     notes: list[str] = field(default_factory=list)
 
 
-def parse_sets(sets: Iterable[str]) -> list[tuple[str, list[Number]]]:
-    """``["rho=0.2,0.4", "define.c=0:1:3"]`` -> ``[(key, values), ...]``; duplicates refused."""
+def parse_sets(sets: Iterable[str], unique: bool = True) -> list[tuple[str, list[Number]]]:
+    """``["rho=0.2,0.4", "define.c=0:1:3"]`` -> ``[(key, values), ...]``; a key given twice is
+    refused, and a repeated value unless not ``unique`` (as :func:`parse_values`)."""
     out: list[tuple[str, list[Number]]] = []
     for s in sets:
         key, eq, vals = s.partition("=")
@@ -304,7 +307,7 @@ def parse_sets(sets: Iterable[str]) -> list[tuple[str, list[Number]]]:
             raise UserError(f"--set {s}: write KEY=VALUES (e.g. rho=0.2,0.4 or rho=0.1:0.9:9)")
         if key in [k for k, _ in out]:
             raise UserError(f"--set {key}: the key is given twice")
-        out.append((key, parse_values(vals, f"--set {key}")))
+        out.append((key, parse_values(vals, f"--set {key}", unique)))
     return out
 
 
@@ -335,6 +338,30 @@ def _stem(name: str, index: int, values: dict[str, Number], rb: int | None, rr: 
     return stem
 
 
+def _zip_axes(axes: list[Axis]) -> list[Axis]:
+    """``--zip``: every list of the same length, a list of one value repeated to it."""
+    longest = max((len(a.values) for a in axes), default=1)
+    if any(len(a.values) not in (1, longest) for a in axes):
+        lengths = ", ".join(f"{a.option}: {len(a.values)}" for a in axes)
+        raise UserError(f"--zip: every list needs the same length, or one value ({lengths})")
+    return [a if len(a.values) == longest else Axis(a.name, a.option, a.values * longest)
+            for a in axes]  # fmt: skip
+
+
+def _distinct_combos(axes: list[Axis]) -> list[tuple[Number, ...]]:
+    """The zipped combinations; one that repeats an earlier one is refused (the two would be
+    one variant, written to one file)."""
+    seen: dict[tuple[Number, ...], int] = {}
+    combos = list(zip(*(a.values for a in axes), strict=True))
+    for i, combo in enumerate(combos):
+        if combo in seen:
+            what = ", ".join(f"{a.option} {format_value(v)}" for a, v in zip(axes, combo,
+                                                                              strict=True))
+            raise UserError(f"--zip: variant {i + 1} ({what}) repeats variant {seen[combo] + 1}")
+        seen[combo] = i
+    return combos
+
+
 def plan_sweep(
     game_path: Path,
     sets: Sequence[str] = (),
@@ -352,7 +379,9 @@ def plan_sweep(
     text = read_text(game_path, "game file")
     if resolution is not None and (blue_resolution is not None or red_resolution is not None):
         raise UserError("--resolution: give either --resolution or --blue-/--red-resolution")
-    pairs = parse_sets(sets)
+    # --zip pairs lists element by element: a list may repeat a value (rho 0.3 at -r 10 and 20),
+    # and a list of one value goes with every element of the others
+    pairs = parse_sets(sets, unique=not zip_axes)
     root = _compose(text, str(game_path))
     places = [locate(root, key, str(game_path)) for key, _ in pairs]
     axes = [Axis(k, f"--set {k}", tuple(v)) for k, v in pairs]
@@ -361,13 +390,13 @@ def plan_sweep(
         ("blue_resolution", "--blue-resolution", blue_resolution),
         ("red_resolution", "--red-resolution", red_resolution),
     ):
-        res = parse_resolutions(spec, opt)
+        res = parse_resolutions(spec, opt, unique=not zip_axes)
         if res is not None:
             axes.append(Axis(name, opt, tuple(res)))
     sizes = [len(a.values) for a in axes]
-    if zip_axes and len(set(sizes)) > 1:
-        lengths = ", ".join(f"{a.option}: {len(a.values)}" for a in axes)
-        raise UserError(f"--zip: every list needs the same length ({lengths})")
+    if zip_axes:
+        axes = _zip_axes(axes)
+        sizes = [len(a.values) for a in axes]
     count = (sizes[0] if sizes else 1) if zip_axes else math.prod(sizes)
     if count > HARD_MAX_VARIANTS:
         raise UserError(
@@ -385,6 +414,8 @@ def plan_sweep(
         if zip_axes
         else itertools.product(*(a.values for a in axes))
     )
+    if zip_axes:
+        combos = _distinct_combos(axes)
     n_set = len(pairs)
     variants: list[Variant] = []
     for index, combo in enumerate(combos):
