@@ -88,7 +88,8 @@ def plot(
     as_json: JsonFlag = False,
     quiet: QuietFlag = False,
 ) -> None:  # fmt: skip
-    """Draw a figure from a results file: value tables, reachable sets, trajectories or the gap.
+    """Draw a figure from a results file: value tables, reachable sets, trajectories, the gap
+    or a stationary solve's convergence.
 
     The format follows the file extension (.png, .svg, .pdf); the file is written atomically.
     Without --json each marked point is printed (panel, t, label, mean fields, value); --json
@@ -150,9 +151,11 @@ def plot(
     else:
         for p in fig_data.panels:
             for m in p.marks:
-                where = ", ".join(
-                    f"{sym} {np.round(v, 4).tolist()}"
-                    for sym, v in (("mu", m.mu), ("nu", m.nu))
+                from .tables import mean_field_text
+
+                where = ", ".join(  # a team of sub-populations: its blocks named
+                    f"{sym} {mean_field_text(np.round(v, 4).tolist(), team, repr)}"
+                    for sym, v, team in (("mu", m.mu, game.blue), ("nu", m.nu, game.red))
                     if v is not None
                 )
                 val = "" if m.value is None else f": {num(m.value, '.6f')}"

@@ -154,6 +154,8 @@ def reachable_data(
             "z_upper": z_up,
             "maxmin_marginal": z_lo.min(axis=1),  # m(mu'), (C_mu,)
             "minmax_marginal": z_up.max(axis=0),  # M(nu'), (C_nu,)
+            # the grid steps 1/R (Blue's, Red's): the width of a lone candidate's cell
+            "step": np.array([1.0 / sol.resolution_blue, 1.0 / sol.resolution_red]),
         }
         nxt = None if st else t + 1
         g = sol.discount  # a value is r + gamma J(next): the box's J at the chosen pair
@@ -377,7 +379,9 @@ def _draw_segment(ax: Any, p: Panel, team: Team | _Block, blue: bool,
         labelled.append(x)
         dy = (0.55, -0.55, 0.9)[k % 3]
         text = f"{x:.4f}"
-        ax.annotate(text, (x, 0), xytext=(x, dy), fontsize=8, ha="center",
+        # centred over its point, but kept inside the axes at the segment's ends
+        ha = "right" if x > 0.93 else "left" if x < 0.07 else "center"
+        ax.annotate(text, (x, 0), xytext=(x, dy), fontsize=8, ha=ha,
                     va="bottom" if dy > 0 else "top",
                     arrowprops={"arrowstyle": "-", "color": c, "lw": 0.8})  # fmt: skip
     sym = r"\mu" if blue else r"\nu"
@@ -415,25 +419,46 @@ def _draw_polygon(ax: Any, p: Panel, team: Team | _Block, blue: bool) -> None:
     ax.legend(fontsize=7, loc="lower center", ncol=2, frameon=False)
 
 
+def _edges(c: FloatArray, step: float) -> FloatArray:
+    """The ``(n + 1,)`` cell edges around sorted centres ``c: (n,)``: midway between
+    neighbours, half a neighbour gap (or half ``step`` for a lone centre, or centres that are
+    all one point: a vertex on the grid is listed twice) beyond the ends."""
+    if len(c) == 1 or np.ptp(c) < 1e-12:  # the caller draws one cell
+        return np.array([c[0] - step / 2, c[0] + step / 2])
+    mid = (c[1:] + c[:-1]) / 2
+    return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
+
+
 def _draw_box(fig: Any, p: Panel, ax: Any, ax_top: Any, ax_right: Any, ax_cb: Any,
               game: CompiledGame) -> None:  # fmt: skip
     x, y, z = p.arrays["x"], p.arrays["y"], p.arrays["z"]
-    im = ax.pcolormesh(x, y, z.T, shading="nearest", cmap=CMAP)
-    if np.ptp(z) > 1e-12:
+    # the cells' edges: midway between candidates, half a grid step beyond the outer ones (a
+    # single candidate, which matplotlib's "nearest" shading draws as nothing, a cell of one
+    # grid step of the team's resolution)
+    step = p.arrays.get("step", np.array([0.1, 0.1]))
+    zc = z
+    if np.ptp(x) < 1e-12:  # every candidate one point (a vertex on the grid, listed twice)
+        zc = zc[:1]
+    if np.ptp(y) < 1e-12:
+        zc = zc[:, :1]
+    im = ax.pcolormesh(_edges(x, float(step[0])), _edges(y, float(step[1])), zc.T,
+                       shading="flat", cmap=CMAP)  # fmt: skip
+    if np.ptp(z) > 1e-12 and min(np.ptp(x), np.ptp(y)) > 1e-12:  # contours need an area
         ax.contour(x, y, z.T, levels=8, colors="white", linewidths=0.6, alpha=0.8,
                    negative_linestyles="solid")  # fmt: skip
     fig.colorbar(im, cax=ax_cb, label=p.title.split(" over ")[0])
     mm, mx = p.marks
-    for m, colour, marker in ((mm, GREEN, "o"), (mx, ORANGE, "o")):
+    # max-min small on top of a larger min-max: where the two pairs coincide both show
+    for m, colour, ms, zo in ((mm, GREEN, 7, 6), (mx, ORANGE, 12, 5)):
         assert m.mu is not None and m.nu is not None
         ax.plot(
             [m.mu[0]],
             [m.nu[0]],
-            marker,
-            ms=9,
+            "o",
+            ms=ms,
             mfc=colour,
             mec="black",
-            zorder=5,
+            zorder=zo,
             clip_on=False,
             label=f"{m.label} ({m.mu[0]:.4f}, {m.nu[0]:.4f}): {m.value:.4f}",
         )

@@ -45,16 +45,20 @@ from .common import (
     STATE_COLOURS,
     Figure,
     FloatArray,
+    LabelItem,
     Mark,
     Panel,
     fmt_mf,
     lower_tex,
     new_figure,
+    place_labels,
     recorded_warnings,
     state_tex,
+    suptitle_fitted,
     time_label,
     upper_tex,
     value_tex,
+    wrap_to_width,
 )
 from .values import DIFF_TOL, _mark_text, _pair_values, _times, mark_labels
 
@@ -322,16 +326,22 @@ def _render(fig_data: Figure, game: CompiledGame) -> Any:
     if len(coords) == 1:
         fig = new_figure(figsize=(7.2, 4.6), layout="constrained")
         ax = fig.subplots()
-        _draw_line(ax, panels[0], coords[0], stationary)
-        fig.suptitle(fig_data.title, fontsize=10)
+        items = _draw_line(ax, panels[0], coords[0], stationary)
+        suptitle_fitted(fig, fig_data.title, fontsize=10)
+        place_labels([(ax, items)], fontsize=8)
         return fig
     n = len(panels)
     ncols = 2 if n == 4 else min(3, n)
     nrows = math.ceil(n / ncols)
     w, h = 4.4 * ncols, 3.6 * nrows + 0.7
     fig = new_figure(figsize=(w, h))
-    fig.subplots_adjust(left=0.8 / w, right=1 - 1.0 / w, bottom=0.55 / h, top=1 - 0.85 / h,
-                        wspace=0.6, hspace=0.5)  # fmt: skip
+    # the title wrapped to the figure's width, the room above the panels grown to fit it
+    title = wrap_to_width(fig, fig_data.title, 10, w - 0.5)
+    extra = 0.2 * title.count("\n")
+    h += extra
+    fig.set_size_inches(w, h)
+    fig.subplots_adjust(left=0.8 / w, right=1 - 1.0 / w, bottom=0.55 / h,
+                        top=1 - (0.85 + extra) / h, wspace=0.6, hspace=0.5)  # fmt: skip
     axes = list(fig.subplots(nrows, ncols, squeeze=False).ravel())
     for ax in axes[n:]:
         fig.delaxes(ax)
@@ -341,18 +351,22 @@ def _render(fig_data: Figure, game: CompiledGame) -> Any:
             z = p.arrays["z"]
             lo, hi = scale.get(p.t, (math.inf, -math.inf))
             scale[p.t] = (min(lo, float(z.min())), max(hi, float(z.max())))
+    jobs: list[tuple[Any, list[LabelItem]]] = []
     for ax, p in zip(axes, panels, strict=False):
         t = "" if stationary else "t" if p.t is None else str(p.t)
         vmin, vmax = scale.get(p.t, (0.0, 1.0))
         if vmax - vmin <= 1e-12:
             vmin, vmax = vmin - 0.5, vmax + 0.5
-        im = _draw_heat(ax, p, coords, vmin, vmax, t)
+        marks: list[LabelItem] = []
+        im = _draw_heat(ax, p, coords, vmin, vmax, t, marks)
+        jobs.append((ax, marks))
         names = {"lower": lower_tex(t), "upper": upper_tex(t),
                  "difference": f"{upper_tex(t)} - {lower_tex(t)}"}  # fmt: skip
         label = names.get(p.kind, value_tex(t))
         fig.colorbar(im, ax=ax, fraction=0.05, pad=0.04, label=f"${label}$")
         ax.set_title(p.title, fontsize=10)
-    fig.suptitle(fig_data.title, fontsize=10)
+    fig.suptitle(title, fontsize=10)
+    place_labels(jobs, fontsize=8, boxed=True)
     return fig
 
 
@@ -363,7 +377,7 @@ def _position(m: Mark, c: Coordinate) -> float:
 
 
 def _draw_heat(ax: Any, p: Panel, coords: list[Coordinate], vmin: float, vmax: float,
-               t: str) -> Any:  # fmt: skip
+               t: str, labels: list[LabelItem]) -> Any:  # fmt: skip
     x, y, z = p.arrays["x"], p.arrays["y"], p.arrays["z"]
     diff = p.kind == "difference"
     lo, hi = (float(z.min()), float(z.max())) if diff else (vmin, vmax)
@@ -375,7 +389,8 @@ def _draw_heat(ax: Any, p: Panel, coords: list[Coordinate], vmin: float, vmax: f
         ax.contour(x, y, z.T, levels=np.linspace(lo, hi, 9)[1:-1], colors="white",
                    linewidths=0.6, alpha=0.8, negative_linestyles="solid")  # fmt: skip
     for m, text, colour in mark_labels(p):
-        _mark_text(ax, _position(m, coords[0]), _position(m, coords[1]), text, colour)
+        labels.append(_mark_text(ax, _position(m, coords[0]), _position(m, coords[1]), text,
+                                 colour))  # fmt: skip
     ax.set_xlabel(f"${coords[0].tex(t)}$")
     ax.set_ylabel(f"${coords[1].tex(t)}$")
     ax.set_xlim(0, 1)
@@ -383,7 +398,7 @@ def _draw_heat(ax: Any, p: Panel, coords: list[Coordinate], vmin: float, vmax: f
     return im
 
 
-def _draw_line(ax: Any, p: Panel, c: Coordinate, stationary: bool) -> None:
+def _draw_line(ax: Any, p: Panel, c: Coordinate, stationary: bool) -> list[LabelItem]:
     x = p.arrays["x"]
     for name, arr in p.arrays.items():
         if not name.startswith("lower_t"):
@@ -392,20 +407,27 @@ def _draw_line(ax: Any, p: Panel, c: Coordinate, stationary: bool) -> None:
         tl = "" if stationary else t
         colour = STATE_COLOURS[int(t) % len(STATE_COLOURS)]
         up = p.arrays.get(f"upper_t{t}")
-        ax.plot(x, arr, "-", color=colour, lw=1.6,
+        # the lower a pale thick band beneath, the upper dashed on top in the same colour:
+        # where the two agree both stay visible
+        ax.plot(x, arr, "-", color=colour, lw=3.5 if up is not None else 2.0, zorder=2,
+                alpha=0.45 if up is not None else 1.0,
                 label=f"${lower_tex(tl)}$" if up is not None else f"${value_tex(tl)}$")  # fmt: skip
         if up is not None:
-            ax.plot(x, up, "--", color=colour, lw=1.2, label=f"${upper_tex(tl)}$")
+            ax.plot(x, up, "--", color=colour, lw=1.3, zorder=3, label=f"${upper_tex(tl)}$")
+    items: list[LabelItem] = []
     for m in p.marks:
         assert m.value is not None
         colour = GREEN if m.label == "lower" else ORANGE
         xm = _position(m, c)
         ax.plot([xm], [m.value], "o", mfc=colour, mec="black", ms=7, zorder=5)
-        ax.annotate(f"{m.label} {m.value:.4f}", (xm, m.value),
-                    xytext=(8, -12 if m.label == "upper" else 6), textcoords="offset points",
-                    fontsize=8)  # fmt: skip
+        items.append((xm, m.value, f"{m.label} {m.value:.4f}", "black", m.label == "lower"))
+    nums = [it[2].split()[-1] for it in items]
+    if len(items) == 2 and nums[0] == nums[1]:  # one label for one number
+        items = [(*items[0][:2], f"lower = upper {nums[0]}", "black", False)]
+    ax.margins(y=0.25)  # room for the labels and the legend inside the axes
     ax.set_xlabel(f"${c.tex('' if stationary else 't')}$")
     ax.set_ylabel(f"${value_tex('' if stationary else 't')}$")
     ax.set_title(p.title, fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="best")
+    return items

@@ -59,6 +59,21 @@ def _label(names: Sequence[str], key: tuple[Any, ...]) -> str:
     return ", ".join(f"{_SHORT.get(n, n)}={v}" for n, v in zip(names, key, strict=True))
 
 
+def stationary_rows(rows: Sequence[dict[str, Any]]) -> bool:
+    """Whether the sweep's variants are discounted infinite-horizon games (their game files say
+    ``horizon: infinite``): their values are stationary, with no ``t``."""
+    import yaml
+
+    for r in rows:
+        try:
+            doc = yaml.safe_load(Path(str(r.get("game", ""))).read_text())
+        except (OSError, yaml.YAMLError):
+            continue
+        if isinstance(doc, dict):
+            return str(doc.get("horizon")).strip().lower() == "infinite"
+    return False
+
+
 def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) -> Path:
     """The figure (.png, .svg or .pdf) of a sweep's solved rows (``ok`` or ``skipped``), written
     atomically.
@@ -69,6 +84,11 @@ def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) 
     (dashed) against the first swept key, one colour per value of the others.
     """
     solved = [r for r in rows if r["lower_value"] is not None and r["upper_value"] is not None]
+    # a stationary value has no t: J_cor at (mu, nu), not J_cor,0 at (mu_0, nu_0)
+    st = stationary_rows(rows) or "discount" in axes
+    t0: int | str = "" if st else 0
+    pair = r"$(\mu, \nu)$" if st else r"$(\mu_0, \nu_0)$"
+    sub = r"\mathrm{cor}" if st else r"\mathrm{cor},0"
     res_axes = [a for a in axes if a in _RES_AXES]
     res_swept = any(len({_key(r, [a]) for r in solved}) > 1 for a in res_axes)
     fig = new_figure(figsize=(10.5, 4.8), layout="constrained")
@@ -106,10 +126,10 @@ def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) 
         name = {"resolution": "$R$", "blue_resolution": "$R_1$ (Blue)",
                 "red_resolution": "$R_2$ (Red)"}  # fmt: skip
         ax.set_xlabel(f"resolution {name[r_axis]}")
-        err_tex = r"$|J^{R}_{\mathrm{cor},0} - J^{R_{\max}}_{\mathrm{cor},0}|$"
-        ax.set_ylabel(err_tex + r" at $(\mu_0, \nu_0)$")
+        err_tex = rf"$|J^{{R}}_{{{sub}}} - J^{{R_{{\max}}}}_{{{sub}}}|$"
+        ax.set_ylabel(f"{err_tex} at {pair}")
         fig.suptitle(
-            f"discretization error, lower ${lower_tex(0)}$ solid, upper ${upper_tex(0)}$ dashed: "
+            f"discretization error, lower ${lower_tex(t0)}$ solid, upper ${upper_tex(t0)}$ dashed: "
             "order $p$ of $R^{-p}$\n(unreliable: fewer than 3 resolutions, or a standard error "
             "above half of p)", fontsize=10,
         )  # fmt: skip
@@ -129,8 +149,8 @@ def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) 
                     label=f"upper{suffix}")  # fmt: skip
         symbols = {"rho": r"$\rho = N_1 / N$", "discount": r"discount $\gamma$"}
         ax.set_xlabel(symbols.get(x_axis or "", x_axis or "variant"))
-        ax.set_ylabel(r"value at $(\mu_0, \nu_0)$")
-        fig.suptitle(f"lower ${lower_tex(0)}$ (max-min, solid) and upper ${upper_tex(0)}$ "
+        ax.set_ylabel(("stationary value" if st else "value") + f" at {pair}")
+        fig.suptitle(f"lower ${lower_tex(t0)}$ (max-min, solid) and upper ${upper_tex(t0)}$ "
                      "(min-max, dashed)", fontsize=10)  # fmt: skip
     ax.grid(True, which="both", alpha=0.3)
     if ax.get_legend_handles_labels()[0]:

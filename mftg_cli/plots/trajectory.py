@@ -27,14 +27,17 @@ from .common import (
     STATE_COLOURS,
     Figure,
     FloatArray,
+    LabelItem,
     Mark,
     Panel,
-    fmt_mf,
+    fmt_team_mf,
     lower_tex,
     new_figure,
+    place_labels,
     recorded_warnings,
     save,
     state_tex,
+    suptitle_fitted,
     upper_tex,
 )
 
@@ -88,10 +91,12 @@ def trajectory_data(
                         {"t": ts, "maxmin": arr["maxmin"]["value"],
                          "minmax": arr["minmax"]["value"]}, marks))  # fmt: skip
     title = (
-        f"{game.name}: max-min and min-max trajectories from $\\mu_0 = {fmt_mf(mu0)}$, "
-        f"$\\nu_0 = {fmt_mf(nu0)}$"
+        f"{game.name}: max-min and min-max trajectories from $\\mu_0$ = "
+        f"{fmt_team_mf(game.blue, mu0)}, $\\nu_0$ = {fmt_team_mf(game.red, nu0)}"
     )
     fig = Figure("trajectory", title, panels)
+    if all(coincide(p) for p in panels):
+        fig.notes.append(SAME_NOTE)
     if sol.stationary:
         fig.title += f" (stationary, $\\gamma = {sol.discount:g}$, first {len(ts) - 1} steps)"
         fig.notes.append("stationary")
@@ -117,20 +122,48 @@ def render_trajectory(fig_data: Figure, game: CompiledGame) -> Any:
         return _render(fig_data, game)
 
 
+#: how the two trajectories are told apart, in every panel: max-min a solid line with small
+#: filled circles drawn on top, min-max a dashed line with larger hollow squares beneath, so
+#: that where they coincide both stay visible (a circle inside a square)
+MAXMIN_STYLE = {"ls": "-", "marker": "o", "ms": 4.5, "lw": 1.5, "zorder": 4}
+MINMAX_STYLE = {"ls": "--", "marker": "s", "ms": 8.5, "lw": 1.6, "mfc": "none", "mew": 1.3,
+                "zorder": 3}  # fmt: skip
+#: trajectories closer than this everywhere are said to coincide (a note and the legend)
+SAME_TOL = 1e-9
+SAME_NOTE = "the max-min and min-max trajectories coincide"
+
+
+def coincide(p: Panel) -> bool:
+    """Whether the panel's max-min and min-max curves are the same (within :data:`SAME_TOL`)."""
+    return bool(np.max(np.abs(p.arrays["maxmin"] - p.arrays["minmax"])) <= SAME_TOL)
+
+
+def _style(kind: str, short: bool) -> dict[str, Any]:
+    st = dict(MAXMIN_STYLE if kind == "maxmin" else MINMAX_STYLE)
+    if not short:  # a long horizon: lines only
+        st["marker"] = "None"
+    return st
+
+
 def _render(fig_data: Figure, game: CompiledGame) -> Any:
+    from matplotlib.lines import Line2D
     from matplotlib.ticker import MaxNLocator
 
     n = len(fig_data.panels)
     ncols = n if n <= 4 else math.ceil(n / 2)
     nrows = math.ceil(n / ncols)
-    fig = new_figure(figsize=(13.0 * max(1.0, ncols / 3), 4.3 * nrows), layout="constrained")
+    fig = new_figure(figsize=(13.0 * max(1.0, ncols / 3), 4.9 * nrows), layout="constrained")
     axes = list(fig.subplots(nrows, ncols, squeeze=False).ravel())
     for ax in axes[n:]:
         fig.delaxes(ax)
+    stationary = "stationary" in fig_data.notes
+    same = SAME_NOTE in fig_data.notes
+    labels: list[tuple[Any, list[LabelItem]]] = []
     for ax, p in zip(axes, fig_data.panels, strict=False):
         t = p.arrays["t"]
         short = len(t) <= LABELLED_HORIZON + 1
-        mk, mk2 = ("o-", "s--") if short else ("-", "--")
+        handles: list[Any] = []
+        items: list[LabelItem] = []
         if p.kind != "value":
             side, _, name = p.kind.partition(".")
             team = game.blue if side == "blue" else game.red
@@ -139,66 +172,64 @@ def _render(fig_data: Figure, game: CompiledGame) -> Any:
             sym = r"\mu_t" if side == "blue" else r"\nu_t"
             for s, state in enumerate(states):
                 c = STATE_COLOURS[s % len(STATE_COLOURS)]
-                lab = rf"${sym}({state_tex(state)})$"
-                ax.plot(t, p.arrays["maxmin"][:, s], mk, color=c, lw=1.6, label=f"{lab} max-min")
-                ax.plot(t, p.arrays["minmax"][:, s], mk2, color=c, lw=1.2, mfc="white",
-                        label=f"{lab} min-max")  # fmt: skip
+                ax.plot(t, p.arrays["maxmin"][:, s], color=c, **_style("maxmin", short))
+                ax.plot(t, p.arrays["minmax"][:, s], color=c, **_style("minmax", short))
+                handles.append(Line2D([], [], color=c, lw=6, alpha=0.8,
+                                      label=rf"${sym}({state_tex(state)})$"))  # fmt: skip
             if len(states) == 2 and short:  # the paper quotes state 1's moves: label them
-                _label_pair(ax, t, p.arrays["maxmin"][:, 0], p.arrays["minmax"][:, 0],
-                            (STATE_COLOURS[0], STATE_COLOURS[0]), first=1)  # fmt: skip
+                items = _pair_items(t, p.arrays["maxmin"][:, 0], p.arrays["minmax"][:, 0],
+                                    (STATE_COLOURS[0], STATE_COLOURS[0]), first=1)  # fmt: skip
             ax.set_ylabel("mean field")
             ax.set_ylim(-0.05, 1.05)
+            colours = ("black", "black")
+            names = ("max-min", "min-max")
         else:
-            tl = "" if "stationary" in fig_data.notes else "t"
-            ax.plot(t, p.arrays["maxmin"], mk, color=GREEN, lw=1.6,
-                    label=f"max-min, lower ${lower_tex(tl)}$")  # fmt: skip
-            ax.plot(t, p.arrays["minmax"], mk2, color=ORANGE, lw=1.2, mfc="white",
-                    label=f"min-max, upper ${upper_tex(tl)}$")  # fmt: skip
+            tl = "" if stationary else "t"
+            ax.plot(t, p.arrays["maxmin"], color=GREEN, **_style("maxmin", short))
+            ax.plot(t, p.arrays["minmax"], color=ORANGE, **_style("minmax", short))
             if short:
-                _label_pair(ax, t, p.arrays["maxmin"], p.arrays["minmax"], (GREEN, ORANGE),
-                            first=0)  # fmt: skip
-            ax.set_ylabel("value at $(\\mu_t, \\nu_t)$")
-            ax.margins(y=0.15)
+                items = _pair_items(t, p.arrays["maxmin"], p.arrays["minmax"], (GREEN, ORANGE),
+                                    first=0)  # fmt: skip
+            # a stationary solution has one value function, the same at every step (no t)
+            what = "stationary value" if stationary else "value"
+            ax.set_ylabel(what + r" at $(\mu_t, \nu_t)$")
+            ax.margins(y=0.2)
+            colours = (GREEN, ORANGE)
+            names = (f"max-min, lower ${lower_tex(tl)}$", f"min-max, upper ${upper_tex(tl)}$")
+        for kind, c, nm in zip(("maxmin", "minmax"), colours, names, strict=True):
+            handles.append(Line2D([], [], color=c, **_style(kind, short), label=nm))
         ax.set_xlabel("$t$")
         if short:
             ax.set_xticks(t)
-            ax.set_xlim(t[0] - 0.15, t[-1] + 0.45)
+            ax.set_xlim(t[0] - 0.3, t[-1] + 0.6)
         else:
             ax.xaxis.set_major_locator(MaxNLocator(nbins=8, integer=True))
             ax.set_xlim(t[0], t[-1])
         ax.grid(alpha=0.3)
         ax.set_title(p.title, fontsize=10)
-        ax.legend(fontsize=7, loc="best")
-    fig.suptitle(fig_data.title, fontsize=11)
+        # below the panel: a legend inside would cover some trajectory sooner or later
+        ax.legend(handles=handles, fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.16),
+                  ncol=min(4, len(handles)), frameon=False,
+                  title="max-min and min-max coincide" if same else None,
+                  title_fontsize=7.5)  # fmt: skip
+        labels.append((ax, items))
+    suptitle_fitted(fig, fig_data.title, fontsize=11)
+    place_labels(labels, fontsize=7)  # last: they are placed clear of everything else
     return fig
 
 
-def _label_pair(ax: Any, t: FloatArray, a: FloatArray, b: FloatArray, colours: tuple[str, str],
-                first: int) -> None:  # fmt: skip
-    """Label both curves' points from ``t[first]``: the higher of each pair above its point,
-    the lower below, so the two labels never sit on each other; a label that would overlap one
-    already placed (the next step's, at about the same height: a trajectory that has settled)
-    is left out, so every label drawn is readable."""
-    lo = float(min(np.min(a), np.min(b)))
-    hi = float(max(np.max(a), np.max(b)))
-    span = max(hi - lo, 1e-12)
-    placed: list[tuple[float, float, bool]] = []  # (t, value, above)
+def _pair_items(t: FloatArray, a: FloatArray, b: FloatArray, colours: tuple[str, str],
+                first: int) -> list[LabelItem]:  # fmt: skip
+    """The value labels of both curves' points from ``t[first]``: one label where the two
+    points coincide, else the higher labelled above and the lower below; a point whose label
+    would repeat the one before it on its curve (a settled trajectory) is not labelled."""
+    items: list[LabelItem] = []
+    last: list[str | None] = [None, None]
     for k in range(first, len(t)):
-        same = abs(a[k] - b[k]) < 5e-5  # one label for coinciding points
-        pairs = [(a[k], b[k], colours[0])] + ([] if same else [(b[k], a[k], colours[1])])
-        for v, other, c in pairs:
-            up = bool(v >= other)
-            # a label is about one step wide and 6% of the value range high
-            if any(abs(t[k] - tp) < 1.2 and abs(v - vp) < 0.06 * span and up == upp
-                   for tp, vp, upp in placed):  # fmt: skip
-                continue
-            placed.append((float(t[k]), float(v), up))
-            ax.annotate(
-                f"{v:.4f}",
-                (t[k], v),
-                xytext=(5, 6 if up else -6),
-                fontsize=7,
-                va="bottom" if up else "top",
-                textcoords="offset points",
-                color=c,
-            )
+        texts = (f"{a[k]:.4f}", f"{b[k]:.4f}")
+        same = texts[0] == texts[1]
+        for i, (v, w) in enumerate(((a[k], b[k]), (b[k], a[k]))):
+            if texts[i] != last[i] and not (same and i == 1):
+                items.append((float(t[k]), float(v), texts[i], colours[i], bool(v < w)))
+            last[i] = texts[i]
+    return items

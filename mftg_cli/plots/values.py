@@ -39,12 +39,14 @@ from .common import (
     STATE_COLOURS,
     Figure,
     FloatArray,
+    LabelItem,
     Mark,
     Panel,
     draw_triangle,
     fmt_mf,
     lower_tex,
     new_figure,
+    place_labels,
     recorded_warnings,
     save,
     simplex_xy,
@@ -52,6 +54,7 @@ from .common import (
     time_label,
     upper_tex,
     value_tex,
+    wrap_to_width,
 )
 
 #: lower and upper tables differing by at most this everywhere are drawn as one table
@@ -381,22 +384,20 @@ def mark_labels(p: Panel) -> list[tuple[Mark, str, str]]:
         if p.kind == "value" and len(p.marks) == 2:
             if m.label == "upper":
                 continue
-            text = f"lower {m.value:.4f}\nupper {p.marks[1].value:.4f}"
+            lo, up = f"{m.value:.4f}", f"{p.marks[1].value:.4f}"
+            text = f"lower = upper {lo}" if lo == up else f"lower {lo}\nupper {up}"
         else:
             text = f"{m.label} {m.value:.4f}"
         out.append((m, text, colour))
     return out
 
 
-def _mark_text(ax: Any, x: float, y: float, text: str, colour: str) -> None:
-    """A marker at ``(x, y)`` (axes in [0, 1]) with its text placed toward the middle."""
+def _mark_text(ax: Any, x: float, y: float, text: str, colour: str) -> LabelItem:
+    """A marker at ``(x, y)`` (axes in [0, 1]) and its label, to be placed (boxed) by
+    :func:`~mftg_cli.plots.common.place_labels` once the figure is drawn: toward the middle
+    first (a point in the upper half: spots below it first)."""
     ax.plot([x], [y], "o", ms=8, mfc=colour, mec="black", mew=1.0, zorder=5, clip_on=False)
-    dx = -14 if x > 0.5 else 14
-    dy = 14 if y < 0.5 else -14
-    ax.annotate(text, (x, y), xytext=(dx, dy), textcoords="offset points",
-                ha="right" if dx < 0 else "left", va="bottom" if dy > 0 else "top", fontsize=8,
-                bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": colour, "alpha": 0.9},
-                zorder=6)  # fmt: skip
+    return (x, y, text, colour, y > 0.5)
 
 
 def _layout(fig_data: Figure) -> str:
@@ -431,13 +432,19 @@ def _render(fig_data: Figure, game: CompiledGame, surface: bool, layout: str) ->
     # have no colour bar (their z axis is the scale), so nothing sits beside their z ticks.
     w, h = (4.6 if surface else 4.4) * ncols, (4.0 if surface else 3.6) * nrows + 0.6
     fig = new_figure(figsize=(w, h))
+    # the title wrapped to the figure's width (one narrow panel clipped it at both edges), and
+    # the room above the panels grown by a line height (0.22 in at 11 pt) for each extra line
+    title = wrap_to_width(fig, fig_data.title, 11, w - 0.5)
+    extra = 0.22 * title.count("\n")
+    h += extra
+    fig.set_size_inches(w, h)
     axes = fig.subplots(nrows, ncols, squeeze=False, subplot_kw=sub)
     if surface:
         fig.subplots_adjust(left=0.2 / w, right=1 - 0.5 / w, bottom=0.2 / h,
-                            top=1 - 0.75 / h, wspace=0.25, hspace=0.25)  # fmt: skip
+                            top=1 - (0.75 + extra) / h, wspace=0.25, hspace=0.25)  # fmt: skip
     else:
         fig.subplots_adjust(left=0.8 / w, right=1 - 1.0 / w, bottom=0.55 / h,
-                            top=1 - 0.75 / h, wspace=0.6, hspace=0.5)  # fmt: skip
+                            top=1 - (0.75 + extra) / h, wspace=0.6, hspace=0.5)  # fmt: skip
     flat = list(axes.ravel())
     for ax in flat[n:]:
         fig.delaxes(ax)
@@ -451,17 +458,21 @@ def _render(fig_data: Figure, game: CompiledGame, surface: bool, layout: str) ->
     scale = {k: (a, b) if b - a > 1e-12 else (a - 0.5, b + 0.5) for k, (a, b) in scale.items()}
     bs, rs = game.blue.states[0], game.red.states[0]
     stationary = "stationary" in fig_data.notes
+    boxed: list[tuple[Any, list[LabelItem]]] = []  # heat maps' labels
+    plain: list[tuple[Any, list[LabelItem]]] = []  # lines' labels
     for ax, p in zip(flat, panels, strict=False):
         t = "" if stationary else "t" if p.t is None else str(p.t)
         if p.kind == "slice":
             _draw_slice(ax, p, fig_data, game)
             continue
         if layout == "line":
-            _draw_line(ax, p, game, fig_data, t)
+            plain.append((ax, _draw_line(ax, p, game, fig_data, t)))
             continue
         vmin, vmax = scale.get(p.t, (0.0, 1.0))
         if layout == "heatmap":
-            im = _draw_heat(ax, p, vmin, vmax, surface, t, state_tex(bs), state_tex(rs))
+            items: list[LabelItem] = []
+            im = _draw_heat(ax, p, vmin, vmax, surface, t, state_tex(bs), state_tex(rs), items)
+            boxed.append((ax, items))
         else:
             im = _draw_tri(ax, p, vmin, vmax, game, fig_data)
         ax.set_title(p.title, fontsize=10)
@@ -473,7 +484,10 @@ def _render(fig_data: Figure, game: CompiledGame, surface: bool, layout: str) ->
             "difference": f"{upper_tex(t)} - {lower_tex(t)}",
         }.get(p.kind, value_tex(t))  # fmt: skip
         fig.colorbar(im, ax=ax, fraction=0.05, pad=0.04, label=f"${label}$")
-    fig.suptitle(fig_data.title, fontsize=11)
+    fig.suptitle(title, fontsize=11)
+    # last, clear of every line, marker and legend drawn (the slice's line on the heat maps)
+    place_labels(boxed, fontsize=8, boxed=True)
+    place_labels(plain, fontsize=8)
     return fig
 
 
@@ -486,7 +500,7 @@ def draw_values(fig_data: Figure, path: Any, game: CompiledGame, surface: bool =
 
 
 def _draw_heat(ax: Any, p: Panel, vmin: float, vmax: float, surface: bool, t: str,
-               xs: str, ys: str) -> Any:  # fmt: skip
+               xs: str, ys: str, labels: list[LabelItem]) -> Any:  # fmt: skip
     x, y, z = p.arrays["x"], p.arrays["y"], p.arrays["z"]
     diff = p.kind == "difference"
     cmap = DIFF_CMAP if diff else CMAP
@@ -534,7 +548,7 @@ def _draw_heat(ax: Any, p: Panel, vmin: float, vmax: float, surface: bool, t: st
                        linewidths=0.6, alpha=0.8, negative_linestyles="solid")  # fmt: skip
     for m, text, colour in mark_labels(p):
         assert m.mu is not None and m.nu is not None
-        _mark_text(ax, m.mu[0], m.nu[0], text, colour)
+        labels.append(_mark_text(ax, m.mu[0], m.nu[0], text, colour))
     ax.set_xlabel(rf"$\mu_{t}({xs})$")
     ax.set_ylabel(rf"$\nu_{t}({ys})$")
     ax.set_xlim(0, 1)
@@ -546,7 +560,6 @@ def _draw_slice(ax: Any, p: Panel, fig_data: Figure, game: CompiledGame) -> None
     note = next(n for n in fig_data.notes if n.startswith("slice:")).split(":")
     team, state, level = note[1], int(note[2]), float(note[3])
     coord = p.arrays["coord"]
-    styles = ("-", "--", ":", "-.")
     for name, arr in ((k, v) for k, v in p.arrays.items() if k != "coord"):
         kind, t = name.split("_t")
         label = (
@@ -556,15 +569,16 @@ def _draw_slice(ax: Any, p: Panel, fig_data: Figure, game: CompiledGame) -> None
             if kind == "lower"
             else f"${upper_tex(t)}$"
         )
-        ax.plot(
-            coord,
-            arr,
-            styles[int(t) % 4],
-            lw=1.6,
-            label=label,
-            alpha=0.9,
-            color=STATE_COLOURS[int(t) % len(STATE_COLOURS)] if kind == "lower" else GREY,
-        )
+        # a colour per t; the lower (or the one value) solid and thick beneath, the upper
+        # dashed on top in the same colour, so that where the two agree both stay visible
+        light = kind == "lower" and f"upper_t{t}" in p.arrays  # a pale band under the dashes
+        if kind == "lower":
+            style = {"ls": "-", "lw": 3.5 if light else 2.0, "alpha": 0.45 if light else 1.0,
+                     "zorder": 2}  # fmt: skip
+        else:
+            style = {"ls": "--", "lw": 1.4, "zorder": 3}
+        ax.plot(coord, arr, label=label, color=STATE_COLOURS[int(t) % len(STATE_COLOURS)],
+                **style)  # fmt: skip
     other = game.red if team == "blue" else game.blue
     sym = r"\nu_t" if team == "blue" else r"\mu_t"
     ax.set_xlabel(rf"${sym}({state_tex(other.states[0])})$")
@@ -581,27 +595,36 @@ def _draw_slice(ax: Any, p: Panel, fig_data: Figure, game: CompiledGame) -> None
                 a.axhline(level if state == 0 else 1 - level, color="black", lw=1.4, ls="--")
 
 
-def _draw_line(ax: Any, p: Panel, game: CompiledGame, fig_data: Figure, t: str) -> None:
+def _draw_line(ax: Any, p: Panel, game: CompiledGame, fig_data: Figure, t: str
+               ) -> list[LabelItem]:  # fmt: skip
     drawn = game.blue if "drawn:" + game.blue.name in fig_data.notes else game.red
     sym = r"\mu" if drawn is game.blue else r"\nu"
     x = p.arrays["x"]
     if "upper" in p.arrays:
-        ax.plot(x, p.arrays["lower"], "-", color=GREEN, label=f"lower ${lower_tex(t)}$")
-        ax.plot(x, p.arrays["upper"], "--", color=ORANGE, label=f"upper ${upper_tex(t)}$")
-        ax.legend(fontsize=8)
+        # lower solid and thick beneath, upper dashed on top: where they agree both show
+        ax.plot(x, p.arrays["lower"], "-", color=GREEN, lw=2.4, label=f"lower ${lower_tex(t)}$")
+        ax.plot(x, p.arrays["upper"], "--", color=ORANGE, lw=1.4,
+                label=f"upper ${upper_tex(t)}$")  # fmt: skip
     else:
         ax.plot(x, p.arrays["lower"], "-", color="black", lw=1.4)
+    items: list[LabelItem] = []
     for m in p.marks:
         own = m.mu if drawn is game.blue else m.nu
         assert own is not None and m.value is not None
         colour = GREEN if m.label == "lower" else ORANGE
         ax.plot([own[0]], [m.value], "o", mfc=colour, mec="black", ms=7, zorder=5)
-        ax.annotate(f"{m.label} {m.value:.4f}", (own[0], m.value), xytext=(8, -12 if m.label ==
-                    "upper" else 6), textcoords="offset points", fontsize=8)  # fmt: skip
+        items.append((own[0], m.value, f"{m.label} {m.value:.4f}", "black", m.label == "lower"))
+    nums = [it[2].split()[-1] for it in items]
+    if len(items) == 2 and nums[0] == nums[1]:  # one label for one number
+        items = [(*items[0][:2], f"lower = upper {nums[0]}", "black", False)]
+    ax.margins(y=0.25)  # room for the labels and the legend inside the axes
+    if "upper" in p.arrays:
+        ax.legend(fontsize=8, loc="best")
     ax.set_xlabel(rf"${sym}_{t}({state_tex(drawn.states[0])})$")
     ax.set_ylabel(f"${value_tex(t)}$")
     ax.set_title(p.title, fontsize=10)
     ax.grid(alpha=0.3)
+    return items
 
 
 def _draw_tri(ax: Any, p: Panel, vmin: float, vmax: float, game: CompiledGame,
