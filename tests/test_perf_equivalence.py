@@ -66,7 +66,7 @@ def test_coupled_sets_shared_between_equal_rows() -> None:
     """The bench game's kernels see the opponent through one coordinate (``w_blue`` uses
     ``nu[y1]``), so joint points share sets: the shared side has far fewer sets than points,
     and each point's set (vertices, vertex policies, runs) is the one computed for it alone."""
-    from mftg_cli.coordinator.solver import _side_shared
+    from mftg_cli.coordinator.blocks import _side_shared
 
     game = game_of("bench")
     R = 12

@@ -7,7 +7,7 @@ a point ``y`` is in the set at ``(P, m)`` iff some local policy ``pi`` has
 The promises checked (:mod:`mftg_cli.coordinator.reachable`, ``kept_actions``):
 
 - sound: every grid point the code admits is within ``SOUND_TOL`` (L1) of the true set, and the
-  solver's policy reconstruction reaches it within that (the check of ``solver._policy``);
+  solver's policy reconstruction reaches it within that (the check of ``blocks._policy``);
 - complete: every grid point within ``1e-10`` (L1, so also Euclidean) of the true set is
   admitted: the code's polytope is within ``S * EDGE_TOL <= 8e-12`` of the true set and a point
   within ``1e-10 + 8e-12`` of it is within the ``1e-9`` candidate tolerance of every facet;
@@ -28,7 +28,7 @@ from mftg_cli.coordinator.reachable import TOL, candidate_mask, reachable_sets
 from mftg_cli.coordinator.simplex import grid_size, simplex_grid
 from tests.randgames import random_game
 
-#: the solver's acceptance of a reconstructed policy (``solver._policy``): L1 distance
+#: the solver's acceptance of a reconstructed policy (``blocks._policy``): L1 distance
 SOUND_TOL = 10 * REPRODUCE_TOL
 #: a grid point this close (certified L1) to the true set must be admitted
 COMPLETE_TOL = 1e-10

@@ -52,8 +52,7 @@ from ..errors import UserError
 from ..game.compiled import CompiledGame
 from ..game.kind import DEFAULT_TOLERANCE
 from ..memory import release_freed_memory
-from .solution import POLICY_NAMES, Convergence, PolicyTable, Solution
-from .solver import (
+from .blocks import (
     BLOCK,
     POLICY_MODES,
     Engine,
@@ -66,6 +65,7 @@ from .solver import (
     solution_resolutions,
     solver_resolutions,
 )
+from .solution import POLICY_NAMES, Convergence, PolicyTable, Solution
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -172,7 +172,7 @@ def evaluate_sweep(
 ) -> FloatArray:  # fmt: skip
     """One evaluation sweep with fixed choices: ``J: (G_mu, G_nu)`` -> the same shape;
     ``stencil = (ia, wa, ib, wb)`` with ``(P, S_A)`` and ``(P, S_B)`` arrays over the ``P``
-    joint points (see :class:`~mftg_cli.coordinator.solver.SweepBlock`)."""
+    joint points (see :class:`~mftg_cli.coordinator.blocks.SweepBlock`)."""
     out = np.empty(J.size)
     ia, wa, ib, wb = stencil
     flat = np.ascontiguousarray(J).ravel()

@@ -1,8 +1,8 @@
 """Where a solve's blocks run: in-process on every core, or as tasks on a dask.distributed cluster.
 
 The solve of each ``t`` is split into the same blocks of joint grid points whatever the engine
-(:func:`mftg_cli.coordinator.solver.block_bounds`), each block is computed by the same pure
-function (:func:`~mftg_cli.coordinator.solver.solve_block`), and the solver writes every block's
+(:func:`mftg_cli.coordinator.blocks.block_bounds`), each block is computed by the same pure
+function (:func:`~mftg_cli.coordinator.blocks.solve_block`), and the solver writes every block's
 numbers into their own slice of the tables: so a cluster solve gives the in-process numbers bit
 for bit.
 
@@ -27,8 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..coordinator.dpkernel import Tables, prepare
-from ..coordinator.solver import (
+from ..coordinator.blocks import (
     BlockResult,
     BlockSets,
     Engine,
@@ -42,6 +41,7 @@ from ..coordinator.solver import (
     solve_block,
     sweep_block,
 )
+from ..coordinator.dpkernel import Tables, prepare
 from ..errors import UserError
 from ..game.compiled import CompiledGame, TeamResolution
 
