@@ -438,6 +438,9 @@ def one_step(
 
 #: steps of a stationary solution's trajectories unless asked (``--steps``)
 DEFAULT_STEPS = 10
+#: Most steps a stationary trajectory may be asked for (``--steps`` of solve and plot): each is a
+#: one-step max-min at an off-grid pair
+MAX_STEPS = 10_000
 
 
 def trajectory(

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..coordinator.solution import Solution
+from ..coordinator.solver import MAX_STEPS
 from ..errors import UserError
 from ..game.compiled import CompiledGame
 from .common import Figure, FloatArray
@@ -67,6 +68,9 @@ def figure_for(
         if val is not None and what not in USED_BY[opt]:
             fail_opt = name(opt)
             raise UserError(f"{fail_opt}: not used by {what} (only by {', '.join(USED_BY[opt])})")
+    if steps is not None and not 1 <= steps <= MAX_STEPS:
+        raise UserError(f"{name('steps')}: must be a whole number from 1 to {MAX_STEPS:,} (each "
+                        f"step is a one-step max-min), not {steps:,}")  # fmt: skip
     if steps is not None and game.horizon is not None:
         raise UserError(f"{name('steps')}: only for a stationary solution (horizon: infinite); "
                         f"{game.name}'s trajectories take its T = {game.horizon}")  # fmt: skip

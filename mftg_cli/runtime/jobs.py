@@ -18,6 +18,7 @@ from ..coordinator.simplex import grid_size
 from ..coordinator.solution import Solution
 from ..coordinator.solver import (
     DEFAULT_STEPS,
+    MAX_STEPS,
     POLICY_MODES,
     Engine,
     LocalEngine,
@@ -308,8 +309,6 @@ def stationary_options(
     return float(tol), limit, DEFAULT_STEPS if steps is None else steps
 
 
-#: Most trajectory steps a stationary summary computes (each is a one-step max-min)
-MAX_STEPS = 10_000
 #: Most full iterations a fixed-point iteration may be allowed (``--max-iterations``): the
 #: largest 64-bit signed integer, the type the results file stores it as (attribute
 #: ``max_iterations``) and the compiled kernels count in. Only a cap: a solve stops when its
