@@ -162,7 +162,7 @@ def solve(
 
 
 def write_solution(sol: Solution, path: str | Path, game: CompiledGame | None = None) -> Path:
-    """Write ``sol`` to an HDF5 results file, atomically (the schema is in the README).
+    """Write ``sol`` to an HDF5 results file, atomically (the schema: docs/results-file.md).
 
     ``game`` defaults to the game the solution was solved from (its text is embedded in
     ``sol.game_yaml``); a ``game`` given must be that game. Returns the path written.
@@ -445,7 +445,9 @@ def evaluate(
     ``policy:FILE``, ``best-response``; or a policy given as a plain mapping, what a policy file
     holds (``{"x1": {"u1": 1.0}, "x2": "u2"}``, or per ``t``: ``{0: {...}, "default": {...}}``);
     or a callable ``(t, mu, nu) -> {state: {action: p}}`` (or an ``(S, A)`` array) called at
-    every empirical pair. Monte Carlo over counts with ``episodes`` and ``seed`` (same seed,
+    every empirical pair with the true step ``t`` (also in an infinite horizon, whose exact
+    mode then propagates the law over the steps that matter, ``truncation``, instead of a
+    stationary solve; a ``best-response`` to a callable there is refused). Monte Carlo over counts with ``episodes`` and ``seed`` (same seed,
     same numbers), or exactly (``exact=True``) over joint count vectors, up to ``max_states`` of
     them. ``mu0: (X,)``/``nu0: (Y,)`` (or ``{state: probability}``) replace the game's initial
     mean fields, rounded to counts by largest remainder. Returns an
@@ -597,10 +599,12 @@ def plot(
     over: str | Sequence[str] | None = None,
     output: str | Path | None = None,
 ) -> Any:
-    """Figure ``what`` (``values``, ``reachable``, ``trajectory``, ``gap``, ``convergence``) as
-    ``mftg plot``
-    draws it, returned as a ``matplotlib.figure.Figure`` to show, restyle or save (made without
-    pyplot: a notebook displays it, no backend is switched, no global figure list grows).
+    """Figure ``what`` as ``mftg plot`` draws it, returned as a ``matplotlib.figure.Figure`` to
+    show, restyle or save (made without pyplot: a notebook displays it, no backend is switched,
+    no global figure list grows). The kinds: ``values`` (the lower and upper value tables),
+    ``reachable`` (the reachable sets at a pair), ``trajectory`` (the max-min and min-max
+    trajectories), ``gap`` (the finite-population suboptimality against N) and ``convergence``
+    (a stationary solve's residual and certified bound at each full sweep).
 
     ``source``: a :class:`~mftg_cli.coordinator.solution.Solution` or a results file's path.
     Options as the CLI's: ``t`` (``values``: times, default all or at most 12 panels;
@@ -608,8 +612,7 @@ def plot(
     ``trajectory``, default the initial one; ``values``: draw one team's value at the other's
     point), ``slice`` (``"x1=0.7071"`` or ``("x1", 0.7071)``), ``surface`` (3-D surfaces), ``n``
     (``gap``: the populations), ``steps`` (``trajectory`` of a stationary solution: its first
-    steps, default 10; ``convergence`` draws a stationary solve's residual and certified bound
-    per iteration), ``over`` (``values`` on a slice: one or two states of two-state
+    steps, default 10), ``over`` (``values`` on a slice: one or two states of two-state
     sub-populations or teams, ``"f1,y1"`` or ``["f1", "y1"]``, the rest fixed at ``mu``/``nu``,
     default the initial pair; a game with a team of sub-populations draws one by default, its
     reachable sets and trajectories per sub-population). ``output``: also save it there
@@ -964,7 +967,8 @@ def _strategy(spec: StrategyLike, side: str, game: CompiledGame) -> str | Strate
     team = game.blue if side == "blue" else game.red
     if isinstance(spec, Mapping):
         pol = parse_policy(dict(spec), team, game.horizon, side)
-        return FixedStrategy(f"policy:{side}", side, pol)
+        # an infinite horizon's policy is one (1, S, A) for every t
+        return FixedStrategy(f"policy:{side}", side, pol, stationary=game.horizon is None)
     if callable(spec):
         strategy: Strategy = _callable_strategy_class()(spec, side, team)
         return strategy

@@ -53,14 +53,19 @@ class MeanFieldPolicy(Strategy):
     to the block ones (the identity for a product game, ``mu / share`` for its union form)."""
 
     def __init__(self, team: Team, seed: int, side: str,
-                 to_block: Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
-                 ) -> None:  # fmt: skip
+                 to_block: Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]],
+                 stationary: bool = False) -> None:  # fmt: skip
         rng = np.random.default_rng(seed)
         self.name, self.side, self.team, self.to_block = "mf", side, team, to_block
         self.W = rng.random(team.available.shape)
         self.V = rng.random(team.available.shape)
+        self.stationary = stationary  # read t = 0 at every t
+
+    def ignores_t(self) -> bool:
+        return self.stationary
 
     def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
+        t = 0 if self.stationary else t
         m, n = self.to_block(mu, nu)
         own = m if self.side == "blue" else n
         other = n if self.side == "blue" else m
@@ -170,8 +175,9 @@ def test_the_finite_game_of_sub_populations_is_its_union_form(
     assert fp.reachable == fu.reachable  # the union's counts never leave their blocks
     assert fp.space.C1 < fu.space.C1  # ... which the product count space lists, and no other
     # exact evaluation of the same strategies (state-dependent on Blue's side)
-    bs_p = MeanFieldPolicy(g.blue, seed + 10, "blue", identity)
-    bs_u = MeanFieldPolicy(g.blue, seed + 10, "blue", to_block)
+    # stationary in an infinite horizon (no t), as a best response there needs (issue 27)
+    bs_p = MeanFieldPolicy(g.blue, seed + 10, "blue", identity, stationary=T is None)
+    bs_u = MeanFieldPolicy(g.blue, seed + 10, "blue", to_block, stationary=T is None)
     rs = fixed(g.red, T, seed + 20, "red")
     ep = exact_evaluation(g, bs_p, rs, k0, l0).value
     eu = exact_evaluation(u, bs_u, rs, k0, l0).value

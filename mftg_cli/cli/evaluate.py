@@ -127,11 +127,13 @@ def evaluate(
 
 def _evaluate_table(res: object) -> TextTable:
     from ..finite.rollouts import EvalResult
+    from .tables import by_population
 
     assert isinstance(res, EvalResult)
 
-    def dist(states: tuple[str, ...], p: list[float], k: list[int]) -> str:
-        return ", ".join(f"{s}={v:.6g} ({c})" for s, v, c in zip(states, p, k, strict=True))
+    def dist(states: tuple[str, ...], p: list[float], k: list[int], team: str) -> str:
+        items = [f"{s}={v:.6g} ({c})" for s, v, c in zip(states, p, k, strict=True)]
+        return by_population(items, res.populations.get(team))  # blocks named
 
     def value(v: float | None) -> str:
         return "-" if v is None else num(v, ".6f")
@@ -144,13 +146,17 @@ def _evaluate_table(res: object) -> TextTable:
     if res.horizon is None or res.discount != 1.0:
         kind = "infinite" if res.horizon is None else f"T = {res.horizon}"
         t.add_row("horizon, discount", f"{kind}, gamma = {res.discount:g}")
-    mu0 = dist(res.blue_states, res.mu0.tolist(), res.mu0_counts.tolist())
-    nu0 = dist(res.red_states, res.nu0.tolist(), res.nu0_counts.tolist())
+    mu0 = dist(res.blue_states, res.mu0.tolist(), res.mu0_counts.tolist(), "blue")
+    nu0 = dist(res.red_states, res.nu0.tolist(), res.nu0_counts.tolist(), "red")
     t.add_row("initial mu (counts)", mu0)
     t.add_row("initial nu (counts)", nu0)
     if res.exact:
         t.add_row("mode", f"exact ({res.exact_support:,} joint count vectors at most)")
-        if res.error_bound is not None:
+        if res.error_bound is not None and res.truncation is not None:
+            # an infinite horizon whose strategy may read t: the law over H steps, not a solve
+            t.add_row("law propagated over H steps (a strategy may depend on t), certified "
+                      "error bound", f"H = {res.truncation:,}, {res.error_bound:.3g}")  # fmt: skip
+        elif res.error_bound is not None:
             t.add_row("linear solve: iterations, certified error bound",
                       f"{res.iterations}, {res.error_bound:.3g}")  # fmt: skip
     else:

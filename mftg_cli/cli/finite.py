@@ -45,10 +45,42 @@ def _is_hdf5(path: Path) -> bool:
         return False  # load_game reports the problem with the file
 
 
+def _is_stream(path: Path) -> bool:
+    """A pipe, FIFO, socket or device (``/dev/stdin`` under ``cat game.yaml |``): it can be read
+    once only, so it is not sniffed for HDF5 (which needs a seekable file anyway)."""
+    import os
+    import stat
+
+    try:
+        return not stat.S_ISREG(os.stat(path).st_mode) and not path.is_dir()
+    except OSError:
+        return False  # load_game reports the problem with the file
+
+
+def _read_source(source: Path) -> tuple[Solution | None, CompiledGame]:
+    """``(solution or None, game)`` from a results file or a game file; ``-``, ``/dev/stdin``
+    or another pipe is a game file read once, as every command reads one."""
+    if str(source) == "-" or _is_stream(source):
+        from ..game.compile import compile_game
+        from ..game.yamlload import read_text
+
+        path = Path("/dev/stdin") if str(source) == "-" else source
+        name = "<stdin>" if str(source) == "-" else str(source)
+        return None, compile_game(read_text(path, "game file"), name)
+    if _is_hdf5(source):
+        from ..runtime.results_file import read_solution
+
+        return read_solution(source, load_policies=False)  # values suffice
+    from ..game.compile import load_game
+
+    return None, load_game(source)
+
+
 @app.command(short_help="The finite game's own value J^N (pure_lower, value, pure_upper).")
 def finite(
     source: Annotated[
-        Path, typer.Argument(help="A game file, or a results file written by `mftg solve`.")
+        Path, typer.Argument(help="A game file (- or /dev/stdin: read from a pipe), or a "
+                             "results file written by `mftg solve`.")
     ],
     n: NTotalOpt = None,
     n1: N1Opt = None,
@@ -84,15 +116,7 @@ def finite(
     if max_iterations is not None and max_iterations < 1:
         fail(f"--max-iterations: must be at least 1, not {max_iterations}")
     limit = parse_bytes(max_memory, "--max-memory")
-    solution: Solution | None = None
-    if _is_hdf5(source):
-        from ..runtime.results_file import read_solution
-
-        solution, game = read_solution(source, load_policies=False)  # values suffice
-    else:
-        from ..game.compile import load_game
-
-        game = load_game(source)
+    solution, game = _read_source(source)
     agents1, agents2 = resolve_population(game, total, a1, a2)
     from .gap import initial_of
 
@@ -205,7 +229,15 @@ def _table(rep: dict[str, object]) -> TextTable:
     if infinite or rep.get("discount", 1.0) != 1.0:
         kind = "infinite" if infinite else f"T = {rep['horizon']}"
         t.add_row("horizon, discount", f"{kind}, gamma = {rep['discount']:g}")
-    t.add_row("initial counts", f"blue {rep['blue_counts']}, red {rep['red_counts']}")
+    from .tables import by_population
+
+    def counts(team: str) -> str:  # a team of sub-populations block by block, named
+        cs, pops = rep[f"{team}_counts"], rep.get("populations")
+        assert isinstance(cs, list)
+        of = pops.get(team) if isinstance(pops, dict) else None
+        return f"[{by_population([str(c) for c in cs], of)}]"
+
+    t.add_row("initial counts", f"blue {counts('blue')}, red {counts('red')}")
     for key, what in (
         ("pure_lower", "max-min, deterministic teams"),
         ("value", "matrix-game value, mixed allocations"),

@@ -50,6 +50,7 @@ where unreachable, allocations ``(C_opp, C_own, S, A)`` (:attr:`BestResponseResu
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -172,7 +173,8 @@ def _allocations(available: BoolArray, n: int) -> tuple[int, int]:
     """One sub-population of ``n`` agents with ``available: (S, A)``: allocations summed over
     its count vectors, ``C(n + K - 1, K - 1)`` for ``K`` available (state, action) pairs, and
     the most at one count vector (agents spread to maximize ``prod_s C(c_s + A_s - 1, A_s -
-    1)``; the sum when there are too many count vectors to scan)."""
+    1)``; when there are too many count vectors to scan, the smaller of the sum and ``prod_s
+    C(n + A_s - 1, A_s - 1)``, each factor at its largest: 1 for one action per state)."""
     S = available.shape[0]
     k = int(available.sum())
     allocs = comb(n + k - 1, k - 1)
@@ -185,7 +187,7 @@ def _allocations(available: BoolArray, n: int) -> tuple[int, int]:
                 p *= comb(int(cs) + per_state[s] - 1, per_state[s] - 1)
             best = max(best, p)
     else:
-        best = allocs
+        best = min(allocs, math.prod(comb(n + a - 1, a - 1) for a in per_state))
     return allocs, best
 
 
@@ -337,6 +339,12 @@ class _Policy:
         return _opponent_policy(self.opponent, t, mu, nu)
 
 
+def _ignores_t(strategy: Any) -> bool:
+    """The strategy is known not to depend on ``t`` (:meth:`Strategy.ignores_t`)."""
+    fn = getattr(strategy, "ignores_t", None)
+    return bool(fn()) if callable(fn) else False
+
+
 def _deployed(solution: Solution, game: CompiledGame, side: str) -> Strategy:
     """The coordination strategy the other team deploys: Blue's maxmin or Red's minmax."""
     spec = "maxmin" if side == "red" else "minmax"
@@ -393,6 +401,17 @@ def best_response(
         )
     if not isinstance(opponent, Strategy):
         opponent = _Policy(opponent)
+    if game.horizon is None and not _ignores_t(opponent):
+        # The fixed point below evaluates the opponent once per state (at t = 0): the best
+        # response to a strategy that changes with t is not stationary, and computing it
+        # against the t = 0 policies would report the value against another strategy.
+        name = getattr(opponent, "name", type(opponent).__name__)
+        raise UserError(
+            f"--{side} best-response: the other team's strategy {name} may depend on t, and "
+            f"{game.name} has horizon: infinite, where the exact best response is stationary "
+            "(computed against one policy per state); give the other team a stationary "
+            "strategy (a policy file or mapping, uniform, or the coordinator's)"
+        )
     own = _team(game, side)
     sizes = space.teams[0].sizes, space.teams[1].sizes
     blue_c = _initial_counts(game.blue, space.teams[0], blue0)
@@ -530,6 +549,11 @@ class BestResponseStrategy(Strategy):
         a = res.allocation(t, blue, red)
         assert a is not None
         return a
+
+    def ignores_t(self) -> bool:
+        """An infinite horizon's best response is stationary (its opponent is, or it is
+        refused)."""
+        return self.game.horizon is None
 
     def allocate(self, t: int, blue_counts: IntArray, red_counts: IntArray) -> IntArray:
         """``(S, A)`` action counts of the responding team at a joint count state."""

@@ -343,19 +343,42 @@ class Limits:
 
 
 def _refuse_states(op: StageOperator, n: int, t: int | None, limits: Limits,
-                   exp: Expansion | None) -> None:  # fmt: skip
+                   exp: Expansion | None, at_least: bool = False) -> None:  # fmt: skip
+    """Refuse ``n`` joint count states at ``t`` (None: the closed set) above ``max_states``;
+    ``at_least``: ``n`` is a lower bound, found before the states are listed."""
     if n <= limits.max_states:
         return
     if t is None:
+        found = "at least" if at_least else "found so far"
         raise ResourceError(
             f"{op.label}: more than {limits.max_states:,} joint count states are reachable from "
-            f"the start (the infinite horizon's closed set: {n:,} found so far), above the "
+            f"the start (the infinite horizon's closed set: {n:,} {found}), above the "
             f"limit {limits.max_states:,}{op.describe(exp)}"
         )
     raise ResourceError(
-        f"{op.label}: {n:,} joint count states reachable at t={t} exceed the limit "
-        f"{limits.max_states:,}{op.describe(exp)}"
+        f"{op.label}: {'at least ' if at_least else ''}{n:,} joint count states reachable at "
+        f"t={t} exceed the limit {limits.max_states:,}{op.describe(exp)}"
     )
+
+
+def _refuse_next(op: StageOperator, exp: Expansion, t: int | None, decision: bool,
+                 limits: Limits) -> None:  # fmt: skip
+    """Refuse, before :func:`next_keys` lists them, next states that cannot fit: one state's
+    next joint states are the pairs of its teams' next count vectors, all distinct, so the
+    largest ``nb * nr`` over the states is a lower bound on the next set (``t``: its time, None
+    in the closed set of an infinite horizon; ``decision``: it is capped by ``max_states``, as
+    the states of a decision time and the closed set are). Its keys, their sorted copy and the
+    set's two index arrays hold 32 bytes a state."""
+    if exp.size == 0:
+        return
+    nb = (exp.blue >= 0).sum(axis=1).astype(np.int64)
+    nr = (exp.red >= 0).sum(axis=1).astype(np.int64)
+    least = int(np.max(nb * nr))
+    if decision:
+        _refuse_states(op, least, t, limits, exp, at_least=True)
+    when = "in the closed set" if t is None else f"at t={t}"
+    _refuse_memory(op, 32.0 * least, f"the joint count states reachable {when} (at least "
+                   f"{least:,} from one state)", limits)  # fmt: skip
 
 
 def _refuse_work(op: StageOperator, work: float, when: str, limits: Limits,
@@ -437,6 +460,7 @@ def backward_induction(
         _refuse_work(op, work, f"by t={t}", limits, exp)
         stored += _expansion_bytes(exp) + 8.0 * op.K * states.size
         _refuse_memory(op, stored + op.memory(exp), f"the tables and stage data by t={t}", limits)
+        _refuse_next(op, exp, t + 1, t + 1 < T, limits)
         sets.append(StateSet.of(space, next_keys(space, exp)))
         exps.append(exp)
     values: list[FloatArray] = [np.empty((0, 0))] * (T - t0 + 1)
@@ -470,6 +494,7 @@ def propagate(
     *,
     chunk: int = 2048,
     progress: Progress | None = None,
+    steps: int | None = None,
 ) -> tuple[float, int]:
     """Finite horizon, both teams fixed (an operator whose expansions carry both laws, e.g. the
     evaluation operator): ``(sum_t gamma^t E[r_t], support)`` by propagating the law of the joint
@@ -480,8 +505,18 @@ def propagate(
     Given ``s_t`` the teams move independently, so the next joint law is ``sum_i p_i PB_i (x)
     PR_i``, i.e. ``PB^T diag(p) PR: (C1, C2)``, accumulated densely (callers bound ``C1 C2``)
     ``chunk`` states at a time.
+
+    ``steps``: an infinite horizon cut after ``steps`` moves (rewards at ``t = 0..steps``, the
+    stationary reward read at ``t = 0``; the operator is expanded at the true ``t``, so
+    strategies that depend on ``t`` are honoured); the caller bounds what the cut leaves out.
     """
-    T = game.finite_horizon(op.label)
+    if game.horizon is None:
+        if steps is None or steps < 0:
+            raise ValueError("propagate: an infinite horizon needs the steps it is cut at")
+        T = steps
+    else:
+        T = game.finite_horizon(op.label)
+    stationary = game.horizon is None
     gamma = game.discount
     C1, C2 = space.C1, space.C2
     states = StateSet.of(space, np.array([start]))
@@ -503,7 +538,8 @@ def propagate(
         states = StateSet(ib * C2 + ir, ib, ir)  # row-major nonzeros: ascending keys
         support = max(support, int(p.size))
         # gamma = 1: 1.0 * x is x, so undiscounted values are unchanged bit for bit
-        value += gamma ** (t + 1) * float(p @ rewards(game, space, t + 1, states))
+        value += gamma ** (t + 1) * float(p @ rewards(game, space, 0 if stationary else t + 1,
+                                                      states))  # fmt: skip
         if progress is not None:
             progress(t + 1, T)
     return value, support
@@ -530,6 +566,7 @@ def closed_set(
         states = StateSet.of(space, frontier)
         exp = op.expand(0, space, states)
         parts.append((states.keys, exp))
+        _refuse_next(op, exp, None, True, limits)
         nxt = next_keys(space, exp)
         frontier = np.setdiff1d(nxt, seen, assume_unique=True)
         seen = np.union1d(seen, frontier)
@@ -625,6 +662,9 @@ def value_iteration(
     states, exp = closed if closed is not None else closed_set(space, op, start, limits)
     r = rewards(game, space, 0, states)
     scale = float(np.max(np.abs(r))) if r.size else 0.0
+    # what float64 can certify at this reward scale, refused before any iteration (the closed
+    # set is bounded by max_states): below it the stop could never be reached
+    check_tolerance(game, tolerance, scale)
     evaluate = getattr(op, "policy_matrices", None) if accelerate else None
     iters = min(cap, expected_iterations(game, tolerance, scale))
     if evaluate is not None:  # policy evaluation: a few backups, and a solve every few
@@ -715,6 +755,30 @@ def csr(n: int, parts: list[tuple[IntArray, IntArray, FloatArray]]) -> object:
     cols = np.concatenate([p[1] for p in parts])
     vals = np.concatenate([p[2] for p in parts])
     return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+
+
+def least_tolerance(game: CompiledGame, reward_scale: float) -> float:
+    """The smallest ``--tolerance`` the count-space iteration accepts: ``mftg solve``'s rule
+    (:func:`mftg_cli.coordinator.stationary.least_tolerance`: twice the bound's floor ``eps /
+    (1 - gamma)`` at the largest magnitude a value may have, ``reward_scale / (1 - gamma)``)
+    with this engine's rounding: every certified bound adds ``eps = ROUNDING * max(1,
+    max|J|)`` (:func:`value_iteration`), so it can never drop below that."""
+    g = game.discount
+    return 2 * ROUNDING * max(1.0, reward_scale / (1.0 - g)) / (1.0 - g)
+
+
+def check_tolerance(game: CompiledGame, tolerance: float, reward_scale: float) -> None:
+    """Refuse (UserError naming ``--tolerance``) a tolerance below :func:`least_tolerance`, in
+    the words ``mftg solve`` uses."""
+    from ..coordinator.stationary import _round_up
+
+    least = least_tolerance(game, reward_scale)
+    if tolerance < least:
+        raise UserError(
+            f"--tolerance: {tolerance:g} is below what float64 rounding certifies for this game "
+            f"(about {least / 2:.1g} at gamma = {game.discount:g}); use at least "
+            f"{_round_up(least)}"
+        )
 
 
 def _check_tolerance(tolerance: float, max_iterations: int | None) -> None:

@@ -107,8 +107,9 @@ def _fixed_laws(
     """The laws of the fixed teams (``which``: blue, red) at the states, chunk by chunk, on their
     supports; and the kernels ``F, G`` at the states."""
     mu, nu = space.pairs(states.ib, states.ir)
-    F = game.blue_kernel(t, mu, nu)  # (B, X, U, X')
-    G = game.red_kernel(t, mu, nu)  # (B, Y, V, Y')
+    tk = 0 if game.horizon is None else t  # stationary kernels; the strategies at the true t
+    F = game.blue_kernel(tk, mu, nu)  # (B, X, U, X')
+    G = game.red_kernel(tk, mu, nu)  # (B, Y, V, Y')
     out_b: list[tuple[IntArray, FloatArray]] = []
     out_r: list[tuple[IntArray, FloatArray]] = []
     for lo in range(0, states.size, chunk):

@@ -52,7 +52,7 @@ from ..memory import format_bytes, memory_limit
 from .counts import (
     sample_sum_multinomials,
 )
-from .engine import CountSpace, Limits, closed_set, propagate, rewards, solve_linear
+from .engine import ROUNDING, CountSpace, Limits, closed_set, propagate, rewards, solve_linear
 from .laws import grouped_pmf
 from .operators import EvaluationOperator, strategy_moves
 from .strategies import StepCache, StepFn, Strategy, make_strategy
@@ -87,6 +87,11 @@ RESPONDERS = ("best-response",)
 #: Most simulated team steps of one Monte Carlo run, ``episodes * T`` (minutes to an hour at
 #: the measured 0.3 to 1 million episode-steps per second): a larger run is refused up front.
 MAX_EPISODE_STEPS = 10**9
+#: The fixed work of one simulated step (distinct pairs, kernels, strategies and one sampling
+#: call per block: about 1.5 to 6 ms, measured on 2 shared cores), in episode-steps (1.5 to
+#: 4 us each): a run counts ``T * max(episodes, STEP_EPISODES)``, so few episodes of a long
+#: horizon (or of a discount near 1, cut late) are bounded as honestly as many short ones.
+STEP_EPISODES = 2048
 #: Bytes per episode (the returns) and per seeded block (its SeedSequence) of a Monte Carlo run.
 _EPISODE_BYTES, _BLOCK_BYTES = 8, 1024
 #: z for the two-sided 95% normal confidence interval.
@@ -115,7 +120,10 @@ class EvalResult:
     infinite horizon by Monte Carlo, ``truncation`` (the steps an episode is cut at),
     ``bias_bound`` (what the cut leaves out at most), ``reward_bound`` (``max|r|`` behind both)
     and ``reward_bound_exact`` (over every joint count pair, or estimated over a grid); in exact
-    mode, the linear solve's ``iterations``, ``residual`` and ``error_bound``.
+    mode, the linear solve's ``iterations``, ``residual`` and ``error_bound`` (an infinite
+    horizon whose strategies may depend on ``t`` is propagated over ``truncation`` steps
+    instead: ``bias_bound`` and ``reward_bound`` as for Monte Carlo, ``error_bound`` the bias
+    bound plus rounding, no ``iterations``).
     """
 
     def __repr__(self) -> str:
@@ -299,7 +307,9 @@ def _movers(
     (:func:`~mftg_cli.finite.operators.strategy_moves`).
     """
     mu, nu = empirical(game.blue, K), empirical(game.red, L)  # block mean fields
-    F, G = game.blue_kernel(t, mu, nu), game.red_kernel(t, mu, nu)  # (P, X, U, X'), (P, Y, V, Y')
+    tk = 0 if game.horizon is None else t  # stationary kernels: read at t = 0
+    F, G = game.blue_kernel(tk, mu, nu), game.red_kernel(tk, mu, nu)  # (P, X, U, X'), (P, Y, V, Y')
+    # the strategies at the true step t, also in an infinite horizon: a callable may use it
     sb, pb = strategy_moves(blue, t, K, L, K, F, mu, nu)
     sr, pr = strategy_moves(red, t, K, L, L, G, mu, nu)
     return sb, pb, sr, pr
@@ -340,8 +350,9 @@ def simulate_blocks(
     strategy and kernel evaluation at their distinct count pairs (row by row, so a pair's values
     do not depend on which other pairs are evaluated with it): the numbers do not depend on how
     blocks are grouped. Returns ``sum_t gamma^t r_t`` over ``t = 0..T`` (finite horizon) or
-    ``t = 0..steps-1`` (an infinite horizon cut at ``steps``; kernels, rewards and strategies are
-    then stationary and evaluated at ``t = 0``). Agents stay in their sub-population: the
+    ``t = 0..steps-1`` (an infinite horizon cut at ``steps``; kernels and rewards are then
+    stationary and evaluated at ``t = 0``, the strategies at the true step ``t``, so a callable
+    that reads ``t`` is played as written). Agents stay in their sub-population: the
     multinomials of a sub-population's terms land in its own states, so the draws need nothing
     of their own; the mean fields are the block vectors."""
     nx = k0.shape[0]
@@ -358,9 +369,8 @@ def simulate_blocks(
         n_moves = game.finite_horizon("simulate")
     total = game.reward(0, empirical(game.blue, K), empirical(game.red, L))
     for t in range(n_moves):
-        tk = 0 if stationary else t
         uniq, inv = _distinct_pairs(K, L)  # (P, X + Y), episode -> distinct pair
-        sb, pb, sr, pr = _movers(game, blue, red, tk, uniq[:, :nx], uniq[:, nx:])
+        sb, pb, sr, pr = _movers(game, blue, red, t, uniq[:, :nx], uniq[:, nx:])
         K, L = np.empty_like(K), np.empty_like(L)
         for j, rng in enumerate(rngs):
             sl = slice(int(cuts[j]), int(cuts[j + 1]))
@@ -429,18 +439,20 @@ def exact_cost(game: CompiledGame, n1: Agents, n2: Agents) -> tuple[int, int]:
     return states, states * (cb + cr) + states * cb * cr
 
 
-def exact_memory(game: CompiledGame, n1: Agents, n2: Agents) -> int:
+def exact_memory(game: CompiledGame, n1: Agents, n2: Agents, steps: int | None = None) -> int:
     """Bytes exact mode holds at its peak. A finite horizon: the dense next-step law ``(C_blue,
     C_red)``, the support's indices, counts and reward temporaries, one step's laws on their
     supports and the enumerated count vectors. An infinite horizon: the sparse transition matrix
     over the closed set (at most ``states^2`` entries, 16 bytes each) and, up to
-    :data:`~mftg_cli.finite.engine.DENSE_SOLVE` states, its dense LU."""
+    :data:`~mftg_cli.finite.engine.DENSE_SOLVE` states, its dense LU. ``steps``: an infinite
+    horizon propagated over that many steps (strategies that may depend on ``t``) holds what a
+    finite horizon does."""
     X, Y = game.blue.n_states, game.red.n_states
     cb, cr = _sizes(game, n1, n2)
     states = cb * cr
     chunk = min(states, _EXACT_CHUNK)
     base = states * (40 + 32 * (X + Y)) + 24 * chunk * (cb + cr) + 8 * (cb * X + cr * Y)
-    if game.horizon is not None:
+    if game.horizon is not None or steps is not None:
         return base + 16 * states * (cb + cr)
     from .engine import DENSE_SOLVE
 
@@ -448,14 +460,15 @@ def exact_memory(game: CompiledGame, n1: Agents, n2: Agents) -> int:
     return base + 16 * states * states + 2 * dense
 
 
-def _exact_work(game: CompiledGame, n1: Agents, n2: Agents) -> float:
+def _exact_work(game: CompiledGame, n1: Agents, n2: Agents, steps: int | None = None) -> float:
     """Multiply-adds of an exact run: per step :func:`exact_cost`'s work plus
     :data:`EXACT_STEP_COST`, over ``T`` steps; an infinite horizon: the closed set's steps of
     the search plus the linear solve (``n^3 / 3`` dense, about ``60 nnz`` per GMRES restart
-    beyond)."""
+    beyond); ``steps``: an infinite horizon propagated over that many steps instead."""
     states, work = exact_cost(game, n1, n2)
-    if game.horizon is not None:
-        return float(work + EXACT_STEP_COST) * game.horizon
+    length = game.horizon if steps is None else steps
+    if length is not None:
+        return float(work + EXACT_STEP_COST) * length
     from .engine import DENSE_SOLVE
 
     solve = states**3 / 3 if states <= DENSE_SOLVE else 20 * 60 * float(states) ** 2
@@ -463,11 +476,14 @@ def _exact_work(game: CompiledGame, n1: Agents, n2: Agents) -> float:
 
 
 def check_exact_size(
-    game: CompiledGame, n1: Agents, n2: Agents, max_states: int, max_memory: int | None = None
-) -> int:
+    game: CompiledGame, n1: Agents, n2: Agents, max_states: int, max_memory: int | None = None,
+    *, steps: int | None = None, why: str = "",
+) -> int:  # fmt: skip
     """Raise :class:`ResourceError` when exact mode would exceed ``max_states`` joint count
-    vectors or its memory estimate the limit (``max_memory`` bytes; default 80% of the free
-    memory); else return the number of joint count vectors."""
+    vectors, :data:`MAX_EXACT_WORK` operations or its memory estimate the limit (``max_memory``
+    bytes; default 80% of the free memory); else return the number of joint count vectors.
+    ``steps``: an infinite horizon propagated over that many steps (``why``: because a strategy
+    may depend on ``t``) instead of solved as a linear system."""
     states, work = exact_cost(game, n1, n2)
     cb, cr = _sizes(game, n1, n2)
     sizes = _label(game, n1, n2)
@@ -477,14 +493,18 @@ def check_exact_size(
             f"{cr:,} Red; about {float(work):.2g} operations per step), above --max-states "
             f"{max_states:,}; use Monte Carlo (drop --exact) or raise --max-states"
         )
-    total = _exact_work(game, n1, n2)
+    total = _exact_work(game, n1, n2, steps)
     if total > MAX_EXACT_WORK:  # long horizons: each step costs `work`
-        over = "the linear system" if game.horizon is None else f"{game.horizon:,} steps"
+        if steps is not None:
+            over = (f"{steps:,} steps (gamma = {game.discount:g}: the steps whose rewards "
+                    f"matter to --tolerance; {why}, so no stationary linear system)")  # fmt: skip
+        else:
+            over = "the linear system" if game.horizon is None else f"{game.horizon:,} steps"
         raise ResourceError(
             f"--exact: {sizes} over {over} need about {total:.2g} operations, above "
             f"the limit of {float(MAX_EXACT_WORK):.0e}; use Monte Carlo (drop --exact)"
         )
-    need = exact_memory(game, n1, n2)
+    need = exact_memory(game, n1, n2, steps)
     limit = memory_limit(max_memory)
     if need > limit:
         raise ResourceError(
@@ -507,18 +527,31 @@ def monte_carlo_memory(game: CompiledGame, episodes: int) -> int:
 def check_episodes(
     game: CompiledGame, episodes: int, max_memory: int | None = None, steps: int | None = None
 ) -> None:
-    """Refuse (:class:`ResourceError`, exit 2) a Monte Carlo run whose work ``episodes * T``
-    (``episodes * steps`` for an infinite horizon cut at ``steps``) exceeds
-    :data:`MAX_EPISODE_STEPS` or whose memory exceeds the limit (``max_memory`` bytes; default 80%
-    of the free memory). Checked from the sizes alone, before anything is built."""
+    """Refuse (:class:`ResourceError`, exit 2) a Monte Carlo run whose work ``T *
+    max(episodes, STEP_EPISODES)`` (``steps`` for ``T`` in an infinite horizon cut at ``steps``;
+    :data:`STEP_EPISODES` the fixed work of a step) exceeds :data:`MAX_EPISODE_STEPS` or whose
+    memory exceeds the limit (``max_memory`` bytes; default 80% of the free memory). Checked
+    from the sizes alone, before anything is built."""
     length = steps if game.horizon is None else game.horizon
     assert length is not None, "an infinite horizon needs the truncation"
-    total = episodes * length
+    total = max(episodes, STEP_EPISODES) * length
     if total > MAX_EPISODE_STEPS:
+        above = f"above the limit of {float(MAX_EPISODE_STEPS):.0e} (over an hour of work)"
+        if STEP_EPISODES * length > MAX_EPISODE_STEPS:  # even the fewest episodes are too long
+            cut = ("episodes of an infinite horizon are cut at" if game.horizon is None
+                   else "an episode has")  # fmt: skip
+            why = (f" (gamma = {game.discount:g}: where the rewards left out are at most 1e-9 "
+                   "max(1, max|r|))" if game.horizon is None else "")  # fmt: skip
+            other = ", or a smaller discount" if game.horizon is None else ""
+            raise ResourceError(
+                f"Monte Carlo: {cut} {length:,} steps{why}, and each step counts at least "
+                f"{STEP_EPISODES:,} episode-steps: {float(total):.3g}, {above} whatever the "
+                f"episodes; at most {MAX_EPISODE_STEPS // STEP_EPISODES:,} steps an episode "
+                f"can be simulated (use --exact for small N{other})"
+            )
         raise ResourceError(
-            f"--episodes: {episodes:,} episodes of {length} steps are {float(total):.3g} "
-            f"episode-steps, above the limit of {float(MAX_EPISODE_STEPS):.0e} (over an hour "
-            "of work); use fewer episodes"
+            f"--episodes: {episodes:,} episodes of {length:,} steps are {float(total):.3g} "
+            f"episode-steps, {above}; use at most {MAX_EPISODE_STEPS // length:,} episodes"
         )
     need, limit = monte_carlo_memory(game, episodes), memory_limit(max_memory)
     if need > limit:
@@ -528,18 +561,19 @@ def check_episodes(
         )
 
 
-def reward_bound(game: CompiledGame, n1: Agents, n2: Agents, k0: IntArray, l0: IntArray
-                 ) -> tuple[float, bool]:  # fmt: skip
+def reward_bound(game: CompiledGame, n1: Agents, n2: Agents, k0: IntArray, l0: IntArray,
+                 max_pairs: int = REWARD_PAIRS) -> tuple[float, bool]:  # fmt: skip
     """``(R, exact)``: ``max |r(m / N1, n / N2)|`` over every joint count pair ``(m, n)``, which
     are all the pairs the finite game can visit (``exact``, an honest bound), when there are at
-    most :data:`REWARD_PAIRS` of them; beyond, the largest ``|r|`` over the start and the pairs
-    of the coarser count grids ``(R1, R2)`` with at most that many pairs (an estimate: exact for
-    rewards whose extremes are on those grids, e.g. linear ones). Stationary games: ``t = 0``.
-    A team of sub-populations: its count vectors are the product of theirs, mean fields block
-    vectors, and a coarser grid has three quarters of the agents in each sub-population."""
+    most ``max_pairs`` (default :data:`REWARD_PAIRS`) of them; beyond, the largest ``|r|``
+    over the start and the pairs of the coarser count grids ``(R1, R2)`` with at most that
+    many pairs (an estimate: exact for rewards whose extremes are on those grids, e.g. linear
+    ones). Stationary games: ``t = 0``. A team of sub-populations: its count vectors are the
+    product of theirs, mean fields block vectors, and a coarser grid has three quarters of the
+    agents in each sub-population."""
     sb, sr = TeamSpace.of(game.blue, n1), TeamSpace.of(game.red, n2)
-    exact = sb.size * sr.size <= REWARD_PAIRS
-    while sb.size * sr.size > REWARD_PAIRS:
+    exact = sb.size * sr.size <= max_pairs
+    while sb.size * sr.size > max_pairs:
         if sb.n >= sr.n and max(sb.sizes) > 1:
             sb = sb.coarser()
         elif max(sr.sizes) > 1:
@@ -573,6 +607,12 @@ class ExactValue:
     iterations: int | None = None
     residual: float | None = None
     error_bound: float | None = None
+    #: an infinite horizon with a strategy that may depend on ``t``: the law propagated over
+    #: rewards at ``t = 0..truncation-1``, ``tail`` what the rest adds at most, ``reward_bound``
+    #: the exact ``max|r|`` behind it (``error_bound`` is ``tail`` plus rounding)
+    truncation: int | None = None
+    tail: float | None = None
+    reward_bound: float | None = None
 
 
 def exact_evaluation(
@@ -593,11 +633,21 @@ def exact_evaluation(
     ``p``. Given ``(k_t, l_t)`` the teams move independently, so the next joint law is
     ``sum_i p_i PB_i (x) PR_i``, i.e. ``PB^T diag(p) PR``: ``(C_blue, C_red)``. An infinite
     horizon solves ``(I - gamma P) J = r`` on the closed set of joint states reachable from the
-    start (strategies evaluated once per state, at ``t = 0``).
+    start (strategies evaluated once per state, at ``t = 0``) when both strategies are known
+    not to depend on ``t`` (:meth:`~mftg_cli.finite.strategies.Strategy.ignores_t`). Otherwise
+    (a Python callable, which may read ``t``) a fixed point would evaluate another strategy, so
+    the law is propagated forward as for a finite horizon, the strategies called at every true
+    ``t``, over the rewards at ``t = 0..H-1``: ``H`` is the smallest with ``gamma^H R / (1 -
+    gamma) <= tolerance / 2`` (``R = max|r|`` over every joint count pair, exact), which bounds
+    the rewards left out; ``error_bound`` adds the linear solve's rounding allowance. The work
+    of the ``H`` steps is checked first (:func:`check_exact_size`).
     """
     space = CountSpace((TeamSpace.of_counts(game.blue, k0), TeamSpace.of_counts(game.red, l0)))
     op = EvaluationOperator(game, blue, red, chunk=_EXACT_CHUNK)
     start = space.key(k0, l0)
+    if game.horizon is None and not (blue.ignores_t() and red.ignores_t()):
+        return _exact_in_time(game, space, op, start, k0, l0, progress, tolerance, max_states,
+                              max_memory, blue, red)  # fmt: skip
     if game.horizon is None:
         limits = Limits(max_states, float("inf"), memory_limit(max_memory))
         states, exp = closed_set(space, op, start, limits)
@@ -610,6 +660,31 @@ def exact_evaluation(
                           sol.residual, sol.error_bound)  # fmt: skip
     value, support = propagate(game, space, op, start, chunk=_EXACT_CHUNK, progress=progress)
     return ExactValue(value, support)
+
+
+def _exact_in_time(
+    game: CompiledGame, space: CountSpace, op: EvaluationOperator, start: int, k0: IntArray,
+    l0: IntArray, progress: Progress | None, tolerance: float, max_states: int,
+    max_memory: int | None, blue: Strategy, red: Strategy,
+) -> ExactValue:  # fmt: skip
+    """:func:`exact_evaluation` of an infinite horizon whose strategies may depend on ``t``: the
+    law propagated over ``H`` steps (its docstring)."""
+    sizes = space.teams[0].sizes, space.teams[1].sizes
+    # every joint count pair: exact mode holds at most max_states of them (checked by callers)
+    R, exact = reward_bound(game, *sizes, k0, l0, max_pairs=max(REWARD_PAIRS, space.joint))
+    assert exact
+    kind = game.kind
+    H = kind.truncation(R, rel=0.5 * tolerance / max(1.0, R))
+    who = [s.name for s in (blue, red) if not s.ignores_t()]
+    check_exact_size(game, *sizes, max_states, max_memory, steps=H,
+                     why=f"{' and '.join(who)} may depend on t")  # fmt: skip
+    value, support = propagate(game, space, op, start, chunk=_EXACT_CHUNK, progress=progress,
+                               steps=H - 1)  # rewards at t = 0..H-1  # fmt: skip
+    tail = kind.tail_bound(R, H)
+    g = game.discount
+    bound = tail + ROUNDING * max(1.0, R / (1.0 - g))  # solve_linear's allowance at max|J|
+    return ExactValue(value, support, error_bound=bound, truncation=H, tail=tail,
+                      reward_bound=R)  # fmt: skip
 
 
 def exact_expectation(
@@ -742,6 +817,8 @@ def evaluate(
                               max_memory=max_memory)  # fmt: skip
         mean, support = ev.value, ev.support
         stderr, n_ep = 0.0, None
+        if ev.truncation is not None:  # propagated over H steps: a strategy may depend on t
+            steps, bias, bound, bound_exact = ev.truncation, ev.tail, ev.reward_bound, True
     else:
         returns = simulate(game, bs, rs, k0, l0, episodes, seed, progress, steps=steps)
         mean = float(returns.mean())

@@ -25,7 +25,13 @@ A discounted infinite horizon (``game.horizon is None``) is stationary: ``unifor
 ``policy:FILE`` give one local policy for every ``t`` (:class:`FixedStrategy` with
 ``stationary``; a policy file keyed by time steps is refused), and a stationary solution
 (``solution.stationary``) is asked at ``t = 0`` whatever ``t`` the caller passes, so each count
-pair is solved once.
+pair is solved once. Callers always pass the true step ``t`` (a Python callable may read it);
+:meth:`Strategy.ignores_t` says which strategies are known not to, which the exact methods of
+an infinite horizon need (``rollouts.exact_evaluation`` propagates the others over the steps
+that matter; the best response to one is refused).
+
+Policy files name actions per state within the state's own sub-population: sub-populations may
+repeat each other's action names (``games/two_kinds.yaml``), each name then a different slot.
 
 More strategies plug in with :func:`register_strategy` (the gap work adds ``best-response``).
 """
@@ -77,6 +83,14 @@ class Strategy:
         """``mu: (B, X)``, ``nu: (B, Y)`` -> ``(B, S, A)`` local policies."""
         raise NotImplementedError
 
+    def ignores_t(self) -> bool:
+        """True when the policies are known not to depend on ``t`` (stationary). A discounted
+        infinite horizon's exact methods evaluate such a strategy once per count state (a
+        fixed point at ``t = 0``); any other, e.g. a Python callable, is called at every ``t``
+        it is played at (``rollouts.exact_evaluation``), or refused where an exact method
+        cannot (the best response to it). False unless a subclass knows better."""
+        return False
+
     def allocate_batch(self, t: int, blue_counts: IntArray, red_counts: IntArray) -> IntArray:
         """Allocation strategies only: ``(B, X)``, ``(B, Y)`` counts -> ``(B, S, A)`` action
         counts (row ``s`` sums to the team's count at ``s``)."""
@@ -105,6 +119,9 @@ class FixedStrategy(Strategy):
     def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
         pol = self.policies[0 if self.stationary else t]
         return np.broadcast_to(pol, (mu.shape[0], *self.policies.shape[1:]))
+
+    def ignores_t(self) -> bool:
+        return self.stationary or bool(np.all(self.policies == self.policies[:1]))
 
 
 class StepFn(Protocol):
@@ -203,6 +220,9 @@ class CoordinatorStrategy(Strategy):
     def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
         rows = self.cache.get_many(t, self.kind, mu, nu)
         return rows.blue_local if self.side == "blue" else rows.red_local
+
+    def ignores_t(self) -> bool:
+        return self.cache.stationary  # a stationary solution is asked at t = 0 for every t
 
 
 # --------------------------------------------------------------------------- registry
@@ -487,6 +507,10 @@ def _parse_local(
             )
     for s, state in enumerate(team.states):
         loc = f"{prefix}{state}"
+        # A state's actions are its own sub-population's action slots: sub-populations may
+        # repeat each other's action names (two_kinds.yaml), so a name resolves within them.
+        slots = team.populations[team.population_of(s)].actions
+        names = team.actions[slots]
         if state not in data:
             problems.append(f"{where}: {loc}: missing (every {team.name} state needs a policy)")
             continue
@@ -498,14 +522,16 @@ def _parse_local(
             continue
         ok = True
         for act, p in row.items():
-            if str(act) not in team.actions:
+            if str(act) not in names:
+                whose = (f"{team.name}.{team.populations[team.population_of(s)].name}"
+                         if team.is_product else team.name)  # fmt: skip
                 problems.append(
-                    f"{where}: {loc}.{act}: not a {team.name} action "
-                    f"(actions: {', '.join(team.actions)})"
+                    f"{where}: {loc}.{act}: not a {whose} action "
+                    f"(actions: {', '.join(names)})"
                 )
                 ok = False
                 continue
-            a = team.actions.index(str(act))
+            a = slots.start + names.index(str(act))
             if isinstance(p, bool) or not isinstance(p, int | float) or not _finite(p) or p < 0:
                 problems.append(
                     f"{where}: {loc}.{act}: probability must be a number >= 0, not {p!r}"

@@ -20,9 +20,10 @@ operators do with a team (laws, supports, the Fourier-domain expectations, alloc
 state) goes through a :class:`TeamSpace`; a team of one sub-population gives the arrays of the
 plain code path (the same count vectors, index, lattice and laws, bit for bit).
 
-Sizes: ``N`` agents are split by :meth:`~mftg_cli.game.compiled.Team.split` (largest remainder
-of ``share * N``, ties to the sub-population written first) or given per sub-population; each
-sub-population needs at least one agent.
+Sizes: ``N`` agents are split by :func:`split_by_shares` (largest remainder of ``share * N``
+with the shares read as the decimals they are written as and scaled to sum to 1 exactly; exact
+ties to the sub-population written first: the sizes always sum to ``N``) or given per
+sub-population; each sub-population needs at least one agent.
 
 Shapes: ``X = sum_p S_p`` the team's states, ``C`` its count vectors, ``B`` a batch, ``M``
 multinomial terms (the states, or the (state, action) pairs in C order).
@@ -33,6 +34,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from fractions import Fraction
 from functools import cached_property
 
 import numpy as np
@@ -283,9 +285,37 @@ def empirical(team: Team, counts: IntArray) -> FloatArray:
     return c / TeamSpace.of_counts(team, c[0]).divisor
 
 
+def _decimal(x: float) -> Fraction:
+    """A float as the decimal it prints as (the shortest text that reads back as it: ``0.3``
+    for the double nearest 3/10), exactly: what a game file wrote."""
+    return Fraction(float.__repr__(float(x)))
+
+
+def split_by_shares(shares: Sequence[float], n: int) -> tuple[int, ...]:
+    """``n`` agents split by ``shares`` (each > 0; they sum to 1 within the game format's
+    1e-9): the largest remainder method in exact rational arithmetic. Each share is read as the
+    decimal it is written as (:func:`_decimal`) and the shares are scaled to sum to 1 exactly,
+    ``q_k = s_k / sum(s)``; sub-population ``k`` gets ``floor(q_k n)`` agents and the ``n -
+    sum floor(q_k n)`` left over (fewer than the number of shares) go one each to the largest
+    remainders ``q_k n - floor(q_k n)``, equal remainders to the one written first. So the sizes
+    sum to ``n`` for any ``n`` (10^12 included: no float rounding), a size is within 1 of its
+    quota, and ``0.5, 0.5`` splits 5 agents 3, 2."""
+    d = [_decimal(x) for x in shares]
+    if not d or any(x <= 0 for x in d):
+        raise ValueError(f"shares must be positive, not {list(shares)}")
+    total = sum(d)
+    quota = [x * n / total for x in d]
+    base = [math.floor(q) for q in quota]
+    left = n - sum(base)  # 0 <= left < len(shares): the quotas sum to n
+    order = sorted(range(len(d)), key=lambda k: (-(quota[k] - base[k]), k))
+    for k in order[:left]:
+        base[k] += 1
+    return tuple(base)
+
+
 def team_sizes(team: Team, n: Agents, option: str = "", hint: bool = True) -> tuple[int, ...]:
     """One size per sub-population of ``team``: ``n`` agents split by the shares
-    (:meth:`~mftg_cli.game.compiled.Team.split`), or the sizes given (a sequence in the order
+    (:func:`split_by_shares`), or the sizes given (a sequence in the order
     written or a mapping by name, every sub-population named). Refuses (:class:`UserError`
     naming ``option``, e.g. ``--n1``; ``hint``: say how to give the sizes instead) a
     sub-population without an agent."""
@@ -314,7 +344,9 @@ def team_sizes(team: Team, n: Agents, option: str = "", hint: bool = True) -> tu
             if total < 1:
                 raise UserError(f"{lead}{team.name} needs at least one agent, not {total}")
             return (total,)
-        sizes = team.split(total)
+        if total < 1:
+            raise UserError(f"{lead}{team.name} needs at least one agent, not {total}")
+        sizes = split_by_shares([p.share for p in pops], total)
         if min(sizes) < 1:
             parts = ", ".join(f"{p.name}={k}" for p, k in zip(pops, sizes, strict=True))
             how = (f" (give more agents, or the sizes: {','.join(f'{p.name}=K' for p in pops)})"

@@ -206,18 +206,12 @@ class Team:
 
     def split(self, n: int) -> tuple[int, ...]:
         """Sizes of the sub-populations of ``n`` agents: the largest remainder of
-        ``share * n`` (each gets ``floor(share n)``, the rest go to the largest remainders,
-        ties to the sub-population written first)."""
-        shares = np.array([p.share for p in self.populations])
-        exact = shares * n
-        base = np.floor(exact + 1e-12).astype(np.int64)
-        left = int(n - base.sum())
-        # remainders compared to 1e-9, so rounding noise in share * n cannot break a tie
-        rem = np.round(exact - base, 9)
-        order = sorted(range(len(shares)), key=lambda k: (-float(rem[k]), k))
-        for k in order[: max(0, left)]:
-            base[k] += 1
-        return tuple(int(b) for b in base)
+        ``share * n`` in exact arithmetic, the shares read as written and scaled to sum to 1,
+        ties to the sub-population written first; the sizes always sum to ``n``
+        (:func:`mftg_cli.finite.teamspace.split_by_shares`)."""
+        from ..finite.teamspace import split_by_shares
+
+        return split_by_shares([p.share for p in self.populations], n)
 
     @property
     def n_states(self) -> int:
