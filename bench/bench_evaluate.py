@@ -17,7 +17,8 @@ import time
 from pathlib import Path
 
 from mftg_cli.coordinator.solver import solve
-from mftg_cli.finite.rollouts import evaluate, split_population
+from mftg_cli.finite.rollouts import evaluate
+from mftg_cli.finite.teamspace import split_population
 from mftg_cli.game.compile import load_game
 
 GAME = Path(__file__).resolve().parent.parent / "games" / "example1.yaml"

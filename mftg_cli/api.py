@@ -447,10 +447,11 @@ def evaluate(
     or a callable ``(t, mu, nu) -> {state: {action: p}}`` (or an ``(S, A)`` array) called at
     every empirical pair with the true step ``t`` (also in an infinite horizon, whose exact
     mode then propagates the law over the steps that matter, ``truncation``, instead of a
-    stationary solve; a ``best-response`` to a callable there is refused). Monte Carlo over counts with ``episodes`` and ``seed`` (same seed,
-    same numbers), or exactly (``exact=True``) over joint count vectors, up to ``max_states`` of
-    them. ``mu0: (X,)``/``nu0: (Y,)`` (or ``{state: probability}``) replace the game's initial
-    mean fields, rounded to counts by largest remainder. Returns an
+    stationary solve; a ``best-response`` to a callable there is refused). Monte Carlo over
+    counts with ``episodes`` and ``seed`` (same seed, same numbers), or exactly
+    (``exact=True``) over joint count vectors, up to ``max_states`` of them. ``mu0: (X,)``/
+    ``nu0: (Y,)`` (or ``{state: probability}``) replace the game's initial mean fields, rounded
+    to counts by largest remainder. Returns an
     :class:`~mftg_cli.finite.rollouts.EvalResult` (``mean``, ``stderr``, ``ci95``,
     ``lower_value``, ``upper_value``, ...; ``to_json()`` is the CLI's JSON).
     """
@@ -933,8 +934,7 @@ def _population(
     ``n2``, each an int or, for a team of sub-populations, ``{name: agents}`` (or a list in
     the order written); whole numbers checked, then every sub-population's size
     (:func:`~mftg_cli.finite.teamspace.resolve_population`)."""
-    from .finite.rollouts import split_population
-    from .finite.teamspace import resolve_population
+    from .finite.teamspace import resolve_population, split_population
 
     if n is not None and (n1 is not None or n2 is not None):
         raise UserError("n: give either n or both n1 and n2, not both")

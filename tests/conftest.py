@@ -82,3 +82,11 @@ def invoke_json(command: str, *args: object) -> dict[str, object]:
     data = json.loads(out)
     assert isinstance(data, dict)
     return data
+
+
+def team_split(team: object, n: int) -> tuple[int, ...]:
+    """``n`` agents of ``team`` split by its shares (the size rule of the count spaces,
+    :func:`mftg_cli.finite.teamspace.split_by_shares`)."""
+    from mftg_cli.finite.teamspace import split_by_shares
+
+    return split_by_shares([p.share for p in team.populations], n)  # type: ignore[attr-defined]

@@ -25,6 +25,7 @@ from mftg_cli.coordinator.solver import solve
 from mftg_cli.errors import ResourceError, UserError
 from mftg_cli.finite import rollouts
 from mftg_cli.finite.strategies import load_policy_file, make_strategy
+from mftg_cli.finite.teamspace import split_population
 from mftg_cli.game.compile import MAX_CHECK_EVALUATIONS, compile_game, load_game
 from mftg_cli.game.compiled import REWARD_BOUND
 from mftg_cli.game.schema import MAX_HORIZON
@@ -109,7 +110,7 @@ def test_rewards_at_the_bound_give_finite_results_everywhere(tmp_path: Path) -> 
     assert res["ci95"][0] < res["mean"] < res["ci95"][1]
     game = load_game(path)
     sol = solve(game, 6, 6)
-    n1, n2 = rollouts.split_population(game.rho, 12)
+    n1, n2 = split_population(game.rho, 12)
     k0 = rollouts.initial_counts(game.blue, game.blue.initial, n1)
     l0 = rollouts.initial_counts(game.red, game.red.initial, n2)
     cache = rollouts.StepCache(game, sol)

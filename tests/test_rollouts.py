@@ -23,7 +23,6 @@ from mftg_cli.finite.rollouts import (
     exact_cost,
     parse_distribution,
     simulate,
-    split_population,
 )
 from mftg_cli.finite.strategies import (
     FixedStrategy,
@@ -32,6 +31,7 @@ from mftg_cli.finite.strategies import (
     make_strategy,
     strategy_names,
 )
+from mftg_cli.finite.teamspace import split_population
 from mftg_cli.game.compiled import CompiledGame, FloatArray, IntArray, Team
 from tests.randgames import random_game
 

@@ -33,7 +33,7 @@ from mftg_cli.finite.teamspace import TeamSpace, split_by_shares
 from mftg_cli.game.compile import compile_game, load_game
 from mftg_cli.game.compiled import CompiledGame, Team
 
-from .conftest import invoke
+from .conftest import invoke, team_split
 
 ROOT = Path(__file__).resolve().parents[1]
 GAMES = ROOT / "games"
@@ -173,7 +173,7 @@ def test_near_third_shares_split_every_agent(n: int) -> None:
     assert abs(math.fsum(THIRDS) - 1.0) <= 1e-9  # accepted by the game format
     game = compile_game(_three(THIRDS), "thirds.yaml")
     sizes = TeamSpace.of(game.blue, n).sizes
-    assert sum(sizes) == n and game.blue.split(n) == sizes
+    assert sum(sizes) == n and team_split(game.blue, n) == sizes
     # the quotas n s_k / sum(s) with the shares as written: within 1 agent each
     d = [Fraction(repr(s)) for s in THIRDS]
     for k, size in enumerate(sizes):

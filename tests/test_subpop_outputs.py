@@ -27,7 +27,7 @@ from mftg_cli.game.compile import load_game
 from mftg_cli.plots.figures import figure_for
 from mftg_cli.runtime.results_file import write_solution
 
-from .conftest import invoke, invoke_json
+from .conftest import invoke, invoke_json, team_split
 from .randgames import random_product_game
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,7 +57,7 @@ def test_gap_rate_is_fitted_against_the_smallest_sub_population(solved) -> None:
     rep = gap_study(game, sol, [8, 16], exact_up_to=2000)
     for row in rep.rows:
         n1, n2 = row.n1, row.n2
-        assert row.blue_sizes == game.blue.split(n1) and row.red_sizes == (n2,)
+        assert row.blue_sizes == team_split(game.blue, n1) and row.red_sizes == (n2,)
         assert row.n_min == min(*row.blue_sizes, n2)
         assert [p["agents"] for p in row.populations["blue"]] == list(row.blue_sizes)
     x, _, _ = series_points(rep.rows, "gap")

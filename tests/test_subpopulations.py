@@ -30,7 +30,7 @@ from mftg_cli.game.compile import compile_game, load_game
 from mftg_cli.game.compiled import CompiledGame
 from mftg_cli.runtime.results_file import describe, read_solution, write_solution
 
-from .conftest import invoke, invoke_json
+from .conftest import invoke, invoke_json, team_split
 from .randgames import random_product_game
 from .reference_solver import product_candidates, product_stencil, reference_solve_product
 
@@ -107,9 +107,9 @@ def test_a_team_of_sub_populations_compiles_to_one_block_team() -> None:
 
 def test_split_is_the_largest_remainder_ties_to_the_first() -> None:
     b = compile_game(SUB, PATH).blue  # shares 0.4, 0.6
-    assert [b.split(n) for n in (1, 2, 5, 10, 3)] == [(0, 1), (1, 1), (2, 3), (4, 6), (1, 2)]
+    assert [team_split(b, n) for n in (1, 2, 5, 10, 3)] == [(0, 1), (1, 1), (2, 3), (4, 6), (1, 2)]
     half = compile_game(SUB.replace("0.4", "0.5", 1).replace("share: 0.6", "share: 0.5"), PATH)
-    assert half.blue.split(3) == (2, 1)  # remainders 0.5 and 0.5: the first written wins
+    assert team_split(half.blue, 3) == (2, 1)  # remainders 0.5 and 0.5: the first written wins
 
 
 def test_a_stochasticity_violation_names_the_sub_populations_row() -> None:
@@ -670,4 +670,4 @@ def test_a_plain_teams_one_population_follows_the_team() -> None:
     assert (p.name, p.share, p.states, p.actions) == ("blue", 1.0, slice(0, 2), slice(0, 2))
     t = dataclasses.replace(g.blue, initial=np.array([0.5, 0.5]))
     assert t.populations[0].initial is not None and t.populations[0].initial.tolist() == [0.5, 0.5]
-    assert g.blue.split(7) == (7,) and not g.blue.is_product
+    assert team_split(g.blue, 7) == (7,) and not g.blue.is_product

@@ -60,7 +60,7 @@ from ..memory import format_bytes, memory_limit
 from . import rollouts
 from .best_response import DEFAULT_MAX_WORK, best_response, estimate_size
 from .strategies import StepCache, StepFn, Strategy, make_strategy
-from .teamspace import TeamSpace, empirical, populations_json
+from .teamspace import TeamSpace, empirical, populations_json, split_population
 from .value import (
     FiniteValue,
     blue_suboptimality,
@@ -407,7 +407,7 @@ def gap_study(
     def split(n: int) -> tuple[int, int, TeamSpace, TeamSpace]:
         """``N1``, ``N2`` and each team's sizes per sub-population (a UserError naming
         ``--n`` when a sub-population has no agent)."""
-        n1, n2 = rollouts.split_population(game.rho, n)
+        n1, n2 = split_population(game.rho, n)
         opt = f"--n {n} (N1 = {n1}, N2 = {n2})"
         return (n1, n2, TeamSpace.of(game.blue, n1, opt, hint=False),
                 TeamSpace.of(game.red, n2, opt, hint=False))  # fmt: skip

@@ -56,7 +56,14 @@ from .engine import ROUNDING, CountSpace, Limits, closed_set, propagate, rewards
 from .laws import grouped_pmf
 from .operators import EvaluationOperator, strategy_moves
 from .strategies import StepCache, StepFn, Strategy, make_strategy
-from .teamspace import Agents, TeamSpace, block_sums_problem, empirical, populations_json
+from .teamspace import (
+    MAX_AGENTS,
+    Agents,
+    TeamSpace,
+    block_sums_problem,
+    empirical,
+    populations_json,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -80,8 +87,6 @@ MAX_EXACT_WORK = 10**12
 EXACT_STEP_COST = 10**6
 #: Support rows per matrix product in exact mode (bounds memory).
 _EXACT_CHUNK = 2048
-#: Most agents per team: counts stay exact integers and ``k / N`` keeps full float precision.
-MAX_AGENTS = 10**12
 #: Strategy names that respond to the other team (built after it, see ``_strategies``).
 RESPONDERS = ("best-response",)
 #: Most simulated team steps of one Monte Carlo run, ``episodes * T`` (minutes to an hour at
@@ -213,22 +218,6 @@ class EvalResult:
 
 
 # --------------------------------------------------------------------------- inputs
-def split_population(rho: float, n: int) -> tuple[int, int]:
-    """``N1 = round(rho N)`` (halves up), ``N2 = N - N1``; both must be >= 1."""
-    if n <= 0:
-        raise UserError(f"--n: must be a positive number of agents, not {n}")
-    if n > 2 * MAX_AGENTS:
-        raise UserError(f"--n: {n} agents is too many (at most {MAX_AGENTS:,} per team)")
-    n1 = math.floor(rho * n + 0.5 + 1e-9)
-    n2 = n - n1
-    if n1 < 1 or n2 < 1:
-        raise UserError(
-            f"--n {n}: gives N1={n1}, N2={n2} at rho={rho:g}; both teams need at least one agent "
-            "(use a larger --n, or --n1 and --n2)"
-        )
-    return n1, n2
-
-
 def parse_distribution(text: str, team: Team, option: str) -> FloatArray:
     """Parse ``"x1=0.3,x2=0.7"`` into a mean field ``(S,)``; unnamed states get 0.
 

@@ -64,6 +64,10 @@ BoolArray = NDArray[np.bool_]
 Agents = int | Sequence[int] | Mapping[str, int]
 
 
+#: Most agents per team: counts stay exact integers and ``k / N`` keeps full float precision.
+MAX_AGENTS = 10**12
+
+
 @dataclass(frozen=True, eq=False)
 class TeamSpace:
     """The count vectors of one finite team (module docstring): ``sizes[p] = N_p`` agents over
@@ -291,6 +295,25 @@ def _decimal(x: float) -> Fraction:
     return Fraction(float.__repr__(float(x)))
 
 
+def split_population(rho: float, n: int) -> tuple[int, int]:
+    """``N1 = round(rho N)`` (halves up), ``N2 = N - N1``; both must be >= 1. ``rho`` is read as
+    the decimal it is written as (:func:`_decimal`) and the rounding is exact, so a half is a
+    half at any ``N`` up to :data:`MAX_AGENTS` per team (a float product misrounds halves above
+    about 1e11 agents)."""
+    if n <= 0:
+        raise UserError(f"--n: must be a positive number of agents, not {n}")
+    if n > 2 * MAX_AGENTS:
+        raise UserError(f"--n: {n} agents is too many (at most {MAX_AGENTS:,} per team)")
+    n1 = math.floor(_decimal(rho) * n + Fraction(1, 2))
+    n2 = n - n1
+    if n1 < 1 or n2 < 1:
+        raise UserError(
+            f"--n {n}: gives N1={n1}, N2={n2} at rho={rho:g}; both teams need at least one agent "
+            "(use a larger --n, or --n1 and --n2)"
+        )
+    return n1, n2
+
+
 def split_by_shares(shares: Sequence[float], n: int) -> tuple[int, ...]:
     """``n`` agents split by ``shares`` (each > 0; they sum to 1 within the game format's
     1e-9): the largest remainder method in exact rational arithmetic. Each share is read as the
@@ -413,8 +436,6 @@ def resolve_population(
     a team of sub-populations by ``{name: agents}`` or its total), or ``n1`` and ``n2`` (each an
     int, or ``{name: agents}`` for a team written with sub-populations). Every sub-population is
     checked to get an agent here, so a refusal names the option given."""
-    from .rollouts import split_population
-
     on, o1, o2 = names
     if n is not None and (n1 is not None or n2 is not None):
         raise UserError(f"{on}: give either {on} or both {o1} and {o2}, not both")

@@ -204,15 +204,6 @@ class Team:
         m = np.asarray(mu, dtype=np.float64)
         return np.stack([m[..., p.states].sum(axis=-1) for p in self.populations], axis=-1)
 
-    def split(self, n: int) -> tuple[int, ...]:
-        """Sizes of the sub-populations of ``n`` agents: the largest remainder of
-        ``share * n`` in exact arithmetic, the shares read as written and scaled to sum to 1,
-        ties to the sub-population written first; the sizes always sum to ``n``
-        (:func:`mftg_cli.finite.teamspace.split_by_shares`)."""
-        from ..finite.teamspace import split_by_shares
-
-        return split_by_shares([p.share for p in self.populations], n)
-
     @property
     def n_states(self) -> int:
         return len(self.states)
