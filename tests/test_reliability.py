@@ -307,7 +307,7 @@ def test_evaluate_option_refusals(results: Path, args: list[str], expected: str)
     ("args", "expected"),
     [
         (["--n", "8,x"], "--n: 'x' is not a whole number"),
-        (["--n", "0"], "--n: 0 must be a positive number"),
+        (["--n", "0"], "--n: '0' is below 1"),
         (["--n", "1"], "--n 1: gives N1=1, N2=0"),
         (["--episodes", "1"], "--episodes: must be at least 2"),
         (["--seed", "-4"], "--seed: must be a non-negative integer"),
