@@ -35,3 +35,15 @@ class KernelError(GameError):
 
 class ResourceError(UserError):
     """A requested computation would need more memory (or states) than allowed."""
+
+
+def echo_number(v: object) -> str:
+    """A number as the user wrote it, near enough, for messages: the shortest text that reads
+    back as it, without a float's ``.0`` (``0`` for ``0.0``, ``1e-30``, ``0.1234567``, ``nan``,
+    ``10``); ``repr`` for what is not a number."""
+    if isinstance(v, int) and not isinstance(v, bool):
+        return str(v)
+    if isinstance(v, float):
+        text = repr(v)
+        return text[:-2] if text.endswith(".0") else text
+    return repr(v)

@@ -13,6 +13,7 @@ if TYPE_CHECKING:
     from ..finite.value import FloatArray, IntArray
     from ..game.compiled import CompiledGame, Team
 
+from ..errors import echo_number
 from .app import (
     JsonFlag,
     MaxIterationsOpt,
@@ -112,7 +113,7 @@ def finite(
     if max_states <= 0:
         fail(f"--max-states: must be positive, not {max_states}")
     if tolerance is not None and not tolerance > 0:  # nan too
-        fail(f"--tolerance: must be a positive number, not {tolerance}")
+        fail(f"--tolerance: must be a positive number, not {echo_number(tolerance)}")
     if max_iterations is not None and max_iterations < 1:
         fail(f"--max-iterations: must be at least 1, not {max_iterations}")
     limit = parse_bytes(max_memory, "--max-memory")

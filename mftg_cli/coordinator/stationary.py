@@ -48,7 +48,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from .._version import __version__
-from ..errors import UserError
+from ..errors import UserError, echo_number
 from ..game.compiled import CompiledGame
 from ..game.kind import DEFAULT_TOLERANCE
 from ..memory import release_freed_memory
@@ -102,20 +102,15 @@ def least_tolerance(game: CompiledGame, reward_scale: float) -> float:
 def check_tolerance(game: CompiledGame, tolerance: float, reward_scale: float) -> None:
     """Refuse a tolerance the rounding of float64 cannot reach (or that is not a number > 0)."""
     if not (isinstance(tolerance, float | int) and math.isfinite(tolerance) and tolerance > 0):
-        raise UserError(f"--tolerance: must be a number > 0, not {_echo(tolerance)}")
+        raise UserError(f"--tolerance: must be a number > 0, not {echo_number(tolerance)}")
     g = game.discount
     least = least_tolerance(game, reward_scale)
     if tolerance < least:
         raise UserError(
-            f"--tolerance: {_echo(tolerance)} is below what float64 rounding certifies for this "
-            f"game (about {least / 2:.1g} at gamma = {g:g}); use at least {_round_up(least)}"
+            f"--tolerance: {echo_number(tolerance)} is below what float64 rounding certifies "
+            f"for this game (about {least / 2:.1g} at gamma = {g:g}); use at least "
+            f"{_round_up(least)}"
         )
-
-
-def _echo(v: object) -> str:
-    """A number as the user wrote it, near enough (``0`` for ``0.0``, ``1e-30``)."""
-    text = repr(v)
-    return text[:-2] if isinstance(v, float) and text.endswith(".0") else text
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -340,7 +335,7 @@ def _not_converged(
         best = min(h[2] for h in history)
         raise UserError(
             f"solve: not converged {done}: the error bound has stalled at the float64 floor "
-            f"({best:.3g} at best, > --tolerance {_echo(tolerance)}): the residual "
+            f"({best:.3g} at best, > --tolerance {echo_number(tolerance)}): the residual "
             f"{delta:.3g} is at rounding level, where the iterations can no longer decrease "
             f"it, so more of them will not help; use --tolerance {_round_up(max(best, least))} "
             "or larger (the smallest this solve can certify)"
@@ -348,7 +343,7 @@ def _not_converged(
     more = _more(bound, tolerance, gamma)
     raise UserError(
         f"solve: not converged {done}: error bound {bound:.3g} > --tolerance "
-        f"{_echo(tolerance)}; raise --max-iterations (about {full + more} would do) or "
+        f"{echo_number(tolerance)}; raise --max-iterations (about {full + more} would do) or "
         "--tolerance"
     )
 

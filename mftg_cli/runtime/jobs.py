@@ -28,7 +28,7 @@ from ..coordinator.solver import (
     solve,
     trajectory,
 )
-from ..errors import ResourceError, UserError
+from ..errors import ResourceError, UserError, echo_number
 from ..game.compile import compile_game, load_game
 from ..game.compiled import CompiledGame, Team, TeamResolution
 from ..game.kind import DEFAULT_TOLERANCE
@@ -332,18 +332,6 @@ def check_max_iterations(v: object, option: str = "--max-iterations") -> int | N
             "results file stores it as one)"
         )
     return v
-
-
-def echo_number(v: object) -> str:
-    """A number as the user wrote it, near enough: the shortest text that reads back as it,
-    without a float's ``.0`` (``0`` for ``0.0``, ``1e-30``, ``0.1234567``, ``nan``, ``10``);
-    ``repr`` for what is not a number."""
-    if isinstance(v, int) and not isinstance(v, bool):
-        return str(v)
-    if isinstance(v, float):
-        text = repr(v)
-        return text[:-2] if text.endswith(".0") else text
-    return repr(v)
 
 
 @dataclass
