@@ -21,36 +21,37 @@ from __future__ import annotations
 from importlib import import_module
 from typing import TYPE_CHECKING
 
-from ._version import __version__
+from ._version import __version__ as __version__
 
-if TYPE_CHECKING:
-    from .api import (
-        ReachableSet,
-        compile_game,
-        evaluate,
-        finite_value,
-        gap_study,
-        load_game,
-        one_step,
-        plot,
-        plot_data,
-        reachable_set,
-        read_solution,
-        solve,
-        sweep,
-        trajectory,
-        value_at,
-        write_solution,
-    )
-    from .coordinator.solution import Solution
-    from .coordinator.solver import Step
-    from .errors import GameError, ResourceError, UserError
-    from .finite.best_response import best_response
-    from .finite.gap import GapReport
-    from .finite.rollouts import EvalResult
-    from .finite.value import FiniteValue
-    from .game.compiled import CompiledGame, Team
-    from .plots.common import FigureData
+if TYPE_CHECKING:  # `import X as X` marks a re-export
+    from .api import ReachableSet as ReachableSet
+    from .api import compile_game as compile_game
+    from .api import evaluate as evaluate
+    from .api import finite_value as finite_value
+    from .api import gap_study as gap_study
+    from .api import load_game as load_game
+    from .api import one_step as one_step
+    from .api import plot as plot
+    from .api import plot_data as plot_data
+    from .api import reachable_set as reachable_set
+    from .api import read_solution as read_solution
+    from .api import solve as solve
+    from .api import sweep as sweep
+    from .api import trajectory as trajectory
+    from .api import value_at as value_at
+    from .api import write_solution as write_solution
+    from .coordinator.solution import Solution as Solution
+    from .coordinator.solver import Step as Step
+    from .errors import GameError as GameError
+    from .errors import ResourceError as ResourceError
+    from .errors import UserError as UserError
+    from .finite.best_response import best_response as best_response
+    from .finite.gap import GapReport as GapReport
+    from .finite.rollouts import EvalResult as EvalResult
+    from .finite.value import FiniteValue as FiniteValue
+    from .game.compiled import CompiledGame as CompiledGame
+    from .game.compiled import Team as Team
+    from .plots.common import FigureData as FigureData
 
 #: public name -> module that defines it
 _WHERE = {
@@ -84,37 +85,8 @@ _WHERE = {
     "ResourceError": ".errors",
 }
 
-__all__ = [
-    "CompiledGame",
-    "EvalResult",
-    "FigureData",
-    "FiniteValue",
-    "GameError",
-    "GapReport",
-    "ReachableSet",
-    "ResourceError",
-    "Solution",
-    "Step",
-    "Team",
-    "UserError",
-    "__version__",
-    "best_response",
-    "compile_game",
-    "evaluate",
-    "finite_value",
-    "gap_study",
-    "load_game",
-    "one_step",
-    "plot",
-    "plot_data",
-    "reachable_set",
-    "read_solution",
-    "solve",
-    "sweep",
-    "trajectory",
-    "value_at",
-    "write_solution",
-]
+#: every name of :data:`_WHERE` and the version, sorted
+__all__ = sorted([*_WHERE, "__version__"])
 
 
 def __getattr__(name: str) -> object:

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .arrays import FloatArray
 from .errors import UserError
 
 if TYPE_CHECKING:
@@ -44,7 +45,6 @@ if TYPE_CHECKING:
     from .plots.common import FigureData
     from .runtime.sweep import SweepReport
 
-FloatArray = NDArray[np.float64]
 
 __all__ = [
     "ReachableSet",

@@ -30,7 +30,9 @@ MAX_DIGITS = 19
 
 def split_items(text: str, where: str, example: str = "0.2,0.4") -> list[str]:
     """The items of a comma list, stripped; no list (only blanks) or an empty item (``5,,10``,
-    a trailing comma) is a UserError naming ``where`` and the text typed."""
+    a trailing comma) is a UserError naming ``where`` and the text typed. The one splitting
+    rule of every list option (``sweep``'s ``--set`` and ``--resolution`` through
+    :mod:`mftg_cli.runtime.variants`, ``gap --n`` through :func:`parse_int_list`)."""
     t = text.strip()
     if not t:
         raise UserError(f"{where}: no values (give a comma list like {example})")

@@ -18,16 +18,21 @@ def available_memory() -> int:
     """MemAvailable from /proc/meminfo (bytes; a large default where it cannot be read), and
     no more than the address space this process may still map under ``ulimit -v``
     (RLIMIT_AS minus what is mapped already), so a capped run is refused, not killed."""
-    avail = 16 * 1024**3
+    avail = _proc_bytes("/proc/meminfo", "MemAvailable:")
+    return min(16 * 1024**3 if avail is None else avail, _address_space_left())
+
+
+def _proc_bytes(path: str, key: str) -> int | None:
+    """The first ``key`` line of a /proc file (a number of kB) in bytes; None where there is
+    no such line or the file cannot be read."""
     try:
-        with open("/proc/meminfo") as f:
+        with open(path) as f:
             for line in f:
-                if line.startswith("MemAvailable:"):
-                    avail = int(line.split()[1]) * 1024
-                    break
+                if line.startswith(key):
+                    return int(line.split()[1]) * 1024
     except OSError:
         pass
-    return min(avail, _address_space_left())
+    return None
 
 
 def _address_space_left() -> int:
@@ -39,16 +44,8 @@ def _address_space_left() -> int:
         return 1 << 62
     if soft == resource.RLIM_INFINITY or soft < 0:
         return 1 << 62
-    mapped = 0
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmSize:"):
-                    mapped = int(line.split()[1]) * 1024
-                    break
-    except OSError:
-        pass
-    return max(0, soft - mapped)
+    mapped = _proc_bytes("/proc/self/status", "VmSize:")
+    return max(0, soft - (mapped or 0))
 
 
 def memory_limit(max_memory: int | None) -> int:

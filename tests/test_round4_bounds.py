@@ -48,3 +48,33 @@ def test_plot_steps_at_the_cap_edge_is_accepted_by_the_check(discounted_result: 
     sol, game = read_solution(discounted_result)
     fig = figure_for(game, sol, "trajectory", steps=2)
     assert fig is not None
+
+
+def test_a_stalled_count_space_bound_is_not_told_to_iterate_more() -> None:
+    """Issue 27, item 4: at --max-iterations, a bound ``(gamma delta + eps) / (1 - gamma)``
+    whose rounding part ``eps / (1 - gamma)`` alone is above the tolerance cannot be lowered by
+    more iterations; the message says so and gives a tolerance that the bound meets. A bound
+    still contracting keeps the advice to raise --max-iterations."""
+    from mftg_cli.finite.engine import not_converged
+
+    gamma, eps, tol = 0.9, 1e-11, 1e-12
+    delta = 1e-16
+    bound = (gamma * delta + eps) / (1 - gamma)
+    msg = str(not_converged("finite value", 500, bound, tol, gamma, delta))
+    assert "stalled" in msg and "raise --max-iterations" not in msg
+    suggested = float(msg.rsplit("--tolerance ", 1)[1].split()[0])
+    assert suggested >= bound  # the tolerance suggested is one the stalled bound meets
+    # still contracting: the rounding part (1e-12 / 0.1 = 1e-11) is below the tolerance 1e-9
+    delta = 1e-7
+    bound = (gamma * delta + 1e-12) / (1 - gamma)
+    msg = str(not_converged("finite value", 500, bound, 1e-9, gamma, delta))
+    assert "raise --max-iterations" in msg and "stalled" not in msg
+
+
+@pytest.mark.parametrize("text", ["0", "-1", "nan"])
+def test_finite_tolerance_is_echoed_as_written(text: str) -> None:
+    """Issue 27, item 4: ``--tolerance 0`` was echoed as ``0.0``."""
+    code, _, err = invoke("finite", GAMES_DIR / "example1_discounted.yaml", "--n", "4",
+                          "--tolerance", text)  # fmt: skip
+    assert code == 2, err
+    assert f"not {text}" in err and "0.0" not in err, err

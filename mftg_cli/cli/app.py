@@ -17,6 +17,7 @@ import os
 import signal
 import sys
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -380,6 +381,27 @@ PlotOpt = Annotated[
 ]
 
 
+def print_report(
+    as_json: bool, quiet: bool, to_json: Callable[[], object], text: Callable[[], None],
+    written: list[Path],
+) -> None:  # fmt: skip
+    """What a command that writes files prints: with ``--json`` the report's ``to_json()``,
+    with ``--quiet`` only the files ``written`` (one a line), else ``text()``, all on stdout;
+    then, but with ``--quiet``, ``wrote PATH`` per file on stderr."""
+    import json
+
+    if as_json:
+        out.print_json(json.dumps(to_json()))
+    elif quiet:
+        for path in written:
+            out.print(str(path), highlight=False, markup=False)
+        return
+    else:
+        text()
+    for path in written:
+        err.print(f"wrote {path}", highlight=False, markup=False)
+
+
 def fail(problems: list[str] | str) -> None:
     """Raise a user error from CLI option checks."""
     raise UserError(problems)
@@ -400,26 +422,45 @@ def parse_int_list(
     return parse(text, option, minimum, what, example)
 
 
-def parse_agents(text: str | None, option: str) -> int | dict[str, int] | None:
-    """``--n1 10`` -> 10; ``--n1 fast=3,slow=7`` -> ``{"fast": 3, "slow": 7}`` (the sizes of a
-    team's sub-populations, checked against the team later); each number at least 1."""
+def _number_or_items(
+    text: str | None, option: str, not_positive: str
+) -> int | list[tuple[str, str, str, str]] | None:
+    """``text`` (an option's value about agents): None for None; one whole number, refused
+    below 1 with ``option: not_positive, not V``; else its comma-separated items as ``(item,
+    key, "=", value)``, stripped (``eq`` empty where an item has no ``=``)."""
     if text is None:
         return None
     t = text.strip()
     if t.lstrip("+-").isdigit():
         v = int(t)
         if v <= 0:
-            fail(f"{option}: must be at least 1 (each team needs an agent), not {v}")
+            fail(f"{option}: {not_positive}, not {v}")
         return v
-    out: dict[str, int] = {}
+    items = []
     for item in t.split(","):
-        name, eq, value = (x.strip() for x in item.strip().partition("="))
+        key, eq, value = (x.strip() for x in item.strip().partition("="))
+        items.append((item.strip(), key, eq, value))
+    return items
+
+
+def _check_whole(option: str, item: str, value: str) -> None:
+    """Refuse an item's ``value`` that is not a whole number of agents."""
+    if not value.lstrip("+-").isdigit():
+        fail(f"{option}: invalid value: {value!r} is not a whole number of agents in {item!r}")
+
+
+def parse_agents(text: str | None, option: str) -> int | dict[str, int] | None:
+    """``--n1 10`` -> 10; ``--n1 fast=3,slow=7`` -> ``{"fast": 3, "slow": 7}`` (the sizes of a
+    team's sub-populations, checked against the team later); each number at least 1."""
+    parsed = _number_or_items(text, option, "must be at least 1 (each team needs an agent)")
+    if not isinstance(parsed, list):
+        return parsed
+    out: dict[str, int] = {}
+    for item, name, eq, value in parsed:
         if not eq or not name or not value:
-            fail(f"{option}: invalid value: {item.strip()!r} is not a number of agents or "
+            fail(f"{option}: invalid value: {item!r} is not a number of agents or "
                  "SUBPOPULATION=K (e.g. 10, or fast=3,slow=7)")  # fmt: skip
-        if not value.lstrip("+-").isdigit():
-            fail(f"{option}: invalid value: {value!r} is not a whole number of agents in "
-                 f"{item.strip()!r}")  # fmt: skip
+        _check_whole(option, item, value)
         if int(value) < 1:
             fail(f"{option}: {name}={value}: every sub-population needs at least one agent")
         if name in out:
@@ -432,26 +473,18 @@ def parse_total(text: str | None, option: str = "--n") -> int | dict[str, Any] |
     """``--n 20`` -> 20; ``--n blue.fast=3,blue.slow=7,red=6`` -> ``{"blue": {"fast": 3,
     "slow": 7}, "red": 6}`` (items ``TEAM=N`` or ``TEAM.SUBPOPULATION=K``, as
     ``--resolution``)."""
-    if text is None:
-        return None
-    t = text.strip()
-    if t.lstrip("+-").isdigit():
-        v = int(t)
-        if v <= 0:
-            fail(f"{option}: must be a positive number of agents, not {v}")
-        return v
+    parsed = _number_or_items(text, option, "must be a positive number of agents")
+    if not isinstance(parsed, list):
+        return parsed
     out: dict[str, Any] = {}
-    for item in t.split(","):
-        key, eq, value = (x.strip() for x in item.strip().partition("="))
+    for item, key, eq, value in parsed:
         team, dot, pop = key.partition(".")
         if not eq or not key or not value or (dot and not pop):
-            fail(f"{option}: invalid value: {item.strip()!r} is not N or TEAM[.SUBPOPULATION]=K "
+            fail(f"{option}: invalid value: {item!r} is not N or TEAM[.SUBPOPULATION]=K "
                  "(e.g. 20, or blue.fast=3,blue.slow=7,red=6)")  # fmt: skip
         if team not in ("blue", "red"):
-            fail(f"{option}: {team!r} is not a team (blue or red) in {item.strip()!r}")
-        if not value.lstrip("+-").isdigit():
-            fail(f"{option}: invalid value: {value!r} is not a whole number of agents in "
-                 f"{item.strip()!r}")  # fmt: skip
+            fail(f"{option}: {team!r} is not a team (blue or red) in {item!r}")
+        _check_whole(option, item, value)
         if int(value) < 1:
             fail(f"{option}: {key}={value}: needs at least one agent")
         if dot:

@@ -23,6 +23,7 @@ from .app import (
     fail,
     out,
     parse_bytes,
+    print_report,
 )
 from .tables import Cell, TextTable, num, print_table
 
@@ -87,7 +88,6 @@ def gap(
     flagged unreliable when its standard error exceeds half its size. --plot draws the table's
     gaps against min(N1, N2), log-log, with the same fit.
     """
-    import json
 
     from ..finite import gap as gapmod
     from ..finite.rollouts import parse_distribution
@@ -145,13 +145,8 @@ def gap(
         written.append(write_csv(gapmod.csv_rows(report), csv_path))
     if plot is not None:
         written.append(write_plot(report, plot))
-    if as_json:
-        out.print_json(json.dumps(report.to_json()))
-    elif quiet:
-        for path in written:
-            out.print(str(path), highlight=False, markup=False)
-        return
-    else:
+
+    def text() -> None:
         chosen = report.options.get("n_chosen")
         if chosen:
             out.print(f"populations chosen: {chosen}", highlight=False, markup=False)
@@ -171,8 +166,8 @@ def gap(
             ]
             for line in skipped:
                 out.print(line, highlight=False, markup=False)
-    for path in written:
-        err.print(f"wrote {path}", highlight=False, markup=False)
+
+    print_report(as_json, quiet, report.to_json, text, written)
 
 
 def initial_of(team: Team, option: str) -> FloatArray:

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from .app import JsonFlag, NListOpt, QuietFlag, ResultArg, StepsOpt, app, err, fail, out
+from .app import JsonFlag, NListOpt, QuietFlag, ResultArg, StepsOpt, app, fail, out, print_report
 from .tables import num
 
 #: notes of the figure data that are for the drawing code, not the reader
@@ -95,7 +95,6 @@ def plot(
     Without --json each marked point is printed (panel, t, label, mean fields, value); --json
     prints what was drawn, with the shapes of its arrays (--data writes the arrays).
     """
-    import json
 
     import numpy as np
 
@@ -142,13 +141,8 @@ def plot(
     written = [fig_data.file]
     if data is not None:
         written.append(fig_data.write_npz(data))
-    if as_json:
-        out.print_json(json.dumps(fig_data.to_json()))
-    elif quiet:
-        for path in written:
-            out.print(str(path), highlight=False, markup=False)
-        return
-    else:
+
+    def text() -> None:
         for p in fig_data.panels:
             for m in p.marks:
                 from .tables import mean_field_text
@@ -165,5 +159,5 @@ def plot(
         for note in fig_data.notes:
             if not note.startswith(_INTERNAL_NOTES):
                 out.print(note, highlight=False, markup=False)
-    for path in written:
-        err.print(f"wrote {path}", highlight=False, markup=False)
+
+    print_report(as_json, quiet, fig_data.to_json, text, written)

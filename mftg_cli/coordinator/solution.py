@@ -27,10 +27,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-from numpy.typing import NDArray
-
-FloatArray = NDArray[np.float64]
+from ..arrays import FloatArray
 
 POLICY_NAMES = ("blue_maxmin", "red_maxmin_reply", "red_minmax", "blue_minmax_reply")
 

@@ -53,13 +53,13 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from math import comb
 from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import BoolArray, FloatArray, IntArray
 from ..coordinator.simplex import grid_counts
 from ..coordinator.solution import Solution
 from ..errors import ResourceError, UserError
@@ -69,10 +69,10 @@ from ..memory import format_bytes, memory_limit
 from .engine import (
     CountSpace,
     Limits,
-    Tables,
-    backward_induction,
+    Solved,
     expected_iterations,
-    value_iteration,
+    solve,
+    solved,
 )
 from .laws import (
     BLOCK,
@@ -90,11 +90,6 @@ from .laws import (
 from .operators import ResponseOperator, response_work
 from .strategies import Strategy, StrategyContext, make_strategy, register_strategy
 from .teamspace import Agents, TeamSpace
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
-BoolArray = NDArray[np.bool_]
-ComplexArray = NDArray[np.complex128]
 
 # The count-lattice primitives under their old names (tests and other modules use them).
 _Lattice = Lattice
@@ -233,7 +228,7 @@ def memory_estimate(
 
 # --------------------------------------------------------------------------- result
 @dataclass
-class BestResponseResult:
+class BestResponseResult(Solved):
     """The exact best response of ``side`` and its value.
 
     ``value``: ``J_{t0}`` at the start (``J`` for an infinite horizon). ``tables``: the value
@@ -258,18 +253,6 @@ class BestResponseResult:
     work: float
     seconds: float
     estimate: SizeEstimate
-    tables: Tables = field(repr=False)
-    space: CountSpace = field(repr=False)
-    horizon: int | None = None
-    discount: float = 1.0
-    iterations: int | None = None
-    residual: float | None = None
-    error_bound: float | None = None
-
-    @property
-    def stationary(self) -> bool:
-        """True for the infinite horizon: one table and allocations for every ``t``."""
-        return self.horizon is None
 
     def _orient(self, a: np.ndarray) -> np.ndarray:
         """``(C1, C2, ...)`` in Blue-Red order -> ``(C_opp, C_own, ...)``."""
@@ -435,18 +418,10 @@ def best_response(
     op = ResponseOperator(game, side, opponent, label, block=_BLOCK)
     limits = Limits(max_states, max_work, limit)
     start = space.key(blue_c, red_c)
-    iterations = residual = bound = None
-    if game.horizon is None:
-        fp = value_iteration(game, space, op, start, limits, tolerance=tolerance,
-                             max_iterations=max_iterations, progress=progress)  # fmt: skip
-        tables = Tables([fp.states], [fp.values], [fp.choice])
-        value = float(fp.values[0, fp.states.position(start)])
-        iterations, residual, bound = fp.iterations, float(fp.residual[0]), float(fp.error_bound[0])
-        reachable = [fp.states.size]
-    else:
-        tables = backward_induction(game, space, op, start, limits, t0=t0, progress=progress)
-        value = float(tables.values[0][0, 0])
-        reachable = [s.size for s in tables.sets]
+    tables, fp = solve(game, space, op, start, limits, t0=t0, tolerance=tolerance,
+                       max_iterations=max_iterations, progress=progress)  # fmt: skip
+    value = float(tables.values[0][0, 0 if fp is None else fp.states.position(start)])
+    reachable = [s.size for s in tables.sets]
     return BestResponseResult(
         value=value,
         side=side,
@@ -457,16 +432,10 @@ def best_response(
         t0=t0,
         reachable=reachable,
         evaluated=op.evaluated,
-        work=op.work_done * (1 if iterations is None else iterations),
+        work=op.work_done * (1 if fp is None else fp.iterations),
         seconds=time.perf_counter() - t_start,
         estimate=est,
-        tables=tables,
-        space=space,
-        horizon=game.horizon,
-        discount=game.discount,
-        iterations=iterations,
-        residual=residual,
-        error_bound=bound,
+        **solved(game, space, tables, fp),
     )
 
 

@@ -35,12 +35,9 @@ from functools import lru_cache
 from math import comb, lgamma
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import FloatArray, IntArray
 from ..coordinator.simplex import grid_counts, grid_index
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 #: Remainders closer than this count as equal in :func:`round_to_counts` (so that a mean field
 #: like ``[1/3, 1/3, 1/3]`` rounds the same whatever the floating-point noise in ``N * p``).

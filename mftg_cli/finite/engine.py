@@ -47,19 +47,15 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
-from ..errors import ResourceError, UserError
+from ..arrays import BoolArray, FloatArray, IntArray
+from ..errors import ResourceError, UserError, echo_number
 from ..game.compiled import CompiledGame
 from ..game.kind import DEFAULT_TOLERANCE
 from .teamspace import Agents, TeamSpace
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
-BoolArray = NDArray[np.bool_]
 
 #: Most count vectors of one team the engine enumerates (a team's count space is listed once).
 MAX_COUNT_VECTORS = 5_000_000
@@ -720,6 +716,67 @@ def value_iteration(
                         float(np.max(delta)))  # fmt: skip
 
 
+
+def solve(
+    game: CompiledGame,
+    space: CountSpace,
+    op: StageOperator,
+    start: int,
+    limits: Limits,
+    *,
+    t0: int = 0,
+    tolerance: float = DEFAULT_TOLERANCE,
+    max_iterations: int | None = None,
+    progress: Progress | None = None,
+    keep_choices: bool = True,
+) -> tuple[Tables, FixedPoint | None]:
+    """The tables of ``op`` from ``start`` (a key): :func:`backward_induction` from ``t0`` for a
+    finite horizon, :func:`value_iteration` to the certified ``tolerance`` for an infinite one
+    (one stationary table, with its :class:`FixedPoint`; None for a finite horizon)."""
+    if game.horizon is None:
+        fp = value_iteration(game, space, op, start, limits, tolerance=tolerance,
+                             max_iterations=max_iterations, progress=progress)  # fmt: skip
+        choice = fp.choice if keep_choices else None
+        return Tables([fp.states], [fp.values], [choice]), fp
+    tables = backward_induction(game, space, op, start, limits, t0=t0, progress=progress,
+                                keep_choices=keep_choices)  # fmt: skip
+    return tables, None
+
+
+@dataclass(kw_only=True)
+class Solved:
+    """What a solve over the count space ends with (the finite game's value, a best response):
+    the ``tables`` over the reachable states of the joint count ``space``, the game's
+    ``horizon`` (``T``, None for infinite) and ``discount``, and for an infinite horizon the
+    fixed point's ``iterations``, ``residual`` (the last sup-norm change) and ``error_bound``
+    (certified ``|J - J*|``), each the largest over the tables; None for a finite horizon."""
+
+    tables: Tables = field(repr=False)
+    space: CountSpace = field(repr=False)
+    horizon: int | None = None
+    discount: float = 1.0
+    iterations: int | None = None
+    residual: float | None = None
+    error_bound: float | None = None
+
+    @property
+    def stationary(self) -> bool:
+        """True for the infinite horizon: one table (and choice) for every ``t``."""
+        return self.horizon is None
+
+
+def solved(
+    game: CompiledGame, space: CountSpace, tables: Tables, fp: FixedPoint | None
+) -> dict[str, Any]:
+    """The :class:`Solved` fields of a :func:`solve` of ``game`` over ``space``, as keywords
+    for the result's constructor."""
+    stop: dict[str, Any] = {}
+    if fp is not None:
+        stop = {"iterations": fp.iterations, "residual": float(np.max(fp.residual)),
+                "error_bound": float(np.max(fp.error_bound))}  # fmt: skip
+    return {"tables": tables, "space": space, "horizon": game.horizon,
+            "discount": game.discount, **stop}  # fmt: skip
+
 def _evaluate_policy(P: object, r: FloatArray, gamma: float, x0: FloatArray) -> FloatArray:
     """``(I - gamma P)^-1 r`` for a sparse stochastic ``P: (n, n)``: dense LU up to
     :data:`EVALUATE_DENSE` states, else a few restarted GMRES sweeps from ``x0`` (any table will
@@ -783,7 +840,7 @@ def check_tolerance(game: CompiledGame, tolerance: float, reward_scale: float) -
 
 def _check_tolerance(tolerance: float, max_iterations: int | None) -> None:
     if not (isinstance(tolerance, int | float) and math.isfinite(tolerance) and tolerance > 0):
-        raise UserError(f"--tolerance: must be a positive number, not {tolerance!r}")
+        raise UserError(f"--tolerance: must be a positive number, not {echo_number(tolerance)}")
     if max_iterations is not None and (
         isinstance(max_iterations, bool) or not isinstance(max_iterations, int)
         or max_iterations < 1
@@ -794,7 +851,20 @@ def _check_tolerance(tolerance: float, max_iterations: int | None) -> None:
 def not_converged(label: str, cap: int, bound: float, tolerance: float, gamma: float,
                   delta: float) -> UserError:  # fmt: skip
     """The refusal of a fixed-point iteration that hit ``--max-iterations``: the bound reached,
-    and how many more iterations the contraction needs at this rate."""
+    and how many more iterations the contraction needs at this rate. The bound is ``(gamma
+    delta + eps) / (1 - gamma)``: when its rounding part ``eps / (1 - gamma)`` alone (the bound
+    less the contraction's part) is above the tolerance, no number of iterations can meet it,
+    and the message says so instead of advising more iterations."""
+    floor = bound - gamma * delta / (1.0 - gamma)
+    if floor >= tolerance:
+        from ..coordinator.stationary import _round_up
+
+        return UserError(
+            f"{label}: not converged within --max-iterations {cap:,}: the error bound "
+            f"{bound:.3g} has stalled (its float64 rounding part alone is {floor:.3g}, above "
+            f"--tolerance {tolerance:.3g}), so more iterations will not lower it; use "
+            f"--tolerance {_round_up(bound)} or more"
+        )
     more = 0
     if bound > tolerance and bound > 0 and delta > 0:
         more = math.ceil(math.log(tolerance / bound) / math.log(gamma))

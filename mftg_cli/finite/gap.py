@@ -49,8 +49,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import FloatArray, IntArray
 from ..coordinator.solution import Solution
 from ..errors import ResourceError, UserError
 from ..fits import Rate, fit_gap_rate, fit_rate
@@ -68,9 +68,6 @@ from .value import (
     finite_value,
     red_suboptimality,
 )
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 DEFAULT_NS = (8, 16, 40, 80, 160, 400, 800)
 DEFAULT_EPISODES = rollouts.DEFAULT_EPISODES

@@ -29,15 +29,10 @@ from dataclasses import dataclass
 from math import comb
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import BoolArray, ComplexArray, FloatArray, IntArray
 from ..coordinator.simplex import grid_counts
 from .counts import n_count_states, sum_multinomials_pmf
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
-BoolArray = NDArray[np.bool_]
-ComplexArray = NDArray[np.complex128]
 
 #: Elements per temporary block (support tests, batched expectations).
 BLOCK = 4_000_000

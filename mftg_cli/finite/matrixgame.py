@@ -20,10 +20,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
+from ..arrays import FloatArray, IntArray
 
 #: Stage matrices with ``min max - max min`` at most this (relative to ``1 + max |M|``) are
 #: treated as having a pure saddle point (no LP).

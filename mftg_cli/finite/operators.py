@@ -31,8 +31,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import BoolArray, ComplexArray, FloatArray, IntArray
 from ..coordinator.simplex import grid_counts
 from ..game.compiled import CompiledGame, Team
 from .counts import next_state_probs
@@ -61,11 +61,6 @@ from .laws import (
 )
 from .matrixgame import SADDLE_TOL, CertifiedGame, MatrixGame, certified_game, matrix_game
 from .teamspace import TeamSpace
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
-BoolArray = NDArray[np.bool_]
-ComplexArray = NDArray[np.complex128]
 
 #: A fixed team's law comes from its generating function on the count lattice unless the lattice
 #: has more than this many points per count vector (many states, few agents: 12 states and 4

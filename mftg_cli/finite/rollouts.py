@@ -42,8 +42,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import FloatArray, IntArray
 from ..coordinator.solution import Solution
 from ..errors import ResourceError, UserError
 from ..game.compiled import CompiledGame, Team
@@ -64,9 +64,6 @@ from .teamspace import (
     empirical,
     populations_json,
 )
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 #: Episodes per seeded block (fixed, so results do not depend on any batching).
 BLOCK = 4096

@@ -45,17 +45,14 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import FloatArray, IntArray
 from ..coordinator.solution import Solution
 from ..coordinator.solver import Step, StepBatch, one_step_batch
 from ..errors import GameError, UserError
 from ..game.compiled import CompiledGame, Team
 from ..game.yamlload import duplicates, load_yaml, read_text
 from .teamspace import Agents
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 SIDES = ("blue", "red")
 #: Tolerance on policy-file rows summing to 1 (as for kernel rows in the game format).

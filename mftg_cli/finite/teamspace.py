@@ -38,8 +38,8 @@ from fractions import Fraction
 from functools import cached_property
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import BoolArray, FloatArray, IntArray
 from ..coordinator.simplex import grid_counts, grid_index
 from ..errors import UserError
 from ..game.compiled import CompiledGame, Team
@@ -54,10 +54,6 @@ from .laws import (
     product_lattice_size,
     support,
 )
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
-BoolArray = NDArray[np.bool_]
 
 #: a team's population: ``N`` agents (split by the shares) or one size per sub-population (in
 #: the order written, or a mapping by name)

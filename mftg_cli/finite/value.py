@@ -70,24 +70,18 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import FloatArray, IntArray
 from ..coordinator.solution import Solution
 from ..errors import ResourceError, UserError
 from ..game.compiled import CompiledGame
 from ..game.kind import DEFAULT_TOLERANCE
 from ..memory import format_bytes, memory_limit
 from .best_response import _initial_counts, best_response, estimate_size
-from .engine import (
-    CountSpace,
-    Limits,
-    Tables,
-    backward_induction,
-    value_iteration,
-)
+from .engine import CountSpace, Limits, Solved, solve, solved
 from .laws import (
     LAW_DECIMALS,
     Lattice,
@@ -106,10 +100,6 @@ from .operators import (
     stage_memory,
 )
 from .teamspace import Agents, TeamSpace
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
-BoolArray = NDArray[np.bool_]
 
 __all__ = [
     "DEFAULT_MAX_STATES", "DEFAULT_MAX_WORK", "KINDS", "MAX_LATTICE", "SADDLE_TOL", "FiniteSize",
@@ -217,7 +207,7 @@ def stage_game(
 
 # --------------------------------------------------------------------------- the DP
 @dataclass
-class FiniteValue:
+class FiniteValue(Solved):
     """The finite game's three values at the initial counts, and the tables behind them.
 
     ``n1``, ``n2``: agents; ``blue0: (X,)``, ``red0: (Y,)``: the initial counts; ``pure_lower
@@ -259,18 +249,7 @@ class FiniteValue:
     lps: int
     seconds: float
     estimate: FiniteSize
-    tables: Tables = field(repr=False)
-    space: CountSpace = field(repr=False)
-    horizon: int | None = None
-    discount: float = 1.0
-    iterations: int | None = None
-    residual: float | None = None
-    error_bound: float | None = None
     error_bounds: dict[str, float] | None = None
-
-    @property
-    def stationary(self) -> bool:
-        return self.horizon is None
 
     def __repr__(self) -> str:
         return (f"<FiniteValue N1={self.n1} N2={self.n2}: pure_lower {self.pure_lower:.6f}, "
@@ -335,9 +314,9 @@ def finite_value(
     blue0: IntArray | None = None,
     red0: IntArray | None = None,
     *,
+    max_memory: int | None = None,
     max_states: int = DEFAULT_MAX_STATES,
     max_work: float = DEFAULT_MAX_WORK,
-    max_memory: int | None = None,
     progress: Progress | None = None,
     tolerance: float = DEFAULT_TOLERANCE,
     max_iterations: int | None = None,
@@ -370,27 +349,21 @@ def finite_value(
     op = GameOperator(game, f"finite game ({space.label()})", est.describe())
     limits = Limits(max_states, max_work, limit)
     start = space.key(blue_c, red_c)
-    iterations = residual = bound = bounds = None
-    if game.horizon is None:
-        fp = value_iteration(game, space, op, start, limits, tolerance=tolerance,
-                             max_iterations=max_iterations, progress=progress)  # fmt: skip
-        tables = Tables([fp.states], [fp.values], [None])
+    tables, fp = solve(game, space, op, start, limits, tolerance=tolerance,
+                       max_iterations=max_iterations, progress=progress, keep_choices=False)
+    bounds = None
+    if fp is not None:
         i0 = fp.states.position(start)
         assert isinstance(fp.stage, _GameStage)
         detail: GameDetail | None = op.stationary_detail(
             fp.stage, i0, float(fp.rewards[i0]), game.discount, fp.values
         )
-        iterations = fp.iterations
-        residual, bound = float(np.max(fp.residual)), float(np.max(fp.error_bound))
         bounds = dict(zip(KINDS, map(float, fp.error_bound), strict=True))
-        reachable = [fp.states.size]
-        vals = fp.values[:, i0]
     else:
-        tables = backward_induction(game, space, op, start, limits, progress=progress,
-                                    keep_choices=False)  # fmt: skip
-        detail = op.detail if game.horizon > 0 else None
-        reachable = [s.size for s in tables.sets]
-        vals = tables.values[0][:, 0]
+        i0 = 0
+        detail = op.detail if game.horizon is not None and game.horizon > 0 else None
+    reachable = [s.size for s in tables.sets]
+    vals = tables.values[0][:, i0]
     X, U, Y, V = (game.blue.n_states, game.blue.n_actions, game.red.n_states,
                   game.red.n_actions)  # fmt: skip
     if detail is None:  # T == 0: no decision
@@ -421,14 +394,8 @@ def finite_value(
         lps=op.lps,
         seconds=time.perf_counter() - start_time,
         estimate=est,
-        tables=tables,
-        space=space,
-        horizon=game.horizon,
-        discount=game.discount,
-        iterations=iterations,
-        residual=residual,
-        error_bound=bound,
         error_bounds=bounds,
+        **solved(game, space, tables, fp),
     )
 
 

@@ -44,14 +44,10 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import BoolArray, FloatArray, IntArray
 from ..errors import KernelError, UserError
 from .kind import GameKind
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
-BoolArray = NDArray[np.bool_]
 
 #: ``(t, mu: (B, X), nu: (B, Y)) -> (B, S, A, S')`` for the team's own states S and actions A.
 KernelFn = Callable[[int, FloatArray, FloatArray], FloatArray]

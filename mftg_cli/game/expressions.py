@@ -40,9 +40,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from ..arrays import FloatArray
+
 #: A value during evaluation: a float64 scalar or a ``(B,)`` array.
 Value = Any
 #: ``(mu: (B, X), nu: (B, Y), t, rho, defines) -> Value``.

@@ -16,7 +16,7 @@ import keyword
 import math
 import re
 from collections.abc import Mapping
-from typing import Annotated, Any
+from typing import Annotated, Any, LiteralString
 
 from pydantic import (
     AfterValidator,
@@ -36,6 +36,7 @@ from pydantic_core import PydanticCustomError
 from ..errors import GameError
 from .expressions import RESERVED
 from .yamlload import KeyPath, Source
+from .yamlload import show_value as _show
 
 #: Tolerance for ``initial`` summing to 1 (the format page's 1e-9).
 SUM_TOL = 1e-9
@@ -128,16 +129,19 @@ def _horizon(v: object) -> int | str:
     return v
 
 
-def _discount(v: object) -> float:
+def _number(v: object, kind: LiteralString, message: LiteralString) -> float:
+    """``v`` as a float; a bool or anything but a number is a ``kind`` error saying ``message``
+    (``{got}``: what was written)."""
     if isinstance(v, bool) or not isinstance(v, int | float):
-        raise PydanticCustomError(
-            "discount", "should be a number gamma in (0, 1] (got {got})", {"got": _show(v)}
-        )
-    g = float(v)
+        raise PydanticCustomError(kind, message, {"got": _show(v)})
+    return float(v)
+
+
+def _discount(v: object) -> float:
+    message = "should be a number gamma in (0, 1] (got {got})"
+    g = _number(v, "discount", message)
     if not (0.0 < g <= 1.0):  # nan fails too
-        raise PydanticCustomError(
-            "discount", "should be a number gamma in (0, 1] (got {got})", {"got": _show(v)}
-        )
+        raise PydanticCustomError("discount", message, {"got": _show(v)})
     return g
 
 
@@ -154,11 +158,7 @@ def _resolution(v: object) -> object:
 
 
 def _share(v: object) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise PydanticCustomError(
-            "share", "should be a number in (0, 1] (got {got})", {"got": _show(v)}
-        )
-    x = float(v)
+    x = _number(v, "share", "should be a number in (0, 1] (got {got})")
     if not (0.0 < x <= 1.0):  # nan fails too
         why = " (a sub-population of no agents: leave it out)" if x == 0 else ""
         raise PydanticCustomError(
@@ -626,14 +626,3 @@ def _translate(src: Source, err: Any, guess: str | None = None) -> str:
                    "format", "horizon", "discount", "share"):  # fmt: skip
         msg += f" (got {_show(err.get('input'))})"
     return src.problem(loc, ("key " if is_key else "") + msg)
-
-
-def _show(v: object) -> str:
-    if v is None:
-        return "nothing"
-    if isinstance(v, Mapping):
-        return "a mapping"
-    if isinstance(v, list | tuple):
-        return "a list"
-    text = repr(v)
-    return text if len(text) <= 40 else text[:40] + "..."

@@ -22,7 +22,7 @@ import os
 import re
 import select
 import stat
-from collections.abc import Hashable, Sequence
+from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -390,3 +390,16 @@ def duplicates(node: Any, loc: KeyPath = ()) -> list[tuple[KeyPath, Any, int, in
         for i, v in enumerate(node):
             out += duplicates(v, (*loc, i))
     return out
+
+
+def show_value(v: object) -> str:
+    """A value written in a game file as a message shows it after ``got``: ``nothing``, ``a
+    mapping``, ``a list``, or its repr cut to 40 characters."""
+    if v is None:
+        return "nothing"
+    if isinstance(v, Mapping):
+        return "a mapping"
+    if isinstance(v, list | tuple):
+        return "a list"
+    text = repr(v)
+    return text if len(text) <= 40 else text[:40] + "..."

@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import GameError
-from ..game.yamlload import KeyPath, load_source, load_yaml
+from ..game.yamlload import KeyPath, load_source, load_yaml, show_value
 
 Array = NDArray[np.float64]
 
@@ -209,7 +209,7 @@ def _keys(
 ) -> bool:
     """Unknown keys (with a did-you-mean) and missing required ones; False if not a mapping."""
     if not isinstance(node, dict):
-        problems.append((loc, f"should be a mapping (got {_show(node)})"))
+        problems.append((loc, f"should be a mapping (got {show_value(node)})"))
         return False
     guessed: set[str] = set()
     for k in node:
@@ -228,17 +228,6 @@ def _keys(
     return True
 
 
-def _show(v: object) -> str:
-    if v is None:
-        return "nothing"
-    if isinstance(v, dict):
-        return "a mapping"
-    if isinstance(v, list | tuple):
-        return "a list"
-    text = repr(v)
-    return text if len(text) <= 40 else text[:40] + "..."
-
-
 def _number(v: Any) -> float | None:
     if isinstance(v, bool) or not isinstance(v, int | float):
         return None
@@ -252,7 +241,8 @@ def _number(v: Any) -> float | None:
 def _matrix(v: Any, loc: KeyPath, problems: list[tuple[KeyPath, str]]) -> Array | None:
     """A list of rows of numbers, all rows of one length; None (with problems) otherwise."""
     if not isinstance(v, list) or not v or not all(isinstance(r, list) for r in v):
-        problems.append((loc, f"should be a matrix: a list of rows of numbers (got {_show(v)})"))
+        problems.append((loc, "should be a matrix: a list of rows of numbers "
+                              f"(got {show_value(v)})"))  # fmt: skip
         return None
     ok = True
     for i, row in enumerate(v):
@@ -264,7 +254,7 @@ def _matrix(v: Any, loc: KeyPath, problems: list[tuple[KeyPath, str]]) -> Array 
         for j, x in enumerate(row):
             if _number(x) is None:
                 problems.append(((*loc, i, j), f"should be a finite number of magnitude at "
-                                 f"most {MAX_ENTRY:g} (got {_show(x)})"))  # fmt: skip
+                                 f"most {MAX_ENTRY:g} (got {show_value(x)})"))  # fmt: skip
                 ok = False
     if not ok:
         return None
@@ -277,11 +267,11 @@ def _matrix(v: Any, loc: KeyPath, problems: list[tuple[KeyPath, str]]) -> Array 
 
 def _vector(v: Any, loc: KeyPath, problems: list[tuple[KeyPath, str]]) -> Array | None:
     if not isinstance(v, list) or not v:
-        problems.append((loc, f"should be a list of numbers (got {_show(v)})"))
+        problems.append((loc, f"should be a list of numbers (got {show_value(v)})"))
         return None
     bad = [i for i, x in enumerate(v) if _number(x) is None]
     for i in bad:
-        problems.append(((*loc, i), f"should be a finite number (got {_show(v[i])})"))
+        problems.append(((*loc, i), f"should be a finite number (got {show_value(v[i])})"))
     return None if bad else np.array(v, dtype=np.float64)
 
 
@@ -407,13 +397,13 @@ def _parse(data: Any, problems: list[tuple[KeyPath, str]]) -> LQGame | None:
         return None
     fmt = data.get("format", 1)
     if isinstance(fmt, bool) or fmt != 1:
-        problems.append((("format",), f"should be 1 (got {_show(fmt)})"))
+        problems.append((("format",), f"should be 1 (got {show_value(fmt)})"))
     name = data.get("name", "")
     if "name" in data and not (isinstance(name, str) and _NAME.fullmatch(name)):
-        problems.append((("name",), f"{_show(name)} is not a short name [A-Za-z0-9_.-]+"))
+        problems.append((("name",), f"{show_value(name)} is not a short name [A-Za-z0-9_.-]+"))
     desc = data.get("description", "")
     if not isinstance(desc, str):
-        problems.append((("description",), f"should be text (got {_show(desc)})"))
+        problems.append((("description",), f"should be text (got {show_value(desc)})"))
     horizon: int | None = None
     h = data.get("horizon")
     if h == "infinite":
@@ -421,13 +411,14 @@ def _parse(data: Any, problems: list[tuple[KeyPath, str]]) -> LQGame | None:
     elif "horizon" in data:
         if isinstance(h, bool) or not isinstance(h, int) or not 1 <= h <= MAX_HORIZON:
             problems.append((("horizon",), f"should be an integer T in 1..{MAX_HORIZON} or "
-                             f"'infinite' (got {_show(h)})"))  # fmt: skip
+                             f"'infinite' (got {show_value(h)})"))  # fmt: skip
         else:
             horizon = h
     g = data.get("discount", 1.0)
     gamma = _number(g)
     if gamma is None or not 0.0 < gamma <= 1.0:
-        problems.append((("discount",), f"should be a number gamma in (0, 1] (got {_show(g)})"))
+        problems.append((("discount",), "should be a number gamma in (0, 1] "
+                         f"(got {show_value(g)})"))  # fmt: skip
         gamma = 0.5
     if h == "infinite" and "discount" not in data:
         problems.append((("horizon",), "an infinite horizon needs 'discount: gamma' with "
@@ -437,7 +428,7 @@ def _parse(data: Any, problems: list[tuple[KeyPath, str]]) -> LQGame | None:
                          "(got 1)"))  # fmt: skip
     rho = _number(data.get("rho"))
     if "rho" in data and (rho is None or not 0.0 < rho < 1.0):
-        problems.append((("rho",), f"should be a number in (0, 1) (got {_show(data['rho'])})"))
+        problems.append((("rho",), f"should be a number in (0, 1) (got {show_value(data['rho'])})"))
     lq = data.get("linear_quadratic")
     if lq is None or not _keys(lq, ("linear_quadratic",), LQ_KEYS, ("blue", "red"), problems):
         return None

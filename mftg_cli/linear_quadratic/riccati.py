@@ -48,6 +48,7 @@ for the feedback saddle point of a zero-sum LQ game):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -180,6 +181,23 @@ def _converged(P: Array, Pn: Array) -> float:
     return float(np.abs(Pn - P).max() / (1.0 + np.abs(P).max()))
 
 
+def _fixed_point(step: Callable[[int, Array], Array], n: int, what: str, path: str
+                 ) -> tuple[Array, int]:  # fmt: skip
+    """``P_k = step(k, P_{k-1})`` from ``P_0 = 0: (n, n)`` until two iterates are within
+    :data:`FIXED_POINT_TOL` (:func:`_converged`): the last iterate and ``k``. A non-finite
+    iterate, or none converged in :data:`MAX_ITERATIONS`, is a GameError naming ``what``."""
+    Pk = np.zeros((n, n))
+    for k in range(1, MAX_ITERATIONS + 1):
+        Pn = step(k, Pk)
+        _check_finite(Pn, what, path)
+        done = _converged(Pk, Pn) <= FIXED_POINT_TOL
+        Pk = Pn
+        if done:
+            return Pk, k
+    raise GameError(f"{path}: linear_quadratic: {what} did not converge in {MAX_ITERATIONS} "
+                    "iterations")
+
+
 def _check_finite(P: Array, what: str, path: str) -> None:
     if not np.all(np.isfinite(P)) or np.abs(P).max() > DIVERGED:
         raise GameError(f"{path}: linear_quadratic: {what} diverges (the values are unbounded)")
@@ -201,18 +219,8 @@ def deviation_lqr(team: LQTeam, horizon: int | None, g: float, path: str = "<gam
             c[t] = g * (float(np.trace(P[t + 1] @ W)) + c[t + 1])
         _check_finite(P[0], f"{name}'s deviation Riccati recursion", path)
         return P, c, K, None, T
-    Pk = np.zeros((team.n, team.n))
-    k = 0
-    for k in range(1, MAX_ITERATIONS + 1):  # noqa: B007 (k is the count reported)
-        Pn, Kk = lqr_step(Pk, Q, A, B, R, g)
-        _check_finite(Pn, f"{name}'s deviation Riccati iteration", path)
-        done = _converged(Pk, Pn) <= FIXED_POINT_TOL
-        Pk = Pn
-        if done:
-            break
-    else:
-        raise GameError(f"{path}: linear_quadratic: {name}'s deviation Riccati iteration did not "
-                        f"converge in {MAX_ITERATIONS} iterations")  # fmt: skip
+    Pk, k = _fixed_point(lambda k, P: lqr_step(P, Q, A, B, R, g)[0], team.n,
+                         f"{name}'s deviation Riccati iteration", path)  # fmt: skip
     Pr, Kk = lqr_step(Pk, Q, A, B, R, g)
     res = _converged(Pk, Pr)
     c_inf = g * float(np.trace(Pk @ W)) / (1.0 - g)  # c = g (tr(P W) + c)
@@ -240,19 +248,12 @@ def solve(game: LQGame) -> LQSolution:
             _check_finite(P[t], f"the mean game's Riccati recursion (at t = {t})", path)
         residual, iterations = None, None
     else:
-        Pk = np.zeros((d, d))
-        for k in range(1, MAX_ITERATIONS + 1):
-            Pn, Lk, Hk = saddle_step(Pk, S, F, G1, G2, R1, R2, g,
+        Pk, k = _fixed_point(
+            lambda k, P: saddle_step(P, S, F, G1, G2, R1, R2, g,
                                      f"{path}: linear_quadratic: at value-iteration step {k} "
-                                     f"(the horizon-{k} game)")
-            _check_finite(Pn, "the mean game's Riccati iteration", path)
-            done = _converged(Pk, Pn) <= FIXED_POINT_TOL
-            Pk = Pn
-            if done:
-                break
-        else:
-            raise GameError(f"{path}: linear_quadratic: the mean game's Riccati iteration did "
-                            f"not converge in {MAX_ITERATIONS} iterations")  # fmt: skip
+                                     f"(the horizon-{k} game)")[0],
+            d, "the mean game's Riccati iteration", path,
+        )  # fmt: skip
         Pr, Lk, Hk = saddle_step(Pk, S, F, G1, G2, R1, R2, g,
                                  f"{path}: linear_quadratic: at the fixed point")
         P, L, H = Pk[None], Lk[None], Hk[None]

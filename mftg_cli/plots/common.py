@@ -24,12 +24,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import FloatArray
 from ..errors import UserError
 from ..runtime.outputs import write_atomic
-
-FloatArray = NDArray[np.float64]
 
 #: file extension -> matplotlib format
 FORMATS = {".png": "png", ".svg": "svg", ".pdf": "pdf"}
@@ -364,12 +362,9 @@ def _covers(box: Any, pts: FloatArray, joined: bool) -> bool:
                        & (pts[:, 1] > box.y0 + 1) & (pts[:, 1] < box.y1 - 1)))  # fmt: skip
 
 
-def _data_points(ax: Any) -> list[tuple[str, FloatArray, bool]]:
-    """What ``ax`` plots, in display coordinates: ``(label, points: (n, 2), joined)`` per line
-    (its vertices, ``joined`` when drawn with a line style) and per scatter collection."""
-    from matplotlib.collections import PathCollection
-
-    out = []
+def _drawn_lines(ax: Any) -> Iterator[tuple[Any, FloatArray, bool]]:
+    """``(line, points: (n, 2), joined)`` per visible, non-empty line of ``ax``: its vertices in
+    display coordinates, ``joined`` when drawn with a line style."""
     for ln in ax.get_lines():
         if not ln.get_visible():
             continue
@@ -378,8 +373,15 @@ def _data_points(ax: Any) -> list[tuple[str, FloatArray, bool]]:
         if xy.size == 0:
             continue
         disp = ln.get_transform().transform(xy)
-        joined = ln.get_linestyle() not in ("None", "", " ", "none")
-        out.append((str(ln.get_label()), disp, joined))
+        yield ln, disp, ln.get_linestyle() not in ("None", "", " ", "none")
+
+
+def _data_points(ax: Any) -> list[tuple[str, FloatArray, bool]]:
+    """What ``ax`` plots, in display coordinates: ``(label, points: (n, 2), joined)`` per line
+    (its vertices, ``joined`` when drawn with a line style) and per scatter collection."""
+    from matplotlib.collections import PathCollection
+
+    out = [(str(ln.get_label()), disp, joined) for ln, disp, joined in _drawn_lines(ax)]
     for c in ax.collections:
         if isinstance(c, PathCollection) and c.get_visible():
             off = np.asarray(c.get_offsets(), dtype=np.float64)
@@ -556,15 +558,7 @@ def place_labels(jobs: list[tuple[Any, list[LabelItem]]], fontsize: float = 7,
         if lg is not None:
             avoid.append(lg.get_window_extent(r))
         drawn = []
-        for ln in ax.get_lines():
-            if not ln.get_visible():
-                continue
-            xy = np.column_stack([np.asarray(ln.get_xdata(), float),
-                                  np.asarray(ln.get_ydata(), float)])  # fmt: skip
-            if xy.size == 0:
-                continue
-            disp = ln.get_transform().transform(xy)
-            joined = ln.get_linestyle() not in ("None", "", " ", "none")
+        for ln, disp, joined in _drawn_lines(ax):
             marker = ln.get_marker() not in ("None", "", " ", "none", None)
             radius = 0.5 * float(ln.get_markersize()) * fig.dpi / 72.0 if marker else 0.0
             drawn.append((disp, joined, radius))

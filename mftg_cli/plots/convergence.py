@@ -30,7 +30,6 @@ from .common import (
     Panel,
     new_figure,
     recorded_warnings,
-    save,
     suptitle_fitted,
 )
 
@@ -73,13 +72,6 @@ def render_convergence(fig_data: Figure, game: CompiledGame) -> Any:
     """The ``matplotlib.figure.Figure`` of ``fig_data`` (from :func:`convergence_data`)."""
     with recorded_warnings(fig_data.notes):
         return _render(fig_data)
-
-
-def draw_convergence(fig_data: Figure, path: Any, game: CompiledGame) -> Figure:
-    """Draw ``fig_data`` to ``path`` (format from the extension); returns it with ``file``."""
-    fig = render_convergence(fig_data, game)
-    fig_data.file = save(fig, path, notes=fig_data.notes)
-    return fig_data
 
 
 def _render(fig_data: Figure) -> Any:

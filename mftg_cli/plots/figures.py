@@ -13,11 +13,12 @@ from typing import Any
 
 import numpy as np
 
+from ..arrays import FloatArray
 from ..coordinator.solution import Solution
 from ..coordinator.solver import MAX_STEPS
 from ..errors import UserError
 from ..game.compiled import CompiledGame
-from .common import Figure, FloatArray
+from .common import Figure
 
 WHATS = ("values", "reachable", "trajectory", "gap", "convergence")
 #: the figures each option is used by (any other figure refuses it)

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from ..arrays import FloatArray
 from ..coordinator.reachable import candidate_mask, reachable_sets
 from ..coordinator.simplex import kuhn_weights
 from ..coordinator.solution import Solution
@@ -46,7 +47,6 @@ from .common import (
     ORANGE,
     RED,
     Figure,
-    FloatArray,
     Mark,
     Panel,
     draw_triangle,
@@ -54,7 +54,6 @@ from .common import (
     lower_tex,
     new_figure,
     recorded_warnings,
-    save,
     simplex_xy,
     state_tex,
     value_tex,
@@ -88,7 +87,7 @@ def team_set(
 def reachable_data(
     game: CompiledGame, sol: Solution, t: int, mu: FloatArray, nu: FloatArray
 ) -> Figure:
-    """What :func:`draw_reachable` draws at ``(t, mu, nu)``, ``t in 0..T-1`` (module docstring);
+    """What :func:`render_reachable` draws at ``(t, mu, nu)``, ``t in 0..T-1`` (module docstring);
     a stationary solution's sets and table are the same at every ``t`` (drawn without one)."""
     T = game.horizon
     if T is None:
@@ -283,13 +282,6 @@ _MARK_STYLE = {
     "Blue's reply (min-max)": ("D", ORANGE, 11, 6),
     "min-max target": ("D", ORANGE, 11, 6),
 }
-
-
-def draw_reachable(fig_data: Figure, path: Any, game: CompiledGame) -> Figure:
-    """Draw ``fig_data`` (from :func:`reachable_data`) to ``path``; returns it with ``file``."""
-    fig = render_reachable(fig_data, game)
-    fig_data.file = save(fig, path, notes=fig_data.notes)
-    return fig_data
 
 
 def render_reachable(fig_data: Figure, game: CompiledGame) -> Any:

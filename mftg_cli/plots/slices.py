@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from ..arrays import FloatArray
 from ..coordinator.product import product_kuhn, resolutions
 from ..coordinator.solution import Solution
 from ..errors import UserError
@@ -44,7 +45,6 @@ from .common import (
     ORANGE,
     STATE_COLOURS,
     Figure,
-    FloatArray,
     LabelItem,
     Mark,
     Panel,

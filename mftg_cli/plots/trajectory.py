@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ..arrays import FloatArray
 from ..coordinator.solution import Solution
 from ..coordinator.solver import trajectory
 from ..game.compiled import CompiledGame
@@ -26,7 +27,6 @@ from .common import (
     ORANGE,
     STATE_COLOURS,
     Figure,
-    FloatArray,
     LabelItem,
     Mark,
     Panel,
@@ -35,7 +35,6 @@ from .common import (
     new_figure,
     place_labels,
     recorded_warnings,
-    save,
     state_tex,
     suptitle_fitted,
     upper_tex,
@@ -47,7 +46,7 @@ KINDS = (("maxmin", "lower"), ("minmax", "upper"))
 def trajectory_data(
     game: CompiledGame, sol: Solution, mu0: FloatArray, nu0: FloatArray, steps: int | None = None
 ) -> Figure:
-    """What :func:`draw_trajectory` draws: panels ``blue``, ``red`` (arrays ``t`` and, per
+    """What :func:`render_trajectory` draws: panels ``blue``, ``red`` (arrays ``t`` and, per
     trajectory, ``maxmin``/``minmax: (T+1, S)``) and ``value`` (``(T+1,)`` each), and a mark per
     step of each trajectory. A stationary solution: the first ``steps`` (default 10) decisions
     and where they lead (``steps + 1`` points), each valued by the one-step operator."""
@@ -107,13 +106,6 @@ def trajectory_data(
 #: T = 2); beyond it the curves are plain lines with integer ticks chosen by matplotlib, so a
 #: horizon of 2000 draws in a second instead of labelling 8000 points
 LABELLED_HORIZON = 12
-
-
-def draw_trajectory(fig_data: Figure, path: Any, game: CompiledGame) -> Figure:
-    """Draw ``fig_data`` (from :func:`trajectory_data`) to ``path``; returns it with ``file``."""
-    fig = render_trajectory(fig_data, game)
-    fig_data.file = save(fig, path, notes=fig_data.notes)
-    return fig_data
 
 
 def render_trajectory(fig_data: Figure, game: CompiledGame) -> Any:

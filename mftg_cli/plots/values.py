@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from ..arrays import FloatArray
 from ..coordinator.simplex import kuhn_weights
 from ..coordinator.solution import Solution
 from ..coordinator.solver import one_step
@@ -38,7 +39,6 @@ from .common import (
     ORANGE,
     STATE_COLOURS,
     Figure,
-    FloatArray,
     LabelItem,
     Mark,
     Panel,
@@ -48,7 +48,6 @@ from .common import (
     new_figure,
     place_labels,
     recorded_warnings,
-    save,
     simplex_xy,
     state_tex,
     time_label,
@@ -147,7 +146,7 @@ def values_data(
     slice_: Slice | None = None,
     fix: tuple[str, FloatArray] | None = None,
 ) -> Figure:
-    """What :func:`draw_values` draws, without drawing it (see the module docstring).
+    """What :func:`render_values` draws, without drawing it (see the module docstring).
 
     ``ts``: the times (default: every ``t`` when that makes at most :data:`DEFAULT_MAX_PANELS`
     panels, else times spread evenly from 0 to ``T``, which a note names); at most
@@ -489,14 +488,6 @@ def _render(fig_data: Figure, game: CompiledGame, surface: bool, layout: str) ->
     place_labels(boxed, fontsize=8, boxed=True)
     place_labels(plain, fontsize=8)
     return fig
-
-
-def draw_values(fig_data: Figure, path: Any, game: CompiledGame, surface: bool = False) -> Figure:
-    """Draw ``fig_data`` (from :func:`values_data`) to ``path`` (format from the extension);
-    returns ``fig_data`` with ``file`` set, the arrays it drew unchanged."""
-    fig = render_values(fig_data, game, surface)
-    fig_data.file = save(fig, path, notes=fig_data.notes)
-    return fig_data
 
 
 def _draw_heat(ax: Any, p: Panel, vmin: float, vmax: float, surface: bool, t: str,

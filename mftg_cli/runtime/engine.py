@@ -23,6 +23,7 @@ import time
 import uuid
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -299,6 +300,33 @@ class DaskEngine:
             else:
                 alone_since = None
 
+    def _game_text(self, game: CompiledGame, t: int) -> object:
+        """The future of the game's text on the workers, scattered once per text (at ``t``)."""
+        if self._text is None or self._text[0] != game.source_text:
+            digest = hashlib.sha256(game.source_text.encode("utf-8")).hexdigest()[:16]
+            key = f"mftg-text-{self.solve_id}-{digest}"
+            text_futures = self._scatter({key: game.source_text}, t)
+            self._text = (game.source_text, text_futures[key])
+        return self._text[1]
+
+    @contextmanager
+    def _cancelling(self, futures: list[object]) -> Iterator[None]:
+        """Cancel ``futures`` on every way out but the normal one: a closed generator or a user
+        error goes on as it is, a wrong build on a worker is a user error, any other failure
+        (KilledWorker, lost scattered data, a closed scheduler) an internal one."""
+        try:
+            yield
+        except (GeneratorExit, UserError):
+            self._cancel(futures)
+            raise
+        except Exception as e:
+            self._cancel(futures)
+            from .cluster import WrongBuild
+
+            if isinstance(e, WrongBuild):
+                raise UserError(f"{self.option}: {e}; no results file was written") from None
+            raise self._fail(e) from None
+
     def run_sweep(
         self, game: CompiledGame, Rb: TeamResolution, Rr: TeamResolution, J_lower: np.ndarray,
         J_upper_T: np.ndarray,
@@ -313,13 +341,8 @@ class DaskEngine:
         futures: list[object] = []
         self._sweeps += 1
         tag = f"{self.solve_id}-s{self._sweeps}"
-        try:
-            if self._text is None or self._text[0] != game.source_text:
-                digest = hashlib.sha256(game.source_text.encode("utf-8")).hexdigest()[:16]
-                key = f"mftg-text-{self.solve_id}-{digest}"
-                text_futures = self._scatter({key: game.source_text}, 0)
-                self._text = (game.source_text, text_futures[key])
-            text_f = self._text[1]
+        with self._cancelling(futures):
+            text_f = self._game_text(game, 0)
             if self._pins is None:
                 workers = sorted(c.scheduler_info()["workers"])
                 self._pins = {k0: workers[i % len(workers)] for i, (k0, _) in enumerate(blocks)}
@@ -347,19 +370,6 @@ class DaskEngine:
                 )  # fmt: skip
 
             yield from self._run_blocks(f"mftg-sweep-{tag}", blocks, futures, sweep_task)
-        except GeneratorExit:
-            self._cancel(futures)
-            raise
-        except UserError:
-            self._cancel(futures)
-            raise
-        except Exception as e:
-            self._cancel(futures)
-            from .cluster import WrongBuild
-
-            if isinstance(e, WrongBuild):
-                raise UserError(f"{self.option}: {e}; no results file was written") from None
-            raise self._fail(e) from None
 
     def run_step(
         self, game: CompiledGame, Rb: TeamResolution, Rr: TeamResolution, t: int,
@@ -369,13 +379,8 @@ class DaskEngine:
         c = self.client
         futures: list[object] = []
         tag = f"{self.solve_id}-t{t}"
-        try:
-            if self._text is None or self._text[0] != game.source_text:
-                digest = hashlib.sha256(game.source_text.encode("utf-8")).hexdigest()[:16]
-                key = f"mftg-text-{self.solve_id}-{digest}"
-                text_futures = self._scatter({key: game.source_text}, t)
-                self._text = (game.source_text, text_futures[key])
-            text_f = self._text[1]
+        with self._cancelling(futures):
+            text_f = self._game_text(game, t)
             data = self._scatter({f"mftg-J-lower-{tag}": J_lower,
                                   f"mftg-J-upper-{tag}": J_upper_T}, t)  # fmt: skip
             Jl, Ju = data[f"mftg-J-lower-{tag}"], data[f"mftg-J-upper-{tag}"]
@@ -392,19 +397,6 @@ class DaskEngine:
                                 k0, k1, policies, key=key, retries=RETRIES, pure=False)  # fmt: skip
 
             yield from self._run_blocks(f"mftg-block-{tag}", blocks, futures, block_task)
-        except GeneratorExit:
-            self._cancel(futures)
-            raise
-        except UserError:
-            self._cancel(futures)
-            raise
-        except Exception as e:  # KilledWorker, lost scattered data, a closed scheduler
-            self._cancel(futures)
-            from .cluster import WrongBuild
-
-            if isinstance(e, WrongBuild):
-                raise UserError(f"{self.option}: {e}; no results file was written") from None
-            raise self._fail(e) from None
 
     def _run_blocks(
         self, prefix: str, blocks: list[tuple[int, int]], futures: list[object],

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import math
 
+from ..arrays import FloatArray
 from ..coordinator import product
 from ..coordinator.simplex import grid_size
-from ..game.compiled import CompiledGame, FloatArray, Team, TeamResolution
+from ..game.compiled import CompiledGame, Team, TeamResolution
 from ..game.schema import share_name
 
 

@@ -30,6 +30,7 @@ from ..errors import GameError, UserError
 from ..game.compile import constants_read
 from ..game.schema import share_name
 from ..game.yamlload import _Loader, read_text
+from ..lists import split_items
 
 Number = int | float
 
@@ -51,20 +52,6 @@ _SHARE_KEY = re.compile(r"^(blue|red)\.populations\.([^.]+)\.share$")
 
 # ---------------------------------------------------------------------------------------------
 # parsing the options
-
-
-def split_items(text: str, where: str, example: str = "0.2,0.4") -> list[str]:
-    """The items of a comma list, stripped; no list (only blanks) or an empty item (``5,,10``,
-    a trailing comma) is a UserError naming ``where`` and the text typed. The one splitting
-    rule of every list option (``--set``, ``--resolution``, ``gap --n`` through
-    :func:`mftg_cli.cli.app.parse_int_list`)."""
-    t = text.strip()
-    if not t:
-        raise UserError(f"{where}: no values (give a comma list like {example})")
-    items = [s.strip() for s in t.split(",")]
-    if any(not s for s in items):
-        raise UserError(f"{where}: an empty item in {t!r}")
-    return items
 
 
 def parse_number(text: str, where: str) -> Number:
