@@ -270,3 +270,31 @@ def test_sweep_figure_of_a_stationary_game_has_no_t(
         assert (r"\mathrm{cor},0" not in texts) is stationary, game
         assert ("stationary value" in fig.axes[0].get_ylabel()) is stationary
         assert layout_problems(fig) == []
+
+
+def test_labels_side_by_side_keep_a_gap_that_does_not_read_as_one_number() -> None:
+    """Labels of neighbouring points at one height (a settled trajectory's '0.48260.4763...'):
+    two labels placed on the same row are at least 10 px apart (about two characters at 7 pt
+    and 100 dpi), else the second takes another spot or is left out. The points are spaced so
+    that a label's width plus a few pixels fits between them, which the 4 px gap allowed."""
+    from mftg_cli.plots.common import renderer_of, text_box
+
+    fig = new_figure(figsize=(4, 3), dpi=100)
+    ax = fig.add_axes((0.1, 0.1, 0.8, 0.8))  # fixed axes: the pixel spacing below stays true
+    ax.set_xlim(0, 10)
+    ax.set_ylim(0, 1)
+    fig.canvas.draw()
+    r = renderer_of(fig)
+    probe = ax.annotate("0.4828", (0, 0), fontsize=7)
+    width = text_box(probe, r).width
+    probe.remove()
+    px_per_unit = ax.get_window_extent(r).width / 10
+    step = (width + 7) / px_per_unit  # 7 px between neighbours' labels on one row
+    xs = [1 + k * step for k in range(5)]
+    placed = place_labels([(ax, [(x, 0.5, "0.4828", "black", False) for x in xs])])
+    boxes = [text_box(a, r) for a in placed]
+    assert len(boxes) >= 2
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1:]:
+            if min(a.y1, b.y1) - max(a.y0, b.y0) > 0:  # on the same row
+                assert max(a.x0, b.x0) - min(a.x1, b.x1) >= 10.0

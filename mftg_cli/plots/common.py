@@ -516,8 +516,19 @@ def suptitle_fitted(fig: Any, text: str, fontsize: float = 11, margin_in: float 
     return fig.suptitle(wrap_to_width(fig, text, fontsize, w), fontsize=fontsize)
 
 
-#: the least gap between two value labels (pixels at the figure's dpi)
+#: the least gap between two value labels (pixels at the figure's dpi): above and below, and
+#: side by side, where two numbers closer than about two characters read as one ("0.48260.4763")
 LABEL_GAP_PX = 4.0
+LABEL_GAP_SIDE_PX = 12.0
+
+
+def _gap_box(b: Any) -> Any:
+    """``b`` grown by the least gaps between labels (:data:`LABEL_GAP_PX` above and below,
+    :data:`LABEL_GAP_SIDE_PX` left and right)."""
+    from matplotlib.transforms import Bbox
+
+    return Bbox.from_extents(b.x0 - LABEL_GAP_SIDE_PX, b.y0 - LABEL_GAP_PX,
+                             b.x1 + LABEL_GAP_SIDE_PX, b.y1 + LABEL_GAP_PX)  # fmt: skip
 #: where a value label may go, tried in turn: offset from its point (points) and alignment
 LABEL_SPOTS = ((5, 5, "left", "bottom"), (5, -5, "left", "top"), (-5, 5, "right", "bottom"),
                (-5, -5, "right", "top"), (0, 9, "center", "bottom"), (0, -9, "center", "top"),
@@ -577,7 +588,7 @@ def place_labels(jobs: list[tuple[Any, list[LabelItem]]], fontsize: float = 7,
                 ok = (b.x0 >= abox.x0 + 1 and b.x1 <= abox.x1 - 1 and b.y0 >= abox.y0 + 1
                       and b.y1 <= abox.y1 - 1)  # fmt: skip
                 # a gap of a few pixels: labels side by side read as one number
-                ok = ok and not any(_overlap(b.padded(LABEL_GAP_PX), o, 0.0)
+                ok = ok and not any(_overlap(_gap_box(b), o, 0.0)
                                     for o in (*placed, *avoid))  # fmt: skip
                 hits = 0
                 for disp, joined, radius in drawn if ok else ():
