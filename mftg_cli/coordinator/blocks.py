@@ -23,6 +23,7 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
+from ..arrays import FloatArray, IntArray
 from ..game.compiled import CompiledGame, Team, TeamResolution
 from . import product
 from .dpkernel import Tables, maxmin, maxmin_independent, prepare
@@ -30,9 +31,6 @@ from .policies import REPRODUCE_TOL, decompose, local_policies_checked, target_p
 from .reachable import ReachableSets, reachable_sets
 from .simplex import kuhn_weights, simplex_grid
 from .solution import Solution
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 T_ = TypeVar("T_")
 #: A team's resolution as the solver passes it: an int for a team of one population, a tuple

@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
+from ..arrays import FloatArray, IntArray
 from .reachable import (
     TIGHT_TOL,
     ReachableSets,
@@ -31,9 +32,6 @@ from .reachable import (
     kept_actions,
     pure_index_table,
 )
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 #: A local policy must reproduce its target to this L1 distance.
 REPRODUCE_TOL = 1e-9

@@ -23,9 +23,9 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 from .._version import __version__
+from ..arrays import FloatArray, IntArray
 from ..errors import ResourceError
 from ..game.compiled import CompiledGame, Team, TeamResolution
 from ..memory import format_bytes, memory_limit, release_freed_memory
@@ -50,8 +50,6 @@ from .dpkernel import maxmin, prepare
 from .simplex import grid_size
 from .solution import POLICY_NAMES, PolicyTable, Solution
 
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 # ----------------------------------------------------------------------------- sizes
 def _n_rows(n_states: int, resolution: int) -> int:

@@ -45,9 +45,9 @@ from typing import NoReturn
 
 import numpy as np
 from numba import njit
-from numpy.typing import NDArray
 
 from .._version import __version__
+from ..arrays import FloatArray, IntArray
 from ..errors import UserError, echo_number
 from ..game.compiled import CompiledGame
 from ..game.kind import DEFAULT_TOLERANCE
@@ -66,9 +66,6 @@ from .blocks import (
     solver_resolutions,
 )
 from .solution import POLICY_NAMES, Convergence, PolicyTable, Solution
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 #: evaluation rounds start once at most this share of the choices changed in the last full sweep
 #: (near-ties flip at a few points for many sweeps; the next full sweep corrects what they cost)
