@@ -78,3 +78,22 @@ def test_finite_tolerance_is_echoed_as_written(text: str) -> None:
                           "--tolerance", text)  # fmt: skip
     assert code == 2, err
     assert f"not {text}" in err and "0.0" not in err, err
+
+
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_grid_counts_are_every_composition_in_lexicographic_order(n: int) -> None:
+    """``grid_counts`` (two states now built at once: a refusal of ``mftg finite --n 10**6``
+    listed 600,001 count vectors one small array at a time, 30 s before it could refuse)
+    against a brute force over all vectors, and the index function inverts it."""
+    import itertools
+
+    import numpy as np
+
+    from mftg_cli.coordinator.simplex import grid_counts, grid_index
+
+    for R in (0, 1, 2, 7):
+        got = grid_counts(n, R)
+        ref = sorted(v for v in itertools.product(range(R + 1), repeat=n) if sum(v) == R)
+        assert got.tolist() == [list(v) for v in ref]
+        assert (grid_index(got, R) == np.arange(len(ref))).all()
+        assert not got.flags.writeable  # cached: shared by every caller

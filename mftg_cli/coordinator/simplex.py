@@ -41,6 +41,11 @@ def grid_size(n_states: int, resolution: int) -> int:
 def _grid_counts(n_states: int, resolution: int) -> IntArray:
     if n_states == 1:
         return np.array([[resolution]], dtype=np.int64)
+    if n_states == 2:  # (k, R - k), k = 0..R: at once (a team of 600,000 agents has 600,001)
+        k = np.arange(resolution + 1, dtype=np.int64)
+        out = np.column_stack([k, resolution - k])
+        out.setflags(write=False)
+        return out
     rows = []
     for first in range(resolution + 1):
         rest = _grid_counts(n_states - 1, resolution - first)
