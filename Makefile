@@ -10,12 +10,12 @@ install:  ## create .venv, install mftg with its dev extras, compile its numba k
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[dev]'
 	$(BIN)/python -m compileall -q mftg_cli  # an editable install skips it; PYTHONDONTWRITEBYTECODE may forbid it at import
-	@echo "mftg: compiling the numba kernels once into numba's cache: several minutes (8 on 2 shared cores), silent until done, then the time it took; later runs load them in seconds..."
+	@echo "mftg: compiling the numba kernels once into numba's cache: about 9 minutes on 2 cores, silent until done, then the time it took; later runs load them in seconds..."
 	$(BIN)/python -m mftg_cli.runtime.warmup
 
 # Tests run on every core (pytest-xdist; TEST_JOBS=1 runs them in one process). `make test` is the
-# quick suite (<= 3 minutes here), `make test-slow` the long-running checks (marker `slow`), and
-# `make test-all` both: CI runs both.
+# quick suite (2 min 51 s here on 2026-12-22), `make test-slow` the long-running checks (marker
+# `slow`), and `make test-all` both: CI runs both.
 TEST_JOBS ?= auto
 PYTEST = $(BIN)/pytest -n $(TEST_JOBS) --dist worksteal --durations=15 --durations-min=1.0
 

@@ -75,6 +75,7 @@ def test_shared_options_have_one_name_and_one_help() -> None:
         assert {c for cs in helps[opt].values() for c in cs} == commands, opt
 
 
+@pytest.mark.slow  # long-running (make test-slow, CI): keeps make test within its 3 minutes
 def test_quiet_prints_only_the_files_written(e2: Path, tmp_path: Path) -> None:
     png, csv = tmp_path / "g.png", tmp_path / "g.csv"
     code, out, err = invoke("gap", e2, "--n", "4", "--plot", png, "--csv", csv, "-q")
@@ -83,6 +84,7 @@ def test_quiet_prints_only_the_files_written(e2: Path, tmp_path: Path) -> None:
     assert code == 0 and out.split() == [str(tmp_path / "t.pdf")] and err == ""
 
 
+@pytest.mark.slow  # long-running (make test-slow, CI): keeps make test within its 3 minutes
 def test_every_figure_option_takes_the_same_formats(e2: Path, tmp_path: Path) -> None:
     """One check of the extension for plot -o, gap --plot and sweep --plot: each refuses .gif
     with the same words before any work, and each writes the format its name says (sweep's

@@ -390,6 +390,7 @@ def test_cli_values_json_marks(files: dict[str, Path], ex1: tuple[CompiledGame, 
     _check_image(tmp_path / "v.png", "png", (4.4 * 3, 3.6 + 0.6))
 
 
+@pytest.mark.slow  # long-running (make test-slow, CI): keeps make test within its 3 minutes
 def test_cli_three_states(files: dict[str, Path], tmp_path: Path) -> None:
     for what, extra in (("values", ["--nu", "y1=0.33,y2=0.33,y3=0.34"]), ("reachable", []),
                         ("values", ["--mu", "x1=0.5,x2=0.5"])):  # fmt: skip
@@ -437,6 +438,7 @@ def test_bad_requests_exit_2(files: dict[str, Path], tmp_path: Path, args: list[
     assert list(tmp_path.iterdir()) == []  # no file, no temporary
 
 
+@pytest.mark.slow  # long-running (make test-slow, CI): keeps make test within its 3 minutes
 def test_four_states_exit_2(files: dict[str, Path], tmp_path: Path) -> None:
     for what in ("values", "reachable"):
         code, _, err = invoke("plot", files["four"], what, "-o", tmp_path / "f.png")

@@ -71,7 +71,8 @@ def test_nd_sets_match_qhull(S: int, A: int, R: int) -> None:
     assert (fast.n_vertices == 1).sum() >= 5
 
 
-@pytest.mark.parametrize(("S", "A", "R"), [(4, 3, 6), (5, 2, 5), (5, 3, 3)])
+@pytest.mark.parametrize(("S", "A", "R"), [pytest.param(4, 3, 6, marks=pytest.mark.slow),
+                                           (5, 2, 5), (5, 3, 3)])
 def test_ray_decomposition_reaches_every_grid_candidate(S: int, A: int, R: int) -> None:
     """Every grid point inside a set is reached by the local policy built from the ray
     decomposition: at most S pure policies, weights a probability vector, L1 error within

@@ -259,6 +259,7 @@ print(json.dumps({"peak": peak, "estimate": S.memory_estimate(game, tb, tr, thre
 """
 
 
+@pytest.mark.slow  # long-running (make test-slow, CI): keeps make test within its 3 minutes
 @pytest.mark.parametrize(
     ("game", "resolution"),
     [(TWO_KINDS, "blue.fast=20,blue.slow=20,red=20"), (EXAMPLE1, "100")],

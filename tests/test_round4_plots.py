@@ -82,9 +82,16 @@ CASES: list[tuple[str, str, dict[str, Any]]] = [
 
 
 IDS = [f"{n}-{w}-{'-'.join(k) or 'default'}" for n, w, k in CASES]
+#: the cases the quick suite runs (one per kind of figure, a sub-population and a discounted
+#: game among them); the other cases are long-running checks (``make test-slow``, CI)
+QUICK = {"example1-values-default", "two_kinds-trajectory-default",
+         "example1_discounted-trajectory-default", "example1_discounted-convergence-default",
+         "pairwise-values-mu", "pairwise-reachable-default"}  # fmt: skip
+PARAMS = [pytest.param(*case, id=i, marks=() if i in QUICK else pytest.mark.slow)
+          for case, i in zip(CASES, IDS, strict=True)]  # fmt: skip
 
 
-@pytest.mark.parametrize(("name", "what", "kw"), CASES, ids=IDS)
+@pytest.mark.parametrize(("name", "what", "kw"), PARAMS)
 def test_every_figure_reads_cleanly(name: str, what: str, kw: dict[str, Any],
                                     tmp_path_factory: pytest.TempPathFactory) -> None:  # fmt: skip
     """Before issue 27 these failed: the discounted trajectory's labels on each other and on the

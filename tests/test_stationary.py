@@ -355,6 +355,7 @@ def stationary_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return write_solution(sol, g, tmp_path_factory.mktemp("fig") / "d.h5")
 
 
+@pytest.mark.slow  # long-running (make test-slow, CI): keeps make test within its 3 minutes
 def test_figures_of_a_stationary_solution(stationary_file: Path, tmp_path: Path) -> None:
     import mftg_cli as mftg
 

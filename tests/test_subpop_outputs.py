@@ -142,6 +142,7 @@ def test_values_line_and_off_grid_points_are_the_solvers_interpolation(solved) -
         data.notes)
 
 
+@pytest.mark.slow  # long-running (make test-slow, CI): keeps make test within its 3 minutes
 def test_values_of_a_game_of_sub_populations_default_to_a_slice_and_render(solved,
                                                                            tmp_path: Path) -> None:  # type: ignore[no-untyped-def]  # fmt: skip
     path, sol, game = solved
