@@ -181,10 +181,17 @@ def test_stationary_figures_have_no_t(tmp_path: Path) -> None:
     """A stationary solution has one value function: no "t = 0" and no ``J_{cor,0}`` on its
     value figures; the trajectory's value axis says it is the stationary value."""
     game, sol = _game("example1_discounted", tmp_path)
-    for what in ("values", "trajectory", "reachable"):
-        _, fig = _draw(game, sol, what)
+    for what, kw in (("values", {}), ("trajectory", {}), ("reachable", {}),
+                     ("values", {"slice_": "x1=0.7071"}), ("values", {"surface": True}),
+                     ("values", {"nu": np.array([0.3, 0.7])})):  # fmt: skip
+        _, fig = _draw(game, sol, what, **kw)
         joined = "\n".join(t.get_text() for t in fig.findobj(Text))
-        assert "t = 0" not in joined and r"\mathrm{cor},0" not in joined, what
+        joined += "\n".join(ax.get_xlabel() + ax.get_ylabel() for ax in fig.axes)
+        assert "t = 0" not in joined and r"\mathrm{cor},0" not in joined, (what, kw)
+        if what == "values":  # a trajectory's mean fields are indexed by its steps: mu_t
+            assert r"\mathrm{cor},t" not in joined and "_t(" not in joined, kw
+        # an empty subscript written as _( set the parenthesis as a subscript: mu_(x^1)
+        assert "_(" not in joined, (what, kw)
     _, fig = _draw(game, sol, "trajectory")
     assert fig.axes[-1].get_ylabel().startswith("stationary value")
 

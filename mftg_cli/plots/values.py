@@ -517,8 +517,8 @@ def _draw_heat(ax: Any, p: Panel, vmin: float, vmax: float, surface: bool, t: st
             ax.text2D(0.0, 1.0, "\n".join(lines), transform=ax.transAxes, fontsize=8, va="top",
                       bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": GREY,
                             "alpha": 0.9})  # fmt: skip
-        ax.set_xlabel(rf"$\mu_{t}({xs})$", fontsize=9, labelpad=2)
-        ax.set_ylabel(rf"$\nu_{t}({ys})$", fontsize=9, labelpad=2)
+        ax.set_xlabel(rf"$\mu_{{{t}}}({xs})$", fontsize=9, labelpad=2)
+        ax.set_ylabel(rf"$\nu_{{{t}}}({ys})$", fontsize=9, labelpad=2)
         zsym = {"lower": lower_tex(t), "upper": upper_tex(t)}.get(
             p.kind, f"{upper_tex(t)} - {lower_tex(t)}" if diff else value_tex(t))
         ax.set_zlabel(f"${zsym}$", fontsize=9, labelpad=6)
@@ -540,8 +540,8 @@ def _draw_heat(ax: Any, p: Panel, vmin: float, vmax: float, surface: bool, t: st
     for m, text, colour in mark_labels(p):
         assert m.mu is not None and m.nu is not None
         labels.append(_mark_text(ax, m.mu[0], m.nu[0], text, colour))
-    ax.set_xlabel(rf"$\mu_{t}({xs})$")
-    ax.set_ylabel(rf"$\nu_{t}({ys})$")
+    ax.set_xlabel(rf"$\mu_{{{t}}}({xs})$")
+    ax.set_ylabel(rf"$\nu_{{{t}}}({ys})$")
     ax.set_xlim(0, 1)
     ax.set_ylim(0, 1)
     return im
@@ -551,29 +551,31 @@ def _draw_slice(ax: Any, p: Panel, fig_data: Figure, game: CompiledGame) -> None
     note = next(n for n in fig_data.notes if n.startswith("slice:")).split(":")
     team, state, level = note[1], int(note[2]), float(note[3])
     coord = p.arrays["coord"]
+    stationary = game.horizon is None  # one table: no t in its labels
     for name, arr in ((k, v) for k, v in p.arrays.items() if k != "coord"):
-        kind, t = name.split("_t")
+        kind, tk = name.split("_t")
+        t = "" if stationary else tk
         label = (
             f"${value_tex(t)}$"
-            if f"upper_t{t}" not in p.arrays
+            if f"upper_t{tk}" not in p.arrays
             else f"${lower_tex(t)}$"
             if kind == "lower"
             else f"${upper_tex(t)}$"
         )
         # a colour per t; the lower (or the one value) solid and thick beneath, the upper
         # dashed on top in the same colour, so that where the two agree both stay visible
-        light = kind == "lower" and f"upper_t{t}" in p.arrays  # a pale band under the dashes
+        light = kind == "lower" and f"upper_t{tk}" in p.arrays  # a pale band under the dashes
         if kind == "lower":
             style = {"ls": "-", "lw": 3.5 if light else 2.0, "alpha": 0.45 if light else 1.0,
                      "zorder": 2}  # fmt: skip
         else:
             style = {"ls": "--", "lw": 1.4, "zorder": 3}
-        ax.plot(coord, arr, label=label, color=STATE_COLOURS[int(t) % len(STATE_COLOURS)],
+        ax.plot(coord, arr, label=label, color=STATE_COLOURS[int(tk) % len(STATE_COLOURS)],
                 **style)  # fmt: skip
     other = game.red if team == "blue" else game.blue
-    sym = r"\nu_t" if team == "blue" else r"\mu_t"
+    sym = (r"\nu" if team == "blue" else r"\mu") + ("" if stationary else "_t")
     ax.set_xlabel(rf"${sym}({state_tex(other.states[0])})$")
-    ax.set_ylabel(f"${value_tex('t')}$")
+    ax.set_ylabel(f"${value_tex('' if stationary else 't')}$")
     ax.set_title(p.title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
@@ -611,7 +613,7 @@ def _draw_line(ax: Any, p: Panel, game: CompiledGame, fig_data: Figure, t: str
     ax.margins(y=0.25)  # room for the labels and the legend inside the axes
     if "upper" in p.arrays:
         ax.legend(fontsize=8, loc="best")
-    ax.set_xlabel(rf"${sym}_{t}({state_tex(drawn.states[0])})$")
+    ax.set_xlabel(rf"${sym}_{{{t}}}({state_tex(drawn.states[0])})$")
     ax.set_ylabel(f"${value_tex(t)}$")
     ax.set_title(p.title, fontsize=10)
     ax.grid(alpha=0.3)
