@@ -14,8 +14,8 @@ install:  ## create .venv, install mftg with its dev extras, compile its numba k
 	$(BIN)/python -m mftg_cli.runtime.warmup
 
 # Tests run on every core (pytest-xdist; TEST_JOBS=1 runs them in one process). `make test` is the
-# quick suite (2 min 51 s here on 2026-12-22), `make test-slow` the long-running checks (marker
-# `slow`), and `make test-all` both: CI runs both.
+# quick suite (2 min 51 s to 3 min 14 s here on 2026-12-22), `make test-slow` the long-running
+# checks (marker `slow`), and `make test-all` both: CI runs both.
 TEST_JOBS ?= auto
 PYTEST = $(BIN)/pytest -n $(TEST_JOBS) --dist worksteal --durations=15 --durations-min=1.0
 
