@@ -35,8 +35,13 @@ lint:  ## ruff and mypy
 bench:  ## speed benchmarks (numbers go into the README)
 	$(BIN)/python bench/run.py
 
+# Games past the grid (issue 29): `mftg solve` refuses their joint grid for memory; `mftg certify`
+# judges strategies for them. `make examples` skips them with a note.
+PAST_GRID := games/battlefield.yaml
 examples:  ## solve every game in games/ into results/ and print each summary
-	@set -e; for g in games/*.yaml; do echo "== $$g"; $(BIN)/mftg solve $$g; done
+	@set -e; for g in games/*.yaml; do \
+	  case " $(PAST_GRID) " in *" $$g "*) echo "== $$g: skipped: past the grid (mftg solve refuses it for memory; see mftg certify)"; continue;; esac; \
+	  echo "== $$g"; $(BIN)/mftg solve $$g; done
 
 # `make figures`: the paper's numerical figures in results/figures/ (issue 11). Results files are
 # solved when missing or older than their game. The gap's reference: `coordinator` (the default
@@ -54,6 +59,9 @@ results/pairwise-r20.h5: games/pairwise.yaml
 results/example1_discounted-r200.h5: games/example1_discounted.yaml
 	$(BIN)/mftg solve $< -o $@ -q
 
+results/lq_pursuit.h5: games/lq_pursuit.yaml
+	$(BIN)/mftg solve $< -o $@ -q
+figures: results/lq_pursuit.h5  # linear-quadratic teams (issue 30): closed form, milliseconds
 figures: results/example1-r500.h5 results/example2-r100.h5 results/pairwise-r20.h5 results/example1_discounted-r200.h5  ## the paper's figures into results/figures/
 	@mkdir -p $(FIG)
 	$(BIN)/mftg plot results/example1-r500.h5 values -o $(FIG)/example1-values.png
@@ -65,6 +73,8 @@ figures: results/example1-r500.h5 results/example2-r100.h5 results/pairwise-r20.
 	$(BIN)/mftg plot results/pairwise-r20.h5 reachable -o $(FIG)/pairwise-reachable.png
 	$(BIN)/mftg plot results/example1_discounted-r200.h5 trajectory -o $(FIG)/example1_discounted-trajectory.png
 	$(BIN)/mftg plot results/example1_discounted-r200.h5 convergence -o $(FIG)/example1_discounted-convergence.png
+	$(BIN)/mftg plot results/lq_pursuit.h5 trajectory -o $(FIG)/lq_pursuit-trajectory.png
+	$(BIN)/mftg gap results/lq_pursuit.h5 --side both --plot $(FIG)/lq_pursuit-gap.png -q
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache results/*.h5

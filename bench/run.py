@@ -187,6 +187,16 @@ def main() -> None:
     add("solve 2 sub-populations x 2 states x 3 actions per team, coupled kernels, R=20 "
         "(441 x 441 pairs)", 10, sp["two_by_two_coupled_r20_s"])  # fmt: skip
 
+    # issue 30: linear-quadratic teams (closed form); alone: .venv/bin/python bench/bench_lq.py
+    import bench_lq
+
+    lq = bench_lq.bench()
+    add("LQ solve, 10-dimensional states (d = 20), T = 100 (Riccati, in-process)", 1,
+        lq["lq_solve_10d_t100_s"])  # fmt: skip
+    add("LQ exact evaluate, games/lq_pursuit.yaml, N = 10^6", 1, lq["lq_exact_n1e6_s"])
+    add("LQ Monte Carlo, games/lq_pursuit.yaml, N = 1000, 1000 episodes", 10,
+        lq["lq_monte_carlo_n1000_s"])  # fmt: skip
+
     speed_after = _reference_loop_seconds()
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     lines = [

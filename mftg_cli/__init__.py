@@ -51,6 +51,10 @@ if TYPE_CHECKING:  # `import X as X` marks a re-export
     from .finite.value import FiniteValue as FiniteValue
     from .game.compiled import CompiledGame as CompiledGame
     from .game.compiled import Team as Team
+    from .linear_quadratic.model import LQGame as LQGame
+    from .linear_quadratic.riccati import LinearStrategy as LinearStrategy
+    from .linear_quadratic.riccati import LQSolution as LQSolution
+    from .linear_quadratic.study import LQEvaluation as LQEvaluation
     from .plots.common import FigureData as FigureData
 
 #: public name -> module that defines it
@@ -71,6 +75,9 @@ _WHERE = {
     "ReachableSet": ".api",
     "plot": ".api",
     "plot_data": ".api",
+    "local_policy": ".api",
+    "certify": ".api",
+    "Certificate": ".certificates",
     "FigureData": ".plots.common",
     "best_response": ".finite.best_response",
     "CompiledGame": ".game.compiled",
@@ -80,6 +87,10 @@ _WHERE = {
     "EvalResult": ".finite.rollouts",
     "GapReport": ".finite.gap",
     "FiniteValue": ".finite.value",
+    "LQGame": ".linear_quadratic.model",
+    "LQSolution": ".linear_quadratic.riccati",
+    "LinearStrategy": ".linear_quadratic.riccati",
+    "LQEvaluation": ".linear_quadratic.study",
     "UserError": ".errors",
     "GameError": ".errors",
     "ResourceError": ".errors",

@@ -26,7 +26,7 @@ import numbers
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeGuard
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -35,6 +35,7 @@ from .arrays import FloatArray
 from .errors import UserError
 
 if TYPE_CHECKING:
+    from .certificates import Certificate
     from .coordinator.solution import Solution
     from .coordinator.solver import Step
     from .finite.gap import GapReport
@@ -42,17 +43,22 @@ if TYPE_CHECKING:
     from .finite.strategies import Strategy
     from .finite.value import FiniteValue
     from .game.compiled import CompiledGame, Team
+    from .linear_quadratic.model import LQGame
+    from .linear_quadratic.riccati import LinearStrategy, LQSolution
+    from .linear_quadratic.study import LQEvaluation
     from .plots.common import FigureData
     from .runtime.sweep import SweepReport
 
 
 __all__ = [
     "ReachableSet",
+    "certify",
     "compile_game",
     "evaluate",
     "finite_value",
     "gap_study",
     "load_game",
+    "local_policy",
     "one_step",
     "plot",
     "plot_data",
@@ -81,19 +87,26 @@ Population = int | Mapping[str, Agents]
 StrategyLike = Any
 
 
-def load_game(path: str | Path) -> CompiledGame:
+def load_game(path: str | Path) -> CompiledGame | LQGame:
     """Read, validate and compile a game file (``docs/game-format.md``).
 
     Returns a :class:`~mftg_cli.game.compiled.CompiledGame`: vectorized kernels
     ``game.blue_kernel(t, mu, nu): (B, X, U, X')``, ``game.red_kernel: (B, Y, V, Y')`` and
-    reward ``game.reward(t, mu, nu): (B,)`` for a batch ``mu: (B, X)``, ``nu: (B, Y)``.
+    reward ``game.reward(t, mu, nu): (B,)`` for a batch ``mu: (B, X)``, ``nu: (B, Y)``; for a
+    game of linear-quadratic teams (a ``linear_quadratic:`` key) an
+    :class:`~mftg_cli.linear_quadratic.model.LQGame` (its matrices, per team ``blue``/``red``:
+    ``A, A_mean, B, coupling, noise, mean0, cov0, Q, R, QT``; ``M``, ``MT``), which
+    :func:`solve`, :func:`evaluate`, :func:`gap_study` and :func:`plot` take too.
     Raises :class:`~mftg_cli.errors.GameError` listing every problem, one line each.
     """
-    from .game.compile import load_game as _load
+    from .game.compile import compile_game as _compile
+    from .game.yamlload import read_text
+    from .linear_quadratic.model import is_lq, load_lq
 
     if not isinstance(path, str | Path):
         raise UserError(f"path: expected the path of a game file (str or Path), not {_what(path)}")
-    return _load(path)
+    text = read_text(Path(path), "game file")
+    return load_lq(text, str(path)) if is_lq(text) else _compile(text, str(path))
 
 
 def compile_game(text: str, path: str = "<string>") -> CompiledGame:
@@ -106,7 +119,7 @@ def compile_game(text: str, path: str = "<string>") -> CompiledGame:
 
 
 def solve(
-    game: CompiledGame | str | Path,
+    game: CompiledGame | LQGame | str | Path,
     resolution: int | Mapping[str, int | Mapping[str, int]] | None = None,
     *,
     blue_resolution: int | Mapping[str, int] | None = None,
@@ -115,7 +128,7 @@ def solve(
     progress: Callable[[str, int, int], None] | None = None,
     tolerance: float | None = None,
     max_iterations: int | None = None,
-) -> Solution:
+) -> Solution | LQSolution:
     """Lower (max-min) and upper (min-max) value tables and the coordination policies.
 
     ``game``: a compiled game or the path of a game file. ``resolution`` (both teams) or
@@ -140,7 +153,26 @@ def solve(
     ``residual``, ``error_bound``, ``history``): the fixed point is certified to within
     ``error_bound <= tolerance`` (default 1e-9) in at most ``max_iterations`` full sweeps.
     ``sol.value_table(kind, t)`` reads ``J_t`` of either kind.
+
+    A linear-quadratic game (an :class:`~mftg_cli.linear_quadratic.model.LQGame` or its file)
+    is solved in closed form (Riccati equations; no resolution, memory limit, tolerance or
+    iterations to give): an :class:`~mftg_cli.linear_quadratic.riccati.LQSolution` with
+    ``value`` (= ``lower_value`` = ``upper_value``), the mean-field strategies ``sol.blue``
+    (``K: (T, p1, n1)``, ``L: (T, p1, d)``) and ``sol.red`` (``K``: Red's ``G``, ``L``: its
+    ``H``), the Riccati matrices ``P: (T+1, d, d)``, ``P1``, ``c1``, ``P2``, ``c2`` (a leading
+    axis of 1 for ``horizon: infinite``, with ``residual`` and ``iterations``).
     """
+    lq = _lq_game(game)
+    if lq is not None:
+        from .linear_quadratic.riccati import solve as _lq_solve
+
+        _no_lq_options(resolution=resolution, blue_resolution=blue_resolution,
+                       red_resolution=red_resolution, max_memory=max_memory,
+                       tolerance=tolerance, max_iterations=max_iterations)  # fmt: skip
+        lq_sol = _lq_solve(lq)
+        if progress is not None:
+            progress("riccati", 1, 1)
+        return lq_sol
     from .coordinator.solver import check_memory
     from .coordinator.solver import solve as _solve
     from .runtime.jobs import resolve_team_resolutions, stationary_options
@@ -161,20 +193,30 @@ def solve(
     return sol
 
 
-def write_solution(sol: Solution, path: str | Path, game: CompiledGame | None = None) -> Path:
+def write_solution(sol: Solution | LQSolution, path: str | Path,
+                   game: CompiledGame | LQGame | None = None) -> Path:  # fmt: skip
     """Write ``sol`` to an HDF5 results file, atomically (the schema: docs/results-file.md).
 
     ``game`` defaults to the game the solution was solved from (its text is embedded in
-    ``sol.game_yaml``); a ``game`` given must be that game. Returns the path written.
+    ``sol.game_yaml``); a ``game`` given must be that game. Returns the path written. An
+    :class:`~mftg_cli.linear_quadratic.riccati.LQSolution` gives a file of kind
+    ``linear-quadratic``.
     """
+    from .linear_quadratic.riccati import LQSolution
+    from .runtime.results_file import write_lq_solution
     from .runtime.results_file import write_solution as _write
 
+    if isinstance(sol, LQSolution):
+        g_lq = _lq_pair(game, sol)
+        return write_lq_solution(sol, g_lq, Path(_path(path, "path")),
+                                 {"game_path": g_lq.path})  # fmt: skip
     _solution(sol)
     if game is None:
         g = _game_of(sol)
     else:
         g = _game(game)
         _check_pair(g, sol)
+    assert not isinstance(sol, LQSolution)
     options = {
         "resolution_blue": sol.resolution_blue,
         "resolution_red": sol.resolution_red,
@@ -183,11 +225,17 @@ def write_solution(sol: Solution, path: str | Path, game: CompiledGame | None = 
     return _write(sol, g, Path(_path(path, "path")), options=options)
 
 
-def read_solution(path: str | Path) -> tuple[Solution, CompiledGame]:
-    """``(solution, game)`` from a results file; the game is compiled from the embedded text."""
+def read_solution(path: str | Path) -> tuple[Solution, CompiledGame] | tuple[LQSolution, LQGame]:
+    """``(solution, game)`` from a results file; the game is compiled from the embedded text
+    (a file of kind ``linear-quadratic``: ``(LQSolution, LQGame)``, every table checked against
+    the embedded game's solution)."""
+    from .runtime.results_file import is_lq_results, read_lq_solution
     from .runtime.results_file import read_solution as _read
 
-    sol, game = _read(Path(_path(path, "path")))
+    p = Path(_path(path, "path"))
+    if is_lq_results(p):
+        return read_lq_solution(p)
+    sol, game = _read(p)
     sol.cache["game"] = game
     return sol, game
 
@@ -417,8 +465,8 @@ def reachable_set(
 
 
 def evaluate(
-    game: CompiledGame,
-    sol: Solution | None,
+    game: CompiledGame | LQGame,
+    sol: Solution | LQSolution | None,
     *,
     n: Population | None = None,
     n1: Agents | None = None,
@@ -433,7 +481,7 @@ def evaluate(
     max_states: int = 20_000,
     max_memory: int | None = None,
     progress: Callable[[int, int], None] | None = None,
-) -> EvalResult:
+) -> EvalResult | LQEvaluation:
     """What ``mftg evaluate`` runs: the expected return of the finite game.
 
     Population: ``n`` (``N1 = round(rho N)``, halves up, ``N2 = N - N1``) or both ``n1`` and
@@ -454,12 +502,26 @@ def evaluate(
     to counts by largest remainder. Returns an
     :class:`~mftg_cli.finite.rollouts.EvalResult` (``mean``, ``stderr``, ``ci95``,
     ``lower_value``, ``upper_value``, ...; ``to_json()`` is the CLI's JSON).
+
+    A linear-quadratic game (``sol`` its :class:`~mftg_cli.linear_quadratic.riccati.LQSolution`,
+    or None to solve it): ``n`` or ``n1``/``n2`` whole numbers; strategies ``"mean-field"``
+    (or ``"maxmin"``/``"minmax"``, the same), ``"best-response"``, ``"zero"``,
+    ``"gains:FILE"`` or a :class:`~mftg_cli.linear_quadratic.riccati.LinearStrategy`; ``exact``
+    the expected return from the Gaussian means and covariances (O(T d^3) for any N), else
+    Monte Carlo; returns an :class:`~mftg_cli.linear_quadratic.study.LQEvaluation` (``mean``,
+    ``stderr``, ``ci95``, ``value``). ``mu0``/``nu0`` and ``max_states`` do not apply.
     """
     from .finite import rollouts
 
+    lq = _lq_game(game)
+    if lq is not None:
+        return _lq_evaluate(lq, sol, n, n1, n2, blue, red, episodes, seed, exact,
+                            mu0=mu0, nu0=nu0, max_memory=max_memory,
+                            max_states=None if max_states == 20_000 else max_states)  # fmt: skip
     g = _game(game)
     if sol is not None:
         _check_pair(g, sol)
+    assert sol is None or _is_solution(sol)
     n1, n2 = _population(g, n, n1, n2)
     m = None if mu0 is None else _mean_field(mu0, g.blue, "mu0")
     v = None if nu0 is None else _mean_field(nu0, g.red, "nu0")
@@ -469,6 +531,87 @@ def evaluate(
         g, sol, n1, n2, bs, rs, _int(episodes, "episodes", 1), _int(seed, "seed", 0),
         _bool(exact, "exact"), m, v, _int(max_states, "max_states", 1), progress,
         max_memory=_bytes(max_memory),
+    )  # fmt: skip
+
+
+def local_policy(
+    game: CompiledGame,
+    solution: object,
+    team: str,
+    t: int,
+    mu: MeanField,
+    nu: MeanField,
+) -> FloatArray:
+    """The row-stochastic ``(S, A)`` local policy a coordination strategy plays at ``(t, mu,
+    nu)``: for a grid :class:`~mftg_cli.coordinator.solution.Solution`, Blue's max-min strategy
+    (``team="blue"``, ``one_step(kind="lower").blue_local`` at the exact pair) or Red's min-max
+    (``team="red"``, ``one_step(kind="upper").red_local``); ``solution`` may also be any
+    strategy :func:`evaluate` takes (a Strategy, a policy mapping, a callable ``(t, mu, nu) ->
+    (S, A)``). ``t in 0..T-1``; ignored by a stationary solution (any ``t >= 0``)."""
+    g = _game(game)
+    side = _team_name(team)
+    strategy = _strategy_of(g, solution, side)
+    step = _time(t, g.horizon, decision=True)
+    m = _mean_field(mu, g.blue, "mu")
+    n = _mean_field(nu, g.red, "nu")
+    return np.array(strategy(step, m, n), dtype=np.float64)
+
+
+def certify(
+    game: CompiledGame, strategy: StrategyLike, team: str, *, solution: Solution | None = None,
+    mu0: MeanField | None = None, nu0: MeanField | None = None, method: str = "auto",
+    resolution: int | Sequence[int] | None = None, check: bool = True,
+    n1: Agents | None = None, n2: Agents | None = None, seed: int = 0, starts: int = 8,
+    iterations: int = 100, tolerance: float | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> Certificate:  # fmt: skip
+    """What ``mftg certify`` runs for one team: the guaranteed value of ``team``'s strategy,
+    its value against the opponent's best response in the coordinator game from ``(mu0, nu0)``
+    (default the game's initial pair). ``strategy``: a grid Solution (its own: Blue's max-min,
+    Red's min-max), or anything :func:`evaluate` takes (``"maxmin"``/``"minmax"`` with
+    ``solution``, ``"uniform"``, ``"policy:FILE"``, a policy mapping, a callable ``(t, mu, nu)
+    -> (S, A)``, a Strategy). ``method``: ``"grid"`` (the best response by a DP over the joint
+    grid at ``resolution``, R or ``(R_blue, R_red)``, default the file's ``solver.resolution``,
+    exact up to the interpolation error it measures at a second resolution unless
+    ``check=False``), ``"search"`` (``starts`` multi-start searches of ``iterations`` steps,
+    ``seed``: a bound, ``exact=False``) or ``"auto"`` (the grid where it fits); a discounted
+    game's grid iterates to ``tolerance`` (default 1e-9, certified). ``n1, n2``: also
+    the finite game's certificate (``.finite``), the exact best response over counts. Returns a
+    :class:`~mftg_cli.certificates.Certificate` (``guaranteed``, ``exact``, ``method``, ``bound``,
+    ``details``; ``to_json()``)."""
+    from .certificates import certify_strategy, refuse_best_response
+    from .coordinator.solution import Solution
+    from .game.kind import DEFAULT_TOLERANCE
+
+    g = _game(game)
+    side = _team_name(team)
+    refuse_best_response(strategy, side)
+    if isinstance(strategy, Solution):
+        solution = strategy
+    if solution is not None:
+        _check_pair(g, solution)
+    strat = _strategy_of(g, strategy, side, solution)
+    m = _initial(mu0, g.blue, "mu0")
+    v = _initial(nu0, g.red, "nu0")
+    if (n1 is None) != (n2 is None):
+        raise UserError("n1: give both n1 and n2 for the finite game's certificate, or neither")
+    a1, a2 = (None, None) if n1 is None else _population(g, None, n1, n2)
+    R: tuple[int, int] | None = None
+    if resolution is not None:
+        if isinstance(resolution, Sequence) and not isinstance(resolution, str):
+            if len(resolution) != 2:
+                raise UserError("resolution: expected R or (R_blue, R_red)")
+            R = (_int(resolution[0], "resolution", 1), _int(resolution[1], "resolution", 1))
+        else:
+            r = _int(resolution, "resolution", 1)
+            R = (r, r)
+    elif solution is not None:
+        R = (solution.resolution_blue, solution.resolution_red)
+    return certify_strategy(
+        g, strat, side, m, v, method=str(method), resolution=R, check=_bool(check, "check"),
+        seed=_int(seed, "seed", 0), starts=_int(starts, "starts", 1),
+        iterations=_int(iterations, "iterations", 0), n1=a1, n2=a2, progress=progress,
+        tolerance=DEFAULT_TOLERANCE if tolerance is None else _float(tolerance, "tolerance"),
     )  # fmt: skip
 
 
@@ -517,8 +660,8 @@ def finite_value(
 
 
 def gap_study(
-    game: CompiledGame,
-    sol: Solution,
+    game: CompiledGame | LQGame,
+    sol: Solution | LQSolution,
     ns: Sequence[int] | None = None,
     *,
     side: str = "blue",
@@ -542,19 +685,29 @@ def gap_study(
     ``exact_up_to`` joint count states, else Monte Carlo (``episodes``, ``seed``). Returns a
     :class:`~mftg_cli.finite.gap.GapReport` (``rows``, ``rate(side)``: the fitted slope and
     whether it is reliable; ``to_json()`` is the CLI's JSON).
+
+    A linear-quadratic game (``sol`` its LQSolution): every value exact, the mean-field
+    strategies' and each team's exact best response to the other's mean-field strategy per
+    ``N`` (:func:`mftg_cli.linear_quadratic.study.gap_study`; ``reference``, ``episodes``,
+    ``seed``, ``exact_up_to``, ``mu0``/``nu0`` and ``max_memory`` do not apply). The best
+    response equals the mean-field strategy at every N, so the gap is ``|J^N - V| = O(1/N)``.
     """
     from .finite.gap import REFERENCE_CHOICES
     from .finite.gap import gap_study as _gap
 
+    ns = _ns(ns)
+    lq = _lq_game(game)
+    if lq is not None:
+        from .linear_quadratic.study import gap_study as _lq_gap
+
+        _no_lq_options(mu0=mu0, nu0=nu0, max_memory=max_memory,
+                       reference=None if reference == "coordinator" else reference,
+                       episodes=None if episodes == 10_000 else episodes, seed=seed or None,
+                       exact_up_to=None if exact_up_to == 20_000 else exact_up_to)  # fmt: skip
+        return _lq_gap(lq, _lq_solution(lq, sol), ns, side, progress)
     g = _game(game)
     _check_pair(g, sol)
-    if ns is not None:
-        if isinstance(ns, str | bytes) or not isinstance(ns, Sequence | np.ndarray):
-            raise UserError(f"ns: expected a list of whole numbers, e.g. [8, 16, 40], not "
-                            f"{_what(ns)}")  # fmt: skip
-        ns = [_int(x, "ns", 1) for x in ns]
-        if len(set(ns)) != len(ns):
-            raise UserError(f"ns: {ns} repeats a population size")
+    assert _is_solution(sol)
     if reference not in REFERENCE_CHOICES:
         raise UserError(f"reference: must be 'coordinator' or 'finite', not {reference!r}")
     m = None if mu0 is None else _mean_field(mu0, g.blue, "mu0")
@@ -566,8 +719,46 @@ def gap_study(
     )  # fmt: skip
 
 
+def _ns(ns: object) -> list[int] | None:
+    """``ns``: None or a list of distinct whole numbers >= 1."""
+    if ns is None:
+        return None
+    if isinstance(ns, str | bytes) or not isinstance(ns, Sequence | np.ndarray):
+        raise UserError(f"ns: expected a list of whole numbers, e.g. [8, 16, 40], not "
+                        f"{_what(ns)}")  # fmt: skip
+    out = [_int(x, "ns", 1) for x in ns]
+    if len(set(out)) != len(out):
+        raise UserError(f"ns: {out} repeats a population size")
+    return out
+
+
+def _lq_evaluate(
+    game: LQGame, sol: object, n: object, n1: object, n2: object, blue: object, red: object,
+    episodes: object, seed: object, exact: object, **refused: object,
+) -> LQEvaluation:
+    """:func:`evaluate` of a linear-quadratic game."""
+    from .linear_quadratic.riccati import LinearStrategy
+    from .linear_quadratic.study import evaluate as _lq_eval
+    from .linear_quadratic.study import population
+
+    _no_lq_options(**refused)
+    s = _lq_solution(game, sol)
+    a1, a2 = population(game, *(_int_or_none(v, k, 1) for k, v in
+                                (("n", n), ("n1", n1), ("n2", n2))))  # fmt: skip
+    specs: list[str | LinearStrategy] = []
+    for name, spec in (("blue", blue), ("red", red)):
+        if not isinstance(spec, str | LinearStrategy):
+            raise UserError(f"{name}: expected a strategy name (mean-field, best-response, "
+                            f"zero, gains:FILE) or a LinearStrategy, not "
+                            f"{_what(spec)}")  # fmt: skip
+        specs.append(spec)
+    ex = _bool(exact, "exact")
+    return _lq_eval(game, s, a1, a2, specs[0], specs[1], _int(episodes, "episodes", 1),
+                    _int(seed, "seed", 0), ex)  # fmt: skip
+
+
 def plot_data(
-    source: Solution | str | Path,
+    source: Solution | LQSolution | str | Path,
     what: str,
     *,
     t: int | Sequence[int] | None = None,
@@ -587,7 +778,7 @@ def plot_data(
 
 
 def plot(
-    source: Solution | str | Path,
+    source: Solution | LQSolution | str | Path,
     what: str,
     *,
     t: int | Sequence[int] | None = None,
@@ -619,6 +810,11 @@ def plot(
     reachable sets and trajectories per sub-population). ``output``: also save it there
     (atomically, format from the extension). The data drawn is ``fig.mftg_data``
     (:func:`plot_data`).
+
+    A linear-quadratic solution (an LQSolution, or its results file) draws ``trajectory`` (the
+    team means under the mean-field strategies with each agent's covariance: ellipses for 2-D
+    states, bands for 1-D; ``n``: one total population ``[N]``, default the infinite one;
+    ``steps`` for ``horizon: infinite``, default 30) or ``gap`` (the LQ gap study over ``n``).
     """
     from .plots.common import save
 
@@ -700,6 +896,96 @@ def sweep(
     finally:
         if client is not None:
             client.close()
+
+
+# --------------------------------------------------------------------------- linear-quadratic
+def _lq_game(game: object) -> LQGame | None:
+    """``game`` as an LQGame when it is one, or the path of an LQ game or results file; None
+    for everything else (the finite-state checks then report what is wrong)."""
+    from .linear_quadratic.model import LQGame
+
+    if isinstance(game, LQGame):
+        return game
+    if not isinstance(game, str | Path):
+        return None
+    p = Path(game)
+    if _is_results_file(p):
+        from .runtime.results_file import is_lq_results, read_lq_solution
+
+        return read_lq_solution(p)[1] if is_lq_results(p) else None
+    try:
+        head = p.read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return None  # load_game reports the problem with the path
+    from .linear_quadratic.model import is_lq
+
+    if not is_lq(head):
+        return None
+    loaded = load_game(p)
+    assert isinstance(loaded, LQGame)
+    return loaded
+
+
+def _no_lq_options(**given: object) -> None:
+    """Refuse the arguments that mean nothing for a linear-quadratic game (given: not None)."""
+    bad = [f"{k}: not used for a linear-quadratic game (solved in closed form); leave it out"
+           for k, v in given.items() if v is not None]  # fmt: skip
+    if bad:
+        raise UserError(bad)
+
+
+def _lq_solution(game: LQGame, sol: object) -> LQSolution:
+    """``sol`` checked to be ``game``'s LQSolution (by the game text it was solved from), or
+    ``game`` solved when ``sol`` is None."""
+    from .linear_quadratic.riccati import LQSolution
+    from .linear_quadratic.riccati import solve as _lq_solve
+
+    if sol is None:
+        return _lq_solve(game)
+    if not isinstance(sol, LQSolution):
+        raise UserError(f"sol: expected the LQSolution of the linear-quadratic game (from solve "
+                        f"or read_solution), not {_what(sol)}")  # fmt: skip
+    _lq_pair(game, sol)
+    return sol
+
+
+def _lq_pair(game: object, sol: LQSolution) -> LQGame:
+    """The LQGame ``sol`` was solved from, checked against ``game`` when given (the sha256 of
+    their texts, as results files pair them)."""
+    from .linear_quadratic.model import LQGame
+    from .runtime.results_file import sha256
+
+    mine = sol.game
+    if mine is None:
+        raise UserError("sol: an LQSolution without its game (make it with solve or "
+                        "read_solution)")  # fmt: skip
+    if game is None:
+        return mine
+    if not isinstance(game, LQGame):
+        raise UserError(f"game: expected the LQGame the solution was solved from, not "
+                        f"{_what(game)}")  # fmt: skip
+    if not (game is mine or (bool(game.text) and sha256(game.text) == sha256(mine.text))):
+        raise UserError(f"sol: solved from another game ({mine.name}, sha256 "
+                        f"{sha256(mine.text)[:12]}...), not {game.name}")  # fmt: skip
+    return game
+
+
+def _lq_figure(sol: LQSolution, what: str, n: object, steps: object, **refused: object
+               ) -> tuple[FigureData, Callable[[], Any]]:  # fmt: skip
+    """:func:`plot_data`/:func:`plot` of an LQ solution."""
+    from .finite.teamspace import split_population
+    from .plots.linear_quadratic import lq_figure_for
+
+    _no_lq_options(**refused)
+    game = _lq_pair(None, sol)
+    ns = _ns(n)
+    st = _int_or_none(steps, "steps", 1)
+    if what == "trajectory" and ns is not None:
+        if len(ns) != 1:
+            raise UserError("n: the trajectory figure takes one total population, e.g. [20]")
+        n1, n2 = split_population(game.rho, ns[0])
+        return lq_figure_for(game, sol, what, n1=n1, n2=n2, steps=st)
+    return lq_figure_for(game, sol, what, ns=ns, steps=st)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -803,7 +1089,13 @@ def _game(game: object) -> CompiledGame:
             from .runtime.results_file import read_solution as _read
 
             return _read(Path(game), load_policies=False)[1]
-        return load_game(game)
+        loaded = load_game(game)
+        if isinstance(loaded, CompiledGame):
+            return loaded
+        game = loaded
+    if _lq_game(game) is not None:
+        raise UserError("game: a linear-quadratic game; solve, evaluate, gap_study, plot, "
+                        "write_solution and read_solution take it, this function does not")
     raise UserError(f"game: expected a CompiledGame (from load_game or read_solution) or a game "
                     f"file's path, not {_what(game)}")  # fmt: skip
 
@@ -814,6 +1106,13 @@ def _is_results_file(path: Path) -> bool:
             return f.read(8) == b"\x89HDF\r\n\x1a\n"  # the first bytes of every HDF5 file
     except OSError:
         return False  # load_game reports the problem with the path
+
+
+def _is_solution(sol: object) -> TypeGuard[Solution]:
+    """A finite-state Solution (what :func:`_check_pair` has already checked)."""
+    from .coordinator.solution import Solution
+
+    return isinstance(sol, Solution)
 
 
 def _solution(sol: object) -> Solution:
@@ -978,6 +1277,31 @@ def _strategy(spec: StrategyLike, side: str, game: CompiledGame) -> str | Strate
     )
 
 
+def _team_name(team: object) -> str:
+    if team not in ("blue", "red"):
+        raise UserError(f"team: must be 'blue' or 'red', not {_what(team)}")
+    return str(team)
+
+
+def _strategy_of(
+    game: CompiledGame, spec: object, side: str, solution: Solution | None = None
+) -> Strategy:
+    """A Strategy from a grid Solution (its own coordination strategy), a spec (with
+    ``solution`` for the coordinator's), a policy mapping, a callable or a Strategy."""
+    from .coordinator.solution import Solution
+    from .finite.strategies import make_strategy, solution_strategy
+
+    if isinstance(spec, Solution):
+        _check_pair(game, spec)
+        return solution_strategy(game, spec, side)
+    got = _strategy(spec, side, game)
+    if isinstance(got, str):
+        if solution is not None:
+            _check_pair(game, solution)
+        return make_strategy(got, side, game, solution)
+    return got
+
+
 @functools.cache
 def _callable_strategy_class() -> type:
     """The Strategy subclass for Python callables (defined on first use: the strategies module
@@ -1030,13 +1354,20 @@ def _figure(
     steps: object = None,
     over: object = None,
 ) -> tuple[FigureData, Callable[[], Any]]:
+    from .linear_quadratic.riccati import LQSolution
     from .plots.figures import figure_for
 
+    got: tuple[object, object]
     if isinstance(source, str | Path):
-        sol, game = read_solution(source)
+        got = read_solution(source)
     else:
-        sol = _solution(source)
-        game = _game_of(sol)
+        got = (source, source.game) if isinstance(source, LQSolution) else \
+            (_solution(source), None)  # fmt: skip
+    if isinstance(got[0], LQSolution):
+        return _lq_figure(got[0], what, n, steps, t=t, mu=mu, nu=nu, slice=slice_,
+                          surface=surface or None, over=over)  # fmt: skip
+    sol = _solution(got[0])
+    game = _game_of(sol)
     horizon = game.horizon
     ts = None
     if t is not None:

@@ -8,6 +8,10 @@ from pathlib import Path
 import pytest
 
 GAMES_DIR = Path(__file__).resolve().parents[1] / "games"
+#: the shipped games of finite state spaces: games/*.yaml but the linear-quadratic ones (issue
+#: 30), which tests/test_lq_commands.py runs through every command
+FINITE_GAMES = sorted(p for p in GAMES_DIR.glob("*.yaml")
+                      if "\nlinear_quadratic:" not in p.read_text(encoding="utf-8"))
 
 #: A small valid game; tests derive broken variants from it by replacing one fragment.
 BASE_GAME = """\

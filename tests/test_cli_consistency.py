@@ -27,8 +27,10 @@ GAMES = ROOT / "games"
 #: options whose meaning differs by command on purpose (the help says which)
 DIFFERENT_ON_PURPOSE = {
     "--n": "an integer N in evaluate/finite, a comma list of N in gap/plot",
-    "--output": "a results file (solve), a figure (plot), a folder (sweep)",
-    "--resolution": "one R (solve), a list of R (sweep)",
+    "--output": "a results file (solve), a figure (plot), a folder (sweep), a JSON (certify)",
+    "--resolution": "one R (solve), a list of R (sweep), the best response's grid (certify)",
+    "--blue": "the strategy rolled out (evaluate), the strategy certified (certify)",
+    "--red": "the strategy rolled out (evaluate), the strategy certified (certify)",
     "--blue-resolution": "one R (solve), a list of R (sweep)",
     "--red-resolution": "one R (solve), a list of R (sweep)",
     "--task-timeout": "a block's wait, default 600 s (solve); a variant's, default 3600 s (sweep)",
@@ -70,8 +72,8 @@ def test_shared_options_have_one_name_and_one_help() -> None:
             assert len(helps[opt]) == 1, (opt, dict(helps[opt]))
     # the flags the issue names are where a command has the matching output
     for opt, commands in (("--json", {"solve", "evaluate", "gap", "finite", "inspect", "plot",
-                                      "sweep"}),
-                          ("--quiet", {"solve", "gap", "plot", "sweep"})):  # fmt: skip
+                                      "sweep", "certify"}),
+                          ("--quiet", {"solve", "gap", "plot", "sweep", "certify"})):  # fmt: skip
         assert {c for cs in helps[opt].values() for c in cs} == commands, opt
 
 

@@ -12,7 +12,8 @@ from typer.testing import CliRunner
 from mftg_cli.cli import app
 
 runner = CliRunner()
-COMMANDS = ["validate", "solve", "evaluate", "gap", "finite", "inspect", "plot", "sweep"]
+COMMANDS = ["validate", "solve", "evaluate", "gap", "finite", "certify", "inspect", "plot",
+            "sweep"]
 
 
 def _help(*args: str) -> str:

@@ -20,12 +20,12 @@ from mftg_cli.game.compile import compile_game
 from mftg_cli.game.compiled import CompiledGame
 from mftg_cli.game.expressions import ExpressionError, Scope
 from mftg_cli.runtime.summary import game_summary
-from tests.conftest import BASE_GAME
+from tests.conftest import BASE_GAME, FINITE_GAMES
 
 ROOT = Path(__file__).resolve().parent.parent
 SOURCES = [BASE_GAME] + [
     p.read_text()
-    for p in sorted([*(ROOT / "games").glob("*.yaml"), *(ROOT / "bench" / "games").glob("*.yaml")])
+    for p in sorted([*FINITE_GAMES, *(ROOT / "bench" / "games").glob("*.yaml")])
 ]
 PATH = "fuzz.yaml"
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])

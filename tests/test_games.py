@@ -14,9 +14,9 @@ from mftg_cli.coordinator.simplex import simplex_grid
 from mftg_cli.game.compile import compile_game, load_game
 from mftg_cli.game.compiled import CompiledGame, check_stochastic
 
-from .conftest import GAMES_DIR
+from .conftest import FINITE_GAMES, GAMES_DIR
 
-SHIPPED = sorted(GAMES_DIR.glob("*.yaml"))
+SHIPPED = FINITE_GAMES
 
 
 def test_the_paper_games_are_shipped() -> None:

@@ -126,6 +126,8 @@ NEVER = {
     "mftg_cli.coordinator": ("mftg_cli.finite", "mftg_cli.runtime", "mftg_cli.plots",
                              "mftg_cli.cli", "mftg_cli.api"),
     "mftg_cli.finite": ("mftg_cli.runtime", "mftg_cli.plots", "mftg_cli.cli", "mftg_cli.api"),
+    "mftg_cli.certificates": ("mftg_cli.runtime", "mftg_cli.plots", "mftg_cli.cli",
+                              "mftg_cli.api"),
 }  # fmt: skip
 
 

@@ -41,7 +41,7 @@ from mftg_cli.linear_quadratic import (
 
 # the LQ example lives here until every command takes linear-quadratic games (issue 30);
 # games/ holds what every command runs today (make examples solves each of them)
-GAMES = Path(__file__).resolve().parent / "data" / "lq"
+GAMES = Path(__file__).resolve().parents[1] / "games"
 
 
 def close(a: float, b: float, tol: float = 1e-9) -> bool:

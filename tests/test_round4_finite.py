@@ -33,7 +33,7 @@ from mftg_cli.finite.teamspace import TeamSpace, split_by_shares
 from mftg_cli.game.compile import compile_game, load_game
 from mftg_cli.game.compiled import CompiledGame, Team
 
-from .conftest import invoke, team_split
+from .conftest import FINITE_GAMES, invoke, team_split
 
 ROOT = Path(__file__).resolve().parents[1]
 GAMES = ROOT / "games"
@@ -255,7 +255,7 @@ def shipped(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], Path]:
     return make
 
 
-@pytest.mark.parametrize("name", sorted(f.stem for f in GAMES.glob("*.yaml")))
+@pytest.mark.parametrize("name", sorted(f.stem for f in FINITE_GAMES))
 def test_policy_files_of_every_shipped_game(name: str, shipped: Callable[[str], Path],
                                             tmp_path: Path) -> None:  # fmt: skip
     game = load_game(GAMES / f"{name}.yaml")

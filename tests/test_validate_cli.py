@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 from mftg_cli import cli
 
-from .conftest import GAMES_DIR
+from .conftest import FINITE_GAMES, GAMES_DIR
 
 
 def validate(path: Path) -> tuple[int, str]:
@@ -22,7 +22,7 @@ def line_of(text: str, fragment: str) -> int:
     return next(i for i, line in enumerate(text.splitlines(), 1) if fragment in line)
 
 
-@pytest.mark.parametrize("path", sorted(GAMES_DIR.glob("*.yaml")), ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", FINITE_GAMES, ids=lambda p: p.stem)
 def test_shipped_games_validate(path: Path) -> None:
     code, out = validate(path)
     assert code == 0, out

@@ -12,11 +12,12 @@ from __future__ import annotations
 import typer
 
 from ..runtime import interrupts
-from . import evaluate, finite, gap, inspect, plot, solve, sweep, validate
+from . import certify, evaluate, finite, gap, inspect, plot, solve, sweep, validate
 from .app import app
 
 __all__ = ["app", "main"]
-_COMMANDS = (validate, solve, evaluate, gap, finite, inspect, plot, sweep)  # registered on import
+#: registered on import
+_COMMANDS = (validate, solve, evaluate, gap, finite, certify, inspect, plot, sweep)
 
 
 def main() -> None:

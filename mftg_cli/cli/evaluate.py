@@ -82,7 +82,13 @@ def evaluate(
 
     from ..finite import rollouts
     from ..finite.teamspace import resolve_population
+    from .linear_quadratic import is_lq_results_file, lq_evaluate
 
+    if is_lq_results_file(result):
+        given = {"--mu0": mu0, "--nu0": nu0, "--max-memory": max_memory,
+                 "--max-states": None if max_states == 20_000 else max_states}
+        lq_evaluate(result, n, n1, n2, blue, red, episodes, seed, exact, as_json, given)
+        return
     if n is not None and (n1 is not None or n2 is not None):
         fail("--n: give either --n or both --n1 and --n2, not both")
     if n is None and (n1 is None or n2 is None):

@@ -119,27 +119,36 @@ def gap(
     if seed < 0:
         fail(f"--seed: must be a non-negative integer, not {seed}")
     limit = parse_bytes(max_memory, "--max-memory")
-    solution, game = read_solution(result, load_policies=False)  # values suffice
-    start = [parse_distribution(text, team, opt) if text is not None else initial_of(team, opt)
-             for text, team, opt in ((mu0, game.blue, "--mu0"), (nu0, game.red, "--nu0"))]
-    kwargs = dict(max_memory=limit, reference=reference)
-    if as_json or quiet:
-        report = gapmod.gap_study(
-            game, solution, ns, episodes, seed, side, exact_up_to, *start, **kwargs  # type: ignore[arg-type]
-        )
+    from .linear_quadratic import is_lq_results_file, lq_gap_report
+
+    if is_lq_results_file(result):  # all exact: Monte Carlo and finite-game options mean nothing
+        given = {"--episodes": None if episodes == 10_000 else episodes,
+                 "--seed": seed or None, "--exact-up-to": None if exact_up_to == 20_000 else
+                 exact_up_to, "--max-memory": max_memory, "--mu0": mu0, "--nu0": nu0,
+                 "--reference": None if reference == "coordinator" else reference}
+        report = lq_gap_report(result, ns, side, as_json or quiet, given)
     else:
-        from rich.progress import Progress
-
-        with Progress(console=err, transient=True) as bar:
-            task = bar.add_task("gap", total=None)
-
-            def progress(done: int, total: int, label: str) -> None:
-                bar.update(task, completed=done, total=total, description=label)
-
+        solution, game = read_solution(result, load_policies=False)  # values suffice
+        start = [parse_distribution(text, team, opt) if text is not None else initial_of(team, opt)
+                 for text, team, opt in ((mu0, game.blue, "--mu0"), (nu0, game.red, "--nu0"))]
+        kwargs = dict(max_memory=limit, reference=reference)
+        if as_json or quiet:
             report = gapmod.gap_study(
-                game, solution, ns, episodes, seed, side, exact_up_to, *start,
-                progress=progress, **kwargs,  # type: ignore[arg-type]
-            )  # fmt: skip
+                game, solution, ns, episodes, seed, side, exact_up_to, *start, **kwargs  # type: ignore[arg-type]
+            )
+        else:
+            from rich.progress import Progress
+
+            with Progress(console=err, transient=True) as bar:
+                task = bar.add_task("gap", total=None)
+
+                def progress(done: int, total: int, label: str) -> None:
+                    bar.update(task, completed=done, total=total, description=label)
+
+                report = gapmod.gap_study(
+                    game, solution, ns, episodes, seed, side, exact_up_to, *start,
+                    progress=progress, **kwargs,  # type: ignore[arg-type]
+                )  # fmt: skip
     written = []
     if csv_path is not None:
         written.append(write_csv(gapmod.csv_rows(report), csv_path))
@@ -180,7 +189,7 @@ def initial_of(team: Team, option: str) -> FloatArray:
 
 
 def _gap_table(report: GapReport, side: str) -> TextTable:
-    from ..finite.gap import DEPLOYED, OPPONENTS, PAPER_RATE
+    from ..finite.gap import PAPER_RATE
 
     rows = report.side_rows(side)
     if side == "blue":
@@ -193,15 +202,15 @@ def _gap_table(report: GapReport, side: str) -> TextTable:
     cols: list[tuple[str, Literal["left", "right"]]] = [
         ("N", "right"), ("N1", "right"), ("N2", "right"),
         *((("sub-populations", "left"), ("min N_p", "right")) if product else ()),
-        *((opp, "right") for opp in OPPONENTS[side]),
+        *((opp, "right") for opp in _named(report, side)[1]),
     ]  # fmt: skip
     if finite:
         cols.append(("reference", "right"))
     cols += [(worst, "right"), ("gap", "right"), ("fit", "left"), ("exact", "left")]
     t = TextTable(
         cols,
-        title=f"gap: {side} plays {DEPLOYED[side]} ({ref_name} value {num(ref, '.6f')} at the "
-        "initial pair)",
+        title=f"gap: {side} plays {_named(report, side)[0]} ({ref_name} value {num(ref, '.6f')} "
+        "at the initial pair)",
     )
 
     def value(v: float, se: float, exact: bool) -> list[str]:
@@ -248,4 +257,16 @@ def _gap_table(report: GapReport, side: str) -> TextTable:
         "bold (* when not on a terminal): the opponent attaining it; ± = Monte Carlo standard "
         "error (others exact); exact: every value of the row exact, the best response included",
     ]
+    if report.options.get("note"):  # a linear-quadratic study: why its gap is what it is
+        t.caption.append(f"note: {report.options['note']}")
     return t
+
+
+def _named(report: GapReport, side: str) -> tuple[str, tuple[str, ...]]:
+    """What ``side`` deploys and the opponents it meets, as the study names them (a
+    linear-quadratic study's ``options``), else the finite-state study's."""
+    from ..finite.gap import DEPLOYED, OPPONENTS
+
+    named, opps = report.options.get("deployed"), report.options.get("opponents")
+    return (str(named[side]) if isinstance(named, dict) else DEPLOYED[side],
+            tuple(map(str, opps)) if isinstance(opps, list) else OPPONENTS[side])

@@ -81,7 +81,11 @@ def inspect_result(
     import json
 
     from ..runtime.results_file import check_same_game, describe
+    from .linear_quadratic import is_lq_results_file, lq_inspect
 
+    if is_lq_results_file(result):
+        lq_inspect(result, game, as_json)
+        return
     info = describe(result)
     if game is not None:
         text = _read_text(game, "--game")

@@ -124,19 +124,27 @@ def plot(
         from ..finite.gap import parse_ns
 
         ns = parse_ns(n)  # checked whatever the figure: a typo is refused, not ignored
-    sol, game = read_solution(result, load_policies=False)  # every figure needs only values
-    mu_p = nu_p = None
-    if mu is not None or nu is not None:
-        from ..finite.rollouts import parse_distribution
-
-        mu_p = None if mu is None else parse_distribution(mu, game.blue, "--mu")
-        nu_p = None if nu is None else parse_distribution(nu, game.red, "--nu")
     if steps is not None and steps < 1:
         fail(f"--steps: must be a positive integer, not {steps}")
-    fig_data, render = figure_for(
-        game, sol, what, t=ts, mu=mu_p, nu=nu_p, slice_=slice_, surface=surface, ns=ns,
-        steps=steps, over=over,
-    )
+    from .linear_quadratic import is_lq_results_file, lq_figure
+
+    if is_lq_results_file(result):
+        given = {"--t": t, "--mu": mu, "--nu": nu, "--slice": slice_, "--surface": surface,
+                 "--over": over}
+        fig_data, render = lq_figure(result, what, ns, steps, given)
+        game = None  # its marks name no mean fields
+    else:
+        sol, game = read_solution(result, load_policies=False)  # every figure needs only values
+        mu_p = nu_p = None
+        if mu is not None or nu is not None:
+            from ..finite.rollouts import parse_distribution
+
+            mu_p = None if mu is None else parse_distribution(mu, game.blue, "--mu")
+            nu_p = None if nu is None else parse_distribution(nu, game.red, "--nu")
+        fig_data, render = figure_for(
+            game, sol, what, t=ts, mu=mu_p, nu=nu_p, slice_=slice_, surface=surface, ns=ns,
+            steps=steps, over=over,
+        )
     fig_data.file = save(render(), output, notes=fig_data.notes)
     written = [fig_data.file]
     if data is not None:
@@ -147,7 +155,7 @@ def plot(
             for m in p.marks:
                 from .tables import mean_field_text
 
-                where = ", ".join(  # a team of sub-populations: its blocks named
+                where = "" if game is None else ", ".join(  # sub-populations: blocks named
                     f"{sym} {mean_field_text(np.round(v, 4).tolist(), team, repr)}"
                     for sym, v, team in (("mu", m.mu, game.blue), ("nu", m.nu, game.red))
                     if v is not None

@@ -96,7 +96,8 @@ def solve(
     ] = None,
     output: Annotated[
         Path | None,
-        typer.Option("--output", "-o", help="Results file (default: results/<name>-r<R>.h5)."),
+        typer.Option("--output", "-o", help="Results file (default: results/<name>-r<R>.h5; a "
+                     "linear-quadratic game: results/<name>.h5)."),
     ] = None,
     max_memory: MaxMemoryOpt = None,
     policies: PoliciesOpt = "full",
@@ -125,7 +126,16 @@ def solve(
     from ..runtime import cluster
     from ..runtime.engine import TASK_TIMEOUT
     from ..runtime.jobs import plan_solve, run_solve
+    from .linear_quadratic import is_lq_game_file, lq_solve
 
+    if is_lq_game_file(game):
+        given = {"-r/--resolution": resolution, "--blue-resolution": blue_resolution,
+                 "--red-resolution": red_resolution, "--max-memory": max_memory,
+                 "--policies": None if policies == "full" else policies,
+                 "--scheduler": scheduler, "--task-timeout": task_timeout,
+                 "--tolerance": tolerance, "--max-iterations": max_iterations, "--steps": steps}
+        lq_solve(game, output, as_json, quiet, given)
+        return
     limit = parse_bytes(max_memory, "--max-memory")
     timeout = parse_timeout(task_timeout, "--task-timeout", TASK_TIMEOUT)
     if cluster.scheduler_address(scheduler) is not None:

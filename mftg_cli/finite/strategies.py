@@ -222,6 +222,16 @@ class CoordinatorStrategy(Strategy):
         return self.cache.stationary  # a stationary solution is asked at t = 0 for every t
 
 
+def solution_strategy(
+    game: CompiledGame, solution: Solution, side: str, cache: StepCache | None = None
+) -> Strategy:
+    """A grid solution as a coordination strategy: Blue's max-min (``maxmin``) or Red's
+    min-max (``minmax``), the local policy of ``one_step`` at the exact pair (at ``t = 0`` for
+    every ``t`` of a stationary solution). The one adapter from a solution to the interface."""
+    spec = "maxmin" if side == "blue" else "minmax"
+    return make_strategy(spec, side, game, solution, cache=cache)
+
+
 # --------------------------------------------------------------------------- registry
 @dataclass
 class StrategyContext:

@@ -64,7 +64,16 @@ def load_game(path: str | Path) -> CompiledGame:
 
 
 def compile_game(text: str, path: str = "<string>") -> CompiledGame:
-    """Compile the text of a game file; ``path`` names it in messages and ``source_path``."""
+    """Compile the text of a game file; ``path`` names it in messages and ``source_path``. A
+    game of linear-quadratic teams is not compiled (it has no kernels over finite states): a
+    GameError says which commands take it."""
+    if "linear_quadratic" in text:
+        from ..linear_quadratic.model import is_lq
+
+        if is_lq(text):
+            raise GameError(f"{path}:1: a game of linear-quadratic teams (linear_quadratic:) "
+                            "has no finite states: validate, solve, inspect, evaluate, gap and "
+                            "plot take it (docs/manual.md, 'Linear-quadratic games')")  # fmt: skip
     src = load_source(text, path)
     spec = parse(src)
     compiled = _compile_expressions(src, spec)

@@ -194,6 +194,10 @@ MAX_FILE_BYTES = 16 * 1024**2
 PIPE_IDLE_SECONDS = 10.0
 
 
+#: what each pipe or FIFO read by this process delivered, by (path, inode)
+_PIPED: dict[tuple[str, int], bytes] = {}
+
+
 def read_text(path: str | Path, what: str) -> str:
     """The UTF-8 text of a game or policy file (``what`` names it in messages), at most
     :data:`MAX_FILE_BYTES` read, and read once (so ``/dev/stdin`` works wherever a file does).
@@ -217,7 +221,12 @@ def read_text(path: str | Path, what: str) -> str:
         if stat.S_ISDIR(mode):
             raise GameError(f"{p}: is a directory, not a {what}")
         if stat.S_ISFIFO(mode) or stat.S_ISSOCK(mode):
-            raw = _read_pipe(fd, p, what)
+            # a pipe delivers its bytes once: a second reader in this process (a command that
+            # first asks which kind of game the file holds) gets what the first one read
+            key = (str(p), os.fstat(fd).st_ino)
+            if key not in _PIPED:
+                _PIPED[key] = _read_pipe(fd, p, what)
+            raw = _PIPED[key]
         else:
             os.set_blocking(fd, True)  # a terminal (or another device) is read as usual
             with os.fdopen(fd, "rb", closefd=False) as f:

@@ -87,8 +87,12 @@ def _lyapunov(Acl: Array, X: Array, g: float, what: str) -> Array:
     return _sym(scipy.linalg.solve_discrete_lyapunov(np.sqrt(g) * Acl.T, X))
 
 
-def _scaled(team: LQTeam, N: int) -> tuple[Array, Array, Array, Array]:
-    """``(Cov(xbar_0), Cov(wbar), D_0, Cov(w_i - wbar))`` for a team of ``N`` agents."""
+def _scaled(team: LQTeam, N: int | None) -> tuple[Array, Array, Array, Array]:
+    """``(Cov(xbar_0), Cov(wbar), D_0, Cov(w_i - wbar))`` for a team of ``N`` agents (None: the
+    infinite population, whose mean is deterministic: ``(0, 0, Sigma, W)``)."""
+    if N is None:
+        z = np.zeros_like(team.cov0)
+        return z, z, team.cov0, team.noise
     f = (N - 1) / N
     return team.cov0 / N, team.noise / N, f * team.cov0, f * team.noise
 
@@ -114,7 +118,7 @@ def deviation_cost(game: LQGame, team: LQTeam, K: Array, stationary: bool, N: in
     return total + disc * float(np.trace(team.QT @ D))
 
 
-def _mean_start(game: LQGame, n1: int, n2: int) -> tuple[Array, Array, Array]:
+def _mean_start(game: LQGame, n1: int | None, n2: int | None) -> tuple[Array, Array, Array]:
     """``(mu_m, Sigma_m, W_m)``: the empirical mean state's initial law and noise."""
     b, r = game.blue, game.red
     c1, w1, _, _ = _scaled(b, n1)
@@ -171,12 +175,14 @@ class Moments:
     dev_red: Array
 
 
-def moments(game: LQGame, blue: LinearStrategy, red: LinearStrategy, n1: int, n2: int,
-            steps: int | None = None) -> Moments:  # fmt: skip
+def moments(game: LQGame, blue: LinearStrategy, red: LinearStrategy, n1: int | None,
+            n2: int | None, steps: int | None = None) -> Moments:  # fmt: skip
     """:class:`Moments` with ``n1`` Blue and ``n2`` Red agents playing ``blue`` and ``red``
     (module docstring's recursions) for ``steps`` steps (default: the horizon; required for
-    ``horizon: infinite``)."""
-    _counts(n1, n2)
+    ``horizon: infinite``). ``n1 = n2 = None``: the infinite population (the coordinator's
+    limit: deterministic means, each agent's deviation of covariance ``D_t``)."""
+    if n1 is not None or n2 is not None:
+        _counts(n1, n2)  # type: ignore[arg-type]
     _check_strategy(game, blue, game.blue, "--blue")
     _check_strategy(game, red, game.red, "--red")
     T = game.horizon if steps is None else steps

@@ -79,8 +79,10 @@ class LQTeam:
 
 @dataclass(frozen=True)
 class LQGame:
-    """A validated linear-quadratic game. ``horizon``: ``T``, or None for ``horizon: infinite``
-    (then ``discount < 1``); ``M``, ``MT``: ``(d, d)``; ``path``/``text``: where it was read."""
+    """A validated linear-quadratic game: ``name``, ``description``, ``horizon`` (``T``, or None
+    for ``horizon: infinite``, then ``discount < 1``), ``discount`` (``gamma``), ``rho`` (Blue's
+    share of a total population ``N``), the teams ``blue`` and ``red`` (:class:`LQTeam`), the
+    mean rewards ``M``, ``MT``: ``(d, d)``; ``path``/``text``: where it was read."""
 
     name: str
     horizon: int | None

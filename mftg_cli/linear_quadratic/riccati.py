@@ -49,7 +49,7 @@ for the feedback saddle point of a zero-sum LQ game):
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -95,7 +95,8 @@ class LinearStrategy:
 
 @dataclass(frozen=True)
 class LQSolution:
-    """The coordinator game's feedback saddle point.
+    """The coordinator game's feedback saddle point: the mean-field strategies ``blue`` (``K``,
+    ``L``) and ``red`` (Red's ``G`` as ``K``, ``H`` as ``L``), :class:`LinearStrategy` each;
 
     ``P: (T+1, d, d)`` (mean game, ``V_t(m) = m'P_t m``); ``P1: (T+1, n1, n1)``, ``c1: (T+1,)``
     (Blue's deviation cost to go ``tr(P1_t D) + c1_t``), ``P2``, ``c2`` Red's; with an infinite
@@ -103,7 +104,7 @@ class LQSolution:
     expected objective at the initial means and covariances (``lower_value == upper_value``);
     ``mean_value`` its mean part ``m0'P_0 m0``. ``residual``/``iterations``: the infinite-horizon
     fixed points' relative residual ``|T(P) - P|_max / (1 + |P|_max)`` (largest of the three) and
-    iteration count (None for a finite horizon)."""
+    iteration count (None for a finite horizon); ``game``: the game solved."""
 
     value: float
     mean_value: float
@@ -116,6 +117,14 @@ class LQSolution:
     c2: Array
     residual: float | None = None
     iterations: int | None = None
+    #: the game solved (its text embedded in a results file; the API pairs games and solutions
+    #: by it)
+    game: LQGame | None = field(default=None, repr=False, compare=False)
+
+    def __repr__(self) -> str:
+        name = "?" if self.game is None else self.game.name
+        kind = "stationary" if self.blue.stationary else f"T={self.blue.K.shape[0]}"
+        return f"<LQSolution {name} {kind}: value {self.value:.6g}>"
 
     @property
     def lower_value(self) -> float:
@@ -270,5 +279,5 @@ def solve(game: LQGame) -> LQSolution:
     return LQSolution(
         value=value, mean_value=mean_value,
         blue=LinearStrategy(K, L, stationary), red=LinearStrategy(G, H, stationary),
-        P=P, P1=P1, c1=c1, P2=P2, c2=c2, residual=residual, iterations=iterations,
+        P=P, P1=P1, c1=c1, P2=P2, c2=c2, residual=residual, iterations=iterations, game=game,
     )  # fmt: skip

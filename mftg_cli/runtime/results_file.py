@@ -49,6 +49,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import h5py
 import numpy as np
@@ -64,6 +65,10 @@ from ..game.yamlload import MAX_FILE_BYTES
 from ..memory import format_bytes, memory_limit
 from . import interrupts
 from .outputs import SafeFile, atomic_path
+
+if TYPE_CHECKING:
+    from ..linear_quadratic.model import LQGame
+    from ..linear_quadratic.riccati import LQSolution
 
 FORMAT = "mftg-solution"
 FORMAT_VERSION = 1
@@ -417,12 +422,10 @@ def _populations(
     return out
 
 
-def _header(f: h5py.File, path: Path, more: list[str] | None = None) -> _Header:
-    """The root attributes, checked (steps 1 and 2 above); every problem listed at once.
-
-    With ``more``, problems that leave the tables checkable (a hash that does not match, bad
-    provenance attributes) are appended to it instead of raised, so a caller can list them
-    together with the tables' problems."""
+def _root_attrs(f: h5py.File, path: Path) -> dict[str, object]:
+    """The root attributes as plain values, each at most MAX_ATTR_BYTES (step 1's size check,
+    before anything large is read); a UserError listing the oversized ones or naming the
+    damage."""
     problems: list[str] = []
     try:
         names = list(f.attrs.keys())
@@ -450,6 +453,11 @@ def _header(f: h5py.File, path: Path, more: list[str] | None = None) -> _Header:
         raise UserError(
             f"{path}: the attributes cannot be read (damaged?): {_one_line(e)}"
         ) from None
+    return attrs
+
+
+def _check_format(attrs: dict[str, object], path: Path) -> None:
+    """``format`` and ``format_version`` the supported ones (every kind of results file)."""
     fmt = attrs.get("format")
     if fmt != FORMAT:
         raise UserError(f"{path}: format is {fmt!r}, not {FORMAT!r} (not a results file of mftg)")
@@ -462,6 +470,19 @@ def _header(f: h5py.File, path: Path, more: list[str] | None = None) -> _Header:
         raise UserError(
             f"{path}: format_version {ver!r} is not supported (this mftg reads {FORMAT_VERSION})"
         )
+
+
+def _header(f: h5py.File, path: Path, more: list[str] | None = None) -> _Header:
+    """The root attributes, checked (steps 1 and 2 above); every problem listed at once.
+
+    With ``more``, problems that leave the tables checkable (a hash that does not match, bad
+    provenance attributes) are appended to it instead of raised, so a caller can list them
+    together with the tables' problems."""
+    attrs = _root_attrs(f, path)
+    problems: list[str] = []
+    _check_format(attrs, path)
+    if attrs.get("kind") == LQ_KIND:
+        raise UserError(f"{path}: a results file of kind {LQ_KIND} (read_lq_solution reads it)")
     for key, typ in (*REQUIRED_ATTRS.items(), *OPTIONAL_ATTRS.items()):
         if key not in attrs:
             if key in REQUIRED_ATTRS:
@@ -1351,3 +1372,228 @@ def history_problems(
             f"{float(lo[k]):.6g} and {float(hi[k]):.6g})"
         )
     return problems
+
+
+# --------------------------------------------------------------------------- linear-quadratic kind
+#
+# A linear-quadratic game's solution (issue 30; docs/results-file.md, "The linear-quadratic
+# kind"): the same ``format``/``format_version``, ``game_yaml``/``game_sha256``, ``game_name``,
+# ``mftg_version``, ``created``, ``solve_seconds`` and ``options`` as above, plus ``kind =
+# "linear-quadratic"``, ``horizon`` (``T`` or ``"infinite"``), ``discount``, ``value`` (=
+# ``lower_value`` = ``upper_value``, Blue's objective at the initial means and covariances),
+# ``mean_value`` and, for an infinite horizon, ``residual`` and ``iterations``; the tables (float64,
+# ``S`` = T for a finite horizon, 1 when stationary):
+#
+# - ``/gains/blue/K: (S, p1, n1)``, ``/gains/blue/L: (S, p1, d)``, ``/gains/red/G: (S, p2, n2)``,
+#   ``/gains/red/H: (S, p2, d)``: the mean-field strategies ``u_i = K_t (x_i - xbar) + L_t m``,
+#   ``v_j = G_t (y_j - ybar) + H_t m``;
+# - ``/riccati/P: (S+1, d, d)`` (the mean game), ``/riccati/P1: (S+1, n1, n1)``,
+#   ``/riccati/c1: (S+1,)``, ``/riccati/P2``, ``/riccati/c2`` (the deviation LQRs), one row
+#   each when stationary.
+#
+# Reading checks the attributes, the hash, the game (parsed and validated again), every table's
+# presence, dtype and shape (before any is read, with the memory they need), and then every number
+# against the embedded game's own solution, solved again (O(T d^3), the cost of the solve): a
+# table or value that was altered, or belongs to another game, is refused naming it.
+
+LQ_KIND = "linear-quadratic"
+#: Relative tolerance of a stored LQ table against the re-solve: the same code on the same
+#: inputs gives the same bits; 1e-9 leaves room for another BLAS's summation order.
+LQ_RTOL = 1e-9
+_LQ_ATTRS: dict[str, type] = {"kind": str, "game_yaml": str, "game_sha256": str,
+                              "value": float, "lower_value": float, "upper_value": float,
+                              "mean_value": float}  # fmt: skip
+
+
+def _lq_tables(sol: LQSolution) -> dict[str, np.ndarray]:
+    return {
+        "gains/blue/K": sol.blue.K, "gains/blue/L": sol.blue.L,
+        "gains/red/G": sol.red.K, "gains/red/H": sol.red.L,
+        "riccati/P": sol.P, "riccati/P1": sol.P1, "riccati/c1": sol.c1,
+        "riccati/P2": sol.P2, "riccati/c2": sol.c2,
+    }  # fmt: skip
+
+
+def _lq_shapes(game: LQGame) -> dict[str, tuple[int, ...]]:
+    S = 1 if game.horizon is None else game.horizon
+    S1 = 1 if game.horizon is None else game.horizon + 1
+    b, r, d = game.blue, game.red, game.d
+    return {
+        "gains/blue/K": (S, b.p, b.n), "gains/blue/L": (S, b.p, d),
+        "gains/red/G": (S, r.p, r.n), "gains/red/H": (S, r.p, d),
+        "riccati/P": (S1, d, d), "riccati/P1": (S1, b.n, b.n), "riccati/c1": (S1,),
+        "riccati/P2": (S1, r.n, r.n), "riccati/c2": (S1,),
+    }  # fmt: skip
+
+
+def write_lq_solution(
+    sol: LQSolution, game: LQGame, path: Path, options: dict[str, object] | None = None,
+    seconds: float = 0.0,
+) -> Path:  # fmt: skip
+    """Write an LQ game's solution atomically to ``path`` (the schema above)."""
+    path = Path(path)
+    comp = {"compression": "gzip", "compression_opts": _GZIP_LEVEL, "shuffle": True}
+    with atomic_path(path) as tmp:
+        sink = SafeFile(tmp)
+        try:
+            with interrupts.deferred(), h5py.File(sink, "w") as f:
+                a = f.attrs
+                a["format"], a["format_version"], a["kind"] = FORMAT, FORMAT_VERSION, LQ_KIND
+                a["mftg_version"] = __version__
+                a["game_yaml"], a["game_sha256"] = game.text, sha256(game.text)
+                a["game_name"] = game.name
+                a["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+                a["solve_seconds"] = float(seconds)
+                a["options"] = json.dumps(dict(options or {}))
+                a["horizon"] = "infinite" if game.horizon is None else int(game.horizon)
+                a["discount"] = float(game.discount)
+                a["value"] = a["lower_value"] = a["upper_value"] = float(sol.value)
+                a["mean_value"] = float(sol.mean_value)
+                if sol.residual is not None and sol.iterations is not None:
+                    a["residual"], a["iterations"] = float(sol.residual), int(sol.iterations)
+                for name, data in _lq_tables(sol).items():
+                    if sink.error is not None:
+                        break
+                    f.create_dataset(name, data=np.asarray(data, dtype=np.float64),
+                                     **comp if data.size > 1 else {})  # fmt: skip
+        finally:
+            sink.close()
+    return path
+
+
+def is_lq_results(path: Path) -> bool:
+    """Whether ``path`` is a results file of the linear-quadratic kind (its ``kind``
+    attribute). Never raises: a file that cannot be read is not (the ordinary reader then
+    reports why)."""
+    try:
+        if not Path(path).is_file() or not h5py.is_hdf5(path):
+            return False
+        with h5py.File(path, "r") as f:
+            return _plain(f.attrs.get("kind")) == LQ_KIND
+    except (OSError, ValueError, TypeError):
+        return False
+
+
+def _lq_header(f: h5py.File, path: Path) -> tuple[dict[str, object], LQGame]:
+    """The attributes of an LQ results file, checked, and its embedded game (validated)."""
+    from ..linear_quadratic.model import load_lq
+
+    attrs = _root_attrs(f, path)
+    _check_format(attrs, path)
+    problems = []
+    for key, typ in _LQ_ATTRS.items():
+        v = attrs.get(key)
+        if v is None:
+            problems.append(f"{path}: attribute {key!r} is missing")
+        elif isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
+                                         if typ is float else isinstance(v, typ)):  # fmt: skip
+            problems.append(f"{path}: attribute {key!r} is {_show(v)}, not {_TYPE_NAMES[typ]}")
+    if attrs.get("kind") != LQ_KIND:
+        problems.append(f"{path}: attribute 'kind' is {_show(attrs.get('kind'))}, not {LQ_KIND!r}")
+    text, digest = attrs.get("game_yaml"), attrs.get("game_sha256")
+    if isinstance(text, str) and isinstance(digest, str) and digest != sha256(text):
+        problems.append(f"{path}: the embedded game text does not match its game_sha256")
+    if problems:
+        raise UserError(problems)
+    assert isinstance(text, str)
+    game = load_lq(text, f"{path}:game_yaml")
+    want = {"horizon": "infinite" if game.horizon is None else game.horizon,
+            "discount": game.discount, "game_name": game.name}  # fmt: skip
+    for key, v in want.items():
+        if attrs.get(key) != v:
+            problems.append(f"{path}: attribute {key!r} is {_show(attrs.get(key))}, but the "
+                            f"embedded game's is {_show(v)}")  # fmt: skip
+    values = {k: attrs[k] for k in ("value", "lower_value", "upper_value")}
+    if len(set(values.values())) != 1:
+        problems.append(f"{path}: value, lower_value and upper_value differ ({values}): the "
+                        "coordinator game of an LQ game has one value")  # fmt: skip
+    _json_attr(attrs, "options", path, problems)
+    if problems:
+        raise UserError(problems)
+    return attrs, game
+
+
+def _lq_data(f: h5py.File, path: Path, game: LQGame) -> dict[str, np.ndarray]:
+    """Every table, checked for presence, dtype, shape and memory before any is read, then
+    finite."""
+    specs = [TableSpec(n, shape, "values") for n, shape in _lq_shapes(game).items()]
+    found = [_layout(f, spec, path) for spec in specs]
+    problems = [p for p in found if isinstance(p, str)]
+    extra: list[str] = []
+    f.visit(lambda name: extra.append(name) if isinstance(f[name], h5py.Dataset)
+            and name not in _lq_shapes(game) else None)  # fmt: skip
+    problems += [f"{path}: dataset /{n} is not part of a linear-quadratic results file"
+                 for n in extra]  # fmt: skip
+    if problems:
+        raise UserError(problems)
+    need, limit = sum(s.nbytes for s in specs), memory_limit(None)
+    if need > limit:
+        raise ResourceError(f"{path}: its tables would need {format_bytes(need)} of memory, over "
+                            f"the limit of {format_bytes(limit)}")  # fmt: skip
+    data = {}
+    for spec, d in zip(specs, found, strict=True):
+        assert isinstance(d, h5py.Dataset)
+        a = _read(d, spec.name, path)
+        if not np.all(np.isfinite(a)):
+            bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+            problems.append(f"{path}: /{spec.name}[{', '.join(map(str, bad))}] is "
+                            f"{float(a[bad])!r}: not finite")  # fmt: skip
+        data[spec.name] = a
+    if problems:
+        raise UserError(problems)
+    return data
+
+
+def read_lq_solution(path: Path) -> tuple[LQSolution, LQGame]:
+    """Read a results file of the linear-quadratic kind, checked as untrusted input (the schema
+    above): every problem a UserError line ``RESULT.h5: ...`` (exit 2)."""
+    from ..linear_quadratic.riccati import solve
+
+    path = Path(path)
+    with _open(path) as f:
+        attrs, game = _lq_header(f, path)
+        data = _lq_data(f, path, game)
+    sol = solve(game)
+    problems = []
+    for name, want in _lq_tables(sol).items():
+        got = data[name]
+        diff = float(np.max(np.abs(got - want))) if got.size else 0.0
+        if diff > LQ_RTOL * (1.0 + float(np.max(np.abs(want)))):
+            problems.append(f"{path}: /{name} differs from the embedded game's solution by up to "
+                            f"{diff:.3g} (altered, or written for another game)")  # fmt: skip
+    for key in ("value", "mean_value"):
+        v, want_v = float(attrs[key]), getattr(sol, key)  # type: ignore[arg-type]
+        if abs(v - want_v) > LQ_RTOL * (1.0 + abs(want_v)):
+            problems.append(f"{path}: attribute {key!r} is {v!r}, but the embedded game's "
+                            f"solution has {want_v!r}")  # fmt: skip
+    if problems:
+        raise UserError(problems)
+    return sol, game
+
+
+def describe_lq(path: Path) -> dict[str, object]:
+    """``mftg inspect`` of an LQ results file: provenance (as :func:`describe`), the value, the
+    infinite horizon's residual and iterations, and the datasets; the whole file checked as
+    :func:`read_lq_solution` does."""
+    path = Path(path)
+    sol, game = read_lq_solution(path)
+    datasets: list[dict[str, object]] = []
+    with _open(path) as f:
+        attrs = _root_attrs(f, path)
+        f.visititems(lambda name, obj: datasets.append(_dataset_info(name, obj))
+                     if isinstance(obj, h5py.Dataset) else None)  # fmt: skip
+    options = json.loads(str(attrs.get("options", "{}")))
+    b, r = game.blue, game.red
+    return {
+        "path": str(path), "file_bytes": path.stat().st_size, "format": attrs["format"],
+        "format_version": attrs["format_version"], "kind": LQ_KIND,
+        "mftg_version": attrs.get("mftg_version"), "game_name": game.name,
+        "game_sha256": attrs["game_sha256"], "created": attrs.get("created"),
+        "horizon": "infinite" if game.horizon is None else game.horizon,
+        "discount": game.discount,
+        "dimensions": {"n1": b.n, "p1": b.p, "n2": r.n, "p2": r.p, "d": game.d},
+        "value": sol.value, "lower_value": sol.value, "upper_value": sol.value,
+        "mean_value": sol.mean_value, "residual": sol.residual, "iterations": sol.iterations,
+        "solve_seconds": attrs.get("solve_seconds"), "options": options,
+        "game_yaml": game.text, "datasets": datasets,
+    }  # fmt: skip
