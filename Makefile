@@ -3,14 +3,19 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: install test test-slow test-all lint bench examples figures clean
+.PHONY: install warmup test test-slow test-all lint bench examples figures clean
 
-install:  ## create .venv, install mftg with its dev extras, compile its numba kernels once
+install:  ## create .venv, install mftg with its dev extras, compile the quick start's numba kernels
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev]'
-	$(BIN)/python -m compileall -q mftg_cli  # an editable install skips it; PYTHONDONTWRITEBYTECODE may forbid it at import
-	@echo "mftg: compiling the numba kernels once into numba's cache: about 9 minutes on 2 cores, silent until done, then the time it took; later runs load them in seconds..."
+	@# --no-compile: the libraries' modules are byte-compiled when first imported instead of all
+	@# at install (34 s instead of 79 s here); an editable install skips mftg's own, done next
+	$(BIN)/pip install --quiet --no-compile -e '.[dev]'
+	$(BIN)/python -m compileall -q mftg_cli  # PYTHONDONTWRITEBYTECODE may forbid it at import
+	@echo "mftg: compiling the quick start's numba kernels into numba's cache (about 1.5 min on 2 cores; the others compile when a game first needs them, or all at once with make warmup)..."
+	$(BIN)/python -m mftg_cli.runtime.warmup --quick
+
+warmup:  ## compile every numba kernel into numba's cache (about 6.5 min once on 2 cores; then 2 s)
 	$(BIN)/python -m mftg_cli.runtime.warmup
 
 # Tests run on every core (pytest-xdist; TEST_JOBS=1 runs them in one process). `make test` is the
@@ -19,13 +24,13 @@ install:  ## create .venv, install mftg with its dev extras, compile its numba k
 TEST_JOBS ?= auto
 PYTEST = $(BIN)/pytest -n $(TEST_JOBS) --dist worksteal --durations=15 --durations-min=1.0
 
-test:  ## the quick suite (all but the `slow` marker); the 15 slowest tests are listed at the end
+test: warmup  ## the quick suite (all but the `slow` marker); the 15 slowest tests are listed at the end
 	$(PYTEST) -m "not slow"
 
-test-slow:  ## the long-running checks: reference solves of 3-state games, clusters, kills, limits
+test-slow: warmup  ## the long-running checks: reference solves of 3-state games, clusters, kills, limits
 	$(PYTEST) -m slow
 
-test-all:  ## every test
+test-all: warmup  ## every test
 	$(PYTEST)
 
 lint:  ## ruff and mypy

@@ -22,7 +22,10 @@ _COMMANDS = (validate, solve, evaluate, gap, finite, certify, inspect, plot, swe
 
 def main() -> None:
     """Console-script entry point."""
+    from . import compiling
+
     interrupts.install()
+    compiling.install()  # a note while a long numba kernel compiles on first use
     try:
         app(prog_name="mftg")
     except KeyboardInterrupt as e:  # outside a command (while parsing), or raised again

@@ -16,13 +16,14 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Protocol, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import numba
 import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
+from .._version import __version__
 from ..arrays import FloatArray, IntArray
 from ..game.compiled import CompiledGame, Team, TeamResolution
 from . import product
@@ -30,7 +31,7 @@ from .dpkernel import Tables, maxmin, maxmin_independent, prepare
 from .policies import REPRODUCE_TOL, decompose, local_policies_checked, target_points
 from .reachable import ReachableSets, reachable_sets
 from .simplex import kuhn_weights, simplex_grid
-from .solution import Solution
+from .solution import PolicyTable, Solution
 
 T_ = TypeVar("T_")
 #: A team's resolution as the solver passes it: an int for a team of one population, a tuple
@@ -343,12 +344,7 @@ class IndependentStep:
 
     side_b: AnySide
     side_r: AnySide
-    v: FloatArray
-    ca: IntArray
-    cb: IntArray
-    w: FloatArray
-    cr: IntArray
-    cbl: IntArray
+    choices: Choices
 
 
 @dataclass
@@ -396,8 +392,8 @@ def independent_maxmin(
     v, ca, cb = maxmin_independent(J_lower, sb.packed(), sr.packed())
     w, cr, cbl = maxmin_independent(J_upper_T, sr.packed(), sb.packed())
     # the upper pass is indexed (red point, blue point): back to joint-point order
-    return IndependentStep(sb, sr, v.ravel(), ca.ravel(), cb.ravel(),
-                           w.T.ravel(), cr.T.ravel(), cbl.T.ravel())  # fmt: skip
+    return IndependentStep(sb, sr, Choices(v.ravel(), ca.ravel(), cb.ravel(),
+                                           w.T.ravel(), cr.T.ravel(), cbl.T.ravel()))  # fmt: skip
 
 
 @dataclass
@@ -460,6 +456,11 @@ class Choices:
     w: FloatArray
     cr: IntArray
     cbl: IntArray
+
+    def block(self, k0: int, k1: int) -> Choices:
+        """The choices of points ``k0..k1-1`` (views)."""
+        return Choices(self.v[k0:k1], self.ca[k0:k1], self.cb[k0:k1], self.w[k0:k1],
+                       self.cr[k0:k1], self.cbl[k0:k1])  # fmt: skip
 
     def codes(self) -> IntArray:
         """``(2, n)``: both passes' targets (``ca``, ``cr``): what warm-starts the next sweep
@@ -528,8 +529,7 @@ def solve_block(
     prep = step.prep
     bs = block_sets(game, Rb, Rr, step.t, k0, k1, prep)
     if prep is not None:
-        ch = Choices(prep.v[k0:k1], prep.ca[k0:k1], prep.cb[k0:k1],
-                     prep.w[k0:k1], prep.cr[k0:k1], prep.cbl[k0:k1])  # fmt: skip
+        ch = prep.choices.block(k0, k1)
     else:
         if tables is None:
             tables = (prepare(step.J_lower), prepare(step.J_upper_T))
@@ -736,8 +736,7 @@ def sweep_block(
         bs = block_sets(game, Rb, Rr, 0, k0, k1, prep)
         cache[k0] = bs
     if prep is not None:
-        ch = Choices(prep.v[k0:k1], prep.ca[k0:k1], prep.cb[k0:k1],
-                     prep.w[k0:k1], prep.cr[k0:k1], prep.cbl[k0:k1])  # fmt: skip
+        ch = prep.choices.block(k0, k1)
     else:
         assert shared.tables is not None
         ch = block_maxmin(bs, J_lower, J_upper_T, shared.tables,
@@ -767,6 +766,23 @@ def solver_resolutions(
     """Both teams' resolutions as the solver passes them (:func:`product.solver_resolution`):
     an int for a team of one population, a tuple per sub-population otherwise."""
     return product.solver_resolution(game.blue, Rb), product.solver_resolution(game.red, Rr)
+
+
+def new_solution(
+    game: CompiledGame, Rb: Res, Rr: Res, grids: tuple[FloatArray, FloatArray],
+    tables: tuple[FloatArray, FloatArray], policies: dict[str, PolicyTable], seconds: float,
+    engine: dict[str, object], mode: str, **extra: Any,
+) -> Solution:  # fmt: skip
+    """The :class:`Solution` of either solve: the game's text, the resolutions, the grids, the
+    ``(lower, upper)`` tables, the policies (computed in mode ``mode``), the wall time and the
+    engine's description in its ``meta``; ``extra``: the solve's own fields."""
+    return Solution(
+        game_yaml=game.source_text,
+        **solution_resolutions(game, Rb, Rr),  # type: ignore[arg-type]
+        grid_blue=grids[0], grid_red=grids[1], lower=tables[0], upper=tables[1],
+        policies=policies, solve_seconds=seconds,
+        meta={"mftg_version": __version__, "engine": engine, "policies": mode}, **extra,
+    )  # fmt: skip
 
 
 def solution_resolutions(

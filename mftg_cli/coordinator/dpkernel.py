@@ -190,6 +190,10 @@ def prepare(J: FloatArray, out: Tables | None = None) -> Tables:
     return JT, spv, spi, sparse_table_max_a(J, out[3])
 
 
+#: numba's option for a function compiled without its runtime's reference counting (below)
+_NO_REFCOUNT: dict[str, Any] = {"_nrt": False}
+
+
 @njit(cache=True, inline="always")
 def _log2(n: int) -> int:
     k = 0
@@ -292,7 +296,11 @@ def _row_bound(spv, s0, s1, s, sa, A_vidx, A_vw, SAt):  # type: ignore[no-untype
     return acc
 
 
-@njit(cache=True, inline="always")
+# Not inlined (compiled once as its own function, without reference counting like its caller):
+# inlined at its three call sites it tripled numba's compile of the max-min kernel (105 s of CPU
+# against 63 s per stencil width, measured 2026-12-22) for no measurable speed (example 1 R=500,
+# the 3- and 4-state bench games at one thread: within 3%, the same bits).
+@njit(cache=True, nogil=True, **_NO_REFCOUNT)
 def _inner(  # type: ignore[no-untyped-def]
     J, JT, spv, spi, ca, m, thr, G_A, G_B, sa, sb, B_runs, r_lo, r_hi, B_nv, A_vidx, A_vw,
     B_vidx, B_vw, st_lo, st_hi, qh, SAt, SBt,
@@ -334,20 +342,12 @@ def _inner(  # type: ignore[no-untyped-def]
             top = 0
             if lo <= qh <= hi:  # the hint on a segment of its own, searched second
                 if qh < hi:
-                    st_lo[top] = qh + 1
-                    st_hi[top] = hi
-                    top += 1
-                st_lo[top] = qh
-                st_hi[top] = qh
-                top += 1
+                    top = _push(st_lo, st_hi, top, qh + 1, hi)
+                top = _push(st_lo, st_hi, top, qh, qh)
                 if lo < qh:
-                    st_lo[top] = lo
-                    st_hi[top] = qh - 1
-                    top += 1
+                    top = _push(st_lo, st_hi, top, lo, qh - 1)
             else:
-                st_lo[0] = lo
-                st_hi[0] = hi
-                top = 1
+                top = _push(st_lo, st_hi, 0, lo, hi)
             while top > 0:
                 top -= 1
                 s0 = st_lo[top]
@@ -357,12 +357,8 @@ def _inner(  # type: ignore[no-untyped-def]
                     if lb > m or (lb == m and mq >= 0):
                         continue
                     mid = (s0 + s1) // 2
-                    st_lo[top] = mid + 1
-                    st_hi[top] = s1
-                    top += 1
-                    st_lo[top] = s0
-                    st_hi[top] = mid
-                    top += 1
+                    top = _push(st_lo, st_hi, top, mid + 1, s1)
+                    top = _push(st_lo, st_hi, top, s0, mid)
                     continue
                 for q in range(s0, s1 + 1):
                     v = _value(J, ca, q, G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw, False,
@@ -381,6 +377,53 @@ def _inner(  # type: ignore[no-untyped-def]
             if m <= thr:
                 return m, mq
     return m, mq
+
+
+@njit(cache=True, inline="always")
+def _push(st_lo, st_hi, top, lo, hi):  # type: ignore[no-untyped-def]
+    """Push segment ``lo..hi`` on the split stack ``(st_lo, st_hi)`` of height ``top``; the new
+    height."""
+    st_lo[top] = lo
+    st_hi[top] = hi
+    return top + 1
+
+
+@njit(cache=True, inline="always")
+def _candidate(  # type: ignore[no-untyped-def]
+    J, JT, spv, spi, g, thr, G_A, G_B, sa, sb, B_runs, b_lo, b_hi, B_nv, A_vidx, A_vw, B_vidx,
+    B_vw, in_lo, in_hi, wit, nw, SAt, SBt,
+):  # fmt: skip
+    """The inner minimum of A candidate ``g`` and its reply, searched only when it may beat
+    ``thr``: its values at the ``nw`` witnesses bound it first, and when one is ``<= thr`` the
+    candidate is pruned (that value and reply -1: the other witnesses are not probed, nothing is
+    searched); else :func:`_inner` from the smallest of them."""
+    m = np.inf
+    for wi in range(nw):
+        pv = _probe(JT, g, wit[wi], G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw, SAt, SBt)
+        if pv < m:
+            m = pv
+            if m <= thr:
+                return m, -1
+    return _inner(J, JT, spv, spi, g, m, thr, G_A, G_B, sa, sb, B_runs, b_lo, b_hi, B_nv,
+                  A_vidx, A_vw, B_vidx, B_vw, in_lo, in_hi, -1, SAt, SBt)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _try(  # type: ignore[no-untyped-def]
+    J, JT, spv, spi, g, idx, inc, best, thr_lo, ba, bb, G_A, G_B, sa, sb, B_runs, b_lo, b_hi,
+    B_nv, A_vidx, A_vw, B_vidx, B_vw, in_lo, in_hi, wit, nw, SAt, SBt,
+):  # fmt: skip
+    """A candidate ``g`` at canonical position ``idx`` against the incumbent (at ``inc``, worth
+    ``best``; ``ba``, ``bb`` its pair): before the incumbent a tie wins (threshold ``thr_lo``,
+    the float below ``best``), after it a tie loses. Its reply joins the witnesses. Returns the
+    new ``(best, thr_lo, ba, bb, inc, nw)``."""
+    thr = thr_lo if idx < inc else best
+    m, mq = _candidate(J, JT, spv, spi, g, thr, G_A, G_B, sa, sb, B_runs, b_lo, b_hi, B_nv,
+                       A_vidx, A_vw, B_vidx, B_vw, in_lo, in_hi, wit, nw, SAt, SBt)  # fmt: skip
+    nw = _witness(wit, nw, mq)
+    if m > thr:
+        return m, np.nextafter(m, -np.inf), g, mq, idx, nw
+    return best, thr_lo, ba, bb, inc, nw
 
 
 @njit(cache=True, inline="always")
@@ -461,8 +504,6 @@ _STACK = 130
 #: replies kept per point as witnesses: every candidate's inner minimum is at most its value at
 #: each of them, so the smallest such value (or range maximum, for a segment) bounds it
 WITNESSES = 4
-#: numba's option for a function compiled without its runtime's reference counting (below)
-_NO_REFCOUNT: dict[str, Any] = {"_nrt": False}
 #: int64 scratch entries of one chunk: four split stacks and two witness lists
 SCRATCH = 4 * _STACK + 2 * WITNESSES
 
@@ -578,10 +619,7 @@ def _maxmin_chunks(  # type: ignore[no-untyped-def]
                 hi = A_runs[sa, r, 1]
                 if hi < lo:
                     continue
-                top = 0
-                st_lo[0] = lo
-                st_hi[0] = hi
-                top = 1
+                top = _push(st_lo, st_hi, 0, lo, hi)
                 while top > 0:
                     top -= 1
                     s0 = st_lo[top]
@@ -591,13 +629,9 @@ def _maxmin_chunks(  # type: ignore[no-untyped-def]
                     if p0 <= inc <= p1:  # never bound a segment holding the incumbent
                         g_inc = lo + inc - base
                         if g_inc + 1 <= s1:
-                            st_lo[top] = g_inc + 1
-                            st_hi[top] = s1
-                            top += 1
+                            top = _push(st_lo, st_hi, top, g_inc + 1, s1)
                         if s0 <= g_inc - 1:
-                            st_lo[top] = s0
-                            st_hi[top] = g_inc - 1
-                            top += 1
+                            top = _push(st_lo, st_hi, top, s0, g_inc - 1)
                         continue
                     thr = thr_lo if p1 < inc else best
                     if nw > 0 and s1 > s0:
@@ -613,69 +647,29 @@ def _maxmin_chunks(  # type: ignore[no-untyped-def]
                             continue
                     if s1 - s0 + 1 > SEGMENT:
                         mid = (s0 + s1) // 2
-                        st_lo[top] = mid + 1
-                        st_hi[top] = s1
-                        top += 1
-                        st_lo[top] = s0
-                        st_hi[top] = mid
-                        top += 1
+                        top = _push(st_lo, st_hi, top, mid + 1, s1)
+                        top = _push(st_lo, st_hi, top, s0, mid)
                         continue
                     for g in range(s0, s1 + 1):
                         idx = base + g - lo
                         if idx == inc:
                             continue
-                        thr = thr_lo if idx < inc else best
-                        m = np.inf
-                        for wi in range(nw):
-                            pv = _probe(
-                                JT, g, wit[wi], G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw,
-                                SAt, SBt,
-                            )  # fmt: skip
-                            if pv < m:
-                                m = pv
-                                if m <= thr:
-                                    break  # pruned: the other witnesses need not be probed
-                        if m <= thr:
-                            continue
-                        m, mq = _inner(
-                            J, JT, spv, spi, g, m, thr, G_A, G_B, sa, sb, B_runs, b_lo, b_hi,
-                            B_nv, A_vidx, A_vw, B_vidx, B_vw, in_lo, in_hi, -1, SAt, SBt,
+                        best, thr_lo, ba, bb, inc, nw = _try(
+                            J, JT, spv, spi, g, idx, inc, best, thr_lo, ba, bb, G_A, G_B, sa,
+                            sb, B_runs, b_lo, b_hi, B_nv, A_vidx, A_vw, B_vidx, B_vw, in_lo,
+                            in_hi, wit, nw, SAt, SBt,
                         )  # fmt: skip
-                        nw = _witness(wit, nw, mq)
-                        if m > thr:
-                            best = m
-                            thr_lo = np.nextafter(best, -np.inf)
-                            ba = g
-                            bb = mq
-                            inc = idx
                 base += hi - lo + 1
             for vs in range(A_nv[sa]):
                 idx = n_grid_cand + vs
                 if idx == inc:
                     continue
                 g = G_A + vs
-                thr = thr_lo if idx < inc else best
-                m = np.inf
-                for wi in range(nw):
-                    pv = _probe(JT, g, wit[wi], G_A, G_B, sa, sb, A_vidx, A_vw, B_vidx, B_vw,
-                                SAt, SBt)  # fmt: skip
-                    if pv < m:
-                        m = pv
-                        if m <= thr:
-                            break  # pruned: the other witnesses need not be probed
-                if m <= thr:
-                    continue
-                m, mq = _inner(
-                    J, JT, spv, spi, g, m, thr, G_A, G_B, sa, sb, B_runs, b_lo, b_hi, B_nv,
-                    A_vidx, A_vw, B_vidx, B_vw, in_lo, in_hi, -1, SAt, SBt,
+                best, thr_lo, ba, bb, inc, nw = _try(
+                    J, JT, spv, spi, g, idx, inc, best, thr_lo, ba, bb, G_A, G_B, sa, sb,
+                    B_runs, b_lo, b_hi, B_nv, A_vidx, A_vw, B_vidx, B_vw, in_lo, in_hi, wit, nw,
+                    SAt, SBt,
                 )  # fmt: skip
-                nw = _witness(wit, nw, mq)
-                if m > thr:
-                    best = m
-                    thr_lo = np.nextafter(best, -np.inf)
-                    ba = g
-                    bb = mq
-                    inc = idx
             out_val[k] = best
             out_a[k] = ba
             out_b[k] = bb
@@ -704,6 +698,10 @@ def maxmin_kernel(  # type: ignore[no-untyped-def]
                        scratch, SAt, SBt)  # fmt: skip
 
 
+#: a team's candidate sets as the kernel takes them: ``(runs, nv, vidx, vw)``
+Packed = tuple[IntArray, IntArray, IntArray, FloatArray]
+
+
 def _widths(A_vidx: IntArray, B_vidx: IntArray) -> tuple[tuple[int, ...], tuple[int, ...]]:
     """The stencil widths as the kernel's types: tuples of that many zeros when both teams'
     widths are one of :data:`CONSTANT_WIDTHS` and equal (the kernel is compiled for that
@@ -715,23 +713,16 @@ def _widths(A_vidx: IntArray, B_vidx: IntArray) -> tuple[tuple[int, ...], tuple[
 
 
 def maxmin(
-    J: FloatArray,
-    a_set: IntArray,
-    b_set: IntArray,
-    A: tuple[IntArray, IntArray, IntArray, FloatArray],
-    B: tuple[IntArray, IntArray, IntArray, FloatArray],
-    tables: Tables | None = None,
-    init: IntArray | None = None,
-) -> tuple[FloatArray, IntArray, IntArray]:
+    J: FloatArray, a_set: IntArray, b_set: IntArray, A: Packed, B: Packed,
+    tables: Tables | None = None, init: IntArray | None = None,
+) -> tuple[FloatArray, IntArray, IntArray]:  # fmt: skip
     """Run the kernel. ``A = (runs, nv, vidx, vw)`` for the maximizing side; likewise ``B``.
     ``tables`` (from :func:`prepare`) may be passed to reuse them across calls on one ``J``;
     ``init: (P,)`` optional warm-start incumbents (candidate codes as returned in ``arg_a``, -1
     for none): the same results, less work when they are the winners."""
     JT, spv, spi, smax = prepare(J) if tables is None else tables
     n = a_set.shape[0]
-    val = np.empty(n)
-    arg_a = np.empty(n, dtype=np.int64)
-    arg_b = np.empty(n, dtype=np.int64)
+    val, arg_a, arg_b = np.empty(n), np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
     if init is None:
         init = np.full(n, -1, dtype=np.int64)
     maxmin_kernel(
@@ -759,18 +750,12 @@ def _candidates(
 
 
 def maxmin_numpy(
-    J: FloatArray,
-    a_set: IntArray,
-    b_set: IntArray,
-    A: tuple[IntArray, IntArray, IntArray, FloatArray],
-    B: tuple[IntArray, IntArray, IntArray, FloatArray],
+    J: FloatArray, a_set: IntArray, b_set: IntArray, A: Packed, B: Packed
 ) -> tuple[FloatArray, IntArray, IntArray]:
     """Reference for :func:`maxmin`: the full value matrix at every point, no pruning."""
     G_A, G_B = J.shape
     n = a_set.shape[0]
-    val = np.empty(n)
-    arg_a = np.empty(n, dtype=np.int64)
-    arg_b = np.empty(n, dtype=np.int64)
+    val, arg_a, arg_b = np.empty(n), np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
     for k in range(n):
         ca, ia, wa = _candidates(*A, int(a_set[k]), G_A)
         cb, ib, wb = _candidates(*B, int(b_set[k]), G_B)

@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._version import __version__
 from ..arrays import FloatArray, IntArray
 from ..errors import ResourceError
 from ..game.compiled import CompiledGame, Team, TeamResolution
@@ -42,11 +41,11 @@ from .blocks import (
     _tables,
     block_bounds,
     discounted,
+    new_solution,
     side_policy,
-    solution_resolutions,
     solver_resolutions,
 )
-from .dpkernel import maxmin, prepare
+from .dpkernel import Packed, maxmin, prepare
 from .simplex import grid_size
 from .solution import POLICY_NAMES, PolicyTable, Solution
 
@@ -277,18 +276,8 @@ def solve(
             if progress is not None:
                 progress(f"t={t}", done, total)
     seconds = time.perf_counter() - t0
-    return Solution(
-        game_yaml=game.source_text,
-        **solution_resolutions(game, Rb, Rr),  # type: ignore[arg-type]
-        grid_blue=grid_b,
-        grid_red=grid_r,
-        lower=lower,
-        upper=upper,
-        policies=pol,
-        solve_seconds=seconds,
-        meta={"mftg_version": __version__, "engine": engine.describe(), "policies": policies},
-        discount=game.discount,
-    )
+    return new_solution(game, Rb, Rr, (grid_b, grid_r), (lower, upper), pol, seconds,
+                        engine.describe(), policies, discount=game.discount)  # fmt: skip
 
 
 # ----------------------------------------------------------------------------- one step
@@ -351,11 +340,7 @@ SMALL_BATCH = 16
 
 
 def _maxmin_rows(
-    J: FloatArray,
-    negate: bool,
-    ids: IntArray,
-    A: tuple[IntArray, IntArray, IntArray, FloatArray],
-    B: tuple[IntArray, IntArray, IntArray, FloatArray],
+    J: FloatArray, negate: bool, ids: IntArray, A: Packed, B: Packed
 ) -> tuple[FloatArray, IntArray, IntArray]:
     """:func:`maxmin` on ``J`` (``-J`` when ``negate``) restricted to the rows the A sets use
     (their grid runs and their vertices' interpolation points): the same numbers and choices

@@ -46,7 +46,6 @@ from typing import NoReturn
 import numpy as np
 from numba import njit
 
-from .._version import __version__
 from ..arrays import FloatArray, IntArray
 from ..errors import UserError, echo_number
 from ..game.compiled import CompiledGame
@@ -62,7 +61,7 @@ from .blocks import (
     _grids,
     block_bounds,
     discounted,
-    solution_resolutions,
+    new_solution,
     solver_resolutions,
 )
 from .solution import POLICY_NAMES, Convergence, PolicyTable, Solution
@@ -288,20 +287,9 @@ def solve_stationary(
         seconds_first=seconds_first,
         seconds_later=max(later) if later else 0.0,
     )
-    return Solution(
-        game_yaml=game.source_text,
-        **solution_resolutions(game, Rb, Rr),  # type: ignore[arg-type]
-        grid_blue=grid_b,
-        grid_red=grid_r,
-        lower=L,
-        upper=U,
-        policies=pol,
-        solve_seconds=time.perf_counter() - start,
-        meta={"mftg_version": __version__, "engine": engine.describe(), "policies": policies},
-        stationary=True,
-        discount=gamma,
-        convergence=conv,
-    )
+    return new_solution(game, Rb, Rr, (grid_b, grid_r), (L, U), pol,
+                        time.perf_counter() - start, engine.describe(), policies,
+                        stationary=True, discount=gamma, convergence=conv)  # fmt: skip
 
 
 def _stalled(

@@ -72,6 +72,11 @@ Progress = Callable[[int, int], None]
 
 
 # --------------------------------------------------------------------------- the space
+def _of_team(i: int, attr: str, doc: str) -> Any:
+    """A read-only property of :class:`CountSpace`: ``self.teams[i].<attr>``."""
+    return property(lambda self: getattr(self.teams[i], attr), doc=doc)
+
+
 @dataclass(frozen=True, eq=False)
 class CountSpace:
     """The joint count states of a finite game: Blue's count vectors times Red's, ``C1 * C2`` of
@@ -91,43 +96,20 @@ class CountSpace:
     def team(self, side: str) -> TeamSpace:
         return self.teams[0] if side == "blue" else self.teams[1]
 
-    @property
-    def n1(self) -> int:
-        return self.teams[0].n
-
-    @property
-    def n2(self) -> int:
-        return self.teams[1].n
-
-    @property
-    def X(self) -> int:
-        return self.teams[0].X
-
-    @property
-    def Y(self) -> int:
-        return self.teams[1].X
-
-    @property
-    def C1(self) -> int:
-        return self.teams[0].size
-
-    @property
-    def C2(self) -> int:
-        return self.teams[1].size
+    # each team's sizes, read from its TeamSpace (teams[0] Blue, teams[1] Red)
+    n1 = _of_team(0, "n", "Blue's agents ``N1``")
+    n2 = _of_team(1, "n", "Red's agents ``N2``")
+    X = _of_team(0, "X", "Blue's states (of every sub-population)")
+    Y = _of_team(1, "X", "Red's states")
+    C1 = _of_team(0, "size", "Blue's count vectors")
+    C2 = _of_team(1, "size", "Red's count vectors")
+    blue = _of_team(0, "counts", "``(C1, X)`` Blue count vectors (callers check "
+                    ":data:`MAX_COUNT_VECTORS` first)")  # fmt: skip
+    red = _of_team(1, "counts", "``(C2, Y)`` Red count vectors")
 
     @property
     def joint(self) -> int:
-        return self.C1 * self.C2
-
-    @property
-    def blue(self) -> IntArray:
-        """``(C1, X)`` Blue count vectors (callers check :data:`MAX_COUNT_VECTORS` first)."""
-        return self.teams[0].counts
-
-    @property
-    def red(self) -> IntArray:
-        """``(C2, Y)`` Red count vectors."""
-        return self.teams[1].counts
+        return int(self.C1 * self.C2)
 
     def key(self, blue_counts: IntArray, red_counts: IntArray) -> int:
         """The key of one joint count state ``(m: (X,), n: (Y,))``."""

@@ -1,8 +1,13 @@
-"""Compile (and cache) every numba kernel once: ``python -m mftg_cli.runtime.warmup``.
+"""Compile (and cache) numba's kernels ahead of use: ``python -m mftg_cli.runtime.warmup``.
 
-``make install`` runs this so that the first real commands load compiled kernels instead of
-compiling them, and so that several processes started together never compile into an empty
-numba cache at the same time (numba's cache is not safe against concurrent first compiles).
+``python -m mftg_cli.runtime.warmup --quick`` (what ``make install`` runs) compiles the kernels
+of the quick start's solve (a team of 2 states against a team of 2 states, Example 1's shapes:
+about 1.5 min on 2 cores), so that the first ``mftg solve games/example1.yaml`` loads them; every
+other kernel is compiled the first time a game needs it (the console script says so on stderr,
+:mod:`mftg_cli.cli.compiling`), once per machine. Without ``--quick`` (``make warmup``, which the
+test targets run first) every kernel is compiled: about 7 min the first time, seconds after, and
+several test processes started together then never compile into an empty numba cache at the
+same time (numba's cache is not safe against concurrent first compiles).
 
 Code that starts several processes on one node (``mftg sweep``'s local processes, dask workers)
 calls :func:`ensure_compiled` in each: it holds an exclusive file lock while it loads or
@@ -14,11 +19,13 @@ from __future__ import annotations
 
 import fcntl
 import os
+import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
-from ..coordinator.solver import one_step, solve
+from ..coordinator.solver import one_step, solve, trajectory
 from ..game.compile import compile_game
 
 
@@ -45,8 +52,20 @@ def _game(n: int, coupled: bool, horizon: str = "1") -> str:
     return f'{head}blue:\n{blue}\nred:\n{red}\nreward: "mu[x1] - nu[y1]"\n'
 
 
+def compile_quick() -> None:
+    """The kernels of ``mftg solve`` on a 2-state x 2-state game with full policies and both
+    trajectories, on a grid large enough for the parallel table kernels (Example 1's)."""
+    game = compile_game(_game(2, True, "2"), "<warmup>")
+    assert game.blue.initial is not None and game.red.initial is not None
+    for r in (2, 200):  # R = 200: 201 x 201 pairs, above the serial tables' size
+        sol = solve(game, r, r)
+        for kind in ("lower", "upper"):
+            trajectory(game, sol, game.blue.initial, game.red.initial, kind)
+
+
 def compile_all() -> None:
     """Run every numba kernel once on tiny games (compiling it the first time, else loading)."""
+    compile_quick()  # (its grid of 201 x 201 pairs takes the parallel table kernels too)
     for n, coupled in ((2, True), (3, True), (3, False), (4, False)):
         game = compile_game(_game(n, coupled), "<warmup>")
         sol = solve(game, 2, 2)
@@ -86,19 +105,32 @@ def ensure_compiled() -> None:
     """:func:`compile_all` under an exclusive lock, once per process (safe under concurrency)."""
     if _WARM["done"]:
         return
-    with open(lock_path(), "a") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)
-        try:
-            compile_all()
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
+    _locked(compile_all)
     _WARM["done"] = True
 
 
-def main() -> None:
+def _locked(work: Callable[[], None]) -> None:
+    """``work()`` under the node-wide lock of :func:`lock_path`."""
+    with open(lock_path(), "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            work()
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = sys.argv[1:] if argv is None else argv
+    if args not in ([], ["--quick"]):
+        raise SystemExit("usage: python -m mftg_cli.runtime.warmup [--quick]")
     t0 = time.perf_counter()
-    ensure_compiled()
-    print(f"mftg: numba kernels compiled and cached ({time.perf_counter() - t0:.1f} s)")
+    if args:
+        _locked(compile_quick)
+        what = "the quick start's numba kernels"
+    else:
+        ensure_compiled()
+        what = "every numba kernel"
+    print(f"mftg: {what} compiled or loaded, cached ({time.perf_counter() - t0:.1f} s)")
 
 
 if __name__ == "__main__":
