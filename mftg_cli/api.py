@@ -45,7 +45,7 @@ if TYPE_CHECKING:
     from .game.compiled import CompiledGame, Team
     from .linear_quadratic.model import LQGame
     from .linear_quadratic.riccati import LinearStrategy, LQSolution
-    from .linear_quadratic.study import LQEvaluation
+    from .linear_quadratic.study import LQEvaluation, LQFiniteValue
     from .plots.common import FigureData
     from .runtime.sweep import SweepReport
 
@@ -583,6 +583,28 @@ def certify(
     from .coordinator.solution import Solution
     from .game.kind import DEFAULT_TOLERANCE
 
+    lq = _lq_game(game)
+    if lq is not None:  # closed form: the best response is an LQR (linear_quadratic.study)
+        from .linear_quadratic.study import certify as _lq_certify
+
+        side = _team_name(team)
+        _no_lq_options(mu0=mu0, nu0=nu0, resolution=resolution, tolerance=tolerance)
+        if (n1 is None) != (n2 is None):
+            raise UserError("n1: give both n1 and n2 for the finite game's certificate, or "
+                            "neither")  # fmt: skip
+        from .linear_quadratic.riccati import LinearStrategy
+
+        spec = "mean-field" if strategy in ("maxmin", "minmax") else strategy
+        if not isinstance(spec, str | LinearStrategy):
+            raise UserError(f"strategy: a linear-quadratic game's strategy is a name "
+                            f"(mean-field, zero, gains:FILE) or a LinearStrategy, not "
+                            f"{_what(spec)}")  # fmt: skip
+        blue_spec, red_spec = (spec, None) if side == "blue" else (None, spec)
+        rep = _lq_certify(lq, _lq_solution(lq, solution), blue_spec, red_spec,
+                          n1=_int_or_none(n1, "n1", 1), n2=_int_or_none(n2, "n2", 1))  # fmt: skip
+        cert = rep.blue if side == "blue" else rep.red
+        assert cert is not None
+        return cert
     g = _game(game)
     side = _team_name(team)
     refuse_best_response(strategy, side)
@@ -628,8 +650,10 @@ def finite_value(
     progress: Callable[[int, int], None] | None = None,
     tolerance: float | None = None,
     max_iterations: int | None = None,
-) -> FiniteValue:
-    """What ``mftg finite`` runs: the finite game's own value at the initial counts.
+) -> FiniteValue | LQFiniteValue:
+    """What ``mftg finite`` runs: the finite game's own value at the initial counts (of a
+    linear-quadratic game: ``J^{N*}`` in closed form, a
+    :class:`~mftg_cli.linear_quadratic.study.LQFiniteValue`).
 
     ``game``: a compiled game or a game file's path. Population as in :func:`evaluate` (``n``,
     or ``n1`` and ``n2``; sizes per sub-population as a mapping, ``n1={"fast": 3, "slow": 7}``:
@@ -649,6 +673,16 @@ def finite_value(
     from .finite.value import finite_value as _finite
     from .game.kind import DEFAULT_TOLERANCE
 
+    lq = _lq_game(game)
+    if lq is not None:  # J^{N*} in closed form (linear_quadratic.study.finite_value)
+        from .linear_quadratic.study import finite_value as _lq_finite
+        from .linear_quadratic.study import population
+
+        _no_lq_options(mu0=mu0, nu0=nu0, max_memory=max_memory, tolerance=tolerance,
+                       max_iterations=max_iterations)  # fmt: skip
+        b1, b2 = population(lq, *(_int_or_none(v, k, 1) for k, v in
+                                  (("n", n), ("n1", n1), ("n2", n2))))  # fmt: skip
+        return _lq_finite(lq, _lq_solution(lq, None), b1, b2)
     g = _game(game)
     n1, n2 = _population(g, n, n1, n2)
     k0 = TeamSpace.of(g.blue, n1).round(_initial(mu0, g.blue, "mu0"))

@@ -108,7 +108,7 @@ def certify(
     from ..finite.teamspace import resolve_population
     from ..game.compile import load_game
     from ..game.kind import DEFAULT_TOLERANCE
-    from ..runtime.outputs import check_writable, write_atomic
+    from ..runtime.outputs import check_writable
     from ..runtime.results_file import read_solution
 
     problems = []
@@ -132,6 +132,18 @@ def certify(
         fail(problems)
     if output is not None:
         check_writable(output)
+    from .linear_quadratic import is_lq_source, lq_certify
+
+    if is_lq_source(source):  # exact in closed form: the grid's and the search's options go
+        lq_given = {"--mu0": mu0, "--nu0": nu0, "--against": against,
+                    "-r/--resolution": resolution, "--no-check": not check,
+                    "--method": None if method == "auto" else method, "--seed": seed or None,
+                    "--starts": None if starts == 8 else starts,
+                    "--iterations": None if iterations == 100 else iterations,
+                    "--tolerance": tolerance,
+                    "--max-states": None if max_states == 20_000 else max_states}  # fmt: skip
+        _emit(lq_certify(source, blue, red, n1, n2, lq_given), output, as_json, quiet)
+        return
     solution: Solution | None = None
     if _is_results_file(source):
         solution, game = read_solution(source, load_policies=False)
@@ -185,7 +197,14 @@ def certify(
 
             report = certify_pair(game, strategies, m, v, sol_against, progress=progress,
                                   **options)  # fmt: skip
-    data = report.to_json()
+    _emit(report.to_json(), output, as_json, quiet)
+
+
+def _emit(data: dict[str, Any], output: Path | None, as_json: bool, quiet: bool) -> None:
+    """The certificates to ``--output`` (atomically), then to stdout: the table, the JSON
+    (``--json``) or only the file written (``--quiet``)."""
+    from ..runtime.outputs import write_atomic
+
     if output is not None:
         text = json.dumps(data, indent=2) + "\n"
 
@@ -223,7 +242,7 @@ def _table(data: dict[str, Any]) -> TextTable:
         f = c.get("finite")
         if f is not None:
             t.add_row(f"{side}: finite game N1={f['n1']}, N2={f['n2']}",
-                      f"{num(f['guaranteed'], '.6f')} (exact best response over counts)")
+                      f"{num(f['guaranteed'], '.6f')} ({f['method'].partition(': ')[2]})")
     if data["exploitability"] is not None:
         t.add_row("exploitability (red - blue)", num(data["exploitability"], ".6f"))
     a = data.get("against")

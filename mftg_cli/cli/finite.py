@@ -104,7 +104,14 @@ def finite(
 
     from ..finite import rollouts
     from ..finite.teamspace import resolve_population
+    from .linear_quadratic import is_lq_source, lq_finite
 
+    if is_lq_source(source):  # closed form: the options of the count-state solver mean nothing
+        given = {"--mu0": mu0, "--nu0": nu0, "--max-memory": max_memory,
+                 "--max-states": None if max_states == 20_000 else max_states,
+                 "--tolerance": tolerance, "--max-iterations": max_iterations}  # fmt: skip
+        lq_finite(source, n, n1, n2, as_json, given)
+        return
     if n is not None and (n1 is not None or n2 is not None):
         fail("--n: give either --n or both --n1 and --n2, not both")
     if n is None and (n1 is None or n2 is None):

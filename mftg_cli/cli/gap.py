@@ -242,6 +242,8 @@ def _gap_table(report: GapReport, side: str) -> TextTable:
             "bracket of J^N* - worst, shown beside it when the ends differ), coord.: the "
             f"{ref_name} coordinator value at the N's initial counts"
         )
+    elif report.options.get("note"):  # a linear-quadratic study: no counts, initial laws
+        ref_text = "the coordinator value V at the initial means and covariances"
     else:
         ref_text = f"{ref_name} value at each N's initial counts"
     var = "min N_p (the smallest sub-population of both teams)" if product else "min(N1, N2)"

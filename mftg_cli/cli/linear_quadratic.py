@@ -43,7 +43,7 @@ _WHY = {
     "--max-states": "no count states: its exact values take O(T d^3) for any N",
     "--exact-up-to": "no count states: every value of its gap study is exact",
     "--episodes": "every value of its gap study is exact",
-    "--seed": "every value of its gap study is exact",
+    "--seed": "its values are exact: nothing is sampled",
     "--reference": "its reference is the coordinator value",
     "--t": "no value tables over mean fields",
     "--mu": "no value tables over mean fields",
@@ -51,6 +51,11 @@ _WHY = {
     "--slice": "no value tables over mean fields",
     "--surface": "no value tables over mean fields",
     "--over": "no value tables over mean fields",
+    "--against": "its coordinator value is the certificate itself (lower = upper = V)",
+    "--method": "its best responses are exact, in closed form (Riccati equations)",
+    "--no-check": "no grid, so no interpolation error to measure",
+    "--starts": "no search: its best responses are exact, in closed form",
+    "--iterations": "no search: its best responses are exact, in closed form",
 }  # fmt: skip
 
 
@@ -71,6 +76,30 @@ def is_lq_results_file(path: Path) -> bool:
     from ..runtime.results_file import is_lq_results
 
     return is_lq_results(path)
+
+
+def is_lq_source(path: Path) -> bool:
+    """Whether ``path`` (``-``: standard input) is an LQ results file or an LQ game file."""
+    from ..api import _is_results_file  # the HDF5 signature: a results file is not read whole
+
+    path = Path("/dev/stdin") if str(path) == "-" else path
+    if path.is_file() and _is_results_file(path):  # never sniff a pipe: it is read once
+        return is_lq_results_file(path)
+    return is_lq_game_file(path)
+
+
+def _source(path: Path) -> tuple[LQGame, LQSolution]:
+    """``(game, solution)`` from an LQ results file (checked on read) or an LQ game file
+    (solved here, in closed form)."""
+    from ..linear_quadratic.riccati import solve
+    from ..runtime.results_file import read_lq_solution
+
+    path = Path("/dev/stdin") if str(path) == "-" else path
+    if is_lq_results_file(path):
+        sol, game = read_lq_solution(path)
+        return game, sol
+    game = _load(path)
+    return game, solve(game)
 
 
 def refuse(given: Mapping[str, object]) -> None:
@@ -246,6 +275,52 @@ def _whole(text: str | None, option: str) -> int | None:
     return int(t)
 
 
+def lq_finite(source: Path, n: str | None, n1: str | None, n2: str | None, as_json: bool,
+              given: Mapping[str, object]) -> None:  # fmt: skip
+    """``mftg finite`` of an LQ game or results file: the N-agent game's value ``J^{N*}``
+    (:func:`mftg_cli.linear_quadratic.study.finite_value`) and both teams' worst values."""
+    from ..linear_quadratic.study import finite_value, population
+
+    refuse(given)
+    counts = [_whole(text, opt) for text, opt in ((n, "--n"), (n1, "--n1"), (n2, "--n2"))]
+    game, sol = _source(source)
+    fv = finite_value(game, sol, *population(game, *counts))
+    if as_json:
+        out.print_json(json.dumps(fv.to_json()))
+        return
+    t = TextTable([("quantity", "left"), ("value", "left")], show_header=False,
+                  title=f"finite game: N1={fv.n1:,} Blue, N2={fv.n2:,} Red agents")  # fmt: skip
+    if game.horizon is None or game.discount != 1.0:
+        t.add_row("horizon, discount", _kind(game))
+    t.add_row("value J^N* (pure_lower = value = pure_upper)",
+              f"{num(fv.value, '.6f')}  (the mean-field strategies' exact return: their pair "
+              "is the N-agent game's saddle point)")  # fmt: skip
+    t.add_row("Blue mean-field, worst (exact best response)", num(fv.blue_worst, ".6f"))
+    t.add_row("Red mean-field, worst (exact best response)", num(fv.red_worst, ".6f"))
+    t.add_row("coordinator lower = upper value", num(fv.coordinator, ".6f"))
+    t.add_row("J^N* - lower", num(fv.value - fv.coordinator, ".6g"))
+    t.add_row("time", f"{fv.seconds:.2f} s")
+    print_table(out, t)
+
+
+def lq_certify(source: Path, blue: str | None, red: str | None, n1: str | None,
+               n2: str | None, given: Mapping[str, object]) -> dict[str, Any]:  # fmt: skip
+    """``mftg certify`` of an LQ game or results file: the certificates' JSON
+    (:func:`mftg_cli.linear_quadratic.study.certify`), which the command prints as it prints a
+    finite-state game's. As there, a results file certifies both teams (each by default its
+    mean-field strategy) and a game file only the teams given (both mean-field when neither
+    is: the game is solved here, in closed form)."""
+    from ..linear_quadratic.study import certify
+
+    refuse(given)
+    a1, a2 = _whole(n1, "--n1"), _whole(n2, "--n2")
+    game, sol = _source(source)
+    if is_lq_results_file(source) or (blue is None and red is None):
+        blue, red = blue or "mean-field", red or "mean-field"
+    report = certify(game, sol, blue, red, a1, a2)
+    return {"kind": "linear-quadratic", **report.to_json()}
+
+
 def lq_gap_report(result: Path, ns: list[int] | None, side: str, quiet: bool,
                   given: Mapping[str, object]) -> GapReport:  # fmt: skip
     """``mftg gap`` of an LQ results file: the exact study
@@ -330,5 +405,6 @@ def lq_inspect(result: Path, game: Path | None, as_json: bool) -> None:
                   markup=False, highlight=False)  # fmt: skip
 
 
-__all__ = ["is_lq_game_file", "is_lq_results_file", "lq_evaluate", "lq_figure",
-           "lq_gap_report", "lq_inspect", "lq_solve", "lq_validate"]  # fmt: skip
+__all__ = ["is_lq_game_file", "is_lq_results_file", "is_lq_source", "lq_certify", "lq_evaluate",
+           "lq_figure", "lq_finite", "lq_gap_report", "lq_inspect", "lq_solve",
+           "lq_validate"]  # fmt: skip

@@ -55,7 +55,12 @@ from .riccati import (
 )
 
 
-def _counts(n1: int, n2: int) -> None:
+def _counts(n1: int | None, n2: int | None) -> None:
+    """``n1, n2``: agents per team (integers >= 1), or both None: the infinite population (the
+    coordinator game's limit: deterministic means, each agent's deviation of covariance
+    ``Sigma`` and noise ``W``)."""
+    if n1 is None and n2 is None:
+        return
     for name, n in (("--n1", n1), ("--n2", n2)):
         if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
             raise UserError(f"{name}: should be an integer >= 1 (got {n!r})")
@@ -97,9 +102,11 @@ def _scaled(team: LQTeam, N: int | None) -> tuple[Array, Array, Array, Array]:
     return team.cov0 / N, team.noise / N, f * team.cov0, f * team.noise
 
 
-def deviation_cost(game: LQGame, team: LQTeam, K: Array, stationary: bool, N: int) -> float:
+def deviation_cost(game: LQGame, team: LQTeam, K: Array, stationary: bool, N: int | None
+                   ) -> float:  # fmt: skip
     """``E sum_t g^t avg_i (dx_i'Q dx_i + du_i'R du_i) + g^T E avg_i dx_i'Q_T dx_i`` with
-    ``du_i = K_t dx_i``, ``K: (T, p, n)`` or ``(1, p, n)`` stationary; ``N`` agents."""
+    ``du_i = K_t dx_i``, ``K: (T, p, n)`` or ``(1, p, n)`` stationary; ``N`` agents (None: the
+    infinite population)."""
     if N == 1:
         return 0.0  # one agent is its own mean: no deviation
     _, _, D, Wd = _scaled(team, N)
@@ -127,10 +134,11 @@ def _mean_start(game: LQGame, n1: int | None, n2: int | None) -> tuple[Array, Ar
     return mu, scipy.linalg.block_diag(c1, c2), scipy.linalg.block_diag(w1, w2)
 
 
-def exact_return(game: LQGame, blue: LinearStrategy, red: LinearStrategy, n1: int, n2: int
-                 ) -> float:  # fmt: skip
+def exact_return(game: LQGame, blue: LinearStrategy, red: LinearStrategy, n1: int | None,
+                 n2: int | None) -> float:  # fmt: skip
     """Blue's expected objective with ``n1`` Blue and ``n2`` Red agents playing ``blue`` and
-    ``red`` (module docstring), exact, in O(T d^3) for any ``n1, n2``."""
+    ``red`` (module docstring), exact, in O(T d^3) for any ``n1, n2`` (both None: the infinite
+    population, :func:`_counts`)."""
     _counts(n1, n2)
     _check_strategy(game, blue, game.blue, "--blue")
     _check_strategy(game, red, game.red, "--red")
@@ -181,8 +189,7 @@ def moments(game: LQGame, blue: LinearStrategy, red: LinearStrategy, n1: int | N
     (module docstring's recursions) for ``steps`` steps (default: the horizon; required for
     ``horizon: infinite``). ``n1 = n2 = None``: the infinite population (the coordinator's
     limit: deterministic means, each agent's deviation of covariance ``D_t``)."""
-    if n1 is not None or n2 is not None:
-        _counts(n1, n2)  # type: ignore[arg-type]
+    _counts(n1, n2)
     _check_strategy(game, blue, game.blue, "--blue")
     _check_strategy(game, red, game.red, "--red")
     T = game.horizon if steps is None else steps
@@ -236,11 +243,12 @@ def _mean_lqr_step(P: Array, Sr: Array, Fo: Array, Gr: Array, Rr: Array, g: floa
     return _sym(Sr + g * Fo.T @ PF + g * PF.T @ Gr @ Lbr), Lbr
 
 
-def best_response(game: LQGame, team: str, opponent: LinearStrategy, n1: int, n2: int
-                  ) -> BestResponse:  # fmt: skip
+def best_response(game: LQGame, team: str, opponent: LinearStrategy, n1: int | None,
+                  n2: int | None) -> BestResponse:  # fmt: skip
     """The exact best response of ``team`` ("blue" or "red") to the other team's ``opponent``
     strategy with ``n1`` Blue and ``n2`` Red agents, the responder seeing all its agents'
-    states (module docstring); O(T d^3) for any N."""
+    states (module docstring); O(T d^3) for any N; both None: in the coordinator game (the
+    infinite population, :func:`_counts`)."""
     if team not in ("blue", "red"):
         raise UserError(f"team: should be 'blue' or 'red' (got {team!r})")
     _counts(n1, n2)

@@ -67,22 +67,30 @@ def resolve(
     if specs["blue"] == specs["red"] == "best-response":
         raise UserError("--red: best-response answers the other team's strategy; both teams "
                         "cannot be best responses")  # fmt: skip
-    fixed: dict[str, LinearStrategy] = {}
-    for side, spec in specs.items():
-        s = given[side]
-        if isinstance(s, LinearStrategy):
-            fixed[side] = s
-        elif spec == "mean-field":
-            fixed[side] = sol.blue if side == "blue" else sol.red
-        elif spec == "zero":
-            fixed[side] = LinearStrategy.zero(team_of(game, side), game.d, game.horizon)
-        elif spec.startswith("gains:") and isinstance(s, str):
-            fixed[side] = read_gains(Path(spec[len("gains:"):]), game, side, f"--{side}")
+    fixed = {side: strategy_of(game, sol, s, side) for side, s in given.items()
+             if specs[side] != "best-response"}  # fmt: skip
     for side, spec in specs.items():
         if spec == "best-response":
             other = "red" if side == "blue" else "blue"
             fixed[side] = best_response(game, side, fixed[other], n1, n2).strategy
     return fixed["blue"], fixed["red"]
+
+
+def strategy_of(game: LQGame, sol: LQSolution, spec: str | LinearStrategy, side: str
+                ) -> LinearStrategy:  # fmt: skip
+    """Team ``side``'s strategy from its spec (:func:`canonical`) or as given; not
+    ``best-response`` (it answers the other team's strategy: :func:`resolve`)."""
+    if isinstance(spec, LinearStrategy):
+        return spec
+    name = canonical(spec, side)
+    if name == "mean-field":
+        return sol.blue if side == "blue" else sol.red
+    if name == "zero":
+        return LinearStrategy.zero(team_of(game, side), game.d, game.horizon)
+    if name.startswith("gains:"):
+        return read_gains(Path(name[len("gains:"):]), game, side, f"--{side}")
+    raise UserError(f"--{side}: {name} answers the other team's strategy; give mean-field, "
+                    "zero or gains:FILE")  # fmt: skip
 
 
 def read_gains(path: Path, game: LQGame, side: str, option: str) -> LinearStrategy:
@@ -182,4 +190,4 @@ def _read_npz(path: Path, option: str) -> tuple[dict[str, Array], str]:
     return out, str(path)
 
 
-__all__ = ["NAMES", "canonical", "read_gains", "resolve"]
+__all__ = ["NAMES", "canonical", "read_gains", "resolve", "strategy_of"]

@@ -1,5 +1,5 @@
-"""What ``mftg evaluate`` and ``mftg gap`` compute for an LQ game (plain functions; the CLI and
-the API render them).
+"""What ``mftg evaluate``, ``gap``, ``finite`` and ``certify`` compute for an LQ game (plain
+functions; the CLI and the API render them).
 
 - :func:`evaluate`: Blue's expected objective with N1 Blue and N2 Red agents playing named
   strategies (:mod:`.strategies`), exactly (:func:`.finite.exact_return`, any N in O(T d^3)) or
@@ -13,6 +13,10 @@ the API render them).
   deviation LQR, and its mean gain solves the same Riccati recursion, whose noise only shifts
   constants), so the best-response columns equal the mean-field one and the gap is
   ``|J^N - V| = O(1/N)``: the means' noise ``W/N`` and the deviations' ``(N-1)/N`` factors.
+- :func:`finite_value`: the N-agent game's value ``J^{N*}`` (the mean-field strategies' exact
+  return, with both teams' exact best responses as the saddle check);
+- :func:`certify`: each team's strategy against the other's exact best response, in the
+  coordinator game and at N1, N2, as :mod:`mftg_cli.certificates.core`'s report.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from ..errors import UserError
 from ..finite.gap import DEFAULT_NS, GapReport, GapRow, OpponentValue, fit_series
@@ -28,7 +33,10 @@ from .finite import best_response, exact_return
 from .model import LQGame
 from .montecarlo import monte_carlo
 from .riccati import LinearStrategy, LQSolution
-from .strategies import name_of, resolve
+from .strategies import name_of, resolve, strategy_of
+
+if TYPE_CHECKING:
+    from ..certificates.core import CertifyReport
 
 #: the 95% normal quantile (as :mod:`mftg_cli.finite.rollouts`)
 Z95 = 1.959963984540054
@@ -170,4 +178,118 @@ def gap_study(
     return GapReport(V, V, rows, sides, slopes, options, time.perf_counter() - start, fits)
 
 
-__all__ = ["BEST_RESPONSE_NOTE", "LQEvaluation", "evaluate", "gap_study", "population"]
+@dataclass
+class LQFiniteValue:
+    """The finite game's value ``J^{N*}`` with ``n1`` Blue and ``n2`` Red agents
+    (:func:`finite_value`): ``value`` the return of the mean-field strategies at ``(n1, n2)``;
+    ``blue_worst`` (``red_worst``) Blue's (Red's) mean-field strategy against the other team's
+    exact best response, which bracket it: ``blue_worst <= J^{N*} <= red_worst``, equal up to
+    rounding (the saddle point check); ``coordinator`` the coordinator value ``V``."""
+
+    n1: int
+    n2: int
+    value: float
+    blue_worst: float
+    red_worst: float
+    coordinator: float
+    horizon: int | None
+    discount: float
+    seconds: float
+
+    def to_json(self) -> dict[str, object]:
+        v = self.value
+        return {
+            "kind": "linear-quadratic", "n1": self.n1, "n2": self.n2,
+            "pure_lower": v, "value": v, "pure_upper": v,
+            "blue_worst": self.blue_worst, "red_worst": self.red_worst,
+            "blue_suboptimality": [v - self.blue_worst] * 2,
+            "red_suboptimality": [self.red_worst - v] * 2,
+            "lower_value": self.coordinator, "upper_value": self.coordinator,
+            "value_minus_lower": v - self.coordinator,
+            "horizon": "infinite" if self.horizon is None else self.horizon,
+            "discount": self.discount, "seconds": self.seconds,
+        }  # fmt: skip
+
+
+def finite_value(game: LQGame, sol: LQSolution, n1: int, n2: int) -> LQFiniteValue:
+    """``J^{N*}``, the value of the zero-sum LQ game of ``n1`` Blue and ``n2`` Red agents,
+    each team's controller seeing all its agents' states (and both teams' means).
+
+    Why it is the return of the mean-field strategies at ``(n1, n2)``: in the coordinates
+    (the mean state ``m = (xbar, ybar)``, the deviations ``x_i - xbar``, ``y_j - ybar``) the
+    dynamics and the reward separate exactly (:mod:`.finite`): (a) a zero-sum LQ game on ``m``
+    driven by the mean controls ``(ubar, vbar)`` with noise ``diag(W1/n1, W2/n2)``, whose stage
+    ``m'S m - ubar'R1 ubar + vbar'R2 vbar`` is the coordinator's; a feedback saddle point's
+    gains do not depend on additive noise (certainty equivalence: the Riccati recursion never
+    sees it, the noise only adds ``g tr(P W)`` constants), so they are the coordinator's
+    ``L_t``, ``H_t``; (b) one LQR per team on its deviations, internal to the team (the other
+    team's controls do not enter it), with the noise ``(N-1)/N W``: its gain is the coordinator's
+    ``K_t`` (``G_t``) for every N, and ``du_i = K_t dx_i`` sums to 0 as the deviations do, so
+    the constraint ``sum_i du_i = 0`` never binds. So the N-agent game's saddle point is the
+    mean-field strategy pair and ``J^{N*} = exact_return(mf, mf, n1, n2)``. Both teams' exact
+    best responses are computed beside it: their values bracket ``J^{N*}`` whatever the theory
+    says, and meet it (tests/test_lq_finite_certify.py checks the value against a Riccati
+    saddle recursion on the joint state of all agents)."""
+    start = time.perf_counter()
+    value = exact_return(game, sol.blue, sol.red, n1, n2)
+    blue_worst = best_response(game, "red", sol.blue, n1, n2).value
+    red_worst = best_response(game, "blue", sol.red, n1, n2).value
+    return LQFiniteValue(n1, n2, value, blue_worst, red_worst, sol.value, game.horizon,
+                         game.discount, time.perf_counter() - start)  # fmt: skip
+
+
+#: how the certificates' best responses are computed (``mftg certify`` of an LQ game)
+COORDINATOR_METHOD = "closed form (Riccati)"
+FINITE_METHOD = "exact best response over all agents' states"
+
+
+def _guaranteed(game: LQGame, strategy: LinearStrategy, side: str, n1: int | None,
+                n2: int | None) -> float:  # fmt: skip
+    """``side``'s strategy against the other team's exact best response (Blue's objective)."""
+    return best_response(game, "red" if side == "blue" else "blue", strategy, n1, n2).value
+
+
+def certify(
+    game: LQGame, sol: LQSolution, blue: str | LinearStrategy | None = "mean-field",
+    red: str | LinearStrategy | None = "mean-field", n1: int | None = None,
+    n2: int | None = None,
+) -> CertifyReport:
+    """Each team's certificate (:mod:`mftg_cli.certificates.core`'s report): its strategy's
+    value against the opponent's exact best response, in the coordinator game (the infinite
+    population) and, with ``n1, n2``, in the finite game (the responder sees all its agents'
+    states); ``blue``/``red`` None: not certified; ``best-response`` is refused (it is what the
+    certificate computes). Exact: the best response to a linear strategy is an LQR on the mean
+    plus the responder's own deviation LQR (:func:`.finite.best_response`). For the mean-field
+    strategies the coordinator certificates are both the value ``V`` (the mean-field pair is the
+    mean game's saddle point and the deviations' LQR is internal to each team) and the finite
+    ones both ``J^{N*}`` (:func:`finite_value`): the exploitability is 0 at every N."""
+    import numpy as np
+
+    from ..certificates.core import Certificate, CertifyReport
+
+    if (n1 is None) != (n2 is None):
+        raise UserError("--n1: give both --n1 and --n2 for the finite game's certificate")
+    certs: dict[str, Certificate | None] = {}
+    for side, spec in (("blue", blue), ("red", red)):
+        if spec is None:
+            certs[side] = None
+            continue
+        t0 = time.perf_counter()
+        s = strategy_of(game, sol, spec, side)  # best-response: refused, it is the opponent
+        g = _guaranteed(game, s, side, None, None)
+        cert = Certificate(side, name_of(spec, side), g, True, COORDINATOR_METHOD, g)
+        if n1 is not None and n2 is not None:
+            t1 = time.perf_counter()
+            gf = _guaranteed(game, s, side, n1, n2)
+            cert.finite = Certificate(side, cert.strategy, gf, True,
+                                      f"finite game N1={n1}, N2={n2}: {FINITE_METHOD}", gf,
+                                      {"n1": n1, "n2": n2},
+                                      seconds=time.perf_counter() - t1)  # fmt: skip
+        cert.seconds = time.perf_counter() - t0
+        certs[side] = cert
+    return CertifyReport(game.name, np.asarray(game.blue.mean0), np.asarray(game.red.mean0),
+                         certs["blue"], certs["red"])  # fmt: skip
+
+
+__all__ = ["BEST_RESPONSE_NOTE", "LQEvaluation", "LQFiniteValue", "certify", "evaluate",
+           "finite_value", "gap_study", "population"]  # fmt: skip
