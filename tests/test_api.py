@@ -99,6 +99,7 @@ def test_api_refuses_bad_arguments_with_user_errors() -> None:
         mftg.solve(game, resolution=0)
 
 
+@pytest.mark.slow
 def test_api_sweep_equals_the_solves_it_gathers(tmp_path: Path) -> None:
     # issue 14 through the API: two values of rho, each row's values are the one-step values of
     # a plain solve of the substituted game (Example 1 at R = 20)

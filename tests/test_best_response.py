@@ -175,6 +175,7 @@ def test_example2_blue_best_response_is_deterministic_split() -> None:
     assert round(move_prob(2 / 3), 3) == 0.016
 
 
+@pytest.mark.slow
 def test_example2_gap_rate() -> None:
     # Gap of the paper's identical Blue policy against the best response, relative to the
     # coordinator value -nu0(y1) = -0.6, for N = 8 .. 800 (N1 = 3 .. 300): it decays like 1/N1

@@ -67,6 +67,7 @@ def test_a_noise_dominated_study_is_flagged_in_the_json() -> None:
     assert js["fits"]["blue"]["gap"]["reliable"] is False  # type: ignore[index]
 
 
+@pytest.mark.slow
 def test_a_real_monte_carlo_study_of_a_noisy_game(tmp_path: Path) -> None:
     """Example 1 with Monte Carlo only (--exact-up-to 0) and 200 episodes: standard errors of
     0.008 to 0.015 (measured, seed 0) swamp gaps of 0.009 to 0.025, so the slope is flagged,

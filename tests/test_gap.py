@@ -170,6 +170,7 @@ def _report(example2: tuple[CompiledGame, Solution]) -> GapReport:
     return gap_study(game, sol, [8, 16, 40], side="both")
 
 
+@pytest.mark.slow
 def test_csv_and_plot_written_atomically(
     example2: tuple[CompiledGame, Solution], tmp_path: Path
 ) -> None:

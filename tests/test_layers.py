@@ -10,6 +10,7 @@ submodule ``x`` when ``x`` is one; importing a package counts as importing its `
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -25,6 +26,13 @@ def _modules() -> dict[str, Path]:
             parts = parts[:-1]
         mods[".".join(parts)] = p
     return mods
+
+
+@functools.cache
+def package_graph() -> dict[str, set[str]]:
+    """:func:`import_graph` of the package, read once per test process (every test here reads
+    the same files)."""
+    return import_graph()
 
 
 def import_graph(mods: dict[str, Path] | None = None) -> dict[str, set[str]]:
@@ -115,7 +123,7 @@ def test_the_reader_sees_lazy_and_relative_imports(tmp_path: Path) -> None:
 
 
 def test_no_import_cycles() -> None:
-    found = cycles(import_graph())
+    found = cycles(package_graph())
     assert not found, "import circles: " + "; ".join(" <-> ".join(c) for c in found)
 
 
@@ -133,7 +141,7 @@ NEVER = {
 
 @pytest.mark.parametrize("layer", sorted(NEVER))
 def test_layers_point_down(layer: str) -> None:
-    graph = import_graph()
+    graph = package_graph()
     bad = sorted(
         f"{m} imports {t}"
         for m, ts in graph.items()

@@ -44,6 +44,7 @@ def _run(mode: str) -> dict[str, int]:
     return dict(json.loads(out.stdout))
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(
     platform.system() != "Linux" or not ctypes.util.find_library("c"), reason="glibc only"
 )

@@ -286,6 +286,7 @@ def _row(side: str, n: int, gap: float, kind: str = "coordinator", coord_gap: fl
     return row
 
 
+@pytest.mark.slow
 def test_gap_figure_series_signs_and_fits(tmp_path: Path) -> None:
     """A GapReport built by hand. The figure shows the table's gap column per side (issue 27):
     the axis is min(N1, N2), the fit's variable; a negative gap (Example 1's Blue side) stays
@@ -365,8 +366,9 @@ def _check_image(path: Path, fmt: str, size_in: tuple[float, float] | None = Non
 
 
 @pytest.mark.parametrize("what,fmt,extra", [
-    ("values", "png", []), ("values", "svg", ["--t", "0", "--surface"]),
-    ("reachable", "pdf", []), ("trajectory", "png", []),
+    ("values", "png", []),
+    pytest.param("values", "svg", ["--t", "0", "--surface"], marks=pytest.mark.slow),
+    pytest.param("reachable", "pdf", [], marks=pytest.mark.slow), ("trajectory", "png", []),
 ])  # fmt: skip
 def test_cli_writes_images(files: dict[str, Path], tmp_path: Path, what: str, fmt: str,
                            extra: list[str]) -> None:  # fmt: skip
@@ -457,6 +459,7 @@ def test_matplotlib_is_imported_lazily() -> None:
     assert out.strip() == "False"
 
 
+@pytest.mark.slow
 def test_json_is_plain(files: dict[str, Path], tmp_path: Path) -> None:
     code, out, err = invoke("plot", files["ex1"], "reachable", "--json", "-o", tmp_path / "r.png")
     assert code == 0, err
@@ -530,6 +533,7 @@ def test_values_draw_at_most_a_dozen_panels_by_default(
         pv.values_data(game, sol, ts=list(range(11)))
 
 
+@pytest.mark.slow
 def test_a_long_trajectory_is_drawn_without_a_label_per_point(
     long_game: tuple[CompiledGame, Solution],
 ) -> None:

@@ -394,6 +394,7 @@ def test_read_solution_of_an_invalid_embedded_game(results: Path, tmp_path: Path
 
 
 # --------------------------------------------------------------------------- console script
+@pytest.mark.slow
 def test_refusals_through_the_console_script(results: Path, tmp_path: Path) -> None:
     """The real entry point: exit 2, no traceback, one line per problem (run in parallel)."""
     bad_game = tmp_path / "bad.yaml"

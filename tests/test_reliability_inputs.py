@@ -153,6 +153,7 @@ def test_reward_bound_is_the_documented_one() -> None:
 
 
 # --------------------------------------------------------------------------- sizes
+@pytest.mark.slow
 def test_horizons_beyond_the_limit_are_refused_at_once(tmp_path: Path) -> None:
     for horizon in (10**12, MAX_HORIZON + 1):
         start = time.perf_counter()

@@ -275,6 +275,7 @@ def small_tmpfs(tmp_path: Path) -> Iterator[Path]:
         subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
 
 
+@pytest.mark.slow
 def test_writes_on_a_full_tmpfs(small_tmpfs: Path, small_results: Path) -> None:
     """ENOSPC on a real file system: solve, plot and the sweep's results files fail with one
     line naming path and errno; the sweep's small files (variants, sweep.csv) are written."""

@@ -98,6 +98,7 @@ def _with_stdout_closed(*args: str) -> tuple[int, bytes]:
     return p.wait(timeout=120), err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args",
     [
@@ -322,11 +323,13 @@ print("ready")
 """
 
 
+@pytest.mark.slow
 def test_a_pool_process_does_not_load_every_kernel_itself() -> None:
     r = subprocess.run([sys.executable, "-c", _INIT], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and r.stdout.strip() == "ready", r.stderr
 
 
+@pytest.mark.slow
 def test_a_parallel_sweep_gives_the_in_process_numbers(tmp_path: Path) -> None:
     _, one, _ = _sweep_rows(EXAMPLE1, "-r", "2,3", "-o", tmp_path / "a")
     code, out, err = invoke("sweep", EXAMPLE1, "-r", "2,3", "-o", tmp_path / "b", "--jobs", "2",
@@ -372,6 +375,7 @@ def test_a_stationary_trajectory_attains_its_rewards_then_the_table(tmp_path: Pa
 
 
 # --------------------------------------------------------------------------- 8. block labels
+@pytest.mark.slow
 def test_block_mean_fields_are_printed_with_their_sub_populations(tmp_path: Path) -> None:
     result = tmp_path / "tk.h5"
     code, out, err = invoke("solve", TWO_KINDS, "-r", "2", "-o", result)

@@ -147,6 +147,7 @@ def test_labels_are_placed_clear_of_lines_and_each_other() -> None:
 
 
 # ----------------------------------------------------------------------------- named cases
+@pytest.mark.slow
 def test_coinciding_trajectories_both_visible(tmp_path: Path) -> None:
     """example1_discounted's max-min and min-max trajectories coincide: the max-min curve
     (small filled circles, solid) is drawn above the min-max one (larger hollow squares,
@@ -169,6 +170,7 @@ def test_coinciding_trajectories_both_visible(tmp_path: Path) -> None:
     assert "coincide" in legend.get_title().get_text()
 
 
+@pytest.mark.slow
 def test_settled_trajectory_is_not_labelled_again_and_again(tmp_path: Path) -> None:
     """A label repeating the one before it on its curve is left out ("5.3651" ten times)."""
     game, sol = _game("example1_discounted", tmp_path)
@@ -177,6 +179,7 @@ def test_settled_trajectory_is_not_labelled_again_and_again(tmp_path: Path) -> N
     assert texts and len(texts) == len(set(texts))
 
 
+@pytest.mark.slow
 def test_stationary_figures_have_no_t(tmp_path: Path) -> None:
     """A stationary solution has one value function: no "t = 0" and no ``J_{cor,0}`` on its
     value figures; the trajectory's value axis says it is the stationary value."""

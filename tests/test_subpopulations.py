@@ -365,7 +365,8 @@ def test_independent_sub_populations_against_a_team_that_cannot_act_sum_up() -> 
         pytest.param(4, [(2, 2), (2, 1)], [(2, 1), (2, 2)], (2, 2), (2, 1), 1, True,
                      marks=pytest.mark.slow),
         (5, [(3, 2), (2, 2)], [(2, 2)], (2, 1), (2,), 1, True),
-        (6, [(2, 2), (2, 2), (2, 2)], [(2, 2)], (1, 2, 1), (2,), 1, True),
+        pytest.param(6, [(2, 2), (2, 2), (2, 2)], [(2, 2)], (1, 2, 1), (2,), 1, True,
+                     marks=pytest.mark.slow),
         # kernels that ignore the opponent: the shared whole-grid max-min on product sets
         pytest.param(7, [(2, 2), (3, 2)], [(2, 2), (2, 2)], (2, 1), (2, 1), 1, False,
                      marks=pytest.mark.slow),
@@ -616,6 +617,7 @@ def test_api_solve_takes_resolutions_per_sub_population() -> None:
         mftg.solve(g, blue_resolution={"fast": 4, "quick": 3})
 
 
+@pytest.mark.slow
 def test_sweep_sets_a_share_and_a_sub_populations_number(tmp_path: Path) -> None:
     from mftg_cli.runtime.variants import plan_sweep
 

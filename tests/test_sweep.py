@@ -192,6 +192,7 @@ def _edit_rho(text: str, rho: float) -> str:
     return new
 
 
+@pytest.mark.slow
 def test_example1_rows_equal_single_solves(tmp_path: Path) -> None:
     """The issue's demonstration: 4 rows, each exactly a single `mftg solve` of the edited file;
     the R = 100 values are the issue's (four decimals)."""
@@ -246,6 +247,7 @@ def test_two_processes_give_the_files_of_one(tmp_path: Path) -> None:
     assert at08["lower_value"] == pytest.approx(0.6263, abs=5e-5)
 
 
+@pytest.mark.slow
 def test_invalid_variants_fail_and_the_others_run(
     write_game: Callable[..., Path], tmp_path: Path
 ) -> None:
@@ -273,6 +275,7 @@ def test_invalid_variants_fail_and_the_others_run(
     assert [r["status"] for r in saved] == [r["status"] for r in rows]
 
 
+@pytest.mark.slow
 def test_interrupted_sweep_resumes(write_game: Callable[..., Path], tmp_path: Path) -> None:
     """Interrupt after the first finished variant; a rerun reads it back (same values, file
     untouched) and solves the rest; --force solves all again; a changed game text solves again."""
@@ -318,6 +321,7 @@ def test_damaged_results_file_is_solved_again(
     assert again[0]["lower_value"] == first[0]["lower_value"]
 
 
+@pytest.mark.slow
 def test_zip_pairs_and_product_crosses(write_game: Callable[..., Path], tmp_path: Path) -> None:
     game = write_game(PARAM_GAME)
     zipped = sweep_json(game, "--set", "rho=0.3,0.6", "--resolution", "4,6", "--zip",
@@ -365,6 +369,7 @@ def test_yes_allows_many_variants() -> None:
     assert len({v.output for v in plan.variants}) == 10_100
 
 
+@pytest.mark.slow
 def test_table_and_plots(write_game: Callable[..., Path], tmp_path: Path) -> None:
     game = write_game(PARAM_GAME)
     png = tmp_path / "res.png"
