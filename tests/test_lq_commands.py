@@ -556,3 +556,14 @@ def test_an_lq_game_from_a_pipe_is_read_once(tmp_path: Path) -> None:
         assert code == 0, se
     assert mftg.read_solution(tmp_path / "p.h5")[0].value == pytest.approx(
         mftg.solve(mftg.load_game(EXAMPLE)).value, rel=1e-12)  # fmt: skip
+
+
+def test_sweep_refuses_an_lq_game_before_writing_anything(tmp_path: Path) -> None:
+    """A sweep of an LQ game used to run every variant into a failure and write a sweep.csv of
+    failed rows; it is refused at once, nothing written (exit 2, one line)."""
+    out = tmp_path / "sw"
+    code, _, err = invoke("sweep", EXAMPLE, "--set", "rho=0.4", "-o", out)
+    assert code == 2 and not out.exists()
+    assert err.strip().endswith("a game of linear-quadratic teams is not swept (sweep substitutes "
+                                "into finite-state games); solve each variant, or loop over "
+                                "mftg.solve in Python")  # fmt: skip

@@ -112,7 +112,11 @@ def sweep(
         prepare_output,
         run_sweep,
     )
+    from .linear_quadratic import is_lq_game_file
 
+    if is_lq_game_file(game):  # refused before any variant or file is written
+        fail([f"{game}: a game of linear-quadratic teams is not swept (sweep substitutes into "
+              "finite-state games); solve each variant, or loop over mftg.solve in Python"])
     limit = parse_bytes(max_memory, "--max-memory")
     timeout = parse_timeout(task_timeout, "--task-timeout", SWEEP_TASK_TIMEOUT)
     plan = plan_sweep(

@@ -72,8 +72,9 @@ def compile_game(text: str, path: str = "<string>") -> CompiledGame:
 
         if is_lq(text):
             raise GameError(f"{path}:1: a game of linear-quadratic teams (linear_quadratic:) "
-                            "has no finite states: validate, solve, inspect, evaluate, gap and "
-                            "plot take it (docs/manual.md, 'Linear-quadratic games')")  # fmt: skip
+                            "has no finite states: validate, solve, inspect, evaluate, gap, "
+                            "finite, certify and plot take it (docs/manual.md, "
+                            "'Linear-quadratic games')")  # fmt: skip
     src = load_source(text, path)
     spec = parse(src)
     compiled = _compile_expressions(src, spec)
