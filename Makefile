@@ -15,12 +15,13 @@ install:  ## create .venv, install mftg with its dev extras, compile the quick s
 	@echo "mftg: compiling the quick start's numba kernels into numba's cache (about 1.5 min on 2 cores; the others compile when a game first needs them, or all at once with make warmup)..."
 	$(BIN)/python -m mftg_cli.runtime.warmup --quick
 
-warmup:  ## compile every numba kernel into numba's cache (about 6.5 min once on 2 cores; then 2 s)
+warmup:  ## compile every numba kernel into numba's cache (4 min after make install on 2 cores; then 2 s)
 	$(BIN)/python -m mftg_cli.runtime.warmup
 
 # Tests run on every core (pytest-xdist; TEST_JOBS=1 runs them in one process). `make test` is the
-# quick suite (2 min 51 s to 3 min 14 s here on 2026-12-22), `make test-slow` the long-running
-# checks (marker `slow`), and `make test-all` both: CI runs both.
+# quick suite (2 min 55 s here, 2 min 57 s on a fresh clone in CI, 2026-12-22), `make test-slow`
+# the long-running checks (marker `slow`), and `make test-all` both: CI runs both. Each runs
+# `make warmup` first (2 s when the kernels are cached).
 TEST_JOBS ?= auto
 PYTEST = $(BIN)/pytest -n $(TEST_JOBS) --dist worksteal --durations=15 --durations-min=1.0
 
