@@ -343,3 +343,15 @@ def test_the_command(e1: tuple[CompiledGame, Solution], tmp_path: Path) -> None:
     assert code == 2 and "give --blue and/or --red" in err and len(err.strip().splitlines()) == 1
     code, out, err = invoke("certify", str(res), "--method", "exact", "--starts", "0")
     assert code == 2 and len(err.strip().splitlines()) == 2, err
+
+
+def test_the_battlefield_is_past_the_grid(tmp_path: Path) -> None:
+    """The 8-state game is the issue's game that `mftg solve` refuses (make examples skips it
+    for that reason): at its file's resolution the joint grid would need terabytes, refused up
+    front with the estimate (exit 2), nothing written."""
+    out = tmp_path / "bf.h5"
+    code, _, err = invoke("solve", GAMES / "battlefield.yaml", "-o", out)
+    assert code == 2 and not out.exists()
+    assert re.search(r"needs about [0-9.]+ TiB of memory, over the limit", err), err
+    g = load_game(GAMES / "battlefield.yaml")
+    assert len(g.blue.states) >= 8 and len(g.red.states) >= 8
