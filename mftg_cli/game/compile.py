@@ -51,10 +51,20 @@ class Entry:
 
 
 @dataclass(frozen=True)
-class _Compiled:
+class CompiledExpressions:
+    """A game file's compiled expressions: what a backend needs to rebuild the kernels and the
+    reward (:meth:`~mftg_cli.game.expressions.Scope.with_ops`). ``scope``: the states, named
+    constants and defines; ``kernels[team]``: ``(x, u, x', entry)`` in the team's own indices
+    (over all its sub-populations' states and action slots, as :func:`_team` lays them out);
+    ``reward``: by time step, and ``"default"``. A compiled game keeps it in
+    ``game.extras["expressions"]`` (a game built in Python has none)."""
+
     scope: Scope
     kernels: dict[str, list[tuple[int, int, int, Entry]]]  # team -> (x, u, x', entry)
     reward: dict[int | str, Entry]  # time step or "default"
+
+
+_Compiled = CompiledExpressions
 
 
 def load_game(path: str | Path) -> CompiledGame:
@@ -206,7 +216,7 @@ def _build(src: Source, spec: GameSpec, c: _Compiled) -> CompiledGame:
         source_text=src.text,
         source_path=src.path,
         default_resolution=(team_res("blue"), team_res("red")) if res else None,
-        extras={"spec": spec},
+        extras={"spec": spec, "expressions": c},
         line_of=lambda key_path: src.line(_int_keys(tuple(key_path.split(".")))),
     )
 

@@ -28,6 +28,12 @@ depend on, transitively through defines, so the compiled game can flag constant 
 :attr:`Expression.constants` which named constants it reads (transitively) and
 :attr:`Expression.written` the bare names written in its own text (so a check can name the
 place where ``t`` is written, not only the places that inherit it from a define).
+
+Backends: the closures call their arithmetic through an :class:`Ops` table, :data:`NUMPY_OPS`
+by default (the numbers above). An :class:`Expression` keeps its parsed tree, so
+:meth:`Scope.with_ops` rebuilds any compiled expression over another table (an :class:`OpsScope`:
+the same walk, the same whitelist, no second parser); the JAX table lives above this layer, in
+:mod:`mftg_cli.learned.jaxgame`, so that importing the game never imports JAX.
 """
 
 from __future__ import annotations
@@ -36,7 +42,7 @@ import ast
 import functools
 import operator
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -53,12 +59,53 @@ CONSTANTS = {"pi": np.float64(np.pi), "e": np.float64(np.e)}
 #: Names a define may not take (they already mean something in an expression).
 RESERVED = frozenset({"rho", "t", "mu", "nu", *CONSTANTS, *FUNCTIONS})
 
-_BINARY: dict[type[ast.operator], Callable[[Value, Value], Value]] = {
-    ast.Add: np.add,
-    ast.Sub: np.subtract,
-    ast.Mult: np.multiply,
-    ast.Div: np.true_divide,
-    ast.Pow: np.power,
+
+@dataclass(frozen=True)
+class Ops:
+    """The array operations an expression's closures call: one backend (numpy, JAX, ...).
+
+    Elementwise on float64 scalars and ``(B,)`` arrays with broadcasting, IEEE semantics.
+    ``where(cond, a, b)`` takes a boolean ``cond``; ``asfloat(x)``: a boolean (or number)
+    array as float64 (1.0 / 0.0); ``batch(v, B)``: a value as a ``(B,)`` float64 array."""
+
+    add: Callable[[Value, Value], Value]
+    subtract: Callable[[Value, Value], Value]
+    multiply: Callable[[Value, Value], Value]
+    true_divide: Callable[[Value, Value], Value]
+    power: Callable[[Value, Value], Value]
+    negative: Callable[[Value], Value]
+    minimum: Callable[[Value, Value], Value]
+    maximum: Callable[[Value, Value], Value]
+    abs: Callable[[Value], Value]
+    sqrt: Callable[[Value], Value]
+    exp: Callable[[Value], Value]
+    log: Callable[[Value], Value]
+    where: Callable[[Value, Value, Value], Value]
+    asfloat: Callable[[Value], Value]
+    batch: Callable[[Value, int], Value]
+
+
+def _np_asfloat(x: Value) -> Value:
+    return np.asarray(x, dtype=np.float64)
+
+
+def _np_batch(v: Value, b: int) -> Value:
+    return np.broadcast_to(np.asarray(v, dtype=np.float64), (b,))
+
+
+#: Today's numbers: numpy's functions (the default of every compiled expression).
+NUMPY_OPS = Ops(
+    add=np.add, subtract=np.subtract, multiply=np.multiply, true_divide=np.true_divide,
+    power=np.power, negative=np.negative, minimum=np.minimum, maximum=np.maximum, abs=np.abs,
+    sqrt=np.sqrt, exp=np.exp, log=np.log, where=np.where, asfloat=_np_asfloat, batch=_np_batch,
+)  # fmt: skip
+
+_BINARY: dict[type[ast.operator], str] = {
+    ast.Add: "add",
+    ast.Sub: "subtract",
+    ast.Mult: "multiply",
+    ast.Div: "true_divide",
+    ast.Pow: "power",
 }
 _COMPARE: dict[type[ast.cmpop], Callable[[Value, Value], Value]] = {
     ast.Lt: operator.lt,
@@ -68,12 +115,7 @@ _COMPARE: dict[type[ast.cmpop], Callable[[Value, Value], Value]] = {
     ast.Eq: operator.eq,
     ast.NotEq: operator.ne,
 }
-_UNARY_FN: dict[str, Callable[[Value], Value]] = {
-    "abs": np.abs,
-    "sqrt": np.sqrt,
-    "exp": np.exp,
-    "log": np.log,
-}
+_UNARY_FN = ("abs", "sqrt", "exp", "log")
 _REFUSED = {
     ast.Attribute: "attribute access (.name) is not allowed",
     ast.Lambda: "lambda is not allowed",
@@ -116,6 +158,9 @@ class Expression:
     #: the bare names written in its own text (``t``, ``rho``, defines, constants), not its
     #: defines' names
     written: frozenset[str] = frozenset()
+    #: the parsed tree (an ``ast.Constant`` for a bare number), kept so that
+    #: :meth:`Scope.with_ops` can rebuild the closure over another backend; None: not rebuildable
+    tree: ast.expr | None = field(default=None, compare=False, hash=False, repr=False)
 
     @property
     def is_constant(self) -> bool:
@@ -174,7 +219,10 @@ class Scope:
             raise ExpressionError(f"expected a number or an expression string, got {source!r}")
         if not isinstance(source, str):
             c = np.float64(source)
-            return Expression(repr(source), lambda mu, nu, t, rho, d: c, frozenset(), frozenset())
+            return Expression(
+                repr(source), lambda mu, nu, t, rho, d: c, frozenset(), frozenset(),
+                tree=ast.Constant(value=float(c)),
+            )  # fmt: skip
         text = source.strip()
         try:
             tree = ast.parse(text, mode="eval")
@@ -189,7 +237,7 @@ class Scope:
             raise ExpressionError(f"expression {quote(source)}: nested too deeply") from None
         return Expression(
             source, node, uses, needs, frozenset(builder.reads), frozenset(builder.constants),
-            frozenset(builder.written),
+            frozenset(builder.written), tree.body,
         )  # fmt: skip
 
     def evaluate(
@@ -210,12 +258,70 @@ class Scope:
                     values[name] = expr.node(mu, nu, t, rho, values)
         return values
 
+    def with_ops(self, ops: Ops) -> OpsScope:
+        """This scope's expressions rebuilt over ``ops`` (its defines once, now): see
+        :class:`OpsScope`. The scope's defines must be complete (as after compiling a game)."""
+        return OpsScope(self, ops)
+
+
+class OpsScope:
+    """A :class:`Scope`'s compiled expressions over another backend's :class:`Ops`: the same
+    parsed trees walked again by the same builder (so the same whitelist and the same
+    semantics), each closure calling ``ops``. Built from :meth:`Scope.with_ops`; the defines are
+    rebuilt once, other expressions on first use (:meth:`node`, cached).
+
+    With :data:`NUMPY_OPS` it gives the same bits as the :class:`Scope`. Over a tracing backend
+    (JAX) the nodes are pure functions of ``mu``, ``nu`` (traced), ``t`` and ``rho`` (Python
+    numbers, static)."""
+
+    def __init__(self, scope: Scope, ops: Ops) -> None:
+        self.scope, self.ops = scope, ops
+        self._nodes: dict[int, tuple[Expression, Node]] = {}
+        self.defines: dict[str, Node] = {n: self.node(e) for n, e in scope.defines.items()}
+
+    def node(self, expr: Expression) -> Node:
+        """``expr``'s closure over this backend (``(mu, nu, t, rho, defines) -> value``)."""
+        hit = self._nodes.get(id(expr))
+        if hit is not None and hit[0] is expr:
+            return hit[1]
+        if expr.tree is None:
+            raise ValueError(f"expression {quote(expr.source)} keeps no parsed tree to rebuild")
+        node, _, _ = _Builder(self.scope, expr.source, None, self.ops).build(expr.tree)
+        self._nodes[id(expr)] = (expr, node)
+        return node
+
+    def evaluate_defines(
+        self, needs: Iterable[str], mu: Value, nu: Value, t: int, rho: float
+    ) -> dict[str, Value]:
+        """The defines in ``needs``, each evaluated once, in file order (``(B,)`` or scalar)."""
+        wanted = set(needs)
+        values: dict[str, Value] = {}
+        with np.errstate(all="ignore"):
+            for name, node in self.defines.items():
+                if name in wanted:
+                    values[name] = node(mu, nu, t, rho, values)
+        return values
+
+    def evaluate(
+        self, expr: Expression, mu: Value, nu: Value, t: int, rho: float,
+        values: dict[str, Value] | None = None,
+    ) -> Value:  # fmt: skip
+        """``expr`` at ``mu: (B, X)``, ``nu: (B, Y)`` -> ``(B,)`` float64 of the backend;
+        ``values``: its defines already evaluated (else they are, first)."""
+        if values is None:
+            values = self.evaluate_defines(expr.defines, mu, nu, t, rho)
+        with np.errstate(all="ignore"):
+            v = self.node(expr)(mu, nu, t, rho, values)
+        return self.ops.batch(v, mu.shape[0])
+
 
 class _Builder:
     """Turns one parsed expression into a closure, collecting what it depends on."""
 
-    def __init__(self, scope: Scope, source: str, defining: str | None) -> None:
-        self.scope, self.source, self.defining = scope, source, defining
+    def __init__(
+        self, scope: Scope, source: str, defining: str | None, ops: Ops = NUMPY_OPS
+    ) -> None:
+        self.scope, self.source, self.defining, self.ops = scope, source, defining, ops
         self.uses: set[str] = set()
         self.needs: set[str] = set()
         self.reads: set[tuple[str, int]] = set()
@@ -237,13 +343,15 @@ class _Builder:
         if isinstance(n, ast.Subscript):
             return self._subscript(n)
         if isinstance(n, ast.BinOp) and type(n.op) in _BINARY:
-            fn, left, right = _BINARY[type(n.op)], self.visit(n.left), self.visit(n.right)
+            fn: Callable[[Value, Value], Value] = getattr(self.ops, _BINARY[type(n.op)])
+            left, right = self.visit(n.left), self.visit(n.right)
             return lambda mu, nu, t, rho, d: fn(left(mu, nu, t, rho, d), right(mu, nu, t, rho, d))
         if isinstance(n, ast.UnaryOp) and isinstance(n.op, ast.USub | ast.UAdd):
             inner = self.visit(n.operand)
             if isinstance(n.op, ast.UAdd):
                 return inner
-            return lambda mu, nu, t, rho, d: np.negative(inner(mu, nu, t, rho, d))
+            negative = self.ops.negative
+            return lambda mu, nu, t, rho, d: negative(inner(mu, nu, t, rho, d))
         if isinstance(n, ast.Compare):
             return self._compare(n)
         if isinstance(n, ast.Call):
@@ -332,15 +440,16 @@ class _Builder:
         if bad:
             raise self.fail(f"the comparison {type(bad[0]).__name__} is not allowed")
         parts = [self.visit(x) for x in (n.left, *n.comparators)]
-        ops = [_COMPARE[type(op)] for op in n.ops]
+        cmps = [_COMPARE[type(op)] for op in n.ops]
+        multiply, asfloat = self.ops.multiply, self.ops.asfloat
 
         def compare(
             mu: FloatArray, nu: FloatArray, t: int, rho: float, d: dict[str, Value]
         ) -> Value:
             vals = [p(mu, nu, t, rho, d) for p in parts]
             out: Value = np.float64(1.0)
-            for op, a, b in zip(ops, vals[:-1], vals[1:], strict=True):
-                out = out * np.asarray(op(a, b), dtype=np.float64)
+            for op, a, b in zip(cmps, vals[:-1], vals[1:], strict=True):
+                out = multiply(out, asfloat(op(a, b)))
             return out
 
         return compare
@@ -363,17 +472,19 @@ class _Builder:
         if name in ("min", "max"):
             if len(args) < 2:
                 raise self.fail(f"{name}() takes two or more arguments")
-            return _reduce(np.minimum if name == "min" else np.maximum, args)
+            return _reduce(self.ops.minimum if name == "min" else self.ops.maximum, args)
         if name in _UNARY_FN:
-            fn, (a,) = _UNARY_FN[name], args
+            fn: Callable[[Value], Value] = getattr(self.ops, name)
+            (a,) = args
             return lambda mu, nu, t, rho, d: fn(a(mu, nu, t, rho, d))
         a, b, c = args
+        ops = self.ops
         if name == "clip":
-            return lambda mu, nu, t, rho, d: np.minimum(
-                np.maximum(a(mu, nu, t, rho, d), b(mu, nu, t, rho, d)), c(mu, nu, t, rho, d)
+            return lambda mu, nu, t, rho, d: ops.minimum(
+                ops.maximum(a(mu, nu, t, rho, d), b(mu, nu, t, rho, d)), c(mu, nu, t, rho, d)
             )
-        return lambda mu, nu, t, rho, d: np.where(
-            np.asarray(a(mu, nu, t, rho, d)) != 0, b(mu, nu, t, rho, d), c(mu, nu, t, rho, d)
+        return lambda mu, nu, t, rho, d: ops.where(
+            ops.asfloat(a(mu, nu, t, rho, d)) != 0, b(mu, nu, t, rho, d), c(mu, nu, t, rho, d)
         )
 
 
