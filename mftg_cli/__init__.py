@@ -76,6 +76,7 @@ _WHERE = {
     "plot": ".api",
     "plot_data": ".api",
     "local_policy": ".api",
+    "learn": ".api",
     "certify": ".api",
     "Certificate": ".certificates",
     "FigureData": ".plots.common",

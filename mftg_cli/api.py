@@ -43,6 +43,7 @@ if TYPE_CHECKING:
     from .finite.strategies import Strategy
     from .finite.value import FiniteValue
     from .game.compiled import CompiledGame, Team
+    from .learned.solution import LearnedSolution
     from .linear_quadratic.model import LQGame
     from .linear_quadratic.riccati import LinearStrategy, LQSolution
     from .linear_quadratic.study import LQEvaluation, LQFiniteValue
@@ -57,6 +58,7 @@ __all__ = [
     "evaluate",
     "finite_value",
     "gap_study",
+    "learn",
     "load_game",
     "local_policy",
     "one_step",
@@ -193,14 +195,15 @@ def solve(
     return sol
 
 
-def write_solution(sol: Solution | LQSolution, path: str | Path,
+def write_solution(sol: Solution | LQSolution | LearnedSolution, path: str | Path,
                    game: CompiledGame | LQGame | None = None) -> Path:  # fmt: skip
     """Write ``sol`` to an HDF5 results file, atomically (the schema: docs/results-file.md).
 
     ``game`` defaults to the game the solution was solved from (its text is embedded in
     ``sol.game_yaml``); a ``game`` given must be that game. Returns the path written. An
     :class:`~mftg_cli.linear_quadratic.riccati.LQSolution` gives a file of kind
-    ``linear-quadratic``.
+    ``linear-quadratic``, a :class:`~mftg_cli.learned.solution.LearnedSolution` one of kind
+    ``learned``.
     """
     from .linear_quadratic.riccati import LQSolution
     from .runtime.results_file import write_lq_solution
@@ -210,31 +213,48 @@ def write_solution(sol: Solution | LQSolution, path: str | Path,
         g_lq = _lq_pair(game, sol)
         return write_lq_solution(sol, g_lq, Path(_path(path, "path")),
                                  {"game_path": g_lq.path})  # fmt: skip
-    _solution(sol)
+    if _is_learned(sol):
+        from .runtime.results_file import write_learned_solution
+
+        g_l = compile_game(sol.game_yaml, "<solution>") if game is None else _game(game)
+        _check_pair(g_l, sol)
+        return write_learned_solution(sol, g_l, Path(_path(path, "path")))
+    grid = _solution(sol)
     if game is None:
-        g = _game_of(sol)
+        g = _game_of(grid)
     else:
         g = _game(game)
-        _check_pair(g, sol)
-    assert not isinstance(sol, LQSolution)
+        _check_pair(g, grid)
     options = {
-        "resolution_blue": sol.resolution_blue,
-        "resolution_red": sol.resolution_red,
+        "resolution_blue": grid.resolution_blue,
+        "resolution_red": grid.resolution_red,
         "game_path": g.source_path,
     }
-    return _write(sol, g, Path(_path(path, "path")), options=options)
+    return _write(grid, g, Path(_path(path, "path")), options=options)
 
 
-def read_solution(path: str | Path) -> tuple[Solution, CompiledGame] | tuple[LQSolution, LQGame]:
+def read_solution(
+    path: str | Path,
+) -> (
+    tuple[Solution, CompiledGame] | tuple[LQSolution, LQGame] | tuple[LearnedSolution, CompiledGame]
+):
     """``(solution, game)`` from a results file; the game is compiled from the embedded text
     (a file of kind ``linear-quadratic``: ``(LQSolution, LQGame)``, every table checked against
-    the embedded game's solution)."""
-    from .runtime.results_file import is_lq_results, read_lq_solution
+    the embedded game's solution; of kind ``learned``: ``(LearnedSolution, CompiledGame)``,
+    the trained networks of :func:`learn`)."""
+    from .runtime.results_file import (
+        is_learned_results,
+        is_lq_results,
+        read_learned_solution,
+        read_lq_solution,
+    )
     from .runtime.results_file import read_solution as _read
 
     p = Path(_path(path, "path"))
     if is_lq_results(p):
         return read_lq_solution(p)
+    if is_learned_results(p):
+        return read_learned_solution(p)
     sol, game = _read(p)
     sol.cache["game"] = game
     return sol, game
@@ -521,7 +541,7 @@ def evaluate(
     g = _game(game)
     if sol is not None:
         _check_pair(g, sol)
-    assert sol is None or _is_solution(sol)
+    assert sol is None or _is_solution(sol) or _is_learned(sol)
     n1, n2 = _population(g, n, n1, n2)
     m = None if mu0 is None else _mean_field(mu0, g.blue, "mu0")
     v = None if nu0 is None else _mean_field(nu0, g.red, "nu0")
@@ -558,7 +578,8 @@ def local_policy(
 
 
 def certify(
-    game: CompiledGame, strategy: StrategyLike, team: str, *, solution: Solution | None = None,
+    game: CompiledGame, strategy: StrategyLike, team: str, *,
+    solution: Solution | LearnedSolution | None = None,
     mu0: MeanField | None = None, nu0: MeanField | None = None, method: str = "auto",
     resolution: int | Sequence[int] | None = None, check: bool = True,
     n1: Agents | None = None, n2: Agents | None = None, seed: int = 0, starts: int = 8,
@@ -608,7 +629,7 @@ def certify(
     g = _game(game)
     side = _team_name(team)
     refuse_best_response(strategy, side)
-    if isinstance(strategy, Solution):
+    if isinstance(strategy, Solution) or _is_learned(strategy):
         solution = strategy
     if solution is not None:
         _check_pair(g, solution)
@@ -627,7 +648,7 @@ def certify(
         else:
             r = _int(resolution, "resolution", 1)
             R = (r, r)
-    elif solution is not None:
+    elif isinstance(solution, Solution):
         R = (solution.resolution_blue, solution.resolution_red)
     return certify_strategy(
         g, strat, side, m, v, method=str(method), resolution=R, check=_bool(check, "check"),
@@ -635,6 +656,37 @@ def certify(
         iterations=_int(iterations, "iterations", 0), n1=a1, n2=a2, progress=progress,
         tolerance=DEFAULT_TOLERANCE if tolerance is None else _float(tolerance, "tolerance"),
     )  # fmt: skip
+
+
+def learn(
+    game: CompiledGame, *, seed: int = 0, iterations: int | None = None,
+    budget: float | None = None, certify: bool = True,
+    progress: Callable[[int, int, float, float], None] | None = None,
+) -> LearnedSolution:  # fmt: skip
+    """What ``mftg learn`` runs: train Blue's and Red's coordination strategies by robust
+    policy optimization through the mean-field dynamics (:mod:`mftg_cli.learned.training`),
+    then (``certify``) certify each from the game's initial pair, stored in
+    ``.certificates`` (the JSON of ``mftg certify``). ``iterations`` default sized to the game,
+    ``budget`` (seconds) a wall-clock cap (default 600, or 1200 for games of more than 8 states
+    in all); the same ``seed`` and ``iterations`` on the same machine give the same weights.
+    ``progress(done, total, blue_bound, red_bound)`` after each iteration (the inner best
+    responses' values from the initial pair). Returns a
+    :class:`~mftg_cli.learned.solution.LearnedSolution`: a strategy for :func:`evaluate`,
+    :func:`certify`, :func:`gap_study`, :func:`local_policy`; :func:`write_solution` writes it."""
+    from .learned.training import learn as _learn
+    from .runtime.learning import certify_learned, learn_options
+
+    g = _game(game)
+    for team in (g.blue, g.red):
+        if team.initial is None:
+            raise UserError(f"{team.name}.initial: learn needs the game's initial mean fields")
+    opts = learn_options(g, iterations=_int_or_none(iterations, "iterations", 1),
+                         seed=_int(seed, "seed", 0),
+                         budget=None if budget is None else _float(budget, "budget"))  # fmt: skip
+    sol = _learn(g, opts, progress)
+    if _bool(certify, "certify"):
+        certify_learned(g, sol)
+    return sol
 
 
 def finite_value(
@@ -741,7 +793,11 @@ def gap_study(
         return _lq_gap(lq, _lq_solution(lq, sol), ns, side, progress)
     g = _game(game)
     _check_pair(g, sol)
-    assert _is_solution(sol)
+    assert _is_solution(sol) or _is_learned(sol)
+    if _is_learned(sol) and not sol.certificates:  # learned without certify: certify now
+        from .runtime.learning import certify_learned
+
+        certify_learned(g, sol)
     if reference not in REFERENCE_CHOICES:
         raise UserError(f"reference: must be 'coordinator' or 'finite', not {reference!r}")
     m = None if mu0 is None else _mean_field(mu0, g.blue, "mu0")
@@ -1142,6 +1198,12 @@ def _is_results_file(path: Path) -> bool:
         return False  # load_game reports the problem with the path
 
 
+def _is_learned(sol: object) -> TypeGuard[LearnedSolution]:
+    from .learned.solution import LearnedSolution
+
+    return isinstance(sol, LearnedSolution)
+
+
 def _is_solution(sol: object) -> TypeGuard[Solution]:
     """A finite-state Solution (what :func:`_check_pair` has already checked)."""
     from .coordinator.solution import Solution
@@ -1172,6 +1234,14 @@ def _check_pair(game: CompiledGame, sol: object) -> None:
     no text: then it must be the very game the solution was solved from)."""
     from .runtime.results_file import sha256
 
+    if _is_learned(sol):
+        X, Y = game.blue.n_states, game.red.n_states
+        a = sol.arch["blue"]
+        if sha256(game.source_text) != sha256(sol.game_yaml) or a.inputs != X + Y:
+            raise UserError(f"sol: was not learned from game {game.name!r} (it embeds the game "
+                            f"{sol.game_name!r}); pass the game it was learned from, e.g. the "
+                            "one read_solution returns with it")  # fmt: skip
+        return
     s = _solution(sol)
     if s.cache.get("game") is game:
         return
@@ -1318,8 +1388,9 @@ def _team_name(team: object) -> str:
 
 
 def _strategy_of(
-    game: CompiledGame, spec: object, side: str, solution: Solution | None = None
-) -> Strategy:
+    game: CompiledGame, spec: object, side: str,
+    solution: Solution | LearnedSolution | None = None,
+) -> Strategy:  # fmt: skip
     """A Strategy from a grid Solution (its own coordination strategy), a spec (with
     ``solution`` for the coordinator's), a policy mapping, a callable or a Strategy."""
     from .coordinator.solution import Solution
@@ -1328,6 +1399,11 @@ def _strategy_of(
     if isinstance(spec, Solution):
         _check_pair(game, spec)
         return solution_strategy(game, spec, side)
+    if _is_learned(spec):
+        from .finite.strategies import learned_strategy
+
+        _check_pair(game, spec)
+        return learned_strategy(spec, side)
     got = _strategy(spec, side, game)
     if isinstance(got, str):
         if solution is not None:

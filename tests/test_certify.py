@@ -236,6 +236,35 @@ def test_the_battlefield_is_certified_by_search(strategy: Any) -> None:
     assert _rollout(g, s, "blue", sigma, mu0, nu0).min() >= c.guaranteed - 0.1
 
 
+def test_a_warm_start_is_a_response_the_search_keeps() -> None:
+    # Red's warm start (a feedback strategy: every alive Red agent heads for Blue's weakest
+    # cell, _concentrate with the teams' roles exchanged) is played along its own path: the
+    # bound is at most that pair's value, rolled out by the plain dynamics, whatever the search
+    g = load_game(GAMES / "battlefield.yaml")
+    blue = make_strategy("uniform", "blue", g, None)
+
+    def hunt(t: int, mu: np.ndarray, nu: np.ndarray) -> np.ndarray:
+        return _concentrate(t, nu, mu)
+
+    red = _as_strategy(g, hunt)
+    mu0, nu0 = np.asarray(g.blue.initial), np.asarray(g.red.initial)
+    path = []
+    mu, nu = mu0[None], nu0[None]
+    for t in range(g.horizon or 0):
+        path.append(red.batch(t, mu, nu)[0])
+        pb = blue.batch(t, mu, nu)
+        mu, nu = (np.einsum("bs,bsa,bsat->bt", mu, pb, g.blue_kernel(t, mu, nu)),
+                  np.einsum("bs,bsa,bsat->bt", nu, red.batch(t, mu, nu), g.red_kernel(t, mu, nu)))
+    against_hunt = float(_rollout(g, blue, "blue", np.stack(path)[None], mu0, nu0)[0])
+    plain = certify_pair(g, {"blue": blue}, mu0, nu0, method="search", starts=1, iterations=0)
+    warm = certify_pair(g, {"blue": blue}, mu0, nu0, method="search", starts=1, iterations=0,
+                        warm={"blue": [red]})
+    assert warm.blue is not None and plain.blue is not None
+    assert warm.blue.guaranteed <= against_hunt + 1e-12 < plain.blue.guaranteed  # it counts
+    assert warm.blue.guaranteed <= plain.blue.guaranteed + 1e-12  # warm starts only add
+    assert warm.blue.method.endswith("(1 from the opponent's strategy)")
+
+
 def _as_strategy(g: CompiledGame, fn: Any) -> Strategy:
     from mftg_cli.api import _strategy
 

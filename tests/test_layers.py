@@ -136,6 +136,10 @@ NEVER = {
     "mftg_cli.finite": ("mftg_cli.runtime", "mftg_cli.plots", "mftg_cli.cli", "mftg_cli.api"),
     "mftg_cli.certificates": ("mftg_cli.runtime", "mftg_cli.plots", "mftg_cli.cli",
                               "mftg_cli.api"),
+    # a learned solver beside coordinator/: the game in, networks out (numpy to play them)
+    "mftg_cli.learned": ("mftg_cli.coordinator", "mftg_cli.finite", "mftg_cli.certificates",
+                         "mftg_cli.linear_quadratic", "mftg_cli.runtime", "mftg_cli.plots",
+                         "mftg_cli.cli", "mftg_cli.api"),
 }  # fmt: skip
 
 

@@ -26,6 +26,7 @@ for the certified team: Blue's minus the interpolation and iteration errors, Red
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -157,12 +158,14 @@ def certify_strategy(
     check: bool = True, seed: int = 0, starts: int = DEFAULT_STARTS,
     iterations: int = DEFAULT_ITERATIONS, tail: float = DEFAULT_TAIL,
     tolerance: float = DEFAULT_TOLERANCE, n1: Any = None, n2: Any = None,
-    max_states: int | None = None, progress: ProgressFn | None = None,
+    max_states: int | None = None, warm: Sequence[LocalPolicies] = (),
+    progress: ProgressFn | None = None,
 ) -> Certificate:  # fmt: skip
     """Team ``side``'s certificate for ``strategy`` from ``(mu0, nu0)`` (see the module
     docstring). ``method``: ``auto`` (the grid where the joint grid at ``resolution`` fits,
     else the search), ``grid`` or ``search``; ``check``: also measure the grid's interpolation
-    error at a second resolution; ``n1, n2``: also the finite game's certificate."""
+    error at a second resolution; ``n1, n2``: also the finite game's certificate; ``warm``: the
+    responder's strategies the search also starts from (e.g. a learned opponent's network)."""
     if method not in METHODS:
         raise UserError(f"--method: must be one of {', '.join(METHODS)}, not {method!r}")
     strategy = _check_strategy(strategy, side)
@@ -180,8 +183,10 @@ def certify_strategy(
         cert = _grid(game, strategy, side, name, mu0, nu0, R, check, tolerance, progress)
     else:
         sv = search_value(game, strategy, side, mu0, nu0, starts=starts, iterations=iterations,
-                          seed=seed, tail=tail, progress=progress)  # fmt: skip
+                          seed=seed, tail=tail, warm=warm, progress=progress)  # fmt: skip
         how = f"search: {sv.starts} starts x {sv.iterations} Adam steps, seed {seed}"
+        if warm:
+            how += f" ({len(warm)} from the opponent's strategy)"
         if sv.tail:
             how += f", H = {sv.horizon} steps + tail {sv.tail:.2g}"
         details: dict[str, Any] = {
@@ -288,11 +293,16 @@ def against_values(game: CompiledGame, solution: Any, mu0: FloatArray,
 
 def certify_pair(
     game: CompiledGame, strategies: dict[str, LocalPolicies | None], mu0: FloatArray,
-    nu0: FloatArray, against: Any = None, **options: Any,
+    nu0: FloatArray, against: Any = None,
+    warm: Mapping[str, Sequence[LocalPolicies]] | None = None, **options: Any,
 ) -> CertifyReport:  # fmt: skip
     """Both teams' certificates (``strategies[side]`` None: not certified) and, with
-    ``against`` (a grid solution of the same game), its values at the initial pair."""
-    certs = {side: None if s is None else certify_strategy(game, s, side, mu0, nu0, **options)
+    ``against`` (a grid solution of the same game), its values at the initial pair;
+    ``warm[side]``: the responder's strategies a search certificate of ``side`` also starts
+    from."""
+    w = warm or {}
+    certs = {side: None if s is None else certify_strategy(game, s, side, mu0, nu0,
+                                                           warm=w.get(side, ()), **options)
              for side, s in strategies.items()}  # fmt: skip
     ag = None if against is None else against_values(game, against, mu0, nu0)
     return CertifyReport(game.name, np.asarray(mu0), np.asarray(nu0), certs.get("blue"),

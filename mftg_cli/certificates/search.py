@@ -9,8 +9,12 @@ state, ``sigma_t[s, a] = exp(theta_t[s, a]) / sum_{a' available} exp(theta_t[s, 
 objective ``J(theta) = sum_{t=0..T} gamma^t r_t(mu_t, nu_t)`` (the certified team playing its
 strategy at every pair) is improved by Adam steps on central finite-difference gradients, all
 perturbations of all starts rolled out as one batch. Starts (seeded): uniform, one per action
-slot (every state that has it plays it), then random logits; at the end each start's policies
-rounded to pure ones and each action slot played purely are rolled out too.
+slot (every state that has it plays it), then random logits; then any ``warm`` strategies of the
+responder's (feedback strategies, e.g. a learned opponent's network), each played along its own
+path against the certified strategy and taken as the open-loop sequence it produced there (its
+log-probabilities, clipped at :data:`WARM_FLOOR`, as logits; the sequence itself is rolled out
+as a candidate too). At the end each start's policies rounded to pure ones and each action slot
+played purely are rolled out too.
 
 Every rolled-out sequence is a policy the responder can play, so the best value seen is a valid
 bound on the certified team's guarantee, whatever the search's quality: an upper bound on Blue's
@@ -24,6 +28,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,6 +53,8 @@ LEARNING_RATE = 0.2
 BETAS = (0.9, 0.999)
 #: most rolled-out trajectories per batch (the starts' perturbations are split beyond it)
 MAX_BATCH = 8192
+#: a warm start's logits: its log-probabilities, none below this
+WARM_FLOOR = -12.0
 
 
 @dataclass(frozen=True)
@@ -122,6 +129,27 @@ def segments(H: int) -> np.ndarray:
     return seg
 
 
+def warm_path(
+    game: CompiledGame, strategy: LocalPolicies, side: str, warm: LocalPolicies, H: int,
+    mu0: FloatArray, nu0: FloatArray,
+) -> FloatArray:  # fmt: skip
+    """``(H, S, A)``: the responder's local policies along the path where team ``side`` plays
+    ``strategy`` and the responder its feedback strategy ``warm`` from ``(mu0, nu0)``."""
+    resp = team_of(game, other(side))
+    mu = np.asarray(mu0, dtype=np.float64)[None]
+    nu = np.asarray(nu0, dtype=np.float64)[None]
+    own = team_of(game, side)
+    out = []
+    for t in range(H):
+        pol = checked_policies(own, strategy.batch(t, mu, nu), 1, f"--{side} at t={t}")
+        sg = checked_policies(resp, warm.batch(t, mu, nu), 1, f"warm start at t={t}")
+        out.append(sg[0])
+        m_own = next_mean_field(game, side, t, mu, nu, pol)
+        m_opp = next_mean_field(game, other(side), t, mu, nu, sg)
+        mu, nu = (m_own, m_opp) if side == "blue" else (m_opp, m_own)
+    return np.stack(out)
+
+
 def _softmax(theta: FloatArray, avail: FloatArray) -> FloatArray:
     z = np.where(avail > 0, theta, -np.inf)
     z = z - z.max(axis=-1, keepdims=True)
@@ -132,13 +160,15 @@ def _softmax(theta: FloatArray, avail: FloatArray) -> FloatArray:
 def search_value(
     game: CompiledGame, strategy: LocalPolicies, side: str, mu0: FloatArray, nu0: FloatArray,
     *, starts: int = 8, iterations: int = 100, seed: int = 0, tail: float = 1e-6,
-    progress: ProgressFn | None = None,
+    warm: Sequence[LocalPolicies] = (), progress: ProgressFn | None = None,
 ) -> SearchValue:  # fmt: skip
     """The best response's value found by the search of the module docstring (team ``side``'s
     strategy fixed; ``starts`` starts, ``iterations`` Adam steps each, ``seed``). Beyond
     :data:`FREE_STEPS` decisions (an infinite horizon cut at ``H``) the logits are shared over
     segments of steps that double in length (:func:`segments`), so the search's dimension
-    grows with ``log H``; every sequence searched is still a policy the responder can play."""
+    grows with ``log H``; every sequence searched is still a policy the responder can play.
+    ``warm``: the responder's strategies to start from besides the ``starts`` built-in ones
+    (module docstring; the result's ``starts`` counts both)."""
     t_start = time.perf_counter()
     resp = team_of(game, other(side))
     H, tail_bound, M = truncation(game, tail)
@@ -150,14 +180,24 @@ def search_value(
     n_seg = int(seg[-1]) + 1
     P = n_seg * free.size
     rng = np.random.default_rng(seed)
+    paths = [warm_path(game, strategy, side, w, H, mu0, nu0) for w in warm]
+    builtin = starts
+    starts = builtin + len(paths)
     theta = np.zeros((starts, n_seg, S * A))
-    for k in range(1, starts):
+    for w_i, path in enumerate(paths):  # each decision segment starts from its first step's
+        first = np.searchsorted(seg, np.arange(n_seg))
+        theta[builtin + w_i] = np.maximum(np.log(np.maximum(path[first], 1e-300)),
+                                        WARM_FLOOR).reshape(n_seg, S * A)  # fmt: skip
+    for k in range(1, builtin):
         if k <= A:
             theta[k, :, (k - 1) + A * np.arange(S)] = 3.0  # action slot k-1 wherever available
         else:
             theta[k] = rng.normal(0.0, 1.5, size=(n_seg, S * A))
     m1, m2 = np.zeros_like(theta), np.zeros_like(theta)
     best, evaluations, history = -np.inf, 0, []
+    if paths:  # the warm strategies' own sequences: responses the responder can play
+        best = float((sign * rollout(game, strategy, side, np.stack(paths), mu0, nu0)).max())
+        evaluations += len(paths)
 
     def values(th: FloatArray) -> FloatArray:
         nonlocal best, evaluations

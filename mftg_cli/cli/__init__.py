@@ -12,12 +12,12 @@ from __future__ import annotations
 import typer
 
 from ..runtime import interrupts
-from . import certify, evaluate, finite, gap, inspect, plot, solve, sweep, validate
+from . import certify, evaluate, finite, gap, inspect, learn, plot, solve, sweep, validate
 from .app import app
 
 __all__ = ["app", "main"]
 #: registered on import
-_COMMANDS = (validate, solve, evaluate, gap, finite, certify, inspect, plot, sweep)
+_COMMANDS = (validate, solve, learn, evaluate, gap, finite, certify, inspect, plot, sweep)
 
 
 def main() -> None:

@@ -67,6 +67,7 @@ from . import interrupts
 from .outputs import SafeFile, atomic_path
 
 if TYPE_CHECKING:
+    from ..learned.solution import LearnedSolution
     from ..linear_quadratic.model import LQGame
     from ..linear_quadratic.riccati import LQSolution
 
@@ -483,6 +484,9 @@ def _header(f: h5py.File, path: Path, more: list[str] | None = None) -> _Header:
     _check_format(attrs, path)
     if attrs.get("kind") == LQ_KIND:
         raise UserError(f"{path}: a results file of kind {LQ_KIND} (read_lq_solution reads it)")
+    if attrs.get("kind") == LEARNED_KIND:
+        raise UserError(f"{path}: a results file of kind {LEARNED_KIND} (learned strategies, no "
+                        "value tables; read_learned_solution reads it)")
     for key, typ in (*REQUIRED_ATTRS.items(), *OPTIONAL_ATTRS.items()):
         if key not in attrs:
             if key in REQUIRED_ATTRS:
@@ -1596,4 +1600,216 @@ def describe_lq(path: Path) -> dict[str, object]:
         "mean_value": sol.mean_value, "residual": sol.residual, "iterations": sol.iterations,
         "solve_seconds": attrs.get("solve_seconds"), "options": options,
         "game_yaml": game.text, "datasets": datasets,
+    }  # fmt: skip
+
+
+# --------------------------------------------------------------------------- learned kind
+#
+# A learned solution (issue 29; docs/results-file.md, "The learned kind"): ``format``,
+# ``format_version``, ``mftg_version``, ``game_yaml``/``game_sha256``, ``game_name``, ``created``,
+# ``kind = "learned"``, ``horizon`` (``T`` or ``"infinite"``), ``discount``, ``seed``,
+# ``learn_seconds``, ``options`` (the training options, JSON), ``architecture`` (JSON: per team
+# the network and its sizes) and ``certificates`` (JSON: what ``mftg certify`` found for both
+# teams when learning ended, or ``{}``); the tables (float64):
+#
+# - ``/params/blue/{W1, b1, W2, b2, W3, b3}``, ``/params/red/...``: the networks' weights
+#   (shapes in :mod:`mftg_cli.learned.policy`, against the architecture and the game's sizes);
+# - ``/training/curve: (n, 6)``: per iteration the columns of
+#   :data:`mftg_cli.learned.solution.CURVE_COLUMNS`.
+#
+# Reading checks the attributes, the hash, the game (compiled again), the architecture against the
+# game's states and actions, every table's presence, dtype and shape before any is read, and
+# every number finite.
+
+LEARNED_KIND = "learned"
+_LEARNED_ATTRS: dict[str, type] = {"kind": str, "game_yaml": str, "game_sha256": str,
+                                   "seed": int, "architecture": str}  # fmt: skip
+
+
+def write_learned_solution(sol: object, game: CompiledGame, path: Path) -> Path:
+    """Write a :class:`~mftg_cli.learned.solution.LearnedSolution` atomically to ``path``."""
+    from ..learned.solution import LearnedSolution
+
+    assert isinstance(sol, LearnedSolution)
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        sink = SafeFile(tmp)
+        try:
+            with interrupts.deferred(), h5py.File(sink, "w") as f:
+                a = f.attrs
+                a["format"], a["format_version"], a["kind"] = FORMAT, FORMAT_VERSION, LEARNED_KIND
+                a["mftg_version"] = __version__
+                a["game_yaml"], a["game_sha256"] = game.source_text, sha256(game.source_text)
+                a["game_name"] = game.name
+                a["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+                a["horizon"] = "infinite" if game.horizon is None else int(game.horizon)
+                a["discount"] = float(game.discount)
+                a["seed"] = int(sol.seed)
+                a["learn_seconds"] = float(sol.seconds)
+                a["options"] = json.dumps(sol.options)
+                a["architecture"] = json.dumps({s: sol.arch[s].to_json() for s in sol.arch})
+                a["certificates"] = json.dumps(sol.certificates)
+                for side, params in sol.params.items():
+                    for name, data in params.items():
+                        if sink.error is None:
+                            f.create_dataset(f"params/{side}/{name}",
+                                             data=np.asarray(data, dtype=np.float64))  # fmt: skip
+                if sink.error is None:
+                    f.create_dataset("training/curve", data=np.asarray(sol.curve, np.float64))
+        finally:
+            sink.close()
+    return path
+
+
+def results_kind(path: Path) -> str | None:
+    """The ``kind`` attribute of a results file (None: a grid solution, or not readable: the
+    ordinary reader then reports why). Never raises."""
+    try:
+        if not Path(path).is_file() or not h5py.is_hdf5(path):
+            return None
+        with h5py.File(path, "r") as f:
+            k = _plain(f.attrs.get("kind"))
+            return k if isinstance(k, str) else None
+    except (OSError, ValueError, TypeError):
+        return None
+
+
+def is_learned_results(path: Path) -> bool:
+    return results_kind(path) == LEARNED_KIND
+
+
+def _learned_arch(raw: object, game: CompiledGame, path: Path) -> dict[str, object]:
+    from ..learned.policy import Architecture
+
+    problems: list[str] = []
+    out: dict[str, object] = {}
+    teams = {"blue": game.blue, "red": game.red}
+    sets = 1 if game.horizon is None else game.horizon
+    if not isinstance(raw, dict) or set(raw) != {"blue", "red"}:
+        raise UserError(f"{path}: attribute 'architecture' must name the networks of blue and red")
+    for side, team in teams.items():
+        a = raw[side]
+        keys = ("sets", "inputs", "hidden", "states", "actions")
+        if not isinstance(a, dict) or not all(_positive_int(a.get(k)) for k in keys):
+            problems.append(f"{path}: architecture.{side} must give positive integers {keys}")
+            continue
+        want = {"sets": sets, "inputs": game.blue.n_states + game.red.n_states,
+                "states": team.n_states, "actions": team.n_actions}  # fmt: skip
+        for k, v in want.items():
+            if a[k] != v:
+                problems.append(f"{path}: architecture.{side}.{k} is {a[k]}, but the embedded "
+                                f"game needs {v}")  # fmt: skip
+        if a["hidden"] > 4096:
+            problems.append(f"{path}: architecture.{side}.hidden is {a['hidden']} (at most 4096)")
+        out[side] = Architecture(*(int(a[k]) for k in keys))
+    if problems:
+        raise UserError(problems)
+    return out
+
+
+def _positive_int(v: object) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+
+def read_learned_solution(path: Path) -> tuple[LearnedSolution, CompiledGame]:
+    """Read a results file of the learned kind, checked as untrusted input (the schema above):
+    ``(LearnedSolution, CompiledGame)``; every problem a UserError line naming the file."""
+    from ..game.compile import compile_game
+    from ..learned.policy import Architecture
+    from ..learned.solution import CURVE_COLUMNS, LearnedSolution
+
+    path = Path(path)
+    with _open(path) as f:
+        attrs = _root_attrs(f, path)
+        _check_format(attrs, path)
+        problems = []
+        for key, typ in _LEARNED_ATTRS.items():
+            v = attrs.get(key)
+            if v is None:
+                problems.append(f"{path}: attribute {key!r} is missing")
+            elif isinstance(v, bool) or not isinstance(v, typ):
+                problems.append(f"{path}: attribute {key!r} is {_show(v)}, not {_TYPE_NAMES[typ]}")
+        if problems:
+            raise UserError(problems)
+        if attrs["kind"] != LEARNED_KIND:
+            raise UserError(f"{path}: attribute 'kind' is {_show(attrs['kind'])}, not "
+                            f"{LEARNED_KIND!r}")  # fmt: skip
+        text = str(attrs["game_yaml"])
+        if attrs["game_sha256"] != sha256(text):
+            raise UserError(f"{path}: the embedded game text does not match its game_sha256")
+        game = compile_game(text, f"{path}:game_yaml")
+        want = {"horizon": "infinite" if game.horizon is None else game.horizon,
+                "discount": game.discount, "game_name": game.name}  # fmt: skip
+        for key, v in want.items():
+            if attrs.get(key) != v:
+                problems.append(f"{path}: attribute {key!r} is {_show(attrs.get(key))}, but the "
+                                f"embedded game's is {_show(v)}")  # fmt: skip
+        options = _json_attr(attrs, "options", path, problems)
+        certs = _json_attr(attrs, "certificates", path, problems)
+        arch_raw = _json_attr(attrs, "architecture", path, problems)
+        if problems:
+            raise UserError(problems)
+        arch = _learned_arch(arch_raw, game, path)
+        specs = [TableSpec(f"params/{side}/{n}", shape, "values")
+                 for side, a in arch.items() if isinstance(a, Architecture)
+                 for n, shape in a.shapes().items()]  # fmt: skip
+        curve = f.get("training/curve")
+        if not isinstance(curve, h5py.Dataset) or curve.ndim != 2 or \
+                curve.shape[1] != len(CURVE_COLUMNS):  # fmt: skip
+            problems.append(f"{path}: /training/curve must be an (n, {len(CURVE_COLUMNS)}) table")
+        found = [_layout(f, spec, path) for spec in specs]
+        problems += [p for p in found if isinstance(p, str)]
+        if problems:
+            raise UserError(problems)
+        need, limit = sum(s.nbytes for s in specs), memory_limit(None)
+        if need > limit:
+            raise ResourceError(f"{path}: its weights would need {format_bytes(need)} of memory, "
+                                f"over the limit of {format_bytes(limit)}")  # fmt: skip
+        params: dict[str, dict[str, np.ndarray]] = {"blue": {}, "red": {}}
+        for spec, d in zip(specs, found, strict=True):
+            assert isinstance(d, h5py.Dataset)
+            a = _read(d, spec.name, path)
+            if not np.all(np.isfinite(a)):
+                problems.append(f"{path}: /{spec.name} holds a value that is not finite")
+            _, side, name = spec.name.split("/")
+            params[side][name] = a
+        assert isinstance(curve, h5py.Dataset)
+        cv = _read(curve, "training/curve", path)
+    if problems:
+        raise UserError(problems)
+    sol = LearnedSolution(
+        params=params, arch={s: a for s, a in arch.items() if isinstance(a, Architecture)},
+        available={"blue": game.blue.available, "red": game.red.available},
+        horizon=game.horizon, discount=game.discount, curve=cv, seed=int(attrs["seed"]),  # type: ignore[call-overload]
+        options=options if isinstance(options, dict) else {},
+        certificates=certs if isinstance(certs, dict) else {}, game_yaml=text,
+        game_name=game.name, seconds=float(attrs.get("learn_seconds", 0.0)),  # type: ignore[arg-type]
+    )  # fmt: skip
+    return sol, game
+
+
+def describe_learned(path: Path) -> dict[str, object]:
+    """``mftg inspect`` of a learned results file: provenance, the training options and
+    architecture, the training curve's last row, the certificates and the datasets."""
+    from ..learned.solution import CURVE_COLUMNS, LearnedSolution
+
+    path = Path(path)
+    sol, game = read_learned_solution(path)
+    assert isinstance(sol, LearnedSolution)
+    datasets: list[dict[str, object]] = []
+    with _open(path) as f:
+        attrs = _root_attrs(f, path)
+        f.visititems(lambda name, obj: datasets.append(_dataset_info(name, obj))
+                     if isinstance(obj, h5py.Dataset) else None)  # fmt: skip
+    last = dict(zip(CURVE_COLUMNS, sol.curve[-1].tolist(), strict=True)) if sol.curve.size else {}
+    return {
+        "path": str(path), "file_bytes": path.stat().st_size, "format": attrs["format"],
+        "format_version": attrs["format_version"], "kind": LEARNED_KIND,
+        "mftg_version": attrs.get("mftg_version"), "game_name": game.name,
+        "game_sha256": attrs["game_sha256"], "created": attrs.get("created"),
+        "horizon": "infinite" if game.horizon is None else game.horizon,
+        "discount": game.discount, "seed": sol.seed, "learn_seconds": sol.seconds,
+        "options": sol.options, "architecture": {s: a.to_json() for s, a in sol.arch.items()},
+        "training": {"iterations": int(sol.curve.shape[0]), "last": last},
+        "certificates": sol.certificates, "game_yaml": game.source_text, "datasets": datasets,
     }  # fmt: skip
