@@ -27,7 +27,8 @@ from .app import (
 from .tables import TextTable, num, print_table
 
 _SPEC = (
-    "{team} strategy to certify: {own} (a results file's own, its default), uniform, "
+    "{team} strategy to certify: {own} (a grid results file's own, its default; a learned "
+    "file's: learned), uniform, "
     "policy:FILE, ... as evaluate takes them; with a game file, only the teams given are "
     "certified."
 )
@@ -36,7 +37,9 @@ _SPEC = (
 @app.command(short_help="Certify team strategies: their value against an exact best response.")
 def certify(
     source: Annotated[
-        Path, typer.Argument(help="Results file of `mftg solve` (its strategies), or a game file.")
+        Path,
+        typer.Argument(help="Results file of `mftg solve` or `mftg learn` (its strategies), or "
+                       "a game file."),
     ],
     blue: Annotated[
         str | None,
@@ -109,7 +112,11 @@ def certify(
     from ..game.compile import load_game
     from ..game.kind import DEFAULT_TOLERANCE
     from ..runtime.outputs import check_writable
-    from ..runtime.results_file import read_solution
+    from ..runtime.results_file import (
+        is_learned_results,
+        read_learned_solution,
+        read_solution,
+    )
 
     problems = []
     if (n1 is None) != (n2 is None):
@@ -144,10 +151,13 @@ def certify(
                     "--max-states": None if max_states == 20_000 else max_states}  # fmt: skip
         _emit(lq_certify(source, blue, red, n1, n2, lq_given), output, as_json, quiet)
         return
-    solution: Solution | None = None
-    if _is_results_file(source):
+    solution: Any = None
+    if _is_results_file(source) and is_learned_results(source):
+        solution, game = read_learned_solution(source)
+        specs: dict[str, str | None] = {"blue": blue or "learned", "red": red or "learned"}
+    elif _is_results_file(source):
         solution, game = read_solution(source, load_policies=False)
-        specs: dict[str, str | None] = {"blue": blue or "maxmin", "red": red or "minmax"}
+        specs = {"blue": blue or "maxmin", "red": red or "minmax"}
     else:
         game = load_game(source)
         if blue is None and red is None:
@@ -176,7 +186,7 @@ def certify(
     R = None
     if resolution is not None:
         R = (resolution, resolution)
-    elif solution is not None:
+    elif isinstance(solution, Solution):
         R = (solution.resolution_blue, solution.resolution_red)
     options: dict[str, Any] = dict(
         method=method, resolution=R, check=check, seed=seed, starts=starts,

@@ -36,22 +36,42 @@ def sizes_text(populations: dict[str, list[dict[str, object]]]) -> str:
                      for team, pops in populations.items())  # fmt: skip
 
 _BLUE_HELP = (
-    "Blue team strategy: maxmin (the coordinator's max-min policy, default), reply (Blue's reply "
-    "in the min-max), uniform, policy:FILE (fixed local policies, see README), best-response "
-    "(exact finite-population best response to Red's strategy, small N)."
+    "Blue team strategy: maxmin (the coordinator's max-min policy, default; a learned results "
+    "file: Blue's network), reply (Blue's reply in the min-max), learned (Blue's network of a "
+    "learned results file), uniform, policy:FILE (fixed local policies, see README), "
+    "best-response (exact finite-population best response to Red's strategy, small N)."
 )
 _RED_HELP = (
-    "Red team strategy: minmax (the coordinator's min-max policy, default), response (Red's "
-    "reply in the max-min), uniform, policy:FILE, best-response (exact best response to Blue's "
-    "strategy, small N)."
+    "Red team strategy: minmax (the coordinator's min-max policy, default; a learned results "
+    "file: Red's network), response (Red's reply in the max-min), learned, uniform, "
+    "policy:FILE, best-response (exact best response to Blue's strategy, small N)."
 )
 
 
 def _read_result(path: Path) -> tuple[object, object]:
-    """``(Solution, CompiledGame)`` from a results file (a seam for tests)."""
-    from ..runtime.results_file import read_solution
+    """``(Solution or LearnedSolution, CompiledGame)`` from a results file (a seam for tests):
+    a learned results file (``results_kind``) is read by its own reader."""
+    from ..runtime.results_file import (
+        LEARNED_KIND,
+        read_learned_solution,
+        read_solution,
+        results_kind,
+    )
 
+    if results_kind(path) == LEARNED_KIND:
+        return read_learned_solution(path)
     return read_solution(path, load_policies=False)  # rollouts need only the value tables
+
+
+def certified_values(solution: object) -> dict[str, float | None]:
+    """A learned solution's certified guaranteed values per side (None: not certified)."""
+    certs = getattr(solution, "certificates", {})
+    got: dict[str, float | None] = {}
+    for side in ("blue", "red"):
+        c = certs.get(side) if isinstance(certs, dict) else None
+        v = c.get("guaranteed") if isinstance(c, dict) else None
+        got[side] = float(v) if isinstance(v, int | float) and not isinstance(v, bool) else None
+    return got
 
 
 @app.command(
@@ -104,8 +124,11 @@ def evaluate(
     solution, game = _read_result(result)
     from ..coordinator.solution import Solution
     from ..game.compiled import CompiledGame
+    from ..learned.solution import LearnedSolution
 
-    assert isinstance(game, CompiledGame) and isinstance(solution, Solution)
+    assert isinstance(game, CompiledGame)
+    assert isinstance(solution, Solution | LearnedSolution)
+    learned = certified_values(solution) if isinstance(solution, LearnedSolution) else None
     agents1, agents2 = resolve_population(game, total, a1, a2)
     mu = rollouts.parse_distribution(mu0, game.blue, "--mu0") if mu0 is not None else None
     nu = rollouts.parse_distribution(nu0, game.red, "--nu0") if nu0 is not None else None
@@ -114,7 +137,10 @@ def evaluate(
             game, solution, agents1, agents2, blue, red, episodes, seed, exact, mu, nu,
             max_states, max_memory=limit,
         )  # fmt: skip
-        out.print_json(json.dumps(res.to_json()))
+        got = res.to_json()
+        if learned is not None:  # no coordinator values: the strategies' certified ones
+            got |= {"solution_kind": "learned", "certified": learned}
+        out.print_json(json.dumps(got))
         return
     from rich.progress import Progress
 
@@ -128,10 +154,10 @@ def evaluate(
             game, solution, agents1, agents2, blue, red, episodes, seed, exact, mu, nu,
             max_states, progress, max_memory=limit,
         )  # fmt: skip
-    print_table(out, _evaluate_table(res))
+    print_table(out, _evaluate_table(res, learned))
 
 
-def _evaluate_table(res: object) -> TextTable:
+def _evaluate_table(res: object, learned: dict[str, float | None] | None = None) -> TextTable:
     from ..finite.rollouts import EvalResult
     from .tables import by_population
 
@@ -177,8 +203,12 @@ def _evaluate_table(res: object) -> TextTable:
     t.add_row("mean return", value(res.mean))
     t.add_row("standard error", value(res.stderr))
     t.add_row("95% CI", f"[{num(res.ci95[0], '.6f')}, {num(res.ci95[1], '.6f')}]")
-    t.add_row("coordinator lower value", value(res.lower_value))
-    t.add_row("coordinator upper value", value(res.upper_value))
-    t.add_row("mean - lower", value(res.gap))
+    if learned is not None:  # a learned solution: no value tables, its certificates instead
+        t.add_row("Blue's certified guarantee", value(learned["blue"]))
+        t.add_row("Red's certified guarantee", value(learned["red"]))
+    else:
+        t.add_row("coordinator lower value", value(res.lower_value))
+        t.add_row("coordinator upper value", value(res.upper_value))
+        t.add_row("mean - lower", value(res.gap))
     t.add_row("time", f"{res.seconds:.2f} s")
     return t

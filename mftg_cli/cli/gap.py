@@ -28,8 +28,10 @@ from .app import (
 from .tables import Cell, TextTable, num, print_table
 
 if TYPE_CHECKING:
+    from ..coordinator.solution import Solution
     from ..finite.gap import FloatArray, GapReport
     from ..game.compiled import Team
+    from ..learned.solution import LearnedSolution
 
 
 @app.command(
@@ -128,7 +130,20 @@ def gap(
                  "--reference": None if reference == "coordinator" else reference}
         report = lq_gap_report(result, ns, side, as_json or quiet, given)
     else:
-        solution, game = read_solution(result, load_policies=False)  # values suffice
+        from ..runtime.results_file import LEARNED_KIND, read_learned_solution, results_kind
+
+        solution: Solution | LearnedSolution
+        if results_kind(result) == LEARNED_KIND:  # networks: the certificates are the reference
+            solution, game = read_learned_solution(result)
+            if not solution.certificates:  # learned with --no-certify: certify now
+                from ..runtime.learning import certify_learned
+
+                if not (as_json or quiet):
+                    err.print(f"gap: {result} holds no certificates (learned with --no-certify):"
+                              " certifying both strategies first", highlight=False)
+                certify_learned(game, solution)
+        else:
+            solution, game = read_solution(result, load_policies=False)  # values suffice
         start = [parse_distribution(text, team, opt) if text is not None else initial_of(team, opt)
                  for text, team, opt in ((mu0, game.blue, "--mu0"), (nu0, game.red, "--nu0"))]
         kwargs = dict(max_memory=limit, reference=reference)
@@ -167,9 +182,10 @@ def gap(
                 for r in row.results
                 if r.skipped is not None
             ]
+            used = ("the certified guarantee used" if report.options.get("learned") is not None
+                    else "coordinator value used")  # fmt: skip
             skipped += [
-                f"  N={row.n}: finite reference skipped (coordinator value used): "
-                f"{row.reference_skipped}"
+                f"  N={row.n}: finite reference skipped ({used}): {row.reference_skipped}"
                 for row in report.side_rows(s)
                 if row.reference_skipped is not None
             ]
@@ -196,6 +212,9 @@ def _gap_table(report: GapReport, side: str) -> TextTable:
         ref_name, ref = "lower", report.lower_value
     else:
         ref_name, ref = "upper", report.upper_value
+    learned = report.options.get("learned") is not None
+    if learned:  # a learned solution: its certified guarantee, no coordinator value
+        ref_name = f"{'Blue' if side == 'blue' else 'Red'}'s certified guarantee"
     worst = "worst" if side == "blue" else "best"
     finite = report.options.get("reference") == "finite"
     product = any(r.populations for r in rows)
@@ -207,9 +226,10 @@ def _gap_table(report: GapReport, side: str) -> TextTable:
     if finite:
         cols.append(("reference", "right"))
     cols += [(worst, "right"), ("gap", "right"), ("fit", "left"), ("exact", "left")]
+    what = ref_name if learned else f"{ref_name} value"
     t = TextTable(
         cols,
-        title=f"gap: {side} plays {_named(report, side)[0]} ({ref_name} value {num(ref, '.6f')} "
+        title=f"gap: {side} plays {_named(report, side)[0]} ({what} {num(ref, '.6f')} "
         "at the initial pair)",
     )
 
@@ -228,7 +248,7 @@ def _gap_table(report: GapReport, side: str) -> TextTable:
             cells.append(Cell(parts, bold=r.opponent == row.opponent))
         gap = [num(row.gap, ".4g")] + ([f"±{row.stderr:.1g}"] if row.stderr > 0 else [])
         if finite:
-            kind = "J^N*" if row.reference_kind == "finite" else "coord."
+            kind = {"finite": "J^N*", "certificate": "cert."}.get(row.reference_kind, "coord.")
             cells.append([kind, num(row.reference, ".5f")])
             if row.gap_bracket is not None and row.gap_bracket[0] != row.gap_bracket[1]:
                 lo, hi = row.gap_bracket
@@ -237,13 +257,21 @@ def _gap_table(report: GapReport, side: str) -> TextTable:
         t.add_row(*cells)
     rate = report.rate(side)
     if finite:
+        fallback = (f"cert.: {ref_name} at the game's initial pair" if learned else
+                    f"coord.: the {ref_name} coordinator value at the N's initial counts")
         ref_text = (
             "J^N*: the finite game's value (`mftg finite`; the gap is the upper end of the "
-            "bracket of J^N* - worst, shown beside it when the ends differ), coord.: the "
-            f"{ref_name} coordinator value at the N's initial counts"
+            "bracket of J^N* - worst, shown beside it when the ends differ), "
+            f"{fallback}"
         )
     elif report.options.get("note"):  # a linear-quadratic study: no counts, initial laws
         ref_text = "the coordinator value V at the initial means and covariances"
+    elif learned:
+        certs = report.options["learned"]
+        how = certs.get(side, {}).get("method") if isinstance(certs, dict) else None
+        ref_text = (f"{ref_name} (its value against a best response in the infinite-population "
+                    f"game, at the game's initial pair, not each N's rounded counts; "
+                    f"{how or 'method not recorded'})")  # fmt: skip
     else:
         ref_text = f"{ref_name} value at each N's initial counts"
     var = "min N_p (the smallest sub-population of both teams)" if product else "min(N1, N2)"

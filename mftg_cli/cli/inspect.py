@@ -80,11 +80,14 @@ def inspect_result(
     """
     import json
 
-    from ..runtime.results_file import check_same_game, describe
+    from ..runtime.results_file import check_same_game, describe, is_learned_results
     from .linear_quadratic import is_lq_results_file, lq_inspect
 
     if is_lq_results_file(result):
         lq_inspect(result, game, as_json)
+        return
+    if is_learned_results(result):
+        _learned_inspect(result, game, as_json)
         return
     info = describe(result)
     if game is not None:
@@ -153,3 +156,97 @@ def inspect_result(
         cells = [f"{c:<{w}}" for c, w in zip(r[:4], widths[:4], strict=True)]
         out.print("  " + "  ".join([*cells, f"{r[4]:>{widths[4]}}"]), markup=False,
                   highlight=False)  # fmt: skip
+
+
+def _certificate_line(c: object) -> str:
+    """One team's stored certificate: its guaranteed value, exact or a bound, and how."""
+    if not isinstance(c, dict):
+        return "not certified"
+    g = c.get("guaranteed")
+    value = f"{g:.6f}" if isinstance(g, int | float) and not isinstance(g, bool) else str(g)
+    exact = "exact" if c.get("exact") else "not exact (a bound)"
+    line = f"guaranteed {value}, {exact}, {c.get('method', '?')}"
+    err_ = c.get("interpolation_error")
+    if isinstance(err_, int | float) and not isinstance(err_, bool):
+        line += f", interpolation error {err_:.2g}"
+    return line
+
+
+def _learned_inspect(result: Path, game: Path | None, as_json: bool) -> None:
+    """``mftg inspect`` of a learned results file (``mftg learn``, issue 29)."""
+    import json
+
+    from ..runtime.results_file import check_same_game, describe_learned
+
+    info = describe_learned(result)
+    if game is not None:
+        text = _read_text(game, "--game")
+        check_same_game(str(info["game_yaml"]), text, str(game), result)
+        info["game_file"] = {"path": str(game), "same_text": True}
+    if as_json:
+        out.print_json(json.dumps(info))
+        return
+    rows = [
+        ("results file", f"{info['path']} ({_size(info['file_bytes'])})"),
+        ("format", f"{info['format']}, format_version {info['format_version']}, kind "
+                   f"{info['kind']}"),
+        ("mftg_version", str(info["mftg_version"])),
+        ("game", f"{info['game_name']} ({_kind(info)})"),
+        ("game_sha256", str(info["game_sha256"])),
+    ]  # fmt: skip
+    if game is not None:
+        rows.append(("game file", f"{game}: same text as the embedded game"))
+    rows += [("created", str(info["created"])), ("seed", str(info["seed"]))]
+    arch = info["architecture"]
+    assert isinstance(arch, dict)
+    for side in ("blue", "red"):
+        a = arch.get(side)
+        if isinstance(a, dict):
+            sets = "1 weight set (stationary)" if a["sets"] == 1 and info["horizon"] == \
+                "infinite" else f"{a['sets']} weight sets (one per t)"  # fmt: skip
+            rows.append((f"{side} network", f"{a.get('network', '?')}: {a['inputs']} inputs, "
+                         f"{a['hidden']} hidden, {a['states']} x {a['actions']} outputs, "
+                         f"{sets}"))  # fmt: skip
+    training = info["training"]
+    assert isinstance(training, dict)
+    opts = info["options"]
+    assert isinstance(opts, dict)
+    secs = info["learn_seconds"]
+    line = f"{training['iterations']} iterations in {secs:.1f} s" if isinstance(
+        secs, int | float) else f"{training['iterations']} iterations"  # fmt: skip
+    if opts.get("stopped"):
+        line += f" ({opts['stopped']})"
+    rows.append(("training", line))
+    last = training.get("last")
+    if isinstance(last, dict) and last:
+        rows.append(("last bounds", f"blue {last['blue_bound']:.6f} (at least Blue's "
+                     f"guarantee), red {last['red_bound']:.6f} (at most Red's), at iteration "
+                     f"{int(last['iteration'])}"))  # fmt: skip
+    rows.append(("options", _mapping({k: v for k, v in opts.items() if k != "stopped"})))
+    certs = info["certificates"]
+    assert isinstance(certs, dict)
+    if not certs:
+        rows.append(("certificates", "none (learned without certifying; `mftg certify` "
+                     "certifies the file)"))  # fmt: skip
+    else:
+        where = ""
+        if "mu0" in certs and "nu0" in certs:
+            where = f" at mu0 = {certs['mu0']}, nu0 = {certs['nu0']}"
+        rows.append(("certificates", f"from the initial pair{where}"))
+        for side in ("blue", "red"):
+            rows.append((f"  {side}", _certificate_line(certs.get(side))))
+        ex = certs.get("exploitability")
+        if isinstance(ex, int | float) and not isinstance(ex, bool):
+            rows.append(("  exploitability", f"{ex:.6f} (red guaranteed - blue guaranteed)"))
+    width = max(len(k) for k, _ in rows)
+    for key, value in rows:
+        out.print(f"{key:<{width}}  {value}", markup=False, highlight=False)
+    datasets = info["datasets"]
+    assert isinstance(datasets, list)
+    out.print("tables:", highlight=False)
+    table = [(d["path"], "(" + ", ".join(map(str, d["shape"])) + ")", d["dtype"],
+              _size(d["stored_bytes"])) for d in datasets]  # fmt: skip
+    widths = [max([len(r[i]) for r in table], default=0) for i in range(4)]
+    for r in table:
+        out.print("  " + "  ".join(f"{c:<{w}}" for c, w in zip(r, widths, strict=True)).rstrip(),
+                  markup=False, highlight=False)  # fmt: skip

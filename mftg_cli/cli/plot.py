@@ -28,7 +28,7 @@ def _parse_ts(text: str) -> list[int]:
 
 @app.command(
     short_help="Draw a figure from a results file: values, reachable sets, trajectories, gap, "
-    "convergence.",
+    "convergence, training.",
 )
 def plot(
     result: ResultArg,
@@ -37,7 +37,9 @@ def plot(
         typer.Argument(
             help="values (lower and upper tables), reachable (reachable sets at a pair), "
             "trajectory (max-min and min-max trajectories), gap (suboptimality against N), "
-            "convergence (a stationary solve's residual and certified bound per iteration)."
+            "convergence (a stationary solve's residual and certified bound per iteration); "
+            "a learned results file (`mftg learn`): trajectory (both networks played), "
+            "training (the training curve and the certified guarantees) and gap."
         ),
     ],
     output: Annotated[
@@ -89,7 +91,8 @@ def plot(
     quiet: QuietFlag = False,
 ) -> None:  # fmt: skip
     """Draw a figure from a results file: value tables, reachable sets, trajectories, the gap
-    or a stationary solve's convergence.
+    or a stationary solve's convergence; of a learned results file (`mftg learn`) the learned
+    pair's trajectory, the training curve (training) or the gap.
 
     The format follows the file extension (.png, .svg, .pdf); the file is written atomically.
     Without --json each marked point is printed (panel, t, label, mean fields, value); --json
@@ -99,12 +102,18 @@ def plot(
     import numpy as np
 
     from ..plots.common import format_of, save
-    from ..plots.figures import WHATS, figure_for
+    from ..plots.figures import LEARNED_WHATS, WHATS, figure_for, learned_figure_for
     from ..runtime.outputs import check_writable
-    from ..runtime.results_file import read_solution
+    from ..runtime.results_file import is_learned_results, read_solution
 
-    if what not in WHATS:
-        fail(f"WHAT: {what!r} is not a figure; choose one of {', '.join(WHATS)}")
+    learned = is_learned_results(result)
+    if what not in WHATS and not (what in LEARNED_WHATS and learned):
+        if what in LEARNED_WHATS:  # training: a learned file's figure only
+            fail(f"WHAT: {what} is drawn from a learned results file (`mftg learn`); "
+                 f"{result} is a grid solution: choose one of {', '.join(WHATS)}")
+        more = [w for w in LEARNED_WHATS if w not in WHATS]
+        fail(f"WHAT: {what!r} is not a figure; choose one of {', '.join(WHATS)} (a learned "
+             f"results file: {', '.join(LEARNED_WHATS)}; {', '.join(more)} only there)")
     if output is None:
         output = Path("results") / f"{result.stem}-{what}.png"
     check_writable(output, "--output")
@@ -133,6 +142,24 @@ def plot(
                  "--over": over}
         fig_data, render = lq_figure(result, what, ns, steps, given)
         game = None  # its marks name no mean fields
+    elif learned:
+        from ..runtime.results_file import read_learned_solution
+
+        if what in LEARNED_WHATS:  # the figure's own options are checked by learned_figure_for
+            bad = [f"{opt}: not used for a learned results file ({what} draws no value "
+                   "tables); leave it out" for opt, v in (("--t", t), ("--slice", slice_),
+                   ("--surface", surface or None), ("--over", over)) if v is not None]
+            if bad:
+                fail(bad)
+        lsol, game = read_learned_solution(result)
+        mu_p = nu_p = None
+        if mu is not None or nu is not None:
+            from ..finite.rollouts import parse_distribution
+
+            mu_p = None if mu is None else parse_distribution(mu, game.blue, "--mu")
+            nu_p = None if nu is None else parse_distribution(nu, game.red, "--nu")
+        fig_data, render = learned_figure_for(game, lsol, what, mu=mu_p, nu=nu_p, ns=ns,
+                                              steps=steps)  # fmt: skip
     else:
         sol, game = read_solution(result, load_policies=False)  # every figure needs only values
         mu_p = nu_p = None

@@ -39,13 +39,24 @@ for Red. ``gap`` is the bracket's upper end (``value - worst``, ``worst - value`
 bound on the true shortfall, so a fitted slope never flatters the strategy, and for the paper's
 examples the bracket's ends coincide. Rows that do not fit keep the coordinator reference and say
 why (``reference_skipped``); ``reference_kind`` tells which each row has.
+
+A learned solution (:class:`~mftg_cli.learned.solution.LearnedSolution`, issue 29) deploys its
+networks (``learned``, :data:`LEARNED_OPPONENTS`: each team meets the other's learned strategy
+and the exact best response) and has no coordinator value: the reference of every row
+(``reference_kind = "certificate"``) is the deployed strategy's certified guaranteed value in
+the infinite-population game, ``solution.certificates[side]["guaranteed"]`` (its value against
+the opponent's best response found by the certificate's ``method``: the grid DP, exact, or the
+search, a bound), which is what the paper's theorem compares the finite game with for a fixed
+strategy. It is the value at the game's exact initial pair (the certificate's ``mu0``, ``nu0``),
+not at each ``N``'s rounded initial counts, so the ``O(1/N)`` rounding of the initial mean
+fields is part of each gap; ``--mu0``/``--nu0`` other than the certificate's pair are refused.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,6 +66,7 @@ from ..coordinator.solution import Solution
 from ..errors import ResourceError, UserError
 from ..fits import Rate, fit_gap_rate, fit_rate
 from ..game.compiled import CompiledGame, Team
+from ..learned.solution import LearnedSolution
 from ..lists import parse_int_list
 from ..memory import format_bytes, memory_limit
 from . import rollouts
@@ -80,8 +92,12 @@ OPPONENTS = {
     "blue": ("minmax", "response", "best-response"),
     "red": ("maxmin", "reply", "best-response"),
 }
+#: a learned solution's study: both teams deploy their networks and meet these opponents
+LEARNED_DEPLOYED = {"blue": "learned", "red": "learned"}
+LEARNED_OPPONENTS = {"blue": ("learned", "best-response"), "red": ("learned", "best-response")}
 SIDE_CHOICES = ("blue", "red", "both")
 REFERENCE_CHOICES = ("coordinator", "finite")
+SIDES_ALL = ("blue", "red")
 
 #: ``progress(done, total, label)`` after each opponent evaluated.
 Progress = Callable[[int, int, str], None]
@@ -118,7 +134,8 @@ class GapRow:
     opponent: str
     results: list[OpponentValue]
     #: what ``reference`` is: ``"coordinator"`` (the coordinator value at this N's initial
-    #: counts) or ``"finite"`` (the finite game's own value J^{N*}, issue 12)
+    #: counts), ``"finite"`` (the finite game's own value J^{N*}, issue 12) or
+    #: ``"certificate"`` (a learned strategy's certified guaranteed value at the initial pair)
     reference_kind: str = "coordinator"
     #: ``reference_kind == "finite"``: the bracket of ``J^{N*} - worst`` (Blue; the mirror for
     #: Red) whose upper end is ``gap``, and the three finite values
@@ -290,9 +307,9 @@ class GapReport:
 
     def to_json(self) -> dict[str, object]:
         main = "blue" if "blue" in self.sides else "red"
-        out: dict[str, object] = {
-            "lower_value": self.lower_value,
-            "upper_value": self.upper_value,
+        out: dict[str, object] = {  # NaN (a learned side not certified) is no JSON: null
+            "lower_value": None if math.isnan(self.lower_value) else self.lower_value,
+            "upper_value": None if math.isnan(self.upper_value) else self.upper_value,
             "rows": [r.to_json() | {"fit": self.row_status(r)} for r in self.rows],
         }
         for prefix, side in (("", main), ("red_", "red")):
@@ -347,9 +364,29 @@ def _snap(x: float, scale: float) -> float:
     return 0.0 if abs(x) <= ROUNDING * (1.0 + abs(scale)) else x
 
 
+def _certified(
+    solution: LearnedSolution, side: str, p_mu: FloatArray, p_nu: FloatArray
+) -> float:
+    """A learned strategy's certified guaranteed value for ``side`` (module docstring), or a
+    UserError when the file holds none, or holds it at another initial pair."""
+    cert = solution.certificates.get(side) if isinstance(solution.certificates, dict) else None
+    got = cert.get("guaranteed") if isinstance(cert, dict) else None
+    if isinstance(got, bool) or not isinstance(got, int | float) or not math.isfinite(got):
+        raise UserError(f"gap: learned solution has no certificate for {side} (learn without "
+                        "--no-certify)")  # fmt: skip
+    for key, p, opt in (("mu0", p_mu, "--mu0"), ("nu0", p_nu, "--nu0")):
+        at = solution.certificates.get(key)
+        if at is not None and (np.shape(at) != np.shape(p)
+                               or not np.allclose(at, p, rtol=0.0, atol=1e-12)):  # fmt: skip
+            raise UserError(f"{opt}: the learned solution's certificates are at {key} = "
+                            f"{list(map(float, at))}, not {list(map(float, p))}: the gap's "
+                            "reference is a certified value at the certificates' pair")  # fmt: skip
+    return float(got)
+
+
 def gap_study(
     game: CompiledGame,
-    solution: Solution,
+    solution: Solution | LearnedSolution,
     ns: Sequence[int] | None = None,
     episodes: int = DEFAULT_EPISODES,
     seed: int = 0,
@@ -376,7 +413,11 @@ def gap_study(
     estimates: above it a value is Monte Carlo and a best response is skipped.
     ``exact_up_to = 0`` computes nothing exactly (every value by Monte Carlo, no best response).
     ``reference``: ``"coordinator"`` or ``"finite"`` (the finite game's value where it fits;
-    module docstring).
+    module docstring). A :class:`~mftg_cli.learned.solution.LearnedSolution` deploys its
+    networks against :data:`LEARNED_OPPONENTS`, each row's reference its certified guaranteed
+    value (``reference_kind = "certificate"``, module docstring; ``lower_value``/``upper_value``
+    of the report are Blue's and Red's certified values, NaN for a side not certified); a
+    missing certificate of a deployed side is a UserError.
     """
     start = time.perf_counter()
     if side not in SIDE_CHOICES:
@@ -394,10 +435,28 @@ def gap_study(
     limit = memory_limit(max_memory)
     sides = ("blue", "red") if side == "both" else (side,)
     p_mu, p_nu = _initial(game.blue, mu0), _initial(game.red, nu0)
-    cache = StepCache(game, solution, step_fn)
-    lower = float(cache.get(0, "lower", p_mu, p_nu).value)
-    upper = float(cache.get(0, "upper", p_mu, p_nu).value)
-    deployed = {s: make_strategy(DEPLOYED[s], s, game, solution, cache=cache) for s in sides}
+    learned = isinstance(solution, LearnedSolution)
+    cache: StepCache | None = None
+    certified: dict[str, float] = {}
+    opponents: Mapping[str, tuple[str, ...]]
+    deploy: Mapping[str, str]
+    if isinstance(solution, LearnedSolution):
+        certified = {s: _certified(solution, s, p_mu, p_nu) for s in sides}
+        lower, upper = certified.get("blue", math.nan), certified.get("red", math.nan)
+        for s in SIDES_ALL:  # the other side's, when certified, for the report's header
+            if s not in certified:
+                try:
+                    v = _certified(solution, s, p_mu, p_nu)
+                except UserError:
+                    continue
+                lower, upper = (v, upper) if s == "blue" else (lower, v)
+        opponents, deploy = LEARNED_OPPONENTS, LEARNED_DEPLOYED
+    else:
+        cache = StepCache(game, solution, step_fn)
+        lower = float(cache.get(0, "lower", p_mu, p_nu).value)
+        upper = float(cache.get(0, "upper", p_mu, p_nu).value)
+        opponents, deploy = OPPONENTS, DEPLOYED
+    deployed = {s: make_strategy(deploy[s], s, game, solution, cache=cache) for s in sides}
     limits = _Limits(exact_up_to, max_work, limit)
     responses: dict[tuple[str, int], OpponentValue] = {}  # best responses already computed
 
@@ -438,7 +497,7 @@ def gap_study(
     if problems:
         raise UserError(problems)
     splits = [split(n) for n in ns]
-    total = len(ns) * sum(len(OPPONENTS[s]) for s in sides)
+    total = len(ns) * sum(len(opponents[s]) for s in sides)
     done = 0
     rows: list[GapRow] = []
     finite: dict[int, FiniteValue | str] = {}  # per N: the finite game, or why not
@@ -447,9 +506,12 @@ def gap_study(
         for n, (n1, n2, sb, sr) in zip(ns, splits, strict=True):
             k0, l0 = sb.round(p_mu), sr.round(p_nu)
             kind = "lower" if s == "blue" else "upper"
-            ref = float(cache.get(0, kind, sb.mean_field(k0), sr.mean_field(l0)).value)
+            if cache is None:  # learned: the certified value at the initial pair, every N
+                ref = certified[s]
+            else:
+                ref = float(cache.get(0, kind, sb.mean_field(k0), sr.mean_field(l0)).value)
             results = []
-            for opp in OPPONENTS[s]:
+            for opp in opponents[s]:
                 if opp == "best-response":
                     results.append(response(s, n))
                 else:
@@ -461,6 +523,8 @@ def gap_study(
                 if progress is not None:
                     progress(done, total, f"{s} N={n} vs {opp}")
             row = _row(s, n, n1, n2, ref, results)
+            if learned:
+                row.reference_kind = "certificate"
             row.blue_sizes, row.red_sizes = sb.sizes, sr.sizes
             row.populations = populations_json([(game.blue, sb), (game.red, sr)])
             if reference == "finite":
@@ -480,6 +544,13 @@ def gap_study(
         "reference": reference,
         "n_chosen": chosen,
     }
+    if isinstance(solution, LearnedSolution):  # what the table names (cli/gap.py's _named)
+        options["deployed"] = dict(LEARNED_DEPLOYED)
+        options["opponents"] = list(LEARNED_OPPONENTS["blue"])
+        options["learned"] = {
+            s: {k: solution.certificates[s].get(k) for k in ("guaranteed", "exact", "method")}
+            for s in SIDES_ALL if isinstance(solution.certificates.get(s), dict)
+        }  # fmt: skip
     return GapReport(
         lower, upper, rows, sides, slopes, options, seconds=time.perf_counter() - start,
         fits=fits,
@@ -612,8 +683,8 @@ def _best(
 
 def _one(
     game: CompiledGame,
-    solution: Solution,
-    cache: StepCache,
+    solution: Solution | LearnedSolution,
+    cache: StepCache | None,
     side: str,
     other: str,
     deployed: Strategy,

@@ -48,6 +48,7 @@ from ..coordinator.solution import Solution
 from ..errors import ResourceError, UserError
 from ..game.compiled import CompiledGame, Team
 from ..game.kind import DEFAULT_TOLERANCE
+from ..learned.solution import LearnedSolution
 from ..memory import format_bytes, memory_limit
 from .counts import (
     sample_sum_multinomials,
@@ -710,7 +711,7 @@ def _check_finite(values: Mapping[str, float | None]) -> None:
 
 def _strategies(
     game: CompiledGame,
-    solution: Solution | None,
+    solution: Solution | LearnedSolution | None,
     blue: str | Strategy,
     red: str | Strategy,
     cache: StepCache | None,
@@ -736,7 +737,7 @@ def _strategies(
 
 def evaluate(
     game: CompiledGame,
-    solution: Solution | None,
+    solution: Solution | LearnedSolution | None,
     n1: Agents,
     n2: Agents,
     blue: str | Strategy = "maxmin",
@@ -763,6 +764,11 @@ def evaluate(
     ``solver.one_step`` (tests). Raises :class:`UserError` for bad inputs and
     :class:`ResourceError` when ``exact`` would exceed ``max_states`` joint count vectors or
     its memory estimate ``max_memory`` bytes (default: 80% of the free memory).
+
+    ``solution``: a grid solution (``lower_value``/``upper_value`` its coordinator values at the
+    initial pair), a :class:`~mftg_cli.learned.solution.LearnedSolution` (``maxmin``/``minmax``
+    are its networks; no value tables, so no :class:`StepCache` and ``lower_value`` /
+    ``upper_value`` None) or None.
     """
     start = time.perf_counter()
     if isinstance(n1, int) and isinstance(n2, int) and (n1 < 1 or n2 < 1):
@@ -789,7 +795,8 @@ def evaluate(
             steps = kind.truncation(bound)
             bias = kind.tail_bound(bound, steps)
         check_episodes(game, episodes, steps=steps)
-    cache = StepCache(game, solution, step_fn) if solution is not None else None
+    grid = None if isinstance(solution, LearnedSolution) else solution  # learned: no tables
+    cache = StepCache(game, grid, step_fn) if grid is not None else None
     bs, rs = _strategies(game, solution, blue, red, cache, a1, a2)
     mu_e, nu_e = sb.mean_field(k0), sr.mean_field(l0)
     lower = upper = None

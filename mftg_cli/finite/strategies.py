@@ -16,6 +16,12 @@ Built-in strategy specs (``make_strategy(spec, side, game, solution)``):
 | ``response`` | red | ``one_step(kind="lower").red_local``: Red's reply inside the max-min |
 | ``uniform`` | both | uniform over the available actions |
 | ``policy:FILE`` | both | fixed local policies from a YAML file (:func:`load_policy_file`) |
+| ``learned`` | both | a learned solution's network for the side (:class:`LearnedStrategy`) |
+
+With a learned solution (:class:`~mftg_cli.learned.solution.LearnedSolution`: networks, no
+value tables) ``maxmin`` (Blue) and ``minmax`` (Red), the defaults, are that side's learned
+strategy, as ``learned`` is; ``reply`` and ``response`` (replies inside the coordinator's
+one-step max-min) do not exist there and are refused in one line.
 
 The coordinator strategies call :func:`mftg_cli.coordinator.solver.one_step` at the exact empirical
 pair (no nearest-grid lookup); a :class:`StepCache` keeps each ``Step`` per ``(t, kind, mu, nu)``
@@ -52,6 +58,7 @@ from ..coordinator.solver import Step, StepBatch, one_step_batch
 from ..errors import GameError, UserError
 from ..game.compiled import CompiledGame, Team
 from ..game.yamlload import duplicates, load_yaml, read_text
+from ..learned.solution import LearnedSolution
 from .teamspace import Agents
 
 SIDES = ("blue", "red")
@@ -59,6 +66,9 @@ SIDES = ("blue", "red")
 ROW_TOL = 1e-9
 #: Modules imported on an unknown spec name, so that they can register more strategies.
 PLUGIN_MODULES = ("mftg_cli.finite.best_response",)
+#: why a grid coordinator's reply cannot be played from a learned solution (after ``--side spec: ``)
+LEARNED_REFUSAL = ("a learned solution has no coordinator replies; use learned, uniform, "
+                   "policy:FILE or best-response")  # fmt: skip
 
 
 # --------------------------------------------------------------------------- strategies
@@ -232,6 +242,27 @@ def solution_strategy(
     return make_strategy(spec, side, game, solution, cache=cache)
 
 
+class LearnedStrategy(Strategy):
+    """A learned network's local policies at the exact pair (:mod:`mftg_cli.learned`): Blue's
+    or Red's trained coordination strategy, ``t`` ignored when stationary."""
+
+    def __init__(self, solution: LearnedSolution, side: str, name: str | None = None) -> None:
+        self.solution, self.side = solution, side
+        self.name = name or ("learned-blue" if side == "blue" else "learned-red")
+
+    def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
+        return self.solution.local_policies(self.side, t, mu, nu)
+
+    def ignores_t(self) -> bool:
+        return self.solution.stationary
+
+
+def learned_strategy(solution: LearnedSolution, side: str) -> Strategy:
+    """A learned solution's strategy for ``side``: the one adapter from its networks to the
+    interface."""
+    return LearnedStrategy(solution, side)
+
+
 # --------------------------------------------------------------------------- registry
 @dataclass
 class StrategyContext:
@@ -240,7 +271,7 @@ class StrategyContext:
     best response needs the opponent)."""
 
     game: CompiledGame
-    solution: Solution | None
+    solution: Solution | LearnedSolution | None
     side: str
     cache: StepCache | None = None
     n1: Agents | None = None
@@ -255,6 +286,8 @@ class StrategyContext:
     def step_cache(self, spec: str) -> StepCache:
         if self.solution is None:
             raise UserError(f"--{self.side} {spec}: needs a solved game (a results file)")
+        if isinstance(self.solution, LearnedSolution):
+            raise UserError(f"--{self.side} {spec}: {LEARNED_REFUSAL}")
         if self.cache is None:
             self.cache = StepCache(self.game, self.solution)
         return self.cache
@@ -307,7 +340,7 @@ def make_strategy(
     spec: str,
     side: str,
     game: CompiledGame,
-    solution: Solution | None,
+    solution: Solution | LearnedSolution | None,
     *,
     cache: StepCache | None = None,
     n1: Agents | None = None,
@@ -315,6 +348,11 @@ def make_strategy(
     opponent: Strategy | None = None,
 ) -> Strategy:
     """Build the strategy named by ``spec`` (``maxmin``, ``policy:FILE``, ...) for ``side``.
+
+    ``solution``: a grid :class:`~mftg_cli.coordinator.solution.Solution`, a
+    :class:`~mftg_cli.learned.solution.LearnedSolution` (``maxmin``/``minmax``/``learned``: its
+    networks; ``reply``/``response`` refused) or None (``uniform``, ``policy:FILE``, a best
+    response to a given opponent).
 
     Raises :class:`UserError` (one line naming ``--blue``/``--red``) for an unknown name, a name
     meant for the other team, or a bad argument.
@@ -343,9 +381,19 @@ def _coordinator(kind: str) -> StrategyFactory:
         names = {("blue", "lower"): "maxmin", ("blue", "upper"): "reply"}
         names |= {("red", "upper"): "minmax", ("red", "lower"): "response"}
         name = names[(ctx.side, kind)]
+        if isinstance(ctx.solution, LearnedSolution) and name in ("maxmin", "minmax"):
+            return learned_strategy(ctx.solution, ctx.side)  # the side's own, not a reply
         return CoordinatorStrategy(name, ctx.side, kind, ctx.step_cache(name))
 
     return factory
+
+
+def _learned(arg: str | None, ctx: StrategyContext) -> Strategy:
+    if not isinstance(ctx.solution, LearnedSolution):
+        what = "no results file" if ctx.solution is None else "a grid solution (mftg solve)"
+        raise UserError(f"--{ctx.side} learned: needs a learned results file (mftg learn), not "
+                        f"{what}; a grid solution's strategies are maxmin and minmax")  # fmt: skip
+    return learned_strategy(ctx.solution, ctx.side)
 
 
 def _uniform(arg: str | None, ctx: StrategyContext) -> Strategy:
@@ -373,6 +421,7 @@ register_strategy(
     "response", _coordinator("lower"), ("red",), help="Red's reply in the max-min (one_step lower)"
 )
 register_strategy("uniform", _uniform, help="uniform over the available actions")
+register_strategy("learned", _learned, help="the side's learned network (a learned results file)")
 register_strategy("policy", _policy, takes_arg=True, help="fixed local policies from a YAML file")
 
 

@@ -18,6 +18,7 @@ from ..coordinator.solution import Solution
 from ..coordinator.solver import MAX_STEPS
 from ..errors import UserError
 from ..game.compiled import CompiledGame
+from ..learned.solution import LearnedSolution
 from .common import Figure
 
 WHATS = ("values", "reachable", "trajectory", "gap", "convergence")
@@ -149,3 +150,78 @@ def figure_for(
     if chosen:
         data.notes.append(f"populations chosen: {chosen}")
     return data, lambda: pg.render_gap(data, report)
+
+
+#: the figures of a learned results file (issue 29): it has networks, not value tables
+LEARNED_WHATS = ("trajectory", "training", "gap")
+#: the figures of a grid results file that need its value tables (refused for a learned one)
+TABLE_WHATS = tuple(w for w in WHATS if w not in LEARNED_WHATS)
+
+
+def learned_figure_for(
+    game: CompiledGame,
+    sol: LearnedSolution,
+    what: str,
+    *,
+    mu: FloatArray | None = None,
+    nu: FloatArray | None = None,
+    ns: Sequence[int] | None = None,
+    steps: int | None = None,
+    cli: bool = True,
+) -> tuple[Figure, Callable[[], Any]]:
+    """``(data, render)`` of figure ``what`` of a learned solution: ``trajectory`` (both teams
+    playing their networks from ``(mu, nu)``, default the initial pair;
+    :func:`~mftg_cli.plots.trajectory.learned_trajectory_data`), ``training``
+    (:mod:`mftg_cli.plots.training`) or ``gap`` (the networks in finite populations). Other
+    figures need value tables and are refused, one line naming those that work."""
+
+    def name(option: str) -> str:
+        return f"--{option}" if cli else option
+
+    if what in TABLE_WHATS:
+        raise UserError(f"{'WHAT' if cli else 'what'}: {what} needs value tables, which a "
+                        f"learned results file does not hold; it draws "
+                        f"{', '.join(LEARNED_WHATS)}")  # fmt: skip
+    if what not in LEARNED_WHATS:
+        raise UserError(f"{'WHAT' if cli else 'what'}: {what!r} is not a figure of a learned "
+                        f"results file; choose one of {', '.join(LEARNED_WHATS)}")  # fmt: skip
+    used = {"mu": ("trajectory",), "nu": ("trajectory",), "steps": ("trajectory",),
+            "n": ("gap",)}  # fmt: skip
+    for opt, val in {"mu": mu, "nu": nu, "steps": steps, "n": ns}.items():
+        if val is not None and what not in used[opt]:
+            raise UserError(f"{name(opt)}: not used by {what} (only by {', '.join(used[opt])})")
+    if steps is not None and not 1 <= steps <= MAX_STEPS:
+        raise UserError(f"{name('steps')}: must be a whole number from 1 to {MAX_STEPS:,}, not "
+                        f"{steps:,}")  # fmt: skip
+    if steps is not None and game.horizon is not None:
+        raise UserError(f"{name('steps')}: only for a stationary solution (horizon: infinite); "
+                        f"{game.name}'s trajectories take its T = {game.horizon}")  # fmt: skip
+    if what == "training":
+        from . import training as ptn
+
+        data = ptn.training_data(sol, game)
+        return data, lambda: ptn.render_training(data, sol)
+    if what == "trajectory":
+        from . import trajectory as ptr
+
+        got = []
+        for p, team, opt in ((mu, game.blue, "mu"), (nu, game.red, "nu")):
+            if p is None:
+                if team.initial is None:
+                    raise UserError(f"{name(opt)}: the game has no {team.name}.initial; give "
+                                    f"{name(opt)}")  # fmt: skip
+                p = np.asarray(team.initial, dtype=np.float64)
+            got.append(np.asarray(p, dtype=np.float64))
+        tdata = ptr.learned_trajectory_data(game, sol, got[0], got[1], steps)
+        return tdata, lambda: ptr.render_trajectory(tdata, game)
+    from ..finite import gap as gapmod
+    from . import gap as pg
+
+    report = gapmod.gap_study(game, sol, None if ns is None else list(ns))
+    gdata = pg.gap_data(report)
+    gdata.title = ("Suboptimality gap of the learned strategies (reference: their certified "
+                   "guarantees)")  # fmt: skip
+    chosen = report.options.get("n_chosen")
+    if chosen:
+        gdata.notes.append(f"populations chosen: {chosen}")
+    return gdata, lambda: pg.render_gap(gdata, report)
