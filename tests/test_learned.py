@@ -186,3 +186,38 @@ def test_the_battlefield_learns_and_is_certified_by_search_and_in_the_finite_gam
     assert c.finite is not None and c.finite.exact
     ref = mftg.evaluate(g, sol, n1=2, n2=2, blue="learned", red="best-response", exact=True)
     assert c.finite.guaranteed == pytest.approx(ref.mean, abs=1e-12)
+
+
+def test_sweep_learns_each_variant_and_its_rows_are_the_files_certificates(
+    tmp_path: Path,
+) -> None:
+    """``mftg sweep --learn``: each variant learned into its own file; each row's guarantees are
+    that file's strategies certified again here through the API (``mftg.certify``, a second
+    computation of the same exact grid best response); a second run reads them back."""
+    import csv
+
+    from tests.conftest import invoke
+
+    out = tmp_path / "sw"
+    args = ("sweep", GAMES / "example1.yaml", "--learn", "--iterations", 3, "--set",
+            "rho=0.4,0.6", "-o", out, "--plot", tmp_path / "sw.png")  # fmt: skip
+    code, _, err = invoke(*args)
+    assert code == 0, err
+    rows = list(csv.DictReader((out / "sweep.csv").open()))
+    assert [r["rho"] for r in rows] == ["0.4", "0.6"] and all(r["status"] == "ok" for r in rows)
+    for r in rows:
+        sol, game = mftg.read_solution(Path(r["output"]))
+        assert isinstance(sol, LearnedSolution)
+        for side in ("blue", "red"):
+            again = mftg.certify(game, "learned", side, solution=sol)  # type: ignore[operator]
+            assert r[f"{side}_exact"] == "True" and again.exact
+            assert float(r[f"{side}_guaranteed"]) == pytest.approx(again.guaranteed, abs=1e-12)
+        assert float(r["exploitability"]) == pytest.approx(
+            float(r["red_guaranteed"]) - float(r["blue_guaranteed"]), abs=1e-12)
+        assert r["lower_value"] == "" and r["upper_value"] == ""  # not the grid's values
+    assert (tmp_path / "sw.png").stat().st_size > 0
+    code, _, err = invoke(*args)  # current: read back, not learned again
+    assert code == 0, err
+    again_rows = list(csv.DictReader((out / "sweep.csv").open()))
+    assert [r["status"] for r in again_rows] == ["skipped", "skipped"]
+    assert [r["blue_guaranteed"] for r in again_rows] == [r["blue_guaranteed"] for r in rows]

@@ -91,6 +91,25 @@ def sweep(
     policies: PoliciesOpt = "full",
     tolerance: ToleranceOpt = None,
     max_iterations: MaxIterationsOpt = None,
+    learn: Annotated[
+        bool,
+        typer.Option("--learn", help="Learn each variant like `mftg learn` (and certify it) "
+                     "instead of solving it on the grid: for games past the grid. Rows give "
+                     "both learned strategies' certified guarantees."),
+    ] = False,
+    seed: Annotated[
+        int | None, typer.Option("--seed", help="With --learn: mftg learn's --seed (default 0).")
+    ] = None,
+    iterations: Annotated[
+        int | None,
+        typer.Option("--iterations", help="With --learn: mftg learn's --iterations (default "
+                     "sized to the game)."),
+    ] = None,
+    budget: Annotated[
+        float | None,
+        typer.Option("--budget", help="With --learn: mftg learn's --budget in seconds, per "
+                     "variant (default sized to the game)."),
+    ] = None,
     plot: PlotOpt = None,
     as_json: JsonFlag = False,
     quiet: QuietFlag = False,
@@ -98,7 +117,9 @@ def sweep(
     """Solve variants of GAME (values substituted with --set, resolutions with --resolution)
     like `mftg solve`, each into its own results file, and gather the lower and upper values at
     the initial mean fields in sweep.csv and sweep.json. --policies, --tolerance and
-    --max-iterations apply to every variant, as in `mftg solve`."""
+    --max-iterations apply to every variant, as in `mftg solve`. With --learn each variant is
+    learned and certified like `mftg learn` (--seed, --iterations, --budget), one at a time
+    unless --jobs says otherwise, and the rows hold the certified guarantees."""
     import json
 
     from ..runtime import cluster
@@ -117,6 +138,8 @@ def sweep(
     if is_lq_game_file(game):  # refused before any variant or file is written
         fail([f"{game}: a game of linear-quadratic teams is not swept (sweep substitutes into "
               "finite-state games); solve each variant, or loop over mftg.solve in Python"])
+    learn_args = _learn_args(learn, seed, iterations, budget, resolution, blue_resolution,
+                             red_resolution, policies, tolerance, max_iterations)  # fmt: skip
     limit = parse_bytes(max_memory, "--max-memory")
     timeout = parse_timeout(task_timeout, "--task-timeout", SWEEP_TASK_TIMEOUT)
     plan = plan_sweep(
@@ -136,7 +159,9 @@ def sweep(
         fail(f"--jobs: local processes and {source} ({address}) exclude each other")
     n_jobs = 1
     if address is None:
-        jp = plan_jobs(jobs, len(plan.variants), oversubscribe, limit)
+        # a learn run uses every core itself (JAX): one variant at a time unless --jobs says
+        jp = plan_jobs(1 if learn and jobs is None else jobs, len(plan.variants), oversubscribe,
+                       limit)  # fmt: skip
         n_jobs, limit = jp.jobs, jp.max_memory
         if jp.note is not None and not as_json:
             err.print(jp.note, highlight=False, markup=False)
@@ -176,11 +201,13 @@ def sweep(
 
                 report = run_sweep(plan, n_jobs, client, force, limit, on_done,
                                    task_timeout=timeout, option=source, tolerance=tolerance,
-                                   max_iterations=max_iterations, policies=policies)  # fmt: skip
+                                   max_iterations=max_iterations, policies=policies,
+                                   learn=learn_args)  # fmt: skip
         else:
             report = run_sweep(plan, n_jobs, client, force, limit, task_timeout=timeout,
                                option=source, tolerance=tolerance,
-                               max_iterations=max_iterations, policies=policies)  # fmt: skip
+                               max_iterations=max_iterations, policies=policies,
+                               learn=learn_args)  # fmt: skip
     finally:
         if client is not None:
             cluster.close_quietly(client)
@@ -193,7 +220,10 @@ def sweep(
     elif quiet:
         out.print(str(plan.output_dir / "sweep.csv"), highlight=False)
     else:
-        _print_table(report.rows, plan.keys)
+        if learn:
+            _print_learned_table(report.rows, plan.keys)
+        else:
+            _print_table(report.rows, plan.keys)
         earlier = f" (and {len(report.earlier)} of earlier runs)" if report.earlier else ""
         out.print(
             f"wrote {len(report.rows)} variants, {plan.output_dir / 'sweep.csv'} and "
@@ -247,4 +277,55 @@ def _print_table(rows: list[dict[str, object]], keys: list[str]) -> None:
             str(r["status"]),
             f"{r['seconds']:.2f}",
         )
+    print_table(out, table)
+
+
+def _learn_args(
+    learn: bool, seed: int | None, iterations: int | None, budget: float | None,
+    resolution: str | None, blue_resolution: str | None, red_resolution: str | None,
+    policies: str, tolerance: float | None, max_iterations: int | None,
+) -> tuple[int | None, int, float | None] | None:  # fmt: skip
+    """``--learn``'s ``(iterations, seed, budget)``, or None; every option that belongs to the
+    other way of solving is refused, one line each."""
+    problems = []
+    if not learn:
+        problems += [f"{opt}: only with --learn (it is mftg learn's option)"
+                     for opt, v in (("--seed", seed), ("--iterations", iterations),
+                                    ("--budget", budget)) if v is not None]  # fmt: skip
+        if problems:
+            fail(problems)
+        return None
+    problems += [f"{opt}: not with --learn (the grid solve's option; certificates use the "
+                 "game's resolution, mftg certify --resolution another)"
+                 for opt, v in (("--resolution", resolution),
+                                ("--blue-resolution", blue_resolution),
+                                ("--red-resolution", red_resolution)) if v is not None]  # fmt: skip
+    problems += [f"{opt}: not with --learn (the grid solve's option)"
+                 for opt, v in (("--tolerance", tolerance), ("--max-iterations", max_iterations),
+                                ("--policies", None if policies == "full" else policies))
+                 if v is not None]  # fmt: skip
+    if seed is not None and seed < 0:
+        problems.append(f"--seed: must be a non-negative integer, not {seed}")
+    if iterations is not None and iterations < 1:
+        problems.append(f"--iterations: must be at least 1, not {iterations}")
+    if budget is not None and not budget > 0:
+        problems.append(f"--budget: must be a positive number of seconds, not {budget}")
+    if problems:
+        fail(problems)
+    return iterations, 0 if seed is None else seed, budget
+
+
+def _print_learned_table(rows: list[dict[str, object]], keys: list[str]) -> None:
+    cols: list[tuple[str, Literal["left", "right"]]] = [(k, "right") for k in keys]
+    cols += [("blue guaranteed", "right"), ("red guaranteed", "right"), ("red - blue", "right"),
+             ("certificates", "left"), ("status", "left"), ("seconds", "right")]  # fmt: skip
+    table = TextTable(cols)
+    for r in rows:
+        values: Any = r["values"]
+        exact = [r.get("blue_exact"), r.get("red_exact")]
+        kind = "" if None in exact else "exact" if all(exact) else "exact, bound" if exact[0] \
+            else "bound, exact" if exact[1] else "bounds"  # fmt: skip
+        table.add_row(*[str(values[k]) for k in keys], _num(r.get("blue_guaranteed")),
+                      _num(r.get("red_guaranteed")), _num(r.get("exploitability")), kind,
+                      str(r["status"]), f"{r['seconds']:.2f}")  # fmt: skip
     print_table(out, table)

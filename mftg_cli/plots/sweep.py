@@ -83,6 +83,8 @@ def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) 
     labelled with its fitted order (:func:`fitted_order`). Otherwise lower (solid) and upper
     (dashed) against the first swept key, one colour per value of the others.
     """
+    if any("blue_guaranteed" in r for r in rows):
+        return _write_learned_plot(rows, axes, path)
     solved = [r for r in rows if r["lower_value"] is not None and r["upper_value"] is not None]
     # a stationary value has no t: J_cor at (mu, nu), not J_cor,0 at (mu_0, nu_0)
     st = stationary_rows(rows) or "discount" in axes
@@ -152,6 +154,50 @@ def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) 
         ax.set_ylabel(("stationary value" if st else "value") + f" at {pair}")
         fig.suptitle(f"lower ${lower_tex(t0)}$ (max-min, solid) and upper ${upper_tex(t0)}$ "
                      "(min-max, dashed)", fontsize=10)  # fmt: skip
+    ax.grid(True, which="both", alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return save(fig, Path(path))
+
+
+def learned_plot_rows(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows ``mftg sweep --learn --plot`` draws: learned and certified (both guarantees)."""
+    return [r for r in rows if r.get("blue_guaranteed") is not None
+            and r.get("red_guaranteed") is not None]  # fmt: skip
+
+
+def _write_learned_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) -> Path:
+    """``mftg sweep --learn``: Blue's certified guarantee (solid) and Red's (dashed) against the
+    first swept key, one colour per value of the others; a filled marker is an exact
+    certificate, an open one a search bound."""
+    done = learned_plot_rows(rows)
+    st = stationary_rows(rows) or "discount" in axes
+    pair = r"$(\mu, \nu)$" if st else r"$(\mu_0, \nu_0)$"
+    fig = new_figure(figsize=(10.5, 4.8), layout="constrained")
+    ax = fig.subplots()
+    x_axis = axes[0] if axes else None
+    others = [a for a in axes if a != x_axis]
+    groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
+    for r in done:
+        groups.setdefault(_key(r, others), []).append(r)
+    for g, (key, rs) in enumerate(sorted(groups.items())):
+        rs = sorted(rs, key=lambda r: _key(r, [x_axis]) if x_axis else 0)
+        xs = [_key(r, [x_axis])[0] if x_axis else 0 for r in rs]
+        c = STATE_COLOURS[g % len(STATE_COLOURS)]
+        suffix = f" ({_label(others, key)})" if others else ""
+        for side, style, who in (("blue", "-", "Blue's learned strategy secures"),
+                                 ("red", "--", "Red's learned strategy concedes")):
+            ys = [r[f"{side}_guaranteed"] for r in rs]
+            ax.plot(xs, ys, style, color=c, label=f"{who}{suffix}")
+            for x, y, r in zip(xs, ys, rs, strict=True):
+                ax.plot([x], [y], "o" if side == "blue" else "s", color=c,
+                        mfc=c if r.get(f"{side}_exact") else "none")  # fmt: skip
+    symbols = {"rho": r"$\rho = N_1 / N$", "discount": r"discount $\gamma$"}
+    ax.set_xlabel(symbols.get(x_axis or "", x_axis or "variant"))
+    ax.set_ylabel(("stationary value" if st else "value") + f" at {pair}")
+    fig.suptitle("learned strategies' certified guarantees: Blue's (solid, at least), Red's "
+                 "(dashed, at most)\nfilled marker: exact (grid best response); open: a search "
+                 "bound (mftg certify)", fontsize=10)  # fmt: skip
     ax.grid(True, which="both", alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))

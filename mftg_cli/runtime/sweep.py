@@ -95,6 +95,9 @@ class Task:
     max_iterations: int | None = None
     #: the policy tables each results file keeps (``mftg solve --policies``)
     policies: str = "full"
+    #: ``mftg sweep --learn``: (iterations or None for the default, seed, budget or None) of
+    #: ``mftg learn``; each variant is learned and certified instead of solved
+    learn: tuple[int | None, int, float | None] | None = None
 
 
 @dataclass
@@ -108,6 +111,8 @@ class Outcome:
     message: str = ""
     seconds: float = 0.0
     internal: bool = False  # failed by a bug, not by the variant's input
+    #: a learned variant's certificates (``mftg learn``'s JSON: blue, red, exploitability)
+    certificates: dict[str, Any] | None = None
 
 
 def _up_to_date(task: Task) -> tuple[int, int] | None:
@@ -160,6 +165,8 @@ def run_task(task: Task) -> Outcome:
 
     check_build(task.build)  # on a dask worker: never numbers from another mftg
     t0 = time.perf_counter()
+    if task.learn is not None:
+        return _run_learn_task(task, t0)
     if not task.force:
         done = _up_to_date(task)
         if done is not None:
@@ -203,6 +210,54 @@ def run_task(task: Task) -> Outcome:
         "",
         report.seconds,
     )
+
+
+def _learned_up_to_date(task: Task, iterations: int) -> dict[str, Any] | None:
+    """The certificates of an existing learned results file of this very variant, learned
+    with the same seed, iterations and budget and certified, else None."""
+    from .results_file import describe_learned, is_learned_results
+
+    out = Path(task.output)
+    assert task.learn is not None
+    if not out.is_file() or not is_learned_results(out):
+        return None
+    try:
+        info = describe_learned(out)
+    except UserError:
+        return None
+    opts: Any = info["options"]
+    certs: Any = info["certificates"]
+    _, seed, budget = task.learn
+    same = (info["game_yaml"] == task.text and info["seed"] == seed
+            and opts.get("iterations") == iterations
+            and (budget is None or opts.get("budget") == budget))  # fmt: skip
+    return dict(certs) if same and isinstance(certs, dict) and certs else None
+
+
+def _run_learn_task(task: Task, t0: float) -> Outcome:
+    """``mftg learn`` on one variant's text (or its certificates read back when current)."""
+    from ..game.compile import compile_game
+    from . import interrupts
+    from .learning import learn_options, run_learn
+
+    assert task.learn is not None
+    iterations, seed, budget = task.learn
+    try:
+        game = compile_game(task.text, task.game_file)
+        opts = learn_options(game, iterations=iterations, seed=seed, budget=budget)
+        if not task.force:
+            done = _learned_up_to_date(task, opts.iterations)
+            if done is not None:
+                return Outcome(task.index, "skipped", seconds=time.perf_counter() - t0,
+                               certificates=done)  # fmt: skip
+        sol = run_learn(game, opts, Path(task.output),
+                        progress=lambda *_: interrupts.check())  # fmt: skip
+    except UserError as e:
+        return Outcome(
+            task.index, "failed", message="\n".join(e.problems), seconds=time.perf_counter() - t0
+        )
+    return Outcome(task.index, "ok", seconds=time.perf_counter() - t0,
+                   certificates=dict(sol.certificates))  # fmt: skip
 
 
 _BUSY = threading.Event()  # a pool process is running a task
@@ -409,10 +464,27 @@ def _row(v: Variant, o: Outcome) -> dict[str, object]:
         "seconds": round(o.seconds, 4),
         "run": "current",
         "internal": o.internal,
+        **(_learned_columns(o.certificates) if o.certificates is not None else {}),
     }
 
 
-def csv_rows(rows: Sequence[dict[str, object]], keys: Sequence[str]) -> list[dict[str, object]]:
+#: the columns of a learned variant (``mftg sweep --learn``), after the value columns
+LEARNED_COLUMNS = ("blue_guaranteed", "blue_exact", "red_guaranteed", "red_exact",
+                   "exploitability")  # fmt: skip
+
+
+def _learned_columns(certs: dict[str, Any]) -> dict[str, object]:
+    """A learned variant's certified guarantees (Blue's learned strategy secures at least
+    ``blue_guaranteed``, Red's concedes at most ``red_guaranteed``; ``*_exact`` false: a search
+    bound, see ``mftg certify``)."""
+    b, r = certs.get("blue") or {}, certs.get("red") or {}
+    return {"blue_guaranteed": b.get("guaranteed"), "blue_exact": b.get("exact"),
+            "red_guaranteed": r.get("guaranteed"), "red_exact": r.get("exact"),
+            "exploitability": certs.get("exploitability")}  # fmt: skip
+
+
+def csv_rows(rows: Sequence[dict[str, object]], keys: Sequence[str],
+             learned: bool = False) -> list[dict[str, object]]:  # fmt: skip
     """The table of ``sweep.csv``: one column per key (empty where a row's run did not set
     it), then resolutions, values, their difference ``upper_minus_lower`` (not a "gap": that is
     the finite-population suboptimality of ``mftg gap``), status, and which run solved it."""
@@ -435,6 +507,8 @@ def csv_rows(rows: Sequence[dict[str, object]], keys: Sequence[str]) -> list[dic
                 "output": r["output"],
                 "seconds": r["seconds"],
                 "run": r.get("run", "current"),
+                **({k: "" if r.get(k) is None else repr(r[k]) for k in LEARNED_COLUMNS}
+                   if learned else {}),
             }
         )
     return out
@@ -672,6 +746,7 @@ def run_sweep(
     tolerance: float | None = None,
     max_iterations: int | None = None,
     policies: str = "full",
+    learn: tuple[int | None, int, float | None] | None = None,
 ) -> SweepReport:
     """Solve every variant (``jobs`` local processes, or tasks on ``client``), then write
     ``sweep.csv`` and ``sweep.json`` into the output folder. Rows are in variant order
@@ -681,13 +756,16 @@ def run_sweep(
     where the address came from in messages. ``policies``, ``tolerance``, ``max_iterations``:
     as ``mftg solve``'s options, for every variant (check them first with
     :func:`check_solve_options`); a results file is current only if it keeps the policy
-    tables asked for and its bound meets the tolerance."""
+    tables asked for and its bound meets the tolerance. ``learn``: ``(iterations, seed,
+    budget)`` of ``mftg learn``: each variant is learned and certified instead (its row gains
+    :data:`LEARNED_COLUMNS`, its value columns stay empty); current if its file was learned
+    from the same text with the same seed, iterations and budget, and certified."""
     t0 = time.perf_counter()
     prepare_output(plan)
     stop = (tolerance, max_iterations, policies)
     try:
         report = _run_locked(plan, jobs, client, force, max_memory, on_done, task_timeout, option,
-                             stop)  # fmt: skip
+                             stop, learn)  # fmt: skip
     finally:
         release(plan)
     report.seconds = time.perf_counter() - t0
@@ -698,6 +776,7 @@ def _run_locked(
     plan: SweepPlan, jobs: int, client: Client | None, force: bool, max_memory: int | None,
     on_done: Callable[[dict[str, object]], None] | None, task_timeout: float | None, option: str,
     stop: tuple[float | None, int | None, str] = (None, None, "full"),
+    learn: tuple[int | None, int, float | None] | None = None,
 ) -> SweepReport:  # fmt: skip
     build = None
     if client is not None:
@@ -718,6 +797,7 @@ def _run_locked(
             force,
             build,
             *stop,
+            learn=learn,
         )
         for v in plan.variants
     ]
@@ -748,7 +828,7 @@ def _run_locked(
     for t in tasks:
         local = replace(t, game_file=str(plan.variants[t.index].game_file),
                         output=str(plan.variants[t.index].output), build=None)  # fmt: skip
-        if not force and _up_to_date(local) is not None:
+        if not force and learn is None and _up_to_date(local) is not None:
             interrupts.check()
             try:
                 done(run_task(local))
@@ -774,7 +854,9 @@ def _run_locked(
     for r in report.earlier:
         values: Any = r["values"]
         keys += [k for k in values if k not in keys]
-    write_csv(csv_rows([*report.rows, *report.earlier], keys), plan.output_dir / "sweep.csv")
+    rows = [*report.rows, *report.earlier]
+    learned = any("blue_guaranteed" in r for r in rows)
+    write_csv(csv_rows(rows, keys, learned), plan.output_dir / "sweep.csv")
     body = json.dumps(report.to_json(), indent=2) + "\n"
     write_atomic(plan.output_dir / "sweep.json", lambda tmp: _write_text(tmp, body))
     return report
