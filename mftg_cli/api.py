@@ -772,6 +772,14 @@ def gap_study(
     :class:`~mftg_cli.finite.gap.GapReport` (``rows``, ``rate(side)``: the fitted slope and
     whether it is reliable; ``to_json()`` is the CLI's JSON).
 
+    ``sol`` may also be strategies instead of a solution (issue 29 item 1): one strategy that
+    :func:`evaluate` takes (a Python callable ``(t, mu, nu) -> policy``, a policy mapping, a
+    Strategy) deployed by ``side``, or ``{"blue": ..., "red": ...}``. Each deployed strategy is
+    certified first (:func:`certify`'s defaults, from ``mu0``/``nu0`` or the game's initial
+    pair); its certified guarantee is every row's reference (``reference_kind =
+    "certificate"``), and it meets the other team's deployed strategy (when given) and the
+    exact best response.
+
     A linear-quadratic game (``sol`` its LQSolution): every value exact, the mean-field
     strategies' and each team's exact best response to the other's mean-field strategy per
     ``N`` (:func:`mftg_cli.linear_quadratic.study.gap_study`; ``reference``, ``episodes``,
@@ -792,6 +800,16 @@ def gap_study(
                        exact_up_to=None if exact_up_to == 20_000 else exact_up_to)  # fmt: skip
         return _lq_gap(lq, _lq_solution(lq, sol), ns, side, progress)
     g = _game(game)
+    if not (_is_solution(sol) or _is_learned(sol)):  # strategies: each certified, then deployed
+        if reference not in REFERENCE_CHOICES:
+            raise UserError(f"reference: must be 'coordinator' or 'finite', not {reference!r}")
+        m = None if mu0 is None else _mean_field(mu0, g.blue, "mu0")
+        v = None if nu0 is None else _mean_field(nu0, g.red, "nu0")
+        return _gap(
+            g, _deployed_strategies(g, sol, side, m, v), ns, _int(episodes, "episodes", 2),
+            _int(seed, "seed", 0), side, _int(exact_up_to, "exact_up_to", 0), m, v,
+            progress=progress, max_memory=_bytes(max_memory), reference=reference,
+        )  # fmt: skip
     _check_pair(g, sol)
     assert _is_solution(sol) or _is_learned(sol)
     if _is_learned(sol) and not sol.certificates:  # learned without certify: certify now
@@ -807,6 +825,34 @@ def gap_study(
         _int(exact_up_to, "exact_up_to", 0), m, v, progress=progress,
         max_memory=_bytes(max_memory), reference=reference,
     )  # fmt: skip
+
+
+def _deployed_strategies(
+    g: CompiledGame, spec: object, side: str, mu0: FloatArray | None, nu0: FloatArray | None,
+) -> Any:  # fmt: skip
+    """:func:`gap_study` of strategies (not a solution): ``spec`` one strategy (a callable, a
+    policy mapping, a Strategy, a spec string) deployed by ``side``, or ``{"blue": ...,
+    "red": ...}``; each certified from ``(mu0, nu0)`` (default the game's initial pair) with
+    :func:`certify`'s defaults, its certificate the rows' reference."""
+    from .certificates import certify_pair
+    from .finite.gap import DeployedStrategies
+
+    if isinstance(spec, Mapping) and spec and set(spec) <= {"blue", "red"}:
+        specs = dict(spec)
+    elif side in ("blue", "red"):
+        specs = {side: spec}
+    else:
+        raise UserError("side: 'both' needs a strategy per team, {'blue': ..., 'red': ...}, "
+                        f"not one {_what(spec)}")  # fmt: skip
+    strategies = {s: _strategy_of(g, sp, s) for s, sp in specs.items()}
+    m = g.blue.initial if mu0 is None else mu0
+    v = g.red.initial if nu0 is None else nu0
+    for name, val in (("mu0", m), ("nu0", v)):
+        if val is None:
+            raise UserError(f"{name}: the game has no initial mean field; give {name}")
+    assert m is not None and v is not None
+    rep = certify_pair(g, dict(strategies), m, v)
+    return DeployedStrategies(strategies, rep.to_json())
 
 
 def _ns(ns: object) -> list[int] | None:

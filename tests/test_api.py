@@ -291,6 +291,36 @@ def test_gap_study_reference_finite(ex1: tuple[mftg.CompiledGame, mftg.Solution]
         mftg.gap_study(game, sol, [8], reference="paper")
 
 
+def test_gap_study_of_a_users_callable(ex1: tuple[mftg.CompiledGame, mftg.Solution]) -> None:
+    # issue 29 item 1: gap takes a user's callable as it takes a solution. References: the
+    # callable's certificate (mftg.certify, the rows' reference) and mftg.evaluate's exact
+    # expectation against the exact best response (another path than the study's own)
+    game, _sol = ex1
+
+    def tilted(t: int, mu: np.ndarray, nu: np.ndarray) -> np.ndarray:  # a feedback strategy
+        p = 0.25 + 0.5 * float(mu[0])
+        return np.array([[p, 1 - p], [1 - p, p]])
+
+    rep = mftg.gap_study(game, tilted, [4, 8], side="blue")
+    cert = mftg.certify(game, tilted, "blue")
+    assert cert.exact
+    for row in rep.rows:
+        assert row.reference_kind == "certificate"
+        assert row.reference == pytest.approx(cert.guaranteed, abs=1e-12)
+        assert [r.opponent for r in row.results] == ["best-response"]
+        ref = mftg.evaluate(game, None, n1=row.n1, n2=row.n2, blue=tilted, red="best-response",
+                            exact=True)  # fmt: skip
+        assert row.value == pytest.approx(ref.mean, abs=1e-12)
+        assert row.gap == pytest.approx(cert.guaranteed - ref.mean, abs=1e-12)
+    # both teams' strategies: each meets the other's and the best response
+    both = mftg.gap_study(game, {"blue": tilted, "red": "uniform"}, [4], side="both")
+    assert {r.side for r in both.rows} == {"blue", "red"}
+    for row in both.rows:
+        assert len(row.results) == 2 and row.results[1].opponent == "best-response"
+    with pytest.raises(mftg.UserError, match="side: 'both' needs a strategy per team"):
+        mftg.gap_study(game, tilted, [4], side="both")
+
+
 def test_reprs_are_short_and_classes_document_their_fields(
     ex1: tuple[mftg.CompiledGame, mftg.Solution], tmp_path: Path
 ) -> None:

@@ -34,7 +34,8 @@ DIFFERENT_ON_PURPOSE = {
     "--blue-resolution": "one R (solve), a list of R (sweep)",
     "--red-resolution": "one R (solve), a list of R (sweep)",
     "--task-timeout": "a block's wait, default 600 s (solve); a variant's, default 3600 s (sweep)",
-    "--seed": "Monte Carlo's (evaluate, gap, certify's search), the training's (learn, sweep --learn)",
+    "--seed": "Monte Carlo's (evaluate, gap, certify's search), the training's "
+              "(learn, sweep --learn)",
     "--iterations": "certify's search steps; the training's outer steps (learn, sweep --learn)",
     "--budget": "a training's wall-clock cap (learn; per variant, sweep --learn)",
 }
@@ -76,7 +77,8 @@ def test_shared_options_have_one_name_and_one_help() -> None:
     # the flags the issue names are where a command has the matching output
     for opt, commands in (("--json", {"solve", "evaluate", "gap", "finite", "inspect", "plot",
                                       "sweep", "certify", "learn"}),
-                          ("--quiet", {"solve", "gap", "plot", "sweep", "certify", "learn"})):  # fmt: skip
+                          ("--quiet", {"solve", "gap", "plot", "sweep", "certify",
+                                       "learn"})):  # fmt: skip
         assert {c for cs in helps[opt].values() for c in cs} == commands, opt
 
 

@@ -99,6 +99,19 @@ SIDE_CHOICES = ("blue", "red", "both")
 REFERENCE_CHOICES = ("coordinator", "finite")
 SIDES_ALL = ("blue", "red")
 
+@dataclass
+class DeployedStrategies:
+    """Strategies deployed as they are (a user's Python callable, a policy, any
+    :class:`~mftg_cli.finite.strategies.Strategy`; issue 29 item 1), each with the certificate
+    that is its row's reference: ``certificates`` as a learned solution stores them (the JSON
+    of :meth:`~mftg_cli.certificates.CertifyReport.to_json`: ``{side: {"guaranteed", "exact",
+    "method", ...}, "mu0", "nu0"}``). Each deployed team meets the other's deployed strategy,
+    when there is one, and the exact best response."""
+
+    strategies: dict[str, Strategy]
+    certificates: dict[str, object]
+
+
 #: ``progress(done, total, label)`` after each opponent evaluated.
 Progress = Callable[[int, int, str], None]
 
@@ -365,18 +378,20 @@ def _snap(x: float, scale: float) -> float:
 
 
 def _certified(
-    solution: LearnedSolution, side: str, p_mu: FloatArray, p_nu: FloatArray
+    solution: LearnedSolution | DeployedStrategies, side: str, p_mu: FloatArray, p_nu: FloatArray
 ) -> float:
     """A learned strategy's certified guaranteed value for ``side`` (module docstring), or a
     UserError when the file holds none, or holds it at another initial pair."""
     cert = solution.certificates.get(side) if isinstance(solution.certificates, dict) else None
     got = cert.get("guaranteed") if isinstance(cert, dict) else None
     if isinstance(got, bool) or not isinstance(got, int | float) or not math.isfinite(got):
+        if isinstance(solution, DeployedStrategies):
+            raise UserError(f"gap: no certificate for {side}'s deployed strategy")
         raise UserError(f"gap: learned solution has no certificate for {side} (learn without "
                         "--no-certify)")  # fmt: skip
     for key, p, opt in (("mu0", p_mu, "--mu0"), ("nu0", p_nu, "--nu0")):
-        at = solution.certificates.get(key)
-        if at is not None and (np.shape(at) != np.shape(p)
+        at: object = solution.certificates.get(key)
+        if isinstance(at, list | tuple | np.ndarray) and (np.shape(at) != np.shape(p)
                                or not np.allclose(at, p, rtol=0.0, atol=1e-12)):  # fmt: skip
             raise UserError(f"{opt}: the learned solution's certificates are at {key} = "
                             f"{list(map(float, at))}, not {list(map(float, p))}: the gap's "
@@ -386,7 +401,7 @@ def _certified(
 
 def gap_study(
     game: CompiledGame,
-    solution: Solution | LearnedSolution,
+    solution: Solution | LearnedSolution | DeployedStrategies,
     ns: Sequence[int] | None = None,
     episodes: int = DEFAULT_EPISODES,
     seed: int = 0,
@@ -417,7 +432,9 @@ def gap_study(
     networks against :data:`LEARNED_OPPONENTS`, each row's reference its certified guaranteed
     value (``reference_kind = "certificate"``, module docstring; ``lower_value``/``upper_value``
     of the report are Blue's and Red's certified values, NaN for a side not certified); a
-    missing certificate of a deployed side is a UserError.
+    missing certificate of a deployed side is a UserError. :class:`DeployedStrategies` (any
+    strategy, e.g. a Python callable) the same way, each deployed side against the other's
+    deployed strategy (when given) and the exact best response.
     """
     start = time.perf_counter()
     if side not in SIDE_CHOICES:
@@ -435,12 +452,17 @@ def gap_study(
     limit = memory_limit(max_memory)
     sides = ("blue", "red") if side == "both" else (side,)
     p_mu, p_nu = _initial(game.blue, mu0), _initial(game.red, nu0)
-    learned = isinstance(solution, LearnedSolution)
+    learned = isinstance(solution, LearnedSolution | DeployedStrategies)
     cache: StepCache | None = None
     certified: dict[str, float] = {}
     opponents: Mapping[str, tuple[str, ...]]
     deploy: Mapping[str, str]
-    if isinstance(solution, LearnedSolution):
+    if isinstance(solution, LearnedSolution | DeployedStrategies):
+        missing = [s for s in sides if isinstance(solution, DeployedStrategies)
+                   and s not in solution.strategies]  # fmt: skip
+        if missing:
+            raise UserError(f"side: {missing[0]} deploys no strategy (given: "
+                            f"{', '.join(solution.strategies) or 'none'})")  # type: ignore[union-attr]
         certified = {s: _certified(solution, s, p_mu, p_nu) for s in sides}
         lower, upper = certified.get("blue", math.nan), certified.get("red", math.nan)
         for s in SIDES_ALL:  # the other side's, when certified, for the report's header
@@ -450,13 +472,21 @@ def gap_study(
                 except UserError:
                     continue
                 lower, upper = (v, upper) if s == "blue" else (lower, v)
-        opponents, deploy = LEARNED_OPPONENTS, LEARNED_DEPLOYED
+        if isinstance(solution, DeployedStrategies):
+            given = solution.strategies
+            opponents = {s: (("deployed",) if ({"blue", "red"} - {s}) <= set(given) else ())
+                         + ("best-response",) for s in SIDES_ALL}  # fmt: skip
+            deploy = {s: "deployed" for s in solution.strategies}
+        else:
+            opponents, deploy = LEARNED_OPPONENTS, LEARNED_DEPLOYED
     else:
         cache = StepCache(game, solution, step_fn)
         lower = float(cache.get(0, "lower", p_mu, p_nu).value)
         upper = float(cache.get(0, "upper", p_mu, p_nu).value)
         opponents, deploy = OPPONENTS, DEPLOYED
-    deployed = {s: make_strategy(deploy[s], s, game, solution, cache=cache) for s in sides}
+    deployed = {s: solution.strategies[s] if isinstance(solution, DeployedStrategies)
+                else make_strategy(deploy[s], s, game, solution, cache=cache)
+                for s in sides}  # fmt: skip
     limits = _Limits(exact_up_to, max_work, limit)
     responses: dict[tuple[str, int], OpponentValue] = {}  # best responses already computed
 
@@ -544,7 +574,14 @@ def gap_study(
         "reference": reference,
         "n_chosen": chosen,
     }
-    if isinstance(solution, LearnedSolution):  # what the table names (cli/gap.py's _named)
+    if isinstance(solution, DeployedStrategies):
+        options["deployed"] = {s: st.name for s, st in solution.strategies.items()}
+        options["opponents"] = list(dict.fromkeys(o for s in sides for o in opponents[s]))
+        options["learned"] = {
+            s: {k: c.get(k) for k in ("guaranteed", "exact", "method")}
+            for s in SIDES_ALL if isinstance(c := solution.certificates.get(s), dict)
+        }  # fmt: skip
+    elif isinstance(solution, LearnedSolution):  # what the table names (cli/gap.py's _named)
         options["deployed"] = dict(LEARNED_DEPLOYED)
         options["opponents"] = list(LEARNED_OPPONENTS["blue"])
         options["learned"] = {
@@ -683,7 +720,7 @@ def _best(
 
 def _one(
     game: CompiledGame,
-    solution: Solution | LearnedSolution,
+    solution: Solution | LearnedSolution | DeployedStrategies,
     cache: StepCache | None,
     side: str,
     other: str,
@@ -698,7 +735,12 @@ def _one(
     limits: _Limits,
 ) -> OpponentValue:
     t0 = time.perf_counter()
-    strat = make_strategy(opp, other, game, solution, cache=cache)
+    if isinstance(solution, DeployedStrategies):  # "deployed": the other side's own strategy
+        strat = solution.strategies[other]
+        played: Solution | LearnedSolution | None = None
+    else:
+        strat = make_strategy(opp, other, game, solution, cache=cache)
+        played = solution
     blue, red = (deployed, strat) if side == "blue" else (strat, deployed)
     # exact when every limit of the exact mode holds (states, work over the horizon, memory),
     # else Monte Carlo: the study chooses, so no limit message of `evaluate --exact` applies
@@ -710,11 +752,12 @@ def _one(
         except ResourceError:
             exact = False
     res = rollouts.evaluate(
-        game, solution, n1, n2, blue, red, episodes, seed, exact,
+        game, played, n1, n2, blue, red, episodes, seed, exact,
         empirical(game.blue, k0[None])[0], empirical(game.red, l0[None])[0],
         max_states=max(limits.exact_up_to, 1), max_memory=limits.max_memory,
     )  # fmt: skip
-    return OpponentValue(opp, res.mean, res.stderr, res.exact, time.perf_counter() - t0)
+    label = strat.name if isinstance(solution, DeployedStrategies) else opp
+    return OpponentValue(label, res.mean, res.stderr, res.exact, time.perf_counter() - t0)
 
 
 def _row(
