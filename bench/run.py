@@ -197,6 +197,30 @@ def main() -> None:
     add("LQ Monte Carlo, games/lq_pursuit.yaml, N = 1000, 1000 episodes", 10,
         lq["lq_monte_carlo_n1000_s"])  # fmt: skip
 
+    # issue 29: learned strategies, certified; alone: .venv/bin/python bench/bench_learn.py
+    import bench_learn
+
+    ln = bench_learn.bench()
+    add("`mftg learn games/example1.yaml` (train, both exact certificates, wall)", None,
+        ln["learn_example1_s"])  # fmt: skip
+    for side, word, target, ok in (
+        ("blue", "Blue secures", ">= 0.5279", ln["learn_example1_blue"] >= 0.5279),
+        ("red", "Red concedes", "<= 0.5395", ln["learn_example1_red"] <= 0.5395),
+    ):  # fmt: skip
+        rows.append((f"  {word} (exact certificate; grid R=500: 0.529925, 0.538529)", target,
+                     f"{ln[f'learn_example1_{side}']:.6f}", ok))  # fmt: skip
+    add(f"`mftg learn games/battlefield.yaml` (8 states per team, "
+        f"{ln['learn_battlefield_iterations']:.0f} iterations, search certificates, wall)", 1200,
+        ln["learn_battlefield_s"])  # fmt: skip
+    share = ln["learn_battlefield_exploitability"] / ln["battlefield_reward_range"]
+    rows.append(("  search exploitability / the return's range "
+                 f"({ln['learn_battlefield_exploitability']:.4f} / "
+                 f"{ln['battlefield_reward_range']:.2f})", "<= 2%", f"{100 * share:.2f}%",
+                 share <= 0.02))  # fmt: skip
+    n = ln["battlefield_finite_n"]
+    add(f"  exact finite-game best response to learned Blue, N1 = N2 = {n:.0f} (the largest "
+        "equal sizes the counts allow)", None, ln["battlefield_finite_br_s"])  # fmt: skip
+
     speed_after = _reference_loop_seconds()
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     lines = [

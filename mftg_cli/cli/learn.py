@@ -63,7 +63,8 @@ def learn(
     check_writable(path)
     if not (as_json or quiet):
         err.print(f"learn: {game.name}, {opts.iterations} iterations, seed {seed}, budget "
-                  f"{opts.budget:g} s (first, JAX compiles the training step: about a minute)",
+                  f"{opts.budget:g} s (first, JAX compiles the training step: seconds to a "
+                  "minute, by the game's size)",
                   highlight=False)  # fmt: skip
     if as_json or quiet:
         sol = run_learn(game, opts, path, certify=certify)

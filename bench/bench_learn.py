@@ -1,0 +1,110 @@
+"""Learned coordination strategies (issue 29): `mftg learn` and the certificates of what it learns.
+
+- Example 1: ``mftg learn games/example1.yaml`` (wall, training and both exact certificates);
+  targets on the certified guarantees: Blue's >= 0.5279, Red's <= 0.5395 (the grid's lower and
+  upper values are 0.529925 and 0.538529 at R = 500);
+- the battlefield (8 states per team, past the grid): ``mftg learn games/battlefield.yaml``
+  within 20 minutes (its default budget); the search exploitability (Red's certified bound
+  minus Blue's) at most 2% of the stage reward's range; and the exact finite-game best response
+  against the learned Blue strategy at the largest equal team sizes whose joint count space
+  fits the best response's default limit (``DEFAULT_MAX_STATES`` joint count states).
+
+One run each (a training is deterministic; its time is what a user waits for). Run alone:
+``.venv/bin/python bench/bench_learn.py`` (prints the numbers; ``bench/run.py`` adds them to
+the table).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from mftg_cli.finite.best_response import DEFAULT_MAX_STATES  # noqa: E402
+from mftg_cli.game.compile import load_game  # noqa: E402
+from mftg_cli.game.compiled import CompiledGame  # noqa: E402
+
+MFTG = str(Path(sys.executable).with_name("mftg"))
+
+
+def reward_range(game: CompiledGame, samples: int = 4000, seed: int = 0) -> float:
+    """The return's range: the stage reward's range over pure and random pairs at every t,
+    times ``T + 1`` (``1 / (1 - gamma)``: infinite horizon), tests/test_learned.py's scale for
+    the issue's percentages."""
+    X, Y = game.blue.n_states, game.red.n_states
+    rng = np.random.default_rng(seed)
+    pure = np.array([(i, j) for i in range(X) for j in range(Y)])
+    mu = np.concatenate([np.eye(X)[pure[:, 0]], rng.dirichlet(np.ones(X), samples)])
+    nu = np.concatenate([np.eye(Y)[pure[:, 1]], rng.dirichlet(np.ones(Y), samples)])
+    T = 0 if game.horizon is None else game.horizon
+    r = np.concatenate([game.reward(t, mu, nu) for t in range(T + 1)])
+    steps = T + 1 if game.horizon is not None else 1.0 / (1.0 - game.discount)
+    return float(r.max() - r.min()) * steps
+
+
+def _learn(game_file: Path, out: Path) -> tuple[float, dict[str, object]]:
+    t0 = time.perf_counter()
+    done = subprocess.run([MFTG, "learn", str(game_file), "-o", str(out), "--json"],
+                          check=True, capture_output=True, text=True)  # fmt: skip
+    return time.perf_counter() - t0, json.loads(done.stdout)
+
+
+def largest_equal_n(game: CompiledGame, limit: int = DEFAULT_MAX_STATES) -> int:
+    """The largest ``n`` with ``n`` agents per team whose joint count space (the product of the
+    two teams' ``C(n + S - 1, S - 1)``) is at most ``limit``."""
+    n = 1
+    while (math.comb(n + 1 + game.blue.n_states - 1, game.blue.n_states - 1)
+           * math.comb(n + 1 + game.red.n_states - 1, game.red.n_states - 1)) <= limit:  # fmt: skip
+        n += 1
+    return n
+
+
+def bench() -> dict[str, float]:
+    import mftg_cli as mftg
+
+    got: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        secs, summ = _learn(ROOT / "games" / "example1.yaml", Path(tmp) / "e1.h5")
+        certs = summ["certificates"]
+        assert isinstance(certs, dict)
+        got["learn_example1_s"] = secs
+        got["learn_example1_blue"] = float(certs["blue"]["guaranteed"])
+        got["learn_example1_red"] = float(certs["red"]["guaranteed"])
+
+        bf_file = ROOT / "games" / "battlefield.yaml"
+        bf_out = Path(tmp) / "bf.h5"
+        secs, summ = _learn(bf_file, bf_out)
+        certs = summ["certificates"]
+        assert isinstance(certs, dict)
+        g = load_game(bf_file)
+        got["learn_battlefield_s"] = secs
+        got["learn_battlefield_train_s"] = float(summ["seconds"])  # type: ignore[arg-type]
+        got["learn_battlefield_iterations"] = float(summ["iterations"])  # type: ignore[arg-type]
+        got["learn_battlefield_exploitability"] = float(certs["exploitability"])
+        got["battlefield_reward_range"] = reward_range(g)
+        got["learn_battlefield_blue"] = float(certs["blue"]["guaranteed"])
+        got["learn_battlefield_red"] = float(certs["red"]["guaranteed"])
+
+        sol, game = mftg.read_solution(bf_out)
+        n = largest_equal_n(game)
+        t0 = time.perf_counter()
+        c = mftg.certify(game, sol, "blue", n1=n, n2=n)  # type: ignore[arg-type]
+        got["battlefield_finite_br_s"] = time.perf_counter() - t0
+        got["battlefield_finite_n"] = float(n)
+        assert c.finite is not None
+        got["battlefield_finite_blue"] = float(c.finite.guaranteed)
+    return got
+
+
+if __name__ == "__main__":
+    for k, v in bench().items():
+        print(f"{k}: {v:.6g}")
