@@ -1499,17 +1499,9 @@ def _callable_strategy_class() -> type:
 
 
 def _figure(
-    source: object,
-    what: str,
-    t: object,
-    mu: MeanField | None,
-    nu: MeanField | None,
-    slice_: object,
-    surface: object,
-    n: object,
-    steps: object = None,
-    over: object = None,
-) -> tuple[FigureData, Callable[[], Any]]:
+    source: object, what: str, t: object, mu: MeanField | None, nu: MeanField | None,
+    slice_: object, surface: object, n: object, steps: object = None, over: object = None,
+) -> tuple[FigureData, Callable[[], Any]]:  # fmt: skip
     from .linear_quadratic.riccati import LQSolution
     from .plots.figures import figure_for
 

@@ -7,20 +7,8 @@ from typing import Annotated
 
 import typer
 
-from .app import JsonFlag, ResultArg, app, fail, out
-
-
-def _read_text(path: Path, option: str) -> str:
-    """A game file's text exactly as ``load_game`` reads it (UTF-8, newlines untouched, at most
-    the game-file size limit, so ``--game /dev/zero`` is refused rather than read forever)."""
-    from ..errors import GameError
-    from ..game.yamlload import read_text
-
-    try:
-        return read_text(path, "game file")
-    except GameError as e:
-        fail([f"{option}: {p}" for p in e.problems])
-    raise AssertionError("unreachable")
+from .app import JsonFlag, ResultArg, app, out
+from .provenance import check_game_or_print_json, header_rows
 
 
 def _kind(info: dict[str, object]) -> str:
@@ -78,9 +66,8 @@ def inspect_result(
     and timings. Tables: every dataset's path, shape, dtype, compression and stored size.
     --json includes the embedded game text.
     """
-    import json
 
-    from ..runtime.results_file import check_same_game, describe, is_learned_results
+    from ..runtime.results_file import describe, is_learned_results
     from .linear_quadratic import is_lq_results_file, lq_inspect
 
     if is_lq_results_file(result):
@@ -90,31 +77,13 @@ def inspect_result(
         _learned_inspect(result, game, as_json)
         return
     info = describe(result)
-    if game is not None:
-        text = _read_text(game, "--game")
-        check_same_game(str(info["game_yaml"]), text, str(game), result)
-        info["game_file"] = {"path": str(game), "same_text": True}
-    if as_json:
-        out.print_json(json.dumps(info))
+    if check_game_or_print_json(info, game, result, as_json):
         return
     res, pts = info["resolution"], info["grid_points"]
     assert isinstance(res, dict) and isinstance(pts, dict)
-    rows = [
-        ("results file", f"{info['path']} ({_size(info['file_bytes'])})"),
-        ("format", f"{info['format']}, format_version {info['format_version']}"),
-        ("mftg_version", str(info["mftg_version"])),
-        ("game", f"{info['game_name']} ({_kind(info)})"),
-        ("game_sha256", str(info["game_sha256"])),
-    ]
-    if game is not None:
-        rows.append(("game file", f"{game}: same text as the embedded game"))
-    rows += [
-        ("created", str(info["created"])),
-        (
-            "resolution",
-            f"blue {res['blue']}, red {res['red']} ({pts['blue']} x {pts['red']} grid points)",
-        ),
-    ]
+    rows = header_rows(info, game, _size(info["file_bytes"]), _kind(info), with_kind=False)
+    rows.append(("resolution", f"blue {res['blue']}, red {res['red']} ({pts['blue']} x "
+                 f"{pts['red']} grid points)"))  # fmt: skip
     pops = info.get("populations")
     for side, subs in (pops.items() if isinstance(pops, dict) else ()):
         # a team of several kinds of agents: its grid is the product of theirs
@@ -174,29 +143,14 @@ def _certificate_line(c: object) -> str:
 
 def _learned_inspect(result: Path, game: Path | None, as_json: bool) -> None:
     """``mftg inspect`` of a learned results file (``mftg learn``, issue 29)."""
-    import json
 
-    from ..runtime.results_file import check_same_game, describe_learned
+    from ..runtime.results_file import describe_learned
 
     info = describe_learned(result)
-    if game is not None:
-        text = _read_text(game, "--game")
-        check_same_game(str(info["game_yaml"]), text, str(game), result)
-        info["game_file"] = {"path": str(game), "same_text": True}
-    if as_json:
-        out.print_json(json.dumps(info))
+    if check_game_or_print_json(info, game, result, as_json):
         return
-    rows = [
-        ("results file", f"{info['path']} ({_size(info['file_bytes'])})"),
-        ("format", f"{info['format']}, format_version {info['format_version']}, kind "
-                   f"{info['kind']}"),
-        ("mftg_version", str(info["mftg_version"])),
-        ("game", f"{info['game_name']} ({_kind(info)})"),
-        ("game_sha256", str(info["game_sha256"])),
-    ]  # fmt: skip
-    if game is not None:
-        rows.append(("game file", f"{game}: same text as the embedded game"))
-    rows += [("created", str(info["created"])), ("seed", str(info["seed"]))]
+    rows = header_rows(info, game, _size(info["file_bytes"]), _kind(info))
+    rows.append(("seed", str(info["seed"])))
     arch = info["architecture"]
     assert isinstance(arch, dict)
     for side in ("blue", "red"):

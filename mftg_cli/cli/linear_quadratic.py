@@ -358,33 +358,19 @@ def lq_figure(result: Path, what: str, ns: list[int] | None, steps: int | None,
 
 def lq_inspect(result: Path, game: Path | None, as_json: bool) -> None:
     """``mftg inspect`` of an LQ results file."""
-    from ..game.yamlload import read_text
-    from ..runtime.results_file import check_same_game, describe_lq
+    from ..runtime.results_file import describe_lq
+    from .provenance import check_game_or_print_json, header_rows
 
     info = describe_lq(result)
-    if game is not None:
-        check_same_game(str(info["game_yaml"]), read_text(game, "game file"), str(game), result)
-        info["game_file"] = {"path": str(game), "same_text": True}
-    if as_json:
-        out.print_json(json.dumps(info))
+    if check_game_or_print_json(info, game, result, as_json):
         return
     dims = info["dimensions"]
     assert isinstance(dims, dict)
     hz, g = info["horizon"], info["discount"]
     kind = f"infinite horizon, gamma = {g:g}" if hz == "infinite" else f"T = {hz}" + (
         "" if g == 1.0 else f", gamma = {g:g}")  # fmt: skip
-    rows = [
-        ("results file", f"{info['path']} ({info['file_bytes']:,} bytes)"),
-        ("format", f"{info['format']}, format_version {info['format_version']}, kind "
-                   f"{info['kind']}"),
-        ("mftg_version", str(info["mftg_version"])),
-        ("game", f"{info['game_name']} ({kind})"),
-        ("game_sha256", str(info["game_sha256"])),
-    ]  # fmt: skip
-    if game is not None:
-        rows.append(("game file", f"{game}: same text as the embedded game"))
+    rows = header_rows(info, game, f"{info['file_bytes']:,} bytes", kind)
     rows += [
-        ("created", str(info["created"])),
         ("dimensions", f"n1 = {dims['n1']}, p1 = {dims['p1']}, n2 = {dims['n2']}, p2 = "
                        f"{dims['p2']}, d = {dims['d']}"),
         ("value", f"lower = upper = {info['value']!r} (mean part {info['mean_value']!r})"),

@@ -188,6 +188,18 @@ def _combine_kernel(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
+def _stencil_entry(  # type: ignore[no-untyped-def]
+    i, n_grid, grid, vidx, vw, s, e
+):  # fmt: skip
+    """Entry ``e`` of one factor's stencil at its position ``i`` in set ``s``: a grid
+    candidate (``i < n_grid``) is itself with weight 1 at ``e = 0`` (0 elsewhere), a vertex
+    ``i - n_grid`` its interpolation stencil's ``(index, weight)``."""
+    if i < n_grid:
+        return grid[i], 1.0 if e == 0 else 0.0
+    return vidx[s, i - n_grid, e], vw[s, i - n_grid, e]
+
+
+@njit(cache=True, inline="always")
 def _combine_one(  # type: ignore[no-untyped-def]
     sa, sb, a_runs, a_nv, a_vidx, a_vw, b_runs, b_nv, b_vidx, b_vw, G_A, G_B, ga, gb, k,
     out_runs, out_nv, out_vidx, out_vw, out_pair,
@@ -230,19 +242,9 @@ def _combine_one(  # type: ignore[no-untyped-def]
             if i < na and j < nb:
                 continue
             for ea in range(SA):
-                if i < na:
-                    xa = ga[i]
-                    wa = 1.0 if ea == 0 else 0.0
-                else:
-                    xa = a_vidx[sa, i - na, ea]
-                    wa = a_vw[sa, i - na, ea]
+                xa, wa = _stencil_entry(i, na, ga, a_vidx, a_vw, sa, ea)
                 for eb in range(SB):
-                    if j < nb:
-                        xb = gb[j]
-                        wb = 1.0 if eb == 0 else 0.0
-                    else:
-                        xb = b_vidx[sb, j - nb, eb]
-                        wb = b_vw[sb, j - nb, eb]
+                    xb, wb = _stencil_entry(j, nb, gb, b_vidx, b_vw, sb, eb)
                     out_vidx[k, s, ea * SB + eb] = xa * G_B + xb
                     out_vw[k, s, ea * SB + eb] = wa * wb
             out_pair[k, s, 0] = ga[i] if i < na else G_A + (i - na)

@@ -616,6 +616,35 @@ def kept_actions(P, m, avail):  # type: ignore[no-untyped-def]
     return keep
 
 
+@njit(cache=True, inline="always")
+def _project_out(r: FloatArray, basis: FloatArray, rank: int) -> None:
+    """``r`` minus its components along the orthonormal rows ``basis[:rank]``, in place (one
+    Gram-Schmidt pass)."""
+    n = r.shape[0]
+    for j in range(rank):
+        d = 0.0
+        for y in range(n):
+            d += r[y] * basis[j, y]
+        for y in range(n):
+            r[y] -= d * basis[j, y]
+
+
+@njit(cache=True, inline="always")
+def _extend_basis(r: FloatArray, basis: FloatArray, rank: int, tol: float) -> bool:
+    """Gram-Schmidt, twice for stability: ``r`` (overwritten) made orthogonal to the
+    orthonormal rows ``basis[:rank]``; when what is left has norm above ``tol`` it becomes
+    ``basis[rank]``, normalized, and the answer is True (the rank grew)."""
+    n = r.shape[0]
+    _project_out(r, basis, rank)
+    _project_out(r, basis, rank)
+    nrm = np.sqrt(np.sum(r * r))
+    if nrm <= tol:
+        return False
+    for y in range(n):
+        basis[rank, y] = r[y] / nrm
+    return True
+
+
 @njit(cache=True)
 def face_frame(P, m, mask):  # type: ignore[no-untyped-def]
     """The face ``sum_x m(x) conv{P[x, u] : mask[x, u]}`` of one set: ``P: (S, A, S')``,
@@ -660,17 +689,7 @@ def face_frame(P, m, mask):  # type: ignore[no-untyped-def]
             break
         for y in range(Y):
             r[y] = E[e, y]
-        for _ in range(2):
-            for i in range(k):
-                d = 0.0
-                for y in range(Y):
-                    d += r[y] * Q[i, y]
-                for y in range(Y):
-                    r[y] -= d * Q[i, y]
-        nrm = np.sqrt(np.sum(r * r))
-        if nrm > RANK_TOL:
-            for y in range(Y):
-                Q[k, y] = r[y] / nrm
+        if _extend_basis(r, Q, k, RANK_TOL):
             k += 1
     if k == 0:
         return 0, np.empty((0, Y)), np.empty((0, Y))
@@ -850,17 +869,7 @@ def _one_set_nd(  # type: ignore[no-untyped-def]
                     if word & np.uint64(1):
                         for y in range(S):
                             r[y] = W[i, y]
-                        for _ in range(2):
-                            for j in range(rank):
-                                d = 0.0
-                                for y in range(S):
-                                    d += r[y] * basis[j, y]
-                                for y in range(S):
-                                    r[y] -= d * basis[j, y]
-                        nrm = np.sqrt(np.sum(r * r))
-                        if nrm > 1e-9:
-                            for y in range(S):
-                                basis[rank, y] = r[y] / nrm
+                        if _extend_basis(r, basis, rank, 1e-9):
                             rank += 1
                     word >>= np.uint64(1)
                     i += 1
@@ -967,12 +976,7 @@ def _one_set_nd(  # type: ignore[no-untyped-def]
                     g[y] = row_prefix[row, y] / R - c[y]
                 g[S - 2] = j / R - c[S - 2]
                 g[S - 1] = (rem - j) / R - c[S - 1]
-                for q in range(k):
-                    d = 0.0
-                    for y in range(S):
-                        d += g[y] * Q[q, y]
-                    for y in range(S):
-                        g[y] -= d * Q[q, y]
+                _project_out(g, Q, k)
                 if np.sqrt(np.sum(g * g)) <= tol:
                     if first < 0:
                         first = j

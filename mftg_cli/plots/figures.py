@@ -70,12 +70,7 @@ def figure_for(
         if val is not None and what not in USED_BY[opt]:
             fail_opt = name(opt)
             raise UserError(f"{fail_opt}: not used by {what} (only by {', '.join(USED_BY[opt])})")
-    if steps is not None and not 1 <= steps <= MAX_STEPS:
-        raise UserError(f"{name('steps')}: must be a whole number from 1 to {MAX_STEPS:,} (each "
-                        f"step is a one-step max-min), not {steps:,}")  # fmt: skip
-    if steps is not None and game.horizon is not None:
-        raise UserError(f"{name('steps')}: only for a stationary solution (horizon: infinite); "
-                        f"{game.name}'s trajectories take its T = {game.horizon}")  # fmt: skip
+    _check_steps(game, steps, name)
     if t is not None and game.horizon is None:
         raise UserError(f"{name('t')}: a stationary solution (horizon: infinite) is the same at "
                         "every t; leave it out")  # fmt: skip
@@ -89,15 +84,7 @@ def figure_for(
                                 f"0..{last} ({why} = {last})")  # fmt: skip
 
     def pair() -> tuple[FloatArray, FloatArray]:
-        got = []
-        for p, team, opt in ((mu, game.blue, "mu"), (nu, game.red, "nu")):
-            if p is None:
-                if team.initial is None:
-                    raise UserError(f"{name(opt)}: the game has no {team.name}.initial; give "
-                                    f"{name(opt)}")  # fmt: skip
-                p = np.asarray(team.initial, dtype=np.float64)
-            got.append(np.asarray(p, dtype=np.float64))
-        return got[0], got[1]
+        return _pair_or_initial(game, mu, nu, name)
 
     product = game.blue.written_populations or game.red.written_populations
     if what == "values" and (product or over is not None):
@@ -158,6 +145,33 @@ LEARNED_WHATS = ("trajectory", "training", "gap")
 TABLE_WHATS = tuple(w for w in WHATS if w not in LEARNED_WHATS)
 
 
+def _check_steps(game: CompiledGame, steps: int | None, name: Callable[[str], str]) -> None:
+    """``steps`` (a stationary trajectory's length): 1..MAX_STEPS, and only for a stationary
+    solution (a finite horizon's trajectories take its T)."""
+    if steps is not None and not 1 <= steps <= MAX_STEPS:
+        raise UserError(f"{name('steps')}: must be a whole number from 1 to {MAX_STEPS:,}, not "
+                        f"{steps:,}")  # fmt: skip
+    if steps is not None and game.horizon is not None:
+        raise UserError(f"{name('steps')}: only for a stationary solution (horizon: infinite); "
+                        f"{game.name}'s trajectories take its T = {game.horizon}")  # fmt: skip
+
+
+def _pair_or_initial(
+    game: CompiledGame, mu: FloatArray | None, nu: FloatArray | None, name: Callable[[str], str]
+) -> tuple[FloatArray, FloatArray]:
+    """The pair a figure starts from: ``mu``/``nu`` where given, else the game's initial mean
+    fields (a UserError naming the option, by ``name``, when the game has none)."""
+    got = []
+    for p, team, opt in ((mu, game.blue, "mu"), (nu, game.red, "nu")):
+        if p is None:
+            if team.initial is None:
+                raise UserError(f"{name(opt)}: the game has no {team.name}.initial; give "
+                                f"{name(opt)}")  # fmt: skip
+            p = np.asarray(team.initial, dtype=np.float64)
+        got.append(np.asarray(p, dtype=np.float64))
+    return got[0], got[1]
+
+
 def learned_figure_for(
     game: CompiledGame,
     sol: LearnedSolution,
@@ -190,12 +204,7 @@ def learned_figure_for(
     for opt, val in {"mu": mu, "nu": nu, "steps": steps, "n": ns}.items():
         if val is not None and what not in used[opt]:
             raise UserError(f"{name(opt)}: not used by {what} (only by {', '.join(used[opt])})")
-    if steps is not None and not 1 <= steps <= MAX_STEPS:
-        raise UserError(f"{name('steps')}: must be a whole number from 1 to {MAX_STEPS:,}, not "
-                        f"{steps:,}")  # fmt: skip
-    if steps is not None and game.horizon is not None:
-        raise UserError(f"{name('steps')}: only for a stationary solution (horizon: infinite); "
-                        f"{game.name}'s trajectories take its T = {game.horizon}")  # fmt: skip
+    _check_steps(game, steps, name)
     if what == "training":
         from . import training as ptn
 
@@ -204,15 +213,8 @@ def learned_figure_for(
     if what == "trajectory":
         from . import trajectory as ptr
 
-        got = []
-        for p, team, opt in ((mu, game.blue, "mu"), (nu, game.red, "nu")):
-            if p is None:
-                if team.initial is None:
-                    raise UserError(f"{name(opt)}: the game has no {team.name}.initial; give "
-                                    f"{name(opt)}")  # fmt: skip
-                p = np.asarray(team.initial, dtype=np.float64)
-            got.append(np.asarray(p, dtype=np.float64))
-        tdata = ptr.learned_trajectory_data(game, sol, got[0], got[1], steps)
+        tdata = ptr.learned_trajectory_data(game, sol, *_pair_or_initial(game, mu, nu, name),
+                                            steps)  # fmt: skip
         return tdata, lambda: ptr.render_trajectory(tdata, game)
     from ..finite import gap as gapmod
     from . import gap as pg

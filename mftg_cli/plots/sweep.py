@@ -137,15 +137,8 @@ def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) 
         )  # fmt: skip
     else:
         x_axis = axes[0] if axes else None
-        others = [a for a in axes if a != x_axis]
-        groups = {}
-        for r in solved:
-            groups.setdefault(_key(r, others), []).append(r)
-        for g, (key, rs) in enumerate(sorted(groups.items())):
-            rs = sorted(rs, key=lambda r: _key(r, [x_axis]) if x_axis else 0)
-            xs = [_key(r, [x_axis])[0] if x_axis else 0 for r in rs]
+        for g, suffix, xs, rs in _series(solved, axes):
             c = colors[g % len(colors)]
-            suffix = f" ({_label(others, key)})" if others else ""
             ax.plot(xs, [r["lower_value"] for r in rs], "o-", color=c, label=f"lower{suffix}")
             ax.plot(xs, [r["upper_value"] for r in rs], "s--", color=c, mfc="none",
                     label=f"upper{suffix}")  # fmt: skip
@@ -158,6 +151,25 @@ def write_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], path: Path) 
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return save(fig, Path(path))
+
+
+def _series(
+    rows: Sequence[dict[str, Any]], axes: Sequence[str]
+) -> list[tuple[int, str, list[Any], list[dict[str, Any]]]]:
+    """The lines of a value-against-parameter figure: the rows grouped by every swept key but
+    the first (``axes[0]``, the x axis), in sorted order; per group its index, its legend
+    suffix, the x values and the rows, sorted by x."""
+    x_axis = axes[0] if axes else None
+    others = [a for a in axes if a != x_axis]
+    groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(_key(r, others), []).append(r)
+    out = []
+    for g, (key, rs) in enumerate(sorted(groups.items())):
+        rs = sorted(rs, key=lambda r: _key(r, [x_axis]) if x_axis else 0)
+        xs = [_key(r, [x_axis])[0] if x_axis else 0 for r in rs]
+        out.append((g, f" ({_label(others, key)})" if others else "", xs, rs))
+    return out
 
 
 def learned_plot_rows(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -176,15 +188,8 @@ def _write_learned_plot(rows: Sequence[dict[str, Any]], axes: Sequence[str], pat
     fig = new_figure(figsize=(10.5, 4.8), layout="constrained")
     ax = fig.subplots()
     x_axis = axes[0] if axes else None
-    others = [a for a in axes if a != x_axis]
-    groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
-    for r in done:
-        groups.setdefault(_key(r, others), []).append(r)
-    for g, (key, rs) in enumerate(sorted(groups.items())):
-        rs = sorted(rs, key=lambda r: _key(r, [x_axis]) if x_axis else 0)
-        xs = [_key(r, [x_axis])[0] if x_axis else 0 for r in rs]
+    for g, suffix, xs, rs in _series(done, axes):
         c = STATE_COLOURS[g % len(STATE_COLOURS)]
-        suffix = f" ({_label(others, key)})" if others else ""
         for side, style, who in (("blue", "-", "Blue's learned strategy secures"),
                                  ("red", "--", "Red's learned strategy concedes")):
             ys = [r[f"{side}_guaranteed"] for r in rs]

@@ -1430,6 +1430,19 @@ def _lq_shapes(game: LQGame) -> dict[str, tuple[int, ...]]:
     }  # fmt: skip
 
 
+def _kind_header(a: h5py.AttributeManager, kind: str, text: str, name: str, horizon: int | None,
+                 discount: float) -> None:  # fmt: skip
+    """The root attributes a results file of another kind than the grid's begins with: format,
+    kind, version, the game's text, hash and name, creation time, horizon, discount."""
+    a["format"], a["format_version"], a["kind"] = FORMAT, FORMAT_VERSION, kind
+    a["mftg_version"] = __version__
+    a["game_yaml"], a["game_sha256"] = text, sha256(text)
+    a["game_name"] = name
+    a["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+    a["horizon"] = "infinite" if horizon is None else int(horizon)
+    a["discount"] = float(discount)
+
+
 def write_lq_solution(
     sol: LQSolution, game: LQGame, path: Path, options: dict[str, object] | None = None,
     seconds: float = 0.0,
@@ -1442,15 +1455,9 @@ def write_lq_solution(
         try:
             with interrupts.deferred(), h5py.File(sink, "w") as f:
                 a = f.attrs
-                a["format"], a["format_version"], a["kind"] = FORMAT, FORMAT_VERSION, LQ_KIND
-                a["mftg_version"] = __version__
-                a["game_yaml"], a["game_sha256"] = game.text, sha256(game.text)
-                a["game_name"] = game.name
-                a["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+                _kind_header(a, LQ_KIND, game.text, game.name, game.horizon, game.discount)
                 a["solve_seconds"] = float(seconds)
                 a["options"] = json.dumps(dict(options or {}))
-                a["horizon"] = "infinite" if game.horizon is None else int(game.horizon)
-                a["discount"] = float(game.discount)
                 a["value"] = a["lower_value"] = a["upper_value"] = float(sol.value)
                 a["mean_value"] = float(sol.mean_value)
                 if sol.residual is not None and sol.iterations is not None:
@@ -1637,13 +1644,8 @@ def write_learned_solution(sol: object, game: CompiledGame, path: Path) -> Path:
         try:
             with interrupts.deferred(), h5py.File(sink, "w") as f:
                 a = f.attrs
-                a["format"], a["format_version"], a["kind"] = FORMAT, FORMAT_VERSION, LEARNED_KIND
-                a["mftg_version"] = __version__
-                a["game_yaml"], a["game_sha256"] = game.source_text, sha256(game.source_text)
-                a["game_name"] = game.name
-                a["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-                a["horizon"] = "infinite" if game.horizon is None else int(game.horizon)
-                a["discount"] = float(game.discount)
+                _kind_header(a, LEARNED_KIND, game.source_text, game.name, game.horizon,
+                             game.discount)  # fmt: skip
                 a["seed"] = int(sol.seed)
                 a["learn_seconds"] = float(sol.seconds)
                 a["options"] = json.dumps(sol.options)
