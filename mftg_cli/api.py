@@ -20,7 +20,6 @@ never computed from one game's tables and another game's kernels.
 
 from __future__ import annotations
 
-import functools
 import math
 import numbers
 from collections.abc import Callable, Mapping, Sequence
@@ -1409,7 +1408,7 @@ def _population(
 def _strategy(spec: StrategyLike, side: str, game: CompiledGame) -> str | Strategy:
     """A strategy spec or Strategy as is; a policy mapping or a callable as a Strategy; else a
     UserError naming ``blue``/``red``."""
-    from .finite.strategies import FixedStrategy, Strategy, parse_policy
+    from .finite.strategies import CallableStrategy, FixedStrategy, Strategy, parse_policy
 
     if isinstance(spec, str | Strategy):
         return spec
@@ -1419,8 +1418,7 @@ def _strategy(spec: StrategyLike, side: str, game: CompiledGame) -> str | Strate
         # an infinite horizon's policy is one (1, S, A) for every t
         return FixedStrategy(f"policy:{side}", side, pol, stationary=game.horizon is None)
     if callable(spec):
-        strategy: Strategy = _callable_strategy_class()(spec, side, team)
-        return strategy
+        return CallableStrategy(spec, side, team)
     raise UserError(
         f"{side}: expected a strategy name ('maxmin', 'uniform', 'policy:FILE', ...), a policy "
         f"{{state: {{action: p}}}} or a callable (t, mu, nu) -> policy, not {_what(spec)}"
@@ -1456,46 +1454,6 @@ def _strategy_of(
             _check_pair(game, solution)
         return make_strategy(got, side, game, solution)
     return got
-
-
-@functools.cache
-def _callable_strategy_class() -> type:
-    """The Strategy subclass for Python callables (defined on first use: the strategies module
-    imports the solver, which ``import mftg_cli`` should not pay for)."""
-    from .finite.strategies import Strategy, parse_policy
-
-    class CallableStrategy(Strategy):
-        """A Python function ``(t, mu, nu) -> {state: {action: p}}`` (or an ``(S, A)`` array)
-        as an identical team strategy, checked like a policy file at every call."""
-
-        def __init__(self, fn: Callable[..., Any], side: str, team: Team) -> None:
-            self.fn, self.side, self.team = fn, side, team
-            self.name = f"callable:{getattr(fn, '__name__', 'policy')}"
-
-        def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
-            S, A = self.team.n_states, self.team.n_actions
-            out = np.empty((mu.shape[0], S, A))
-            for b in range(mu.shape[0]):
-                got = self.fn(t, mu[b].copy(), nu[b].copy())
-                where = f"{self.side} (t={t}, mu={np.round(mu[b], 6).tolist()})"
-                if isinstance(got, Mapping):
-                    out[b] = parse_policy(dict(got), self.team, 1, where, stationary=True)[0]
-                    continue
-                try:
-                    a = np.asarray(got, dtype=np.float64)
-                except (TypeError, ValueError):
-                    a = np.zeros(0)
-                ok = (a.shape == (S, A) and bool(np.all(np.isfinite(a))) and bool(np.all(a >= 0))
-                      and bool(np.all(a[~self.team.available] == 0))
-                      and bool(np.allclose(a.sum(axis=1), 1.0, rtol=0, atol=1e-9)))  # fmt: skip
-                if not ok:
-                    raise UserError(f"{where}: the callable returned {_what(got)}; expected "
-                                    f"{{state: {{action: p}}}} or an ({S}, {A}) array of local "
-                                    "policies on the available actions")  # fmt: skip
-                out[b] = a
-            return out
-
-    return CallableStrategy
 
 
 def _figure(

@@ -37,7 +37,7 @@ from pettingzoo import ParallelEnv
 from .arrays import FloatArray, IntArray
 from .certificates.dynamics import checked_policies, kernel_time, next_mean_field, other, team_of
 from .errors import UserError
-from .finite.strategies import Strategy, make_strategy
+from .finite.strategies import CallableStrategy, Strategy, make_strategy
 from .finite.teamspace import Agents, TeamSpace
 from .game.compiled import CompiledGame, Team
 
@@ -82,31 +82,12 @@ def _initial(team: Team, where: str) -> FloatArray:
 
 
 # --------------------------------------------------------------------------- strategies
-class CallableStrategy(Strategy):
-    """A Python function ``fn(t, mu: (X,), nu: (Y,)) -> (S, A)`` as an identical team strategy;
-    every answer is checked by :func:`~mftg_cli.certificates.dynamics.checked_policies`
-    (finite, >= 0, zero off the available actions, rows summing to 1 within 1e-9)."""
-
-    def __init__(self, fn: Callable[..., Any], side: str, team: Team, where: str = "") -> None:
-        self.fn, self.side, self.team = fn, side, team
-        self.where = where or side
-        self.name = f"callable:{getattr(fn, '__name__', 'policy')}"
-
-    def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
-        """``mu: (B, X)``, ``nu: (B, Y)`` -> ``(B, S, A)``: ``fn`` called once per pair."""
-        out = [np.asarray(self.fn(t, mu[b].copy(), nu[b].copy()), dtype=np.float64)
-               for b in range(mu.shape[0])]  # fmt: skip
-        shapes = {a.shape for a in out}
-        got = np.stack(out) if len(shapes) == 1 else np.zeros((0,))
-        return checked_policies(self.team, got, mu.shape[0], f"{self.where} (t={t})")
-
-
 def as_strategy(fn: Callable[..., Any], side: str, game: CompiledGame) -> Strategy:
     """``fn(t, mu, nu) -> (S, A)`` local policies (e.g. a policy trained with another tool) as
     team ``side``'s checked :class:`~mftg_cli.finite.strategies.Strategy`, which
-    ``mftg.certify``, ``mftg.evaluate`` and :class:`CoordinatorEnv` take. (``mftg.certify`` and
-    ``mftg.evaluate`` also take ``fn`` itself, through the API's own wrapper, which accepts
-    ``{state: {action: p}}`` answers too; both give the same numbers.)"""
+    ``mftg.certify``, ``mftg.evaluate`` and :class:`CoordinatorEnv` take (the same
+    :class:`~mftg_cli.finite.strategies.CallableStrategy` those take ``fn`` itself as: ``{state:
+    {action: p}}`` answers accepted too)."""
     if side not in SIDES:
         raise UserError(f"side: must be 'blue' or 'red', not {side!r}")
     if not callable(fn):

@@ -141,10 +141,15 @@ def _best(st: _Stage, W: FloatArray, minimize: bool) -> FloatArray:
     G_opp)``."""
     n = st.idx.shape[0]
     G = W.shape[1]
-    # H[b, g] = sum_k w[b, k] W[idx[b, k], g]: W_{t+1} at the certified team's next mean field
-    H = np.einsum("bk,bkg->bg", st.w, W[st.idx])
+    # H[b, g] = sum_k w[b, k] W[idx[b, k], g]: W_{t+1} at the certified team's next mean field,
+    # written into a buffer one entry longer (+inf: a run's stop may be the end of the array)
+    flat = np.empty(n * G + 1)
+    flat[-1] = np.inf
+    Hs = flat[:-1].reshape(n, G)
+    np.einsum("bk,bkg->bg", st.w, W[st.idx], out=Hs)
     sign = 1.0 if minimize else -1.0
-    Hs = H if minimize else -H
+    if not minimize:
+        np.negative(Hs, out=Hs)
     best = np.full(n, np.inf)
     lo, hi = st.runs[..., 0], st.runs[..., 1]
     ok = hi >= lo
@@ -152,7 +157,6 @@ def _best(st: _Stage, W: FloatArray, minimize: bool) -> FloatArray:
         b, _ = np.nonzero(ok)
         start = b * G + lo[ok]
         stop = b * G + hi[ok] + 1
-        flat = np.append(Hs.ravel(), np.inf)  # a stop may be the end of the array
         seg = np.minimum.reduceat(flat, np.stack([start, stop], axis=1).ravel())[::2]
         np.minimum.at(best, b, seg)
     slots = np.arange(st.vidx.shape[1])[None, :] < st.nv[:, None]

@@ -17,6 +17,7 @@ Built-in strategy specs (``make_strategy(spec, side, game, solution)``):
 | ``uniform`` | both | uniform over the available actions |
 | ``policy:FILE`` | both | fixed local policies from a YAML file (:func:`load_policy_file`) |
 | ``learned`` | both | a learned solution's network for the side (:class:`LearnedStrategy`) |
+| ``python:FILE.py:NAME`` | both | NAME(t, mu, nu) of FILE.py (:class:`CallableStrategy`) |
 
 With a learned solution (:class:`~mftg_cli.learned.solution.LearnedSolution`: networks, no
 value tables) ``maxmin`` (Blue) and ``minmax`` (Red), the defaults, are that side's learned
@@ -264,6 +265,47 @@ def learned_strategy(solution: LearnedSolution, side: str) -> Strategy:
 
 
 # --------------------------------------------------------------------------- registry
+class CallableStrategy(Strategy):
+    """A Python function ``fn(t, mu: (X,), nu: (Y,))`` as an identical team strategy, the
+    third kind beside a grid solution's and a learned one's: its answer is a ``{state:
+    {action: p}}`` mapping (a policy file's stationary form) or an ``(S, A)`` array, checked at
+    every call (finite, >= 0, zero off the available actions, rows summing to 1 within
+    :data:`ROW_TOL`); a wrong answer is a UserError naming ``where``, ``t`` and the pair.
+    ``fn`` is called once per pair with copies of the mean fields; its own exceptions
+    propagate (the ``python:FILE.py:NAME`` spec turns them into one-line errors)."""
+
+    def __init__(self, fn: Callable[..., Any], side: str, team: Team, where: str = "",
+                 name: str = "") -> None:  # fmt: skip
+        self.fn, self.side, self.team = fn, side, team
+        self.where = where or side
+        self.name = name or f"callable:{getattr(fn, '__name__', 'policy')}"
+
+    def batch(self, t: int, mu: FloatArray, nu: FloatArray) -> FloatArray:
+        S, A = self.team.n_states, self.team.n_actions
+        out = np.empty((mu.shape[0], S, A))
+        for b in range(mu.shape[0]):
+            got = self.fn(t, mu[b].copy(), nu[b].copy())
+            where = f"{self.where} (t={t}, mu={np.round(mu[b], 6).tolist()})"
+            if isinstance(got, dict):
+                out[b] = parse_policy(got, self.team, 1, where, stationary=True)[0]
+                continue
+            try:
+                a = np.asarray(got, dtype=np.float64)
+            except (TypeError, ValueError):
+                a = np.zeros(0)
+            ok = (a.shape == (S, A) and bool(np.all(np.isfinite(a))) and bool(np.all(a >= 0))
+                  and bool(np.all(a[~self.team.available] == 0))
+                  and bool(np.allclose(a.sum(axis=1), 1.0, rtol=0, atol=ROW_TOL)))  # fmt: skip
+            if not ok:
+                text = repr(got)
+                text = text if len(text) <= 40 else text[:37] + "..."
+                raise UserError(f"{where}: the callable returned {type(got).__name__} {text}; "
+                                f"expected {{state: {{action: p}}}} or an ({S}, {A}) array of "
+                                "local policies on the available actions")  # fmt: skip
+            out[b] = a
+        return out
+
+
 @dataclass
 class StrategyContext:
     """What a strategy factory may use. ``n1, n2`` and ``opponent`` are set by callers that know
@@ -304,6 +346,8 @@ class StrategyInfo:
     sides: tuple[str, ...]
     takes_arg: bool
     help: str
+    #: what the argument after ``name:`` is, in messages and listings
+    arg: str = "FILE"
 
 
 _REGISTRY: dict[str, StrategyInfo] = {}
@@ -315,16 +359,19 @@ def register_strategy(
     sides: Iterable[str] = SIDES,
     takes_arg: bool = False,
     help: str = "",
+    arg: str = "FILE",
 ) -> None:
-    """Make ``name`` (or ``name:ARG`` when ``takes_arg``) a valid spec for the given sides."""
-    _REGISTRY[name] = StrategyInfo(name, factory, tuple(sides), takes_arg, help)
+    """Make ``name`` (or ``name:ARG`` when ``takes_arg``, ``arg`` naming ARG) a valid spec for
+    the given sides."""
+    _REGISTRY[name] = StrategyInfo(name, factory, tuple(sides), takes_arg, help, arg)
 
 
 def strategy_names(side: str) -> list[str]:
     """The registered spec names usable by ``side`` (``policy`` shown as ``policy:FILE``)."""
     return [
-        f"{i.name}:FILE" if i.takes_arg else i.name for i in _REGISTRY.values() if side in i.sides
-    ]
+        f"{i.name}:{i.arg}" if i.takes_arg else i.name
+        for i in _REGISTRY.values() if side in i.sides
+    ]  # fmt: skip
 
 
 def _load_plugins() -> None:
@@ -369,7 +416,7 @@ def make_strategy(
             f"{opt}: unknown strategy {spec!r} (choose from {', '.join(strategy_names(side))})"
         )
     if info.takes_arg and not (sep and arg):
-        raise UserError(f"{opt}: {name} needs an argument: {name}:FILE")
+        raise UserError(f"{opt}: {name} needs an argument: {name}:{info.arg}")
     if not info.takes_arg and sep:
         raise UserError(f"{opt}: {name} takes no argument (got {spec!r})")
     ctx = StrategyContext(game, solution, side, cache, n1, n2, opponent)
@@ -402,6 +449,58 @@ def _uniform(arg: str | None, ctx: StrategyContext) -> Strategy:
     return FixedStrategy("uniform", ctx.side, np.array(pol), stationary=ctx.game.horizon is None)
 
 
+def load_python_function(spec: str, option: str) -> tuple[Callable[..., Any], str]:
+    """``FILE.py:NAME`` -> the function ``NAME`` defined by running ``FILE.py`` as a module
+    (not on ``sys.path``, not kept in ``sys.modules``), and its label ``python:FILE.py:NAME``.
+    A missing file, a file that fails to run, or a missing or non-callable ``NAME`` is one
+    UserError line naming ``option``."""
+    import importlib.util
+    import traceback
+
+    file, sep, name = spec.rpartition(":")
+    label = f"python:{spec}"
+    if not sep or not file or not name.isidentifier():
+        raise UserError(f"{option} {label}: expected python:FILE.py:NAME, NAME the function's "
+                        "name")  # fmt: skip
+    path = Path(file)
+    if not path.is_file():
+        raise UserError(f"{option} {label}: no such file {file}")
+    mod_spec = importlib.util.spec_from_file_location(f"mftg_user_strategy_{path.stem}", path)
+    if mod_spec is None or mod_spec.loader is None:
+        raise UserError(f"{option} {label}: {file} cannot be loaded as a Python module")
+    module = importlib.util.module_from_spec(mod_spec)
+    try:
+        mod_spec.loader.exec_module(module)
+    except Exception as e:  # the user's file: any failure is theirs, reported in one line
+        frames = [f for f in traceback.extract_tb(e.__traceback__) if f.filename == str(path)]
+        line = getattr(e, "lineno", None) if isinstance(e, SyntaxError) else (
+            frames[-1].lineno if frames else None)  # fmt: skip
+        at = f"{file}:{line}" if line else file
+        raise UserError(f"{option} {label}: running {at} raised {type(e).__name__}: "
+                        f"{str(e).splitlines()[0] if str(e) else ''}".rstrip(": ")) from None
+    fn = getattr(module, name, None)
+    if not callable(fn):
+        what = "is not defined" if fn is None else f"is a {type(fn).__name__}, not a function"
+        raise UserError(f"{option} {label}: {name} {what} in {file}")
+    return fn, label
+
+
+def _python(arg: str | None, ctx: StrategyContext) -> Strategy:
+    assert arg is not None
+    option = f"--{ctx.side}"
+    fn, label = load_python_function(arg, option)
+
+    def called(t: int, mu: FloatArray, nu: FloatArray) -> Any:
+        try:
+            return fn(t, mu, nu)
+        except Exception as e:  # the user's function: reported in one line, with the pair
+            raise UserError(f"{option} {label}: raised {type(e).__name__} at t={t}, mu="
+                            f"{np.round(mu, 6).tolist()}, nu={np.round(nu, 6).tolist()}: "
+                            f"{str(e).splitlines()[0] if str(e) else ''}".rstrip(": "))  from None
+
+    return CallableStrategy(called, ctx.side, ctx.team, where=f"{option} {label}", name=label)
+
+
 def _policy(arg: str | None, ctx: StrategyContext) -> Strategy:
     assert arg is not None
     pol = load_policy_file(arg, ctx.team, ctx.game.horizon, option=f"--{ctx.side}")
@@ -423,6 +522,9 @@ register_strategy(
 register_strategy("uniform", _uniform, help="uniform over the available actions")
 register_strategy("learned", _learned, help="the side's learned network (a learned results file)")
 register_strategy("policy", _policy, takes_arg=True, help="fixed local policies from a YAML file")
+register_strategy("python", _python, takes_arg=True,
+                  arg="FILE.py:NAME", help="a Python function NAME(t, mu, nu) -> local policy "
+                  "in FILE.py (runs FILE.py: name only files you trust)")  # fmt: skip
 
 
 # --------------------------------------------------------------------------- policy files

@@ -153,6 +153,20 @@ def learn(
         """``(n,)``: ``J`` from ``(t0, mu, nu)`` with team ``side`` on its network ``p`` and the
         opponent on the open-loop logits ``opp: (n, H, S, A)``."""
         o = "red" if side == "blue" else "blue"
+        if stationary:  # one kernel, reward and weight set: a scan, compiled once, not H times
+            def body(carry: tuple[Any, Any, Any], xs: tuple[Any, Any]) -> tuple[Any, None]:
+                m, n, total = carry
+                t, opp_t = xs
+                total = total + gamma ** t * jg.reward(0, m, n)
+                own = net(side, p, 0, m, n)
+                other = masked_softmax(opp_t, avail[o], jnp)
+                pi, sg = (own, other) if side == "blue" else (other, own)
+                return (*step(0, m, n, pi, sg), total), None
+
+            zero = jnp.zeros(mu.shape[0])
+            (_, _, total), _ = jax.lax.scan(body, (mu, nu, zero),
+                                            (jnp.arange(H), jnp.swapaxes(opp, 0, 1)))  # fmt: skip
+            return total
         total = jnp.zeros(mu.shape[0])
         for t in range(H):
             active = t >= t0
@@ -171,6 +185,15 @@ def learn(
     def along(p_b: Any, p_r: Any, t0: Any, mu: Any, nu: Any) -> dict[str, Any]:
         """Both networks played from the starts: each one's logits along the path
         ``(n, H, S, A)`` (the inner loop's second starting point for the other team)."""
+        if stationary:
+            def body(carry: tuple[Any, Any], _: Any) -> tuple[tuple[Any, Any], Any]:
+                m, n = carry
+                lg = (net_logits("blue", p_b, 0, m, n), net_logits("red", p_r, 0, m, n))
+                nxt = step(0, m, n, net("blue", p_b, 0, m, n), net("red", p_r, 0, m, n))
+                return nxt, lg
+
+            _, (lb, lr) = jax.lax.scan(body, (mu, nu), None, length=H)
+            return {"blue": jnp.swapaxes(lb, 0, 1), "red": jnp.swapaxes(lr, 0, 1)}
         out: dict[str, list[Any]] = {"blue": [], "red": []}
         for t in range(H):
             active = t >= t0
@@ -217,6 +240,23 @@ def learn(
         nu = jnp.tile(nu0[None], (B, 1))
         keys = jax.random.split(k_pol, 2 * max(H - 1, 1)).reshape(max(H - 1, 1), 2, -1)
         mix = jax.random.bernoulli(k_mix, 0.5, (max(H - 1, 1), 2, B))
+        if stationary and H > 1:  # a scan over the steps (the loop below, compiled once)
+            def body(carry: tuple[Any, Any], xs: tuple[Any, Any, Any]) -> tuple[Any, None]:
+                m, n = carry
+                t, keys_t, mix_t = xs
+                pols = []
+                for j, (side, p) in enumerate((("blue", p_b), ("red", p_r))):
+                    a = arch[side]
+                    rand = masked_softmax(3.0 * jax.random.normal(keys_t[j], (B, a.states,
+                                          a.actions)), avail[side], jnp)  # fmt: skip
+                    pols.append(jnp.where(mix_t[j][:, None, None], net(side, p, 0, m, n), rand))
+                m2, n2 = step(0, m, n, pols[0], pols[1])
+                moving = t < pre
+                return (jnp.where(moving[:, None], m2, m), jnp.where(moving[:, None], n2, n)), None
+
+            (mu, nu), _ = jax.lax.scan(body, (mu, nu), (jnp.arange(H - 1), keys, mix))
+            t0 = jnp.zeros(B, dtype=pre.dtype)
+            return t0, jax.lax.stop_gradient(mu), jax.lax.stop_gradient(nu)
         for t in range(H - 1):
             moving = t < pre
             pols = []
