@@ -122,3 +122,30 @@ def test_the_spec_is_listed_with_its_argument() -> None:
     assert rc == 2 and "python needs an argument: python:FILE.py:NAME" in err
     rc, _, err = invoke("certify", str(GAMES / "example1.yaml"), "--blue", "nonsense", "-r", "10")
     assert rc == 2 and "python:FILE.py:NAME" in err and "policy:FILE" in err
+
+
+def test_gap_deploys_a_python_function(files: tuple[Path, Path]) -> None:
+    # `mftg gap GAME --blue python:...` is mftg.gap_study of the function itself: the same
+    # certificate as the reference and the same exact values (N small enough for exact rows)
+    code, res = files
+    g = load_game(GAMES / "example1.yaml")
+    spec = f"python:{code}:tilted"
+    rc, out, err = invoke("gap", str(GAMES / "example1.yaml"), "--blue", spec, "--n", "4,8",
+                          "--json")  # fmt: skip
+    assert rc == 0, err
+    got = json.loads(out)
+    want = mftg.gap_study(g, _tilted, [4, 8], side="blue").to_json()
+    assert [r["reference"] for r in got["rows"]] == pytest.approx(
+        [r["reference"] for r in want["rows"]], abs=1e-12)
+    assert [r["value"] for r in got["rows"]] == pytest.approx(
+        [r["value"] for r in want["rows"]], abs=1e-12)
+    assert all(r["reference_kind"] == "certificate" for r in got["rows"])
+    # a results file's game works the same way; a best response is no strategy to deploy
+    rc, out2, err = invoke("gap", str(res), "--blue", spec, "--n", "4,8", "--json")
+    assert rc == 0, err
+    assert [r["value"] for r in json.loads(out2)["rows"]] == pytest.approx(
+        [r["value"] for r in got["rows"]], abs=1e-12)
+    rc, _, err = invoke("gap", str(GAMES / "example1.yaml"), "--blue", spec, "--side", "both")
+    assert rc == 2 and err.strip() == "--side both: give --red SPEC too (deployed: --blue)"
+    rc, _, err = invoke("gap", str(res), "--red", "best-response", "--n", "4")
+    assert rc == 2 and "not a team strategy to deploy" in err and len(err.strip().splitlines()) == 1

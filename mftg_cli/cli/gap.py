@@ -29,8 +29,8 @@ from .tables import Cell, TextTable, num, print_table
 
 if TYPE_CHECKING:
     from ..coordinator.solution import Solution
-    from ..finite.gap import FloatArray, GapReport
-    from ..game.compiled import Team
+    from ..finite.gap import DeployedStrategies, FloatArray, GapReport
+    from ..game.compiled import CompiledGame, Team
     from ..learned.solution import LearnedSolution
 
 
@@ -79,6 +79,18 @@ def gap(
         Path | None, typer.Option("--csv", help="Also write the table as CSV to PATH.")
     ] = None,
     plot: PlotOpt = None,
+    blue: Annotated[
+        str | None,
+        typer.Option("--blue", help="Deploy this Blue strategy instead of the file's: any "
+                     "strategy evaluate takes (uniform, policy:FILE, python:FILE.py:NAME, "
+                     "maxmin, learned, ...). It is certified first, and its certificate is the "
+                     "reference; RESULT may then be a game file."),
+    ] = None,
+    red: Annotated[
+        str | None,
+        typer.Option("--red", help="Deploy this Red strategy instead of the file's (as --blue; "
+                     "with --red alone, --side is red)."),
+    ] = None,
 ) -> None:
     """Suboptimality of the coordinator strategies in finite populations, against N.
 
@@ -132,8 +144,12 @@ def gap(
     else:
         from ..runtime.results_file import LEARNED_KIND, read_learned_solution, results_kind
 
-        solution: Solution | LearnedSolution
-        if results_kind(result) == LEARNED_KIND:  # networks: the certificates are the reference
+        solution: Solution | LearnedSolution | DeployedStrategies
+        if blue is not None or red is not None:  # strategies given: each certified, then deployed
+            if red is not None and blue is None and side == "blue":
+                side = "red"
+            solution, game = _deployed(result, blue, red, side, mu0, nu0, as_json or quiet)
+        elif results_kind(result) == LEARNED_KIND:  # networks: the certificates are the reference
             solution, game = read_learned_solution(result)
             if not solution.certificates:  # learned with --no-certify: certify now
                 from ..runtime.learning import certify_learned
@@ -193,6 +209,52 @@ def gap(
                 out.print(line, highlight=False, markup=False)
 
     print_report(as_json, quiet, report.to_json, text, written)
+
+
+def _deployed(
+    result: Path, blue: str | None, red: str | None, side: str, mu0: str | None,
+    nu0: str | None, silent: bool,
+) -> tuple[DeployedStrategies, CompiledGame]:  # fmt: skip
+    """``--blue/--red SPEC``: the strategies to deploy (specs as evaluate takes them, from
+    RESULT's solution when it is a results file, else RESULT a game file), each certified from
+    the study's initial pair (``mftg certify``'s defaults), as
+    :class:`~mftg_cli.finite.gap.DeployedStrategies`."""
+    from ..certificates import certify_pair
+    from ..finite.gap import DeployedStrategies
+    from ..finite.rollouts import parse_distribution
+    from ..finite.strategies import make_strategy
+    from ..game.compile import load_game
+    from ..runtime.results_file import (
+        LEARNED_KIND,
+        read_learned_solution,
+        read_solution,
+        results_kind,
+    )
+
+    specs = {s: v for s, v in (("blue", blue), ("red", red)) if v is not None}
+    for s in ("blue", "red") if side == "both" else (side,):
+        if s not in specs:
+            fail(f"--side {side}: give --{s} SPEC too (deployed: "
+                 f"{', '.join(f'--{k}' for k in specs)})")  # fmt: skip
+    sol: Solution | LearnedSolution | None = None
+    if result.suffix.lower() in (".yaml", ".yml"):
+        game = load_game(result)
+    elif results_kind(result) == LEARNED_KIND:
+        sol, game = read_learned_solution(result)
+    else:
+        sol, game = read_solution(result, load_policies=False)
+    for s, v in specs.items():  # the study's own opponent; it needs the N it is run at
+        if v.partition(":")[0] == "best-response":
+            fail(f"--{s}: {v} plays count allocations (a best response), not a team strategy "
+                 "to deploy; the study plays it against the deployed team at every N")  # fmt: skip
+    strategies = {s: make_strategy(v, s, game, sol) for s, v in specs.items()}
+    start = [parse_distribution(text, team, opt) if text is not None else initial_of(team, opt)
+             for text, team, opt in ((mu0, game.blue, "--mu0"), (nu0, game.red, "--nu0"))]
+    if not silent:
+        err.print(f"gap: certifying {', '.join(f'--{s} {v}' for s, v in specs.items())} first "
+                  "(the reference)", highlight=False)  # fmt: skip
+    rep = certify_pair(game, dict(strategies), start[0], start[1])
+    return DeployedStrategies(strategies, rep.to_json()), game
 
 
 def initial_of(team: Team, option: str) -> FloatArray:
