@@ -291,11 +291,14 @@ def test_gap_study_reference_finite(ex1: tuple[mftg.CompiledGame, mftg.Solution]
         mftg.gap_study(game, sol, [8], reference="paper")
 
 
-def test_gap_study_of_a_users_callable(ex1: tuple[mftg.CompiledGame, mftg.Solution]) -> None:
+def test_gap_study_of_a_users_callable() -> None:
     # issue 29 item 1: gap takes a user's callable as it takes a solution. References: the
     # callable's certificate (mftg.certify, the rows' reference) and mftg.evaluate's exact
-    # expectation against the exact best response (another path than the study's own)
-    game, _sol = ex1
+    # expectation against the exact best response (another path than the study's own).
+    # Example 1 at solver.resolution 60 instead of 500: the certificates' grid DP is the cost
+    text = (Path(__file__).resolve().parents[1] / "games" / "example1.yaml").read_text()
+    assert "resolution: 500" in text
+    game = mftg.compile_game(text.replace("resolution: 500", "resolution: 60"))
 
     def tilted(t: int, mu: np.ndarray, nu: np.ndarray) -> np.ndarray:  # a feedback strategy
         p = 0.25 + 0.5 * float(mu[0])

@@ -51,14 +51,19 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     tmp = tmp_path_factory.mktemp("py")
     code = tmp / "my_strategy.py"
     code.write_text(STRATEGY)
-    g = load_game(GAMES / "example1.yaml")
+    # Example 1 at solver.resolution 60 (not 500): the certificates' grid DP is the cost
+    text = (GAMES / "example1.yaml").read_text()
+    assert "resolution: 500" in text
+    game_file = tmp / "example1-r60.yaml"
+    game_file.write_text(text.replace("resolution: 500", "resolution: 60"))
+    g = load_game(game_file)
     res = write_solution(solve(g, 20, 20), g, tmp / "e1-r20.h5")
     return code, res
 
 
 def test_certify_and_evaluate_take_a_python_function(files: tuple[Path, Path]) -> None:
     code, res = files
-    g = load_game(GAMES / "example1.yaml")
+    g = load_game(code.with_name("example1-r60.yaml"))
     spec = f"python:{code}:tilted"
     rc, out, err = invoke("certify", str(GAMES / "example1.yaml"), "--blue", spec, "-r", "20",
                           "--json")  # fmt: skip
@@ -128,10 +133,10 @@ def test_gap_deploys_a_python_function(files: tuple[Path, Path]) -> None:
     # `mftg gap GAME --blue python:...` is mftg.gap_study of the function itself: the same
     # certificate as the reference and the same exact values (N small enough for exact rows)
     code, res = files
-    g = load_game(GAMES / "example1.yaml")
+    game_file = code.with_name("example1-r60.yaml")
+    g = load_game(game_file)
     spec = f"python:{code}:tilted"
-    rc, out, err = invoke("gap", str(GAMES / "example1.yaml"), "--blue", spec, "--n", "4,8",
-                          "--json")  # fmt: skip
+    rc, out, err = invoke("gap", str(game_file), "--blue", spec, "--n", "4,8", "--json")
     assert rc == 0, err
     got = json.loads(out)
     want = mftg.gap_study(g, _tilted, [4, 8], side="blue").to_json()
@@ -140,12 +145,11 @@ def test_gap_deploys_a_python_function(files: tuple[Path, Path]) -> None:
     assert [r["value"] for r in got["rows"]] == pytest.approx(
         [r["value"] for r in want["rows"]], abs=1e-12)
     assert all(r["reference_kind"] == "certificate" for r in got["rows"])
-    # a results file's game works the same way; a best response is no strategy to deploy
+    # a results file's game works the same way (the same game text)
     rc, out2, err = invoke("gap", str(res), "--blue", spec, "--n", "4,8", "--json")
     assert rc == 0, err
-    assert [r["value"] for r in json.loads(out2)["rows"]] == pytest.approx(
-        [r["value"] for r in got["rows"]], abs=1e-12)
-    rc, _, err = invoke("gap", str(GAMES / "example1.yaml"), "--blue", spec, "--side", "both")
+    assert json.loads(out2)["rows"] == got["rows"]
+    rc, _, err = invoke("gap", str(game_file), "--blue", spec, "--side", "both")
     assert rc == 2 and err.strip() == "--side both: give --red SPEC too (deployed: --blue)"
     rc, _, err = invoke("gap", str(res), "--red", "best-response", "--n", "4")
     assert rc == 2 and "not a team strategy to deploy" in err and len(err.strip().splitlines()) == 1
