@@ -581,8 +581,8 @@ def certify(
     solution: Solution | LearnedSolution | None = None,
     mu0: MeanField | None = None, nu0: MeanField | None = None, method: str = "auto",
     resolution: int | Sequence[int] | None = None, check: bool = True,
-    n1: Agents | None = None, n2: Agents | None = None, seed: int = 0, starts: int = 8,
-    iterations: int = 100, tolerance: float | None = None,
+    n1: Agents | None = None, n2: Agents | None = None, seed: int = 0, starts: int = 32,
+    iterations: int = 200, tolerance: float | None = None,
     progress: Callable[[str, int, int], None] | None = None,
 ) -> Certificate:  # fmt: skip
     """What ``mftg certify`` runs for one team: the guaranteed value of ``team``'s strategy,

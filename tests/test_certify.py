@@ -384,3 +384,33 @@ def test_the_battlefield_is_past_the_grid(tmp_path: Path) -> None:
     assert re.search(r"needs about [0-9.]+ TiB of memory, over the limit", err), err
     g = load_game(GAMES / "battlefield.yaml")
     assert len(g.blue.states) >= 8 and len(g.red.states) >= 8
+
+
+def test_the_search_defaults_are_one_pair_of_numbers() -> None:
+    # the command's and the API's --starts/--iterations defaults are the core's constants (the
+    # CLI writes them as literals so that `mftg --help` imports no numerical module)
+    import inspect
+
+    from mftg_cli.certificates import core
+    from mftg_cli.certificates.search import search_value
+    from mftg_cli.cli import certify as cli_certify
+
+    want = {"starts": core.DEFAULT_STARTS, "iterations": core.DEFAULT_ITERATIONS}
+    for fn in (cli_certify.certify, mftg.certify, search_value):
+        params = inspect.signature(fn).parameters
+        for name, value in want.items():
+            default = params[name].default
+            assert getattr(default, "default", default) == value, (fn, name)
+
+
+def test_a_search_bound_reads_from_the_side_it_bounds() -> None:
+    # a search's number is a response the opponent can play: Blue's strategy secures at MOST
+    # it, Red's concedes at LEAST it, and red - blue is a lower bound on the exploitability;
+    # the table must not print them as exact certificates' "secures at least"
+    code, out, err = invoke("certify", str(GAMES / "battlefield.yaml"), "--blue", "uniform",
+                            "--red", "uniform", "--starts", "2", "--iterations", "4")  # fmt: skip
+    assert code == 0, err
+    assert "blue: guaranteed (secures at most: a search bound)" in out
+    assert "red: guaranteed (concedes at least: a search bound)" in out
+    assert "exploitability (red - blue), at least: search bounds" in out
+    assert "secures at least" not in out and "concedes at most" not in out

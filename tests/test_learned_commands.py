@@ -289,7 +289,8 @@ def test_inspect_text_and_json(learned_file: Any) -> None:
     assert "4 inputs, 8 hidden, 2 x 2 outputs, 2 weight sets" in out
     blue_line = next(ln for ln in out.splitlines() if ln.strip().startswith("blue ")
                      and "guaranteed" in ln)  # fmt: skip
-    assert f"guaranteed {stored['blue']['guaranteed']:.6f}, exact, grid DP, R={RES}" in blue_line
+    assert (f"guaranteed {stored['blue']['guaranteed']:.6f} (secures at least), exact, grid DP, "
+            f"R={RES}") in blue_line
     assert f"{stored['exploitability']:.6f}" in out
     assert "/params/blue/W3" in out and "/training/curve" in out
     code, out, err = invoke("inspect", path, "--json")

@@ -41,11 +41,29 @@ from .dynamics import ProgressFn, other, reward_scale
 from .grid import MAX_POINTS, MAX_WORK, LocalPolicies, check_resolution, grid_value, grid_work
 from .search import search_value
 
+
+def guarantee_words(side: str, exact: bool) -> str:
+    """How a certificate's number reads. An exact one (grid DP, finite counts) is what the
+    team's strategy secures at least (Blue) or concedes at most (Red). A search's number is the
+    value of a response the opponent can play, so it bounds the guarantee from the other side:
+    Blue's strategy secures at most that much, Red's concedes at least that much."""
+    if side == "blue":
+        return "secures at least" if exact else "secures at most: a search bound"
+    return "concedes at most" if exact else "concedes at least: a search bound"
+
+
+def exploitability_words(blue_exact: bool, red_exact: bool) -> str:
+    """``red - blue`` is the exploitability when both certificates are exact (up to their
+    stated errors); with a search bound on either side it is a lower bound on it."""
+    return "exploitability (red - blue)" + ("" if blue_exact and red_exact
+                                            else ", at least: search bounds")  # fmt: skip
+
+
 METHODS = ("auto", "grid", "search")
 #: the search's defaults: starts, Adam iterations per start, and the tail tolerance of an
 #: infinite horizon cut after H steps
-DEFAULT_STARTS = 8
-DEFAULT_ITERATIONS = 100
+DEFAULT_STARTS = 32
+DEFAULT_ITERATIONS = 200
 DEFAULT_TAIL = 1e-4
 
 

@@ -159,7 +159,7 @@ def _softmax(theta: FloatArray, avail: FloatArray) -> FloatArray:
 
 def search_value(
     game: CompiledGame, strategy: LocalPolicies, side: str, mu0: FloatArray, nu0: FloatArray,
-    *, starts: int = 8, iterations: int = 100, seed: int = 0, tail: float = 1e-6,
+    *, starts: int = 32, iterations: int = 200, seed: int = 0, tail: float = 1e-6,
     warm: Sequence[LocalPolicies] = (), progress: ProgressFn | None = None,
 ) -> SearchValue:  # fmt: skip
     """The best response's value found by the search of the module docstring (team ``side``'s

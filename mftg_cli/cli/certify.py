@@ -87,10 +87,10 @@ def certify(
     seed: SeedOpt = 0,
     starts: Annotated[
         int, typer.Option("--starts", help="Search: starts (uniform, pure actions, random).")
-    ] = 8,
+    ] = 32,  # certificates.core.DEFAULT_STARTS (tests check they agree)
     iterations: Annotated[
         int, typer.Option("--iterations", help="Search: gradient steps per start.")
-    ] = 100,
+    ] = 200,  # certificates.core.DEFAULT_ITERATIONS
     tolerance: ToleranceOpt = None,
     max_states: MaxStatesOpt = 20_000,
     output: Annotated[
@@ -145,8 +145,8 @@ def certify(
         lq_given = {"--mu0": mu0, "--nu0": nu0, "--against": against,
                     "-r/--resolution": resolution, "--no-check": not check,
                     "--method": None if method == "auto" else method, "--seed": seed or None,
-                    "--starts": None if starts == 8 else starts,
-                    "--iterations": None if iterations == 100 else iterations,
+                    "--starts": None if starts == 32 else starts,
+                    "--iterations": None if iterations == 200 else iterations,
                     "--tolerance": tolerance,
                     "--max-states": None if max_states == 20_000 else max_states}  # fmt: skip
         _emit(lq_certify(source, blue, red, n1, n2, lq_given), output, as_json, quiet)
@@ -231,13 +231,15 @@ def _emit(data: dict[str, Any], output: Path | None, as_json: bool, quiet: bool)
 
 
 def _table(data: dict[str, Any]) -> TextTable:
+    from ..certificates.core import exploitability_words, guarantee_words
+
     t = TextTable([("quantity", "left"), ("value", "left")], show_header=False,
                   title=f"certify: {data['game']}")  # fmt: skip
     for side in ("blue", "red"):
         c = data[side]
         if c is None:
             continue
-        what = "secures at least" if side == "blue" else "concedes at most"
+        what = guarantee_words(side, bool(c["exact"]))
         t.add_row(f"{side}: strategy", str(c["strategy"]))
         t.add_row(f"{side}: guaranteed ({what})", num(c["guaranteed"], ".6f"))
         t.add_row(f"{side}: exact, method", f"{'yes' if c['exact'] else 'no (a bound)'}, "
@@ -254,7 +256,8 @@ def _table(data: dict[str, Any]) -> TextTable:
             t.add_row(f"{side}: finite game N1={f['n1']}, N2={f['n2']}",
                       f"{num(f['guaranteed'], '.6f')} ({f['method'].partition(': ')[2]})")
     if data["exploitability"] is not None:
-        t.add_row("exploitability (red - blue)", num(data["exploitability"], ".6f"))
+        t.add_row(exploitability_words(bool(data["blue"]["exact"]), bool(data["red"]["exact"])),
+                  num(data["exploitability"], ".6f"))  # fmt: skip
     a = data.get("against")
     if a is not None:
         t.add_row("against: lower, upper", f"{num(a['lower'], '.6f')}, {num(a['upper'], '.6f')}")

@@ -127,14 +127,18 @@ def inspect_result(
                   highlight=False)  # fmt: skip
 
 
-def _certificate_line(c: object) -> str:
-    """One team's stored certificate: its guaranteed value, exact or a bound, and how."""
+def _certificate_line(c: object, side: str) -> str:
+    """One team's stored certificate: its guaranteed value, how it reads (exact, or a search
+    bound from the other side), and how it was found."""
+    from ..certificates.core import guarantee_words
+
     if not isinstance(c, dict):
         return "not certified"
     g = c.get("guaranteed")
     value = f"{g:.6f}" if isinstance(g, int | float) and not isinstance(g, bool) else str(g)
-    exact = "exact" if c.get("exact") else "not exact (a bound)"
-    line = f"guaranteed {value}, {exact}, {c.get('method', '?')}"
+    exact = "exact" if c.get("exact") else "not exact"
+    line = (f"guaranteed {value} ({guarantee_words(side, bool(c.get('exact')))}), {exact}, "
+            f"{c.get('method', '?')}")  # fmt: skip
     err_ = c.get("interpolation_error")
     if isinstance(err_, int | float) and not isinstance(err_, bool):
         line += f", interpolation error {err_:.2g}"
@@ -188,10 +192,13 @@ def _learned_inspect(result: Path, game: Path | None, as_json: bool) -> None:
             where = f" at mu0 = {certs['mu0']}, nu0 = {certs['nu0']}"
         rows.append(("certificates", f"from the initial pair{where}"))
         for side in ("blue", "red"):
-            rows.append((f"  {side}", _certificate_line(certs.get(side))))
+            rows.append((f"  {side}", _certificate_line(certs.get(side), side)))
         ex = certs.get("exploitability")
         if isinstance(ex, int | float) and not isinstance(ex, bool):
-            rows.append(("  exploitability", f"{ex:.6f} (red guaranteed - blue guaranteed)"))
+            both = all(isinstance(certs.get(k), dict) and certs[k].get("exact")
+                       for k in ("blue", "red"))  # fmt: skip
+            rows.append(("  exploitability", f"{ex:.6f} (red guaranteed - blue guaranteed"
+                         f"{'' if both else '; at least this: search bounds'})"))  # fmt: skip
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         out.print(f"{key:<{width}}  {value}", markup=False, highlight=False)

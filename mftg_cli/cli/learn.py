@@ -114,12 +114,15 @@ def _table(s: dict[str, Any]) -> TextTable:
         t.add_row("stopped early", str(s["stopped"]))
     c = s["certificates"]
     if c:
-        for side, what in (("blue", "secures at least"), ("red", "concedes at most")):
+        from ..certificates.core import exploitability_words, guarantee_words
+
+        for side in ("blue", "red"):
             x = c[side]
-            kind = "exact" if x["exact"] else "a bound"
-            t.add_row(f"{side}: guaranteed ({what})",
+            kind = "exact" if x["exact"] else "not exact"
+            t.add_row(f"{side}: guaranteed ({guarantee_words(side, bool(x['exact']))})",
                       f"{num(x['guaranteed'], '.6f')} ({kind}, {x['method']})")
-        t.add_row("exploitability (red - blue)", num(c["exploitability"], ".6f"))
+        t.add_row(exploitability_words(bool(c["blue"]["exact"]), bool(c["red"]["exact"])),
+                  num(c["exploitability"], ".6f"))  # fmt: skip
     else:
         t.add_row("certificates", "none (--no-certify): mftg certify " + s["output"])
     t.add_row("written", s["output"])
