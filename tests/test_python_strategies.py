@@ -153,3 +153,13 @@ def test_gap_deploys_a_python_function(files: tuple[Path, Path]) -> None:
     assert rc == 2 and err.strip() == "--side both: give --red SPEC too (deployed: --blue)"
     rc, _, err = invoke("gap", str(res), "--red", "best-response", "--n", "4")
     assert rc == 2 and "not a team strategy to deploy" in err and len(err.strip().splitlines()) == 1
+
+
+def test_gap_of_a_linear_quadratic_game_refuses_deployed_strategies(tmp_path: Path) -> None:
+    rc, _, err = invoke("solve", str(GAMES / "lq_pursuit.yaml"), "-o", str(tmp_path / "lq.h5"),
+                        "-q")  # fmt: skip
+    assert rc == 0, err
+    rc, _, err = invoke("gap", str(tmp_path / "lq.h5"), "--blue", "zero")
+    assert rc == 2 and err.strip() == ("--blue: not used for a linear-quadratic game (its gap "
+                                       "study deploys the mean-field strategies; mftg evaluate "
+                                       "--blue takes others); leave it out")  # fmt: skip

@@ -104,7 +104,6 @@ def gap(
     """
 
     from ..finite import gap as gapmod
-    from ..finite.rollouts import parse_distribution
     from ..plots.common import format_of
     from ..plots.gap import write_plot
     from ..runtime.outputs import check_writable, write_csv
@@ -139,7 +138,8 @@ def gap(
         given = {"--episodes": None if episodes == 10_000 else episodes,
                  "--seed": seed or None, "--exact-up-to": None if exact_up_to == 20_000 else
                  exact_up_to, "--max-memory": max_memory, "--mu0": mu0, "--nu0": nu0,
-                 "--reference": None if reference == "coordinator" else reference}
+                 "--reference": None if reference == "coordinator" else reference,
+                 "--blue": blue, "--red": red}
         report = lq_gap_report(result, ns, side, as_json or quiet, given)
     else:
         from ..runtime.results_file import LEARNED_KIND, read_learned_solution, results_kind
@@ -160,8 +160,7 @@ def gap(
                 certify_learned(game, solution)
         else:
             solution, game = read_solution(result, load_policies=False)  # values suffice
-        start = [parse_distribution(text, team, opt) if text is not None else initial_of(team, opt)
-                 for text, team, opt in ((mu0, game.blue, "--mu0"), (nu0, game.red, "--nu0"))]
+        start = _start(game, mu0, nu0)
         kwargs = dict(max_memory=limit, reference=reference)
         if as_json or quiet:
             report = gapmod.gap_study(
@@ -221,7 +220,6 @@ def _deployed(
     :class:`~mftg_cli.finite.gap.DeployedStrategies`."""
     from ..certificates import certify_pair
     from ..finite.gap import DeployedStrategies
-    from ..finite.rollouts import parse_distribution
     from ..finite.strategies import make_strategy
     from ..game.compile import load_game
     from ..runtime.results_file import (
@@ -248,13 +246,20 @@ def _deployed(
             fail(f"--{s}: {v} plays count allocations (a best response), not a team strategy "
                  "to deploy; the study plays it against the deployed team at every N")  # fmt: skip
     strategies = {s: make_strategy(v, s, game, sol) for s, v in specs.items()}
-    start = [parse_distribution(text, team, opt) if text is not None else initial_of(team, opt)
-             for text, team, opt in ((mu0, game.blue, "--mu0"), (nu0, game.red, "--nu0"))]
+    start = _start(game, mu0, nu0)
     if not silent:
         err.print(f"gap: certifying {', '.join(f'--{s} {v}' for s, v in specs.items())} first "
                   "(the reference)", highlight=False)  # fmt: skip
     rep = certify_pair(game, dict(strategies), start[0], start[1])
     return DeployedStrategies(strategies, rep.to_json()), game
+
+
+def _start(game: CompiledGame, mu0: str | None, nu0: str | None) -> list[FloatArray]:
+    """The study's initial pair: ``--mu0``/``--nu0`` where given, else the game's."""
+    from ..finite.rollouts import parse_distribution
+
+    return [parse_distribution(text, team, opt) if text is not None else initial_of(team, opt)
+            for text, team, opt in ((mu0, game.blue, "--mu0"), (nu0, game.red, "--nu0"))]
 
 
 def initial_of(team: Team, option: str) -> FloatArray:

@@ -41,6 +41,8 @@ _WHY = {
     "--mu0": "its initial means and covariances are the game file's",
     "--nu0": "its initial means and covariances are the game file's",
     "--max-states": "no count states: its exact values take O(T d^3) for any N",
+    "--blue": "its gap study deploys the mean-field strategies; mftg evaluate --blue takes others",
+    "--red": "its gap study deploys the mean-field strategies; mftg evaluate --red takes others",
     "--exact-up-to": "no count states: every value of its gap study is exact",
     "--episodes": "every value of its gap study is exact",
     "--seed": "its values are exact: nothing is sampled",
