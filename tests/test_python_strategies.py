@@ -21,6 +21,8 @@ from tests.conftest import invoke
 GAMES = Path(__file__).resolve().parents[1] / "games"
 
 STRATEGY = '''
+from dataclasses import dataclass
+
 import numpy as np
 
 def tilted(t, mu, nu):
@@ -38,6 +40,17 @@ def wrong_shape(t, mu, nu):
     return [[1.0, 0.0]]
 
 not_a_function = 3
+
+
+@dataclass
+class Fixed:  # a dataclass in the user's file: its module must be importable by name
+    p: float
+
+    def __call__(self, t, mu, nu):
+        return np.array([[self.p, 1 - self.p], [1 - self.p, self.p]])
+
+
+fixed = Fixed(0.7)
 '''
 
 
@@ -87,6 +100,14 @@ def test_certify_and_evaluate_take_a_python_function(files: tuple[Path, Path]) -
     assert rc == 0, err
     assert ev["mean"] <= json.loads(out)["mean"] + 1e-12
 
+    # a callable object (a dataclass instance) works as a function does
+    rc, out, err = invoke("evaluate", str(res), "--n1", "2", "--n2", "2", "--exact", "--blue",
+                          f"python:{code}:fixed", "--red", "uniform", "--json")  # fmt: skip
+    assert rc == 0, err
+    want = mftg.evaluate(g, sol, n1=2, n2=2, blue={"x1": {"u1": 0.7, "u2": 0.3},
+                                                   "x2": {"u1": 0.3, "u2": 0.7}},
+                         red="uniform", exact=True)  # fmt: skip
+    assert json.loads(out)["mean"] == pytest.approx(want.mean, abs=1e-12)
     # a {state: {action: p}} answer, as a policy file's stationary form
     rc, out, err = invoke("evaluate", str(res), "--n1", "2", "--n2", "2", "--exact", "--blue",
                           f"python:{code}:as_mapping", "--red", "uniform", "--json")  # fmt: skip

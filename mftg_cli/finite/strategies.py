@@ -45,7 +45,7 @@ More strategies plug in with :func:`register_strategy` (the gap work adds ``best
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from importlib import import_module
 from pathlib import Path
@@ -286,8 +286,8 @@ class CallableStrategy(Strategy):
         for b in range(mu.shape[0]):
             got = self.fn(t, mu[b].copy(), nu[b].copy())
             where = f"{self.where} (t={t}, mu={np.round(mu[b], 6).tolist()})"
-            if isinstance(got, dict):
-                out[b] = parse_policy(got, self.team, 1, where, stationary=True)[0]
+            if isinstance(got, Mapping):
+                out[b] = parse_policy(dict(got), self.team, 1, where, stationary=True)[0]
                 continue
             try:
                 a = np.asarray(got, dtype=np.float64)
@@ -451,10 +451,12 @@ def _uniform(arg: str | None, ctx: StrategyContext) -> Strategy:
 
 def load_python_function(spec: str, option: str) -> tuple[Callable[..., Any], str]:
     """``FILE.py:NAME`` -> the function ``NAME`` defined by running ``FILE.py`` as a module
-    (not on ``sys.path``, not kept in ``sys.modules``), and its label ``python:FILE.py:NAME``.
+    (not put on ``sys.path``; registered in ``sys.modules`` as ``mftg_user_strategy_<stem>``,
+    which dataclasses and pickling in it need), and its label ``python:FILE.py:NAME``.
     A missing file, a file that fails to run, or a missing or non-callable ``NAME`` is one
     UserError line naming ``option``."""
     import importlib.util
+    import sys
     import traceback
 
     file, sep, name = spec.rpartition(":")
@@ -469,9 +471,11 @@ def load_python_function(spec: str, option: str) -> tuple[Callable[..., Any], st
     if mod_spec is None or mod_spec.loader is None:
         raise UserError(f"{option} {label}: {file} cannot be loaded as a Python module")
     module = importlib.util.module_from_spec(mod_spec)
+    sys.modules[mod_spec.name] = module
     try:
         mod_spec.loader.exec_module(module)
     except Exception as e:  # the user's file: any failure is theirs, reported in one line
+        sys.modules.pop(mod_spec.name, None)
         frames = [f for f in traceback.extract_tb(e.__traceback__) if f.filename == str(path)]
         line = getattr(e, "lineno", None) if isinstance(e, SyntaxError) else (
             frames[-1].lineno if frames else None)  # fmt: skip
