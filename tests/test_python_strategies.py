@@ -184,3 +184,16 @@ def test_gap_of_a_linear_quadratic_game_refuses_deployed_strategies(tmp_path: Pa
     assert rc == 2 and err.strip() == ("--blue: not used for a linear-quadratic game (its gap "
                                        "study deploys the mean-field strategies; mftg evaluate "
                                        "--blue takes others); leave it out")  # fmt: skip
+
+
+def test_gap_of_one_deployed_strategy_needs_the_best_response() -> None:
+    # the exact best response is the only opponent of one deployed strategy: --exact-up-to 0
+    # (no best response) is refused up front, not run into an empty row
+    rc, _, err = invoke("gap", str(GAMES / "example1.yaml"), "--blue", "uniform",
+                        "--exact-up-to", "0")  # fmt: skip
+    assert rc == 2 and err.strip().startswith("--exact-up-to 0: skips the exact best response")
+    text = (GAMES / "example1.yaml").read_text()  # at solver.resolution 60: a quick certificate
+    g = mftg.compile_game(text.replace("resolution: 500", "resolution: 60"))
+    with pytest.raises(mftg.UserError, match="no opponent of blue's strategy could be evaluated"):
+        mftg.gap_study(g, {"blue": "uniform"}, [4], side="blue", exact_up_to=0,
+                       reference="coordinator")  # fmt: skip

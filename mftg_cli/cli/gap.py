@@ -148,6 +148,10 @@ def gap(
         if blue is not None or red is not None:  # strategies given: each certified, then deployed
             if red is not None and blue is None and side == "blue":
                 side = "red"
+            if exact_up_to == 0 and (blue is None or red is None):
+                fail(f"--exact-up-to 0: skips the exact best response, the only opponent of "
+                     f"--{'blue' if red is None else 'red'}'s strategy; deploy the other team's "
+                     "strategy too, or leave --exact-up-to out")  # fmt: skip
             solution, game = _deployed(result, blue, red, side, mu0, nu0, as_json or quiet)
         elif results_kind(result) == LEARNED_KIND:  # networks: the certificates are the reference
             solution, game = read_learned_solution(result)
@@ -335,10 +339,15 @@ def _gap_table(report: GapReport, side: str) -> TextTable:
         ref_text = "the coordinator value V at the initial means and covariances"
     elif learned:
         certs = report.options["learned"]
-        how = certs.get(side, {}).get("method") if isinstance(certs, dict) else None
+        cert = certs.get(side, {}) if isinstance(certs, dict) else {}
+        how = cert.get("method")
+        # a search's number is a response found, so the guarantee lies beyond it (it is Blue's
+        # upper bound, Red's lower bound): the gap measured from it is then only indicative
+        found = ("" if cert.get("exact", True) else "; a search bound: the guarantee is at "
+                 f"{'most' if side == 'blue' else 'least'} this, so the gap is indicative")
         ref_text = (f"{ref_name} (its value against a best response in the infinite-population "
                     f"game, at the game's initial pair, not each N's rounded counts; "
-                    f"{how or 'method not recorded'})")  # fmt: skip
+                    f"{how or 'method not recorded'}{found})")  # fmt: skip
     else:
         ref_text = f"{ref_name} value at each N's initial counts"
     var = "min N_p (the smallest sub-population of both teams)" if product else "min(N1, N2)"

@@ -764,6 +764,12 @@ def _row(
     side: str, n: int, n1: int, n2: int, reference: float, results: list[OpponentValue]
 ) -> GapRow:
     have = [r for r in results if r.value is not None]
+    if not have:  # a deployed strategy whose only opponent, the exact best response, was skipped
+        why = "; ".join(f"{r.opponent}: {r.skipped}" for r in results) or "no opponent"
+        other = "red" if side == "blue" else "blue"
+        raise UserError(f"gap: N={n}: no opponent of {side}'s strategy could be evaluated ({why});"
+                        f" deploy the other team's strategy too (--{other} SPEC), or choose N and "
+                        "--exact-up-to where the best response fits")  # fmt: skip
     certified = [r for r in have if r.opponent == "best-response"]
     if certified:
         # The best response is exact and optimizes over a superset of the other opponents, so it
