@@ -284,7 +284,13 @@ def test_reward_outside_the_horizon_and_python_games_refused() -> None:
 # --- gradients ----------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", ALL)
+#: the gradient checks of 3 to 4.5 s each (in the quick suite's slowest list): `make test-slow`
+#: runs them, the quick suite keeps every other game
+GRADIENT_SLOW = {"battlefield.yaml", "rand2_3x2_2x3", "rand3_restricted"}
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in GRADIENT_SLOW
+                                  else n for n in ALL])  # fmt: skip
 def test_gradients_equal_finite_differences(name: str) -> None:
     """``d sum_b r_t(mu_b, nu_b) / d mu`` and ``d F[b, x, u, x'] / d nu`` (every dynamic entry
     of each team's kernel, summed over b) by jax.grad equal central differences of the numpy
