@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import ctypes.util
 import json
+import os
 import platform
 import subprocess
 import sys
@@ -39,8 +40,13 @@ print(json.dumps({"before": before, "kept": kept, "after": resident(), "pin": fl
 
 
 def _run(mode: str) -> dict[str, int]:
+    # glibc's defaults: a dask nanny started earlier in the same pytest worker (the cluster
+    # tests) puts MALLOC_TRIM_THRESHOLD_=65536 into os.environ, which would make glibc trim
+    # without the call and the "keep" case return its memory on its own
+    env = {k: v for k, v in os.environ.items()
+           if not (k.startswith("MALLOC_") or k == "GLIBC_TUNABLES")}  # fmt: skip
     out = subprocess.run([sys.executable, "-c", SCENARIO, mode], check=True,
-                         capture_output=True, text=True)  # fmt: skip
+                         capture_output=True, text=True, env=env)  # fmt: skip
     return dict(json.loads(out.stdout))
 
 
