@@ -12,14 +12,14 @@ install:  ## create .venv, install mftg with its dev extras, compile the quick s
 	@# at install (34 s instead of 79 s here); an editable install skips mftg's own, done next
 	$(BIN)/pip install --quiet --no-compile -e '.[dev]'
 	$(BIN)/python -m compileall -q mftg_cli  # PYTHONDONTWRITEBYTECODE may forbid it at import
-	@echo "mftg: compiling the quick start's numba kernels into numba's cache (about 1.5 min on 2 cores; the others compile when a game first needs them, or all at once with make warmup)..."
+	@echo "mftg: compiling the quick start's numba kernels into numba's cache (under a minute on 2 cores; the others compile when a game first needs them, or all at once with make warmup)..."
 	$(BIN)/python -m mftg_cli.runtime.warmup --quick
 
-warmup:  ## compile every numba kernel into numba's cache (4 min after make install on 2 cores; then 2 s)
+warmup:  ## compile every numba kernel into numba's cache (2.5 min after make install on 2 cores; then 3 s)
 	$(BIN)/python -m mftg_cli.runtime.warmup
 
 # Tests run on every core (pytest-xdist; TEST_JOBS=1 runs them in one process). `make test` is the
-# quick suite (2 min 55 s here, 2 min 57 s on a fresh clone in CI, 2026-12-22), `make test-slow`
+# quick suite (2 min 59 s here, 2 min 5 s on a fresh clone in CI, 2026-12-22), `make test-slow`
 # the long-running checks (marker `slow`), and `make test-all` both: CI runs both. Each runs
 # `make warmup` first (2 s when the kernels are cached).
 TEST_JOBS ?= auto
