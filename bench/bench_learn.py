@@ -24,11 +24,10 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from mftg_cli.certificates.dynamics import return_range  # noqa: E402
 from mftg_cli.finite.best_response import DEFAULT_MAX_STATES  # noqa: E402
 from mftg_cli.game.compile import load_game  # noqa: E402
 from mftg_cli.game.compiled import CompiledGame  # noqa: E402
@@ -36,19 +35,10 @@ from mftg_cli.game.compiled import CompiledGame  # noqa: E402
 MFTG = str(Path(sys.executable).with_name("mftg"))
 
 
-def reward_range(game: CompiledGame, samples: int = 4000, seed: int = 0) -> float:
-    """The return's range: the stage reward's range over pure and random pairs at every t,
-    times ``T + 1`` (``1 / (1 - gamma)``: infinite horizon), tests/test_learned.py's scale for
-    the issue's percentages."""
-    X, Y = game.blue.n_states, game.red.n_states
-    rng = np.random.default_rng(seed)
-    pure = np.array([(i, j) for i in range(X) for j in range(Y)])
-    mu = np.concatenate([np.eye(X)[pure[:, 0]], rng.dirichlet(np.ones(X), samples)])
-    nu = np.concatenate([np.eye(Y)[pure[:, 1]], rng.dirichlet(np.ones(Y), samples)])
-    T = 0 if game.horizon is None else game.horizon
-    r = np.concatenate([game.reward(t, mu, nu) for t in range(T + 1)])
-    steps = T + 1 if game.horizon is not None else 1.0 / (1.0 - game.discount)
-    return float(r.max() - r.min()) * steps
+def reward_range(game: CompiledGame) -> float:
+    """The return's range (:func:`mftg_cli.certificates.dynamics.return_range`), the scale of
+    the issue's percentages, as tests/test_learned.py reads it."""
+    return return_range(game)
 
 
 def _learn(game_file: Path, out: Path) -> tuple[float, dict[str, object]]:

@@ -39,20 +39,13 @@ ROOT = Path(__file__).resolve().parents[1]
 GAMES = ROOT / "games"
 
 
-def _reward_range(game: CompiledGame, samples: int = 4000, seed: int = 0) -> float:
-    """The return's range, the scale the issue's 1% and 2% are relative to: the stage reward's
-    range over the pairs (the pure pairs, every state of each team, and random ones, at every
-    t) times the rewards summed, ``T + 1`` (``1 / (1 - gamma)`` for an infinite horizon): the
-    range a value of the game can span, as tests/test_certify.py's battlefield check reads it."""
-    X, Y = game.blue.n_states, game.red.n_states
-    rng = np.random.default_rng(seed)
-    pure = np.array([(i, j) for i in range(X) for j in range(Y)])
-    mu = np.concatenate([np.eye(X)[pure[:, 0]], rng.dirichlet(np.ones(X), samples)])
-    nu = np.concatenate([np.eye(Y)[pure[:, 1]], rng.dirichlet(np.ones(Y), samples)])
-    T = 0 if game.horizon is None else game.horizon
-    r = np.concatenate([game.reward(t, mu, nu) for t in range(T + 1)])
-    steps = T + 1 if game.horizon is not None else 1.0 / (1.0 - game.discount)
-    return float(r.max() - r.min()) * steps
+def _reward_range(game: CompiledGame) -> float:
+    """The return's range, the scale the issue's 1% and 2% are relative to
+    (:func:`mftg_cli.certificates.dynamics.return_range`: the stage reward's range over pure and
+    random pairs at every t, times the rewards summed), as bench/bench_learn.py reads it."""
+    from mftg_cli.certificates.dynamics import return_range
+
+    return return_range(game)
 
 
 @pytest.fixture(scope="module")

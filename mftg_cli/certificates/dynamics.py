@@ -60,6 +60,23 @@ def checked_policies(team: Team, local: object, n: int, where: str) -> FloatArra
     return a
 
 
+def return_range(game: CompiledGame, samples: int = 4000, seed: int = 0) -> float:
+    """The return's range, the scale percentages of a value are read against (issue 29's 1% and
+    2%): the stage reward's range over the pure pairs (every state of each team) and
+    ``samples`` random ones (Dirichlet, ``seed``), at every ``t``, times the rewards summed,
+    ``T + 1`` (``1 / (1 - gamma)`` for an infinite horizon). An estimate from below of the range
+    a value of the game can span (exact for rewards whose extremes are at pure pairs)."""
+    X, Y = game.blue.n_states, game.red.n_states
+    rng = np.random.default_rng(seed)
+    pure = np.array([(i, j) for i in range(X) for j in range(Y)])
+    mu = np.concatenate([np.eye(X)[pure[:, 0]], rng.dirichlet(np.ones(X), samples)])
+    nu = np.concatenate([np.eye(Y)[pure[:, 1]], rng.dirichlet(np.ones(Y), samples)])
+    T = 0 if game.horizon is None else game.horizon
+    r = np.concatenate([game.reward(t, mu, nu) for t in range(T + 1)])
+    steps = T + 1 if game.horizon is not None else 1.0 / (1.0 - game.discount)
+    return float(r.max() - r.min()) * steps
+
+
 def reward_scale(game: CompiledGame, points: int = 20) -> float:
     """``max |r|`` over every pair of the two teams' grids at a resolution giving about
     ``points`` points per team, and every ``t``: an estimate of the reward's bound (exact for

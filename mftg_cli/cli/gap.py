@@ -34,6 +34,14 @@ if TYPE_CHECKING:
     from ..learned.solution import LearnedSolution
 
 
+_DEPLOY_BLUE = ("Deploy this Blue strategy instead of the file's: any strategy evaluate takes "
+                "(uniform, policy:FILE, python:FILE.py:NAME, maxmin, learned, ...). It is "
+                "certified first, and its certificate is the reference; RESULT may then be a "
+                "game file.")  # fmt: skip
+_DEPLOY_RED = ("Deploy this Red strategy instead of the file's (as --blue; with --red alone, "
+               "--side is red).")  # fmt: skip
+
+
 @app.command(
     short_help="Suboptimality of the coordinator strategies against N, with the fitted rate.",
 )
@@ -79,18 +87,8 @@ def gap(
         Path | None, typer.Option("--csv", help="Also write the table as CSV to PATH.")
     ] = None,
     plot: PlotOpt = None,
-    blue: Annotated[
-        str | None,
-        typer.Option("--blue", help="Deploy this Blue strategy instead of the file's: any "
-                     "strategy evaluate takes (uniform, policy:FILE, python:FILE.py:NAME, "
-                     "maxmin, learned, ...). It is certified first, and its certificate is the "
-                     "reference; RESULT may then be a game file."),
-    ] = None,
-    red: Annotated[
-        str | None,
-        typer.Option("--red", help="Deploy this Red strategy instead of the file's (as --blue; "
-                     "with --red alone, --side is red)."),
-    ] = None,
+    blue: Annotated[str | None, typer.Option("--blue", help=_DEPLOY_BLUE)] = None,
+    red: Annotated[str | None, typer.Option("--red", help=_DEPLOY_RED)] = None,
 ) -> None:
     """Suboptimality of the coordinator strategies in finite populations, against N.
 

@@ -1485,20 +1485,27 @@ def is_lq_results(path: Path) -> bool:
         return False
 
 
-def _lq_header(f: h5py.File, path: Path) -> tuple[dict[str, object], LQGame]:
-    """The attributes of an LQ results file, checked, and its embedded game (validated)."""
-    from ..linear_quadratic.model import load_lq
-
-    attrs = _root_attrs(f, path)
-    _check_format(attrs, path)
+def _typed_attr_problems(attrs: dict[str, object], spec: dict[str, type], path: Path) -> list[str]:
+    """One line per attribute of ``spec`` that is missing or not of its type (a float: a
+    finite number; never a bool)."""
     problems = []
-    for key, typ in _LQ_ATTRS.items():
+    for key, typ in spec.items():
         v = attrs.get(key)
         if v is None:
             problems.append(f"{path}: attribute {key!r} is missing")
         elif isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
                                          if typ is float else isinstance(v, typ)):  # fmt: skip
             problems.append(f"{path}: attribute {key!r} is {_show(v)}, not {_TYPE_NAMES[typ]}")
+    return problems
+
+
+def _lq_header(f: h5py.File, path: Path) -> tuple[dict[str, object], LQGame]:
+    """The attributes of an LQ results file, checked, and its embedded game (validated)."""
+    from ..linear_quadratic.model import load_lq
+
+    attrs = _root_attrs(f, path)
+    _check_format(attrs, path)
+    problems = _typed_attr_problems(attrs, _LQ_ATTRS, path)
     if attrs.get("kind") != LQ_KIND:
         problems.append(f"{path}: attribute 'kind' is {_show(attrs.get('kind'))}, not {LQ_KIND!r}")
     text, digest = attrs.get("game_yaml"), attrs.get("game_sha256")
@@ -1724,13 +1731,7 @@ def read_learned_solution(path: Path) -> tuple[LearnedSolution, CompiledGame]:
     with _open(path) as f:
         attrs = _root_attrs(f, path)
         _check_format(attrs, path)
-        problems = []
-        for key, typ in _LEARNED_ATTRS.items():
-            v = attrs.get(key)
-            if v is None:
-                problems.append(f"{path}: attribute {key!r} is missing")
-            elif isinstance(v, bool) or not isinstance(v, typ):
-                problems.append(f"{path}: attribute {key!r} is {_show(v)}, not {_TYPE_NAMES[typ]}")
+        problems = _typed_attr_problems(attrs, _LEARNED_ATTRS, path)
         if problems:
             raise UserError(problems)
         if attrs["kind"] != LEARNED_KIND:
