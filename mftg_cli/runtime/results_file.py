@@ -49,7 +49,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import h5py
 import numpy as np
@@ -1485,6 +1485,15 @@ def is_lq_results(path: Path) -> bool:
         return False
 
 
+def _embedded_game_problems(attrs: dict[str, object], game: Any, path: Path) -> list[str]:
+    """The ``horizon``, ``discount`` and ``game_name`` attributes against the embedded game
+    (an LQ or a finite-state one), one line each that differs."""
+    want = {"horizon": "infinite" if game.horizon is None else game.horizon,
+            "discount": game.discount, "game_name": game.name}  # fmt: skip
+    return [f"{path}: attribute {key!r} is {_show(attrs.get(key))}, but the embedded game's is "
+            f"{_show(v)}" for key, v in want.items() if attrs.get(key) != v]  # fmt: skip
+
+
 def _typed_attr_problems(attrs: dict[str, object], spec: dict[str, type], path: Path) -> list[str]:
     """One line per attribute of ``spec`` that is missing or not of its type (a float: a
     finite number; never a bool)."""
@@ -1515,12 +1524,7 @@ def _lq_header(f: h5py.File, path: Path) -> tuple[dict[str, object], LQGame]:
         raise UserError(problems)
     assert isinstance(text, str)
     game = load_lq(text, f"{path}:game_yaml")
-    want = {"horizon": "infinite" if game.horizon is None else game.horizon,
-            "discount": game.discount, "game_name": game.name}  # fmt: skip
-    for key, v in want.items():
-        if attrs.get(key) != v:
-            problems.append(f"{path}: attribute {key!r} is {_show(attrs.get(key))}, but the "
-                            f"embedded game's is {_show(v)}")  # fmt: skip
+    problems += _embedded_game_problems(attrs, game, path)
     values = {k: attrs[k] for k in ("value", "lower_value", "upper_value")}
     if len(set(values.values())) != 1:
         problems.append(f"{path}: value, lower_value and upper_value differ ({values}): the "
@@ -1741,12 +1745,7 @@ def read_learned_solution(path: Path) -> tuple[LearnedSolution, CompiledGame]:
         if attrs["game_sha256"] != sha256(text):
             raise UserError(f"{path}: the embedded game text does not match its game_sha256")
         game = compile_game(text, f"{path}:game_yaml")
-        want = {"horizon": "infinite" if game.horizon is None else game.horizon,
-                "discount": game.discount, "game_name": game.name}  # fmt: skip
-        for key, v in want.items():
-            if attrs.get(key) != v:
-                problems.append(f"{path}: attribute {key!r} is {_show(attrs.get(key))}, but the "
-                                f"embedded game's is {_show(v)}")  # fmt: skip
+        problems += _embedded_game_problems(attrs, game, path)
         options = _json_attr(attrs, "options", path, problems)
         certs = _json_attr(attrs, "certificates", path, problems)
         arch_raw = _json_attr(attrs, "architecture", path, problems)
