@@ -364,6 +364,18 @@ def test_a_tampered_learned_file_is_refused(learned_file: Any, tmp_path: Path) -
         assert len(lines) == 1 and "game_sha256" in lines[0], (args, err)
     with pytest.raises(mftg.UserError, match="game_sha256"):
         mftg.read_solution(bad)
+    # attributes that contradict the embedded game: one line each, naming the attribute
+    other = tmp_path / "renamed.h5"
+    other.write_bytes(path.read_bytes())
+    with h5py.File(other, "r+") as f:
+        f.attrs["game_name"] = "another"
+        f.attrs["discount"] = 0.5
+    code, _, err = invoke("inspect", other)
+    assert code == 2
+    assert err.strip().splitlines() == [
+        f"{other}: attribute 'discount' is 0.5, but the embedded game's is 1.0",
+        f"{other}: attribute 'game_name' is 'another', but the embedded game's is 'example1'",
+    ], err
 
 
 def test_stationary_trajectory_values_are_discounted_sums(tmp_path: Path) -> None:
