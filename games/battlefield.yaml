@@ -14,6 +14,19 @@ description: |
   has 19,448 points, the joint grid 378 million, and `mftg solve` refuses it for memory (about
   1.7 TiB); `mftg certify` bounds a strategy by search and, at small N, exactly in the finite
   game (--n1/--n2).
+
+  Closed form: the value from the initial pair is 0, in the coordinator game and in the finite
+  game at every N1 = N2. With rho = 1/2 and kill = 2, bk_i = clip(nu(a_i) - mu(a_i), 0, 1): a
+  team whose alive mass is all in one cell has mass 1 there, and no mass of the other team
+  exceeds it, so it never loses an agent. Blue's a0 (cw) and a2 (ccw) both reach a1 in one
+  step, and before that step no cell holds both teams, so nobody dies at t = 0: "a0 cw, a2 ccw,
+  then stay" keeps every Blue agent alive, and the reward, Blue's alive mass 1/2 minus Red's
+  (at most 1/2), is at least 0 at every t whatever Red does: the lower value is >= 0. Red's a1
+  (ccw) and a3 (cw) both reach a0: "a1 ccw, a3 cw, then stay" keeps Red whole, every reward is
+  at most 0, and the upper value is <= 0. As lower <= upper, both are 0. The same counting
+  holds for the empirical mean fields of N1 = N2 agents (rho = N1/N = 1/2), so each of these
+  strategies guarantees 0 exactly at every N as well. A strategy's certificates measure its
+  distance from this value: Blue's guarantee is at most 0, Red's at least 0.
 horizon: 4
 rho: 0.5
 define:

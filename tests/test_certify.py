@@ -265,6 +265,45 @@ def test_a_warm_start_is_a_response_the_search_keeps() -> None:
     assert warm.blue.method.endswith("(1 from the opponent's strategy)")
 
 
+def _gather(side: str) -> Strategy:
+    """games/battlefield.yaml's optimal strategies (its description derives them): every alive
+    agent to one cell at t = 0 (Blue: a0 cw and a2 ccw reach a1; Red: a1 ccw and a3 cw reach
+    a0), then every agent stays."""
+    from mftg_cli.finite.strategies import FixedStrategy
+
+    pol = np.zeros((4, 8, 3))
+    pol[..., 0] = 1.0
+    for state, action in {"blue": {0: 1, 2: 2}, "red": {1: 2, 3: 1}}[side].items():
+        pol[0, state] = np.eye(3)[action]
+    return FixedStrategy(f"gather ({side})", side, pol)
+
+
+def test_the_battlefield_value_is_zero_and_gathering_secures_it() -> None:
+    # the closed form of games/battlefield.yaml's description: a team gathered in one cell
+    # never loses an agent, so gathering Blue secures >= 0 and gathering Red concedes <= 0,
+    # and the value is 0, in the coordinator game and in the finite game at N1 = N2. Attacks
+    # on it: no response the search finds, and no exact best response over counts, may pass
+    # 0 (up to rounding, 1e-12); and each side's best response reaches 0 (Red avoids the
+    # gathered Blue cell, Blue the Red one), which the search finds to 1e-6 (its softmax
+    # corners and rounded pure policies) and the counts exactly.
+    g = load_game(GAMES / "battlefield.yaml")
+    for side, sign in (("blue", 1.0), ("red", -1.0)):
+        c = mftg.certify(g, _gather(side), side, starts=4, iterations=20, seed=0, n1=2, n2=2)
+        assert not c.exact
+        assert sign * c.guaranteed >= -1e-12, (side, c.guaranteed)
+        assert abs(c.guaranteed) <= 1e-6, (side, c.guaranteed)
+        assert c.finite is not None and c.finite.exact
+        assert c.finite.guaranteed == pytest.approx(0.0, abs=1e-12), (side, c.finite.guaranteed)
+    # random open-loop responses (the plain dynamics of _rollout) never pass 0 either
+    rng = np.random.default_rng(1)
+    mu0, nu0 = np.asarray(g.blue.initial), np.asarray(g.red.initial)
+    for side, sign in (("blue", 1.0), ("red", -1.0)):
+        resp = g.red if side == "blue" else g.blue
+        sigma = rng.dirichlet(np.full(3, 0.3), size=(300, 4, 8)) * resp.available[None, None]
+        sigma /= sigma.sum(axis=-1, keepdims=True)
+        assert (sign * _rollout(g, _gather(side), side, sigma, mu0, nu0)).min() >= -1e-12
+
+
 def _as_strategy(g: CompiledGame, fn: Any) -> Strategy:
     from mftg_cli.api import _strategy
 
