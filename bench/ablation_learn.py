@@ -12,7 +12,13 @@ at the game's resolution), beside the grid solution's lower and upper values (R 
   slot, 2 random points), close to self-play against fixed responses;
 - ``initial-pair-only``: ``batch = 1``: every start is the game's initial pair, so the network
   is trained along the trajectories its responses take it on, not from a spread of pairs (and
-  with 1/64 of the default's work per iteration).
+  with 1/64 of the default's work per iteration);
+- ``no-anchor``: the initial pair's response no stronger than any other start's (no pool kept
+  across iterations, no fresh near-pure starting points, no soft minimum, no extra weight).
+
+``--battlefield`` adds the default and ``no-anchor`` on ``games/battlefield.yaml`` (past the
+grid, 800 iterations each: about 25 minutes), certified by the search of 64 starts of 200
+steps, seed 1 (bounds: Blue's at most, Red's at least; the value is 0 in closed form).
 
 The certificates are from the initial pair, the only pair reachable at ``t = 0``: the
 best-responder's DP over the joint grid plays every response, so a strategy that is poor off
@@ -37,10 +43,13 @@ from mftg_cli.game.compile import load_game  # noqa: E402
 from mftg_cli.learned.training import learn  # noqa: E402
 from mftg_cli.runtime.learning import learn_options  # noqa: E402
 
-RUNS: dict[str, dict[str, int]] = {
+NO_ANCHOR: dict[str, float] = {"pool": 0, "anchor_restarts": 0, "anchor_tau": 0.0,
+                               "anchor_weight": 0.0}  # fmt: skip
+RUNS: dict[str, dict[str, float]] = {
     "robust": {},
     "no-inner-steps": {"inner_steps": 0},
     "initial-pair-only": {"batch": 1},
+    "no-anchor": NO_ANCHOR,
 }
 
 
@@ -68,6 +77,23 @@ def main() -> None:
                 print(f"  {name} ({secs:.0f} s training), from {where}: Blue secures "
                       f"{c['blue']['guaranteed']:.6f} (exact {c['blue']['exact']}), Red "
                       f"concedes {c['red']['guaranteed']:.6f}", flush=True)  # fmt: skip
+    if "--battlefield" in sys.argv[1:]:
+        battlefield()
+
+
+def battlefield() -> None:
+    import mftg_cli as mftg
+
+    game = load_game(ROOT / "games" / "battlefield.yaml")
+    for name, more in (("robust", {}), ("no-anchor", NO_ANCHOR)):
+        t0 = time.perf_counter()
+        sol = learn(game, learn_options(game, seed=0, budget=1e9, **more))  # type: ignore[arg-type]
+        secs = time.perf_counter() - t0
+        got = {s: mftg.certify(game, sol, s, method="search", starts=64, iterations=200,
+                               seed=1).guaranteed for s in ("blue", "red")}  # fmt: skip
+        print(f"battlefield.yaml {name} ({secs:.0f} s training): Blue secures at most "
+              f"{got['blue']:.6f}, Red concedes at least {got['red']:.6f} (search bounds)",
+              flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -179,6 +179,9 @@ def test_the_battlefield_learns_and_is_certified_by_search_and_in_the_finite_gam
     assert c.finite is not None and c.finite.exact
     ref = mftg.evaluate(g, sol, n1=2, n2=2, blue="learned", red="best-response", exact=True)
     assert c.finite.guaranteed == pytest.approx(ref.mean, abs=1e-12)
+    # no strategy secures more than the finite game's value, 0 at N1 = N2 in closed form (the
+    # game file derives it; tests/test_certify.py checks the gathering strategies reach it)
+    assert c.finite.guaranteed <= 1e-12
 
 
 def test_sweep_learns_each_variant_and_its_rows_are_the_files_certificates(

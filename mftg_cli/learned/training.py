@@ -12,10 +12,21 @@ trained for what it *guarantees*, its value against a best response:
   (uniform; the opponent's own network played along the path; each action slot played wherever
   it is available; ``restarts`` random logits), and the best of them kept. From a fixed start
   the dynamics are deterministic, so an open-loop sequence is as strong as any feedback response
-  from that start (the certificate's search uses the same fact).
+  from that start (the certificate's search uses the same fact). Each optimized point is also
+  rounded to its near-pure corner (:func:`_corner`) and tried: where rewards are clipped (the
+  battlefield's attrition) the best responses sit at corners the gradient flattens out near.
+- **the initial pair's response** (the *anchor*), stronger, as the certificate is measured
+  there: besides the batch's own starting points, it starts from the ``pool`` responses it kept
+  from the iterations before (each re-optimized against the current network, so an exploit
+  found once is checked again after every step) and from ``anchor_restarts`` fresh random
+  logits (scales 2 and 6, mixed to near-pure). The ``pool`` best candidates are kept for the
+  next iteration.
 - **outer loop**: one Adam step on the network's weights for the batch's mean of the team's
   value against those responses (Danskin: the gradient of ``min_sigma J(theta, sigma)`` is
-  ``grad_theta J(theta, sigma*)`` at the minimizer), with a cosine-decaying step size.
+  ``grad_theta J(theta, sigma*)`` at the minimizer), with a cosine-decaying step size. At the
+  initial pair the minimum is a soft one over all the anchor's candidates (temperature
+  ``anchor_tau`` times the return's range, weight ``1 + anchor_weight`` starts), so that the
+  step answers every near-best exploit at once instead of cycling between them.
 
 Strategies must be good from every pair the game can reach, not only along one trajectory:
 each batch's starts are the game's initial pair (always the batch's first start, at ``t0 = 0``)
@@ -34,9 +45,9 @@ Determinism: JAX's counter-based random keys and the weights' initialization bot
 seed and iterations on the same machine give the same weights (``budget`` only ever stops
 training early, which the solution records).
 
-The training curve records per iteration: the seconds, the value the first start's inner best
-response left each team (from the initial pair: an upper bound on Blue's guarantee, a lower
-bound on Red's, as any response is) and both batch objectives.
+The training curve records per iteration: the seconds, the value the anchor's best response
+left each team (from the initial pair: an upper bound on Blue's guarantee, a lower bound on
+Red's, as any response is) and both batch objectives.
 """
 
 from __future__ import annotations
@@ -67,7 +78,12 @@ MAX_TRAIN_STEPS = 200
 class LearnOptions:
     """``iterations`` (outer steps), ``batch`` (starts per iteration), ``inner_steps`` and
     ``inner_lr`` (the best response's Adam), ``restarts`` (its random starting points, besides
-    uniform, the opponent's network and one per action slot), ``lr`` (the
+    uniform, the opponent's network and one per action slot), ``anchor_restarts`` and ``pool``
+    (the initial pair's response: its extra random starting points and the responses it keeps
+    across iterations), ``anchor_weight`` (the initial pair's extra weight in the objective,
+    beside the batch mean), ``anchor_tau`` (the temperature of the soft minimum over the initial
+    pair's responses, a fraction of ``scale``, the return's range, which
+    :func:`mftg_cli.runtime.learning.learn_options` measures), ``lr`` (the
     networks' Adam, cosine-decayed to ``lr * final_lr``), ``hidden`` (the networks' width),
     ``seed``, ``budget`` (seconds; stops early, recorded)."""
 
@@ -76,6 +92,11 @@ class LearnOptions:
     inner_steps: int = 40
     inner_lr: float = 0.3
     restarts: int = 2
+    anchor_restarts: int = 16
+    pool: int = 8
+    anchor_weight: float = 1.0
+    anchor_tau: float = 0.002
+    scale: float = 1.0
     lr: float = 0.01
     final_lr: float = 0.02
     hidden: int = 32
@@ -90,7 +111,7 @@ def default_iterations(game: CompiledGame) -> int:
     """The outer iterations sized to the game: more for more states, fewer for long horizons
     (each iteration rolls every step out ``inner_steps`` times)."""
     S = game.blue.n_states + game.red.n_states
-    return 300 if S <= 8 else 400
+    return 300 if S <= 8 else 800
 
 
 def train_horizon(game: CompiledGame) -> int:
@@ -206,10 +227,12 @@ def learn(
 
     inner_opt = optax.adam(options.inner_lr)
 
-    def respond(side: str, p: Any, init: Any, t0: Any, mu: Any, nu: Any) -> tuple[Any, Any]:
+    def respond(side: str, p: Any, init: Any, t0: Any, mu: Any, nu: Any) -> tuple[Any, ...]:
         """The opponent's best open-loop response to ``side``'s network ``p`` from each start,
-        from the ``M`` starting points ``init: (M, n, H, S, A)``: the best logits ``(n, H, S,
-        A)`` and team ``side``'s value against them ``(n,)``."""
+        from the ``M`` starting points ``init: (M, n, H, S, A)``, each one also rounded to its
+        near-pure corner (:func:`_corner`): the best logits ``(n, H, S, A)``, team ``side``'s
+        value against them ``(n,)``, and all ``2 M`` candidates ``(2 M, n, H, S, A)`` with
+        their values ``(2 M, n)``."""
         M, n = init.shape[0], mu.shape[0]
         t0m, mum, num = (jnp.tile(a, (M,) + (1,) * (a.ndim - 1)) for a in (t0, mu, nu))
         phi = init.reshape((M * n, *init.shape[2:]))
@@ -226,10 +249,13 @@ def learn(
             return optax.apply_updates(ph, upd), st
 
         phi, _ = jax.lax.fori_loop(0, K, body, (phi, inner_opt.init(phi)))
-        v = (s * value(side, p, phi, t0m, mum, num)).reshape(M, n)
+        o = "red" if side == "blue" else "blue"
+        phi = jnp.concatenate([phi, _corner(phi, avail[o], jnp)])
+        v = (s * value(side, p, phi, *(jnp.tile(a, (2,) + (1,) * (a.ndim - 1))
+                                       for a in (t0m, mum, num)))).reshape(2 * M, n)  # fmt: skip
+        phi = jax.lax.stop_gradient(phi.reshape((2 * M, n, *phi.shape[1:])))
         best = jnp.argmin(v, axis=0)  # ties: the first starting point
-        phi = phi.reshape((M, n, *phi.shape[1:]))[best, jnp.arange(n)]
-        return jax.lax.stop_gradient(phi), s * jnp.min(v, axis=0)
+        return phi[best, jnp.arange(n)], s * jnp.min(v, axis=0), phi, s * v
 
     def starts(key: Any, p_b: Any, p_r: Any) -> tuple[Any, Any, Any]:
         """``t0: (B,)``, ``mu: (B, X)``, ``nu: (B, Y)``: the initial pair first, then pairs
@@ -287,35 +313,68 @@ def learn(
             pts.append(2.0 * jax.random.normal(jax.random.fold_in(key, j), shape))
         return jnp.stack(pts)
 
+    P, MA, W = options.pool, options.anchor_restarts, options.anchor_weight
+    TAU = options.anchor_tau * options.scale
+    a_t0 = jnp.zeros(1, dtype=jnp.int32)
+
+    def anchor(key: Any, side: str, p: Any, pool: Any, first: Any) -> tuple[Any, ...]:
+        """The initial pair's response: from the kept ``pool: (P, H, S, A)``, the batch's first
+        response ``first`` and ``anchor_restarts`` random logits (scales 2 and 6: mixed to
+        near-pure): all ``2 (P + 1 + anchor_restarts)`` candidates (each optimized one and its
+        corner), the best one's value, and the new pool (the best ``P`` candidates)."""
+        o = "red" if side == "blue" else "blue"
+        a = arch[o]
+        shape = (MA, H, a.states, a.actions)
+        scale = jnp.where(jnp.arange(MA) % 2 == 0, 2.0, 6.0)[:, None, None, None]
+        fresh = scale * jax.random.normal(key, shape)
+        init = jnp.concatenate([pool, first[None], fresh])[:, None]
+        _, v, cand, vals = respond(side, p, init, a_t0, mu0[None], nu0[None])
+        order = jnp.argsort(sign[side] * vals[:, 0])  # best responses first (stable: ties)
+        return cand[:, 0], v[0], cand[order[:P], 0]
+
     def train_step(carry: Any, key: Any) -> tuple[Any, Any]:
-        p, st = carry
+        p, st, pool = carry
         k_s, k_b, k_r = jax.random.split(key, 3)
         t0, mu, nu = starts(k_s, p["blue"], p["red"])
         path = along(p["blue"], p["red"], t0, mu, nu)
         metrics = []
-        new_p, new_st = {}, {}
+        new_p, new_st, new_pool = {}, {}, {}
         for side, k in (("blue", k_b), ("red", k_r)):
-            phi, v = respond(side, p[side], inits(k, side, path), t0, mu, nu)
+            k_i, k_a = jax.random.split(k)
+            phi, v, _, _ = respond(side, p[side], inits(k_i, side, path), t0, mu, nu)
+            a_phi, a_v, new_pool[side] = anchor(k_a, side, p[side], pool[side], phi[0])
 
-            def objective(q: Any, side: str = side, phi: Any = phi) -> Any:
-                return -sign[side] * jnp.mean(value(side, q, phi, t0, mu, nu))
+            def objective(q: Any, side: str = side, phi: Any = phi, a_phi: Any = a_phi) -> Any:
+                j = sign[side] * value(side, q, phi[1:], t0[1:], mu[1:], nu[1:])
+                ja = sign[side] * value(side, q, a_phi, jnp.zeros(a_phi.shape[0], t0.dtype),
+                                        jnp.tile(mu0[None], (a_phi.shape[0], 1)),
+                                        jnp.tile(nu0[None], (a_phi.shape[0], 1)))  # fmt: skip
+                if TAU > 0:  # a soft minimum over the initial pair's candidates
+                    j0 = -TAU * jax.nn.logsumexp(-ja / TAU)
+                else:
+                    j0 = jnp.min(ja)
+                return -(jnp.sum(j) + (1.0 + W) * j0) / (B + W)
 
             g = jax.grad(objective)(p[side])
             upd, new_st[side] = outer.update(g, st[side], p[side])
             new_p[side] = optax.apply_updates(p[side], upd)
-            metrics += [v[0], jnp.mean(v)]
-        return (new_p, new_st), jnp.stack(metrics)
+            metrics += [a_v, jnp.mean(v.at[0].set(a_v))]
+        return (new_p, new_st, new_pool), jnp.stack(metrics)
 
     jit_step = jax.jit(train_step)
     p = {s: {k: jnp.asarray(v) for k, v in params0[s].items()} for s in SIDES}
     st = {s: outer.init(p[s]) for s in SIDES}
     key = jax.random.PRNGKey(options.seed)
+    key, k_pool = jax.random.split(key)
+    pool = {s: 3.0 * jax.random.normal(jax.random.fold_in(k_pool, i),
+                                       (P, H, arch[o].states, arch[o].actions))
+            for i, (s, o) in enumerate((("blue", "red"), ("red", "blue")))}  # fmt: skip
     t_start = time.perf_counter()
     curve: list[list[float]] = []
     stopped = None
     for it in range(options.iterations):
         key, sub = jax.random.split(key)
-        (p, st), m = jit_step((p, st), sub)
+        (p, st, pool), m = jit_step((p, st, pool), sub)
         m = np.asarray(m)
         elapsed = time.perf_counter() - t_start
         curve.append([it + 1, elapsed, float(m[0]), float(m[2]), float(m[1]), float(m[3])])
@@ -338,6 +397,18 @@ def learn(
         seed=options.seed, options=opts, game_yaml=game.source_text, game_name=game.name,
         seconds=time.perf_counter() - t_start,
     )  # fmt: skip
+
+
+#: a near-pure corner's logits: the largest entry this far above the others (e^-8 < 4e-4)
+CORNER = 8.0
+
+
+def _corner(phi: Any, available: Any, xp: Any) -> Any:
+    """Logits ``(..., S, A)`` rounded to near-pure ones: :data:`CORNER` at each state's
+    largest available entry, 0 elsewhere (a corner the softmax only approaches)."""
+    masked = xp.where(available, phi, -xp.inf)
+    hot = masked.argmax(axis=-1)[..., None] == xp.arange(phi.shape[-1])
+    return xp.where(hot, CORNER, 0.0)
 
 
 def _initial(team: Any, side: str) -> FloatArray:

@@ -33,7 +33,8 @@ def learn_options(game: CompiledGame, *, iterations: int | None = None, seed: in
                   budget: float | None = None, **more: Any) -> LearnOptions:  # fmt: skip
     """The options of a learn run: ``iterations`` default sized to the game
     (:func:`~mftg_cli.learned.training.default_iterations`), ``budget`` default
-    :func:`default_budget`."""
+    :func:`default_budget`, ``scale`` (the soft minimum's unit) the return's range
+    (:func:`~mftg_cli.certificates.dynamics.return_range`)."""
     if seed < 0:
         raise UserError(f"--seed: must be a non-negative integer, not {seed}")
     if budget is not None and not budget > 0:
@@ -41,6 +42,9 @@ def learn_options(game: CompiledGame, *, iterations: int | None = None, seed: in
     it = default_iterations(game) if iterations is None else iterations
     if it < 1:
         raise UserError(f"--iterations: must be at least 1, not {it}")
+    from ..certificates.dynamics import return_range
+
+    more.setdefault("scale", return_range(game))
     return LearnOptions(iterations=it, seed=seed,
                         budget=default_budget(game) if budget is None else budget, **more)
 
