@@ -9,7 +9,8 @@ state, ``sigma_t[s, a] = exp(theta_t[s, a]) / sum_{a' available} exp(theta_t[s, 
 objective ``J(theta) = sum_{t=0..T} gamma^t r_t(mu_t, nu_t)`` (the certified team playing its
 strategy at every pair) is improved by Adam steps on central finite-difference gradients, all
 perturbations of all starts rolled out as one batch. Starts (seeded): uniform, one per action
-slot (every state that has it plays it), then random logits; then any ``warm`` strategies of the
+slot (every state that has it plays it), then random logits (normal, of
+scales 1.5 and 5 in turn: soft and near-pure); then any ``warm`` strategies of the
 responder's (feedback strategies, e.g. a learned opponent's network), each played along its own
 path against the certified strategy and taken as the open-loop sequence it produced there (its
 log-probabilities, clipped at :data:`WARM_FLOOR`, as logits; the sequence itself is rolled out
@@ -55,6 +56,9 @@ BETAS = (0.9, 0.999)
 MAX_BATCH = 8192
 #: a warm start's logits: its log-probabilities, none below this
 WARM_FLOOR = -12.0
+#: the random starts' logits: normal, of these scales in turn (soft, and near-pure: where the
+#: reward is clipped the best responses sit at corners the gradient flattens out near)
+RANDOM_SCALES = (1.5, 5.0)
 
 
 @dataclass(frozen=True)
@@ -192,7 +196,8 @@ def search_value(
         if k <= A:
             theta[k, :, (k - 1) + A * np.arange(S)] = 3.0  # action slot k-1 wherever available
         else:
-            theta[k] = rng.normal(0.0, 1.5, size=(n_seg, S * A))
+            scale = RANDOM_SCALES[(k - A - 1) % len(RANDOM_SCALES)]
+            theta[k] = rng.normal(0.0, scale, size=(n_seg, S * A))
     m1, m2 = np.zeros_like(theta), np.zeros_like(theta)
     best, evaluations, history = -np.inf, 0, []
     if paths:  # the warm strategies' own sequences: responses the responder can play
