@@ -5,9 +5,11 @@
   upper values are 0.529925 and 0.538529 at R = 500);
 - the battlefield (8 states per team, past the grid): ``mftg learn games/battlefield.yaml``
   within 20 minutes (its default budget); the search exploitability (Red's certified bound
-  minus Blue's) at most 2% of the stage reward's range; and the exact finite-game best response
-  against the learned Blue strategy at the largest equal team sizes whose joint count space
-  fits the best response's default limit (``DEFAULT_MAX_STATES`` joint count states).
+  minus Blue's) at most 2% of the return's range, by the file's certificates and by the
+  strongest of them and a second, independent search (128 starts of 300 steps, seed 2) per
+  team; and the exact finite-game best response against the learned Blue strategy at the
+  largest equal team sizes whose joint count space fits the best response's default limit
+  (``DEFAULT_MAX_STATES`` joint count states).
 
 One run each (a training is deterministic; its time is what a user waits for). Run alone:
 ``.venv/bin/python bench/bench_learn.py`` (prints the numbers; ``bench/run.py`` adds them to
@@ -33,6 +35,8 @@ from mftg_cli.game.compile import load_game  # noqa: E402
 from mftg_cli.game.compiled import CompiledGame  # noqa: E402
 
 MFTG = str(Path(sys.executable).with_name("mftg"))
+#: the second search's starts and steps (the certificate's defaults are 32 and 200)
+ATTACK_STARTS, ATTACK_ITERATIONS = 128, 300
 
 
 def reward_range(game: CompiledGame) -> float:
@@ -85,6 +89,16 @@ def bench() -> dict[str, float]:
         got["learn_battlefield_red"] = float(certs["red"]["guaranteed"])
 
         sol, game = mftg.read_solution(bf_out)
+        # an independent attack beside the file's certificates: a second search, 4 times the
+        # starts, 1.5 times the steps, another seed; the exploitability's lower bound is the
+        # strongest of both
+        for side in ("blue", "red"):
+            c2 = mftg.certify(game, sol, side, method="search", starts=ATTACK_STARTS,  # type: ignore[arg-type]
+                              iterations=ATTACK_ITERATIONS, seed=2)  # fmt: skip
+            got[f"learn_battlefield_attack_{side}"] = float(c2.guaranteed)
+        got["learn_battlefield_attack_exploitability"] = (
+            max(got["learn_battlefield_red"], got["learn_battlefield_attack_red"])
+            - min(got["learn_battlefield_blue"], got["learn_battlefield_attack_blue"]))
         n = largest_equal_n(game)
         t0 = time.perf_counter()
         c = mftg.certify(game, sol, "blue", n1=n, n2=n)  # type: ignore[arg-type]

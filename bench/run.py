@@ -217,6 +217,11 @@ def main() -> None:
                  f"({ln['learn_battlefield_exploitability']:.4f} / "
                  f"{ln['battlefield_reward_range']:.2f})", "<= 2%", f"{100 * share:.2f}%",
                  share <= 0.02))  # fmt: skip
+    both = ln["learn_battlefield_attack_exploitability"] / ln["battlefield_reward_range"]
+    rows.append(("  the same, the strongest of the certificates and a second search (128 starts "
+                 f"of 300 steps, seed 2) per team "
+                 f"({ln['learn_battlefield_attack_exploitability']:.4f})",
+                 "<= 2%", f"{100 * both:.2f}%", both <= 0.02))  # fmt: skip
     n = ln["battlefield_finite_n"]
     add(f"  exact finite-game best response to learned Blue, N1 = N2 = {n:.0f} (the largest "
         "equal sizes the counts allow)", None, ln["battlefield_finite_br_s"])  # fmt: skip
