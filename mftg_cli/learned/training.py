@@ -78,14 +78,14 @@ MAX_TRAIN_STEPS = 200
 class LearnOptions:
     """``iterations`` (outer steps), ``batch`` (starts per iteration), ``inner_steps`` and
     ``inner_lr`` (the best response's Adam), ``restarts`` (its random starting points, besides
-    uniform, the opponent's network and one per action slot), ``anchor_restarts`` and ``pool``
-    (the initial pair's response: its extra random starting points and the responses it keeps
-    across iterations), ``anchor_weight`` (the initial pair's extra weight in the objective,
-    beside the batch mean), ``anchor_tau`` (the temperature of the soft minimum over the initial
-    pair's responses, a fraction of ``scale``, the return's range, which
-    :func:`mftg_cli.runtime.learning.learn_options` measures), ``lr`` (the
-    networks' Adam, cosine-decayed to ``lr * final_lr``), ``hidden`` (the networks' width),
-    ``seed``, ``budget`` (seconds; stops early, recorded)."""
+    uniform, the opponent's network and one per action slot), ``anchor_restarts``,
+    ``anchor_steps`` and ``pool`` (the initial pair's response: its extra random starting
+    points, its Adam steps and the responses it keeps across iterations), ``anchor_weight``
+    (the initial pair's extra weight in the objective, beside the batch mean), ``anchor_tau``
+    (the temperature of the soft minimum over the initial pair's responses, a fraction of
+    ``scale``, the return's range, which :func:`mftg_cli.runtime.learning.learn_options`
+    measures), ``lr`` (the networks' Adam, cosine-decayed to ``lr * final_lr``), ``hidden``
+    (the networks' width), ``seed``, ``budget`` (seconds; stops early, recorded)."""
 
     iterations: int = 300
     batch: int = 64
@@ -93,6 +93,7 @@ class LearnOptions:
     inner_lr: float = 0.3
     restarts: int = 2
     anchor_restarts: int = 16
+    anchor_steps: int = 40
     pool: int = 8
     anchor_weight: float = 1.0
     anchor_tau: float = 0.002
@@ -108,10 +109,26 @@ class LearnOptions:
 
 
 def default_iterations(game: CompiledGame) -> int:
-    """The outer iterations sized to the game: more for more states, fewer for long horizons
-    (each iteration rolls every step out ``inner_steps`` times)."""
+    """The outer iterations sized to the game: more for more states."""
     S = game.blue.n_states + game.red.n_states
     return 300 if S <= 8 else 800
+
+
+#: the options for games of more than 8 states in all (besides :func:`default_iterations`):
+#: a larger step and a much stronger response at the initial pair. Measured on
+#: games/battlefield.yaml (docs/benchmarks.md): the small games' defaults left an
+#: exploitability of at least 2.3% of the return's range there, these 1.1%. On the small
+#: games the larger step made the 3-state coupled game's Red worse (0.1978 against the grid's
+#: 0.1821), so they keep the defaults.
+LARGE_GAME_OPTIONS: dict[str, float] = {"lr": 0.03, "anchor_restarts": 64, "pool": 16,
+                                        "anchor_steps": 200}  # fmt: skip
+
+
+def sized_options(game: CompiledGame) -> dict[str, float]:
+    """The options sized to the game, beside :func:`default_iterations`:
+    :data:`LARGE_GAME_OPTIONS` past 8 states in all, none below."""
+    S = game.blue.n_states + game.red.n_states
+    return dict(LARGE_GAME_OPTIONS) if S > 8 else {}
 
 
 def train_horizon(game: CompiledGame) -> int:
@@ -227,7 +244,8 @@ def learn(
 
     inner_opt = optax.adam(options.inner_lr)
 
-    def respond(side: str, p: Any, init: Any, t0: Any, mu: Any, nu: Any) -> tuple[Any, ...]:
+    def respond(side: str, p: Any, init: Any, t0: Any, mu: Any, nu: Any,
+                steps: int = K) -> tuple[Any, ...]:  # fmt: skip
         """The opponent's best open-loop response to ``side``'s network ``p`` from each start,
         from the ``M`` starting points ``init: (M, n, H, S, A)``, each one also rounded to its
         near-pure corner (:func:`_corner`): the best logits ``(n, H, S, A)``, team ``side``'s
@@ -248,7 +266,7 @@ def learn(
             upd, st = inner_opt.update(grad(ph), st, ph)
             return optax.apply_updates(ph, upd), st
 
-        phi, _ = jax.lax.fori_loop(0, K, body, (phi, inner_opt.init(phi)))
+        phi, _ = jax.lax.fori_loop(0, steps, body, (phi, inner_opt.init(phi)))
         o = "red" if side == "blue" else "blue"
         phi = jnp.concatenate([phi, _corner(phi, avail[o], jnp)])
         v = (s * value(side, p, phi, *(jnp.tile(a, (2,) + (1,) * (a.ndim - 1))
@@ -313,7 +331,8 @@ def learn(
             pts.append(2.0 * jax.random.normal(jax.random.fold_in(key, j), shape))
         return jnp.stack(pts)
 
-    P, MA, W = options.pool, options.anchor_restarts, options.anchor_weight
+    P, MA, KA = options.pool, options.anchor_restarts, options.anchor_steps
+    W = options.anchor_weight
     TAU = options.anchor_tau * options.scale
     a_t0 = jnp.zeros(1, dtype=jnp.int32)
 
@@ -328,7 +347,7 @@ def learn(
         scale = jnp.where(jnp.arange(MA) % 2 == 0, 2.0, 6.0)[:, None, None, None]
         fresh = scale * jax.random.normal(key, shape)
         init = jnp.concatenate([pool, first[None], fresh])[:, None]
-        _, v, cand, vals = respond(side, p, init, a_t0, mu0[None], nu0[None])
+        _, v, cand, vals = respond(side, p, init, a_t0, mu0[None], nu0[None], KA)
         order = jnp.argsort(sign[side] * vals[:, 0])  # best responses first (stable: ties)
         return cand[:, 0], v[0], cand[order[:P], 0]
 

@@ -13,7 +13,13 @@ from ..errors import UserError
 from ..finite.strategies import learned_strategy
 from ..game.compiled import CompiledGame
 from ..learned.solution import LearnedSolution
-from ..learned.training import LearnOptions, LearnProgress, default_iterations, learn
+from ..learned.training import (
+    LearnOptions,
+    LearnProgress,
+    default_iterations,
+    learn,
+    sized_options,
+)
 
 #: the default wall-clock cap (seconds): the issue's 20 minutes for games of more than 8
 #: states in all, 10 minutes below
@@ -33,7 +39,9 @@ def learn_options(game: CompiledGame, *, iterations: int | None = None, seed: in
                   budget: float | None = None, **more: Any) -> LearnOptions:  # fmt: skip
     """The options of a learn run: ``iterations`` default sized to the game
     (:func:`~mftg_cli.learned.training.default_iterations`), ``budget`` default
-    :func:`default_budget`, ``scale`` (the soft minimum's unit) the return's range
+    :func:`default_budget`, the rest sized to it
+    (:func:`~mftg_cli.learned.training.sized_options`) unless given, ``scale`` (the soft
+    minimum's unit) the return's range
     (:func:`~mftg_cli.certificates.dynamics.return_range`)."""
     if seed < 0:
         raise UserError(f"--seed: must be a non-negative integer, not {seed}")
@@ -44,6 +52,7 @@ def learn_options(game: CompiledGame, *, iterations: int | None = None, seed: in
         raise UserError(f"--iterations: must be at least 1, not {it}")
     from ..certificates.dynamics import return_range
 
+    more = {**sized_options(game), **more}
     more.setdefault("scale", return_range(game))
     return LearnOptions(iterations=it, seed=seed,
                         budget=default_budget(game) if budget is None else budget, **more)
