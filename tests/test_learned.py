@@ -125,7 +125,7 @@ def test_rps_learned_certificates_reach_the_closed_form() -> None:
     assert blue["exact"] and red["exact"]
     assert blue["guaranteed"] <= 1 / 3 + blue["interpolation_error"] + 1e-9
     assert red["guaranteed"] >= 1 / 3 - red["interpolation_error"] - 1e-9
-    # quality: within 0.2% of the reward range 1 (measured: 0.333267 and 0.333512)
+    # quality: within 0.2% of the reward range 1 (measured: 0.333273 and 0.333737)
     assert blue["guaranteed"] >= 1 / 3 - 2e-3
     assert red["guaranteed"] <= 1 / 3 + 2e-3
 
