@@ -17,8 +17,11 @@ at the game's resolution), beside the grid solution's lower and upper values (R 
   across iterations, no fresh near-pure starting points, no soft minimum, no extra weight).
 
 ``--battlefield`` adds the default and ``no-anchor`` on ``games/battlefield.yaml`` (past the
-grid, 800 iterations each: about 25 minutes), certified by the search of 64 starts of 200
-steps, seed 1 (bounds: Blue's at most, Red's at least; the value is 0 in closed form).
+grid, 800 iterations each, long), certified by the search of 64 starts of 200 steps, seed 1
+(bounds: Blue's at most, Red's at least; the value is 0 in closed form). Its ``no-anchor``
+keeps the game's other sized options (step 0.03, the anchor's 200 steps on its two
+candidates); the 2.8% that docs/benchmarks.md reports without the anchor was measured with
+the small games' options (step 0.01), before the sized options existed.
 
 The certificates are from the initial pair, the only pair reachable at ``t = 0``: the
 best-responder's DP over the joint grid plays every response, so a strategy that is poor off
